@@ -1,0 +1,10 @@
+"""lbspline_rs — localized B-spline patches for the geometry and Lagrangian evolution of 3-D point clouds.
+
+The numerical core is Rust (``lbspline_rs._core``); this package re-exports its public names.
+See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
+"""
+
+from . import bspline
+from ._core import NumericalError, __version__
+
+__all__ = ["bspline", "NumericalError", "__version__"]

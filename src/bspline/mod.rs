@@ -1,0 +1,21 @@
+//! The B-spline layer (paper sections 2.2 and 3.4): knot vectors, the Cox–de Boor basis with
+//! derivatives, Greville abscissae, tensor-product surfaces, design matrices and knot insertion.
+//!
+//! Conventions follow scipy.interpolate: knots `t`, coefficients `c`, degree `k`; a knot vector of
+//! length `n + k + 1` carries `n` basis functions on the base interval `[t[k], t[n]]`.
+
+pub mod basis;
+pub mod curve;
+pub mod design;
+pub mod greville;
+pub mod insertion;
+pub mod knots;
+pub mod surface;
+
+pub use basis::{basis_derivatives_at, basis_values_at, BasisTable};
+pub use curve::Curve;
+pub use design::SurfaceDesign;
+pub use greville::greville_abscissae;
+pub use insertion::{insert_knot_curve, insert_knot_surface, SurfaceDirection};
+pub use knots::{KnotVector, MAX_DEGREE};
+pub use surface::{derivative_orders, TensorSurface};

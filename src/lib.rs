@@ -1,0 +1,12 @@
+//! lbspline_rs: localized tensor-product B-spline patches for point-cloud geometry and evolution.
+//!
+//! The numerical core (`bspline`, and later `patch`, `evolve`, `geometry`) is plain Rust; the
+//! PyO3 bindings live in `python` behind the `python` cargo feature that maturin enables.
+
+pub mod bspline;
+pub mod error;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use error::{LbError, LbResult};

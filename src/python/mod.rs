@@ -1,0 +1,18 @@
+//! PyO3 bindings only: argument conversion, GIL release and error mapping. No numerics here.
+
+use pyo3::prelude::*;
+
+mod bspline;
+mod convert;
+mod errors;
+
+pub use errors::NumericalError;
+
+/// The private extension module `lbspline_rs._core`; the public API re-exports it.
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("NumericalError", m.py().get_type::<NumericalError>())?;
+    bspline::register(m)?;
+    Ok(())
+}
