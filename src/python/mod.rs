@@ -12,7 +12,10 @@ pub use errors::NumericalError;
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
-    m.add("NumericalError", m.py().get_type::<NumericalError>())?;
+    let numerical = m.py().get_type::<NumericalError>();
+    // Report the public home of the exception in tracebacks.
+    numerical.setattr("__module__", "lbspline_rs")?;
+    m.add("NumericalError", numerical)?;
     bspline::register(m)?;
     Ok(())
 }

@@ -1,0 +1,92 @@
+# Hand-written stubs for the Rust extension; checked in CI with `python -m mypy.stubtest lbspline_rs._core`.
+import numpy as np
+from numpy.typing import NDArray
+
+__version__: str
+__all__ = [
+    "NumericalError",
+    "__version__",
+    "basis",
+    "curve_evaluate",
+    "design_matrix",
+    "find_span",
+    "greville",
+    "insert_knot",
+    "open_uniform_knots",
+    "periodic_knots",
+    "surface_derivatives",
+    "surface_design_compact",
+    "surface_design_matrix",
+    "surface_evaluate",
+    "surface_insert_knot",
+    "validate_knots",
+]
+
+class NumericalError(RuntimeError): ...
+
+# --- B-spline layer (src/python/bspline.rs) ---
+def open_uniform_knots(n: int, k: int, a: float = 0.0, b: float = 1.0) -> NDArray[np.float64]: ...
+def periodic_knots(n: int, k: int, a: float = 0.0, b: float = 1.0) -> NDArray[np.float64]: ...
+def validate_knots(t: NDArray[np.float64], k: int) -> None: ...
+def find_span(t: NDArray[np.float64], k: int, x: NDArray[np.float64]) -> NDArray[np.int64]: ...
+def basis(
+    t: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int = 0
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
+def design_matrix(x: NDArray[np.float64], t: NDArray[np.float64], k: int, nu: int = 0) -> NDArray[np.float64]: ...
+def greville(t: NDArray[np.float64], k: int) -> NDArray[np.float64]: ...
+def curve_evaluate(
+    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int = 0
+) -> NDArray[np.float64]: ...
+def insert_knot(
+    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: float, m: int = 1
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
+def surface_evaluate(
+    tu: NDArray[np.float64],
+    tv: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: int,
+    q: int,
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    du: int = 0,
+    dv: int = 0,
+) -> NDArray[np.float64]: ...
+def surface_derivatives(
+    tu: NDArray[np.float64],
+    tv: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: int,
+    q: int,
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    order: int = 2,
+) -> NDArray[np.float64]: ...
+def surface_design_matrix(
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    tu: NDArray[np.float64],
+    tv: NDArray[np.float64],
+    p: int,
+    q: int,
+    du: int = 0,
+    dv: int = 0,
+) -> NDArray[np.float64]: ...
+def surface_design_compact(
+    u: NDArray[np.float64],
+    v: NDArray[np.float64],
+    tu: NDArray[np.float64],
+    tv: NDArray[np.float64],
+    p: int,
+    q: int,
+    du: int = 0,
+    dv: int = 0,
+) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
+def surface_insert_knot(
+    tu: NDArray[np.float64],
+    tv: NDArray[np.float64],
+    c: NDArray[np.float64],
+    p: int,
+    q: int,
+    u: float | None = None,
+    v: float | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
