@@ -5,6 +5,7 @@
 
 pub mod bspline;
 pub mod error;
+pub mod linalg;
 
 #[cfg(feature = "python")]
 mod python;

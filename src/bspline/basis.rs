@@ -191,7 +191,8 @@ mod tests {
             v += (x - t[i]) / (t[i + k] - t[i]) * naive_basis(t, i, k - 1, x, last);
         }
         if t[i + k + 1] > t[i + 1] {
-            v += (t[i + k + 1] - x) / (t[i + k + 1] - t[i + 1]) * naive_basis(t, i + 1, k - 1, x, last);
+            v += (t[i + k + 1] - x) / (t[i + k + 1] - t[i + 1])
+                * naive_basis(t, i + 1, k - 1, x, last);
         }
         v
     }
@@ -251,7 +252,10 @@ mod tests {
         let kv = KnotVector::open_uniform(12, 3, 0.0, 1.0).unwrap();
         let x: Vec<f64> = (0..10_000).map(|i| i as f64 / 9_999.0).collect();
         let a = BasisTable::evaluate(&kv, &x, 2, "x").unwrap();
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build().unwrap();
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
         let b = pool.install(|| BasisTable::evaluate(&kv, &x, 2, "x").unwrap());
         assert_eq!(a.values, b.values);
         assert_eq!(a.spans, b.spans);

@@ -29,7 +29,10 @@ impl Curve {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
             return Err(LbError::invalid(
                 "c",
-                format!("coefficients must be finite, found {} at flat index {i}", c[i]),
+                format!(
+                    "coefficients must be finite, found {} at flat index {i}",
+                    c[i]
+                ),
             ));
         }
         Ok(Curve { t, c, dim })

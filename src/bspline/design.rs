@@ -36,7 +36,11 @@ impl SurfaceDesign {
         if u.len() != v.len() {
             return Err(LbError::invalid(
                 "v",
-                format!("u and v must have the same length, got {} and {}", u.len(), v.len()),
+                format!(
+                    "u and v must have the same length, got {} and {}",
+                    u.len(),
+                    v.len()
+                ),
             ));
         }
         for (i, &x) in u.iter().enumerate() {

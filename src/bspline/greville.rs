@@ -25,7 +25,8 @@ mod tests {
 
     #[test]
     fn reproduces_linear_functions() {
-        let kv = KnotVector::new(vec![0.0, 0.0, 0.0, 0.1, 0.4, 0.4, 0.9, 1.0, 1.0, 1.0], 2).unwrap();
+        let kv =
+            KnotVector::new(vec![0.0, 0.0, 0.0, 0.1, 0.4, 0.4, 0.9, 1.0, 1.0, 1.0], 2).unwrap();
         let g = greville_abscissae(&kv);
         let mut out = [0.0; 3];
         for s in 0..=50 {

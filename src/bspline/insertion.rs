@@ -17,7 +17,13 @@ pub enum SurfaceDirection {
 /// Insert `x` once into `t` for coefficients `c` stored `(n, width)`; returns the new knot vector
 /// and `(n + 1, width)` coefficients: `Q_j = a_j P_j + (1 - a_j) P_{j-1}` with
 /// `a_j = (x - t_j) / (t_{j+k} - t_j)` on the `k` affected indices.
-fn insert_once(t: &KnotVector, c: &[f64], width: usize, x: f64, name: &str) -> LbResult<(KnotVector, Vec<f64>)> {
+fn insert_once(
+    t: &KnotVector,
+    c: &[f64],
+    width: usize,
+    x: f64,
+    name: &str,
+) -> LbResult<(KnotVector, Vec<f64>)> {
     let (a, b) = t.domain();
     if !x.is_finite() || x <= a || x >= b {
         return Err(LbError::invalid(
@@ -67,11 +73,18 @@ pub fn insert_knot_curve(curve: &Curve, x: f64, times: usize) -> LbResult<Curve>
         t = t2;
         c = c2;
     }
-    Ok(Curve { t, c, dim: curve.dim })
+    Ok(Curve {
+        t,
+        c,
+        dim: curve.dim,
+    })
 }
 
 /// Insert a knot along u (each column of the net is a curve in u), along v (each row), or both.
-pub fn insert_knot_surface(surface: &TensorSurface, direction: SurfaceDirection) -> LbResult<TensorSurface> {
+pub fn insert_knot_surface(
+    surface: &TensorSurface,
+    direction: SurfaceDirection,
+) -> LbResult<TensorSurface> {
     let (u, v) = match direction {
         SurfaceDirection::U(u) => (Some(u), None),
         SurfaceDirection::V(v) => (None, Some(v)),
@@ -90,7 +103,8 @@ pub fn insert_knot_surface(surface: &TensorSurface, direction: SurfaceDirection)
         let mut c = Vec::with_capacity(n_u * (n_v + 1) * dim);
         let mut tv = s.tv.clone();
         for i in 0..n_u {
-            let (t_new, row) = insert_once(&s.tv, &s.c[i * n_v * dim..(i + 1) * n_v * dim], dim, v, "v")?;
+            let (t_new, row) =
+                insert_once(&s.tv, &s.c[i * n_v * dim..(i + 1) * n_v * dim], dim, v, "v")?;
             tv = t_new;
             c.extend_from_slice(&row);
         }
@@ -107,7 +121,9 @@ mod tests {
     #[test]
     fn curve_insertion_preserves_shape() {
         let t = KnotVector::open_uniform(7, 3, 0.0, 1.0).unwrap();
-        let c: Vec<f64> = (0..14).map(|i| ((i * 37) % 11) as f64 * 0.3 - 1.0).collect();
+        let c: Vec<f64> = (0..14)
+            .map(|i| ((i * 37) % 11) as f64 * 0.3 - 1.0)
+            .collect();
         let curve = Curve::new(t, c, 2).unwrap();
         let refined = insert_knot_curve(&curve, 0.37, 2).unwrap();
         assert_eq!(refined.t.n_coef(), 9);

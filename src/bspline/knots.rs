@@ -56,16 +56,12 @@ impl KnotVector {
             if run > k + 1 {
                 return Err(LbError::invalid(
                     "t",
-                    format!(
-                        "knot {} has multiplicity {run} > k + 1 = {}",
-                        t[i],
-                        k + 1
-                    ),
+                    format!("knot {} has multiplicity {run} > k + 1 = {}", t[i], k + 1),
                 ));
             }
         }
         let n = t.len() - k - 1;
-        if !(t[k] < t[n]) {
+        if t[k] >= t[n] {
             return Err(LbError::invalid(
                 "t",
                 format!(
@@ -85,11 +81,11 @@ impl KnotVector {
         check_count(n_coef, k)?;
         let interior = n_coef - k - 1;
         let mut t = Vec::with_capacity(n_coef + k + 1);
-        t.extend(std::iter::repeat(a).take(k + 1));
+        t.extend(std::iter::repeat_n(a, k + 1));
         for i in 1..=interior {
             t.push(a + (b - a) * i as f64 / (interior + 1) as f64);
         }
-        t.extend(std::iter::repeat(b).take(k + 1));
+        t.extend(std::iter::repeat_n(b, k + 1));
         KnotVector::new(t, k)
     }
 
@@ -203,7 +199,10 @@ mod tests {
     #[test]
     fn open_uniform_layout() {
         let kv = KnotVector::open_uniform(6, 3, 0.0, 1.0).unwrap();
-        assert_eq!(kv.knots(), &[0.0, 0.0, 0.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0, 1.0, 1.0]);
+        assert_eq!(
+            kv.knots(),
+            &[0.0, 0.0, 0.0, 0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0, 1.0, 1.0, 1.0]
+        );
         assert_eq!(kv.n_coef(), 6);
         assert_eq!(kv.domain(), (0.0, 1.0));
     }

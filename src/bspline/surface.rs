@@ -46,7 +46,10 @@ impl TensorSurface {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
             return Err(LbError::invalid(
                 "c",
-                format!("control points must be finite, found {} at flat index {i}", c[i]),
+                format!(
+                    "control points must be finite, found {} at flat index {i}",
+                    c[i]
+                ),
             ));
         }
         Ok(TensorSurface { tu, tv, c, dim })
@@ -60,7 +63,11 @@ impl TensorSurface {
         if u.len() != v.len() {
             return Err(LbError::invalid(
                 "v",
-                format!("u and v must have the same length, got {} and {}", u.len(), v.len()),
+                format!(
+                    "u and v must have the same length, got {} and {}",
+                    u.len(),
+                    v.len()
+                ),
             ));
         }
         for (i, &x) in u.iter().enumerate() {
@@ -100,7 +107,14 @@ impl TensorSurface {
     }
 
     /// Sum the tensor product for the requested `terms` at one parameter pair into `row`.
-    fn derivatives_at(&self, x: f64, y: f64, order: usize, terms: &[(usize, usize)], row: &mut [f64]) {
+    fn derivatives_at(
+        &self,
+        x: f64,
+        y: f64,
+        order: usize,
+        terms: &[(usize, usize)],
+        row: &mut [f64],
+    ) {
         let (p, q) = (self.tu.degree(), self.tv.degree());
         let (wu, wv) = (p + 1, q + 1);
         let (su, sv) = (self.tu.find_span(x), self.tv.find_span(y));
@@ -124,8 +138,8 @@ impl TensorSurface {
                 for j in 0..wv {
                     let w = ba * bv[b * wv + j];
                     let base = ((su - p + i) * nv + (sv - q + j)) * dim;
-                    for d in 0..dim {
-                        acc[d] += w * self.c[base + d];
+                    for (a, &c) in acc.iter_mut().zip(&self.c[base..base + dim]) {
+                        *a += w * c;
                     }
                 }
             }
@@ -158,12 +172,24 @@ mod tests {
             let r = &d[m * 18..(m + 1) * 18];
             let (x, y) = (u[m], v[m]);
             let want = [
-                x, y, x * y, // S
-                1.0, 0.0, y, // S_u
-                0.0, 1.0, x, // S_v
-                0.0, 0.0, 0.0, // S_uu
-                0.0, 0.0, 1.0, // S_uv
-                0.0, 0.0, 0.0, // S_vv
+                x,
+                y,
+                x * y, // S
+                1.0,
+                0.0,
+                y, // S_u
+                0.0,
+                1.0,
+                x, // S_v
+                0.0,
+                0.0,
+                0.0, // S_uu
+                0.0,
+                0.0,
+                1.0, // S_uv
+                0.0,
+                0.0,
+                0.0, // S_vv
             ];
             for (g, w) in r.iter().zip(want.iter()) {
                 assert!((g - w).abs() < 1e-13, "{g} vs {w}");

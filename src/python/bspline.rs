@@ -17,7 +17,13 @@ fn knots(t: &PyReadonlyArray1<'_, f64>, k: usize) -> PyResult<KnotVector> {
 /// Open uniform (clamped) knot vector for `n` coefficients of degree `k` on `[a, b]`.
 #[pyfunction]
 #[pyo3(signature = (n, k, a=0.0, b=1.0))]
-fn open_uniform_knots<'py>(py: Python<'py>, n: usize, k: usize, a: f64, b: f64) -> PyResult<Bound<'py, PyAny>> {
+fn open_uniform_knots<'py>(
+    py: Python<'py>,
+    n: usize,
+    k: usize,
+    a: f64,
+    b: f64,
+) -> PyResult<Bound<'py, PyAny>> {
     let kv = KnotVector::open_uniform(n, k, a, b).py_err()?;
     let t = kv.knots().to_vec();
     let len = t.len();
@@ -27,7 +33,13 @@ fn open_uniform_knots<'py>(py: Python<'py>, n: usize, k: usize, a: f64, b: f64) 
 /// Uniform periodic knot vector for `n` coefficients of degree `k` with base interval `[a, b]`.
 #[pyfunction]
 #[pyo3(signature = (n, k, a=0.0, b=1.0))]
-fn periodic_knots<'py>(py: Python<'py>, n: usize, k: usize, a: f64, b: f64) -> PyResult<Bound<'py, PyAny>> {
+fn periodic_knots<'py>(
+    py: Python<'py>,
+    n: usize,
+    k: usize,
+    a: f64,
+    b: f64,
+) -> PyResult<Bound<'py, PyAny>> {
     let kv = KnotVector::periodic_uniform(n, k, a, b).py_err()?;
     let t = kv.knots().to_vec();
     let len = t.len();
@@ -42,7 +54,12 @@ fn validate_knots(t: PyReadonlyArray1<'_, f64>, k: usize) -> PyResult<()> {
 
 /// Knot span index `i` with `t[i] <= x < t[i+1]` for every `x` (the last span at `x = t[n]`).
 #[pyfunction]
-fn find_span<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, k: usize, x: PyReadonlyArray1<'py, f64>) -> PyResult<Bound<'py, PyAny>> {
+fn find_span<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    k: usize,
+    x: PyReadonlyArray1<'py, f64>,
+) -> PyResult<Bound<'py, PyAny>> {
     let kv = knots(&t, k)?;
     let x = vec1(&x);
     let spans = py.detach(|| -> Result<Vec<i64>, crate::LbError> {
@@ -59,19 +76,36 @@ fn find_span<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, k: usize, x: P
 /// Non-zero basis functions and derivatives `0..=nu` at every `x`: `(spans (M,), values (M, nu+1, k+1))`.
 #[pyfunction]
 #[pyo3(signature = (t, k, x, nu=0))]
-fn basis<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, k: usize, x: PyReadonlyArray1<'py, f64>, nu: usize) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn basis<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    k: usize,
+    x: PyReadonlyArray1<'py, f64>,
+    nu: usize,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let kv = knots(&t, k)?;
     let x = vec1(&x);
-    let table = py.detach(|| BasisTable::evaluate(&kv, &x, nu, "x")).py_err()?;
+    let table = py
+        .detach(|| BasisTable::evaluate(&kv, &x, nu, "x"))
+        .py_err()?;
     let m = table.spans.len();
     let spans: Vec<i64> = table.spans.iter().map(|&s| s as i64).collect();
-    Ok((array(py, spans, &[m])?, array(py, table.values, &[m, nu + 1, k + 1])?))
+    Ok((
+        array(py, spans, &[m])?,
+        array(py, table.values, &[m, nu + 1, k + 1])?,
+    ))
 }
 
 /// Dense design matrix `(M, n)` of derivative order `nu` (scipy's `BSpline.design_matrix`).
 #[pyfunction]
 #[pyo3(signature = (x, t, k, nu=0))]
-fn design_matrix<'py>(py: Python<'py>, x: PyReadonlyArray1<'py, f64>, t: PyReadonlyArray1<'py, f64>, k: usize, nu: usize) -> PyResult<Bound<'py, PyAny>> {
+fn design_matrix<'py>(
+    py: Python<'py>,
+    x: PyReadonlyArray1<'py, f64>,
+    t: PyReadonlyArray1<'py, f64>,
+    k: usize,
+    nu: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let kv = knots(&t, k)?;
     let x = vec1(&x);
     let n = kv.n_coef();
@@ -83,7 +117,11 @@ fn design_matrix<'py>(py: Python<'py>, x: PyReadonlyArray1<'py, f64>, t: PyReado
 
 /// Greville abscissae `(n,)` of the knot vector.
 #[pyfunction]
-fn greville<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, k: usize) -> PyResult<Bound<'py, PyAny>> {
+fn greville<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    k: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let kv = knots(&t, k)?;
     let g = greville_abscissae(&kv);
     let n = g.len();
@@ -93,7 +131,14 @@ fn greville<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, k: usize) -> Py
 /// Derivative `nu` of the curve with coefficients `c (n, d)` at every `x`: `(M, d)`.
 #[pyfunction]
 #[pyo3(signature = (t, c, k, x, nu=0))]
-fn curve_evaluate<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, c: PyReadonlyArray2<'py, f64>, k: usize, x: PyReadonlyArray1<'py, f64>, nu: usize) -> PyResult<Bound<'py, PyAny>> {
+fn curve_evaluate<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    k: usize,
+    x: PyReadonlyArray1<'py, f64>,
+    nu: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let (c, dim) = vec2(&c);
     let curve = Curve::new(knots(&t, k)?, c, dim).py_err()?;
     let x = vec1(&x);
@@ -104,7 +149,14 @@ fn curve_evaluate<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, c: PyRead
 /// Insert knot `x` `m` times into a curve: returns `(t_new, c_new)`.
 #[pyfunction]
 #[pyo3(signature = (t, c, k, x, m=1))]
-fn insert_knot<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, c: PyReadonlyArray2<'py, f64>, k: usize, x: f64, m: usize) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn insert_knot<'py>(
+    py: Python<'py>,
+    t: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray2<'py, f64>,
+    k: usize,
+    x: f64,
+    m: usize,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let (c, dim) = vec2(&c);
     let curve = Curve::new(knots(&t, k)?, c, dim).py_err()?;
     let refined = insert_knot_curve(&curve, x, m).py_err()?;
@@ -113,7 +165,13 @@ fn insert_knot<'py>(py: Python<'py>, t: PyReadonlyArray1<'py, f64>, c: PyReadonl
     Ok((array(py, t, &[nt])?, array(py, refined.c, &[n, dim])?))
 }
 
-fn surface(tu: &PyReadonlyArray1<'_, f64>, tv: &PyReadonlyArray1<'_, f64>, c: &PyReadonlyArray3<'_, f64>, p: usize, q: usize) -> PyResult<TensorSurface> {
+fn surface(
+    tu: &PyReadonlyArray1<'_, f64>,
+    tv: &PyReadonlyArray1<'_, f64>,
+    c: &PyReadonlyArray3<'_, f64>,
+    p: usize,
+    q: usize,
+) -> PyResult<TensorSurface> {
     let (data, shape) = vec3(c);
     let tu = KnotVector::new(vec1(tu), p).map_err(|e| rename(e, "t", "tu", "k", "p"))?;
     let tv = KnotVector::new(vec1(tv), q).map_err(|e| rename(e, "t", "tv", "k", "q"))?;
@@ -131,8 +189,12 @@ fn surface(tu: &PyReadonlyArray1<'_, f64>, tv: &PyReadonlyArray1<'_, f64>, c: &P
 /// Rename the argument in a knot-vector error (`t` -> `tu`, ...) so the message names the user's argument.
 fn rename(err: crate::LbError, from_t: &str, to_t: &str, from_k: &str, to_k: &str) -> PyErr {
     let err = match err {
-        crate::LbError::InvalidArgument { name, message } if name == from_t => crate::LbError::invalid(to_t, message),
-        crate::LbError::InvalidArgument { name, message } if name == from_k => crate::LbError::invalid(to_k, message),
+        crate::LbError::InvalidArgument { name, message } if name == from_t => {
+            crate::LbError::invalid(to_t, message)
+        }
+        crate::LbError::InvalidArgument { name, message } if name == from_k => {
+            crate::LbError::invalid(to_k, message)
+        }
         other => other,
     };
     super::errors::to_py(err)
@@ -142,7 +204,18 @@ fn rename(err: crate::LbError, from_t: &str, to_t: &str, from_k: &str, to_k: &st
 #[pyfunction]
 #[pyo3(signature = (tu, tv, c, p, q, u, v, du=0, dv=0))]
 #[allow(clippy::too_many_arguments)]
-fn surface_evaluate<'py>(py: Python<'py>, tu: PyReadonlyArray1<'py, f64>, tv: PyReadonlyArray1<'py, f64>, c: PyReadonlyArray3<'py, f64>, p: usize, q: usize, u: PyReadonlyArray1<'py, f64>, v: PyReadonlyArray1<'py, f64>, du: usize, dv: usize) -> PyResult<Bound<'py, PyAny>> {
+fn surface_evaluate<'py>(
+    py: Python<'py>,
+    tu: PyReadonlyArray1<'py, f64>,
+    tv: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray3<'py, f64>,
+    p: usize,
+    q: usize,
+    u: PyReadonlyArray1<'py, f64>,
+    v: PyReadonlyArray1<'py, f64>,
+    du: usize,
+    dv: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let s = surface(&tu, &tv, &c, p, q)?;
     let (u, v) = (vec1(&u), vec1(&v));
     let out = py.detach(|| s.evaluate(&u, &v, du, dv)).py_err()?;
@@ -154,14 +227,29 @@ fn surface_evaluate<'py>(py: Python<'py>, tu: PyReadonlyArray1<'py, f64>, tv: Py
 #[pyfunction]
 #[pyo3(signature = (tu, tv, c, p, q, u, v, order=2))]
 #[allow(clippy::too_many_arguments)]
-fn surface_derivatives<'py>(py: Python<'py>, tu: PyReadonlyArray1<'py, f64>, tv: PyReadonlyArray1<'py, f64>, c: PyReadonlyArray3<'py, f64>, p: usize, q: usize, u: PyReadonlyArray1<'py, f64>, v: PyReadonlyArray1<'py, f64>, order: usize) -> PyResult<Bound<'py, PyAny>> {
+fn surface_derivatives<'py>(
+    py: Python<'py>,
+    tu: PyReadonlyArray1<'py, f64>,
+    tv: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray3<'py, f64>,
+    p: usize,
+    q: usize,
+    u: PyReadonlyArray1<'py, f64>,
+    v: PyReadonlyArray1<'py, f64>,
+    order: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let s = surface(&tu, &tv, &c, p, q)?;
     let (u, v) = (vec1(&u), vec1(&v));
     let out = py.detach(|| s.derivatives(&u, &v, order)).py_err()?;
     array(py, out, &[u.len(), derivative_orders(order).len(), s.dim])
 }
 
-fn design(tu: &PyReadonlyArray1<'_, f64>, tv: &PyReadonlyArray1<'_, f64>, p: usize, q: usize) -> PyResult<(KnotVector, KnotVector)> {
+fn design(
+    tu: &PyReadonlyArray1<'_, f64>,
+    tv: &PyReadonlyArray1<'_, f64>,
+    p: usize,
+    q: usize,
+) -> PyResult<(KnotVector, KnotVector)> {
     let tu = KnotVector::new(vec1(tu), p).map_err(|e| rename(e, "t", "tu", "k", "p"))?;
     let tv = KnotVector::new(vec1(tv), q).map_err(|e| rename(e, "t", "tv", "k", "q"))?;
     Ok((tu, tv))
@@ -171,10 +259,22 @@ fn design(tu: &PyReadonlyArray1<'_, f64>, tv: &PyReadonlyArray1<'_, f64>, p: usi
 #[pyfunction]
 #[pyo3(signature = (u, v, tu, tv, p, q, du=0, dv=0))]
 #[allow(clippy::too_many_arguments)]
-fn surface_design_matrix<'py>(py: Python<'py>, u: PyReadonlyArray1<'py, f64>, v: PyReadonlyArray1<'py, f64>, tu: PyReadonlyArray1<'py, f64>, tv: PyReadonlyArray1<'py, f64>, p: usize, q: usize, du: usize, dv: usize) -> PyResult<Bound<'py, PyAny>> {
+fn surface_design_matrix<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    v: PyReadonlyArray1<'py, f64>,
+    tu: PyReadonlyArray1<'py, f64>,
+    tv: PyReadonlyArray1<'py, f64>,
+    p: usize,
+    q: usize,
+    du: usize,
+    dv: usize,
+) -> PyResult<Bound<'py, PyAny>> {
     let (tu, tv) = design(&tu, &tv, p, q)?;
     let (u, v) = (vec1(&u), vec1(&v));
-    let d = py.detach(|| SurfaceDesign::new(&tu, &tv, &u, &v, du, dv)).py_err()?;
+    let d = py
+        .detach(|| SurfaceDesign::new(&tu, &tv, &u, &v, du, dv))
+        .py_err()?;
     let cols = d.n_u * d.n_v;
     array(py, d.dense(), &[u.len(), cols])
 }
@@ -183,32 +283,68 @@ fn surface_design_matrix<'py>(py: Python<'py>, u: PyReadonlyArray1<'py, f64>, v:
 #[pyfunction]
 #[pyo3(signature = (u, v, tu, tv, p, q, du=0, dv=0))]
 #[allow(clippy::too_many_arguments)]
-fn surface_design_compact<'py>(py: Python<'py>, u: PyReadonlyArray1<'py, f64>, v: PyReadonlyArray1<'py, f64>, tu: PyReadonlyArray1<'py, f64>, tv: PyReadonlyArray1<'py, f64>, p: usize, q: usize, du: usize, dv: usize) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn surface_design_compact<'py>(
+    py: Python<'py>,
+    u: PyReadonlyArray1<'py, f64>,
+    v: PyReadonlyArray1<'py, f64>,
+    tu: PyReadonlyArray1<'py, f64>,
+    tv: PyReadonlyArray1<'py, f64>,
+    p: usize,
+    q: usize,
+    du: usize,
+    dv: usize,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let (tu, tv) = design(&tu, &tv, p, q)?;
     let (u, v) = (vec1(&u), vec1(&v));
-    let d = py.detach(|| SurfaceDesign::new(&tu, &tv, &u, &v, du, dv)).py_err()?;
+    let d = py
+        .detach(|| SurfaceDesign::new(&tu, &tv, &u, &v, du, dv))
+        .py_err()?;
     let m = d.rows();
-    let spans: Vec<i64> = d.spans.iter().flat_map(|&(a, b)| [a as i64, b as i64]).collect();
-    Ok((array(py, spans, &[m, 2])?, array(py, d.values, &[m, (p + 1) * (q + 1)])?))
+    let spans: Vec<i64> = d
+        .spans
+        .iter()
+        .flat_map(|&(a, b)| [a as i64, b as i64])
+        .collect();
+    Ok((
+        array(py, spans, &[m, 2])?,
+        array(py, d.values, &[m, (p + 1) * (q + 1)])?,
+    ))
 }
 
 /// Insert a knot along u, v or both into a surface: returns `(tu, tv, c)`.
 #[pyfunction]
 #[pyo3(signature = (tu, tv, c, p, q, u=None, v=None))]
 #[allow(clippy::too_many_arguments)]
-fn surface_insert_knot<'py>(py: Python<'py>, tu: PyReadonlyArray1<'py, f64>, tv: PyReadonlyArray1<'py, f64>, c: PyReadonlyArray3<'py, f64>, p: usize, q: usize, u: Option<f64>, v: Option<f64>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
+fn surface_insert_knot<'py>(
+    py: Python<'py>,
+    tu: PyReadonlyArray1<'py, f64>,
+    tv: PyReadonlyArray1<'py, f64>,
+    c: PyReadonlyArray3<'py, f64>,
+    p: usize,
+    q: usize,
+    u: Option<f64>,
+    v: Option<f64>,
+) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
     let s = surface(&tu, &tv, &c, p, q)?;
     let direction = match (u, v) {
         (Some(u), Some(v)) => SurfaceDirection::Both(u, v),
         (Some(u), None) => SurfaceDirection::U(u),
         (None, Some(v)) => SurfaceDirection::V(v),
-        (None, None) => return Err(pyo3::exceptions::PyValueError::new_err("u, v: give at least one of u and v")),
+        (None, None) => {
+            return Err(pyo3::exceptions::PyValueError::new_err(
+                "u, v: give at least one of u and v",
+            ))
+        }
     };
     let r = insert_knot_surface(&s, direction).py_err()?;
     let (nu, nv) = r.shape();
     let (tu, tv) = (r.tu.knots().to_vec(), r.tv.knots().to_vec());
     let (lu, lv) = (tu.len(), tv.len());
-    Ok((array(py, tu, &[lu])?, array(py, tv, &[lv])?, array(py, r.c, &[nu, nv, r.dim])?))
+    Ok((
+        array(py, tu, &[lu])?,
+        array(py, tv, &[lv])?,
+        array(py, r.c, &[nu, nv, r.dim])?,
+    ))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

@@ -1,0 +1,166 @@
+//! Gauss–Seidel refinement of a patch's control net (paper eqs. least_squares_min and
+//! gauss_seidel_update): instead of the paper's gradient step with a step size, each sweep solves
+//! the weighted normal equations `(M^T W M) P = M^T W X` for one control point at a time, which
+//! converges for any symmetric positive (semi-)definite system and needs no step size.
+
+use crate::bspline::SurfaceDesign;
+use crate::error::{LbError, LbResult};
+
+/// Dense weighted normal equations of a small least-squares problem with `dim` right-hand sides.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NormalEquations {
+    pub n: usize,
+    pub dim: usize,
+    /// Row-major `(n, n)`, symmetric.
+    pub a: Vec<f64>,
+    /// Row-major `(n, dim)`.
+    pub b: Vec<f64>,
+}
+
+impl NormalEquations {
+    /// Assemble `A = M^T W M` and `B = M^T W X` from a compact design matrix, per-row weights
+    /// and row-major targets `X (rows, dim)`.
+    pub fn from_design(
+        design: &SurfaceDesign,
+        weights: &[f64],
+        targets: &[f64],
+        dim: usize,
+    ) -> LbResult<Self> {
+        let rows = design.rows();
+        if weights.len() != rows || targets.len() != rows * dim {
+            return Err(LbError::invalid(
+                "weights",
+                format!(
+                    "expected {rows} weights and {} target values, got {} and {}",
+                    rows * dim,
+                    weights.len(),
+                    targets.len()
+                ),
+            ));
+        }
+        let n = design.n_u * design.n_v;
+        let nnz = (design.p + 1) * (design.q + 1);
+        let mut a = vec![0.0; n * n];
+        let mut b = vec![0.0; n * dim];
+        let mut cols = vec![0usize; nnz];
+        for r in 0..rows {
+            let w = weights[r];
+            if w == 0.0 {
+                continue;
+            }
+            let vals = &design.values[r * nnz..(r + 1) * nnz];
+            for (e, c) in cols.iter_mut().enumerate() {
+                *c = design.column(r, e);
+            }
+            for e in 0..nnz {
+                let wv = w * vals[e];
+                if wv == 0.0 {
+                    continue;
+                }
+                let ce = cols[e];
+                for f in 0..nnz {
+                    a[ce * n + cols[f]] += wv * vals[f];
+                }
+                for d in 0..dim {
+                    b[ce * dim + d] += wv * targets[r * dim + d];
+                }
+            }
+        }
+        Ok(NormalEquations { n, dim, a, b })
+    }
+}
+
+/// Result of [`gauss_seidel`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SweepReport {
+    pub sweeps: usize,
+    /// Largest change of any control-point coordinate in the last sweep.
+    pub last_update: f64,
+}
+
+/// Gauss–Seidel sweeps on `A P = B` from the current `p (n, dim)` until the largest coordinate
+/// update is `<= tol` or `max_sweeps` is reached. Unknowns with a zero diagonal (no data in their
+/// support) are left unchanged.
+pub fn gauss_seidel(
+    ne: &NormalEquations,
+    p: &mut [f64],
+    tol: f64,
+    max_sweeps: usize,
+) -> SweepReport {
+    let (n, dim) = (ne.n, ne.dim);
+    let mut last_update = 0.0;
+    for sweep in 1..=max_sweeps {
+        last_update = 0.0f64;
+        for i in 0..n {
+            let aii = ne.a[i * n + i];
+            if aii <= 0.0 {
+                continue;
+            }
+            let row = &ne.a[i * n..(i + 1) * n];
+            for d in 0..dim {
+                let mut s = ne.b[i * dim + d];
+                for (j, &aij) in row.iter().enumerate() {
+                    if aij != 0.0 {
+                        s -= aij * p[j * dim + d];
+                    }
+                }
+                let delta = s / aii;
+                p[i * dim + d] += delta;
+                last_update = last_update.max(delta.abs());
+            }
+        }
+        if last_update <= tol {
+            return SweepReport {
+                sweeps: sweep,
+                last_update,
+            };
+        }
+    }
+    SweepReport {
+        sweeps: max_sweeps,
+        last_update,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bspline::KnotVector;
+    use nalgebra::{DMatrix, DVector};
+
+    #[test]
+    fn converges_to_weighted_least_squares() {
+        let tu = KnotVector::open_uniform(5, 3, 0.0, 1.0).unwrap();
+        let tv = KnotVector::open_uniform(5, 3, 0.0, 1.0).unwrap();
+        let m = 60;
+        let u: Vec<f64> = (0..m).map(|i| (i as f64 * 0.618_034).fract()).collect();
+        let v: Vec<f64> = (0..m)
+            .map(|i| (i as f64 * 0.414_214 + 0.1).fract())
+            .collect();
+        let w: Vec<f64> = (0..m).map(|i| 0.2 + (i % 7) as f64 * 0.1).collect();
+        let x: Vec<f64> = u
+            .iter()
+            .zip(&v)
+            .map(|(a, b)| (3.0 * a).sin() * b + a * a)
+            .collect();
+        let design = SurfaceDesign::new(&tu, &tv, &u, &v, 0, 0).unwrap();
+        let ne = NormalEquations::from_design(&design, &w, &x, 1).unwrap();
+        // Reference: solve the weighted problem densely.
+        let dense = DMatrix::from_row_slice(m, 25, &design.dense());
+        let wsqrt = DMatrix::from_diagonal(&DVector::from_iterator(m, w.iter().map(|a| a.sqrt())));
+        let lhs = &wsqrt * &dense;
+        let rhs = &wsqrt * DVector::from_column_slice(&x);
+        let reference = lhs.svd(true, true).solve(&rhs, 1e-14).unwrap();
+        let mut p = vec![0.0; 25];
+        let rep = gauss_seidel(&ne, &mut p, 1e-13, 20_000);
+        assert!(rep.last_update <= 1e-13, "{rep:?}");
+        for i in 0..25 {
+            assert!(
+                (p[i] - reference[i]).abs() < 1e-8,
+                "{} vs {}",
+                p[i],
+                reference[i]
+            );
+        }
+    }
+}
