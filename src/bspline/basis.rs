@@ -33,19 +33,35 @@ pub fn basis_values_at(kv: &KnotVector, span: usize, x: f64, out: &mut [f64]) {
 /// Values and derivatives up to order `n` of the `k + 1` non-zero functions on span `i`:
 /// `out[r * (k + 1) + j] = d^r/dx^r N_{i-k+j}(x)`; orders above `k` are zero.
 pub fn basis_derivatives_at(kv: &KnotVector, span: usize, x: f64, n: usize, out: &mut [f64]) {
+    // Scratch tables sized by the degree (W = k + 1) so that small degrees do not pay for
+    // zeroing MAX_DEGREE-sized arrays at every parameter.
+    match kv.degree() {
+        0 => ders_sized::<1>(kv, span, x, n, out),
+        1 => ders_sized::<2>(kv, span, x, n, out),
+        2 => ders_sized::<3>(kv, span, x, n, out),
+        3 => ders_sized::<4>(kv, span, x, n, out),
+        4 => ders_sized::<5>(kv, span, x, n, out),
+        5 => ders_sized::<6>(kv, span, x, n, out),
+        _ => ders_sized::<W>(kv, span, x, n, out),
+    }
+}
+
+/// Piegl & Tiller A2.3 with scratch arrays of width `S >= k + 1`.
+fn ders_sized<const S: usize>(kv: &KnotVector, span: usize, x: f64, n: usize, out: &mut [f64]) {
     let t = kv.knots();
     let p = kv.degree();
     let w = p + 1;
     let du = n.min(p);
-    let mut ndu = [[0.0f64; W]; W];
-    let mut left = [0.0; W];
-    let mut right = [0.0; W];
+    let mut ndu = [[0.0f64; S]; S];
+    let mut left = [0.0; S];
+    let mut right = [0.0; S];
     ndu[0][0] = 1.0;
     for j in 1..=p {
         left[j] = x - t[span + 1 - j];
         right[j] = t[span + j] - x;
         let mut saved = 0.0;
         for r in 0..j {
+            // Lower triangle: knot differences; upper triangle: basis values (A2.3).
             ndu[j][r] = right[r + 1] + left[j - r];
             let temp = ndu[r][j - 1] / ndu[j][r];
             ndu[r][j] = saved + right[r + 1] * temp;
@@ -56,7 +72,7 @@ pub fn basis_derivatives_at(kv: &KnotVector, span: usize, x: f64, n: usize, out:
     for j in 0..=p {
         out[j] = ndu[j][p];
     }
-    let mut a = [[0.0f64; W]; 2];
+    let mut a = [[0.0f64; S]; 2];
     for r in 0..=p {
         let (mut s1, mut s2) = (0usize, 1usize);
         a[0][0] = 1.0;

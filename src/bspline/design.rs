@@ -66,10 +66,16 @@ impl SurfaceDesign {
                     row.fill(0.0);
                     return;
                 }
-                let mut bu = [0.0; W * W];
-                let mut bv = [0.0; W * W];
-                basis_derivatives_at(tu, su, x, du, &mut bu);
-                basis_derivatives_at(tv, sv, y, dv, &mut bv);
+                let mut small = [0.0; 2 * 3 * W];
+                let mut large = Vec::new();
+                let (bu, bv) = if du <= 2 && dv <= 2 {
+                    small.split_at_mut(3 * W)
+                } else {
+                    large.resize(2 * W * W, 0.0);
+                    large.split_at_mut(W * W)
+                };
+                basis_derivatives_at(tu, su, x, du, bu);
+                basis_derivatives_at(tv, sv, y, dv, bv);
                 for a in 0..wu {
                     for b in 0..wv {
                         row[a * wv + b] = bu[du * wu + a] * bv[dv * wv + b];

@@ -118,10 +118,18 @@ impl TensorSurface {
         let (p, q) = (self.tu.degree(), self.tv.degree());
         let (wu, wv) = (p + 1, q + 1);
         let (su, sv) = (self.tu.find_span(x), self.tv.find_span(y));
-        let mut bu = [0.0; W * W];
-        let mut bv = [0.0; W * W];
-        basis_derivatives_at(&self.tu, su, x, order.min(p), &mut bu);
-        basis_derivatives_at(&self.tv, sv, y, order.min(q), &mut bv);
+        // Up to second order (the geometry's case) the scratch fits a small stack array.
+        let (ou, ov) = (order.min(p), order.min(q));
+        let mut small = [0.0; 2 * 3 * W];
+        let mut large = Vec::new();
+        let (bu, bv) = if ou <= 2 && ov <= 2 {
+            small.split_at_mut(3 * W)
+        } else {
+            large.resize(2 * W * W, 0.0);
+            large.split_at_mut(W * W)
+        };
+        basis_derivatives_at(&self.tu, su, x, ou, bu);
+        basis_derivatives_at(&self.tv, sv, y, ov, bv);
         let nv = self.tv.n_coef();
         let dim = self.dim;
         row.fill(0.0);
