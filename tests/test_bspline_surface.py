@@ -76,8 +76,14 @@ def test_tensor_basis_sums_to_one_and_matches_scipy_design(surf_uv):
 def test_least_squares_reproduces_polynomials(p, q, extra_u, extra_v, seed):
     rng = np.random.default_rng(seed)
     n_u, n_v = p + 1 + extra_u, q + 1 + extra_v
-    tu = np.concatenate([[0.0] * (p + 1), np.sort(rng.uniform(0.1, 0.9, extra_u)), [1.0] * (p + 1)])
-    tv = np.concatenate([[0.0] * (q + 1), np.sort(rng.uniform(0.1, 0.9, extra_v)), [1.0] * (q + 1)])
+    def interior(count):
+        # Random but separated knots (gaps >= 0.1), so that every knot span holds grid points and the
+        # least-squares problem has full rank; otherwise "reproduction" is not even defined.
+        slots = (np.arange(1, count + 1) + rng.uniform(-0.3, 0.3, count)) / (count + 1)
+        return np.sort(slots)
+
+    tu = np.concatenate([[0.0] * (p + 1), interior(extra_u), [1.0] * (p + 1)])
+    tv = np.concatenate([[0.0] * (q + 1), interior(extra_v), [1.0] * (q + 1)])
     g = np.linspace(0, 1, 25)
     uu, vv = np.meshgrid(g, g, indexing="ij")
     u = np.concatenate([uu.ravel(), rng.uniform(0, 1, 200)])
