@@ -1,0 +1,556 @@
+"""Reading and writing point clouds: PLY, plain-text columns, numpy files and ParaView time series.
+
+Every reader returns ``(points, fields)``: an ``(N, 3)`` C-contiguous float64 array and a dict of
+per-point float64 arrays found in the file (``"normals"`` as ``(N, 3)`` when the file has them, other
+scalars as ``(N,)`` under their own names). Every writer writes to a temporary file in the target folder
+and renames it into place, so a reader never sees half a file.
+
+Formats
+-------
+``.ply``
+    Read with ``plyfile`` (ASCII or binary); written as binary little-endian by :func:`write_ply`.
+``.xyz``, ``.txt``, ``.csv``
+    Columns separated by whitespace or commas; ``#`` starts a comment. An optional header line names
+    the columns (``x y z nx ny nz H``); without one the first three columns are the coordinates and
+    further columns come back as ``column_3``, ``column_4``, ...
+``.npy``
+    One ``(N, 3)`` array.
+``.npz``
+    Arrays ``points`` (required when there is more than one array), optionally ``normals`` and
+    per-point scalars.
+``.vtp`` + ``.pvd``
+    A ParaView time series written by :class:`TimeSeriesWriter` (VTK XML PolyData, one vertex cell per
+    point, raw appended binary data); every step carries its own coordinates and fields.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import IO, Any, Iterator, Mapping
+from xml.sax.saxutils import quoteattr
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validate import as_float_array, as_points
+
+__all__ = ["read_points", "write_points", "write_ply", "TimeSeriesWriter", "READ_EXTENSIONS"]
+
+READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".npy", ".npz")
+_TEXT_EXTENSIONS = (".xyz", ".txt", ".csv")
+_NORMAL_NAMES = ("nx", "ny", "nz")
+_COORD_NAMES = ("x", "y", "z")
+_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_.\-]*$")
+
+Fields = dict[str, NDArray[np.float64]]
+PathLike = str | os.PathLike[str]
+
+
+# --------------------------------------------------------------------------------------------------
+# shared helpers
+# --------------------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _atomic_open(path: Path, mode: str = "wb") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` and rename it onto ``path`` when the block succeeds."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as handle:
+            yield handle
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+
+
+def _extension(path: PathLike, allowed: tuple[str, ...], name: str = "path") -> str:
+    ext = Path(path).suffix.lower()
+    if ext not in allowed:
+        raise ValueError(f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(allowed)}")
+    return ext
+
+
+def _check_normals(normals: Any, n: int) -> NDArray[np.float64] | None:
+    if normals is None:
+        return None
+    arr = as_float_array(normals, "normals", ndim=2)
+    if arr.shape != (n, 3):
+        raise ValueError(f"normals: expected shape ({n}, 3) to match points, got {arr.shape}")
+    return arr
+
+
+def _check_fields(fields: Mapping[str, Any], n: int, max_components: int = 1, reserved: tuple[str, ...] = ()) -> Fields:
+    """Per-point arrays of shape ``(n,)`` (or ``(n, k)`` with ``k <= max_components``), float64."""
+    out: Fields = {}
+    for key, value in fields.items():
+        if not _NAME_RE.match(key):
+            raise ValueError(f"{key!r}: field names must be letters, digits, '_', '.', '-' and start with a letter or '_'")
+        if key.lower() in reserved:
+            raise ValueError(f"{key}: this name is reserved for coordinates/normals; pass normals via normals=")
+        arr = as_float_array(value, key)
+        if arr.ndim == 2 and arr.shape[1] == 1:
+            arr = arr[:, 0]
+        ok_shape = (arr.ndim == 1 and arr.shape[0] == n) or (
+            max_components > 1 and arr.ndim == 2 and arr.shape[0] == n and 1 <= arr.shape[1] <= max_components
+        )
+        if not ok_shape:
+            want = f"({n},)" if max_components == 1 else f"({n},) or ({n}, k) with k <= {max_components}"
+            raise ValueError(f"{key}: expected a per-point array of shape {want}, got {arr.shape}")
+        out[key] = np.ascontiguousarray(arr)
+    return out
+
+
+def _float_dtype(dtype: Any) -> np.dtype[Any]:
+    dt = np.dtype(dtype)
+    if dt not in (np.dtype(np.float32), np.dtype(np.float64)):
+        raise ValueError(f"dtype: expected float32 or float64, got {dt}")
+    return dt
+
+
+# --------------------------------------------------------------------------------------------------
+# reading
+# --------------------------------------------------------------------------------------------------
+
+
+def read_points(path: PathLike) -> tuple[NDArray[np.float64], Fields]:
+    """Read a point cloud and the per-point arrays stored with it.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.ply``, ``.xyz``, ``.txt``, ``.csv``, ``.npy`` or ``.npz`` file (see the module docstring
+        for what each may contain).
+
+    Returns
+    -------
+    points : (N, 3) ndarray of float64
+        The coordinates, C-contiguous.
+    fields : dict of str to ndarray
+        ``"normals"`` as ``(N, 3)`` when the file stores normals (PLY ``nx ny nz``, text columns named
+        ``nx ny nz``, an npz array ``normals``), and every other per-point scalar as ``(N,)`` float64.
+
+    Raises
+    ------
+    ValueError
+        For an unknown extension, a file without coordinates, wrong shapes or non-finite coordinates.
+    FileNotFoundError
+        When ``path`` does not exist.
+
+    Examples
+    --------
+    >>> points, fields = read_points("bunny.ply")          # doctest: +SKIP
+    >>> normals = fields.get("normals")                    # doctest: +SKIP
+    """
+    ext = _extension(path, READ_EXTENSIONS)
+    p = Path(path)
+    if not p.is_file():
+        raise FileNotFoundError(f"path: no such file {str(p)!r}")
+    if ext == ".ply":
+        points, fields = _read_ply(p)
+    elif ext == ".npy":
+        points, fields = as_points(np.load(p, allow_pickle=False), f"{p.name}"), {}
+    elif ext == ".npz":
+        points, fields = _read_npz(p)
+    else:
+        points, fields = _read_text(p)
+    return points, _check_read_fields(fields, points.shape[0], p.name)
+
+
+def _check_read_fields(fields: Fields, n: int, source: str) -> Fields:
+    """Float64 per-point arrays; arrays that are not per-point (first dimension not N) are left out."""
+    out: Fields = {}
+    for key, value in fields.items():
+        arr = as_float_array(value, f"{source}: {key}", finite=False)
+        if arr.ndim == 0 or arr.shape[0] != n:
+            continue
+        if key == "normals" and arr.shape != (n, 3):
+            raise ValueError(f"{source}: normals have shape {arr.shape}, expected ({n}, 3)")
+        out[key] = np.ascontiguousarray(arr)
+    if "normals" in out:
+        out = {"normals": out.pop("normals"), **out}
+    return out
+
+
+def _read_ply(path: Path) -> tuple[NDArray[np.float64], Fields]:
+    try:
+        from plyfile import PlyData
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("reading .ply files needs plyfile: pip install 'lbspline_rs[io]'") from exc
+    ply = PlyData.read(str(path))
+    if "vertex" not in ply:
+        raise ValueError(f"{path.name}: a PLY file with a 'vertex' element was expected")
+    vertex = ply["vertex"].data
+    names = vertex.dtype.names or ()
+    missing = [c for c in _COORD_NAMES if c not in names]
+    if missing:
+        raise ValueError(f"{path.name}: vertex element lacks the coordinate properties {missing}")
+    points = as_points(np.column_stack([vertex[c] for c in _COORD_NAMES]), path.name)
+    fields: Fields = {}
+    if all(c in names for c in _NORMAL_NAMES):
+        fields["normals"] = np.column_stack([vertex[c] for c in _NORMAL_NAMES]).astype(np.float64)
+    for name in names:
+        if name in _COORD_NAMES or name in _NORMAL_NAMES or vertex.dtype[name].kind not in "biuf":
+            continue  # list properties (object dtype) are not per-point scalars
+        fields[name] = np.asarray(vertex[name], dtype=np.float64)
+    return points, fields
+
+
+def _read_npz(path: Path) -> tuple[NDArray[np.float64], Fields]:
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {k: data[k] for k in data.files}
+    if "points" in arrays:
+        points = as_points(arrays.pop("points"), f"{path.name}: points")
+    elif len(arrays) == 1:
+        points = as_points(arrays.popitem()[1], path.name)
+    else:
+        raise ValueError(f"{path.name}: an .npz file needs an array named 'points' (found {sorted(arrays)})")
+    return points, dict(arrays)
+
+
+def _split_tokens(line: str, comma: bool) -> list[str]:
+    return [t.strip() for t in line.split(",")] if comma else line.split()
+
+
+def _is_number(token: str) -> bool:
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def _text_layout(lines: list[str]) -> tuple[bool, list[str] | None, int]:
+    """Find the separator, an optional header and the index of the first data line."""
+    content = [(i, ln.strip()) for i, ln in enumerate(lines) if ln.strip()]
+    data = [(i, ln) for i, ln in content if not ln.startswith("#")]
+    if not data:
+        raise ValueError("no data lines")
+    first_i, first = data[0]
+    comma = "," in first
+    tokens = _split_tokens(first, comma)
+    if not all(_is_number(t) for t in tokens):
+        return comma, tokens, first_i + 1
+    # a commented header such as "# x y z nx ny nz" right before the data
+    for i, ln in reversed([(i, ln) for i, ln in content if i < first_i]):
+        names = _split_tokens(ln.lstrip("#").strip(), comma)
+        if len(names) == len(tokens) and {"x", "y", "z"} <= {n.lower() for n in names}:
+            return comma, names, first_i
+        break
+    return comma, None, first_i
+
+
+def _read_text(path: Path) -> tuple[NDArray[np.float64], Fields]:
+    lines = path.read_text().splitlines()
+    try:
+        comma, header, start = _text_layout(lines)
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: {exc}") from exc
+    body = [ln for ln in lines[start:] if ln.strip() and not ln.lstrip().startswith("#")]
+    try:
+        table = np.loadtxt(body, delimiter="," if comma else None, ndmin=2, dtype=np.float64)
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: could not parse the numeric columns ({exc})") from exc
+    if header is None:
+        if table.shape[1] < 3:
+            raise ValueError(f"{path.name}: expected at least 3 columns (x y z), got {table.shape[1]}")
+        header = [*_COORD_NAMES, *(f"column_{j}" for j in range(3, table.shape[1]))]
+    if len(header) != table.shape[1]:
+        raise ValueError(f"{path.name}: header names {len(header)} columns but the data has {table.shape[1]}")
+    return _columns_to_cloud(table, [h.strip().strip('"').strip("'") for h in header], path.name)
+
+
+def _columns_to_cloud(table: NDArray[np.float64], header: list[str], source: str) -> tuple[NDArray[np.float64], Fields]:
+    index = {name.lower(): j for j, name in enumerate(header)}
+    if not all(c in index for c in _COORD_NAMES):
+        raise ValueError(f"{source}: the header {header} lacks columns named x, y and z")
+    points = as_points(table[:, [index[c] for c in _COORD_NAMES]], source)
+    fields: Fields = {}
+    used = {index[c] for c in _COORD_NAMES}
+    if all(c in index for c in _NORMAL_NAMES):
+        fields["normals"] = np.ascontiguousarray(table[:, [index[c] for c in _NORMAL_NAMES]])
+        used |= {index[c] for c in _NORMAL_NAMES}
+    for j, name in enumerate(header):
+        if j not in used:
+            fields[name] = np.ascontiguousarray(table[:, j])
+    return points, fields
+
+
+# --------------------------------------------------------------------------------------------------
+# writing single clouds
+# --------------------------------------------------------------------------------------------------
+
+
+def write_ply(path: PathLike, points: Any, normals: Any = None, *, dtype: Any = np.float64, **scalars: Any) -> Path:
+    """Write a binary little-endian PLY file with optional normals and per-point scalars.
+
+    Parameters
+    ----------
+    path : str or path-like
+        Target file; must end in ``.ply``. Written atomically (temporary file, then rename).
+    points : (N, 3) array_like
+        Coordinates.
+    normals : (N, 3) array_like, optional
+        Stored as properties ``nx ny nz``.
+    dtype : {numpy.float64, numpy.float32}, optional
+        Storage type of every property (``double`` or ``float`` in the header).
+    **scalars : (N,) array_like
+        Per-point scalars, each stored as a property named by its keyword (e.g. ``mean_curvature=H``).
+
+    Returns
+    -------
+    pathlib.Path
+        The written file.
+
+    Raises
+    ------
+    ValueError
+        Wrong shapes, non-finite values, a reserved or malformed scalar name, or a bad ``dtype``.
+    """
+    p = Path(path)
+    _extension(p, (".ply",))
+    pts = as_points(points, "points")
+    n = pts.shape[0]
+    nrm = _check_normals(normals, n)
+    fields = _check_fields(scalars, n, reserved=_COORD_NAMES + _NORMAL_NAMES)
+    dt = _float_dtype(dtype)
+    columns: dict[str, NDArray[np.float64]] = {c: pts[:, j] for j, c in enumerate(_COORD_NAMES)}
+    if nrm is not None:
+        columns.update({c: nrm[:, j] for j, c in enumerate(_NORMAL_NAMES)})
+    columns.update(fields)
+    record = np.empty(n, dtype=[(name, dt.newbyteorder("<")) for name in columns])
+    for name, col in columns.items():
+        record[name] = col
+    ply_type = "double" if dt == np.float64 else "float"
+    header = ["ply", "format binary_little_endian 1.0", "comment written by lbspline_rs", f"element vertex {n}"]
+    header += [f"property {ply_type} {name}" for name in columns]
+    header.append("end_header")
+    with _atomic_open(p) as handle:
+        handle.write(("\n".join(header) + "\n").encode("ascii"))
+        handle.write(record.tobytes())
+    return p
+
+
+def write_points(path: PathLike, points: Any, normals: Any = None, **scalars: Any) -> Path:
+    """Write a point cloud in the format given by the extension of ``path``.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``.ply`` (binary float64, see :func:`write_ply`), ``.xyz``/``.txt`` (space separated, header
+        line ``x y z [nx ny nz] names...``), ``.csv`` (comma separated, same header), ``.npy`` (points
+        only) or ``.npz`` (arrays ``points``, ``normals`` and one per scalar).
+    points : (N, 3) array_like
+        Coordinates.
+    normals : (N, 3) array_like, optional
+        Unit normals.
+    **scalars : (N,) array_like
+        Per-point scalars.
+
+    Returns
+    -------
+    pathlib.Path
+        The written file, which :func:`read_points` reads back to the same values (text files carry
+        17 significant digits, so float64 values survive exactly).
+
+    Raises
+    ------
+    ValueError
+        Unknown extension, wrong shapes, or normals/scalars for ``.npy``.
+    """
+    ext = _extension(path, READ_EXTENSIONS)
+    if ext == ".ply":
+        return write_ply(path, points, normals, **scalars)
+    p = Path(path)
+    pts = as_points(points, "points")
+    nrm = _check_normals(normals, pts.shape[0])
+    fields = _check_fields(scalars, pts.shape[0], reserved=_COORD_NAMES + _NORMAL_NAMES + ("points", "normals"))
+    if ext == ".npy":
+        if nrm is not None or fields:
+            raise ValueError("path: an .npy file holds the points only; use .npz to store normals or scalars")
+        with _atomic_open(p) as handle:
+            np.save(handle, pts)
+    elif ext == ".npz":
+        arrays = {"points": pts, **({"normals": nrm} if nrm is not None else {}), **fields}
+        with _atomic_open(p) as handle:
+            np.savez(handle, **arrays)  # type: ignore[arg-type]
+    else:
+        names = [*_COORD_NAMES, *(_NORMAL_NAMES if nrm is not None else ()), *fields]
+        table = np.column_stack([pts, *([nrm] if nrm is not None else []), *fields.values()])
+        sep = "," if ext == ".csv" else " "
+        with _atomic_open(p, "w") as handle:
+            np.savetxt(handle, table, fmt="%.17g", delimiter=sep, header=sep.join(names), comments="")
+    return p
+
+
+# --------------------------------------------------------------------------------------------------
+# ParaView time series
+# --------------------------------------------------------------------------------------------------
+
+
+def _vtk_type(arr: NDArray[Any]) -> str:
+    return {"f8": "Float64", "f4": "Float32", "i8": "Int64"}[arr.dtype.str[1:]]
+
+
+def _vtp_bytes(points: NDArray[Any], normals: NDArray[Any] | None, fields: Mapping[str, NDArray[Any]], time: float) -> bytes:
+    """A VTK XML PolyData file (raw appended data, UInt64 headers) with one vertex cell per point."""
+    n = points.shape[0]
+    blocks: list[bytes] = []
+    offset = 0
+
+    def array_xml(name: str, arr: NDArray[Any], extra: str = "") -> str:
+        nonlocal offset
+        arr = np.ascontiguousarray(arr, dtype=arr.dtype.newbyteorder("<"))
+        comps = 1 if arr.ndim == 1 else arr.shape[1]
+        data = arr.tobytes()
+        blocks.append(np.array(len(data), dtype="<u8").tobytes() + data)
+        xml = (
+            f'<DataArray type="{_vtk_type(arr)}" Name={quoteattr(name)} NumberOfComponents="{comps}" '
+            f'format="appended" offset="{offset}"{extra}/>'
+        )
+        offset += 8 + len(data)
+        return xml
+
+    time_xml = array_xml("TimeValue", np.array([time], dtype=np.float64), ' NumberOfTuples="1"')
+    points_xml = array_xml("Points", points)
+    conn_xml = array_xml("connectivity", np.arange(n, dtype=np.int64))
+    offs_xml = array_xml("offsets", np.arange(1, n + 1, dtype=np.int64))
+    pd_arrays = ([array_xml("Normals", normals)] if normals is not None else []) + [array_xml(k, v) for k, v in fields.items()]
+    scalars = next((k for k, v in fields.items() if v.ndim == 1), None)
+    attrs = (' Normals="Normals"' if normals is not None else "") + (f" Scalars={quoteattr(scalars)}" if scalars else "")
+    xml = "\n".join(
+        [
+            '<?xml version="1.0"?>',
+            '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">',
+            "<PolyData>",
+            f"<FieldData>{time_xml}</FieldData>",
+            f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="0" NumberOfStrips="0" NumberOfPolys="0">',
+            f"<Points>{points_xml}</Points>",
+            f"<Verts>{conn_xml}{offs_xml}</Verts>",
+            f"<PointData{attrs}>{''.join(pd_arrays)}</PointData>",
+            "</Piece>",
+            "</PolyData>",
+            '<AppendedData encoding="raw">',
+            "_",
+        ]
+    ).encode("utf-8")
+    return xml + b"".join(blocks) + b"\n</AppendedData>\n</VTKFile>\n"
+
+
+def _as_time(value: Any) -> float:
+    t = as_float_array(value, "time", finite=False)
+    if t.ndim != 0:
+        raise ValueError(f"time: expected a number, got an array of shape {t.shape}")
+    if not np.isfinite(t):
+        raise ValueError(f"time: must be finite, got {float(t)}")
+    return float(t)
+
+
+class TimeSeriesWriter:
+    """Write a moving point cloud as a ParaView time series: one ``.vtp`` per step and a ``.pvd`` index.
+
+    Parameters
+    ----------
+    folder : str or path-like
+        Output folder, created when missing. Steps go to ``{prefix}_{index:06d}.vtp`` and the index to
+        ``{prefix}.pvd``; both are written atomically, and the index is rewritten after every step so
+        that an interrupted run still opens in ParaView.
+    prefix : str, optional
+        File name stem (default ``"cloud"``).
+    dtype : {numpy.float64, numpy.float32}, optional
+        Storage type of coordinates, normals and fields.
+
+    Examples
+    --------
+    >>> with TimeSeriesWriter("out") as series:                       # doctest: +SKIP
+    ...     for t, x, n, H in steps:
+    ...         series.write(t, x, normals=n, mean_curvature=H)
+    """
+
+    def __init__(self, folder: PathLike, prefix: str = "cloud", dtype: Any = np.float64) -> None:
+        if not _NAME_RE.match(prefix):
+            raise ValueError(f"prefix: expected a plain file name stem, got {prefix!r}")
+        self.folder = Path(folder)
+        self.prefix = prefix
+        self.dtype = _float_dtype(dtype)
+        self.steps: list[tuple[float, Path]] = []
+        self.closed = False
+        self.folder.mkdir(parents=True, exist_ok=True)
+
+    @property
+    def index_path(self) -> Path:
+        """Path of the ``.pvd`` index file."""
+        return self.folder / f"{self.prefix}.pvd"
+
+    def write(self, time: float, points: Any, normals: Any = None, **fields: Any) -> Path:
+        """Write one step and update the index.
+
+        Parameters
+        ----------
+        time : float
+            Simulated time of the step; must be finite and larger than the previous step's.
+        points : (N, 3) array_like
+            Coordinates at this step (N may change between steps).
+        normals : (N, 3) array_like, optional
+            Stored as the point data ``Normals`` (ParaView's normals attribute).
+        **fields : (N,) or (N, k) array_like
+            Per-point scalars or vectors (k <= 9), stored under their keyword names.
+
+        Returns
+        -------
+        pathlib.Path
+            The written ``.vtp`` file.
+        """
+        if self.closed:
+            raise ValueError("TimeSeriesWriter: write() after close()")
+        tval = _as_time(time)
+        if self.steps and tval <= self.steps[-1][0]:
+            raise ValueError(f"time: must increase from step to step, got {tval!r} after {self.steps[-1][0]!r}")
+        pts = as_points(points, "points")
+        nrm = _check_normals(normals, pts.shape[0])
+        flds = _check_fields(fields, pts.shape[0], max_components=9, reserved=("normals", "points"))
+        cast = {k: v.astype(self.dtype) for k, v in flds.items()}
+        content = _vtp_bytes(pts.astype(self.dtype), None if nrm is None else nrm.astype(self.dtype), cast, tval)
+        path = self.folder / f"{self.prefix}_{len(self.steps):06d}.vtp"
+        with _atomic_open(path) as handle:
+            handle.write(content)
+        self.steps.append((tval, path))
+        self._write_index()
+        return path
+
+    def _write_index(self) -> None:
+        rows = [f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(p.name)}/>' for t, p in self.steps]
+        text = "\n".join(
+            ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "  <Collection>"]
+            + rows
+            + ["  </Collection>", "</VTKFile>", ""]
+        )
+        with _atomic_open(self.index_path, "w") as handle:
+            handle.write(text)
+
+    def close(self) -> Path:
+        """Write the ``.pvd`` index (also for a series without steps) and refuse further writes.
+
+        Returns
+        -------
+        pathlib.Path
+            The index file.
+        """
+        if not self.closed:
+            self._write_index()
+            self.closed = True
+        return self.index_path
+
+    def __enter__(self) -> "TimeSeriesWriter":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
