@@ -95,17 +95,37 @@ def _peak_rss_mib(task: str, label: str, n: int) -> float | None:
         return None
 
 
+def _status_kib(key: str) -> int | None:
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith(key + ":"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return None
+
+
 def _probe(task: str, label: str, n: int) -> None:
-    """Child side of :func:`_peak_rss_mib`: prints the peak RSS growth caused by the adapter."""
+    """Child side of :func:`_peak_rss_mib`: prints the peak RSS growth caused by the adapter.
+
+    The kernel's peak-RSS mark is reset (``/proc/self/clear_refs``) after the cloud is built, so the
+    figure is the adapter's own high-water mark above the resident size before the call.
+    """
     shape = es.fibonacci_sphere(n)
     faces = es.hull_faces(shape.points) if task == "H" else None
     table = peers.NORMALS if task == "normals" else peers.CURVATURE
     fn = table[label][1]
     peers._load(table[label][0])  # the import itself is not the adapter's memory
-    base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    try:
+        Path("/proc/self/clear_refs").write_text("5")
+        before = _status_kib("VmRSS")
+    except OSError:
+        before = None
+    if before is None:  # no /proc: fall back to getrusage (a lower bound)
+        before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     fn(shape.points) if faces is None else fn(shape.points, faces)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    print(json.dumps({"peak_mib": (peak - base) / 1024.0}))
+    peak = _status_kib("VmHWM") or resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    print(json.dumps({"peak_mib": max(peak - before, 0) / 1024.0}))
 
 
 def speed(sizes: tuple[int, ...], memory: bool) -> list[dict]:

@@ -8,3 +8,14 @@ from . import bspline
 from ._core import NumericalError, __version__
 
 __all__ = ["bspline", "NumericalError", "__version__"]
+
+_LAZY_SUBMODULES = ("io", "plotting")  # optional dependencies (plyfile, matplotlib): imported on first use
+
+
+def __getattr__(name: str) -> object:
+    """Import ``lbspline_rs.io`` and ``lbspline_rs.plotting`` on first attribute access."""
+    if name in _LAZY_SUBMODULES:
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
