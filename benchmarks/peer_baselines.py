@@ -26,6 +26,7 @@ from __future__ import annotations
 import argparse
 import datetime as dt
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -208,7 +209,9 @@ def report(results: dict) -> str:
         "# Peer baselines",
         "",
         f"Measured {results['date']} on {results['machine']} (Python {results['python']}), by "
-        "`benchmarks/peer_baselines.py`. Peers: "
+        "`benchmarks/peer_baselines.py`; 1-minute load average "
+        f"{results.get('load_before', float('nan')):.1f} before and {results.get('load_after', float('nan')):.1f} after "
+        "(other jobs shared the machine; wall times are upper bounds). Peers: "
         + ", ".join(f"{k} {v}" for k, v in results["available"].items()) + ".",
         "",
         "Normal errors are unoriented angles (the peers return unoriented normals). H is (k1 + k2)/2;",
@@ -262,6 +265,18 @@ def report(results: dict) -> str:
             cells.append(f"{r['rms']:.2e} / {r['max']:.2e} / {r['eig_rel_err']:.1e}")
         body.append(cells)
     out += [_table(["peer", *(f"l = {l}: RMS / max / eigenvalue" for l in ls)], body), ""]
+    out += ["## Notes", "",
+            "- CGAL's Python bindings (`cgal` on PyPI) expose `jet_estimate_normals`/`pca_estimate_normals` but not",
+            "  the jet/Monge curvature fitting, so CGAL has no curvature row; Open3D and point-cloud-utils offer",
+            "  normals only. Curvature peers need a mesh: its construction (convex hull, grid) is not timed.",
+            "- Threads as each package ships them (this script sets none; point-cloud-utils' `num_threads=-1` uses",
+            "  all cores only above 10⁶ points, by its docs). With other jobs on the 2 cores, CPU/wall was ~0.67 for",
+            "  every peer, so no peer got both cores: compare ratios, not absolute times. CGAL normals leave the",
+            "  bindings through a binary PLY written by CGAL (included in the time).",
+            "- libigl's implicit MCF follows the scheme's own time-discrete ODE to ~1e-8: its radius error is the",
+            "  backward-Euler time error (first order in Δt), not a spatial error.",
+            "- robust-laplacian is built for the weak form: its eigenvalues are accurate while M⁻¹S f pointwise is not.",
+            ""]
     if results["notes"]:
         out += ["## Skipped", "", *(f"- {n}" for n in results["notes"]), ""]
     return "\n".join(out)
@@ -274,7 +289,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-memory", action="store_true", help="skip the peak-memory subprocesses")
     parser.add_argument("--memory-probe", nargs=3, metavar=("TASK", "LABEL", "N"), help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, default=HERE / "results_peers.md")
+    parser.add_argument("--report-only", type=Path, metavar="JSON", help="rewrite the Markdown from a results JSON")
     args = parser.parse_args(argv)
+    if args.report_only:
+        args.out.write_text(report(json.loads(args.report_only.read_text())))
+        return 0
     if args.memory_probe:
         _probe(args.memory_probe[0], args.memory_probe[1], int(args.memory_probe[2]))
         return 0
@@ -282,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
     notes = sorted({n for t in (peers.NORMALS, peers.CURVATURE, peers.LAPLACIAN) for n in peers.adapters(t)[1]})
     results = {"date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(),
                "python": sys.version.split()[0], "available": peers.available(), "notes": notes,
+               "load_before": os.getloadavg()[0],
                "n_accuracy": N_ACCURACY, "torus_n": es.torus(N_ACCURACY).n}
     print("peers:", results["available"], flush=True)
     results["accuracy"] = accuracy(N_ACCURACY)
@@ -290,6 +310,7 @@ def main(argv: list[str] | None = None) -> int:
     results["mcf"] = mcf(N_ACCURACY, (1e-3, 1e-2), 0.2 if not args.quick else 0.02)
     print("mcf done", flush=True)
     results["harmonics"] = harmonics(N_ACCURACY, (1, 2, 6))
+    results["load_after"] = os.getloadavg()[0]
     text = report(results)
     args.out.write_text(text)
     (HERE / "results").mkdir(exist_ok=True)

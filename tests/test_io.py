@@ -16,7 +16,11 @@ import pytest
 
 from lbspline_rs import io
 
-plyfile = pytest.importorskip("plyfile")
+
+@pytest.fixture
+def plyfile():
+    """The independent PLY reader/writer (in the ``test`` extra); PLY tests skip without it."""
+    return pytest.importorskip("plyfile")
 
 
 @pytest.fixture
@@ -32,7 +36,7 @@ def cloud() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
-def test_write_ply_read_by_plyfile(tmp_path: Path, cloud, dtype) -> None:
+def test_write_ply_read_by_plyfile(tmp_path: Path, cloud, dtype, plyfile) -> None:
     x, n, h, k = cloud
     k = k if dtype == np.float64 else h * 2
     path = io.write_ply(tmp_path / "c.ply", x, n, dtype=dtype, mean_curvature=h, K=k)
@@ -58,7 +62,7 @@ def test_write_ply_read_by_meshio(tmp_path: Path, cloud) -> None:
 
 
 @pytest.mark.parametrize("text", [True, False])
-def test_read_ply_written_by_plyfile(tmp_path: Path, cloud, text: bool) -> None:
+def test_read_ply_written_by_plyfile(tmp_path: Path, cloud, text: bool, plyfile) -> None:
     x, n, h, _ = cloud
     dt = [("x", "f4"), ("y", "f4"), ("z", "f8"), ("nx", "f8"), ("ny", "f8"), ("nz", "f8"), ("quality", "f8"), ("label", "u1")]
     arr = np.empty(len(x), dtype=dt)
@@ -83,7 +87,7 @@ def test_read_ply_written_by_plyfile(tmp_path: Path, cloud, text: bool) -> None:
     np.testing.assert_array_equal(fields["label"], np.arange(len(x)) % 7)
 
 
-def test_ply_round_trip(tmp_path: Path, cloud) -> None:
+def test_ply_round_trip(tmp_path: Path, cloud, plyfile) -> None:
     x, n, h, k = cloud
     points, fields = io.read_points(io.write_ply(tmp_path / "r.ply", x, n, H=h, K=k))
     np.testing.assert_array_equal(points, x)
@@ -92,7 +96,7 @@ def test_ply_round_trip(tmp_path: Path, cloud) -> None:
     np.testing.assert_array_equal(fields["K"], k)
 
 
-def test_ply_without_vertex_coordinates(tmp_path: Path) -> None:
+def test_ply_without_vertex_coordinates(tmp_path: Path, plyfile) -> None:
     arr = np.zeros(3, dtype=[("x", "f8"), ("y", "f8")])
     plyfile.PlyData([plyfile.PlyElement.describe(arr, "vertex")]).write(str(tmp_path / "bad.ply"))
     with pytest.raises(ValueError, match=r"bad.ply.*\['z'\]"):

@@ -239,12 +239,12 @@ def _text_layout(lines: list[str]) -> tuple[bool, list[str] | None, int]:
     tokens = _split_tokens(first, comma)
     if not all(_is_number(t) for t in tokens):
         return comma, tokens, first_i + 1
-    # a commented header such as "# x y z nx ny nz" right before the data
-    for i, ln in reversed([(i, ln) for i, ln in content if i < first_i]):
-        names = _split_tokens(ln.lstrip("#").strip(), comma)
+    # a commented header such as "# x y z nx ny nz" on the last comment line before the data
+    comments = [ln for i, ln in content if i < first_i]
+    if comments:
+        names = _split_tokens(comments[-1].lstrip("#").strip(), comma)
         if len(names) == len(tokens) and {"x", "y", "z"} <= {n.lower() for n in names}:
             return comma, names, first_i
-        break
     return comma, None, first_i
 
 

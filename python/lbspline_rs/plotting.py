@@ -21,7 +21,6 @@ from ._validate import as_float_array, as_points
 from .io import _atomic_open
 
 if TYPE_CHECKING:  # pragma: no cover
-    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = ["plot_radius_vs_exact", "plot_cloud", "plot_snapshots", "plot_accuracy_study"]
@@ -171,7 +170,7 @@ def plot_snapshots(snapshots: Sequence[tuple[float, Any, Any]], path: PathLike, 
     cols = len(clean) if len(clean) <= 5 else math.ceil(len(clean) / 2)
     rows = math.ceil(len(clean) / cols)
     fig = _figure(3.3 * cols + (0.8 if shared_scale else 0.0), 3.6 * rows + (0.4 if title else 0.0))
-    art = None
+    art: Any = None
     for k, (t, pts, vals) in enumerate(clean):
         ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
         limits = shared if shared_scale else _color_limits([vals], robust)
