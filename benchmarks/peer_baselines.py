@@ -44,6 +44,7 @@ import peers  # noqa: E402
 from _common import machine  # noqa: E402
 
 N_ACCURACY = 4890
+PAPER_N = (948, 1806, 2964, 3816, 4890)  # the paper's accuracy study (section 4)
 SIZES = (4890, 100_000, 1_000_000)
 
 
@@ -75,6 +76,35 @@ def accuracy(n: int) -> list[dict]:
             rows.append({"shape": shape.name, "n": shape.n, "peer": label, "task": "H",
                          "rms": _rms(rel), "max": float(rel.max())})
     return rows
+
+
+def accuracy_sweep(sizes: tuple[int, ...]) -> list[dict]:
+    """Item 1 over the paper's five N: the same errors, for the convergence table and figure."""
+    rows = []
+    for n in sizes:
+        for r in accuracy(n):
+            rows.append({**r, "n_target": n})
+    return rows
+
+
+def sweep_figure(rows: list[dict], path: Path) -> Path | None:
+    """Log–log RMS error against N per peer and shape, with lbspline_rs's own plotting module."""
+    try:
+        sys.path.insert(0, str(HERE.parent / "python"))
+        from lbspline_rs.plotting import plot_accuracy_study
+    except ImportError:
+        return None
+    short = {"Open3D estimate_normals (KNN 16)": "Open3D", "CGAL jet_estimate_normals (k 16)": "CGAL jet",
+             "CGAL pca_estimate_normals (k 16)": "CGAL PCA", "point-cloud-utils normals (KNN 16)": "point-cloud-utils",
+             "libigl principal_curvature (mesh, default radius 5)": "libigl quadric r=5",
+             "libigl principal_curvature (mesh, radius 2)": "libigl quadric r=2",
+             "libigl cotan mean-curvature normal (mesh)": "libigl cotan"}
+    recs = [{"peer": short.get(r["peer"], r["peer"]), "n": r["n"], "error": r["rms"],
+             "panel": f"{'normal angle (deg)' if r['task'] == 'normals' else 'relative H'}, {r['shape']}",
+             "order": (r["task"] != "normals", ["sphere", "ellipsoid", "torus"].index(r["shape"]))} for r in rows]
+    recs.sort(key=lambda r: r["order"])  # first row normals, second row H; shapes left to right
+    return plot_accuracy_study(recs, path, group="peer", panel="panel", ylabel="RMS error", ncols=3,
+                               title="Peers on the paper's five N")
 
 
 def _best_time(fn: Callable[[], object], repeat: int) -> float:
@@ -233,6 +263,20 @@ def report(results: dict) -> str:
                 cells.append(f"{scale * r['rms']:.3g} / {scale * r['max']:.3g}")
             body.append(cells)
         out += [f"{task}: {unit}, RMS / max", "", _table(["peer", *shapes], body), ""]
+    sweep = results.get("sweep", [])
+    if sweep:
+        out += ["### Over the paper's five N (RMS; normals in degrees, H relative)", ""]
+        ns = sorted({r["n_target"] for r in sweep})
+        body = []
+        for task, shape, p in dict.fromkeys((r["task"], r["shape"], r["peer"]) for r in sweep):
+            cells = [task, shape, p]
+            for n in ns:
+                r = next(x for x in sweep if (x["task"], x["shape"], x["peer"], x["n_target"]) == (task, shape, p, n))
+                cells.append(f"{r['rms']:.3g}")
+            body.append(cells)
+        out += [_table(["task", "shape", "peer", *(f"N ≈ {n}" for n in ns)], body), ""]
+        if results.get("sweep_figure"):
+            out += [f"![peer accuracy]({results['sweep_figure']})", ""]
     out += ["## 2. Wall time (s) and peak memory growth (MiB), unit sphere (Fibonacci)", ""]
     rows = results["speed"]
     sizes = sorted({r["n"] for r in rows})
@@ -290,9 +334,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--memory-probe", nargs=3, metavar=("TASK", "LABEL", "N"), help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, default=HERE / "results_peers.md")
     parser.add_argument("--report-only", type=Path, metavar="JSON", help="rewrite the Markdown from a results JSON")
+    parser.add_argument("--sweep-only", action="store_true", help="add the five-N accuracy sweep to an existing results JSON")
     args = parser.parse_args(argv)
     if args.report_only:
         args.out.write_text(report(json.loads(args.report_only.read_text())))
+        return 0
+    if args.sweep_only:
+        path = HERE / "results" / "peers.json"
+        results = json.loads(path.read_text())
+        results["sweep"] = accuracy_sweep(PAPER_N)
+        fig = sweep_figure(results["sweep"], HERE / "results" / "peers_accuracy.png")
+        results["sweep_figure"] = str(fig.relative_to(HERE)) if fig is not None else None
+        path.write_text(json.dumps(results, indent=1))
+        args.out.write_text(report(results))
         return 0
     if args.memory_probe:
         _probe(args.memory_probe[0], args.memory_probe[1], int(args.memory_probe[2]))
@@ -305,6 +359,9 @@ def main(argv: list[str] | None = None) -> int:
                "n_accuracy": N_ACCURACY, "torus_n": es.torus(N_ACCURACY).n}
     print("peers:", results["available"], flush=True)
     results["accuracy"] = accuracy(N_ACCURACY)
+    results["sweep"] = accuracy_sweep(PAPER_N if not args.quick else (948, 1806))
+    fig = sweep_figure(results["sweep"], HERE / "results" / "peers_accuracy.png")
+    results["sweep_figure"] = str(fig.relative_to(HERE)) if fig is not None else None
     print("accuracy done", flush=True)
     results["speed"] = speed(sizes, memory=not args.no_memory)
     results["mcf"] = mcf(N_ACCURACY, (1e-3, 1e-2), 0.2 if not args.quick else 0.02)

@@ -244,7 +244,7 @@ def _slope(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
 
 def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: str = "n", y: str = "error",
                         group: str = "shape", panel: str | None = "quantity", xlabel: str = "number of points N",
-                        ylabel: str = "error", title: str = "") -> Path:
+                        ylabel: str = "error", title: str = "", ncols: int = 3) -> Path:
     """Log–log error against a resolution parameter, one line per shape, with fitted slopes.
 
     Parameters
@@ -261,6 +261,8 @@ def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: st
         Key whose values get one panel each (default ``"quantity"``); ``None`` or absent: one panel.
     xlabel, ylabel, title : str, optional
         Axis labels and figure title.
+    ncols : int, optional
+        Panels per row; more panels wrap onto further rows.
 
     Returns
     -------
@@ -275,8 +277,12 @@ def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: st
         if missing:
             raise ValueError(f"rows[{i}]: missing key(s) {missing}")
     panels = list(dict.fromkeys(rec.get(panel, "") if panel else "" for rec in records))
-    fig = _figure(4.6 * len(panels) + 0.6, 4.2)
-    axes = np.atleast_1d(fig.subplots(1, len(panels)))
+    cols = max(1, min(ncols, len(panels)))
+    nrows = math.ceil(len(panels) / cols)
+    fig = _figure(4.6 * cols + 0.6, 4.0 * nrows + (0.3 if title else 0.0))
+    axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False).ravel())
+    for extra in axes[len(panels):]:
+        extra.set_visible(False)
     markers = "osD^v<>p*h"
     for ax, name in zip(axes, panels):
         chosen = [r for r in records if (r.get(panel, "") if panel else "") == name]
@@ -285,7 +291,9 @@ def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: st
             xs, ys = np.array(pts).T
             ax.loglog(xs, ys, marker=markers[k % len(markers)], ms=5, label=f"{g} (slope {_slope(xs, ys):.2f})")
         ax.set_xlabel(xlabel)
-        ax.set_ylabel(ylabel if not name else f"{ylabel}: {name}")
+        ax.set_ylabel(ylabel)
+        if name:
+            ax.set_title(str(name), fontsize=10)
         ax.grid(alpha=0.3, which="both")
         ax.legend(frameon=False, fontsize=8)
     if title:
