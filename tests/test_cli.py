@@ -208,6 +208,14 @@ def test_missing_shapes_and_flows(tmp_path: Path, capsys, monkeypatch) -> None:
     assert code == 3 and "flow objects" in err and "not available in this build yet" in err
 
 
+def test_missing_optional_dependency(tmp_path: Path, capsys, monkeypatch) -> None:
+    _FakeLibrary().install(monkeypatch)
+    src = io.write_ply(tmp_path / "in.ply", np.eye(3))
+    monkeypatch.setitem(sys.modules, "plyfile", None)  # as if plyfile were not installed
+    code, _, err = _run(["geometry", str(src), "-o", str(tmp_path / "o.npz")], capsys)
+    assert code == 3 and "reading .ply files needs plyfile" in err and "Traceback" not in err
+
+
 def test_geometry_bad_input_file(tmp_path: Path, capsys, monkeypatch) -> None:
     _FakeLibrary().install(monkeypatch)
     code, _, err = _run(["geometry", str(tmp_path / "in.stl"), "-o", str(tmp_path / "o.ply")], capsys)
@@ -350,6 +358,7 @@ def test_coupled_run_writes_u(tmp_path: Path, capsys, monkeypatch) -> None:
 
 
 def test_geometry_pipeline_with_stand_in(tmp_path: Path, capsys, monkeypatch) -> None:
+    plyfile = pytest.importorskip("plyfile")
     fake = _FakeLibrary()
     fake.install(monkeypatch)
     rng = np.random.default_rng(2)
@@ -360,7 +369,6 @@ def test_geometry_pipeline_with_stand_in(tmp_path: Path, capsys, monkeypatch) ->
     assert code == 0, err
     assert fake.geometry_options == {"degree": 3, "core_size": 20}
     assert "200 points" in out
-    plyfile = pytest.importorskip("plyfile")
     v = plyfile.PlyData.read(str(tmp_path / "out.ply"))["vertex"].data
     np.testing.assert_array_equal(np.column_stack([v["x"], v["y"], v["z"]]), x)
     np.testing.assert_allclose(v["mean_curvature"], 1 / 1.5, rtol=1e-14)

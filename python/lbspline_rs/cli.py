@@ -437,6 +437,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except Unavailable as exc:
         print(f"lbspline: {exc}", file=sys.stderr)
         return EXIT_UNAVAILABLE
+    except ImportError as exc:  # an optional dependency (plyfile, matplotlib, ...) is not installed
+        print(f"lbspline: {exc}", file=sys.stderr)
+        return EXIT_UNAVAILABLE
     except (ValueError, FileNotFoundError) as exc:
         print(f"lbspline: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
