@@ -5,6 +5,8 @@
 
 pub mod bspline;
 pub mod error;
+pub mod geometry;
+pub mod patch;
 
 #[cfg(feature = "python")]
 mod python;

@@ -1,0 +1,198 @@
+//! Differential geometry of a parametric surface at one point (paper section 2.3): first and second
+//! fundamental forms → unit normal (eq. normalvector), mean curvature (eq. mean_curvature),
+//! Gaussian and principal curvatures and principal directions.
+//!
+//! Sign convention (DESIGN.md): curvatures are positive where the surface bends away from the
+//! normal, so a sphere with outward normals has `H = (k1 + k2) / 2 = 1/r > 0`. With `L, M, N`
+//! taken against `n` as in the paper this is `H = -(EN - 2FM + GL) / (2(EG - F^2))`.
+
+pub type Vec3 = [f64; 3];
+
+#[inline]
+pub fn dot(a: &Vec3, b: &Vec3) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+#[inline]
+pub fn cross(a: &Vec3, b: &Vec3) -> Vec3 {
+    [
+        a[1] * b[2] - a[2] * b[1],
+        a[2] * b[0] - a[0] * b[2],
+        a[0] * b[1] - a[1] * b[0],
+    ]
+}
+
+#[inline]
+pub fn norm(a: &Vec3) -> f64 {
+    dot(a, a).sqrt()
+}
+
+/// Geometry at one surface point. `d1`, `d2` are unit principal directions of `k1 >= k2`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointGeometry {
+    pub normal: Vec3,
+    pub mean: f64,
+    pub gaussian: f64,
+    pub k1: f64,
+    pub k2: f64,
+    pub d1: Vec3,
+    pub d2: Vec3,
+}
+
+impl PointGeometry {
+    pub const NAN: PointGeometry = PointGeometry {
+        normal: [f64::NAN; 3],
+        mean: f64::NAN,
+        gaussian: f64::NAN,
+        k1: f64::NAN,
+        k2: f64::NAN,
+        d1: [f64::NAN; 3],
+        d2: [f64::NAN; 3],
+    };
+
+    /// The same geometry seen with the opposite normal: curvatures change sign, so `k1` and `k2`
+    /// (and their directions) swap places to keep `k1 >= k2`.
+    pub fn flipped(&self) -> PointGeometry {
+        PointGeometry {
+            normal: [-self.normal[0], -self.normal[1], -self.normal[2]],
+            mean: -self.mean,
+            gaussian: self.gaussian,
+            k1: -self.k2,
+            k2: -self.k1,
+            d1: self.d2,
+            d2: self.d1,
+        }
+    }
+
+    /// Rotate the vectors by the 3x3 matrix `r` (columns = images of the local axes).
+    pub fn rotated(&self, r: &[[f64; 3]; 3]) -> PointGeometry {
+        let rot = |a: &Vec3| -> Vec3 {
+            [
+                r[0][0] * a[0] + r[0][1] * a[1] + r[0][2] * a[2],
+                r[1][0] * a[0] + r[1][1] * a[1] + r[1][2] * a[2],
+                r[2][0] * a[0] + r[2][1] * a[1] + r[2][2] * a[2],
+            ]
+        };
+        PointGeometry {
+            normal: rot(&self.normal),
+            d1: rot(&self.d1),
+            d2: rot(&self.d2),
+            ..*self
+        }
+    }
+}
+
+/// Geometry from `S_u, S_v, S_uu, S_uv, S_vv`; `None` where the tangents are (nearly) parallel.
+pub fn from_derivatives(
+    su: &Vec3,
+    sv: &Vec3,
+    suu: &Vec3,
+    suv: &Vec3,
+    svv: &Vec3,
+) -> Option<PointGeometry> {
+    let c = cross(su, sv);
+    let len = norm(&c);
+    let (e, f, g) = (dot(su, su), dot(su, sv), dot(sv, sv));
+    if !(len > 1e-14 * (e + g)) || !len.is_finite() {
+        return None;
+    }
+    let n = [c[0] / len, c[1] / len, c[2] / len];
+    // Second fundamental form against n, with the sign flipped (see module doc).
+    let (l, m, nn) = (-dot(suu, &n), -dot(suv, &n), -dot(svv, &n));
+    let det = e * g - f * f;
+    let mean = (e * nn - 2.0 * f * m + g * l) / (2.0 * det);
+    let gaussian = (l * nn - m * m) / det;
+    let disc = (mean * mean - gaussian).max(0.0).sqrt();
+    let (k1, k2) = (mean + disc, mean - disc);
+    // Principal directions: (II - k I) (a, b)^T = 0, take the better-conditioned row.
+    let dir = |k: f64| -> Vec3 {
+        let (a11, a12, a22) = (l - k * e, m - k * f, nn - k * g);
+        let (a, b) = if a11.abs() + a12.abs() >= a12.abs() + a22.abs() {
+            (-a12, a11)
+        } else {
+            (-a22, a12)
+        };
+        let d = [
+            a * su[0] + b * sv[0],
+            a * su[1] + b * sv[1],
+            a * su[2] + b * sv[2],
+        ];
+        let dl = norm(&d);
+        if dl > 0.0 && dl.is_finite() {
+            [d[0] / dl, d[1] / dl, d[2] / dl]
+        } else {
+            [f64::NAN; 3]
+        }
+    };
+    let mut d1 = dir(k1);
+    let d2;
+    if !d1[0].is_finite() || disc <= 1e-12 * (k1.abs() + k2.abs() + 1e-300) {
+        // Umbilic (or degenerate row): any tangent pair is principal; take S_u and n x S_u.
+        let ul = norm(su);
+        d1 = [su[0] / ul, su[1] / ul, su[2] / ul];
+        d2 = cross(&n, &d1);
+    } else {
+        // Orthogonalise d2 against d1 inside the tangent plane (they are orthogonal exactly).
+        d2 = cross(&n, &d1);
+    }
+    Some(PointGeometry {
+        normal: n,
+        mean,
+        gaussian,
+        k1,
+        k2,
+        d1,
+        d2,
+    })
+}
+
+/// Geometry of a Monge patch `(x, y, z(x, y))` from the height derivatives.
+pub fn from_height(zx: f64, zy: f64, zxx: f64, zxy: f64, zyy: f64) -> Option<PointGeometry> {
+    from_derivatives(
+        &[1.0, 0.0, zx],
+        &[0.0, 1.0, zy],
+        &[0.0, 0.0, zxx],
+        &[0.0, 0.0, zxy],
+        &[0.0, 0.0, zyy],
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sphere_cap_has_positive_mean_curvature_with_outward_normal() {
+        // Height of the sphere of radius 2 below its north pole, seen from outside: z = -s/(2r).
+        let r = 2.0;
+        let g = from_height(0.0, 0.0, -1.0 / r, 0.0, -1.0 / r).unwrap();
+        assert!((g.mean - 0.5).abs() < 1e-14);
+        assert!((g.gaussian - 0.25).abs() < 1e-14);
+        assert_eq!(g.normal, [0.0, 0.0, 1.0]);
+        let f = g.flipped();
+        assert!((f.mean + 0.5).abs() < 1e-14);
+    }
+
+    #[test]
+    fn saddle_directions_and_order() {
+        // z = -(a x^2 - b y^2)/2 → k1 = a along x, k2 = -b along y.
+        let (a, b) = (3.0, 1.0);
+        let g = from_height(0.0, 0.0, -a, 0.0, b).unwrap();
+        assert!((g.k1 - a).abs() < 1e-14 && (g.k2 + b).abs() < 1e-14);
+        assert!((g.d1[0].abs() - 1.0).abs() < 1e-14);
+        assert!((g.d2[1].abs() - 1.0).abs() < 1e-14);
+        assert!((g.mean - (a - b) / 2.0).abs() < 1e-14);
+    }
+
+    #[test]
+    fn degenerate_tangents_give_none() {
+        assert!(from_derivatives(
+            &[1.0, 0.0, 0.0],
+            &[2.0, 0.0, 0.0],
+            &[0.0; 3],
+            &[0.0; 3],
+            &[0.0; 3]
+        )
+        .is_none());
+    }
+}

@@ -1,0 +1,462 @@
+//! Localized B-spline patches over a point cloud (paper sections 3.1–3.4) and the per-point
+//! geometry they give (section 2.3): patching → local frame → conditioning-aware weighted fit →
+//! Greville deviation and knot insertion → fundamental forms → consistent, outward orientation.
+//! Rayon runs across patches; every patch is computed independently and collected in order, so the
+//! results do not depend on the number of threads.
+
+pub mod fit;
+pub mod frame;
+pub mod orient;
+pub mod patching;
+pub mod refine;
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use rayon::prelude::*;
+
+use crate::bspline::MAX_DEGREE;
+use crate::error::{LbError, LbResult};
+use crate::geometry::{dot, from_height, PointGeometry, Vec3};
+use fit::{fit_height, FitMode, FitOptions};
+use frame::Frame;
+use patching::Tree;
+
+/// Weights of the least-squares fit (the square system interpolates and ignores them).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Weighting {
+    /// `w = exp(-d^2 / (2 (sigma rho)^2))`, `d` the distance to the evaluation point and `rho` the
+    /// patch radius. The default: unweighted fits make curvature flows unstable (DESIGN.md).
+    Gaussian {
+        sigma: f64,
+    },
+    Uniform,
+}
+
+/// Where the weights of a fit are centred.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Evaluation {
+    /// One fit per patch, weighted around its center, evaluated at every core point (the paper).
+    Patch,
+    /// One fit per core point, weighted around it (same patch points, frame and basis).
+    Point,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum Orientation {
+    /// Consistent, then outward by the signed volume of each connected component.
+    Outward,
+    Inward,
+    /// Consistent across the patch graph, global sign as it comes.
+    Consistent,
+    /// Each normal towards this point (`n . (viewpoint - x) >= 0`).
+    Viewpoint(Vec3),
+    /// Each normal on the side of the given reference normal.
+    Reference(Vec<Vec3>),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct Options {
+    pub core_size: usize,
+    pub overlap: usize,
+    pub fit: FitOptions,
+    pub weights: Weighting,
+    pub evaluation: Evaluation,
+    /// Refine while the Greville deviation exceeds `refine_tol` times the patch diameter.
+    pub refine_tol: f64,
+    pub max_refine: usize,
+    pub orientation: Orientation,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Options {
+            core_size: 6,
+            overlap: 30,
+            fit: FitOptions {
+                degree: 4,
+                n_ctrl: 5,
+                mode: FitMode::LeastSquares,
+                sweep_above: 1e8,
+                sweep_steps: 12,
+                sigma_min_tol: 1e-8,
+                kappa_max: 1e4,
+            },
+            weights: Weighting::Gaussian { sigma: 0.5 },
+            evaluation: Evaluation::Patch,
+            refine_tol: 0.05,
+            max_refine: 2,
+            orientation: Orientation::Outward,
+        }
+    }
+}
+
+/// Per-point record of the fit that produced its geometry.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quality {
+    pub patch: u32,
+    pub kappa: f64,
+    pub residual: f64,
+    pub least_squares: bool,
+    pub swept: bool,
+    /// Knot insertions of the patch's refinement.
+    pub refinements: u32,
+    /// False where the patch was degenerate (geometry is NaN there).
+    pub ok: bool,
+}
+
+#[derive(Debug, Clone)]
+pub struct GeometryResult {
+    pub geometry: Vec<PointGeometry>,
+    pub quality: Vec<Quality>,
+    pub n_patches: usize,
+    pub n_components: usize,
+}
+
+struct PatchOut {
+    geos: Vec<PointGeometry>,
+    quality: Quality,
+    axis: Vec3,
+    neighbours: Vec<u32>,
+    area: f64,
+}
+
+fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
+    if o.core_size < 1 {
+        return Err(LbError::invalid("core_size", "must be at least 1"));
+    }
+    if o.fit.degree < 1 || o.fit.degree > MAX_DEGREE {
+        return Err(LbError::invalid(
+            "degree",
+            format!("must be in 1..={MAX_DEGREE}, got {}", o.fit.degree),
+        ));
+    }
+    if o.fit.n_ctrl < o.fit.degree + 1 || o.fit.n_ctrl > 40 {
+        return Err(LbError::invalid(
+            "n_ctrl",
+            format!(
+                "control points per direction must be in degree + 1 = {}..=40, got {}",
+                o.fit.degree + 1,
+                o.fit.n_ctrl
+            ),
+        ));
+    }
+    let unknowns = o.fit.unknowns();
+    if o.overlap + 1 < unknowns {
+        return Err(LbError::invalid(
+            "overlap",
+            format!(
+                "a patch (core + overlap) must hold at least the n_ctrl^2 = {unknowns} unknowns of the fit; \
+                 use overlap >= {} (got {})",
+                unknowns - 1,
+                o.overlap
+            ),
+        ));
+    }
+    let need = (o.overlap + 1).max(unknowns).max(o.core_size);
+    if points.len() < need {
+        return Err(LbError::invalid(
+            "points",
+            format!(
+                "need at least {need} points for core_size={}, overlap={} and degree={} (got {})",
+                o.core_size,
+                o.overlap,
+                o.fit.degree,
+                points.len()
+            ),
+        ));
+    }
+    if points.len() >= u32::MAX as usize {
+        return Err(LbError::invalid("points", "more than 2^32 - 1 points"));
+    }
+    if let Some(i) = points.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+        return Err(LbError::invalid(
+            "points",
+            format!("coordinates must be finite, row {i} is {:?}", points[i]),
+        ));
+    }
+    if let Weighting::Gaussian { sigma } = o.weights {
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            return Err(LbError::invalid(
+                "sigma",
+                format!("must be a positive finite number, got {sigma}"),
+            ));
+        }
+    }
+    if !(o.refine_tol > 0.0) {
+        return Err(LbError::invalid(
+            "refine_tol",
+            format!("must be positive, got {}", o.refine_tol),
+        ));
+    }
+    match &o.orientation {
+        Orientation::Viewpoint(v) if !v.iter().all(|x| x.is_finite()) => {
+            return Err(LbError::invalid("orient", "the viewpoint must be finite"))
+        }
+        Orientation::Reference(r) => {
+            if r.len() != points.len() {
+                return Err(LbError::invalid(
+                    "orient",
+                    format!(
+                        "reference normals must have shape ({}, 3), got ({}, 3)",
+                        points.len(),
+                        r.len()
+                    ),
+                ));
+            }
+            if r.iter().any(|p| !p.iter().all(|x| x.is_finite())) {
+                return Err(LbError::invalid(
+                    "orient",
+                    "reference normals must be finite",
+                ));
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho: f64) {
+    match weights {
+        Weighting::Uniform => w.fill(1.0),
+        Weighting::Gaussian { sigma } => {
+            let s2 = 2.0 * (sigma * rho) * (sigma * rho);
+            for (wi, p) in w.iter_mut().zip(pts) {
+                let d2 = (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2);
+                *wi = (-d2 / s2).exp();
+            }
+        }
+    }
+}
+
+fn process_patch(
+    points: &[Vec3],
+    tree: &Tree,
+    patches: &patching::Patches,
+    k: usize,
+    o: &Options,
+) -> PatchOut {
+    let idx = patching::patch_points(points, tree, patches, k, o.overlap);
+    let n_core = patches.core(k).len();
+    let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+    let mut neighbours: Vec<u32> = idx[n_core..]
+        .iter()
+        .map(|&i| patches.core_of[i as usize])
+        .collect();
+    neighbours.sort_unstable();
+    neighbours.dedup();
+    let center = points[patches.center[k] as usize];
+    let rho = pts
+        .iter()
+        .map(|p| {
+            ((p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2) + (p[2] - center[2]).powi(2))
+                .sqrt()
+        })
+        .fold(0.0, f64::max);
+    let area = std::f64::consts::PI * rho * rho / pts.len() as f64;
+    let fail = |axis: Vec3| PatchOut {
+        geos: vec![PointGeometry::NAN; n_core],
+        quality: Quality {
+            patch: k as u32,
+            kappa: f64::NAN,
+            residual: f64::NAN,
+            least_squares: true,
+            swept: false,
+            refinements: 0,
+            ok: false,
+        },
+        axis,
+        neighbours: neighbours.clone(),
+        area,
+    };
+    let frame = match Frame::pca(&pts) {
+        Some(f) => f,
+        None => return fail([0.0, 0.0, 1.0]),
+    };
+    let local: Vec<Vec3> = pts.iter().map(|p| frame.to_local(p)).collect();
+    let xy: Vec<[f64; 2]> = local.iter().map(|p| [p[0], p[1]]).collect();
+    let z: Vec<f64> = local.iter().map(|p| p[2]).collect();
+    let mut w = vec![1.0; pts.len()];
+    gaussian(&mut w, &pts, &center, o.weights, rho);
+    let unknowns = o.fit.unknowns();
+    let square_set: Option<Vec<usize>> =
+        (n_core <= unknowns && pts.len() >= unknowns).then(|| (0..unknowns).collect());
+    let fit = match fit_height(&xy, &z, &w, square_set.as_deref(), &o.fit) {
+        Some(f) => f,
+        None => return fail(frame.axes[2]),
+    };
+    let refined = refine::refine(&fit.surface, o.refine_tol * 2.0 * rho, o.max_refine);
+    let rot = frame.matrix();
+    let geometry_at = |surface: &crate::bspline::TensorSurface,
+                       map: &frame::ParamMap,
+                       i: usize|
+     -> PointGeometry {
+        let uv = map.apply(&xy[i]);
+        match surface.derivatives(&[uv[0]], &[uv[1]], 2) {
+            Ok(d) => {
+                let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
+                from_height(h[0], h[1], h[2], h[3], h[4])
+                    .map(|g| g.rotated(&rot))
+                    .unwrap_or(PointGeometry::NAN)
+            }
+            Err(_) => PointGeometry::NAN,
+        }
+    };
+    let per_point = o.evaluation == Evaluation::Point
+        && fit.least_squares
+        && matches!(o.weights, Weighting::Gaussian { .. });
+    let geos: Vec<PointGeometry> = (0..n_core)
+        .map(|i| {
+            if per_point && idx[i] != patches.center[k] {
+                let mut wi = vec![1.0; pts.len()];
+                gaussian(&mut wi, &pts, &pts[i], o.weights, rho);
+                let lsq = FitOptions {
+                    mode: FitMode::LeastSquares,
+                    ..o.fit
+                };
+                match fit_height(&xy, &z, &wi, None, &lsq) {
+                    Some(f) => geometry_at(&f.surface, &f.map, i),
+                    None => PointGeometry::NAN,
+                }
+            } else {
+                geometry_at(&refined.surface, &fit.map, i)
+            }
+        })
+        .collect();
+    let ok = geos.iter().all(|g| g.mean.is_finite());
+    PatchOut {
+        geos,
+        quality: Quality {
+            patch: k as u32,
+            kappa: fit.kappa,
+            residual: fit.residual,
+            least_squares: fit.least_squares,
+            swept: fit.swept,
+            refinements: refined.insertions as u32,
+            ok,
+        },
+        axis: frame.axes[2],
+        neighbours,
+        area,
+    }
+}
+
+/// Per-point geometry of the cloud `points` (see the module doc).
+pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
+    validate(points, o)?;
+    // No panic may cross into Python: turn any unexpected one into a numerical error.
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        estimate_unchecked(points, o)
+    }))
+    .unwrap_or_else(|_| {
+        Err(LbError::Numerical(
+            "internal error while estimating geometry".into(),
+        ))
+    })
+}
+
+fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
+    let n = points.len();
+    let tree: Tree = ImmutableKdTree::new_from_slice(points);
+    let patches = patching::build(points, &tree, o.core_size);
+    let outs: Vec<PatchOut> = (0..patches.len())
+        .into_par_iter()
+        .with_min_len(16)
+        .map(|k| process_patch(points, &tree, &patches, k, o))
+        .collect();
+    if outs.iter().all(|p| !p.quality.ok) {
+        return Err(LbError::Numerical(
+            "every patch was degenerate (are the points collinear or coincident?)".into(),
+        ));
+    }
+    // Symmetric patch graph for the orientation.
+    let mut adjacency: Vec<Vec<u32>> = outs.iter().map(|p| p.neighbours.clone()).collect();
+    for (k, p) in outs.iter().enumerate() {
+        for &j in &p.neighbours {
+            adjacency[j as usize].push(k as u32);
+        }
+    }
+    for a in adjacency.iter_mut() {
+        a.sort_unstable();
+        a.dedup();
+    }
+    let axes: Vec<Vec3> = outs.iter().map(|p| p.axis).collect();
+    let (flip, comp) = orient::propagate(&axes, &adjacency);
+    let n_components = comp.iter().map(|&c| c as usize + 1).max().unwrap_or(0);
+    let mut geometry = vec![PointGeometry::NAN; n];
+    let mut quality = vec![outs[0].quality; n];
+    let mut area = vec![0.0; n];
+    for (k, p) in outs.iter().enumerate() {
+        for (g, &i) in p.geos.iter().zip(patches.core(k)) {
+            geometry[i as usize] = if flip[k] { g.flipped() } else { *g };
+            quality[i as usize] = p.quality;
+            area[i as usize] = p.area;
+        }
+    }
+    let point_comp: Vec<u32> = (0..n).map(|i| comp[patches.core_of[i] as usize]).collect();
+    match &o.orientation {
+        Orientation::Outward | Orientation::Inward => {
+            // Signed volume per component: sum (x - c) . n dA = 3 V > 0 for outward normals.
+            let mut centroid = vec![[0.0; 3]; n_components];
+            let mut count = vec![0usize; n_components];
+            for (i, p) in points.iter().enumerate() {
+                let c = point_comp[i] as usize;
+                count[c] += 1;
+                for d in 0..3 {
+                    centroid[c][d] += p[d];
+                }
+            }
+            for c in 0..n_components {
+                for d in 0..3 {
+                    centroid[c][d] /= count[c].max(1) as f64;
+                }
+            }
+            let mut vol = vec![0.0; n_components];
+            for (i, p) in points.iter().enumerate() {
+                let g = &geometry[i];
+                if g.normal[0].is_finite() {
+                    let c = point_comp[i] as usize;
+                    let q = [
+                        p[0] - centroid[c][0],
+                        p[1] - centroid[c][1],
+                        p[2] - centroid[c][2],
+                    ];
+                    vol[c] += dot(&q, &g.normal) * area[i];
+                }
+            }
+            let inward = matches!(o.orientation, Orientation::Inward);
+            for (i, g) in geometry.iter_mut().enumerate() {
+                if (vol[point_comp[i] as usize] < 0.0) != inward {
+                    *g = g.flipped();
+                }
+            }
+        }
+        Orientation::Consistent => {}
+        Orientation::Viewpoint(v) => {
+            for (i, g) in geometry.iter_mut().enumerate() {
+                let q = [
+                    v[0] - points[i][0],
+                    v[1] - points[i][1],
+                    v[2] - points[i][2],
+                ];
+                if dot(&q, &g.normal) < 0.0 {
+                    *g = g.flipped();
+                }
+            }
+        }
+        Orientation::Reference(r) => {
+            for (i, g) in geometry.iter_mut().enumerate() {
+                if dot(&r[i], &g.normal) < 0.0 {
+                    *g = g.flipped();
+                }
+            }
+        }
+    }
+    Ok(GeometryResult {
+        geometry,
+        quality,
+        n_patches: patches.len(),
+        n_components,
+    })
+}
+
+#[cfg(test)]
+mod tests;

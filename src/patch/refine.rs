@@ -1,0 +1,131 @@
+//! Greville-based deviation and knot insertion (paper section 3.4): the control point `P_ij` is
+//! compared with `S(u_i^G, v_j^G)` (Definition "Greville-based deviation approximation"); while the
+//! largest deviation exceeds the tolerance a knot is inserted at its Greville abscissae in both
+//! directions (eq. refined_control_point, Boehm), and a data point `S(u^G, v^G)` is added at the
+//! new Greville abscissae (the paper's remark), for the evolution step that reuses the net.
+//!
+//! For the height surface of a patch only the `z'` components can deviate: `x'(u, v)` and
+//! `y'(u, v)` are affine, which Greville control points reproduce exactly. Knot insertion leaves
+//! the surface unchanged (Lemma "knot insertion"), so static geometry is unaffected by it.
+
+use crate::bspline::{greville_abscissae, insert_knot_surface, SurfaceDirection, TensorSurface};
+
+#[derive(Debug, Clone)]
+pub struct Refinement {
+    pub surface: TensorSurface,
+    pub insertions: usize,
+    /// Greville deviation after refinement (length units of the height).
+    pub deviation: f64,
+    /// Data points `(u, v, z)` added at the Greville abscissae of the new control points.
+    pub new_points: Vec<[f64; 3]>,
+}
+
+/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)`.
+pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
+    let gu = greville_abscissae(&s.tu);
+    let gv = greville_abscissae(&s.tv);
+    let (nu, nv) = s.shape();
+    let mut u = Vec::with_capacity(nu * nv);
+    let mut v = Vec::with_capacity(nu * nv);
+    for &a in &gu {
+        for &b in &gv {
+            u.push(a);
+            v.push(b);
+        }
+    }
+    let z = match s.evaluate(&u, &v, 0, 0) {
+        Ok(z) => z,
+        Err(_) => return (f64::NAN, 0, 0),
+    };
+    let mut best = (0.0, 0, 0);
+    for i in 0..nu {
+        for j in 0..nv {
+            let d = (z[i * nv + j] - s.c[i * nv + j]).abs();
+            if d > best.0 {
+                best = (d, i, j);
+            }
+        }
+    }
+    best
+}
+
+/// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
+pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refinement {
+    let mut s = surface.clone();
+    let mut new_points = Vec::new();
+    let mut insertions = 0;
+    let (mut dev, mut i, mut j) = greville_deviation(&s);
+    while dev > tol && insertions < max_insertions {
+        let (gu, gv) = (greville_abscissae(&s.tu), greville_abscissae(&s.tv));
+        let inside = |x: f64| x > 1e-9 && x < 1.0 - 1e-9;
+        let (u, v) = (gu[i], gv[j]);
+        let ok_u = inside(u) && s.tu.multiplicity(u) < s.tu.degree();
+        let ok_v = inside(v) && s.tv.multiplicity(v) < s.tv.degree();
+        let dir = match (ok_u, ok_v) {
+            (true, true) => SurfaceDirection::Both(u, v),
+            (true, false) => SurfaceDirection::U(u),
+            (false, true) => SurfaceDirection::V(v),
+            (false, false) => break,
+        };
+        s = match insert_knot_surface(&s, dir) {
+            Ok(r) => r,
+            Err(_) => break,
+        };
+        insertions += 1;
+        // New data point at the Greville abscissae of the control point created at (u, v).
+        let (gu, gv) = (greville_abscissae(&s.tu), greville_abscissae(&s.tv));
+        let near = |g: &[f64], x: f64| {
+            g.iter()
+                .copied()
+                .min_by(|a, b| (a - x).abs().total_cmp(&(b - x).abs()))
+                .unwrap_or(x)
+        };
+        let (nu_, nv_) = (near(&gu, u), near(&gv, v));
+        if let Ok(z) = s.evaluate(&[nu_], &[nv_], 0, 0) {
+            new_points.push([nu_, nv_, z[0]]);
+        }
+        (dev, i, j) = greville_deviation(&s);
+    }
+    Refinement {
+        surface: s,
+        insertions,
+        deviation: dev,
+        new_points,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bspline::KnotVector;
+
+    #[test]
+    fn refinement_reduces_deviation_and_keeps_the_surface() {
+        let kv = KnotVector::open_uniform(5, 4, 0.0, 1.0).unwrap();
+        // Control net of z = 4 (u - 1/2)^2 (v + 1): strongly curved Bezier net.
+        let g = greville_abscissae(&kv);
+        let mut c = Vec::new();
+        for &a in &g {
+            for &b in &g {
+                c.push(if (a - 0.5).abs() < 0.3 && (b - 0.5).abs() < 0.3 {
+                    1.0
+                } else {
+                    0.0
+                });
+            }
+        }
+        let s = TensorSurface::new(kv.clone(), kv, c, 1).unwrap();
+        let (d0, _, _) = greville_deviation(&s);
+        let r = refine(&s, 0.5 * d0, 4);
+        assert!(r.insertions >= 1);
+        assert!(r.deviation < d0);
+        assert_eq!(r.new_points.len(), r.insertions);
+        let u: Vec<f64> = (0..30).map(|k| (k as f64 * 0.618).fract()).collect();
+        let v: Vec<f64> = (0..30).map(|k| (k as f64 * 0.377).fract()).collect();
+        let a = s.derivatives(&u, &v, 2).unwrap();
+        let b = r.surface.derivatives(&u, &v, 2).unwrap();
+        for (x, y) in a.iter().zip(&b) {
+            assert!((x - y).abs() < 1e-10);
+        }
+    }
+}

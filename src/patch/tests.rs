@@ -1,0 +1,104 @@
+//! End-to-end checks of the pipeline against exact geometry.
+
+use super::*;
+
+fn sphere(n: usize, r: f64, c: Vec3) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let s = (1.0 - z * z).sqrt();
+            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
+            [c[0] + r * s * a.cos(), c[1] + r * s * a.sin(), c[2] + r * z]
+        })
+        .collect()
+}
+
+fn errors(pts: &[Vec3], res: &GeometryResult, r: f64, c: Vec3) -> (f64, f64, f64, f64) {
+    let (mut na, mut nmax, mut ha, mut hmax) = (0.0, 0.0f64, 0.0, 0.0f64);
+    for (p, g) in pts.iter().zip(&res.geometry) {
+        let e = [(p[0] - c[0]) / r, (p[1] - c[1]) / r, (p[2] - c[2]) / r];
+        let ang = dot(&e, &g.normal).clamp(-1.0, 1.0).acos();
+        let rel = (g.mean * r - 1.0).abs();
+        na += ang * ang;
+        ha += rel * rel;
+        nmax = nmax.max(ang);
+        hmax = hmax.max(rel);
+    }
+    let n = pts.len() as f64;
+    ((na / n).sqrt(), nmax, (ha / n).sqrt(), hmax)
+}
+
+#[test]
+fn sphere_accuracy_and_orientation() {
+    let (r, c) = (1.5, [0.3, -2.0, 1.0]);
+    let pts = sphere(4890, r, c);
+    let res = estimate(&pts, &Options::default()).unwrap();
+    let (n_rms, n_max, h_rms, h_max) = errors(&pts, &res, r, c);
+    eprintln!("sphere 4890: normals rms {n_rms:.3e} max {n_max:.3e}, H rms {h_rms:.3e} max {h_max:.3e}, patches {}", res.n_patches);
+    assert!(n_rms < 1e-5 && h_rms < 1.5e-3);
+    assert!(n_max < 10.0 * n_rms.max(1e-9) && h_max < 10.0 * h_rms.max(1e-9));
+    assert_eq!(res.n_components, 1);
+}
+
+#[test]
+fn thread_count_does_not_change_results() {
+    let pts = sphere(1500, 1.0, [0.0; 3]);
+    let a = estimate(&pts, &Options::default()).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .unwrap();
+    let b = pool.install(|| estimate(&pts, &Options::default()).unwrap());
+    assert_eq!(a.geometry, b.geometry);
+}
+
+#[test]
+fn every_mode_runs_and_inward_flips() {
+    let pts = sphere(1200, 1.0, [0.0; 3]);
+    for mode in [FitMode::LeastSquares, FitMode::Square, FitMode::Auto] {
+        for weights in [Weighting::Uniform, Weighting::Gaussian { sigma: 0.5 }] {
+            for evaluation in [Evaluation::Patch, Evaluation::Point] {
+                let mut o = Options::default();
+                o.fit.mode = mode;
+                o.weights = weights;
+                o.evaluation = evaluation;
+                let res = estimate(&pts, &o).unwrap();
+                let (n_rms, _, h_rms, _) = errors(&pts, &res, 1.0, [0.0; 3]);
+                eprintln!("{mode:?} {weights:?} {evaluation:?}: normals {n_rms:.2e} H {h_rms:.2e}");
+                assert!(
+                    n_rms < 1e-2 && h_rms < 5e-2,
+                    "{mode:?} {weights:?} {evaluation:?}"
+                );
+            }
+        }
+    }
+    let o = Options {
+        orientation: Orientation::Inward,
+        ..Options::default()
+    };
+    let res = estimate(&pts, &o).unwrap();
+    assert!(res.geometry.iter().all(|g| g.mean < 0.0));
+}
+
+#[test]
+fn invalid_input_is_refused() {
+    let pts = sphere(20, 1.0, [0.0; 3]);
+    assert!(
+        matches!(estimate(&pts, &Options::default()), Err(LbError::InvalidArgument { ref name, .. }) if name == "points")
+    );
+    let mut pts = sphere(200, 1.0, [0.0; 3]);
+    pts[3][1] = f64::NAN;
+    assert!(estimate(&pts, &Options::default()).is_err());
+    let o = Options {
+        overlap: 3,
+        ..Options::default()
+    };
+    assert!(
+        matches!(estimate(&sphere(200, 1.0, [0.0; 3]), &o), Err(LbError::InvalidArgument { ref name, .. }) if name == "overlap")
+    );
+    // Degenerate clouds give an error, not a panic.
+    let line: Vec<Vec3> = (0..100).map(|i| [i as f64, 0.0, 0.0]).collect();
+    assert!(estimate(&line, &Options::default()).is_err());
+    let same = vec![[1.0, 2.0, 3.0]; 100];
+    assert!(estimate(&same, &Options::default()).is_err());
+}
