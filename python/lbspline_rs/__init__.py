@@ -4,7 +4,8 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline
+from . import bspline, shapes
 from ._core import NumericalError, __version__
+from .geometry import Geometry, estimate_geometry
 
-__all__ = ["bspline", "NumericalError", "__version__"]
+__all__ = ["bspline", "shapes", "estimate_geometry", "Geometry", "NumericalError", "__version__"]

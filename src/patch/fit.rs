@@ -17,6 +17,7 @@
 use nalgebra::{DMatrix, DVector};
 
 use super::frame::ParamMap;
+use super::lsq::{weighted_lsq, Rows};
 use crate::bspline::{KnotVector, SurfaceDesign, TensorSurface};
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -75,60 +76,6 @@ fn uv_of(map: &ParamMap, xy: &[[f64; 2]]) -> (Vec<f64>, Vec<f64>) {
             (q[0], q[1])
         })
         .unzip()
-}
-
-/// Weighted normal equations `B^T W B c = B^T W z`; returns coefficients and `kappa_2(W^1/2 B)`.
-fn least_squares(d: &SurfaceDesign, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64)> {
-    let nc = d.n_u * d.n_v;
-    let nnz = (d.p + 1) * (d.q + 1);
-    let mut gf = vec![0.0f64; nc * nc];
-    let mut rhs = DVector::<f64>::zeros(nc);
-    let mut cols = vec![0usize; nnz];
-    for r in 0..d.rows() {
-        let vals = &d.values[r * nnz..(r + 1) * nnz];
-        for e in 0..nnz {
-            cols[e] = d.column(r, e);
-        }
-        for e1 in 0..nnz {
-            let wv = w[r] * vals[e1];
-            rhs[cols[e1]] += wv * z[r];
-            let row = &mut gf[cols[e1] * nc..(cols[e1] + 1) * nc];
-            for e2 in 0..nnz {
-                row[cols[e2]] += wv * vals[e2];
-            }
-        }
-    }
-    let g = DMatrix::<f64>::from_vec(nc, nc, gf); // symmetric: layout does not matter
-    let scale = g.diagonal().max();
-    if !(scale > 0.0) || !scale.is_finite() {
-        return None;
-    }
-    match g.clone().cholesky() {
-        Some(ch) => {
-            let c = ch.solve(&rhs);
-            // kappa(G) by power iteration (lambda_max) and inverse iteration (lambda_min).
-            let mut x = DVector::<f64>::from_fn(nc, |i, _| 1.0 + 0.1 * i as f64);
-            let mut lmax = 0.0;
-            for _ in 0..8 {
-                let y = &g * &x;
-                lmax = y.norm() / x.norm();
-                x = y / lmax.max(1e-300);
-            }
-            let mut x = DVector::<f64>::from_fn(nc, |i, _| if i % 2 == 0 { 1.0 } else { -0.7 });
-            let mut lmin_inv = 0.0;
-            for _ in 0..8 {
-                let y = ch.solve(&x);
-                lmin_inv = y.norm() / x.norm();
-                x = y / lmin_inv.max(1e-300);
-            }
-            let kappa = (lmax * lmin_inv).sqrt();
-            if c.iter().all(|v| v.is_finite()) && kappa.is_finite() {
-                return Some((c.as_slice().to_vec(), kappa));
-            }
-            svd_least_squares(d, z, w)
-        }
-        None => svd_least_squares(d, z, w),
-    }
 }
 
 /// Minimum-norm least squares by SVD of `W^1/2 B` (rank-deficient patches).
@@ -281,29 +228,39 @@ pub fn fit_height(
         }
     }
     // Least squares on the whole patch.
-    let lsq_at = |omega: f64| -> Option<(ParamMap, (Vec<f64>, f64))> {
+    let lsq_at = |omega: f64| -> Option<(ParamMap, (Vec<f64>, f64, f64))> {
         let map = ParamMap::fit(xy, omega)?;
+        let rows = Rows::new(&kv, xy.iter().map(|p| map.apply(p)));
+        if let Some(r) = weighted_lsq(&rows, z, w) {
+            return Some((map, r));
+        }
+        // Rank-deficient normal equations: minimum-norm solution by SVD.
         let (u, v) = uv_of(&map, xy);
         let d = SurfaceDesign::new(&kv, &kv, &u, &v, 0, 0).ok()?;
-        least_squares(&d, z, w).map(|r| (map, r))
+        let (c, k) = svd_least_squares(&d, z, w)?;
+        let res = (0..rows.len())
+            .map(|r| (rows.apply(r, &c) - z[r]).powi(2))
+            .sum::<f64>()
+            / rows.len() as f64;
+        Some((map, (c, k, res.sqrt())))
     };
-    let (map0, (c0, k0)) = lsq_at(0.0)?;
-    let (mut map, mut c, mut kappa, mut swept) = (map0, c0, k0, false);
+    let (map0, (c0, k0, r0)) = lsq_at(0.0)?;
+    let (mut map, mut c, mut kappa, mut res, mut swept) = (map0, c0, k0, r0, false);
     if kappa > opts.sweep_above && opts.sweep_steps >= 2 {
         swept = true;
         for s in 1..opts.sweep_steps {
             let omega = std::f64::consts::FRAC_PI_2 * s as f64 / opts.sweep_steps as f64;
-            if let Some((m, (cc, k))) = lsq_at(omega) {
+            if let Some((m, (cc, k, rr))) = lsq_at(omega) {
                 if k < kappa {
                     map = m;
                     c = cc;
                     kappa = k;
+                    res = rr;
                 }
             }
         }
     }
     let surface = TensorSurface::new(kv.clone(), kv, c, 1).ok()?;
-    let res = residual(&surface, &map, xy, z);
     Some(HeightFit {
         map,
         surface,

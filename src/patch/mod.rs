@@ -6,6 +6,7 @@
 
 pub mod fit;
 pub mod frame;
+pub mod lsq;
 pub mod orient;
 pub mod patching;
 pub mod refine;
@@ -69,8 +70,8 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
-            core_size: 6,
-            overlap: 30,
+            core_size: 4,
+            overlap: 34,
             fit: FitOptions {
                 degree: 4,
                 n_ctrl: 5,
@@ -80,7 +81,7 @@ impl Default for Options {
                 sigma_min_tol: 1e-8,
                 kappa_max: 1e4,
             },
-            weights: Weighting::Gaussian { sigma: 0.5 },
+            weights: Weighting::Gaussian { sigma: 0.35 },
             evaluation: Evaluation::Patch,
             refine_tol: 0.05,
             max_refine: 2,
@@ -290,15 +291,11 @@ fn process_patch(
                        i: usize|
      -> PointGeometry {
         let uv = map.apply(&xy[i]);
-        match surface.derivatives(&[uv[0]], &[uv[1]], 2) {
-            Ok(d) => {
-                let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
-                from_height(h[0], h[1], h[2], h[3], h[4])
-                    .map(|g| g.rotated(&rot))
-                    .unwrap_or(PointGeometry::NAN)
-            }
-            Err(_) => PointGeometry::NAN,
-        }
+        let d = lsq::height_at(surface, uv[0], uv[1]);
+        let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
+        from_height(h[0], h[1], h[2], h[3], h[4])
+            .map(|g| g.rotated(&rot))
+            .unwrap_or(PointGeometry::NAN)
     };
     let per_point = o.evaluation == Evaluation::Point
         && fit.least_squares

@@ -25,22 +25,10 @@ pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
     let gu = greville_abscissae(&s.tu);
     let gv = greville_abscissae(&s.tv);
     let (nu, nv) = s.shape();
-    let mut u = Vec::with_capacity(nu * nv);
-    let mut v = Vec::with_capacity(nu * nv);
-    for &a in &gu {
-        for &b in &gv {
-            u.push(a);
-            v.push(b);
-        }
-    }
-    let z = match s.evaluate(&u, &v, 0, 0) {
-        Ok(z) => z,
-        Err(_) => return (f64::NAN, 0, 0),
-    };
     let mut best = (0.0, 0, 0);
     for i in 0..nu {
         for j in 0..nv {
-            let d = (z[i * nv + j] - s.c[i * nv + j]).abs();
+            let d = (super::lsq::value_at(s, gu[i], gv[j]) - s.c[i * nv + j]).abs();
             if d > best.0 {
                 best = (d, i, j);
             }

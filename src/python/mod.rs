@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 mod bspline;
 mod convert;
 mod errors;
+mod geometry;
 
 pub use errors::NumericalError;
 
@@ -14,5 +15,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     m.add("NumericalError", m.py().get_type::<NumericalError>())?;
     bspline::register(m)?;
+    geometry::register(m)?;
     Ok(())
 }

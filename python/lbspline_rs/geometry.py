@@ -1,0 +1,237 @@
+"""Static differential geometry of a point cloud from localized B-spline patches (paper 3.1–3.4).
+
+:func:`estimate_geometry` partitions the cloud into compact core patches, extends each by its
+overlap, fits a (Gaussian-weighted) tensor-product B-spline height patch in the local PCA frame and
+evaluates the fundamental forms at every core point. Everything runs in Rust, rayon across
+patches, with the GIL released; results do not depend on the number of threads.
+"""
+
+from __future__ import annotations
+
+import operator
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _core
+from ._validate import as_float_array, as_points
+
+__all__ = ["estimate_geometry", "Geometry", "Quality"]
+
+Array = NDArray[np.float64]
+
+_MODES = ("lsq", "square", "auto")
+_WEIGHTS = ("gaussian", "uniform")
+_EVALUATE = ("patch", "point")
+_ORIENT = ("outward", "inward", "consistent")
+
+
+@dataclass(frozen=True)
+class Quality:
+    """Per-point record of the fit behind each point's geometry (all arrays of length N)."""
+
+    patch_index: NDArray[np.int64]
+    condition_number: Array
+    """``kappa_2`` of the (weighted) collocation matrix of the patch (estimated for least squares)."""
+    residual: Array
+    """RMS height residual of the patch fit, in the cloud's length units."""
+    least_squares: NDArray[np.bool_]
+    """The patch was fitted by least squares (always in mode 'lsq'; the fallback in 'square'/'auto')."""
+    swept: NDArray[np.bool_]
+    """A rotation sweep was run (kappa at omega = 0 exceeded ``sweep_above``)."""
+    refinements: NDArray[np.int64]
+    """Knot insertions of the Greville refinement of the patch (0: not needed)."""
+    ok: NDArray[np.bool_]
+    """False where the patch was degenerate; the geometry there is NaN."""
+
+
+@dataclass(frozen=True)
+class Geometry:
+    """Per-point geometry; ``H = (k1 + k2) / 2`` is positive on a sphere with outward normals."""
+
+    normals: Array
+    mean_curvature: Array
+    gaussian_curvature: Array
+    principal_curvatures: Array
+    principal_directions: Array
+    quality: Quality
+    n_patches: int
+    n_components: int
+
+    def __len__(self) -> int:
+        return int(self.normals.shape[0])
+
+
+def _int(value: Any, name: str, low: int) -> int:
+    try:
+        out = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{name}: expected an integer, got {value!r}") from None
+    if out < low:
+        raise ValueError(f"{name}: must be >= {low}, got {out}")
+    return int(out)
+
+
+def _float(value: Any, name: str, positive: bool = True) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a real number, got {value!r}") from None
+    if not np.isfinite(out) or (positive and out <= 0):
+        raise ValueError(f"{name}: must be a {'positive ' if positive else ''}finite number, got {value!r}")
+    return out
+
+
+def _choice(value: Any, name: str, options: tuple[str, ...]) -> str:
+    if not isinstance(value, str) or value not in options:
+        raise ValueError(f"{name}: expected one of {options}, got {value!r}")
+    return value
+
+
+def estimate_geometry(
+    points: Any,
+    *,
+    core_size: int = 4,
+    overlap: int = 34,
+    degree: int = 4,
+    n_ctrl: int | None = None,
+    mode: str = "lsq",
+    weights: str | None = "gaussian",
+    sigma: float = 0.35,
+    evaluate: str = "patch",
+    refine_tol: float = 0.05,
+    max_refine: int = 2,
+    orient: Any = "outward",
+    sweep_above: float | None = None,
+    sweep_steps: int = 12,
+    sigma_min_tol: float = 1e-8,
+    kappa_max: float = 1e4,
+) -> Geometry:
+    """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        Samples of a smooth surface (any float dtype or layout; NaN/inf refused).
+    core_size : int
+        Target number of points per core patch (paper ``m_c``). Cores are the Voronoi cells of seeds
+        placed along an advancing front, so they are compact and their sizes vary around this.
+    overlap : int
+        Points added to each core from around its center (paper ``m_b``); a patch must hold at least
+        the ``n_ctrl**2`` unknowns of the fit, so ``overlap >= n_ctrl**2 - 1``.
+    degree : int
+        B-spline degree in u and v. The default 4 reproduces quartic height terms; with degree 3 the
+        mean-curvature error on the sphere is about 2e-3 at N = 4890 (see ``benchmarks``), above
+        the issue's 1.5e-3 target.
+    n_ctrl : int, optional
+        Control points per direction (default ``degree + 1``: one Bézier element per patch).
+    mode : {'lsq', 'square', 'auto'}
+        'lsq': weighted least squares over the whole patch. 'square': the paper's square
+        interpolation on ``n_ctrl**2`` points with the rotation sweep (section 3.3), falling back
+        to least squares when ``sigma_min < sigma_min_tol``. 'auto': square where its best
+        condition number is at most ``kappa_max``, least squares elsewhere.
+    weights : {'gaussian', 'uniform'} or None
+        Gaussian weights ``exp(-d^2 / (2 (sigma rho)^2))`` of the distance ``d`` to the evaluation
+        point (``rho``: patch radius) — the default, needed for stable curvature flows — or none.
+    sigma : float
+        Width of the Gaussian relative to the patch radius.
+    evaluate : {'patch', 'point'}
+        'patch': one fit per patch weighted around its center, evaluated at every core point (the
+        paper). 'point': one Gaussian-weighted fit per core point, centred on it.
+    refine_tol, max_refine :
+        Greville-deviation refinement (section 3.4): knots are inserted while the deviation exceeds
+        ``refine_tol`` times the patch diameter (at most ``max_refine`` times). Knot insertion does
+        not change the surface, so it does not change the static geometry.
+    orient : 'outward' | 'inward' | 'consistent' | (3,) viewpoint | (N, 3) reference normals
+        Normals are made consistent across the patch graph and then outward (or inward) by the
+        signed volume of each connected component; a viewpoint turns every normal towards it;
+        reference normals choose each normal's side.
+    sweep_above, sweep_steps : rotations ``omega in [0, pi/2)`` (``sweep_steps`` of them) are tried
+        only where the condition number at ``omega = 0`` exceeds ``sweep_above`` (a quarter turn
+        leaves it unchanged). Default: 1e3 for 'square'/'auto' (cuts the normal error ~12x on the
+        ellipsoid), never for 'lsq' (where it changes little).
+
+    Returns
+    -------
+    Geometry
+    """
+    pts = as_points(points, "points")
+    degree = _int(degree, "degree", 1)
+    n_ctrl = degree + 1 if n_ctrl is None else _int(n_ctrl, "n_ctrl", 1)
+    core_size = _int(core_size, "core_size", 1)
+    overlap = _int(overlap, "overlap", 0)
+    mode = _choice(mode, "mode", _MODES)
+    weights = _choice("uniform" if weights is None else weights, "weights", _WEIGHTS)
+    evaluate = _choice(evaluate, "evaluate", _EVALUATE)
+    sigma = _float(sigma, "sigma")
+    refine_tol = _float(refine_tol, "refine_tol")
+    max_refine = _int(max_refine, "max_refine", 0)
+    sweep_steps = _int(sweep_steps, "sweep_steps", 1)
+    if sweep_above is None:
+        sweep_above = np.inf if mode == "lsq" else 1e3
+    try:
+        sweep_above = float(sweep_above)
+    except (TypeError, ValueError):
+        raise ValueError(f"sweep_above: expected a real number or None, got {sweep_above!r}") from None
+    if np.isnan(sweep_above):
+        raise ValueError("sweep_above: must not be NaN")
+    sigma_min_tol = _float(sigma_min_tol, "sigma_min_tol", positive=False)
+    kappa_max = _float(kappa_max, "kappa_max")
+    viewpoint = None
+    reference = None
+    if isinstance(orient, str):
+        orient_kind = _choice(orient, "orient", _ORIENT)
+    elif orient is None:
+        orient_kind = "consistent"
+    else:
+        arr = as_float_array(orient, "orient")
+        if arr.shape == (3,):
+            orient_kind, viewpoint = "viewpoint", arr
+        elif arr.shape == pts.shape:
+            orient_kind, reference = "reference", arr
+        else:
+            raise ValueError(
+                f"orient: expected 'outward', 'inward', 'consistent', a (3,) viewpoint or ({pts.shape[0]}, 3) "
+                f"reference normals, got an array of shape {arr.shape}"
+            )
+    raw = _core.estimate_geometry(
+        pts,
+        core_size,
+        overlap,
+        degree,
+        n_ctrl,
+        mode,
+        weights,
+        sigma,
+        evaluate,
+        refine_tol,
+        max_refine,
+        orient_kind,
+        viewpoint=viewpoint,
+        reference=reference,
+        sweep_above=sweep_above,
+        sweep_steps=sweep_steps,
+        sigma_min_tol=sigma_min_tol,
+        kappa_max=kappa_max,
+    )
+    quality = Quality(
+        patch_index=raw["patch_index"],
+        condition_number=raw["condition_number"],
+        residual=raw["residual"],
+        least_squares=raw["least_squares"],
+        swept=raw["swept"],
+        refinements=raw["refinements"],
+        ok=raw["ok"],
+    )
+    return Geometry(
+        normals=raw["normals"],
+        mean_curvature=raw["mean_curvature"],
+        gaussian_curvature=raw["gaussian_curvature"],
+        principal_curvatures=raw["principal_curvatures"],
+        principal_directions=raw["principal_directions"],
+        quality=quality,
+        n_patches=int(raw["n_patches"]),
+        n_components=int(raw["n_components"]),
+    )

@@ -1,0 +1,177 @@
+//! Bindings of the static geometry (`lbspline_rs.geometry.estimate_geometry` wraps this).
+
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::convert::{array, vec1, vec2};
+use super::errors::IntoPyResult;
+use crate::geometry::Vec3;
+use crate::patch::fit::FitMode;
+use crate::patch::{estimate, Evaluation, Options, Orientation, Weighting};
+
+fn rows3(data: Vec<f64>) -> Vec<Vec3> {
+    data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+}
+
+/// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
+#[pyfunction]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4))]
+#[allow(clippy::too_many_arguments)]
+fn estimate_geometry<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    core_size: usize,
+    overlap: usize,
+    degree: usize,
+    n_ctrl: usize,
+    mode: &str,
+    weights: &str,
+    sigma: f64,
+    evaluate: &str,
+    refine_tol: f64,
+    max_refine: usize,
+    orient: &str,
+    viewpoint: Option<PyReadonlyArray1<'py, f64>>,
+    reference: Option<PyReadonlyArray2<'py, f64>>,
+    sweep_above: f64,
+    sweep_steps: usize,
+    sigma_min_tol: f64,
+    kappa_max: f64,
+) -> PyResult<Bound<'py, PyDict>> {
+    let (data, cols) = vec2(&points);
+    if cols != 3 {
+        return Err(PyValueError::new_err(format!(
+            "points: expected an (N, 3) array, got {cols} columns"
+        )));
+    }
+    let pts = rows3(data);
+    let mode = match mode {
+        "lsq" => FitMode::LeastSquares,
+        "square" => FitMode::Square,
+        "auto" => FitMode::Auto,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "mode: expected 'lsq', 'square' or 'auto', got {other:?}"
+            )))
+        }
+    };
+    let weights = match weights {
+        "gaussian" => Weighting::Gaussian { sigma },
+        "uniform" => Weighting::Uniform,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "weights: expected 'gaussian' or 'uniform', got {other:?}"
+            )))
+        }
+    };
+    let evaluation = match evaluate {
+        "patch" => Evaluation::Patch,
+        "point" => Evaluation::Point,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "evaluate: expected 'patch' or 'point', got {other:?}"
+            )))
+        }
+    };
+    let orientation = match orient {
+        "outward" => Orientation::Outward,
+        "inward" => Orientation::Inward,
+        "consistent" => Orientation::Consistent,
+        "viewpoint" => {
+            let v = viewpoint.map(|v| vec1(&v)).unwrap_or_default();
+            if v.len() != 3 {
+                return Err(PyValueError::new_err(
+                    "orient: a viewpoint needs 3 coordinates",
+                ));
+            }
+            Orientation::Viewpoint([v[0], v[1], v[2]])
+        }
+        "reference" => {
+            let r = reference
+                .ok_or_else(|| PyValueError::new_err("orient: reference normals missing"))?;
+            let (d, c) = vec2(&r);
+            if c != 3 {
+                return Err(PyValueError::new_err(format!(
+                    "orient: reference normals must have 3 columns, got {c}"
+                )));
+            }
+            Orientation::Reference(rows3(d))
+        }
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "orient: unknown orientation {other:?}"
+            )))
+        }
+    };
+    let mut o = Options::default();
+    o.core_size = core_size;
+    o.overlap = overlap;
+    o.fit.degree = degree;
+    o.fit.n_ctrl = n_ctrl;
+    o.fit.mode = mode;
+    o.fit.sweep_above = sweep_above;
+    o.fit.sweep_steps = sweep_steps;
+    o.fit.sigma_min_tol = sigma_min_tol;
+    o.fit.kappa_max = kappa_max;
+    o.weights = weights;
+    o.evaluation = evaluation;
+    o.refine_tol = refine_tol;
+    o.max_refine = max_refine;
+    o.orientation = orientation;
+    let res = py.detach(|| estimate(&pts, &o)).py_err()?;
+    let n = pts.len();
+    let mut normals = Vec::with_capacity(3 * n);
+    let mut dirs = Vec::with_capacity(6 * n);
+    let mut kk = Vec::with_capacity(2 * n);
+    let (mut h, mut k) = (Vec::with_capacity(n), Vec::with_capacity(n));
+    for g in &res.geometry {
+        normals.extend_from_slice(&g.normal);
+        dirs.extend_from_slice(&g.d1);
+        dirs.extend_from_slice(&g.d2);
+        kk.extend_from_slice(&[g.k1, g.k2]);
+        h.push(g.mean);
+        k.push(g.gaussian);
+    }
+    let q = &res.quality;
+    let out = PyDict::new(py);
+    out.set_item("normals", array(py, normals, &[n, 3])?)?;
+    out.set_item("mean_curvature", array(py, h, &[n])?)?;
+    out.set_item("gaussian_curvature", array(py, k, &[n])?)?;
+    out.set_item("principal_curvatures", array(py, kk, &[n, 2])?)?;
+    out.set_item("principal_directions", array(py, dirs, &[n, 2, 3])?)?;
+    out.set_item(
+        "patch_index",
+        array(py, q.iter().map(|x| x.patch as i64).collect(), &[n])?,
+    )?;
+    out.set_item(
+        "condition_number",
+        array(py, q.iter().map(|x| x.kappa).collect(), &[n])?,
+    )?;
+    out.set_item(
+        "residual",
+        array(py, q.iter().map(|x| x.residual).collect(), &[n])?,
+    )?;
+    out.set_item(
+        "least_squares",
+        array(py, q.iter().map(|x| x.least_squares).collect(), &[n])?,
+    )?;
+    out.set_item(
+        "swept",
+        array(py, q.iter().map(|x| x.swept).collect(), &[n])?,
+    )?;
+    out.set_item(
+        "refinements",
+        array(py, q.iter().map(|x| x.refinements as i64).collect(), &[n])?,
+    )?;
+    out.set_item("ok", array(py, q.iter().map(|x| x.ok).collect(), &[n])?)?;
+    out.set_item("n_patches", res.n_patches)?;
+    out.set_item("n_components", res.n_components)?;
+    Ok(out)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
+    Ok(())
+}
