@@ -20,14 +20,14 @@ import lbspline_rs as lb
 from lbspline_rs import shapes
 
 NS = (948, 1806, 2964, 3816, 4890)
-CORES = (1, 2, 4, 6, 9, 12, 16)
+CORES = (2, 4, 6, 8, 12, 16, 24)
 SETTINGS = {  # name -> estimate_geometry keywords
     "default (deg 4, gaussian)": {},
     "deg 4, unweighted": {"weights": None},
-    "deg 3, gaussian": {"degree": 3, "overlap": 24},
-    "deg 3, unweighted": {"degree": 3, "overlap": 24, "weights": None},
-    "deg 3, square + sweep": {"degree": 3, "overlap": 24, "mode": "square", "sweep_above": 0.0},
-    "deg 3, square, no sweep": {"degree": 3, "overlap": 24, "mode": "square", "sweep_above": np.inf},
+    "deg 3, gaussian": {"degree": 3, "overlap": 20},
+    "deg 3, unweighted": {"degree": 3, "overlap": 20, "weights": None},
+    "deg 3, square + sweep": {"degree": 3, "overlap": 20, "mode": "square", "sweep_above": 0.0},
+    "deg 3, square, no sweep": {"degree": 3, "overlap": 20, "mode": "square", "sweep_above": np.inf},
 }
 
 
@@ -50,6 +50,7 @@ def errors(s: shapes.Shape, geo: lb.Geometry) -> dict[str, float]:
         "H_max": float(np.abs(h).max()),
         "K_rms": float(np.sqrt(np.mean(k**2))),
         "median_kappa": float(np.median(geo.quality.condition_number)),
+        "mean_core": float(len(geo) / geo.n_patches),
     }
 
 
@@ -69,7 +70,7 @@ def main() -> None:
             for setting, kw in SETTINGS.items():
                 if setting.startswith("default"):
                     continue
-                rows.append({"shape": name, "N": n, "setting": setting, "core_size": 6,
+                rows.append({"shape": name, "N": n, "setting": setting, "core_size": 8,
                              **errors(s, lb.estimate_geometry(s.points, **kw))})
             print(name, n, "done", flush=True)
     with open(out / "accuracy.csv", "w", newline="") as f:
@@ -93,18 +94,18 @@ def main() -> None:
         axes[1, j].set_title(f"{name}: H relative RMS")
         axes[1, j].set_xlabel("core size $m_c$")
     axes[0, 0].legend(fontsize=8)
-    fig.suptitle("lbspline_rs defaults (degree 4, Gaussian-weighted least squares, overlap 30)")
+    fig.suptitle("lbspline_rs defaults (degree 4, Gaussian-weighted least squares, overlap 30, sigma 0.35)")
     fig.savefig(out / "accuracy.png", dpi=120)
 
     # Summary at N = 4890, core size 6, and convergence orders of the default.
     print(f"\n{'shape':10s} {'setting':28s} {'normal rms':>11s} {'normal max':>11s} {'H rms':>10s} {'H max':>10s} {'K rms':>10s}")
     for r in rows:
-        if r["N"] == 4890 and r["core_size"] == 6:
+        if r["N"] == 4890 and r["core_size"] == 8:
             print(f"{r['shape']:10s} {r['setting']:28s} {r['normal_rms']:11.2e} {r['normal_max']:11.2e} "
                   f"{r['H_rms']:10.2e} {r['H_max']:10.2e} {r['K_rms']:10.2e}")
     h = 1 / np.sqrt(np.array(NS, float))
     for name in ("sphere", "ellipsoid", "torus"):
-        sel = [r for r in rows if r["shape"] == name and r["core_size"] == 6 and r["setting"].startswith("default")]
+        sel = [r for r in rows if r["shape"] == name and r["core_size"] == 8 and r["setting"].startswith("default")]
         pn = np.polyfit(np.log(h), np.log([r["normal_rms"] for r in sel]), 1)[0]
         ph = np.polyfit(np.log(h), np.log([r["H_rms"] for r in sel]), 1)[0]
         print(f"order {name:10s} normals {pn:5.2f}  H {ph:5.2f}")

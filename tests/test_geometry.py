@@ -129,7 +129,8 @@ def test_quality_record_and_patches():
     q = geo.quality
     assert q.patch_index.shape == (3000,) and q.patch_index.max() + 1 == geo.n_patches
     sizes = np.bincount(q.patch_index)
-    assert sizes.min() >= 1 and 3 <= sizes.mean() <= 10  # every point in exactly one core
+    # Every point in exactly one core; cores hold core_size points on average.
+    assert sizes.min() >= 1 and 0.8 * 8 <= sizes.mean() <= 1.2 * 8, sizes.mean()
     assert np.all(q.ok) and np.all(q.least_squares) and np.all(np.isfinite(q.condition_number))
     assert np.all(q.residual >= 0) and np.all(q.residual < 1e-5)
 
@@ -242,3 +243,23 @@ def test_convergence_orders(name):
     p_n = order(N_STUDY, [e["n_rms"] for e in es])
     p_h = order(N_STUDY, [e["h_rms"] for e in es])
     assert p_n >= 3 and p_h >= 2, (p_n, p_h, es)
+
+
+def test_torus_orientation_everywhere_including_inner_equator():
+    for n in (948, 4890, 20000):
+        s = shapes.torus(n, 1.0, 0.3)
+        geo = lb.estimate_geometry(s.points)
+        dots = np.einsum("ij,ij->i", geo.normals, s.normals)
+        assert dots.min() > 0.99, (n, dots.min())  # no flipped or tilted normals anywhere
+        inner = np.hypot(s.points[:, 0], s.points[:, 1]) < 0.75
+        assert np.all(geo.gaussian_curvature[inner] < 0)
+
+
+def test_refinement_inserts_knots_without_changing_geometry():
+    s = shapes.ellipsoid(1500, 2.0, 1.0, 1.5)
+    plain = lb.estimate_geometry(s.points, refine_tol=1e3)
+    refined = lb.estimate_geometry(s.points, refine_tol=1e-6, max_refine=3)
+    assert (plain.quality.refinements == 0).all()
+    assert (refined.quality.refinements > 0).mean() > 0.5
+    np.testing.assert_allclose(refined.mean_curvature, plain.mean_curvature, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(refined.normals, plain.normals, atol=1e-10)

@@ -93,8 +93,8 @@ def _choice(value: Any, name: str, options: tuple[str, ...]) -> str:
 def estimate_geometry(
     points: Any,
     *,
-    core_size: int = 4,
-    overlap: int = 34,
+    core_size: int = 8,
+    overlap: int = 30,
     degree: int = 4,
     n_ctrl: int | None = None,
     mode: str = "lsq",

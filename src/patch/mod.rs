@@ -70,8 +70,8 @@ pub struct Options {
 impl Default for Options {
     fn default() -> Self {
         Options {
-            core_size: 4,
-            overlap: 34,
+            core_size: 8,
+            overlap: 30,
             fit: FitOptions {
                 degree: 4,
                 n_ctrl: 5,
@@ -279,7 +279,8 @@ fn process_patch(
     gaussian(&mut w, &pts, &center, o.weights, rho);
     let unknowns = o.fit.unknowns();
     let square_set: Option<Vec<usize>> =
-        (n_core <= unknowns && pts.len() >= unknowns).then(|| (0..unknowns).collect());
+        (o.fit.mode != FitMode::LeastSquares && n_core <= unknowns && pts.len() >= unknowns)
+            .then(|| (0..unknowns).collect());
     let fit = match fit_height(&xy, &z, &w, square_set.as_deref(), &o.fit) {
         Some(f) => f,
         None => return fail(frame.axes[2]),

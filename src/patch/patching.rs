@@ -21,9 +21,11 @@ use crate::geometry::Vec3;
 
 pub type Tree = ImmutableKdTree<f64, u32, 3, 32>;
 
-/// Seeds per core: with seeds spaced by the radius of their `cover` nearest points the Voronoi
-/// cells hold about `cover / COVER_PER_CORE` points (hexagonal packing: `pi / (sqrt(3)/2 * 1.15^2)`).
-const COVER_PER_CORE: f64 = 2.75;
+/// Seeds that cover their `cover` nearest points leave Voronoi cells of about
+/// `cover / COVER_PER_CORE + COVER_OFFSET` points (measured on spheres and tori, N = 5e3..1e5;
+/// hexagonal packing alone would give `pi / (sqrt(3)/2 * 1.15^2) ~ 2.75` per point).
+const COVER_PER_CORE: f64 = 2.41;
+const COVER_OFFSET: f64 = 0.5;
 
 #[derive(Debug, Clone)]
 pub struct Patches {
@@ -61,7 +63,7 @@ fn nn(tree: &Tree, q: &Vec3, k: usize) -> Vec<u32> {
 /// Seeds along an advancing front (sequential and deterministic).
 fn seeds(points: &[Vec3], tree: &Tree, core_size: usize) -> Vec<u32> {
     let n = points.len();
-    let cover = ((core_size as f64 * COVER_PER_CORE).round() as usize).clamp(1, n);
+    let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
     let ring = (2 * cover + 4).min(n);
     let mut covered = vec![false; n];
     let mut queued = vec![false; n];

@@ -20,15 +20,34 @@ pub struct Refinement {
     pub new_points: Vec<[f64; 3]>,
 }
 
-/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)`.
+/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)` (basis rows at the abscissae are
+/// computed once per direction).
 pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
-    let gu = greville_abscissae(&s.tu);
-    let gv = greville_abscissae(&s.tv);
-    let (nu, nv) = s.shape();
+    const W: usize = crate::bspline::MAX_DEGREE + 1;
+    let rows = |kv: &crate::bspline::KnotVector| -> Vec<(usize, [f64; W])> {
+        greville_abscissae(kv)
+            .into_iter()
+            .map(|g| {
+                let span = kv.find_span(g);
+                let mut b = [0.0; W];
+                crate::bspline::basis_values_at(kv, span, g, &mut b);
+                (span, b)
+            })
+            .collect()
+    };
+    let (ru, rv) = (rows(&s.tu), rows(&s.tv));
+    let (p, q) = (s.tu.degree(), s.tv.degree());
+    let nv = s.tv.n_coef();
     let mut best = (0.0, 0, 0);
-    for i in 0..nu {
-        for j in 0..nv {
-            let d = (super::lsq::value_at(s, gu[i], gv[j]) - s.c[i * nv + j]).abs();
+    for (i, (su, bu)) in ru.iter().enumerate() {
+        for (j, (sv, bv)) in rv.iter().enumerate() {
+            let mut z = 0.0;
+            for a in 0..=p {
+                for b in 0..=q {
+                    z += bu[a] * bv[b] * s.c[(su - p + a) * nv + (sv - q + b)];
+                }
+            }
+            let d = (z - s.c[i * nv + j]).abs();
             if d > best.0 {
                 best = (d, i, j);
             }

@@ -60,6 +60,9 @@ fn every_mode_runs_and_inward_flips() {
             for evaluation in [Evaluation::Patch, Evaluation::Point] {
                 let mut o = Options::default();
                 o.fit.mode = mode;
+                if mode != FitMode::LeastSquares {
+                    o.fit.sweep_above = 1e3; // the Python default for square systems
+                }
                 o.weights = weights;
                 o.evaluation = evaluation;
                 let res = estimate(&pts, &o).unwrap();
