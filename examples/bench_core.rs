@@ -1,5 +1,6 @@
-// cargo run --release --example bench_core -- N
-use lbspline_rs::patch::{estimate, Options};
+// Timing of the Rust core without Python: cargo run --release --example bench_core -- N
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use lbspline_rs::patch::{estimate, patching, Options};
 fn main() {
     let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(100_000);
     let pts: Vec<[f64; 3]> = (0..n)
@@ -11,6 +12,17 @@ fn main() {
         })
         .collect();
     let t = std::time::Instant::now();
+    let tree: patching::Tree = ImmutableKdTree::new_from_slice(&pts);
+    let t_tree = t.elapsed().as_secs_f64();
+    let p = patching::build(&pts, &tree, Options::default().core_size);
+    let t_patch = t.elapsed().as_secs_f64() - t_tree;
+    let t = std::time::Instant::now();
     let r = estimate(&pts, &Options::default()).unwrap();
-    println!("n={n} patches={} {:.3}s", r.n_patches, t.elapsed().as_secs_f64());
+    println!(
+        "n={n} patches={} total {:.3}s (tree {:.3}s, patching {:.3}s)",
+        r.n_patches.max(p.len()),
+        t.elapsed().as_secs_f64(),
+        t_tree,
+        t_patch
+    );
 }

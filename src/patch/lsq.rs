@@ -168,7 +168,6 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     if !(diag_max > 0.0) || !diag_max.is_finite() {
         return None;
     }
-    let upper = g.clone();
     if !factor(&mut g, nc, 1e-14 * diag_max) {
         return None;
     }
@@ -177,24 +176,23 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     if !c.iter().all(|x| x.is_finite()) {
         return None;
     }
-    // kappa(G): lambda_max by power iteration on the symmetric upper triangle, lambda_min by
-    // inverse iteration with the factor; kappa_2(W^1/2 B) = sqrt(kappa(G)).
-    let matvec = |x: &[f64], y: &mut [f64]| {
-        y.fill(0.0);
+    // kappa(G): lambda_max by power iteration with G x = L (L^T x), lambda_min by inverse
+    // iteration with the factor; kappa_2(W^1/2 B) = sqrt(kappa(G)).
+    let mut scratch = vec![0.0f64; nc];
+    let mut matvec = |x: &[f64], y: &mut [f64]| {
+        let t = &mut scratch[..];
+        for (k, tk) in t.iter_mut().enumerate() {
+            *tk = (k..nc).map(|i| g[i * nc + k] * x[i]).sum();
+        }
         for i in 0..nc {
-            y[i] += upper[i * nc + i] * x[i];
-            for j in i + 1..nc {
-                let a = upper[i * nc + j];
-                y[i] += a * x[j];
-                y[j] += a * x[i];
-            }
+            y[i] = dot(&g[i * nc..i * nc + i + 1], &t[..i + 1]);
         }
     };
     let norm = |x: &[f64]| x.iter().map(|a| a * a).sum::<f64>().sqrt();
     let mut x: Vec<f64> = (0..nc).map(|i| 1.0 + 0.1 * i as f64).collect();
     let mut y = vec![0.0; nc];
     let mut lmax = 0.0;
-    for _ in 0..4 {
+    for _ in 0..3 {
         matvec(&x, &mut y);
         lmax = norm(&y) / norm(&x);
         let s = norm(&y);
@@ -206,7 +204,7 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
         .map(|i| if i % 2 == 0 { 1.0 } else { -0.7 })
         .collect();
     let mut lmin_inv = 0.0;
-    for _ in 0..3 {
+    for _ in 0..2 {
         let n0 = norm(&x);
         solve(&g, nc, &mut x);
         let n1 = norm(&x);
