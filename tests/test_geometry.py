@@ -263,3 +263,40 @@ def test_refinement_inserts_knots_without_changing_geometry():
     assert (refined.quality.refinements > 0).mean() > 0.5
     np.testing.assert_allclose(refined.mean_curvature, plain.mean_curvature, rtol=1e-8, atol=1e-10)
     np.testing.assert_allclose(refined.normals, plain.normals, atol=1e-10)
+
+
+def test_plane_has_zero_curvature_and_consistent_normals():
+    x, y = _sunflower(2000, 1.0)
+    pts = np.stack([x, y, 0.3 * x - 0.2 * y + 1.0], axis=1)
+    geo = lb.estimate_geometry(pts, orient="consistent")
+    n = np.array([-0.3, 0.2, 1.0]) / np.linalg.norm([-0.3, 0.2, 1.0])
+    d = geo.normals @ n
+    assert np.all(np.abs(np.abs(d) - 1) < 1e-9) and (np.all(d > 0) or np.all(d < 0))
+    assert np.abs(geo.mean_curvature).max() < 1e-6 and np.abs(geo.gaussian_curvature).max() < 1e-6
+
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+    from hypothesis.extra.numpy import arrays
+except ImportError:  # pragma: no cover
+    given = None
+
+if given is not None:
+
+    @settings(max_examples=25, deadline=None)
+    @given(
+        arrays(np.float64, st.tuples(st.integers(1, 120), st.just(3)),
+               elements=st.floats(-1e3, 1e3, allow_nan=False, width=32)),
+        st.integers(1, 12),
+        st.sampled_from(["lsq", "square", "auto"]),
+    )
+    def test_arbitrary_clouds_never_crash(pts, core_size, mode):
+        """Any finite cloud gives a Geometry or a ValueError/NumericalError, never a crash."""
+        try:
+            geo = lb.estimate_geometry(pts, core_size=core_size, mode=mode)
+        except (ValueError, lb.NumericalError):
+            return
+        assert geo.normals.shape == pts.shape
+        ok = geo.quality.ok
+        assert np.all(np.isfinite(geo.mean_curvature[ok]))
