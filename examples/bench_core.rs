@@ -2,7 +2,10 @@
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use lbspline_rs::patch::{estimate, patching, Options};
 fn main() {
-    let n: usize = std::env::args().nth(1).and_then(|s| s.parse().ok()).unwrap_or(100_000);
+    let n: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000);
     let pts: Vec<[f64; 3]> = (0..n)
         .map(|i| {
             let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;

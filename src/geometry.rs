@@ -6,6 +6,8 @@
 //! normal, so a sphere with outward normals has `H = (k1 + k2) / 2 = 1/r > 0`. With `L, M, N`
 //! taken against `n` as in the paper this is `H = -(EN - 2FM + GL) / (2(EG - F^2))`.
 
+#![allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > tol)` is also true for NaN
+
 pub type Vec3 = [f64; 3];
 
 #[inline]

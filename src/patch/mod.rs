@@ -4,6 +4,9 @@
 //! Rayon runs across patches; every patch is computed independently and collected in order, so the
 //! results do not depend on the number of threads.
 
+// `!(x > tol)` is deliberate: it is also true for NaN. Index loops mirror the paper's sums.
+#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop, clippy::type_complexity)]
+
 pub mod fit;
 pub mod frame;
 pub mod lsq;
