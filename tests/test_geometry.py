@@ -300,3 +300,16 @@ if given is not None:
         assert geo.normals.shape == pts.shape
         ok = geo.quality.ok
         assert np.all(np.isfinite(geo.mean_curvature[ok]))
+
+
+def test_principal_curvatures_and_directions_on_torus_and_ellipsoid():
+    for s in (shapes.torus(4890, 1.0, 0.3), shapes.ellipsoid(4890, 2.0, 1.0, 1.5)):
+        geo = lb.estimate_geometry(s.points)
+        rel = (geo.principal_curvatures - s.principal_curvatures) / np.abs(s.mean_curvature)[:, None]
+        assert np.sqrt(np.mean(rel**2)) < 5e-3
+        sep = (s.principal_curvatures[:, 0] - s.principal_curvatures[:, 1]) > 0.05  # not umbilic
+        align = np.abs(np.einsum("ni,ni->n", geo.principal_directions[sep, 0], s.principal_directions[sep, 0]))
+        assert np.percentile(1 - align, 99) < 1e-4
+        d = geo.principal_directions
+        assert np.abs(np.einsum("ni,ni->n", d[:, 0], geo.normals)).max() < 1e-10
+        assert np.abs(np.einsum("ni,ni->n", d[:, 0], d[:, 1])).max() < 1e-10
