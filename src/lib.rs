@@ -1,11 +1,13 @@
 //! lbspline_rs: localized tensor-product B-spline patches for point-cloud geometry and evolution.
 //!
-//! The numerical core (`bspline`, and later `patch`, `evolve`, `geometry`) is plain Rust; the
-//! PyO3 bindings live in `python` behind the `python` cargo feature that maturin enables.
+//! The numerical core (`bspline`, `patch`, `geometry`, `linalg`) is plain Rust; the PyO3 bindings
+//! live in `python` behind the `python` cargo feature that maturin enables.
 
 pub mod bspline;
 pub mod error;
+pub mod geometry;
 pub mod linalg;
+pub mod patch;
 
 #[cfg(feature = "python")]
 mod python;

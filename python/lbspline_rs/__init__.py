@@ -4,10 +4,11 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline, selfcheck
+from . import bspline, selfcheck, shapes
 from ._core import NumericalError, __version__
+from .geometry import Geometry, estimate_geometry
 
-__all__ = ["bspline", "selfcheck", "NumericalError", "__version__"]
+__all__ = ["bspline", "selfcheck", "shapes", "estimate_geometry", "Geometry", "NumericalError", "__version__"]
 
 _LAZY_SUBMODULES = ("io", "plotting")  # optional dependencies (plyfile, matplotlib): imported on first use
 

@@ -1,9 +1,12 @@
 # Hand-written stubs for the Rust extension; checked in CI with `python -m mypy.stubtest lbspline_rs._core`.
+from typing import Any
+
 import numpy as np
 from numpy.typing import NDArray
 
 __version__: str
 __all__ = [
+    "estimate_geometry",
     "NumericalError",
     "__version__",
     "basis",
@@ -90,3 +93,25 @@ def surface_insert_knot(
     u: float | None = None,
     v: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+# --- Static geometry (src/python/geometry.rs) ---
+def estimate_geometry(
+    points: NDArray[np.float64],
+    core_size: int,
+    overlap: int,
+    degree: int,
+    n_ctrl: int,
+    mode: str,
+    weights: str,
+    sigma: float,
+    evaluate: str,
+    refine_tol: float,
+    max_refine: int,
+    orient: str,
+    viewpoint: NDArray[np.float64] | None = None,
+    reference: NDArray[np.float64] | None = None,
+    sweep_above: float = 1e8,
+    sweep_steps: int = 12,
+    sigma_min_tol: float = 1e-8,
+    kappa_max: float = 1e4,
+) -> dict[str, Any]: ...

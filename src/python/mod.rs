@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 mod bspline;
 mod convert;
 mod errors;
+mod geometry;
 
 pub use errors::NumericalError;
 
@@ -17,5 +18,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     numerical.setattr("__module__", "lbspline_rs")?;
     m.add("NumericalError", numerical)?;
     bspline::register(m)?;
+    geometry::register(m)?;
     Ok(())
 }
