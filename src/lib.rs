@@ -5,7 +5,10 @@
 
 pub mod bspline;
 pub mod error;
+pub mod evolve;
+pub mod geometry;
 pub mod linalg;
+pub mod patch;
 
 #[cfg(feature = "python")]
 mod python;

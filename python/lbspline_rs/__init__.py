@@ -4,7 +4,8 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline, selfcheck
+from . import bspline, flows, selfcheck
+from .evolver import Evolver
 from ._core import NumericalError, __version__
 
-__all__ = ["bspline", "selfcheck", "NumericalError", "__version__"]
+__all__ = ["bspline", "flows", "selfcheck", "Evolver", "NumericalError", "__version__"]

@@ -11,7 +11,8 @@ import time
 
 import numpy as np
 
-from . import __version__, bspline
+from . import bspline
+from ._core import __version__
 
 
 def _checks(rng: np.random.Generator) -> list[tuple[str, float, float]]:

@@ -70,6 +70,41 @@ impl NormalEquations {
     }
 }
 
+impl NormalEquations {
+    /// Replace the right-hand side by `M^T W X` for new targets (the matrix is unchanged).
+    pub fn set_rhs(&mut self, design: &SurfaceDesign, weights: &[f64], targets: &[f64]) {
+        let nnz = (design.p + 1) * (design.q + 1);
+        let dim = self.dim;
+        self.b.fill(0.0);
+        for r in 0..design.rows() {
+            let w = weights[r];
+            for e in 0..nnz {
+                let wv = w * design.values[r * nnz + e];
+                let c = design.column(r, e);
+                for d in 0..dim {
+                    self.b[c * dim + d] += wv * targets[r * dim + d];
+                }
+            }
+        }
+    }
+}
+
+/// Rows `M P` of a compact design matrix applied to coefficients `p (n, dim)`.
+pub fn apply_design(design: &SurfaceDesign, p: &[f64], dim: usize) -> Vec<f64> {
+    let nnz = (design.p + 1) * (design.q + 1);
+    let mut out = vec![0.0; design.rows() * dim];
+    for r in 0..design.rows() {
+        for e in 0..nnz {
+            let v = design.values[r * nnz + e];
+            let c = design.column(r, e);
+            for d in 0..dim {
+                out[r * dim + d] += v * p[c * dim + d];
+            }
+        }
+    }
+    out
+}
+
 /// Result of [`gauss_seidel`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SweepReport {

@@ -3,6 +3,7 @@
 use pyo3::prelude::*;
 
 mod bspline;
+mod evolver;
 mod convert;
 mod errors;
 
@@ -17,5 +18,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     numerical.setattr("__module__", "lbspline_rs")?;
     m.add("NumericalError", numerical)?;
     bspline::register(m)?;
+    evolver::register(m)?;
     Ok(())
 }

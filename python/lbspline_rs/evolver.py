@@ -1,0 +1,382 @@
+"""Lagrangian evolution of a point cloud with its B-spline patches carried along.
+
+See :class:`Evolver`. The numerics run in Rust (``lbspline_rs._core.Evolver``) with the GIL released
+and rayon across patches; this module validates arguments, turns velocity laws into what the core
+expects, and provides the run loop, progress display, callbacks and checkpoints.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time as _time
+from typing import Any, Callable
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _core
+from ._checkpoint import load_checkpoint, save_checkpoint
+from ._validate import as_points
+from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
+
+__all__ = ["Evolver"]
+
+_INTEGRATORS = ("euler", "ssprk3")
+_SOLVERS = ("direct", "gauss-seidel")
+#: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
+AUTO_DENSITY = (0.7, 2.0)
+
+
+def _positive(value: Any, name: str) -> float:
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+    if not (np.isfinite(out) and out > 0):
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+    return out
+
+
+def _count(value: Any, name: str, low: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+        raise ValueError(f"{name}: expected an integer >= {low}, got {value!r}")
+    return int(value)
+
+
+class Evolver:
+    """Evolve an ``(N, 3)`` cloud sampled from a closed surface under a velocity law.
+
+    Data points **and** the control points of every patch move with the flow; each patch's net is
+    pulled back to its data when the interpolation error grows (Gauss–Seidel or a cached direct
+    solve of the same weighted normal equations), and density control removes/inserts points.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+    dt : float
+        Time step.
+    velocity : str, flow object or callable
+        ``"mcf"`` (``V = -(k1 + k2) n``, exact on spheres: ``r(t) = sqrt(r0^2 - 4t)``), a
+        :mod:`lbspline_rs.flows` object, or ``law(stage) -> speeds (M,) | velocities (M, 3)``
+        called once per stage with whole arrays (see :class:`lbspline_rs.flows.Stage`).
+    integrator : {"euler", "ssprk3"}
+        Forward Euler (the paper) or three-stage SSP Runge–Kutta.
+    core_size, overlap, degree, n_ctrl : int
+        Patches: points per core, extra neighbours per patch, spline degree and control points per
+        direction (``n_ctrl >= degree + 1``).
+    sigma : float or None
+        Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
+        fits (unstable under curvature flows, kept for comparison).
+    interp_tol : float
+        A net is refined when its interpolation error grows by more than ``interp_tol`` times the
+        initial point spacing.
+    deviation_tol : float
+        Greville-deviation tolerance relative to the patch radius.
+    gs_max_iter : int
+        Sweeps per refinement for ``solver="gauss-seidel"``.
+    solver : {"direct", "gauss-seidel"}
+    density : "auto", None or (d_min, d_max)
+        Density control bounds as multiples of the initial mean spacing; ``None`` disables it.
+    refit : {"never", "always"}
+        ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
+    n_threads : int or None
+        Threads of a private pool (results are identical for any value).
+    """
+
+    def __init__(
+        self,
+        points: Any,
+        *,
+        dt: float,
+        velocity: VelocityLaw = "mcf",
+        integrator: str = "euler",
+        core_size: int = 1,
+        overlap: int = 30,
+        degree: int = 2,
+        n_ctrl: int = 3,
+        sigma: float | None = 0.354,
+        interp_tol: float = 1e-6,
+        deviation_tol: float = 0.05,
+        gs_max_iter: int = 200,
+        solver: str = "direct",
+        density: str | tuple[float, float] | None = "auto",
+        refit: str = "never",
+        n_threads: int | None = None,
+    ) -> None:
+        pts = as_points(points, "points", min_points=4)
+        self._options = self._validate(
+            dt=dt, integrator=integrator, core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl,
+            sigma=sigma, interp_tol=interp_tol, deviation_tol=deviation_tol, gs_max_iter=gs_max_iter,
+            solver=solver, density=density, refit=refit, n_threads=n_threads,
+        )
+        self._law_name, self._law_params, self._callback = self._law(velocity)
+        self._velocity = velocity
+        self._core = _core.Evolver(pts, **self._core_kwargs())
+
+    # ----------------------------------------------------------------- options and laws
+    @staticmethod
+    def _validate(**o: Any) -> dict[str, Any]:
+        out = dict(o)
+        out["dt"] = _positive(o["dt"], "dt")
+        if o["integrator"] not in _INTEGRATORS:
+            raise ValueError(f"integrator: expected one of {_INTEGRATORS}, got {o['integrator']!r}")
+        if o["solver"] not in _SOLVERS:
+            raise ValueError(f"solver: expected one of {_SOLVERS}, got {o['solver']!r}")
+        out["core_size"] = _count(o["core_size"], "core_size", 1)
+        out["overlap"] = _count(o["overlap"], "overlap", 0)
+        out["degree"] = _count(o["degree"], "degree", 1)
+        if out["degree"] > 5:
+            raise ValueError(f"degree: must be in 1..5, got {out['degree']}")
+        out["n_ctrl"] = _count(o["n_ctrl"], "n_ctrl", out["degree"] + 1)
+        out["gs_max_iter"] = _count(o["gs_max_iter"], "gs_max_iter", 1)
+        out["interp_tol"] = _positive(o["interp_tol"], "interp_tol")
+        out["deviation_tol"] = _positive(o["deviation_tol"], "deviation_tol")
+        out["sigma"] = None if o["sigma"] is None else _positive(o["sigma"], "sigma")
+        if o["density"] == "auto":
+            out["density"] = AUTO_DENSITY
+        elif o["density"] is not None:
+            try:
+                lo, hi = (float(v) for v in o["density"])
+            except (TypeError, ValueError):
+                raise ValueError(f"density: expected 'auto', None or (d_min, d_max), got {o['density']!r}") from None
+            if not (0 < lo < hi and np.isfinite(hi)):
+                raise ValueError(f"density: needs 0 < d_min < d_max, got {o['density']!r}")
+            out["density"] = (lo, hi)
+        if o["refit"] not in ("never", "always"):
+            raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
+        if o["n_threads"] is not None:
+            out["n_threads"] = _count(o["n_threads"], "n_threads", 1)
+        return out
+
+    def _core_kwargs(self) -> dict[str, Any]:
+        o = self._options
+        return dict(
+            dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
+            integrator=o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
+            n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=o["deviation_tol"],
+            gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
+            refit_always=o["refit"] == "always", n_threads=o["n_threads"],
+        )
+
+    @staticmethod
+    def _law(velocity: VelocityLaw) -> tuple[str, list[float], Callable[[dict[str, Any]], Any] | None]:
+        if isinstance(velocity, str):
+            if velocity != "mcf":
+                raise ValueError(f"velocity: unknown law {velocity!r}; use 'mcf', a lbspline_rs.flows object or a callable")
+            velocity = MeanCurvatureFlow()
+        if isinstance(velocity, (MeanCurvatureFlow, RigidTranslation, RigidRotation)):
+            name, params = velocity.rust_law()
+            if not all(np.isfinite(params)):
+                raise ValueError(f"velocity: parameters must be finite, got {params}")
+            return name, params, None
+        if callable(velocity):
+            law = velocity
+
+            def bridge(stage: dict[str, Any]) -> Any:
+                out = law(Stage(**stage))
+                return np.ascontiguousarray(out, dtype=np.float64)
+
+            return "external", [], bridge
+        raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
+
+    # ----------------------------------------------------------------- stepping
+    def step(self, n: int = 1) -> None:
+        """Advance ``n`` time steps.
+
+        Raises
+        ------
+        lbspline_rs.NumericalError
+            When a step diverges; the message names the step, the time and the indicator, and the
+            state stays at the last good step (readable and saveable).
+        """
+        self._core.step(_count(n, "n", 0), self._callback)
+        self._geometry_cache = None
+
+    def run(
+        self,
+        until: float,
+        callback: Callable[["Evolver"], Any] | None = None,
+        every: int | None = None,
+        progress: bool = False,
+        checkpoint: str | os.PathLike[str] | None = None,
+    ) -> "Evolver":
+        """Step until ``time >= until`` (within half a step).
+
+        Parameters
+        ----------
+        until : float
+            End time.
+        callback : callable, optional
+            ``callback(evolver)`` after every ``every`` steps (default every step); returning
+            ``False`` stops the run.
+        every : int, optional
+        progress : bool
+            Show a progress bar (tqdm when installed, else a line on stderr).
+        checkpoint : path, optional
+            Saved atomically after every ``every`` steps and when the run is interrupted (Ctrl-C,
+            an exception in the callback, or divergence — then the last good state is saved).
+        """
+        until = float(until)
+        every = 1 if every is None else _count(every, "every", 1)
+        dt = self._options["dt"]
+        total = max(0, int(round((until - self.time) / dt)))
+        bar = _Progress(total, until, enabled=progress)
+        try:
+            done = 0
+            while self.time < until - 0.5 * dt:
+                self.step()
+                done += 1
+                bar.update(self.time)
+                if done % every == 0:
+                    if checkpoint is not None:
+                        self.save(checkpoint)
+                    if callback is not None and callback(self) is False:
+                        break
+        except BaseException:
+            if checkpoint is not None:
+                self.save(checkpoint)
+            raise
+        finally:
+            bar.close()
+        if checkpoint is not None:
+            self.save(checkpoint)
+        return self
+
+    # ----------------------------------------------------------------- state
+    @property
+    def time(self) -> float:
+        """Simulated time."""
+        return float(self._core.time)
+
+    @property
+    def step_count(self) -> int:
+        return int(self._core.step_count)
+
+    @property
+    def dt(self) -> float:
+        return float(self._options["dt"])
+
+    @property
+    def points(self) -> NDArray[np.float64]:
+        """Current positions, ``(N, 3)``."""
+        return self._core.points
+
+    @property
+    def n_points(self) -> int:
+        return int(self._core.n_points)
+
+    @property
+    def n_patches(self) -> int:
+        return int(self._core.n_patches)
+
+    @property
+    def patch_index(self) -> NDArray[np.int64]:
+        """Core patch of every point, ``(N,)``."""
+        return self._core.patch_index
+
+    def _geometry(self) -> tuple[NDArray[np.float64], ...]:
+        cache = getattr(self, "_geometry_cache", None)
+        if cache is None or cache[0] != self.step_count:
+            cache = (self.step_count, self._core.geometry())
+            self._geometry_cache = cache
+        return cache[1]
+
+    @property
+    def normals(self) -> NDArray[np.float64]:
+        """Outward unit normals of the current state, ``(N, 3)``."""
+        return self._geometry()[0]
+
+    @property
+    def mean_curvature(self) -> NDArray[np.float64]:
+        """``H = (k1 + k2) / 2``, ``(N,)``."""
+        return self._geometry()[1]
+
+    @property
+    def gaussian_curvature(self) -> NDArray[np.float64]:
+        return self._geometry()[2]
+
+    @property
+    def principal_curvatures(self) -> NDArray[np.float64]:
+        """``(k1, k2)`` with ``k1 >= k2``, ``(N, 2)``."""
+        return self._geometry()[3]
+
+    @property
+    def stats(self) -> dict[str, float]:
+        """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches."""
+        return dict(self._core.stats)
+
+    def save(self, path: str | os.PathLike[str]) -> None:
+        """Write an exact checkpoint (atomic): :meth:`load` continues bit for bit."""
+        law_meta: dict[str, Any] = (
+            {"kind": "callable"}
+            if self._callback is not None
+            else {"kind": self._law_name, "params": [float(p) for p in self._law_params]}
+        )
+        state = dict(self._core.get_state())
+        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta}
+        save_checkpoint(path, "Evolver", state, meta)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike[str], velocity: VelocityLaw | None = None) -> "Evolver":
+        """Restore a checkpoint written by :meth:`save`.
+
+        Built-in laws are restored from the file; a callable law must be passed again as ``velocity``.
+        """
+        arrays, meta = load_checkpoint(path, "Evolver")
+        opts = dict(meta["options"])
+        if isinstance(opts.get("density"), list):
+            opts["density"] = tuple(opts["density"])
+        law = meta["law"]
+        if velocity is None:
+            if law["kind"] == "callable":
+                raise ValueError("velocity: this checkpoint was written with a callable law; pass it again")
+            velocity = {
+                "mcf": lambda p: MeanCurvatureFlow(p[0]),
+                "translation": lambda p: RigidTranslation(tuple(p)),
+                "rotation": lambda p: RigidRotation(tuple(p[:3]), tuple(p[3:])),
+            }[law["kind"]](law["params"])
+        self = cls.__new__(cls)
+        self._options = cls._validate(**opts)
+        self._law_name, self._law_params, self._callback = cls._law(velocity)
+        self._velocity = velocity
+        self._core = _core.Evolver.from_state(arrays, **self._core_kwargs())
+        return self
+
+    def __repr__(self) -> str:
+        return f"Evolver(n_points={self.n_points}, n_patches={self.n_patches}, time={self.time:.6g}, dt={self.dt:g})"
+
+
+class _Progress:
+    """tqdm when installed, else a plain stderr line; shows simulated time."""
+
+    def __init__(self, total: int, until: float, enabled: bool) -> None:
+        self.enabled = enabled
+        self.until = until
+        self.bar = None
+        self.last = 0.0
+        if not enabled:
+            return
+        try:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="step", desc="evolving")
+        except ImportError:
+            self.bar = None
+        self.start = _time.perf_counter()
+
+    def update(self, t: float) -> None:
+        if not self.enabled:
+            return
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix_str(f"t={t:.4g}/{self.until:g}")
+        elif _time.perf_counter() - self.last > 0.5:
+            self.last = _time.perf_counter()
+            print(f"\revolving: t = {t:.4g} / {self.until:g}", end="", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        elif self.enabled:
+            print(file=sys.stderr)

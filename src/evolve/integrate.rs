@@ -1,0 +1,103 @@
+//! Time integration: forward Euler (eq. moving_datavelocity / moving_controlpoints) and the
+//! three-stage strong-stability-preserving Runge–Kutta scheme of Shu and Osher. Every stage moves
+//! the data points and the control nets with the same combination, then restores the nets.
+
+use super::density;
+use super::law::{ExternalLaw, Law};
+use super::refine::restore;
+use super::stage::velocities;
+use super::state::Evolver;
+use crate::error::{LbError, LbResult};
+use crate::geometry::Vec3;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    Euler,
+    Ssprk3,
+}
+
+impl Integrator {
+    /// Shu–Osher stages `u <- a u0 + b (u + dt L(u))`.
+    fn stages(self) -> &'static [(f64, f64)] {
+        match self {
+            Integrator::Euler => &[(0.0, 1.0)],
+            Integrator::Ssprk3 => &[(0.0, 1.0), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0)],
+        }
+    }
+}
+
+impl Evolver {
+    /// Advance one time step; on error the state is left as it was before the step.
+    pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+        let saved = self.clone();
+        match self.step_inner(law, external.as_deref_mut()) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                let (step, time) = (saved.step_count + 1, saved.time);
+                *self = saved;
+                Err(match e {
+                    LbError::Numerical(msg) => LbError::Numerical(format!(
+                        "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; try a smaller dt \
+                         (now {}) or the 'ssprk3' integrator",
+                        self.options.dt
+                    )),
+                    other => other,
+                })
+            }
+        }
+    }
+
+    fn step_inner(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+        let dt = self.options.dt;
+        let x0: Vec<Vec3> = self.points.clone();
+        let c0: Vec<Vec<f64>> = self.patches.iter().map(|p| p.surface.c.clone()).collect();
+        let time0 = self.time;
+        let stage_times = match self.options.integrator {
+            Integrator::Euler => [0.0, 0.0, 0.0],
+            Integrator::Ssprk3 => [0.0, 1.0, 0.5],
+        };
+        for (s, &(a, b)) in self.options.integrator.stages().iter().enumerate() {
+            self.time = time0 + stage_times[s] * dt;
+            let vel = velocities(self, law, external.as_deref_mut())?;
+            for (i, x) in self.points.iter_mut().enumerate() {
+                for d in 0..3 {
+                    x[d] = a * x0[i][d] + b * (x[d] + dt * vel.points[i][d]);
+                }
+            }
+            for (k, p) in self.patches.iter_mut().enumerate() {
+                for (j, c) in p.surface.c.iter_mut().enumerate() {
+                    *c = a * c0[k][j] + b * (*c + dt * vel.controls[k][j]);
+                }
+            }
+            let tol = self.interp_tolerance();
+            let rep = restore(&self.points, &mut self.patches, tol, self.options.solver, self.options.gs_max_iter);
+            self.stats.gauss_seidel_patches += rep.patches_refined;
+            self.stats.gauss_seidel_sweeps += rep.sweeps;
+            self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
+            // Divergence indicator: within one stage the data should never leave its net by more
+            // than a fraction of the point spacing.
+            if !(rep.max_error_before <= 0.5 * self.spacing) {
+                return Err(LbError::Numerical(format!(
+                    "the interpolation error {:.3e} exceeds half the initial point spacing ({:.3e}): the flow \
+                     is unstable at this dt",
+                    rep.max_error_before,
+                    0.5 * self.spacing
+                )));
+            }
+        }
+        self.time = time0 + dt;
+        self.step_count += 1;
+        if let Some(i) = self.points.iter().position(|x| !x.iter().all(|v| v.is_finite())) {
+            return Err(LbError::Numerical(format!("point {i} is no longer finite")));
+        }
+        if !(self.stats.max_interp_error.is_finite()) {
+            return Err(LbError::Numerical("the interpolation error is no longer finite".into()));
+        }
+        if self.options.refit_always {
+            self.repatch()?;
+        } else {
+            density::control(self)?;
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,26 @@
+//! Lagrangian evolution of a point cloud with its B-spline patches carried along (paper sections
+//! 3.5–3.7, Algorithm 1 extended to surfaces).
+//!
+//! Each step: velocities at the data points from their core patch and at the control points from
+//! the same patch at the Greville abscissae (eq. moving_controlpoints); both move (eq.
+//! moving_datavelocity); every patch whose interpolation error (eq. interpolation_error) exceeds
+//! `interp_tol` is pulled back to its data by Gauss–Seidel sweeps on the weighted normal equations
+//! (eqs. least_squares_min / gauss_seidel_update); the Greville deviation triggers knot insertion;
+//! density control (section 3.6) removes and inserts points. Points keep their patch parameters
+//! `(u, v)` while they move.
+
+pub mod density;
+pub mod init;
+pub mod integrate;
+pub mod law;
+pub mod refine;
+pub mod snapshot;
+pub mod stage;
+pub mod state;
+
+pub use integrate::Integrator;
+pub use law::{Law, StageGeometry, Velocities};
+pub use state::{EvolveOptions, Evolver, Solver, Stats};
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,93 @@
+//! Keeping each control net honest after a move: the interpolation error (eq.
+//! interpolation_error) against the patch's data and, above the tolerance, Gauss–Seidel on the
+//! weighted normal equations warm-started from the moved net.
+
+use rayon::prelude::*;
+
+use nalgebra::DMatrix;
+
+use super::state::{EvolvingPatch, Evolver, Solver};
+use crate::geometry::Vec3;
+use crate::linalg::{apply_design, gauss_seidel};
+
+/// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
+pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {
+    let s = apply_design(&p.design, &p.surface.c, 3);
+    s.chunks(3)
+        .zip(targets.chunks(3))
+        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max)
+}
+
+/// Outcome of [`restore`] over all patches.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RestoreReport {
+    pub patches_refined: u64,
+    pub sweeps: u64,
+    pub max_error_before: f64,
+}
+
+/// Ridge of the direct solver, relative to the largest diagonal entry: it keeps control points
+/// without data in their support where they are instead of making the system singular.
+const RIDGE: f64 = 1e-10;
+
+/// Factor `M^T W M + eps I` once per patch (the matrix is constant while parameters are fixed).
+pub fn factorize(p: &mut EvolvingPatch) {
+    let n = p.normal.n;
+    let a = DMatrix::from_row_slice(n, n, &p.normal.a);
+    let eps = RIDGE * a.diagonal().max();
+    p.factor = (a + DMatrix::identity(n, n) * eps).cholesky();
+}
+
+fn direct_solve(p: &mut EvolvingPatch) -> bool {
+    let Some(ch) = p.factor.as_ref() else { return false };
+    let n = p.normal.n;
+    let eps = RIDGE * (0..n).map(|i| p.normal.a[i * n + i]).fold(0.0, f64::max);
+    let mut rhs = DMatrix::from_row_slice(n, 3, &p.normal.b);
+    let current = DMatrix::from_row_slice(n, 3, &p.surface.c);
+    rhs += current * eps;
+    let sol = ch.solve(&rhs);
+    for i in 0..n {
+        for d in 0..3 {
+            p.surface.c[i * 3 + d] = sol[(i, d)];
+        }
+    }
+    true
+}
+
+/// Pull every patch whose interpolation error exceeds its post-fit error by more than `tol`
+/// (absolute length) back to its data.
+pub fn restore(points: &[Vec3], patches: &mut [EvolvingPatch], tol: f64, solver: Solver, max_sweeps: usize) -> RestoreReport {
+    let reports: Vec<(bool, u64, f64)> = patches
+        .par_iter_mut()
+        .with_min_len(8)
+        .map(|p| {
+            let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
+            let err = interpolation_error(p, &targets);
+            if err <= p.fit_error + tol {
+                return (false, 0, err);
+            }
+            p.normal.set_rhs(&p.design, &p.weights, &targets);
+            let sweeps = match solver {
+                Solver::Direct if direct_solve(p) => 1,
+                _ => gauss_seidel(&p.normal, &mut p.surface.c, 1e-3 * tol, max_sweeps).sweeps as u64,
+            };
+            p.fit_error = interpolation_error(p, &targets);
+            (true, sweeps, err)
+        })
+        .collect();
+    let mut out = RestoreReport::default();
+    for (refined, sweeps, err) in reports {
+        out.patches_refined += refined as u64;
+        out.sweeps += sweeps;
+        out.max_error_before = out.max_error_before.max(err);
+    }
+    out
+}
+
+impl Evolver {
+    /// Absolute interpolation tolerance.
+    pub fn interp_tolerance(&self) -> f64 {
+        self.options.interp_tol * self.spacing
+    }
+}

@@ -1,0 +1,155 @@
+//! One explicit stage: geometry at the data points (from their core patch) and at the Greville
+//! points of every patch, then the velocities of the points and of the control nets.
+
+use rayon::prelude::*;
+
+use super::law::{ExternalLaw, Law, StageGeometry, Velocities};
+use super::state::{EvolvingPatch, Evolver};
+use crate::bspline::greville_abscissae;
+use crate::error::{LbError, LbResult};
+use crate::geometry::{from_derivatives, PointGeometry, Vec3};
+
+/// Geometry of `surface` at `(u, v)` pairs, oriented by the patch sign.
+pub fn patch_geometry(p: &EvolvingPatch, uv: &[[f64; 2]]) -> LbResult<(Vec<Vec3>, Vec<PointGeometry>)> {
+    let (u, v): (Vec<f64>, Vec<f64>) = uv.iter().map(|q| (q[0], q[1])).unzip();
+    let d = p.surface.derivatives(&u, &v, 2)?;
+    let mut pos = Vec::with_capacity(uv.len());
+    let mut geo = Vec::with_capacity(uv.len());
+    for r in 0..uv.len() {
+        let row = &d[r * 18..(r + 1) * 18];
+        let t = |k: usize| -> Vec3 { [row[3 * k], row[3 * k + 1], row[3 * k + 2]] };
+        pos.push(t(0));
+        let g = from_derivatives(&t(1), &t(2), &t(3), &t(4), &t(5)).unwrap_or(PointGeometry::NAN);
+        geo.push(if p.sign < 0.0 { g.flipped() } else { g });
+    }
+    Ok((pos, geo))
+}
+
+/// Greville parameter pairs of a patch, row-major over the control net.
+pub fn greville_grid(p: &EvolvingPatch) -> Vec<[f64; 2]> {
+    let gu = greville_abscissae(&p.surface.tu);
+    let gv = greville_abscissae(&p.surface.tv);
+    gu.iter().flat_map(|&a| gv.iter().map(move |&b| [a, b])).collect()
+}
+
+/// Per-patch geometry of one stage.
+pub struct PatchStage {
+    pub core: Vec<PointGeometry>,
+    pub greville_pos: Vec<Vec3>,
+    pub greville: Vec<PointGeometry>,
+}
+
+/// Geometry at each core point from a fit of the patch's data weighted around that point (same
+/// members, parameters and basis as the patch; only the weights move with the evaluation point).
+pub fn recentred_core_geometry(ev: &Evolver, p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
+    use crate::linalg::NormalEquations;
+    use nalgebra::DMatrix;
+    let pts: Vec<Vec3> = p.members.iter().map(|&m| ev.points[m as usize]).collect();
+    let targets: Vec<f64> = pts.iter().flat_map(|x| x.iter().copied()).collect();
+    let mut out = Vec::with_capacity(p.n_core);
+    for i in 0..p.n_core {
+        let w = super::init::weights_around(&pts, &pts[i], ev.options.patch.weights, p.radius);
+        let ne = NormalEquations::from_design(&p.design, &w, &targets, 3)?;
+        let n = ne.n;
+        let a = DMatrix::from_row_slice(n, n, &ne.a);
+        let eps = 1e-10 * a.diagonal().max();
+        let ch = (a + DMatrix::identity(n, n) * eps).cholesky().ok_or_else(|| LbError::Numerical("singular recentred fit".into()))?;
+        let mut rhs = DMatrix::from_row_slice(n, 3, &ne.b);
+        rhs += DMatrix::from_row_slice(n, 3, &p.surface.c) * eps;
+        let sol = ch.solve(&rhs);
+        let mut q = p.clone();
+        for r in 0..n {
+            for d in 0..3 {
+                q.surface.c[r * 3 + d] = sol[(r, d)];
+            }
+        }
+        let (_, g) = patch_geometry(&q, &p.uv[i..i + 1])?;
+        out.push(g[0]);
+    }
+    Ok(out)
+}
+
+pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
+    let recentre = std::env::var("RECENTRE").is_ok();
+    ev.patches
+        .par_iter()
+        .with_min_len(8)
+        .map(|p| {
+            let core = if recentre { recentred_core_geometry(ev, p)? } else { patch_geometry(p, &p.uv[..p.n_core])?.1 };
+            let (greville_pos, greville) = patch_geometry(p, &greville_grid(p))?;
+            Ok(PatchStage { core, greville_pos, greville })
+        })
+        .collect()
+}
+
+/// Velocities of the data points and of every patch's control points (flattened like `c`).
+pub struct StageVelocity {
+    pub points: Vec<Vec3>,
+    pub controls: Vec<Vec<f64>>,
+    pub geometry: Vec<PointGeometry>,
+}
+
+/// Evaluate the law on the current state.
+pub fn velocities(ev: &Evolver, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<StageVelocity> {
+    let stages = evaluate(ev)?;
+    let n = ev.points.len();
+    let mut geometry = vec![PointGeometry::NAN; n];
+    for (p, s) in ev.patches.iter().zip(&stages) {
+        for (&m, g) in p.members[..p.n_core].iter().zip(&s.core) {
+            geometry[m as usize] = *g;
+        }
+    }
+    if let Some(i) = geometry.iter().position(|g| !g.mean.is_finite()) {
+        return Err(LbError::Numerical(format!(
+            "the surface is degenerate at point {i} (patch {}): its normal or curvature is not finite",
+            ev.core_of[i]
+        )));
+    }
+    if let (Law::External, Some(callback)) = (law, external) {
+        let mut sg = StageGeometry { n_points: n, ..Default::default() };
+        sg.positions = ev.points.clone();
+        let push = |sg: &mut StageGeometry, g: &PointGeometry| {
+            sg.normals.push(g.normal);
+            sg.mean.push(g.mean);
+            sg.gaussian.push(g.gaussian);
+        };
+        geometry.iter().for_each(|g| push(&mut sg, g));
+        for s in &stages {
+            sg.positions.extend_from_slice(&s.greville_pos);
+            s.greville.iter().for_each(|g| push(&mut sg, g));
+        }
+        let vel: Vec<Vec3> = match callback(ev.time, &sg)? {
+            Velocities::NormalSpeed(s) => s.iter().zip(&sg.normals).map(|(&a, n)| [a * n[0], a * n[1], a * n[2]]).collect(),
+            Velocities::Vector(v) => v,
+        };
+        if vel.len() != sg.positions.len() {
+            return Err(LbError::invalid(
+                "velocity",
+                format!("the velocity law returned {} values, expected {}", vel.len(), sg.positions.len()),
+            ));
+        }
+        let points = vel[..n].to_vec();
+        let mut controls = Vec::with_capacity(stages.len());
+        let mut at = n;
+        for s in &stages {
+            let g = s.greville.len();
+            controls.push(vel[at..at + g].iter().flat_map(|v| v.iter().copied()).collect());
+            at += g;
+        }
+        return Ok(StageVelocity { points, controls, geometry });
+    }
+    let points: Vec<Vec3> = ev.points.iter().zip(&geometry).map(|(x, g)| law.velocity(x, g)).collect();
+    let controls = ev
+        .patches
+        .par_iter()
+        .zip(stages.par_iter())
+        .map(|(p, s)| {
+            if law.is_spatial() {
+                p.surface.c.chunks(3).flat_map(|c| law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN)).collect()
+            } else {
+                s.greville_pos.iter().zip(&s.greville).flat_map(|(x, g)| law.velocity(x, g)).collect()
+            }
+        })
+        .collect();
+    Ok(StageVelocity { points, controls, geometry })
+}

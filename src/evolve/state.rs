@@ -1,0 +1,97 @@
+//! The evolving state: the cloud, its patches (each with a 3-D control net over fixed parameters)
+//! and the counters reported to users.
+
+use crate::bspline::{SurfaceDesign, TensorSurface};
+use crate::geometry::Vec3;
+use crate::linalg::NormalEquations;
+use crate::patch::frame::{Frame, ParamMap};
+use crate::patch::Options as PatchOptions;
+
+use super::integrate::Integrator;
+
+/// One patch carried along by the flow.
+#[derive(Debug, Clone)]
+pub struct EvolvingPatch {
+    /// Global indices of the patch's points, its core first.
+    pub members: Vec<u32>,
+    pub n_core: usize,
+    /// Fixed (Lagrangian) parameters of the members.
+    pub uv: Vec<[f64; 2]>,
+    /// Fit weights of the members (Gaussian of the distance to the center at construction).
+    pub weights: Vec<f64>,
+    /// World-coordinate surface `S(u, v)` (dim 3).
+    pub surface: TensorSurface,
+    /// Design matrix at `uv` and the (constant) weighted normal matrix `M^T W M`.
+    pub design: SurfaceDesign,
+    pub normal: NormalEquations,
+    /// Cholesky factor of `M^T W M + eps I` for the direct solver.
+    pub factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
+    /// Interpolation error right after the last solve: the fit's own residual, below which no
+    /// refinement can go (least squares does not interpolate).
+    pub fit_error: f64,
+    /// `+1` when `S_u x S_v` points outward, `-1` otherwise.
+    pub sign: f64,
+    /// Frame and parameter map of construction: `(u, v)` of any point near the patch.
+    pub frame: Frame,
+    pub map: ParamMap,
+    /// Patch radius at construction (length scale of its tolerances).
+    pub radius: f64,
+}
+
+/// How a control net is pulled back to its data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Solver {
+    /// Gauss–Seidel sweeps on the weighted normal equations (paper eq. gauss_seidel_update).
+    GaussSeidel,
+    /// Cached Cholesky factor of the same normal equations (exact in one solve).
+    Direct,
+}
+
+/// Options of an evolution (validated by [`Evolver::new`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct EvolveOptions {
+    pub dt: f64,
+    pub integrator: Integrator,
+    pub patch: PatchOptions,
+    /// Gauss–Seidel runs where the interpolation error exceeds `interp_tol * h` (h: mean spacing).
+    pub interp_tol: f64,
+    /// Knots are inserted where the Greville deviation exceeds `deviation_tol * radius`.
+    pub deviation_tol: f64,
+    pub gs_max_iter: usize,
+    pub solver: Solver,
+    /// Density bounds as multiples of the initial mean nearest-neighbour spacing; `None`: off.
+    pub density: Option<(f64, f64)>,
+    /// Rebuild all patches every step (the traditional method of section 3.7).
+    pub refit_always: bool,
+    /// Re-patch when a patch holds fewer than `repatch_below * n_ctrl^2` points.
+    pub repatch_below: f64,
+}
+
+/// Counters and maxima of a run.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Stats {
+    pub gauss_seidel_patches: u64,
+    pub gauss_seidel_sweeps: u64,
+    pub max_interp_error: f64,
+    pub knot_insertions: u64,
+    pub points_removed: u64,
+    pub points_inserted: u64,
+    pub repatches: u64,
+}
+
+/// The evolving cloud.
+#[derive(Debug, Clone)]
+pub struct Evolver {
+    pub points: Vec<Vec3>,
+    pub patches: Vec<EvolvingPatch>,
+    /// Core patch of every point.
+    pub core_of: Vec<u32>,
+    /// Row of every point inside its core patch's member list.
+    pub core_slot: Vec<u32>,
+    pub time: f64,
+    pub step_count: u64,
+    pub options: EvolveOptions,
+    /// Mean nearest-neighbour spacing at construction.
+    pub spacing: f64,
+    pub stats: Stats,
+}

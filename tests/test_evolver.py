@@ -1,0 +1,229 @@
+"""The Evolver: properties (hypothesis), exact solutions, rigid motions, determinism, checkpoints,
+divergence and bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import lbspline_rs as lb
+from lbspline_rs.flows import MeanCurvatureFlow, RigidRotation, RigidTranslation
+
+
+def fibonacci_sphere(n: int, r: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
+    i = np.arange(n) + 0.5
+    z = 1 - 2 * i / n
+    s = np.sqrt(1 - z * z)
+    a = np.pi * (1 + 5**0.5) * np.arange(n)
+    return r * np.c_[s * np.cos(a), s * np.sin(a), z] + np.asarray(center)
+
+
+def radius(points: np.ndarray) -> tuple[float, float]:
+    d = np.linalg.norm(points - points.mean(axis=0), axis=1)
+    return float(d.mean()), float(d.std() / d.mean())
+
+
+SPHERE = fibonacci_sphere(900)
+
+
+def small(**kw):
+    return lb.Evolver(SPHERE, **{"dt": 1e-3, **kw})
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.integers(500, 1200),
+    st.floats(2e-4, 1e-3),
+    st.sampled_from(["mcf", "translation", "speed"]),
+    st.integers(1, 6),
+    st.sampled_from(["euler", "ssprk3"]),
+)
+def test_evolver_properties(n, dt, law, steps, integrator):
+    velocity = {
+        "mcf": "mcf",
+        "translation": RigidTranslation((0.3, -0.2, 0.1)),
+        "speed": lambda stage: np.full(stage.positions.shape[0], 0.5),
+    }[law]
+    ev = lb.Evolver(fibonacci_sphere(n), dt=dt, velocity=velocity, integrator=integrator)
+    for k in range(1, steps + 1):
+        ev.step()
+        # Time advances by dt per step.
+        assert ev.step_count == k
+        assert ev.time == pytest.approx(k * dt, rel=1e-12)
+        # Every point is in exactly one core, and every core holds a point.
+        idx = ev.patch_index
+        assert idx.shape == (ev.n_points,)
+        assert idx.min() >= 0 and idx.max() < ev.n_patches
+        assert np.unique(idx).size == ev.n_patches
+        # All outputs finite.
+        for arr in (ev.points, ev.normals, ev.mean_curvature, ev.gaussian_curvature, ev.principal_curvatures):
+            assert np.isfinite(arr).all()
+    # Density bounds: no two points closer than d_min after control (it removes such pairs).
+    from scipy.spatial import cKDTree
+
+    d, _ = cKDTree(ev.points).query(ev.points, k=2)
+    init, _ = cKDTree(fibonacci_sphere(n)).query(fibonacci_sphere(n), k=2)
+    assert d[:, 1].min() >= lb.evolver.AUTO_DENSITY[0] * init[:, 1].mean() * (1 - 1e-9)
+
+
+def test_constant_normal_speed_is_exact_under_euler():
+    """V = s n grows a sphere as r0 + s t; forward Euler is exact for it (r' is constant)."""
+    ev = small(velocity=lambda stage: np.full(stage.positions.shape[0], 0.5))
+    exact = SPHERE / np.linalg.norm(SPHERE, axis=1)[:, None]
+    angle = np.arccos(np.clip((ev.normals * exact).sum(axis=1), -1, 1))
+    ev.run(0.05)
+    r = np.linalg.norm(ev.points, axis=1)  # about the exact center
+    # Points move along estimated normals: radii are exact up to second order in the angle error.
+    np.testing.assert_allclose(r, 1.0 + 0.5 * ev.time, rtol=0, atol=0.5 * ev.time * 2 * angle.max() ** 2 + 1e-12)
+
+
+def test_sphere_mcf_short_time_radius():
+    """Early MCF follows r(t) = sqrt(1 - 4t) up to forward Euler's own error."""
+    ev = small()
+    h_err0 = np.abs(ev.mean_curvature - 1.0).max()
+    ev.run(0.03)
+    r, _ = radius(ev.points)
+    # Forward Euler on r' = -2/r from r0 = 1, dt = 1e-3: its own answer at t = 0.03.
+    re = 1.0
+    for _ in range(30):
+        re -= 2e-3 / re
+    assert abs(r / re - 1) < 2e-3
+    # The curvature of the moving cloud is as accurate as the initial estimate (no degradation).
+    assert np.abs(ev.mean_curvature * r - 1.0).max() <= 1.2 * h_err0
+
+
+@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet: the stable default (weighted biquadratic "
+                   "patches) is biased by ~ -1e-3 at t = 0.1 and more accurate fits (bicubic/biquartic) grow "
+                   "unstable modes at dt = 1e-3; see BENCHMARKS.md")
+def test_sphere_mcf_target_euler_t02():
+    ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3)
+    ev.run(0.2)
+    r, spread = radius(ev.points)
+    assert abs(r / np.sqrt(1 - 0.8) - 1) <= 5e-3
+    assert spread <= 1e-3
+
+
+def test_rigid_translation_preserves_shape_and_curvature():
+    ev = small(velocity=RigidTranslation((0.4, -0.3, 0.2)))
+    h0 = ev.mean_curvature.copy()
+    p0 = ev.points.copy()
+    ev.step(1000)
+    shift = np.array([0.4, -0.3, 0.2]) * ev.time
+    np.testing.assert_allclose(ev.points, p0 + shift, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ev.mean_curvature, h0, rtol=1e-8)
+
+
+def test_rigid_rotation_with_ssprk3_preserves_shape_and_curvature():
+    ev = small(velocity=RigidRotation((0.0, 0.0, 1.0)), integrator="ssprk3")
+    h0 = ev.mean_curvature.copy()
+    k0 = ev.gaussian_curvature.copy()
+    p0 = ev.points.copy()
+    ev.step(1000)
+    c, s = np.cos(ev.time), np.sin(ev.time)
+    rot = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    np.testing.assert_allclose(ev.points, p0 @ rot.T, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(ev.mean_curvature, h0, rtol=1e-8)
+    np.testing.assert_allclose(ev.gaussian_curvature, k0, rtol=1e-8)
+
+
+def test_results_do_not_depend_on_thread_count():
+    a = small(n_threads=1)
+    b = small(n_threads=2)
+    a.step(15)
+    b.step(15)
+    assert a.points.tobytes() == b.points.tobytes()
+    assert a.mean_curvature.tobytes() == b.mean_curvature.tobytes()
+
+
+def test_save_load_continue_is_bit_exact(tmp_path):
+    straight = small()
+    straight.step(20)
+    resumed = small()
+    resumed.step(8)
+    resumed.save(tmp_path / "state.npz")
+    back = lb.Evolver.load(tmp_path / "state.npz")
+    assert back.time == resumed.time and back.step_count == 8
+    assert back.points.tobytes() == resumed.points.tobytes()
+    back.step(12)
+    assert back.points.tobytes() == straight.points.tobytes()
+    assert back.stats == straight.stats
+
+
+def test_interrupted_run_leaves_a_resumable_checkpoint(tmp_path):
+    straight = small()
+    straight.run(0.012)
+    ev = small()
+
+    def stop_at_five(e):
+        if e.step_count == 5:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        ev.run(0.012, callback=stop_at_five, checkpoint=tmp_path / "ck.npz")
+    back = lb.Evolver.load(tmp_path / "ck.npz")
+    assert back.step_count == 5
+    back.run(0.012)
+    assert back.points.tobytes() == straight.points.tobytes()
+
+
+def test_divergence_names_the_step_and_keeps_the_last_good_state(tmp_path):
+    ev = small(dt=0.05)  # far beyond the explicit limit ~0.3 h^2
+    last = None
+    with pytest.raises(lb.NumericalError) as info:
+        for _ in range(50):
+            last = (ev.step_count, ev.time, ev.points.copy())
+            ev.step()
+    msg = str(info.value)
+    assert "step" in msg and "dt" in msg and "t =" in msg
+    assert ev.step_count == last[0] and ev.time == last[1]
+    assert ev.points.tobytes() == last[2].tobytes()
+    ev.save(tmp_path / "last.npz")
+    assert lb.Evolver.load(tmp_path / "last.npz").step_count == last[0]
+
+
+@pytest.mark.parametrize(
+    "kw, name",
+    [
+        (dict(dt=0), "dt"),
+        (dict(dt=-1e-3), "dt"),
+        (dict(dt=np.nan), "dt"),
+        (dict(velocity="flow"), "velocity"),
+        (dict(velocity=3), "velocity"),
+        (dict(integrator="rk4"), "integrator"),
+        (dict(degree=6), "degree"),
+        (dict(degree=3, n_ctrl=3), "n_ctrl"),
+        (dict(core_size=0), "core_size"),
+        (dict(interp_tol=0), "interp_tol"),
+        (dict(density=(2.0, 1.0)), "density"),
+        (dict(refit="sometimes"), "refit"),
+        (dict(n_threads=0), "n_threads"),
+        (dict(solver="lu"), "solver"),
+    ],
+)
+def test_bad_options_name_the_argument(kw, name):
+    with pytest.raises(ValueError) as info:
+        lb.Evolver(SPHERE, **{"dt": 1e-3, **kw})
+    assert str(info.value).startswith(f"{name}:")
+
+
+@pytest.mark.parametrize(
+    "points, hint",
+    [
+        (np.zeros((5, 2)), "(N, 3)"),
+        (SPHERE.T, ".T"),
+        (np.full((100, 3), np.nan), "finite"),
+        (np.zeros((2, 3)), "at least"),
+    ],
+)
+def test_bad_points(points, hint):
+    with pytest.raises(ValueError, match=r"points: .*" + __import__("re").escape(hint)):
+        lb.Evolver(points, dt=1e-3)
+
+
+def test_law_returning_the_wrong_shape_is_reported():
+    ev = small(velocity=lambda stage: np.zeros(3))
+    with pytest.raises(ValueError, match="velocity"):
+        ev.step()
+    assert ev.step_count == 0
