@@ -81,7 +81,10 @@ def test_surface_unchanged_by_insertion(tup, tvq, direction, seed):
     a, b = surf.derivatives(uu, vv), refined.derivatives(uu, vv)
     for name in bs.DERIVATIVE_NAMES:
         scale = np.abs(a[name]).max() + 1
-        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-12 * scale, err_msg=name)
+        # The surface itself is unchanged to 1e-12; derivatives lose digits when the new knot makes
+        # a tiny span next to an evaluation point (round-off / span length), hence 1e-9 there.
+        tol = 1e-12 if name == "S" else 1e-9
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=tol * scale, err_msg=name)
 
 
 def test_paper_refined_control_point_formula():

@@ -1,9 +1,12 @@
 # Hand-written stubs for the Rust extension; checked in CI with `python -m mypy.stubtest lbspline_rs._core`.
 import numpy as np
+from typing import Any, Callable, final
+
 from numpy.typing import NDArray
 
 __version__: str
 __all__ = [
+    "Evolver",
     "NumericalError",
     "__version__",
     "basis",
@@ -90,3 +93,66 @@ def surface_insert_knot(
     u: float | None = None,
     v: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+# --- Evolver (src/python/evolver.rs) ---
+@final
+class Evolver:
+    def __new__(
+        cls,
+        points: NDArray[np.float64],
+        dt: float,
+        velocity: str,
+        velocity_params: NDArray[np.float64] | None = None,
+        integrator: str = "euler",
+        core_size: int = 6,
+        overlap: int = 30,
+        degree: int = 4,
+        n_ctrl: int = 5,
+        sigma: float | None = ...,
+        interp_tol: float = 1e-06,
+        deviation_tol: float = 0.05,
+        gs_max_iter: int = 200,
+        solver: str = "direct",
+        density: tuple[float, float] | None = None,
+        refit_always: bool = False,
+        n_threads: int | None = None,
+    ) -> Evolver: ...
+    def step(self, n: int = 1, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def n_points(self) -> int: ...
+    @property
+    def n_patches(self) -> int: ...
+    @property
+    def points(self) -> NDArray[np.float64]: ...
+    @property
+    def patch_index(self) -> NDArray[np.int64]: ...
+    @property
+    def stats(self) -> dict[str, float]: ...
+    def geometry(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def get_state(self) -> dict[str, NDArray[Any]]: ...
+    @staticmethod
+    def from_state(
+        state: dict[str, NDArray[Any]],
+        dt: float,
+        velocity: str,
+        velocity_params: NDArray[np.float64] | None = None,
+        integrator: str = "euler",
+        core_size: int = 6,
+        overlap: int = 30,
+        degree: int = 4,
+        n_ctrl: int = 5,
+        sigma: float | None = ...,
+        interp_tol: float = 1e-06,
+        deviation_tol: float = 0.05,
+        gs_max_iter: int = 200,
+        solver: str = "direct",
+        density: tuple[float, float] | None = None,
+        refit_always: bool = False,
+        n_threads: int | None = None,
+    ) -> Evolver: ...

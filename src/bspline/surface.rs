@@ -93,6 +93,19 @@ impl TensorSurface {
         Ok(out)
     }
 
+    /// [`TensorSurface::derivatives`] on the calling thread, for the few points of one patch
+    /// (callers already run in parallel across patches). Parameters must be in the domain.
+    pub fn derivatives_serial(&self, u: &[f64], v: &[f64], order: usize) -> LbResult<Vec<f64>> {
+        self.check(u, v)?;
+        let terms = derivative_orders(order);
+        let stride = terms.len() * self.dim;
+        let mut out = vec![0.0; u.len() * stride];
+        for ((row, &x), &y) in out.chunks_mut(stride).zip(u).zip(v) {
+            self.derivatives_at(x, y, order, &terms, row);
+        }
+        Ok(out)
+    }
+
     /// One derivative `d^{du+dv} S / du^du dv^dv` at every `(u, v)`, row-major `(len(u), dim)`.
     pub fn evaluate(&self, u: &[f64], v: &[f64], du: usize, dv: usize) -> LbResult<Vec<f64>> {
         self.check(u, v)?;

@@ -12,9 +12,9 @@ use super::init::{build_patches, weights_around};
 use super::stage::patch_geometry;
 use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::SurfaceDesign;
-use crate::linalg::NormalEquations;
 use crate::error::LbResult;
 use crate::geometry::{PointGeometry, Vec3};
+use crate::linalg::NormalEquations;
 use crate::patch::patching::Tree;
 
 /// Mean distance of each point to its nearest other point.
@@ -66,11 +66,19 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
     let mut inserted: Vec<(usize, [f64; 2])> = Vec::new();
     for i in 0..n {
         let (d, j) = near[i];
-        if d > d_max && (i as u32) < j && !removed[i] && !removed[j as usize] && ev.core_of[i] == ev.core_of[j as usize] {
+        if d > d_max
+            && (i as u32) < j
+            && !removed[i]
+            && !removed[j as usize]
+            && ev.core_of[i] == ev.core_of[j as usize]
+        {
             let k = ev.core_of[i] as usize;
             let (a, b) = (ev.core_slot[i] as usize, ev.core_slot[j as usize] as usize);
             let uv = &ev.patches[k].uv;
-            inserted.push((k, [(uv[a][0] + uv[b][0]) / 2.0, (uv[a][1] + uv[b][1]) / 2.0]));
+            inserted.push((
+                k,
+                [(uv[a][0] + uv[b][0]) / 2.0, (uv[a][1] + uv[b][1]) / 2.0],
+            ));
         }
     }
     if n_removed == 0 && inserted.is_empty() {
@@ -100,13 +108,31 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
     let mut patches = Vec::with_capacity(ev.patches.len());
     for (k, p) in ev.patches.iter().enumerate() {
         let keep = |m: &u32| !removed[*m as usize];
-        let core: Vec<u32> = p.members[..p.n_core].iter().filter(|m| keep(m)).map(|&m| new_index[m as usize]).collect();
-        let core_uv: Vec<[f64; 2]> = p.members[..p.n_core].iter().zip(&p.uv).filter(|(m, _)| keep(m)).map(|(_, uv)| *uv).collect();
+        let core: Vec<u32> = p.members[..p.n_core]
+            .iter()
+            .filter(|m| keep(m))
+            .map(|&m| new_index[m as usize])
+            .collect();
+        let core_uv: Vec<[f64; 2]> = p.members[..p.n_core]
+            .iter()
+            .zip(&p.uv)
+            .filter(|(m, _)| keep(m))
+            .map(|(_, uv)| *uv)
+            .collect();
         if core.is_empty() && added_to[k].is_empty() {
             continue;
         }
-        let rest: Vec<u32> = p.members[p.n_core..].iter().filter(|m| keep(m)).map(|&m| new_index[m as usize]).collect();
-        let rest_uv: Vec<[f64; 2]> = p.members[p.n_core..].iter().zip(&p.uv[p.n_core..]).filter(|(m, _)| keep(m)).map(|(_, uv)| *uv).collect();
+        let rest: Vec<u32> = p.members[p.n_core..]
+            .iter()
+            .filter(|m| keep(m))
+            .map(|&m| new_index[m as usize])
+            .collect();
+        let rest_uv: Vec<[f64; 2]> = p.members[p.n_core..]
+            .iter()
+            .zip(&p.uv[p.n_core..])
+            .filter(|(m, _)| keep(m))
+            .map(|(_, uv)| *uv)
+            .collect();
         let mut members = core;
         let mut uv = core_uv;
         for &(m, q) in &added_to[k] {
@@ -125,15 +151,20 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
         q.uv = uv;
         patches.push(q);
     }
-    ev.points = points;
-    ev.patches = patches;
     if need_repatch {
-        return ev.repatch();
+        let mut trial = ev.clone();
+        trial.points = points;
+        trial.patches = patches;
+        trial.repatch()?;
+        *ev = trial;
+        return Ok(());
     }
     // Same surfaces, new member sets: refresh the weights, design and normal matrices.
-    for p in ev.patches.iter_mut() {
-        refresh(p, &ev.points, &opts)?;
+    for p in patches.iter_mut() {
+        refresh(p, &points, &opts)?;
     }
+    ev.points = points;
+    ev.patches = patches;
     ev.reindex();
     Ok(())
 }
@@ -141,7 +172,11 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
 /// Recompute a patch's weights (around its core point nearest the core centroid, as in section
 /// 3.1), design and normal matrices for its current members, keeping its evolved net and
 /// Lagrangian parameters.
-pub fn refresh(p: &mut EvolvingPatch, points: &[Vec3], opts: &crate::patch::Options) -> LbResult<()> {
+pub fn refresh(
+    p: &mut EvolvingPatch,
+    points: &[Vec3],
+    opts: &crate::patch::Options,
+) -> LbResult<()> {
     let pts: Vec<Vec3> = p.members.iter().map(|&m| points[m as usize]).collect();
     let core = &pts[..p.n_core.max(1)];
     let mut mean = [0.0; 3];
@@ -150,8 +185,12 @@ pub fn refresh(p: &mut EvolvingPatch, points: &[Vec3], opts: &crate::patch::Opti
             mean[d] += q[d] / core.len() as f64;
         }
     }
-    let dist = |q: &Vec3| (q[0] - mean[0]).powi(2) + (q[1] - mean[1]).powi(2) + (q[2] - mean[2]).powi(2);
-    let center = *core.iter().min_by(|a, b| dist(a).total_cmp(&dist(b))).unwrap_or(&pts[0]);
+    let dist =
+        |q: &Vec3| (q[0] - mean[0]).powi(2) + (q[1] - mean[1]).powi(2) + (q[2] - mean[2]).powi(2);
+    let center = *core
+        .iter()
+        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
+        .unwrap_or(&pts[0]);
     p.weights = weights_around(&pts, &center, opts.weights, p.radius);
     let (u, v): (Vec<f64>, Vec<f64>) = p.uv.iter().map(|q| (q[0], q[1])).unzip();
     p.design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &u, &v, 0, 0)?;
@@ -191,7 +230,10 @@ impl Evolver {
         let mut out = vec![PointGeometry::NAN; self.points.len()];
         let per: Vec<LbResult<Vec<PointGeometry>>> = {
             use rayon::prelude::*;
-            self.patches.par_iter().map(|p| patch_geometry(p, &p.uv[..p.n_core]).map(|(_, g)| g)).collect()
+            self.patches
+                .par_iter()
+                .map(|p| patch_geometry(p, &p.uv[..p.n_core]).map(|(_, g)| g))
+                .collect()
         };
         for (p, g) in self.patches.iter().zip(per) {
             for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {

@@ -23,7 +23,9 @@ pub fn weights_around(pts: &[Vec3], center: &Vec3, weighting: Weighting, rho: f6
             let s2 = 2.0 * (sigma * rho).powi(2);
             pts.iter()
                 .map(|p| {
-                    let d2 = (p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2) + (p[2] - center[2]).powi(2);
+                    let d2 = (p[0] - center[0]).powi(2)
+                        + (p[1] - center[1]).powi(2)
+                        + (p[2] - center[2]).powi(2);
                     (-d2 / s2).exp()
                 })
                 .collect()
@@ -36,7 +38,10 @@ fn unmap(map: &ParamMap, uv: [f64; 2]) -> [f64; 2] {
     let a = &map.a;
     let det = a[0][0] * a[1][1] - a[0][1] * a[1][0];
     let (du, dv) = (uv[0] - map.b[0], uv[1] - map.b[1]);
-    [(a[1][1] * du - a[0][1] * dv) / det, (-a[1][0] * du + a[0][0] * dv) / det]
+    [
+        (a[1][1] * du - a[0][1] * dv) / det,
+        (-a[1][0] * du + a[0][0] * dv) / det,
+    ]
 }
 
 /// Build one patch from its member indices (core first) and center point.
@@ -49,14 +54,24 @@ pub fn build_patch(
 ) -> LbResult<EvolvingPatch> {
     let pts: Vec<Vec3> = members.iter().map(|&i| points[i as usize]).collect();
     let c = points[center as usize];
-    let radius = pts.iter().map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt()).fold(0.0, f64::max);
-    let degenerate = || LbError::Numerical(format!("degenerate patch around point {center}: its points do not span a surface"));
+    let radius = pts
+        .iter()
+        .map(|p| ((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max);
+    let degenerate = || {
+        LbError::Numerical(format!(
+            "degenerate patch around point {center}: its points do not span a surface"
+        ))
+    };
     let frame = Frame::pca(&pts).ok_or_else(degenerate)?;
     let local: Vec<Vec3> = pts.iter().map(|p| frame.to_local(p)).collect();
     let xy: Vec<[f64; 2]> = local.iter().map(|p| [p[0], p[1]]).collect();
     let z: Vec<f64> = local.iter().map(|p| p[2]).collect();
     let weights = weights_around(&pts, &c, opts.weights, radius);
-    let fit_opts = FitOptions { mode: FitMode::LeastSquares, ..opts.fit };
+    let fit_opts = FitOptions {
+        mode: FitMode::LeastSquares,
+        ..opts.fit
+    };
     let fit = fit_height(&xy, &z, &weights, None, &fit_opts).ok_or_else(degenerate)?;
     let kv = fit.surface.tu.clone();
     let g = greville_abscissae(&kv);
@@ -100,7 +115,11 @@ pub fn build_patch(
 
 /// Patches of the whole cloud, oriented so that `sign * S_u x S_v` agrees with `normals`
 /// (outward normals of the static estimate). Returns the patches and the core of every point.
-pub fn build_patches(points: &[Vec3], normals: &[Vec3], opts: &PatchOptions) -> LbResult<(Vec<EvolvingPatch>, Vec<u32>)> {
+pub fn build_patches(
+    points: &[Vec3],
+    normals: &[Vec3],
+    opts: &PatchOptions,
+) -> LbResult<(Vec<EvolvingPatch>, Vec<u32>)> {
     let tree: patching::Tree = ImmutableKdTree::new_from_slice(points);
     let cores = patching::build(points, &tree, opts.core_size);
     let patches: Vec<LbResult<EvolvingPatch>> = (0..cores.len())
@@ -145,11 +164,20 @@ impl super::state::Evolver {
     pub fn new(points: Vec<Vec3>, options: super::state::EvolveOptions) -> LbResult<Self> {
         let o = &options;
         if !(o.dt > 0.0 && o.dt.is_finite()) {
-            return Err(LbError::invalid("dt", format!("must be a positive finite number, got {}", o.dt)));
+            return Err(LbError::invalid(
+                "dt",
+                format!("must be a positive finite number, got {}", o.dt),
+            ));
         }
-        for (name, value) in [("interp_tol", o.interp_tol), ("deviation_tol", o.deviation_tol)] {
+        for (name, value) in [
+            ("interp_tol", o.interp_tol),
+            ("deviation_tol", o.deviation_tol),
+        ] {
             if !(value > 0.0 && value.is_finite()) {
-                return Err(LbError::invalid(name, format!("must be a positive finite number, got {value}")));
+                return Err(LbError::invalid(
+                    name,
+                    format!("must be a positive finite number, got {value}"),
+                ));
             }
         }
         if o.gs_max_iter == 0 {
@@ -157,7 +185,10 @@ impl super::state::Evolver {
         }
         if let Some((lo, hi)) = o.density {
             if !(lo > 0.0 && hi > lo && hi.is_finite()) {
-                return Err(LbError::invalid("density", format!("needs 0 < d_min < d_max, got ({lo}, {hi})")));
+                return Err(LbError::invalid(
+                    "density",
+                    format!("needs 0 < d_min < d_max, got ({lo}, {hi})"),
+                ));
             }
         }
         let statics = crate::patch::estimate(&points, &o.patch)?;

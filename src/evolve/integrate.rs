@@ -10,6 +10,40 @@ use super::state::Evolver;
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
 
+/// The parts of the state that a step changes in place.
+struct Moving {
+    points: Vec<Vec3>,
+    nets: Vec<Vec<f64>>,
+    fit_errors: Vec<f64>,
+    stats: super::state::Stats,
+    time: f64,
+    step_count: u64,
+}
+
+impl Moving {
+    fn save(ev: &Evolver) -> Self {
+        Moving {
+            points: ev.points.clone(),
+            nets: ev.patches.iter().map(|p| p.surface.c.clone()).collect(),
+            fit_errors: ev.patches.iter().map(|p| p.fit_error).collect(),
+            stats: ev.stats.clone(),
+            time: ev.time,
+            step_count: ev.step_count,
+        }
+    }
+
+    fn restore(self, ev: &mut Evolver) {
+        ev.points = self.points;
+        for ((p, c), e) in ev.patches.iter_mut().zip(self.nets).zip(self.fit_errors) {
+            p.surface.c = c;
+            p.fit_error = e;
+        }
+        ev.stats = self.stats;
+        ev.time = self.time;
+        ev.step_count = self.step_count;
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Integrator {
     Euler,
@@ -29,12 +63,14 @@ impl Integrator {
 impl Evolver {
     /// Advance one time step; on error the state is left as it was before the step.
     pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
-        let saved = self.clone();
+        // Only the moving parts change before density control, which replaces the structure
+        // atomically at its end: saving them suffices to restore the last good state.
+        let saved = Moving::save(self);
         match self.step_inner(law, external.as_deref_mut()) {
             Ok(()) => Ok(()),
             Err(e) => {
                 let (step, time) = (saved.step_count + 1, saved.time);
-                *self = saved;
+                saved.restore(self);
                 Err(match e {
                     LbError::Numerical(msg) => LbError::Numerical(format!(
                         "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; try a smaller dt \
@@ -47,7 +83,11 @@ impl Evolver {
         }
     }
 
-    fn step_inner(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+    fn step_inner(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+    ) -> LbResult<()> {
         let dt = self.options.dt;
         let x0: Vec<Vec3> = self.points.clone();
         let c0: Vec<Vec<f64>> = self.patches.iter().map(|p| p.surface.c.clone()).collect();
@@ -70,7 +110,13 @@ impl Evolver {
                 }
             }
             let tol = self.interp_tolerance();
-            let rep = restore(&self.points, &mut self.patches, tol, self.options.solver, self.options.gs_max_iter);
+            let rep = restore(
+                &self.points,
+                &mut self.patches,
+                tol,
+                self.options.solver,
+                self.options.gs_max_iter,
+            );
             self.stats.gauss_seidel_patches += rep.patches_refined;
             self.stats.gauss_seidel_sweeps += rep.sweeps;
             self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
@@ -87,11 +133,17 @@ impl Evolver {
         }
         self.time = time0 + dt;
         self.step_count += 1;
-        if let Some(i) = self.points.iter().position(|x| !x.iter().all(|v| v.is_finite())) {
+        if let Some(i) = self
+            .points
+            .iter()
+            .position(|x| !x.iter().all(|v| v.is_finite()))
+        {
             return Err(LbError::Numerical(format!("point {i} is no longer finite")));
         }
         if !(self.stats.max_interp_error.is_finite()) {
-            return Err(LbError::Numerical("the interpolation error is no longer finite".into()));
+            return Err(LbError::Numerical(
+                "the interpolation error is no longer finite".into(),
+            ));
         }
         if self.options.refit_always {
             self.repatch()?;

@@ -50,7 +50,10 @@ impl Law {
                 [s * g.normal[0], s * g.normal[1], s * g.normal[2]]
             }
             Law::Translation(v) => *v,
-            Law::Rotation { omega, center } => cross(omega, &[x[0] - center[0], x[1] - center[1], x[2] - center[2]]),
+            Law::Rotation { omega, center } => cross(
+                omega,
+                &[x[0] - center[0], x[1] - center[1], x[2] - center[2]],
+            ),
             Law::External => [0.0; 3],
         }
     }

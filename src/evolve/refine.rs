@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use nalgebra::DMatrix;
 
-use super::state::{EvolvingPatch, Evolver, Solver};
+use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
 use crate::linalg::{apply_design, gauss_seidel};
 
@@ -15,7 +15,9 @@ pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {
     let s = apply_design(&p.design, &p.surface.c, 3);
     s.chunks(3)
         .zip(targets.chunks(3))
-        .map(|(a, b)| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt())
+        .map(|(a, b)| {
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+        })
         .fold(0.0, f64::max)
 }
 
@@ -36,28 +38,63 @@ pub fn factorize(p: &mut EvolvingPatch) {
     let n = p.normal.n;
     let a = DMatrix::from_row_slice(n, n, &p.normal.a);
     let eps = RIDGE * a.diagonal().max();
-    p.factor = (a + DMatrix::identity(n, n) * eps).cholesky();
+    p.factor = (a + DMatrix::identity(n, n) * eps).cholesky().map(|ch| {
+        let l = ch.l();
+        let mut rows = vec![0.0; n * n];
+        for i in 0..n {
+            for j in 0..=i {
+                rows[i * n + j] = l[(i, j)];
+            }
+        }
+        (rows, eps)
+    });
 }
 
+/// Solve `(A + eps I) P = B + eps P_current` with the cached factor (forward and back
+/// substitution, three right-hand sides at once).
 fn direct_solve(p: &mut EvolvingPatch) -> bool {
-    let Some(ch) = p.factor.as_ref() else { return false };
+    let Some((l, eps)) = p.factor.as_ref() else {
+        return false;
+    };
     let n = p.normal.n;
-    let eps = RIDGE * (0..n).map(|i| p.normal.a[i * n + i]).fold(0.0, f64::max);
-    let mut rhs = DMatrix::from_row_slice(n, 3, &p.normal.b);
-    let current = DMatrix::from_row_slice(n, 3, &p.surface.c);
-    rhs += current * eps;
-    let sol = ch.solve(&rhs);
+    let mut y: Vec<f64> = p
+        .normal
+        .b
+        .iter()
+        .zip(&p.surface.c)
+        .map(|(b, c)| b + eps * c)
+        .collect();
     for i in 0..n {
         for d in 0..3 {
-            p.surface.c[i * 3 + d] = sol[(i, d)];
+            let mut s = y[i * 3 + d];
+            for j in 0..i {
+                s -= l[i * n + j] * y[j * 3 + d];
+            }
+            y[i * 3 + d] = s / l[i * n + i];
         }
     }
+    for i in (0..n).rev() {
+        for d in 0..3 {
+            let mut s = y[i * 3 + d];
+            for j in i + 1..n {
+                s -= l[j * n + i] * y[j * 3 + d];
+            }
+            y[i * 3 + d] = s / l[i * n + i];
+        }
+    }
+    p.surface.c = y;
     true
 }
 
 /// Pull every patch whose interpolation error exceeds its post-fit error by more than `tol`
 /// (absolute length) back to its data.
-pub fn restore(points: &[Vec3], patches: &mut [EvolvingPatch], tol: f64, solver: Solver, max_sweeps: usize) -> RestoreReport {
+pub fn restore(
+    points: &[Vec3],
+    patches: &mut [EvolvingPatch],
+    tol: f64,
+    solver: Solver,
+    max_sweeps: usize,
+) -> RestoreReport {
     let reports: Vec<(bool, u64, f64)> = patches
         .par_iter_mut()
         .with_min_len(8)
@@ -70,7 +107,9 @@ pub fn restore(points: &[Vec3], patches: &mut [EvolvingPatch], tol: f64, solver:
             p.normal.set_rhs(&p.design, &p.weights, &targets);
             let sweeps = match solver {
                 Solver::Direct if direct_solve(p) => 1,
-                _ => gauss_seidel(&p.normal, &mut p.surface.c, 1e-3 * tol, max_sweeps).sweeps as u64,
+                _ => {
+                    gauss_seidel(&p.normal, &mut p.surface.c, 1e-3 * tol, max_sweeps).sweeps as u64
+                }
             };
             p.fit_error = interpolation_error(p, &targets);
             (true, sweeps, err)

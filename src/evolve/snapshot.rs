@@ -73,14 +73,23 @@ impl Evolver {
             for a in &p.frame.axes {
                 s.frame.extend_from_slice(a);
             }
-            s.map.extend_from_slice(&[p.map.a[0][0], p.map.a[0][1], p.map.a[1][0], p.map.a[1][1], p.map.b[0], p.map.b[1], p.map.omega]);
+            s.map.extend_from_slice(&[
+                p.map.a[0][0],
+                p.map.a[0][1],
+                p.map.a[1][0],
+                p.map.a[1][1],
+                p.map.b[0],
+                p.map.b[1],
+                p.map.omega,
+            ]);
         }
         s
     }
 
     /// Rebuild an evolver from a snapshot taken with the same options.
     pub fn from_snapshot(s: Snapshot, options: EvolveOptions) -> LbResult<Self> {
-        let bad = |what: &str| LbError::invalid("state", format!("inconsistent checkpoint: {what}"));
+        let bad =
+            |what: &str| LbError::invalid("state", format!("inconsistent checkpoint: {what}"));
         let n_patches = s.n_core.len();
         let lens_ok = s.member_offsets.len() == n_patches + 1
             && s.knot_offsets_u.len() == n_patches + 1
@@ -100,15 +109,35 @@ impl Evolver {
         let mut patches = Vec::with_capacity(n_patches);
         for k in 0..n_patches {
             let r = s.member_offsets[k]..s.member_offsets[k + 1];
-            let members = s.members.get(r.clone()).ok_or_else(|| bad("member offsets"))?.to_vec();
+            let members = s
+                .members
+                .get(r.clone())
+                .ok_or_else(|| bad("member offsets"))?
+                .to_vec();
             if members.iter().any(|&m| m as usize >= n) || s.n_core[k] > members.len() {
                 return Err(bad("member indices"));
             }
             let uv = s.uv[r.clone()].to_vec();
             let weights = s.weights[r].to_vec();
-            let tu = KnotVector::new(s.knots_u.get(s.knot_offsets_u[k]..s.knot_offsets_u[k + 1]).ok_or_else(|| bad("knots"))?.to_vec(), s.degree)?;
-            let tv = KnotVector::new(s.knots_v.get(s.knot_offsets_v[k]..s.knot_offsets_v[k + 1]).ok_or_else(|| bad("knots"))?.to_vec(), s.degree)?;
-            let c = s.ctrl.get(s.ctrl_offsets[k]..s.ctrl_offsets[k + 1]).ok_or_else(|| bad("control points"))?.to_vec();
+            let tu = KnotVector::new(
+                s.knots_u
+                    .get(s.knot_offsets_u[k]..s.knot_offsets_u[k + 1])
+                    .ok_or_else(|| bad("knots"))?
+                    .to_vec(),
+                s.degree,
+            )?;
+            let tv = KnotVector::new(
+                s.knots_v
+                    .get(s.knot_offsets_v[k]..s.knot_offsets_v[k + 1])
+                    .ok_or_else(|| bad("knots"))?
+                    .to_vec(),
+                s.degree,
+            )?;
+            let c = s
+                .ctrl
+                .get(s.ctrl_offsets[k]..s.ctrl_offsets[k + 1])
+                .ok_or_else(|| bad("control points"))?
+                .to_vec();
             let surface = TensorSurface::new(tu, tv, c, 3)?;
             let (u, v): (Vec<f64>, Vec<f64>) = uv.iter().map(|q| (q[0], q[1])).unzip();
             let design = SurfaceDesign::new(&surface.tu, &surface.tv, &u, &v, 0, 0)?;
@@ -127,8 +156,15 @@ impl Evolver {
                 factor: None,
                 fit_error: s.fit_error[k],
                 sign: s.sign[k],
-                frame: Frame { origin: [f[0], f[1], f[2]], axes: [[f[3], f[4], f[5]], [f[6], f[7], f[8]], [f[9], f[10], f[11]]] },
-                map: ParamMap { a: [[m[0], m[1]], [m[2], m[3]]], b: [m[4], m[5]], omega: m[6] },
+                frame: Frame {
+                    origin: [f[0], f[1], f[2]],
+                    axes: [[f[3], f[4], f[5]], [f[6], f[7], f[8]], [f[9], f[10], f[11]]],
+                },
+                map: ParamMap {
+                    a: [[m[0], m[1]], [m[2], m[3]]],
+                    b: [m[4], m[5]],
+                    omega: m[6],
+                },
                 radius: s.radius[k],
             };
             factorize(&mut p);

@@ -4,15 +4,18 @@
 use rayon::prelude::*;
 
 use super::law::{ExternalLaw, Law, StageGeometry, Velocities};
-use super::state::{EvolvingPatch, Evolver};
+use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::greville_abscissae;
 use crate::error::{LbError, LbResult};
 use crate::geometry::{from_derivatives, PointGeometry, Vec3};
 
 /// Geometry of `surface` at `(u, v)` pairs, oriented by the patch sign.
-pub fn patch_geometry(p: &EvolvingPatch, uv: &[[f64; 2]]) -> LbResult<(Vec<Vec3>, Vec<PointGeometry>)> {
+pub fn patch_geometry(
+    p: &EvolvingPatch,
+    uv: &[[f64; 2]],
+) -> LbResult<(Vec<Vec3>, Vec<PointGeometry>)> {
     let (u, v): (Vec<f64>, Vec<f64>) = uv.iter().map(|q| (q[0], q[1])).unzip();
-    let d = p.surface.derivatives(&u, &v, 2)?;
+    let d = p.surface.derivatives_serial(&u, &v, 2)?;
     let mut pos = Vec::with_capacity(uv.len());
     let mut geo = Vec::with_capacity(uv.len());
     for r in 0..uv.len() {
@@ -29,7 +32,9 @@ pub fn patch_geometry(p: &EvolvingPatch, uv: &[[f64; 2]]) -> LbResult<(Vec<Vec3>
 pub fn greville_grid(p: &EvolvingPatch) -> Vec<[f64; 2]> {
     let gu = greville_abscissae(&p.surface.tu);
     let gv = greville_abscissae(&p.surface.tv);
-    gu.iter().flat_map(|&a| gv.iter().map(move |&b| [a, b])).collect()
+    gu.iter()
+        .flat_map(|&a| gv.iter().map(move |&b| [a, b]))
+        .collect()
 }
 
 /// Per-patch geometry of one stage.
@@ -53,7 +58,9 @@ pub fn recentred_core_geometry(ev: &Evolver, p: &EvolvingPatch) -> LbResult<Vec<
         let n = ne.n;
         let a = DMatrix::from_row_slice(n, n, &ne.a);
         let eps = 1e-10 * a.diagonal().max();
-        let ch = (a + DMatrix::identity(n, n) * eps).cholesky().ok_or_else(|| LbError::Numerical("singular recentred fit".into()))?;
+        let ch = (a + DMatrix::identity(n, n) * eps)
+            .cholesky()
+            .ok_or_else(|| LbError::Numerical("singular recentred fit".into()))?;
         let mut rhs = DMatrix::from_row_slice(n, 3, &ne.b);
         rhs += DMatrix::from_row_slice(n, 3, &p.surface.c) * eps;
         let sol = ch.solve(&rhs);
@@ -75,9 +82,17 @@ pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
         .par_iter()
         .with_min_len(8)
         .map(|p| {
-            let core = if recentre { recentred_core_geometry(ev, p)? } else { patch_geometry(p, &p.uv[..p.n_core])?.1 };
+            let core = if recentre {
+                recentred_core_geometry(ev, p)?
+            } else {
+                patch_geometry(p, &p.uv[..p.n_core])?.1
+            };
             let (greville_pos, greville) = patch_geometry(p, &greville_grid(p))?;
-            Ok(PatchStage { core, greville_pos, greville })
+            Ok(PatchStage {
+                core,
+                greville_pos,
+                greville,
+            })
         })
         .collect()
 }
@@ -90,7 +105,11 @@ pub struct StageVelocity {
 }
 
 /// Evaluate the law on the current state.
-pub fn velocities(ev: &Evolver, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<StageVelocity> {
+pub fn velocities(
+    ev: &Evolver,
+    law: &Law,
+    external: Option<&mut ExternalLaw<'_>>,
+) -> LbResult<StageVelocity> {
     let stages = evaluate(ev)?;
     let n = ev.points.len();
     let mut geometry = vec![PointGeometry::NAN; n];
@@ -106,7 +125,10 @@ pub fn velocities(ev: &Evolver, law: &Law, external: Option<&mut ExternalLaw<'_>
         )));
     }
     if let (Law::External, Some(callback)) = (law, external) {
-        let mut sg = StageGeometry { n_points: n, ..Default::default() };
+        let mut sg = StageGeometry {
+            n_points: n,
+            ..Default::default()
+        };
         sg.positions = ev.points.clone();
         let push = |sg: &mut StageGeometry, g: &PointGeometry| {
             sg.normals.push(g.normal);
@@ -119,13 +141,21 @@ pub fn velocities(ev: &Evolver, law: &Law, external: Option<&mut ExternalLaw<'_>
             s.greville.iter().for_each(|g| push(&mut sg, g));
         }
         let vel: Vec<Vec3> = match callback(ev.time, &sg)? {
-            Velocities::NormalSpeed(s) => s.iter().zip(&sg.normals).map(|(&a, n)| [a * n[0], a * n[1], a * n[2]]).collect(),
+            Velocities::NormalSpeed(s) => s
+                .iter()
+                .zip(&sg.normals)
+                .map(|(&a, n)| [a * n[0], a * n[1], a * n[2]])
+                .collect(),
             Velocities::Vector(v) => v,
         };
         if vel.len() != sg.positions.len() {
             return Err(LbError::invalid(
                 "velocity",
-                format!("the velocity law returned {} values, expected {}", vel.len(), sg.positions.len()),
+                format!(
+                    "the velocity law returned {} values, expected {}",
+                    vel.len(),
+                    sg.positions.len()
+                ),
             ));
         }
         let points = vel[..n].to_vec();
@@ -133,23 +163,49 @@ pub fn velocities(ev: &Evolver, law: &Law, external: Option<&mut ExternalLaw<'_>
         let mut at = n;
         for s in &stages {
             let g = s.greville.len();
-            controls.push(vel[at..at + g].iter().flat_map(|v| v.iter().copied()).collect());
+            controls.push(
+                vel[at..at + g]
+                    .iter()
+                    .flat_map(|v| v.iter().copied())
+                    .collect(),
+            );
             at += g;
         }
-        return Ok(StageVelocity { points, controls, geometry });
+        return Ok(StageVelocity {
+            points,
+            controls,
+            geometry,
+        });
     }
-    let points: Vec<Vec3> = ev.points.iter().zip(&geometry).map(|(x, g)| law.velocity(x, g)).collect();
+    let points: Vec<Vec3> = ev
+        .points
+        .iter()
+        .zip(&geometry)
+        .map(|(x, g)| law.velocity(x, g))
+        .collect();
     let controls = ev
         .patches
         .par_iter()
         .zip(stages.par_iter())
         .map(|(p, s)| {
             if law.is_spatial() {
-                p.surface.c.chunks(3).flat_map(|c| law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN)).collect()
+                p.surface
+                    .c
+                    .chunks(3)
+                    .flat_map(|c| law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN))
+                    .collect()
             } else {
-                s.greville_pos.iter().zip(&s.greville).flat_map(|(x, g)| law.velocity(x, g)).collect()
+                s.greville_pos
+                    .iter()
+                    .zip(&s.greville)
+                    .flat_map(|(x, g)| law.velocity(x, g))
+                    .collect()
             }
         })
         .collect();
-    Ok(StageVelocity { points, controls, geometry })
+    Ok(StageVelocity {
+        points,
+        controls,
+        geometry,
+    })
 }

@@ -24,8 +24,8 @@ pub struct EvolvingPatch {
     /// Design matrix at `uv` and the (constant) weighted normal matrix `M^T W M`.
     pub design: SurfaceDesign,
     pub normal: NormalEquations,
-    /// Cholesky factor of `M^T W M + eps I` for the direct solver.
-    pub factor: Option<nalgebra::Cholesky<f64, nalgebra::Dyn>>,
+    /// Row-major lower Cholesky factor `L` of `M^T W M + eps I` (direct solver), and `eps`.
+    pub factor: Option<(Vec<f64>, f64)>,
     /// Interpolation error right after the last solve: the fit's own residual, below which no
     /// refinement can go (least squares does not interpolate).
     pub fit_error: f64,

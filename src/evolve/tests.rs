@@ -21,17 +21,31 @@ pub fn options(dt: f64, integrator: Integrator) -> EvolveOptions {
         patch: {
             let mut o = PatchOptions::default();
             let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
-            if let Some(c) = env("CORE") { o.core_size = c as usize; }
-            if let Some(c) = env("OVERLAP") { o.overlap = c as usize; }
-            if let Some(c) = env("SIGMA") { o.weights = crate::patch::Weighting::Gaussian { sigma: c }; }
-            if let Some(c) = env("DEG") { o.fit.degree = c as usize; }
-            if let Some(c) = env("NCTRL") { o.fit.n_ctrl = c as usize; }
+            if let Some(c) = env("CORE") {
+                o.core_size = c as usize;
+            }
+            if let Some(c) = env("OVERLAP") {
+                o.overlap = c as usize;
+            }
+            if let Some(c) = env("SIGMA") {
+                o.weights = crate::patch::Weighting::Gaussian { sigma: c };
+            }
+            if let Some(c) = env("DEG") {
+                o.fit.degree = c as usize;
+            }
+            if let Some(c) = env("NCTRL") {
+                o.fit.n_ctrl = c as usize;
+            }
             o
         },
         interp_tol: 1e-6,
         deviation_tol: 0.05,
         gs_max_iter: 200,
-        solver: if std::env::var("GS").is_ok() { Solver::GaussSeidel } else { Solver::Direct },
+        solver: if std::env::var("GS").is_ok() {
+            Solver::GaussSeidel
+        } else {
+            Solver::Direct
+        },
         density: Some((0.7, 2.0)),
         refit_always: std::env::var("REFIT").is_ok(),
         repatch_below: 1.2,
@@ -46,7 +60,10 @@ pub fn radius_stats(p: &[Vec3]) -> (f64, f64) {
             c[d] += q[d] / n;
         }
     }
-    let r: Vec<f64> = p.iter().map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt()).collect();
+    let r: Vec<f64> = p
+        .iter()
+        .map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt())
+        .collect();
     let mean = r.iter().sum::<f64>() / n;
     let var = r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt() / mean)
@@ -55,13 +72,30 @@ pub fn radius_stats(p: &[Vec3]) -> (f64, f64) {
 #[test]
 #[ignore]
 fn explore_sphere_mcf() {
-    let n: usize = std::env::var("N").ok().and_then(|s| s.parse().ok()).unwrap_or(4890);
-    let dt: f64 = std::env::var("DT").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-3);
-    let until: f64 = std::env::var("UNTIL").ok().and_then(|s| s.parse().ok()).unwrap_or(0.05);
-    let integ = if std::env::var("RK3").is_ok() { Integrator::Ssprk3 } else { Integrator::Euler };
+    let n: usize = std::env::var("N")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4890);
+    let dt: f64 = std::env::var("DT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1e-3);
+    let until: f64 = std::env::var("UNTIL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.05);
+    let integ = if std::env::var("RK3").is_ok() {
+        Integrator::Ssprk3
+    } else {
+        Integrator::Euler
+    };
     let t0 = std::time::Instant::now();
     let mut ev = Evolver::new(fibonacci_sphere(n, 1.0), options(dt, integ)).unwrap();
-    eprintln!("init {:.3}s, {} patches", t0.elapsed().as_secs_f64(), ev.patches.len());
+    eprintln!(
+        "init {:.3}s, {} patches",
+        t0.elapsed().as_secs_f64(),
+        ev.patches.len()
+    );
     let law = Law::MeanCurvature { scale: 1.0 };
     let t1 = std::time::Instant::now();
     let steps = (until / dt).round() as usize;
@@ -73,7 +107,16 @@ fn explore_sphere_mcf() {
         if (s + 1) % (steps / 10).max(1) == 0 {
             let (r, spread) = radius_stats(&ev.points);
             let exact = (1.0 - 4.0 * ev.time).sqrt();
-            eprintln!("t={:.3} N={} r={:.6} exact={:.6} rel={:+.2e} spread={:.2e} stats={:?}", ev.time, ev.points.len(), r, exact, r / exact - 1.0, spread, ev.stats);
+            eprintln!(
+                "t={:.3} N={} r={:.6} exact={:.6} rel={:+.2e} spread={:.2e} stats={:?}",
+                ev.time,
+                ev.points.len(),
+                r,
+                exact,
+                r / exact - 1.0,
+                spread,
+                ev.stats
+            );
         }
     }
     eprintln!("{:.4}s per step", t1.elapsed().as_secs_f64() / steps as f64);
@@ -83,9 +126,18 @@ fn explore_sphere_mcf() {
 #[ignore]
 fn explore_static_refit_flow() {
     // The plainest scheme: x += dt * (-(k1+k2) n) with the static estimator re-run every step.
-    let n: usize = std::env::var("N").ok().and_then(|s| s.parse().ok()).unwrap_or(4890);
-    let dt: f64 = std::env::var("DT").ok().and_then(|s| s.parse().ok()).unwrap_or(1e-3);
-    let until: f64 = std::env::var("UNTIL").ok().and_then(|s| s.parse().ok()).unwrap_or(0.05);
+    let n: usize = std::env::var("N")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4890);
+    let dt: f64 = std::env::var("DT")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(1e-3);
+    let until: f64 = std::env::var("UNTIL")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0.05);
     let mut o = options(dt, Integrator::Euler).patch;
     if std::env::var("POINT").is_ok() {
         o.evaluation = crate::patch::Evaluation::Point;
@@ -103,7 +155,51 @@ fn explore_static_refit_flow() {
         if (s + 1) % (steps / 10).max(1) == 0 {
             let (r, spread) = radius_stats(&x);
             let t = (s + 1) as f64 * dt;
-            eprintln!("t={t:.3} r={r:.6} rel={:+.2e} spread={spread:.2e}", r / (1.0 - 4.0 * t).sqrt() - 1.0);
+            eprintln!(
+                "t={t:.3} r={r:.6} rel={:+.2e} spread={spread:.2e}",
+                r / (1.0 - 4.0 * t).sqrt() - 1.0
+            );
         }
     }
+}
+
+#[test]
+#[ignore]
+fn profile_step_parts() {
+    let n: usize = std::env::var("N")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(100_000);
+    let mut o = options(1e-3, Integrator::Euler);
+    o.patch.core_size = 1;
+    o.patch.overlap = 30;
+    o.patch.fit.degree = 2;
+    o.patch.fit.n_ctrl = 3;
+    o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.354 };
+    let mut ev = Evolver::new(fibonacci_sphere(n, 1.0), o).unwrap();
+    let law = Law::MeanCurvature { scale: 1.0 };
+    ev.step(&law, None).unwrap();
+    let t = std::time::Instant::now();
+    let vel = super::stage::velocities(&ev, &law, None).unwrap();
+    eprintln!("velocities {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+    let t = std::time::Instant::now();
+    for (i, x) in ev.points.iter_mut().enumerate() {
+        for d in 0..3 {
+            x[d] += 1e-3 * vel.points[i][d];
+        }
+    }
+    let tol = ev.interp_tolerance();
+    let rep = super::refine::restore(&ev.points, &mut ev.patches, tol, ev.options.solver, 200);
+    eprintln!(
+        "restore {:.1} ms ({} patches refined)",
+        t.elapsed().as_secs_f64() * 1e3,
+        rep.patches_refined
+    );
+    let t = std::time::Instant::now();
+    super::density::control(&mut ev).unwrap();
+    eprintln!("density {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+    let t = std::time::Instant::now();
+    let _m: Vec<Vec<f64>> = ev.patches.iter().map(|p| p.surface.c.clone()).collect();
+    let _p = ev.points.clone();
+    eprintln!("save moving {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
 }

@@ -19,7 +19,9 @@ use crate::patch::{Options as PatchOptions, Weighting};
 fn points_of(a: &PyReadonlyArray2<'_, f64>, name: &str) -> PyResult<Vec<Vec3>> {
     let (data, cols) = vec2(a);
     if cols != 3 {
-        return Err(PyValueError::new_err(format!("{name}: expected shape (N, 3), got (.., {cols})")));
+        return Err(PyValueError::new_err(format!(
+            "{name}: expected shape (N, 3), got (.., {cols})"
+        )));
     }
     Ok(data.chunks(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
@@ -45,7 +47,9 @@ fn make_pool(n_threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
             .num_threads(n)
             .build()
             .map(Some)
-            .map_err(|e| PyValueError::new_err(format!("n_threads: could not start {n} threads ({e})"))),
+            .map_err(|e| {
+                PyValueError::new_err(format!("n_threads: could not start {n} threads ({e})"))
+            }),
     }
 }
 
@@ -58,27 +62,61 @@ fn in_pool<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Se
 
 #[allow(clippy::too_many_arguments)]
 fn options(
-    dt: f64, integrator: &str, core_size: usize, overlap: usize, degree: usize, n_ctrl: usize, sigma: Option<f64>,
-    interp_tol: f64, deviation_tol: f64, gs_max_iter: usize, solver: &str, density: Option<(f64, f64)>, refit_always: bool,
+    dt: f64,
+    integrator: &str,
+    core_size: usize,
+    overlap: usize,
+    degree: usize,
+    n_ctrl: usize,
+    sigma: Option<f64>,
+    interp_tol: f64,
+    deviation_tol: f64,
+    gs_max_iter: usize,
+    solver: &str,
+    density: Option<(f64, f64)>,
+    refit_always: bool,
 ) -> PyResult<EvolveOptions> {
     let integrator = match integrator {
         "euler" => Integrator::Euler,
         "ssprk3" => Integrator::Ssprk3,
-        other => return Err(PyValueError::new_err(format!("integrator: expected 'euler' or 'ssprk3', got {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "integrator: expected 'euler' or 'ssprk3', got {other:?}"
+            )))
+        }
     };
     let solver = match solver {
         "direct" => Solver::Direct,
         "gauss-seidel" => Solver::GaussSeidel,
-        other => return Err(PyValueError::new_err(format!("solver: expected 'direct' or 'gauss-seidel', got {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "solver: expected 'direct' or 'gauss-seidel', got {other:?}"
+            )))
+        }
     };
-    let mut patch = PatchOptions { core_size, overlap, ..PatchOptions::default() };
+    let mut patch = PatchOptions {
+        core_size,
+        overlap,
+        ..PatchOptions::default()
+    };
     patch.fit.degree = degree;
     patch.fit.n_ctrl = n_ctrl;
     patch.weights = match sigma {
         Some(s) => Weighting::Gaussian { sigma: s },
         None => Weighting::Uniform,
     };
-    Ok(EvolveOptions { dt, integrator, patch, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always, repatch_below: 1.2 })
+    Ok(EvolveOptions {
+        dt,
+        integrator,
+        patch,
+        interp_tol,
+        deviation_tol,
+        gs_max_iter,
+        solver,
+        density,
+        refit_always,
+        repatch_below: 1.2,
+    })
 }
 
 fn law_of(velocity: &str, params: Option<PyReadonlyArray1<'_, f64>>) -> PyResult<Law> {
@@ -87,7 +125,10 @@ fn law_of(velocity: &str, params: Option<PyReadonlyArray1<'_, f64>>) -> PyResult
         if p.len() == n {
             Ok(())
         } else {
-            Err(PyValueError::new_err(format!("velocity_params: {velocity:?} needs {n} values, got {}", p.len())))
+            Err(PyValueError::new_err(format!(
+                "velocity_params: {velocity:?} needs {n} values, got {}",
+                p.len()
+            )))
         }
     };
     Ok(match velocity {
@@ -101,10 +142,17 @@ fn law_of(velocity: &str, params: Option<PyReadonlyArray1<'_, f64>>) -> PyResult
         }
         "rotation" => {
             need(6)?;
-            Law::Rotation { omega: [p[0], p[1], p[2]], center: [p[3], p[4], p[5]] }
+            Law::Rotation {
+                omega: [p[0], p[1], p[2]],
+                center: [p[3], p[4], p[5]],
+            }
         }
         "external" => Law::External,
-        other => return Err(PyValueError::new_err(format!("velocity: unknown law {other:?}"))),
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "velocity: unknown law {other:?}"
+            )))
+        }
     })
 }
 
@@ -125,23 +173,43 @@ fn velocities_of(obj: &Bound<'_, PyAny>, m: usize) -> Result<Velocities, LbError
         Ok(a) => {
             let v = vec1(&a);
             if v.len() != m {
-                return Err(LbError::invalid("velocity", format!("the law returned {} speeds, expected {m}", v.len())));
+                return Err(LbError::invalid(
+                    "velocity",
+                    format!("the law returned {} speeds, expected {m}", v.len()),
+                ));
             }
             if v.iter().any(|x| !x.is_finite()) {
-                return Err(LbError::Numerical("the velocity law returned non-finite speeds".into()));
+                return Err(LbError::Numerical(
+                    "the velocity law returned non-finite speeds".into(),
+                ));
             }
             return Ok(Velocities::NormalSpeed(v));
         }
-        Err(_) => obj.extract().map_err(|_| LbError::invalid("velocity", "the law must return float64 arrays of shape (M,) or (M, 3)"))?,
+        Err(_) => obj.extract().map_err(|_| {
+            LbError::invalid(
+                "velocity",
+                "the law must return float64 arrays of shape (M,) or (M, 3)",
+            )
+        })?,
     };
     if arr.shape() != [m, 3] {
-        return Err(LbError::invalid("velocity", format!("the law returned shape {:?}, expected ({m},) or ({m}, 3)", arr.shape())));
+        return Err(LbError::invalid(
+            "velocity",
+            format!(
+                "the law returned shape {:?}, expected ({m},) or ({m}, 3)",
+                arr.shape()
+            ),
+        ));
     }
     let (data, _) = vec2(&arr);
     if data.iter().any(|x| !x.is_finite()) {
-        return Err(LbError::Numerical("the velocity law returned non-finite velocities".into()));
+        return Err(LbError::Numerical(
+            "the velocity law returned non-finite velocities".into(),
+        ));
     }
-    Ok(Velocities::Vector(data.chunks(3).map(|c| [c[0], c[1], c[2]]).collect()))
+    Ok(Velocities::Vector(
+        data.chunks(3).map(|c| [c[0], c[1], c[2]]).collect(),
+    ))
 }
 
 #[pymethods]
@@ -150,15 +218,46 @@ impl PyEvolver {
     #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, n_threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
-        py: Python<'_>, points: PyReadonlyArray2<'_, f64>, dt: f64, velocity: &str, velocity_params: Option<PyReadonlyArray1<'_, f64>>,
-        integrator: &str, core_size: usize, overlap: usize, degree: usize, n_ctrl: usize, sigma: Option<f64>, interp_tol: f64,
-        deviation_tol: f64, gs_max_iter: usize, solver: &str, density: Option<(f64, f64)>, refit_always: bool, n_threads: Option<usize>,
+        py: Python<'_>,
+        points: PyReadonlyArray2<'_, f64>,
+        dt: f64,
+        velocity: &str,
+        velocity_params: Option<PyReadonlyArray1<'_, f64>>,
+        integrator: &str,
+        core_size: usize,
+        overlap: usize,
+        degree: usize,
+        n_ctrl: usize,
+        sigma: Option<f64>,
+        interp_tol: f64,
+        deviation_tol: f64,
+        gs_max_iter: usize,
+        solver: &str,
+        density: Option<(f64, f64)>,
+        refit_always: bool,
+        n_threads: Option<usize>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
         let pts = points_of(&points, "points")?;
         let law = law_of(velocity, velocity_params)?;
-        let o = options(dt, integrator, core_size, overlap, degree, n_ctrl, sigma, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always)?;
-        let inner = py.detach(|| in_pool(&pool, || Evolver::new(pts, o))).py_err()?;
+        let o = options(
+            dt,
+            integrator,
+            core_size,
+            overlap,
+            degree,
+            n_ctrl,
+            sigma,
+            interp_tol,
+            deviation_tol,
+            gs_max_iter,
+            solver,
+            density,
+            refit_always,
+        )?;
+        let inner = py
+            .detach(|| in_pool(&pool, || Evolver::new(pts, o)))
+            .py_err()?;
         Ok(PyEvolver { inner, law, pool })
     }
 
@@ -167,28 +266,38 @@ impl PyEvolver {
     fn step(&mut self, py: Python<'_>, n: usize, law: Option<Py<PyAny>>) -> PyResult<()> {
         let rule = self.law.clone();
         if matches!(rule, Law::External) && law.is_none() {
-            return Err(PyValueError::new_err("law: an external velocity law needs a callable"));
+            return Err(PyValueError::new_err(
+                "law: an external velocity law needs a callable",
+            ));
         }
         let inner = &mut self.inner;
         let pool = &self.pool;
-        py.detach(|| in_pool(pool, || {
-            for _ in 0..n {
-                match &law {
-                    Some(f) => {
-                        let mut cb = |t: f64, sg: &StageGeometry| -> Result<Velocities, LbError> {
-                            Python::attach(|py| {
-                                let d = stage_dict(py, t, sg).map_err(|e| LbError::Numerical(e.to_string()))?;
-                                let out = f.bind(py).call1((d,)).map_err(|e| LbError::Numerical(format!("the velocity law raised: {e}")))?;
-                                velocities_of(&out, sg.positions.len())
-                            })
-                        };
-                        inner.step(&rule, Some(&mut cb))?;
+        py.detach(|| {
+            in_pool(pool, || {
+                for _ in 0..n {
+                    match &law {
+                        Some(f) => {
+                            let mut cb =
+                                |t: f64, sg: &StageGeometry| -> Result<Velocities, LbError> {
+                                    Python::attach(|py| {
+                                        let d = stage_dict(py, t, sg)
+                                            .map_err(|e| LbError::Numerical(e.to_string()))?;
+                                        let out = f.bind(py).call1((d,)).map_err(|e| {
+                                            LbError::Numerical(format!(
+                                                "the velocity law raised: {e}"
+                                            ))
+                                        })?;
+                                        velocities_of(&out, sg.positions.len())
+                                    })
+                                };
+                            inner.step(&rule, Some(&mut cb))?;
+                        }
+                        None => inner.step(&rule, None)?,
                     }
-                    None => inner.step(&rule, None)?,
                 }
-            }
-            Ok::<(), LbError>(())
-        }))
+                Ok::<(), LbError>(())
+            })
+        })
         .map_err(to_py)
     }
 
@@ -225,8 +334,18 @@ impl PyEvolver {
     }
 
     /// `(normals (N,3), mean (N,), gaussian (N,), principal (N,2))` of the current state.
-    fn geometry<'py>(&self, py: Python<'py>) -> PyResult<(Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>, Bound<'py, PyAny>)> {
-        let g = py.detach(|| in_pool(&self.pool, || self.inner.geometry())).py_err()?;
+    fn geometry<'py>(
+        &self,
+        py: Python<'py>,
+    ) -> PyResult<(
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+        Bound<'py, PyAny>,
+    )> {
+        let g = py
+            .detach(|| in_pool(&self.pool, || self.inner.geometry()))
+            .py_err()?;
         let n = g.len();
         let normals: Vec<f64> = g.iter().flat_map(|x| x.normal).collect();
         let principal: Vec<f64> = g.iter().flat_map(|x| [x.k1, x.k2]).collect();
@@ -258,27 +377,75 @@ impl PyEvolver {
         let d = PyDict::new(py);
         let u = |v: &[usize]| v.iter().map(|&x| x as i64).collect::<Vec<i64>>();
         d.set_item("points", array(py, flat(&s.points), &[s.points.len(), 3])?)?;
-        d.set_item("scalars", array(py, vec![s.time, s.step_count as f64, s.spacing, s.degree as f64], &[4])?)?;
-        d.set_item("member_offsets", array(py, u(&s.member_offsets), &[s.member_offsets.len()])?)?;
-        d.set_item("members", array(py, s.members.iter().map(|&m| m as i64).collect::<Vec<_>>(), &[s.members.len()])?)?;
-        d.set_item("uv", array(py, s.uv.iter().flat_map(|q| *q).collect::<Vec<_>>(), &[s.uv.len(), 2])?)?;
+        d.set_item(
+            "scalars",
+            array(
+                py,
+                vec![s.time, s.step_count as f64, s.spacing, s.degree as f64],
+                &[4],
+            )?,
+        )?;
+        d.set_item(
+            "member_offsets",
+            array(py, u(&s.member_offsets), &[s.member_offsets.len()])?,
+        )?;
+        d.set_item(
+            "members",
+            array(
+                py,
+                s.members.iter().map(|&m| m as i64).collect::<Vec<_>>(),
+                &[s.members.len()],
+            )?,
+        )?;
+        d.set_item(
+            "uv",
+            array(
+                py,
+                s.uv.iter().flat_map(|q| *q).collect::<Vec<_>>(),
+                &[s.uv.len(), 2],
+            )?,
+        )?;
         d.set_item("weights", array(py, s.weights.clone(), &[s.weights.len()])?)?;
         d.set_item("n_core", array(py, u(&s.n_core), &[s.n_core.len()])?)?;
-        d.set_item("knot_offsets_u", array(py, u(&s.knot_offsets_u), &[s.knot_offsets_u.len()])?)?;
+        d.set_item(
+            "knot_offsets_u",
+            array(py, u(&s.knot_offsets_u), &[s.knot_offsets_u.len()])?,
+        )?;
         d.set_item("knots_u", array(py, s.knots_u.clone(), &[s.knots_u.len()])?)?;
-        d.set_item("knot_offsets_v", array(py, u(&s.knot_offsets_v), &[s.knot_offsets_v.len()])?)?;
+        d.set_item(
+            "knot_offsets_v",
+            array(py, u(&s.knot_offsets_v), &[s.knot_offsets_v.len()])?,
+        )?;
         d.set_item("knots_v", array(py, s.knots_v.clone(), &[s.knots_v.len()])?)?;
-        d.set_item("ctrl_offsets", array(py, u(&s.ctrl_offsets), &[s.ctrl_offsets.len()])?)?;
+        d.set_item(
+            "ctrl_offsets",
+            array(py, u(&s.ctrl_offsets), &[s.ctrl_offsets.len()])?,
+        )?;
         d.set_item("ctrl", array(py, s.ctrl.clone(), &[s.ctrl.len()])?)?;
         d.set_item("sign", array(py, s.sign.clone(), &[s.sign.len()])?)?;
         d.set_item("radius", array(py, s.radius.clone(), &[s.radius.len()])?)?;
-        d.set_item("fit_error", array(py, s.fit_error.clone(), &[s.fit_error.len()])?)?;
+        d.set_item(
+            "fit_error",
+            array(py, s.fit_error.clone(), &[s.fit_error.len()])?,
+        )?;
         d.set_item("frame", array(py, s.frame.clone(), &[s.frame.len()])?)?;
         d.set_item("map", array(py, s.map.clone(), &[s.map.len()])?)?;
         let st = &s.stats;
         d.set_item(
             "stats",
-            array(py, vec![st.gauss_seidel_patches as f64, st.gauss_seidel_sweeps as f64, st.max_interp_error, st.knot_insertions as f64, st.points_removed as f64, st.points_inserted as f64, st.repatches as f64], &[7])?,
+            array(
+                py,
+                vec![
+                    st.gauss_seidel_patches as f64,
+                    st.gauss_seidel_sweeps as f64,
+                    st.max_interp_error,
+                    st.knot_insertions as f64,
+                    st.points_removed as f64,
+                    st.points_inserted as f64,
+                    st.repatches as f64,
+                ],
+                &[7],
+            )?,
         )?;
         Ok(d)
     }
@@ -288,20 +455,59 @@ impl PyEvolver {
     #[pyo3(signature = (state, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, n_threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_state(
-        state: &Bound<'_, PyDict>, dt: f64, velocity: &str, velocity_params: Option<PyReadonlyArray1<'_, f64>>, integrator: &str,
-        core_size: usize, overlap: usize, degree: usize, n_ctrl: usize, sigma: Option<f64>, interp_tol: f64, deviation_tol: f64,
-        gs_max_iter: usize, solver: &str, density: Option<(f64, f64)>, refit_always: bool, n_threads: Option<usize>,
+        state: &Bound<'_, PyDict>,
+        dt: f64,
+        velocity: &str,
+        velocity_params: Option<PyReadonlyArray1<'_, f64>>,
+        integrator: &str,
+        core_size: usize,
+        overlap: usize,
+        degree: usize,
+        n_ctrl: usize,
+        sigma: Option<f64>,
+        interp_tol: f64,
+        deviation_tol: f64,
+        gs_max_iter: usize,
+        solver: &str,
+        density: Option<(f64, f64)>,
+        refit_always: bool,
+        n_threads: Option<usize>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
         let law = law_of(velocity, velocity_params)?;
-        let o = options(dt, integrator, core_size, overlap, degree, n_ctrl, sigma, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always)?;
+        let o = options(
+            dt,
+            integrator,
+            core_size,
+            overlap,
+            degree,
+            n_ctrl,
+            sigma,
+            interp_tol,
+            deviation_tol,
+            gs_max_iter,
+            solver,
+            density,
+            refit_always,
+        )?;
         let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-            state.get_item(k)?.ok_or_else(|| PyValueError::new_err(format!("state: missing {k:?}")))
+            state
+                .get_item(k)?
+                .ok_or_else(|| PyValueError::new_err(format!("state: missing {k:?}")))
         };
-        let f1 = |k: &str| -> PyResult<Vec<f64>> { Ok(vec1(&get(k)?.extract::<PyReadonlyArray1<'_, f64>>()?)) };
+        let f1 = |k: &str| -> PyResult<Vec<f64>> {
+            Ok(vec1(&get(k)?.extract::<PyReadonlyArray1<'_, f64>>()?))
+        };
         let i1 = |k: &str| -> PyResult<Vec<usize>> {
             let a: PyReadonlyArray1<'_, i64> = get(k)?.extract()?;
-            a.as_array().iter().map(|&x| usize::try_from(x).map_err(|_| PyValueError::new_err(format!("state: negative entry in {k:?}")))).collect()
+            a.as_array()
+                .iter()
+                .map(|&x| {
+                    usize::try_from(x).map_err(|_| {
+                        PyValueError::new_err(format!("state: negative entry in {k:?}"))
+                    })
+                })
+                .collect()
         };
         let points: PyReadonlyArray2<'_, f64> = get("points")?.extract()?;
         let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;

@@ -3,9 +3,9 @@
 use pyo3::prelude::*;
 
 mod bspline;
-mod evolver;
 mod convert;
 mod errors;
+mod evolver;
 
 pub use errors::NumericalError;
 
