@@ -115,9 +115,11 @@ class Evolver:
         solver: str = "direct",
         density: tuple[float, float] | None = None,
         refit_always: bool = False,
+        stability: float = 0.0,
         n_threads: int | None = None,
     ) -> Evolver: ...
     def step(self, n: int = 1, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
+    def set_points(self, points: NDArray[np.float64]) -> None: ...
     @property
     def time(self) -> float: ...
     @property
@@ -154,5 +156,6 @@ class Evolver:
         solver: str = "direct",
         density: tuple[float, float] | None = None,
         refit_always: bool = False,
+        stability: float = 0.0,
         n_threads: int | None = None,
     ) -> Evolver: ...

@@ -24,6 +24,11 @@ __all__ = ["Evolver"]
 
 _INTEGRATORS = ("euler", "ssprk3")
 _SOLVERS = ("direct", "gauss-seidel")
+#: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
+#: (quadratic, higher). Measured on spheres: the most negative eigenvalue of the linearised curvature
+#: operator is about -1.0 / h^2 for weighted biquadratic patches and -4.2 / h^2 for biquartic ones;
+#: Euler and SSP-RK3 are stable for dt |lambda| <= 2 and 2.51. The factors keep a 20% margin.
+STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37, ("ssprk3", False): 0.47}
 #: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
 AUTO_DENSITY = (0.7, 2.0)
 
@@ -77,9 +82,16 @@ class Evolver:
         Sweeps per refinement for ``solver="gauss-seidel"``.
     solver : {"direct", "gauss-seidel"}
     density : "auto", None or (d_min, d_max)
-        Density control bounds as multiples of the initial mean spacing; ``None`` disables it.
+        Density control bounds as multiples of the initial mean spacing: a point closer than
+        ``d_min`` to its nearest neighbour is removed (never both of a pair); a point farther than
+        ``d_max`` from its nearest core neighbour gets a new point at the parameter midpoint.
+        ``None`` disables it.
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
+    stability : float or None
+        Each step is split into substeps of at most ``stability * h^2`` (``h`` the current mean point
+        spacing) — the explicit limit of the stiff curvature operator; ``None`` picks a measured
+        default per integrator, 0 disables substepping. The count is in ``stats["substeps"]``.
     n_threads : int or None
         Threads of a private pool (results are identical for any value).
     """
@@ -102,13 +114,14 @@ class Evolver:
         solver: str = "direct",
         density: str | tuple[float, float] | None = "auto",
         refit: str = "never",
+        stability: float | None = None,
         n_threads: int | None = None,
     ) -> None:
         pts = as_points(points, "points", min_points=4)
         self._options = self._validate(
             dt=dt, integrator=integrator, core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl,
             sigma=sigma, interp_tol=interp_tol, deviation_tol=deviation_tol, gs_max_iter=gs_max_iter,
-            solver=solver, density=density, refit=refit, n_threads=n_threads,
+            solver=solver, density=density, refit=refit, stability=stability, n_threads=n_threads,
         )
         self._law_name, self._law_params, self._callback = self._law(velocity)
         self._velocity = velocity
@@ -145,6 +158,15 @@ class Evolver:
             out["density"] = (lo, hi)
         if o["refit"] not in ("never", "always"):
             raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
+        if o.get("stability") is None:
+            out["stability"] = STABILITY[(o["integrator"], out["degree"] <= 2)]
+        else:
+            try:
+                out["stability"] = float(o["stability"])
+            except (TypeError, ValueError):
+                raise ValueError(f"stability: expected a number >= 0, got {o['stability']!r}") from None
+            if not (np.isfinite(out["stability"]) and out["stability"] >= 0):
+                raise ValueError(f"stability: expected a number >= 0, got {o['stability']!r}")
         if o["n_threads"] is not None:
             out["n_threads"] = _count(o["n_threads"], "n_threads", 1)
         return out
@@ -156,7 +178,7 @@ class Evolver:
             integrator=o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
             n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=o["deviation_tol"],
             gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
-            refit_always=o["refit"] == "always", n_threads=o["n_threads"],
+            refit_always=o["refit"] == "always", stability=o["stability"], n_threads=o["n_threads"],
         )
 
     @staticmethod
@@ -191,6 +213,18 @@ class Evolver:
             state stays at the last good step (readable and saveable).
         """
         self._core.step(_count(n, "n", 0), self._callback)
+        self._geometry_cache = None
+
+    def set_points(self, points: Any) -> None:
+        """Move the data points to ``points`` (same count) and refit every net in place.
+
+        Patches and the points' parameters are kept, time does not advance. Useful to linearise the
+        flow operator (perturb, read the new curvature) or to apply an external deformation.
+        """
+        pts = as_points(points, "points")
+        if pts.shape[0] != self.n_points:
+            raise ValueError(f"points: expected {self.n_points} points (the current count), got {pts.shape[0]}")
+        self._core.set_points(pts)
         self._geometry_cache = None
 
     def run(

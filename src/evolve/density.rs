@@ -46,13 +46,18 @@ fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
 
 /// Apply removal and insertion; rebuild the patches when they no longer hold enough points.
 pub fn control(ev: &mut Evolver) -> LbResult<()> {
+    if ev.options.density.is_none() && ev.options.stability <= 0.0 {
+        return Ok(());
+    }
+    let near = nearest(&ev.points);
+    ev.current_spacing = near.iter().map(|&(d, _)| d).sum::<f64>() / near.len().max(1) as f64;
     let Some((lo, hi)) = ev.options.density else {
         return Ok(());
     };
     let (d_min, d_max) = (lo * ev.spacing, hi * ev.spacing);
-    let near = nearest(&ev.points);
     let n = ev.points.len();
-    // Removal, in index order: drop i when its nearest surviving neighbour is too close.
+    // Removal (section 3.6), in index order: drop i when its nearest surviving neighbour is
+    // closer than d_min (never both points of a pair).
     let mut removed = vec![false; n];
     let mut n_removed = 0usize;
     for i in 0..n {

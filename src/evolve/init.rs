@@ -180,6 +180,12 @@ impl super::state::Evolver {
                 ));
             }
         }
+        if !(o.stability >= 0.0 && o.stability.is_finite()) {
+            return Err(LbError::invalid(
+                "stability",
+                format!("must be a finite number >= 0, got {}", o.stability),
+            ));
+        }
         if o.gs_max_iter == 0 {
             return Err(LbError::invalid("gs_max_iter", "must be at least 1"));
         }
@@ -204,6 +210,7 @@ impl super::state::Evolver {
             step_count: 0,
             options,
             spacing,
+            current_spacing: spacing,
             stats: Default::default(),
         };
         ev.reindex();

@@ -89,9 +89,51 @@ impl Evolver {
         mut external: Option<&mut ExternalLaw<'_>>,
     ) -> LbResult<()> {
         let dt = self.options.dt;
+        let time0 = self.time;
+        let limit = self.options.stability * self.current_spacing * self.current_spacing;
+        let substeps = if limit > 0.0 {
+            (dt / limit).ceil().max(1.0) as usize
+        } else {
+            1
+        };
+        let h = dt / substeps as f64;
+        for sub in 0..substeps {
+            self.advance(law, external.as_deref_mut(), time0 + sub as f64 * h, h)?;
+        }
+        self.stats.substeps += substeps as u64;
+        self.time = time0 + dt;
+        self.step_count += 1;
+        if let Some(i) = self
+            .points
+            .iter()
+            .position(|x| !x.iter().all(|v| v.is_finite()))
+        {
+            return Err(LbError::Numerical(format!("point {i} is no longer finite")));
+        }
+        if !(self.stats.max_interp_error.is_finite()) {
+            return Err(LbError::Numerical(
+                "the interpolation error is no longer finite".into(),
+            ));
+        }
+        if self.options.refit_always {
+            self.repatch()?;
+        } else {
+            density::control(self)?;
+        }
+        Ok(())
+    }
+
+    /// One explicit step of length `dt` from time `time0` (all stages, each followed by the
+    /// restoration of the nets).
+    fn advance(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+        time0: f64,
+        dt: f64,
+    ) -> LbResult<()> {
         let x0: Vec<Vec3> = self.points.clone();
         let c0: Vec<Vec<f64>> = self.patches.iter().map(|p| p.surface.c.clone()).collect();
-        let time0 = self.time;
         let stage_times = match self.options.integrator {
             Integrator::Euler => [0.0, 0.0, 0.0],
             Integrator::Ssprk3 => [0.0, 1.0, 0.5],
@@ -130,25 +172,6 @@ impl Evolver {
                     0.5 * self.spacing
                 )));
             }
-        }
-        self.time = time0 + dt;
-        self.step_count += 1;
-        if let Some(i) = self
-            .points
-            .iter()
-            .position(|x| !x.iter().all(|v| v.is_finite()))
-        {
-            return Err(LbError::Numerical(format!("point {i} is no longer finite")));
-        }
-        if !(self.stats.max_interp_error.is_finite()) {
-            return Err(LbError::Numerical(
-                "the interpolation error is no longer finite".into(),
-            ));
-        }
-        if self.options.refit_always {
-            self.repatch()?;
-        } else {
-            density::control(self)?;
         }
         Ok(())
     }

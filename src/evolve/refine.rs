@@ -125,6 +125,38 @@ pub fn restore(
 }
 
 impl Evolver {
+    /// Move the data points to `points` (same count) and re-solve every net, keeping the patches
+    /// and the Lagrangian parameters (used for linearisations of the flow operator).
+    pub fn set_positions(&mut self, points: Vec<Vec3>) -> crate::error::LbResult<()> {
+        if points.len() != self.points.len() {
+            return Err(crate::error::LbError::invalid(
+                "points",
+                format!(
+                    "expected {} points (the evolver's current count), got {}",
+                    self.points.len(),
+                    points.len()
+                ),
+            ));
+        }
+        if let Some(i) = points.iter().position(|p| !p.iter().all(|x| x.is_finite())) {
+            return Err(crate::error::LbError::invalid(
+                "points",
+                format!("coordinates must be finite, row {i} is {:?}", points[i]),
+            ));
+        }
+        self.points = points;
+        let pts = &self.points;
+        self.patches.par_iter_mut().for_each(|p| {
+            let targets: Vec<f64> = p.members.iter().flat_map(|&m| pts[m as usize]).collect();
+            p.normal.set_rhs(&p.design, &p.weights, &targets);
+            if !direct_solve(p) {
+                gauss_seidel(&p.normal, &mut p.surface.c, 0.0, 10_000);
+            }
+            p.fit_error = interpolation_error(p, &targets);
+        });
+        Ok(())
+    }
+
     /// Absolute interpolation tolerance.
     pub fn interp_tolerance(&self) -> f64 {
         self.options.interp_tol * self.spacing

@@ -16,6 +16,7 @@ pub struct Snapshot {
     pub time: f64,
     pub step_count: u64,
     pub spacing: f64,
+    pub current_spacing: f64,
     pub degree: usize,
     /// Per patch `k`: members `members[member_offsets[k]..member_offsets[k+1]]` (core first).
     pub member_offsets: Vec<usize>,
@@ -46,6 +47,7 @@ impl Evolver {
             time: self.time,
             step_count: self.step_count,
             spacing: self.spacing,
+            current_spacing: self.current_spacing,
             degree: self.options.patch.fit.degree,
             stats: self.stats.clone(),
             member_offsets: vec![0],
@@ -179,6 +181,7 @@ impl Evolver {
             step_count: s.step_count,
             options,
             spacing: s.spacing,
+            current_spacing: s.current_spacing,
             stats: s.stats,
         };
         ev.reindex();

@@ -65,6 +65,9 @@ pub struct EvolveOptions {
     pub refit_always: bool,
     /// Re-patch when a patch holds fewer than `repatch_below * n_ctrl^2` points.
     pub repatch_below: f64,
+    /// Explicit stages are split into substeps of at most `stability * h^2` (h: current mean
+    /// spacing), the measured stability limit of the stiff curvature operator; 0 disables.
+    pub stability: f64,
 }
 
 /// Counters and maxima of a run.
@@ -77,6 +80,7 @@ pub struct Stats {
     pub points_removed: u64,
     pub points_inserted: u64,
     pub repatches: u64,
+    pub substeps: u64,
 }
 
 /// The evolving cloud.
@@ -93,5 +97,7 @@ pub struct Evolver {
     pub options: EvolveOptions,
     /// Mean nearest-neighbour spacing at construction.
     pub spacing: f64,
+    /// Mean nearest-neighbour spacing now (refreshed by density control).
+    pub current_spacing: f64,
     pub stats: Stats,
 }

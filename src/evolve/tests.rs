@@ -49,6 +49,10 @@ pub fn options(dt: f64, integrator: Integrator) -> EvolveOptions {
         density: Some((0.7, 2.0)),
         refit_always: std::env::var("REFIT").is_ok(),
         repatch_below: 1.2,
+        stability: std::env::var("STAB")
+            .ok()
+            .and_then(|s| s.parse().ok())
+            .unwrap_or(0.0),
     }
 }
 

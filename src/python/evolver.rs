@@ -75,6 +75,7 @@ fn options(
     solver: &str,
     density: Option<(f64, f64)>,
     refit_always: bool,
+    stability: f64,
 ) -> PyResult<EvolveOptions> {
     let integrator = match integrator {
         "euler" => Integrator::Euler,
@@ -116,6 +117,7 @@ fn options(
         density,
         refit_always,
         repatch_below: 1.2,
+        stability,
     })
 }
 
@@ -215,7 +217,7 @@ fn velocities_of(obj: &Bound<'_, PyAny>, m: usize) -> Result<Velocities, LbError
 #[pymethods]
 impl PyEvolver {
     #[new]
-    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, n_threads=None))]
+    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -235,6 +237,7 @@ impl PyEvolver {
         solver: &str,
         density: Option<(f64, f64)>,
         refit_always: bool,
+        stability: f64,
         n_threads: Option<usize>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
@@ -254,6 +257,7 @@ impl PyEvolver {
             solver,
             density,
             refit_always,
+            stability,
         )?;
         let inner = py
             .detach(|| in_pool(&pool, || Evolver::new(pts, o)))
@@ -299,6 +303,15 @@ impl PyEvolver {
             })
         })
         .map_err(to_py)
+    }
+
+    /// Move the data points (same count) and re-solve every net, keeping patches and parameters.
+    fn set_points(&mut self, py: Python<'_>, points: PyReadonlyArray2<'_, f64>) -> PyResult<()> {
+        let pts = points_of(&points, "points")?;
+        let inner = &mut self.inner;
+        let pool = &self.pool;
+        py.detach(|| in_pool(pool, || inner.set_positions(pts)))
+            .py_err()
     }
 
     #[getter]
@@ -368,6 +381,7 @@ impl PyEvolver {
             ("points_removed", s.points_removed as f64),
             ("points_inserted", s.points_inserted as f64),
             ("repatches", s.repatches as f64),
+            ("substeps", s.substeps as f64),
         ])
     }
 
@@ -381,8 +395,8 @@ impl PyEvolver {
             "scalars",
             array(
                 py,
-                vec![s.time, s.step_count as f64, s.spacing, s.degree as f64],
-                &[4],
+                vec![s.time, s.step_count as f64, s.spacing, s.degree as f64, s.current_spacing],
+                &[5],
             )?,
         )?;
         d.set_item(
@@ -443,8 +457,9 @@ impl PyEvolver {
                     st.points_removed as f64,
                     st.points_inserted as f64,
                     st.repatches as f64,
+                    st.substeps as f64,
                 ],
-                &[7],
+                &[8],
             )?,
         )?;
         Ok(d)
@@ -452,7 +467,7 @@ impl PyEvolver {
 
     /// Rebuild from `get_state()` output and the same constructor options.
     #[staticmethod]
-    #[pyo3(signature = (state, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, n_threads=None))]
+    #[pyo3(signature = (state, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None))]
     #[allow(clippy::too_many_arguments)]
     fn from_state(
         state: &Bound<'_, PyDict>,
@@ -471,6 +486,7 @@ impl PyEvolver {
         solver: &str,
         density: Option<(f64, f64)>,
         refit_always: bool,
+        stability: f64,
         n_threads: Option<usize>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
@@ -489,6 +505,7 @@ impl PyEvolver {
             solver,
             density,
             refit_always,
+            stability,
         )?;
         let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
             state
@@ -513,7 +530,7 @@ impl PyEvolver {
         let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;
         let scalars = f1("scalars")?;
         let st = f1("stats")?;
-        if scalars.len() != 4 || st.len() != 7 {
+        if scalars.len() != 5 || st.len() != 8 {
             return Err(PyValueError::new_err("state: malformed scalars or stats"));
         }
         let snap = Snapshot {
@@ -522,6 +539,7 @@ impl PyEvolver {
             step_count: scalars[1] as u64,
             spacing: scalars[2],
             degree: scalars[3] as usize,
+            current_spacing: scalars[4],
             member_offsets: i1("member_offsets")?,
             members: i1("members")?.into_iter().map(|m| m as u32).collect(),
             uv: vec2(&uv).0.chunks(2).map(|c| [c[0], c[1]]).collect(),
@@ -546,6 +564,7 @@ impl PyEvolver {
                 points_removed: st[4] as u64,
                 points_inserted: st[5] as u64,
                 repatches: st[6] as u64,
+                substeps: st[7] as u64,
             },
         };
         let inner = Evolver::from_snapshot(snap, o).py_err()?;
