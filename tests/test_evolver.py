@@ -94,15 +94,28 @@ def test_sphere_mcf_short_time_radius():
     assert np.abs(ev.mean_curvature * r - 1.0).max() <= 1.2 * h_err0
 
 
-@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet: the stable default (weighted biquadratic "
-                   "patches) is biased by ~ -1e-3 at t = 0.1 and more accurate fits (bicubic/biquartic) grow "
-                   "unstable modes at dt = 1e-3; see BENCHMARKS.md")
+@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet (measured 2026-12-13): radius error "
+                   "+2.1e-4 at t = 0.1 with Euler, but the run stops near t = 0.13 once density control removes "
+                   "points (and near t = 0.17 without it); see BENCHMARKS.md")
 def test_sphere_mcf_target_euler_t02():
     ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3)
     ev.run(0.2)
     r, spread = radius(ev.points)
     assert abs(r / np.sqrt(1 - 0.8) - 1) <= 5e-3
     assert spread <= 1e-3
+    ev.run(0.24)
+
+
+@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet (measured 2026-12-13): SSP-RK3 stays within "
+                   "9e-7 of r(t) to t = 0.1 and 8e-6 at t = 0.15, then a mode grows and the run stops near t = 0.17")
+def test_sphere_mcf_target_ssprk3():
+    ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3, integrator="ssprk3")
+    for t in (0.05, 0.10, 0.15, 0.20):
+        ev.run(t)
+        r, spread = radius(ev.points)
+        assert abs(r / np.sqrt(1 - 4 * t) - 1) <= 1e-3
+        assert spread <= 1e-3
+    ev.run(0.24)
 
 
 def test_rigid_translation_preserves_shape_and_curvature():

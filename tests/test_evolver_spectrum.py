@@ -40,8 +40,7 @@ def test_default_operator_has_no_spurious_growing_mode():
     assert lam.real.max() <= 2.0 * 1.05, f"largest growth rate {lam.real.max():.3f}"
 
 
-@pytest.mark.xfail(strict=False, reason="measured: the biquartic patch fit of the static defaults (degree 4, 5x5, "
-                   "cores of 6, sigma 0.5) drives growing modes; the stable flow default is the weighted biquadratic")
-def test_biquartic_patch_operator_has_no_spurious_growing_mode():
-    lam = spectrum(300, core_size=6, degree=4, n_ctrl=5, sigma=0.5)
-    assert lam.real.max() <= 2.0 * 1.05, f"largest growth rate {lam.real.max():.3f}"
+def test_unweighted_fits_have_growing_modes():
+    """The guard can fail: unweighted least squares is anti-diffusive (DESIGN.md), wide cores too."""
+    assert spectrum(300, sigma=None).real.max() > 2.0 * 1.05
+    assert spectrum(300, core_size=6, sigma=0.5).real.max() > 2.0 * 1.05

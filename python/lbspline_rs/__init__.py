@@ -4,8 +4,19 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline, flows, selfcheck
+from . import bspline, flows, selfcheck, shapes
 from .evolver import Evolver
 from ._core import NumericalError, __version__
+from .geometry import Geometry, estimate_geometry
 
-__all__ = ["bspline", "flows", "selfcheck", "Evolver", "NumericalError", "__version__"]
+__all__ = [
+    "bspline",
+    "flows",
+    "selfcheck",
+    "shapes",
+    "estimate_geometry",
+    "Geometry",
+    "Evolver",
+    "NumericalError",
+    "__version__",
+]

@@ -6,6 +6,7 @@ from numpy.typing import NDArray
 
 __version__: str
 __all__ = [
+    "estimate_geometry",
     "Evolver",
     "NumericalError",
     "__version__",
@@ -159,3 +160,25 @@ class Evolver:
         stability: float = 0.0,
         n_threads: int | None = None,
     ) -> Evolver: ...
+
+# --- Static geometry (src/python/geometry.rs) ---
+def estimate_geometry(
+    points: NDArray[np.float64],
+    core_size: int,
+    overlap: int,
+    degree: int,
+    n_ctrl: int,
+    mode: str,
+    weights: str,
+    sigma: float,
+    evaluate: str,
+    refine_tol: float,
+    max_refine: int,
+    orient: str,
+    viewpoint: NDArray[np.float64] | None = None,
+    reference: NDArray[np.float64] | None = None,
+    sweep_above: float = 1e8,
+    sweep_steps: int = 12,
+    sigma_min_tol: float = 1e-8,
+    kappa_max: float = 1e4,
+) -> dict[str, Any]: ...

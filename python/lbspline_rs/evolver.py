@@ -69,7 +69,9 @@ class Evolver:
         Forward Euler (the paper) or three-stage SSP Runge–Kutta.
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
-        direction (``n_ctrl >= degree + 1``).
+        direction (``n_ctrl >= degree + 1``). The defaults are those of :func:`estimate_geometry`
+        (Gaussian-weighted biquartic patches on cores of 4); their linearised curvature operator has
+        no spurious growing mode on spheres (``tests/test_evolver_spectrum.py``).
     sigma : float or None
         Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
         fits (unstable under curvature flows, kept for comparison).
@@ -103,11 +105,11 @@ class Evolver:
         dt: float,
         velocity: VelocityLaw = "mcf",
         integrator: str = "euler",
-        core_size: int = 1,
-        overlap: int = 30,
-        degree: int = 2,
-        n_ctrl: int = 3,
-        sigma: float | None = 0.354,
+        core_size: int = 4,
+        overlap: int = 34,
+        degree: int = 4,
+        n_ctrl: int = 5,
+        sigma: float | None = 0.35,
         interp_tol: float = 1e-6,
         deviation_tol: float = 0.05,
         gs_max_iter: int = 200,

@@ -162,14 +162,15 @@ impl Evolver {
             self.stats.gauss_seidel_patches += rep.patches_refined;
             self.stats.gauss_seidel_sweeps += rep.sweeps;
             self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
-            // Divergence indicator: within one stage the data should never leave its net by more
-            // than a fraction of the point spacing.
-            if !(rep.max_error_before <= 0.5 * self.spacing) {
+            // Divergence indicator: after the solve every patch's data must still lie on a surface
+            // of its spline space to within a fraction of the spacing (a torn or folded cloud
+            // does not). Non-finite errors count as divergence too.
+            let bound = 0.25 * self.current_spacing.min(self.spacing);
+            if !(rep.max_error_after <= bound) {
                 return Err(LbError::Numerical(format!(
-                    "the interpolation error {:.3e} exceeds half the initial point spacing ({:.3e}): the flow \
-                     is unstable at this dt",
-                    rep.max_error_before,
-                    0.5 * self.spacing
+                    "the fit error {:.3e} of a patch exceeds a quarter of the point spacing ({bound:.3e}): \
+                     the cloud no longer resembles a smooth surface",
+                    rep.max_error_after
                 )));
             }
         }

@@ -27,6 +27,8 @@ pub struct RestoreReport {
     pub patches_refined: u64,
     pub sweeps: u64,
     pub max_error_before: f64,
+    /// Largest post-solve (fit) error: how far the data are from any surface of the patch's space.
+    pub max_error_after: f64,
 }
 
 /// Ridge of the direct solver, relative to the largest diagonal entry: it keeps control points
@@ -95,14 +97,14 @@ pub fn restore(
     solver: Solver,
     max_sweeps: usize,
 ) -> RestoreReport {
-    let reports: Vec<(bool, u64, f64)> = patches
+    let reports: Vec<(bool, u64, f64, f64)> = patches
         .par_iter_mut()
         .with_min_len(8)
         .map(|p| {
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
             let err = interpolation_error(p, &targets);
             if err <= p.fit_error + tol {
-                return (false, 0, err);
+                return (false, 0, err, p.fit_error);
             }
             p.normal.set_rhs(&p.design, &p.weights, &targets);
             let sweeps = match solver {
@@ -112,14 +114,15 @@ pub fn restore(
                 }
             };
             p.fit_error = interpolation_error(p, &targets);
-            (true, sweeps, err)
+            (true, sweeps, err, p.fit_error)
         })
         .collect();
     let mut out = RestoreReport::default();
-    for (refined, sweeps, err) in reports {
+    for (refined, sweeps, err, after) in reports {
         out.patches_refined += refined as u64;
         out.sweeps += sweeps;
         out.max_error_before = out.max_error_before.max(err);
+        out.max_error_after = out.max_error_after.max(after);
     }
     out
 }

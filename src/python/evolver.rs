@@ -395,7 +395,13 @@ impl PyEvolver {
             "scalars",
             array(
                 py,
-                vec![s.time, s.step_count as f64, s.spacing, s.degree as f64, s.current_spacing],
+                vec![
+                    s.time,
+                    s.step_count as f64,
+                    s.spacing,
+                    s.degree as f64,
+                    s.current_spacing,
+                ],
                 &[5],
             )?,
         )?;

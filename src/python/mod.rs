@@ -6,6 +6,7 @@ mod bspline;
 mod convert;
 mod errors;
 mod evolver;
+mod geometry;
 
 pub use errors::NumericalError;
 
@@ -19,5 +20,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("NumericalError", numerical)?;
     bspline::register(m)?;
     evolver::register(m)?;
+    geometry::register(m)?;
     Ok(())
 }
