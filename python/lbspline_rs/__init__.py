@@ -4,11 +4,22 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline, selfcheck, shapes
+from . import bspline, flows, selfcheck, shapes
+from .evolver import Evolver
 from ._core import NumericalError, __version__
 from .geometry import Geometry, estimate_geometry
 
-__all__ = ["bspline", "selfcheck", "shapes", "estimate_geometry", "Geometry", "NumericalError", "__version__"]
+__all__ = [
+    "bspline",
+    "flows",
+    "selfcheck",
+    "shapes",
+    "estimate_geometry",
+    "Geometry",
+    "Evolver",
+    "NumericalError",
+    "__version__",
+]
 
 _LAZY_SUBMODULES = ("io", "plotting")  # optional dependencies (plyfile, matplotlib): imported on first use
 

@@ -1,5 +1,5 @@
 # Hand-written stubs for the Rust extension; checked in CI with `python -m mypy.stubtest lbspline_rs._core`.
-from typing import Any
+from typing import Any, Callable, final
 
 import numpy as np
 from numpy.typing import NDArray
@@ -7,6 +7,7 @@ from numpy.typing import NDArray
 __version__: str
 __all__ = [
     "estimate_geometry",
+    "Evolver",
     "NumericalError",
     "__version__",
     "basis",
@@ -93,6 +94,72 @@ def surface_insert_knot(
     u: float | None = None,
     v: float | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+
+# --- Evolver (src/python/evolver.rs) ---
+@final
+class Evolver:
+    def __new__(
+        cls,
+        points: NDArray[np.float64],
+        dt: float,
+        velocity: str,
+        velocity_params: NDArray[np.float64] | None = None,
+        integrator: str = "euler",
+        core_size: int = 6,
+        overlap: int = 30,
+        degree: int = 4,
+        n_ctrl: int = 5,
+        sigma: float | None = ...,
+        interp_tol: float = 1e-06,
+        deviation_tol: float = 0.05,
+        gs_max_iter: int = 200,
+        solver: str = "direct",
+        density: tuple[float, float] | None = None,
+        refit_always: bool = False,
+        stability: float = 0.0,
+        n_threads: int | None = None,
+    ) -> Evolver: ...
+    def step(self, n: int = 1, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
+    def set_points(self, points: NDArray[np.float64]) -> None: ...
+    @property
+    def time(self) -> float: ...
+    @property
+    def step_count(self) -> int: ...
+    @property
+    def n_points(self) -> int: ...
+    @property
+    def n_patches(self) -> int: ...
+    @property
+    def points(self) -> NDArray[np.float64]: ...
+    @property
+    def patch_index(self) -> NDArray[np.int64]: ...
+    @property
+    def stats(self) -> dict[str, float]: ...
+    def geometry(
+        self,
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+    def get_state(self) -> dict[str, NDArray[Any]]: ...
+    @staticmethod
+    def from_state(
+        state: dict[str, NDArray[Any]],
+        dt: float,
+        velocity: str,
+        velocity_params: NDArray[np.float64] | None = None,
+        integrator: str = "euler",
+        core_size: int = 6,
+        overlap: int = 30,
+        degree: int = 4,
+        n_ctrl: int = 5,
+        sigma: float | None = ...,
+        interp_tol: float = 1e-06,
+        deviation_tol: float = 0.05,
+        gs_max_iter: int = 200,
+        solver: str = "direct",
+        density: tuple[float, float] | None = None,
+        refit_always: bool = False,
+        stability: float = 0.0,
+        n_threads: int | None = None,
+    ) -> Evolver: ...
 
 # --- Static geometry (src/python/geometry.rs) ---
 def estimate_geometry(

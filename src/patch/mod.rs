@@ -5,7 +5,11 @@
 //! results do not depend on the number of threads.
 
 // `!(x > tol)` is deliberate: it is also true for NaN. Index loops mirror the paper's sums.
-#![allow(clippy::neg_cmp_op_on_partial_ord, clippy::needless_range_loop, clippy::type_complexity)]
+#![allow(
+    clippy::neg_cmp_op_on_partial_ord,
+    clippy::needless_range_loop,
+    clippy::type_complexity
+)]
 
 pub mod fit;
 pub mod frame;

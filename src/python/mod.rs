@@ -5,6 +5,7 @@ use pyo3::prelude::*;
 mod bspline;
 mod convert;
 mod errors;
+mod evolver;
 mod geometry;
 
 pub use errors::NumericalError;
@@ -18,6 +19,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     numerical.setattr("__module__", "lbspline_rs")?;
     m.add("NumericalError", numerical)?;
     bspline::register(m)?;
+    evolver::register(m)?;
     geometry::register(m)?;
     Ok(())
 }

@@ -1,0 +1,179 @@
+//! Time integration: forward Euler (eq. moving_datavelocity / moving_controlpoints) and the
+//! three-stage strong-stability-preserving Runge–Kutta scheme of Shu and Osher. Every stage moves
+//! the data points and the control nets with the same combination, then restores the nets.
+
+use super::density;
+use super::law::{ExternalLaw, Law};
+use super::refine::restore;
+use super::stage::velocities;
+use super::state::Evolver;
+use crate::error::{LbError, LbResult};
+use crate::geometry::Vec3;
+
+/// The parts of the state that a step changes in place.
+struct Moving {
+    points: Vec<Vec3>,
+    nets: Vec<Vec<f64>>,
+    fit_errors: Vec<f64>,
+    stats: super::state::Stats,
+    time: f64,
+    step_count: u64,
+}
+
+impl Moving {
+    fn save(ev: &Evolver) -> Self {
+        Moving {
+            points: ev.points.clone(),
+            nets: ev.patches.iter().map(|p| p.surface.c.clone()).collect(),
+            fit_errors: ev.patches.iter().map(|p| p.fit_error).collect(),
+            stats: ev.stats.clone(),
+            time: ev.time,
+            step_count: ev.step_count,
+        }
+    }
+
+    fn restore(self, ev: &mut Evolver) {
+        ev.points = self.points;
+        for ((p, c), e) in ev.patches.iter_mut().zip(self.nets).zip(self.fit_errors) {
+            p.surface.c = c;
+            p.fit_error = e;
+        }
+        ev.stats = self.stats;
+        ev.time = self.time;
+        ev.step_count = self.step_count;
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    Euler,
+    Ssprk3,
+}
+
+impl Integrator {
+    /// Shu–Osher stages `u <- a u0 + b (u + dt L(u))`.
+    fn stages(self) -> &'static [(f64, f64)] {
+        match self {
+            Integrator::Euler => &[(0.0, 1.0)],
+            Integrator::Ssprk3 => &[(0.0, 1.0), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0)],
+        }
+    }
+}
+
+impl Evolver {
+    /// Advance one time step; on error the state is left as it was before the step.
+    pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+        // Only the moving parts change before density control, which replaces the structure
+        // atomically at its end: saving them suffices to restore the last good state.
+        let saved = Moving::save(self);
+        match self.step_inner(law, external.as_deref_mut()) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                let (step, time) = (saved.step_count + 1, saved.time);
+                saved.restore(self);
+                Err(match e {
+                    LbError::Numerical(msg) => LbError::Numerical(format!(
+                        "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; try a smaller dt \
+                         (now {}) or the 'ssprk3' integrator",
+                        self.options.dt
+                    )),
+                    other => other,
+                })
+            }
+        }
+    }
+
+    fn step_inner(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+    ) -> LbResult<()> {
+        let dt = self.options.dt;
+        let time0 = self.time;
+        let limit = self.options.stability * self.current_spacing * self.current_spacing;
+        let substeps = if limit > 0.0 {
+            (dt / limit).ceil().max(1.0) as usize
+        } else {
+            1
+        };
+        let h = dt / substeps as f64;
+        for sub in 0..substeps {
+            self.advance(law, external.as_deref_mut(), time0 + sub as f64 * h, h)?;
+        }
+        self.stats.substeps += substeps as u64;
+        self.time = time0 + dt;
+        self.step_count += 1;
+        if let Some(i) = self
+            .points
+            .iter()
+            .position(|x| !x.iter().all(|v| v.is_finite()))
+        {
+            return Err(LbError::Numerical(format!("point {i} is no longer finite")));
+        }
+        if !(self.stats.max_interp_error.is_finite()) {
+            return Err(LbError::Numerical(
+                "the interpolation error is no longer finite".into(),
+            ));
+        }
+        if self.options.refit_always {
+            self.repatch()?;
+        } else {
+            density::control(self)?;
+        }
+        Ok(())
+    }
+
+    /// One explicit step of length `dt` from time `time0` (all stages, each followed by the
+    /// restoration of the nets).
+    fn advance(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+        time0: f64,
+        dt: f64,
+    ) -> LbResult<()> {
+        let x0: Vec<Vec3> = self.points.clone();
+        let c0: Vec<Vec<f64>> = self.patches.iter().map(|p| p.surface.c.clone()).collect();
+        let stage_times = match self.options.integrator {
+            Integrator::Euler => [0.0, 0.0, 0.0],
+            Integrator::Ssprk3 => [0.0, 1.0, 0.5],
+        };
+        for (s, &(a, b)) in self.options.integrator.stages().iter().enumerate() {
+            self.time = time0 + stage_times[s] * dt;
+            let vel = velocities(self, law, external.as_deref_mut())?;
+            for (i, x) in self.points.iter_mut().enumerate() {
+                for d in 0..3 {
+                    x[d] = a * x0[i][d] + b * (x[d] + dt * vel.points[i][d]);
+                }
+            }
+            for (k, p) in self.patches.iter_mut().enumerate() {
+                for (j, c) in p.surface.c.iter_mut().enumerate() {
+                    *c = a * c0[k][j] + b * (*c + dt * vel.controls[k][j]);
+                }
+            }
+            let tol = self.interp_tolerance();
+            let rep = restore(
+                &self.points,
+                &mut self.patches,
+                tol,
+                self.options.solver,
+                self.options.gs_max_iter,
+            );
+            self.stats.gauss_seidel_patches += rep.patches_refined;
+            self.stats.gauss_seidel_sweeps += rep.sweeps;
+            self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
+            // Divergence indicator: after the solve every patch's data must still lie on a surface
+            // of its spline space to within a fraction of the spacing (a torn or folded cloud
+            // does not). Non-finite errors count as divergence too.
+            let bound = 0.25 * self.current_spacing.min(self.spacing);
+            if !(rep.max_error_after <= bound) {
+                return Err(LbError::Numerical(format!(
+                    "the fit error {:.3e} of a patch exceeds a quarter of the point spacing ({bound:.3e}): \
+                     the cloud no longer resembles a smooth surface",
+                    rep.max_error_after
+                )));
+            }
+        }
+        Ok(())
+    }
+}
