@@ -404,3 +404,28 @@ def test_real_geometry(tmp_path: Path, capsys) -> None:
     _, fields = io.read_points(tmp_path / "s.ply")
     assert np.median(np.abs(fields["mean_curvature"] - 1)) < 0.05
     assert np.median((fields["normals"] * x).sum(1)) > 0.99
+
+
+def test_a_diverging_run_exits_1_with_one_line(tmp_path, capsys, monkeypatch):
+    """A NumericalError from the core becomes one line on stderr and exit code 1, not a traceback."""
+    import lbspline_rs as lb
+    from lbspline_rs import cli
+
+    def boom(args):
+        raise lb.NumericalError("step 3 (t = 0.003) failed: test")
+
+    parser = cli.build_parser()
+    args = parser.parse_args(["demo", "sphere"])
+    monkeypatch.setattr(cli, "build_parser", lambda: _Fixed(parser, args, boom))
+    assert cli.main(["demo", "sphere"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "NumericalError" in err[0] and "step 3" in err[0]
+
+
+class _Fixed:
+    def __init__(self, parser, args, func):
+        self.parser, self.args, self.func = parser, args, func
+
+    def parse_args(self, argv):
+        self.args.func = self.func
+        return self.args

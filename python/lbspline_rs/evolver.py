@@ -69,9 +69,10 @@ class Evolver:
         Forward Euler (the paper) or three-stage SSP Runge–Kutta.
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
-        direction (``n_ctrl >= degree + 1``). The defaults are those of :func:`estimate_geometry`
-        (Gaussian-weighted biquartic patches on cores of 4); their linearised curvature operator has
-        no spurious growing mode on spheres (``tests/test_evolver_spectrum.py``).
+        direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
+        those of :func:`estimate_geometry`, on cores of 4: their linearised curvature operator has
+        no spurious growing mode on spheres (largest rate 2.002 against the physical 2 at N = 300;
+        ``tests/test_evolver_spectrum.py``).
     sigma : float or None
         Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
         fits (unstable under curvature flows, kept for comparison).
