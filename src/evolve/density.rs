@@ -237,7 +237,7 @@ impl Evolver {
             use rayon::prelude::*;
             self.patches
                 .par_iter()
-                .map(|p| patch_geometry(p, &p.uv[..p.n_core]).map(|(_, g)| g))
+                .map(|p| super::stage::core_geometry(self, p))
                 .collect()
         };
         for (p, g) in self.patches.iter().zip(per) {

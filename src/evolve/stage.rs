@@ -44,49 +44,19 @@ pub struct PatchStage {
     pub greville: Vec<PointGeometry>,
 }
 
-/// Geometry at each core point from a fit of the patch's data weighted around that point (same
-/// members, parameters and basis as the patch; only the weights move with the evaluation point).
-pub fn recentred_core_geometry(ev: &Evolver, p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
-    use crate::linalg::NormalEquations;
-    use nalgebra::DMatrix;
-    let pts: Vec<Vec3> = p.members.iter().map(|&m| ev.points[m as usize]).collect();
-    let targets: Vec<f64> = pts.iter().flat_map(|x| x.iter().copied()).collect();
-    let mut out = Vec::with_capacity(p.n_core);
-    for i in 0..p.n_core {
-        let w = super::init::weights_around(&pts, &pts[i], ev.options.patch.weights, p.radius);
-        let ne = NormalEquations::from_design(&p.design, &w, &targets, 3)?;
-        let n = ne.n;
-        let a = DMatrix::from_row_slice(n, n, &ne.a);
-        let eps = 1e-10 * a.diagonal().max();
-        let ch = (a + DMatrix::identity(n, n) * eps)
-            .cholesky()
-            .ok_or_else(|| LbError::Numerical("singular recentred fit".into()))?;
-        let mut rhs = DMatrix::from_row_slice(n, 3, &ne.b);
-        rhs += DMatrix::from_row_slice(n, 3, &p.surface.c) * eps;
-        let sol = ch.solve(&rhs);
-        let mut q = p.clone();
-        for r in 0..n {
-            for d in 0..3 {
-                q.surface.c[r * 3 + d] = sol[(r, d)];
-            }
-        }
-        let (_, g) = patch_geometry(&q, &p.uv[i..i + 1])?;
-        out.push(g[0]);
-    }
-    Ok(out)
+/// Geometry at a patch's core points from the patch net. (Measured: refitting with weights
+/// recentred on each core point did not remove the spurious growing modes at N = 1500, largest
+/// rate 9.8 against 2, so the single fit per patch is kept.)
+pub fn core_geometry(_ev: &Evolver, p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
+    Ok(patch_geometry(p, &p.uv[..p.n_core])?.1)
 }
 
 pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
-    let recentre = std::env::var("RECENTRE").is_ok();
     ev.patches
         .par_iter()
         .with_min_len(8)
         .map(|p| {
-            let core = if recentre {
-                recentred_core_geometry(ev, p)?
-            } else {
-                patch_geometry(p, &p.uv[..p.n_core])?.1
-            };
+            let core = core_geometry(ev, p)?;
             let (greville_pos, greville) = patch_geometry(p, &greville_grid(p))?;
             Ok(PatchStage {
                 core,
