@@ -62,11 +62,11 @@ impl Integrator {
 
 impl Evolver {
     /// Advance one time step; on error the state is left as it was before the step.
-    pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+    pub fn step(&mut self, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
         // Only the moving parts change before density control, which replaces the structure
         // atomically at its end: saving them suffices to restore the last good state.
         let saved = Moving::save(self);
-        match self.step_inner(law, external.as_deref_mut()) {
+        match self.step_inner(law, external) {
             Ok(()) => Ok(()),
             Err(e) => {
                 let (step, time) = (saved.step_count + 1, saved.time);
@@ -166,7 +166,8 @@ impl Evolver {
             // of its spline space to within a fraction of the spacing (a torn or folded cloud
             // does not). Non-finite errors count as divergence too.
             let bound = 0.25 * self.current_spacing.min(self.spacing);
-            if !(rep.max_error_after <= bound) {
+            // (written so that a NaN error also counts as divergence)
+            if rep.max_error_after.is_nan() || rep.max_error_after > bound {
                 return Err(LbError::Numerical(format!(
                     "the fit error {:.3e} of a patch exceeds a quarter of the point spacing ({bound:.3e}): \
                      the cloud no longer resembles a smooth surface",

@@ -185,7 +185,7 @@ impl Evolver {
             stats: s.stats,
         };
         ev.reindex();
-        if ev.core_of.iter().any(|&c| c == u32::MAX) {
+        if ev.core_of.contains(&u32::MAX) {
             return Err(bad("a point belongs to no core"));
         }
         Ok(ev)

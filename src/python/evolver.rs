@@ -30,6 +30,14 @@ fn flat(v: &[Vec3]) -> Vec<f64> {
     v.iter().flat_map(|x| x.iter().copied()).collect()
 }
 
+/// Four arrays returned together (normals, mean, Gaussian and principal curvatures).
+type Arrays4<'py> = (
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+);
+
 /// The evolving cloud (see `lbspline_rs.Evolver` for the documented interface).
 #[pyclass(module = "lbspline_rs._core", name = "Evolver")]
 pub struct PyEvolver {
@@ -347,15 +355,7 @@ impl PyEvolver {
     }
 
     /// `(normals (N,3), mean (N,), gaussian (N,), principal (N,2))` of the current state.
-    fn geometry<'py>(
-        &self,
-        py: Python<'py>,
-    ) -> PyResult<(
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-        Bound<'py, PyAny>,
-    )> {
+    fn geometry<'py>(&self, py: Python<'py>) -> PyResult<Arrays4<'py>> {
         let g = py
             .detach(|| in_pool(&self.pool, || self.inner.geometry()))
             .py_err()?;
