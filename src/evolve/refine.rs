@@ -4,11 +4,10 @@
 
 use rayon::prelude::*;
 
-use nalgebra::DMatrix;
-
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
 use crate::linalg::{apply_design, gauss_seidel};
+use crate::patch::lsq;
 
 /// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
 pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {
@@ -35,56 +34,34 @@ pub struct RestoreReport {
 /// without data in their support where they are instead of making the system singular.
 const RIDGE: f64 = 1e-10;
 
-/// Factor `M^T W M + eps I` once per patch (the matrix is constant while parameters are fixed).
+/// Factor `M^T W M + eps I` once per patch (the matrix is constant while parameters are fixed),
+/// with the same in-place Cholesky as the static fit.
 pub fn factorize(p: &mut EvolvingPatch) {
     let n = p.normal.n;
-    let a = DMatrix::from_row_slice(n, n, &p.normal.a);
-    let eps = RIDGE * a.diagonal().max();
-    p.factor = (a + DMatrix::identity(n, n) * eps).cholesky().map(|ch| {
-        let l = ch.l();
-        let mut rows = vec![0.0; n * n];
-        for i in 0..n {
-            for j in 0..=i {
-                rows[i * n + j] = l[(i, j)];
-            }
-        }
-        (rows, eps)
-    });
+    let eps = RIDGE * (0..n).map(|i| p.normal.a[i * n + i]).fold(0.0, f64::max);
+    let mut g = p.normal.a.clone();
+    for i in 0..n {
+        g[i * n + i] += eps;
+    }
+    p.factor = lsq::factor(&mut g, n, 0.0).then_some((g, eps));
 }
 
-/// Solve `(A + eps I) P = B + eps P_current` with the cached factor (forward and back
-/// substitution, three right-hand sides at once).
+/// Solve `(A + eps I) P = B + eps P_current` with the cached factor, one coordinate at a time.
 fn direct_solve(p: &mut EvolvingPatch) -> bool {
     let Some((l, eps)) = p.factor.as_ref() else {
         return false;
     };
     let n = p.normal.n;
-    let mut y: Vec<f64> = p
-        .normal
-        .b
-        .iter()
-        .zip(&p.surface.c)
-        .map(|(b, c)| b + eps * c)
-        .collect();
-    for i in 0..n {
-        for d in 0..3 {
-            let mut s = y[i * 3 + d];
-            for j in 0..i {
-                s -= l[i * n + j] * y[j * 3 + d];
-            }
-            y[i * 3 + d] = s / l[i * n + i];
+    let mut x = vec![0.0; n];
+    for d in 0..3 {
+        for i in 0..n {
+            x[i] = p.normal.b[i * 3 + d] + eps * p.surface.c[i * 3 + d];
+        }
+        lsq::solve(l, n, &mut x);
+        for i in 0..n {
+            p.surface.c[i * 3 + d] = x[i];
         }
     }
-    for i in (0..n).rev() {
-        for d in 0..3 {
-            let mut s = y[i * 3 + d];
-            for j in i + 1..n {
-                s -= l[j * n + i] * y[j * 3 + d];
-            }
-            y[i * 3 + d] = s / l[i * n + i];
-        }
-    }
-    p.surface.c = y;
     true
 }
 

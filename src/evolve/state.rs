@@ -24,7 +24,8 @@ pub struct EvolvingPatch {
     /// Design matrix at `uv` and the (constant) weighted normal matrix `M^T W M`.
     pub design: SurfaceDesign,
     pub normal: NormalEquations,
-    /// Row-major lower Cholesky factor `L` of `M^T W M + eps I` (direct solver), and `eps`.
+    /// Cholesky factor of `M^T W M + eps I` (row-major, `L` in the lower triangle; direct
+    /// solver), and `eps`.
     pub factor: Option<(Vec<f64>, f64)>,
     /// Interpolation error right after the last solve: the fit's own residual, below which no
     /// refinement can go (least squares does not interpolate).

@@ -89,7 +89,7 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 
 /// In-place Cholesky `G = L L^T` of a row-major SPD matrix whose upper triangle is filled; the
 /// lower triangle receives `L`. `false` when a pivot is not above `tol`.
-fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
+pub(crate) fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
     // Mirror the upper triangle into the lower one, then factor row by row.
     for i in 0..nc {
         for j in 0..i {
@@ -114,7 +114,7 @@ fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
 }
 
 /// Solve `L L^T x = b` in place.
-fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
+pub(crate) fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
     for i in 0..nc {
         let s = x[i] - dot(&l[i * nc..i * nc + i], &x[..i]);
         x[i] = s / l[i * nc + i];
