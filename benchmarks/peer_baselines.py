@@ -31,8 +31,8 @@ import resource
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -168,14 +168,14 @@ def speed(sizes: tuple[int, ...], memory: bool) -> list[dict]:
         shape = es.fibonacci_sphere(n)
         repeat = 1 if n >= 1_000_000 else 3
         for label, (_, fn) in normal_peers.items():
-            seconds = _best_time(lambda: fn(shape.points), repeat)
+            seconds = _best_time(lambda fn=fn, pts=shape.points: fn(pts), repeat)
             rows.append({"task": "normals", "peer": label, "n": n, "seconds": seconds,
                          "peak_mib": _peak_rss_mib("normals", label, n) if memory else None})
             print(f"  normals {label:<40s} N={n:>8d} {seconds:8.3f} s", flush=True)
         if n <= 100_000:
             faces = es.hull_faces(shape.points)
             for label, (_, fn) in curv_peers.items():
-                seconds = _best_time(lambda: fn(shape.points, faces), repeat)
+                seconds = _best_time(lambda fn=fn, pts=shape.points, faces=faces: fn(pts, faces), repeat)
                 rows.append({"task": "H (mesh given)", "peer": label, "n": n, "seconds": seconds,
                              "peak_mib": _peak_rss_mib("H", label, n) if memory else None})
                 print(f"  H       {label:<40s} N={n:>8d} {seconds:8.3f} s", flush=True)

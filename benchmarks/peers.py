@@ -29,8 +29,8 @@ from __future__ import annotations
 import importlib
 import os
 import tempfile
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -107,8 +107,8 @@ def normals_open3d(points: F64, k: int = 16) -> F64:
 
 def _cgal_normals(points: F64, k: int, method: str) -> F64:
     _load("cgal")
-    from CGAL.CGAL_Point_set_3 import Point_set_3
     from CGAL import CGAL_Point_set_processing_3 as psp
+    from CGAL.CGAL_Point_set_3 import Point_set_3
 
     ps = Point_set_3()
     ps.insert_range(np.ascontiguousarray(points, dtype=np.float64).ravel())

@@ -14,9 +14,8 @@ import argparse
 import csv
 import pathlib
 
-import numpy as np
-
 import lbspline_rs as lb
+import numpy as np
 from lbspline_rs import shapes
 
 NS = (948, 1806, 2964, 3816, 4890)

@@ -15,9 +15,8 @@ import argparse
 import csv
 from pathlib import Path
 
-import numpy as np
-
 import lbspline_rs as lb
+import numpy as np
 from lbspline_rs import plotting
 
 

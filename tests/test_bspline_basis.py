@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import BSpline
-
-import lbspline_rs as lb
 from strategies import knots_and_parameters
 
 bs = lb.bspline

@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-import lbspline_rs as lb
 
 bs = lb.bspline
 T = bs.open_uniform_knots(6, 3)

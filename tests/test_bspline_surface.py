@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
+import lbspline_rs as lb
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import NdBSpline
-
-import lbspline_rs as lb
 from strategies import knot_vectors
 
 bs = lb.bspline

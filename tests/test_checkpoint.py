@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from lbspline_rs._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 
 

@@ -14,10 +14,9 @@ import textwrap
 import types
 from pathlib import Path
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
-
-import lbspline_rs as lb
 from lbspline_rs import cli, config, io
 
 GOOD = """\

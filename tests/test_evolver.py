@@ -3,13 +3,12 @@ divergence and bad input."""
 
 from __future__ import annotations
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
-import lbspline_rs as lb
-from lbspline_rs.flows import MeanCurvatureFlow, RigidRotation, RigidTranslation
+from lbspline_rs.flows import RigidRotation, RigidTranslation
 
 
 def fibonacci_sphere(n: int, r: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:

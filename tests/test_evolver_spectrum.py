@@ -8,10 +8,9 @@ anti-diffusive artefacts that make explicit flows blow up.
 
 from __future__ import annotations
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
-
-import lbspline_rs as lb
 from test_evolver import fibonacci_sphere
 
 

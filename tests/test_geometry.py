@@ -1,10 +1,9 @@
 """estimate_geometry against exact geometry (issue 3): exact shapes, invariances, orientation,
 accuracy targets at N = 4890 and convergence orders."""
 
+import lbspline_rs as lb
 import numpy as np
 import pytest
-
-import lbspline_rs as lb
 from lbspline_rs import shapes
 
 N_STUDY = (948, 1806, 2964, 3816, 4890)

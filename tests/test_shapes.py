@@ -2,9 +2,8 @@
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
-
 from lbspline_rs import shapes
+from scipy.spatial import cKDTree
 
 
 def _check_common(s, n):

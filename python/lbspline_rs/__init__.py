@@ -5,8 +5,8 @@ See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, out
 """
 
 from . import bspline, flows, selfcheck, shapes
-from .evolver import Evolver
 from ._core import NumericalError, __version__
+from .evolver import Evolver
 from .geometry import Geometry, estimate_geometry
 
 __all__ = [

@@ -1,5 +1,6 @@
 # Hand-written stubs for the Rust extension; checked in CI with `python -m mypy.stubtest lbspline_rs._core`.
-from typing import Any, Callable, final
+from collections.abc import Callable
+from typing import Any, final
 
 import numpy as np
 from numpy.typing import NDArray

@@ -337,7 +337,7 @@ class BSplineSurface:
         """Design matrix of this surface's basis at ``(u, v)``; see :func:`surface_design_matrix`."""
         return surface_design_matrix(u, v, self.tu, self.tv, self.p, self.q, du, dv, compact)
 
-    def insert_knot(self, u: float | None = None, v: float | None = None) -> "BSplineSurface":
+    def insert_knot(self, u: float | None = None, v: float | None = None) -> BSplineSurface:
         """A new surface with a knot inserted along u, v or both (paper eq. refined_control_point).
 
         The surface is unchanged; the control net grows by one row and/or column.

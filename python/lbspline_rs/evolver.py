@@ -10,7 +10,8 @@ from __future__ import annotations
 import os
 import sys
 import time as _time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -233,11 +234,11 @@ class Evolver:
     def run(
         self,
         until: float,
-        callback: Callable[["Evolver"], Any] | None = None,
+        callback: Callable[[Evolver], Any] | None = None,
         every: int | None = None,
         progress: bool = False,
         checkpoint: str | os.PathLike[str] | None = None,
-    ) -> "Evolver":
+    ) -> Evolver:
         """Step until ``time >= until`` (within half a step).
 
         Parameters
@@ -355,7 +356,7 @@ class Evolver:
         save_checkpoint(path, "Evolver", state, meta)
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str], velocity: VelocityLaw | None = None) -> "Evolver":
+    def load(cls, path: str | os.PathLike[str], velocity: VelocityLaw | None = None) -> Evolver:
         """Restore a checkpoint written by :meth:`save`.
 
         Built-in laws are restored from the file; a callable law must be passed again as ``velocity``.

@@ -16,8 +16,9 @@ Normal speeds follow DESIGN.md: ``V = s n`` with ``n`` outward, positive ``s`` m
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, Union
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -102,4 +103,4 @@ class CoupledFlow:
         return -self.epsilon * 2.0 * stage.mean_curvature + self.delta * field
 
 
-VelocityLaw = Union[str, MeanCurvatureFlow, RigidTranslation, RigidRotation, CoupledFlow, Callable[[Stage], Any]]
+VelocityLaw = str | MeanCurvatureFlow | RigidTranslation | RigidRotation | CoupledFlow | Callable[[Stage], Any]

@@ -29,8 +29,9 @@ import contextlib
 import os
 import re
 import tempfile
+from collections.abc import Iterator, Mapping
 from pathlib import Path
-from typing import IO, Any, Iterator, Mapping
+from typing import IO, Any
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
@@ -549,7 +550,7 @@ class TimeSeriesWriter:
             self.closed = True
         return self.index_path
 
-    def __enter__(self) -> "TimeSeriesWriter":
+    def __enter__(self) -> TimeSeriesWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,7 +30,7 @@ PathLike = str | os.PathLike[str]
 _FORMATS = (".png", ".pdf", ".svg")
 
 
-def _figure(width: float, height: float) -> "Figure":
+def _figure(width: float, height: float) -> Figure:
     try:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
@@ -40,7 +41,7 @@ def _figure(width: float, height: float) -> "Figure":
     return fig
 
 
-def _save(fig: "Figure", path: PathLike, dpi: int = 150) -> Path:
+def _save(fig: Figure, path: PathLike, dpi: int = 150) -> Path:
     p = Path(path)
     fmt = p.suffix.lower()
     if fmt not in _FORMATS:
