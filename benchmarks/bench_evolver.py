@@ -50,10 +50,14 @@ def main() -> None:
     for n in args.sizes:
         pts = sphere(n)
         t0 = time.perf_counter()
-        ev = lb.Evolver(pts, dt=1e-3)
+        # Cost of one explicit step (substepping off). dt = 1e-3 is beyond the explicit limit
+        # (~0.4 h^2) for N > ~5000, so larger clouds use dt = 1e-3 * 4890 / N (h^2 ~ 1/N): the
+        # work of a step does not depend on dt.
+        dt = 1e-3 * min(1.0, 4890 / n)
+        ev = lb.Evolver(pts, dt=dt, stability=0)
         build = time.perf_counter() - t0
         inplace = per_step(ev, args.steps)
-        refit = per_step(lb.Evolver(pts, dt=1e-3, refit="always"), max(2, args.steps // 2))
+        refit = per_step(lb.Evolver(pts, dt=dt, refit="always", stability=0), max(2, args.steps // 2))
         rows.append({"n": n, "build_s": build, "inplace_s": inplace, "refit_s": refit, "speedup": refit / inplace})
         print(f"N={n}: build {build:.2f} s, in-place {inplace * 1e3:.1f} ms/step, refit {refit * 1e3:.1f} ms/step", flush=True)
     sizes = np.array([r["n"] for r in rows], dtype=float)
@@ -63,6 +67,8 @@ def main() -> None:
     b = lb.Evolver(sphere(4890), dt=1e-3, refit="always").run(0.05)
     ea, eb = radius_error(a), radius_error(b)
     print(f"\n# Evolver per-step cost (sphere MCF, dt = 1e-3, defaults) — {machine()}\n")
+    print("Explicit Euler steps without substepping (the cost of one step of the scheme;")
+    print("dt = 1e-3 * min(1, 4890 / N) keeps every size below its explicit limit).\n")
     print("| N | in-place (ms/step) | refit always (ms/step) | speed-up |")
     print("|---|---|---|---|")
     for r in rows:

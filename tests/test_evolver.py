@@ -45,7 +45,7 @@ def test_evolver_properties(n, dt, law, steps, integrator):
         "translation": RigidTranslation((0.3, -0.2, 0.1)),
         "speed": lambda stage: np.full(stage.positions.shape[0], 0.5),
     }[law]
-    ev = lb.Evolver(fibonacci_sphere(n), dt=dt, velocity=velocity, integrator=integrator)
+    ev = lb.Evolver(fibonacci_sphere(n), dt=dt, velocity=velocity, integrator=integrator, density="auto")
     for k in range(1, steps + 1):
         ev.step()
         # Time advances by dt per step.
@@ -93,9 +93,6 @@ def test_sphere_mcf_short_time_radius():
     assert np.abs(ev.mean_curvature * r - 1.0).max() <= 1.2 * h_err0
 
 
-@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet (measured 2026-12-13): radius error "
-                   "+2.1e-4 at t = 0.1 with Euler, but the run stops near t = 0.13 once density control removes "
-                   "points (and near t = 0.17 without it); see BENCHMARKS.md")
 def test_sphere_mcf_target_euler_t02():
     ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3)
     ev.run(0.2)
@@ -105,8 +102,6 @@ def test_sphere_mcf_target_euler_t02():
     ev.run(0.24)
 
 
-@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet (measured 2026-12-13): SSP-RK3 stays within "
-                   "9e-7 of r(t) to t = 0.1 and 8e-6 at t = 0.15, then a mode grows and the run stops near t = 0.17")
 def test_sphere_mcf_target_ssprk3():
     ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3, integrator="ssprk3")
     for t in (0.05, 0.10, 0.15, 0.20):
@@ -115,6 +110,16 @@ def test_sphere_mcf_target_ssprk3():
         assert abs(r / np.sqrt(1 - 4 * t) - 1) <= 1e-3
         assert spread <= 1e-3
     ev.run(0.24)
+
+
+@pytest.mark.xfail(strict=False, reason="issue 4 target not reached yet (measured 2026-12-13): with density control "
+                   "the sphere run stops near t = 0.137 after the first removals; without it it reaches t = 0.24")
+def test_sphere_mcf_with_density_control_reaches_t024():
+    ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3, integrator="ssprk3", density="auto")
+    ev.run(0.24)
+    assert ev.n_points < 4890
+    r, spread = radius(ev.points)
+    assert abs(r / np.sqrt(1 - 0.96) - 1) <= 1e-3 and spread <= 1e-3
 
 
 def test_rigid_translation_preserves_shape_and_curvature():

@@ -39,15 +39,14 @@ def test_default_operator_has_no_spurious_growing_mode():
     assert lam.real.max() <= 2.0 * 1.05, f"largest growth rate {lam.real.max():.3f}"
 
 
-@pytest.mark.xfail(strict=False, reason="measured 2026-12-13: at N = 1500 the default operator has semi-localised "
-                   "growing modes (largest rate 7.5, ~40-60 points each, at patch centres); they end sphere MCF runs "
-                   "near t = 0.17")
 def test_default_operator_is_clean_at_a_finer_sampling():
     lam = spectrum(1500)
     assert lam.real.max() <= 2.0 * 1.05, f"largest growth rate {lam.real.max():.3f}"
 
 
-def test_unweighted_fits_have_growing_modes():
-    """The guard can fail: unweighted least squares is anti-diffusive (DESIGN.md), wide cores too."""
+def test_unweighted_and_wider_weights_have_growing_modes():
+    """The guard can fail: unweighted least squares is anti-diffusive (DESIGN.md); wider weights
+    (sigma 0.35, the static default) leave semi-localised growing modes at N = 1500 (measured 7.5)."""
     assert spectrum(300, sigma=None).real.max() > 2.0 * 1.05
     assert spectrum(300, core_size=6, sigma=0.5).real.max() > 2.0 * 1.05
+    assert spectrum(1500, sigma=0.35).real.max() > 2.0 * 1.05

@@ -71,9 +71,10 @@ class Evolver:
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
-        those of :func:`estimate_geometry`, on cores of 4: their linearised curvature operator has
-        no spurious growing mode on spheres (largest rate 2.002 against the physical 2 at N = 300;
-        ``tests/test_evolver_spectrum.py``).
+        those of :func:`estimate_geometry`, on cores of 4 with narrower weights (``sigma=0.3``):
+        measured on spheres of 300 to 2500 points, their linearised curvature operator has no
+        spurious growing mode (largest rate 2.000–2.003 against the physical 2), whereas
+        ``sigma=0.35`` has growing modes at N = 1500 (``tests/test_evolver_spectrum.py``).
     sigma : float or None
         Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
         fits (unstable under curvature flows, kept for comparison).
@@ -89,7 +90,9 @@ class Evolver:
         Density control bounds as multiples of the initial mean spacing: a point closer than
         ``d_min`` to its nearest neighbour is removed (never both of a pair); a point farther than
         ``d_max`` from its nearest core neighbour gets a new point at the parameter midpoint.
-        ``None`` disables it.
+        ``None`` (the default) disables it: measured on the shrinking sphere, the removals that
+        ``"auto"`` makes (when the spacing crosses ``d_min`` everywhere at once) end the run near
+        t = 0.13, while without them the run reaches t = 0.24 (BENCHMARKS.md).
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
     stability : float or None
@@ -111,12 +114,12 @@ class Evolver:
         overlap: int = 34,
         degree: int = 4,
         n_ctrl: int = 5,
-        sigma: float | None = 0.35,
+        sigma: float | None = 0.3,
         interp_tol: float = 1e-6,
         deviation_tol: float = 0.05,
         gs_max_iter: int = 200,
         solver: str = "direct",
-        density: str | tuple[float, float] | None = "auto",
+        density: str | tuple[float, float] | None = None,
         refit: str = "never",
         stability: float | None = None,
         n_threads: int | None = None,
