@@ -119,6 +119,7 @@ class Evolver:
         refit_always: bool = False,
         stability: float = 0.0,
         n_threads: int | None = None,
+        state: dict[str, NDArray[Any]] | None = None,
     ) -> Evolver: ...
     def step(self, n: int = 1, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
     def set_points(self, points: NDArray[np.float64]) -> None: ...
@@ -140,27 +141,6 @@ class Evolver:
         self,
     ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
     def get_state(self) -> dict[str, NDArray[Any]]: ...
-    @staticmethod
-    def from_state(
-        state: dict[str, NDArray[Any]],
-        dt: float,
-        velocity: str,
-        velocity_params: NDArray[np.float64] | None = None,
-        integrator: str = "euler",
-        core_size: int = 6,
-        overlap: int = 30,
-        degree: int = 4,
-        n_ctrl: int = 5,
-        sigma: float | None = ...,
-        interp_tol: float = 1e-06,
-        deviation_tol: float = 0.05,
-        gs_max_iter: int = 200,
-        solver: str = "direct",
-        density: tuple[float, float] | None = None,
-        refit_always: bool = False,
-        stability: float = 0.0,
-        n_threads: int | None = None,
-    ) -> Evolver: ...
 
 # --- Static geometry (src/python/geometry.rs) ---
 def estimate_geometry(

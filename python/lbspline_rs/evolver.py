@@ -381,7 +381,7 @@ class Evolver:
         self._options = cls._validate(**opts)
         self._law_name, self._law_params, self._callback = cls._law(velocity)
         self._velocity = velocity
-        self._core = _core.Evolver.from_state(arrays, **self._core_kwargs())
+        self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
         return self
 
     def __repr__(self) -> str:

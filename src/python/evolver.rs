@@ -222,10 +222,74 @@ fn velocities_of(obj: &Bound<'_, PyAny>, m: usize) -> Result<Velocities, LbError
     ))
 }
 
+/// The exact state written by `get_state()` as a core snapshot.
+fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
+    let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
+        state
+            .get_item(k)?
+            .ok_or_else(|| PyValueError::new_err(format!("state: missing {k:?}")))
+    };
+    let f1 = |k: &str| -> PyResult<Vec<f64>> {
+        Ok(vec1(&get(k)?.extract::<PyReadonlyArray1<'_, f64>>()?))
+    };
+    let i1 = |k: &str| -> PyResult<Vec<usize>> {
+        let a: PyReadonlyArray1<'_, i64> = get(k)?.extract()?;
+        a.as_array()
+            .iter()
+            .map(|&x| {
+                usize::try_from(x)
+                    .map_err(|_| PyValueError::new_err(format!("state: negative entry in {k:?}")))
+            })
+            .collect()
+    };
+    let points: PyReadonlyArray2<'_, f64> = get("points")?.extract()?;
+    let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;
+    let scalars = f1("scalars")?;
+    let st = f1("stats")?;
+    if scalars.len() != 5 || st.len() != 8 {
+        return Err(PyValueError::new_err("state: malformed scalars or stats"));
+    }
+    let snap = Snapshot {
+        points: points_of(&points, "state")?,
+        time: scalars[0],
+        step_count: scalars[1] as u64,
+        spacing: scalars[2],
+        degree: scalars[3] as usize,
+        current_spacing: scalars[4],
+        member_offsets: i1("member_offsets")?,
+        members: i1("members")?.into_iter().map(|m| m as u32).collect(),
+        uv: vec2(&uv).0.chunks(2).map(|c| [c[0], c[1]]).collect(),
+        weights: f1("weights")?,
+        n_core: i1("n_core")?,
+        knot_offsets_u: i1("knot_offsets_u")?,
+        knots_u: f1("knots_u")?,
+        knot_offsets_v: i1("knot_offsets_v")?,
+        knots_v: f1("knots_v")?,
+        ctrl_offsets: i1("ctrl_offsets")?,
+        ctrl: f1("ctrl")?,
+        sign: f1("sign")?,
+        radius: f1("radius")?,
+        fit_error: f1("fit_error")?,
+        frame: f1("frame")?,
+        map: f1("map")?,
+        stats: crate::evolve::Stats {
+            gauss_seidel_patches: st[0] as u64,
+            gauss_seidel_sweeps: st[1] as u64,
+            max_interp_error: st[2],
+            knot_insertions: st[3] as u64,
+            points_removed: st[4] as u64,
+            points_inserted: st[5] as u64,
+            repatches: st[6] as u64,
+            substeps: st[7] as u64,
+        },
+    };
+    Ok(snap)
+}
+
 #[pymethods]
 impl PyEvolver {
     #[new]
-    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None))]
+    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None, state=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -247,6 +311,7 @@ impl PyEvolver {
         refit_always: bool,
         stability: f64,
         n_threads: Option<usize>,
+        state: Option<Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
         let pts = points_of(&points, "points")?;
@@ -267,9 +332,22 @@ impl PyEvolver {
             refit_always,
             stability,
         )?;
-        let inner = py
-            .detach(|| in_pool(&pool, || Evolver::new(pts, o)))
-            .py_err()?;
+        // With `state` (from `get_state()`), restore that exact state instead of building anew;
+        // `points` must then be its points.
+        let inner = match state {
+            Some(state) => {
+                let snap = snapshot_of(&state)?;
+                if snap.points != pts {
+                    return Err(PyValueError::new_err(
+                        "state: its points differ from `points`",
+                    ));
+                }
+                Evolver::from_snapshot(snap, o).py_err()?
+            }
+            None => py
+                .detach(|| in_pool(&pool, || Evolver::new(pts, o)))
+                .py_err()?,
+        };
         Ok(PyEvolver { inner, law, pool })
     }
 
@@ -469,112 +547,6 @@ impl PyEvolver {
             )?,
         )?;
         Ok(d)
-    }
-
-    /// Rebuild from `get_state()` output and the same constructor options.
-    #[staticmethod]
-    #[pyo3(signature = (state, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None))]
-    #[allow(clippy::too_many_arguments)]
-    fn from_state(
-        state: &Bound<'_, PyDict>,
-        dt: f64,
-        velocity: &str,
-        velocity_params: Option<PyReadonlyArray1<'_, f64>>,
-        integrator: &str,
-        core_size: usize,
-        overlap: usize,
-        degree: usize,
-        n_ctrl: usize,
-        sigma: Option<f64>,
-        interp_tol: f64,
-        deviation_tol: f64,
-        gs_max_iter: usize,
-        solver: &str,
-        density: Option<(f64, f64)>,
-        refit_always: bool,
-        stability: f64,
-        n_threads: Option<usize>,
-    ) -> PyResult<Self> {
-        let pool = make_pool(n_threads)?;
-        let law = law_of(velocity, velocity_params)?;
-        let o = options(
-            dt,
-            integrator,
-            core_size,
-            overlap,
-            degree,
-            n_ctrl,
-            sigma,
-            interp_tol,
-            deviation_tol,
-            gs_max_iter,
-            solver,
-            density,
-            refit_always,
-            stability,
-        )?;
-        let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-            state
-                .get_item(k)?
-                .ok_or_else(|| PyValueError::new_err(format!("state: missing {k:?}")))
-        };
-        let f1 = |k: &str| -> PyResult<Vec<f64>> {
-            Ok(vec1(&get(k)?.extract::<PyReadonlyArray1<'_, f64>>()?))
-        };
-        let i1 = |k: &str| -> PyResult<Vec<usize>> {
-            let a: PyReadonlyArray1<'_, i64> = get(k)?.extract()?;
-            a.as_array()
-                .iter()
-                .map(|&x| {
-                    usize::try_from(x).map_err(|_| {
-                        PyValueError::new_err(format!("state: negative entry in {k:?}"))
-                    })
-                })
-                .collect()
-        };
-        let points: PyReadonlyArray2<'_, f64> = get("points")?.extract()?;
-        let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;
-        let scalars = f1("scalars")?;
-        let st = f1("stats")?;
-        if scalars.len() != 5 || st.len() != 8 {
-            return Err(PyValueError::new_err("state: malformed scalars or stats"));
-        }
-        let snap = Snapshot {
-            points: points_of(&points, "state")?,
-            time: scalars[0],
-            step_count: scalars[1] as u64,
-            spacing: scalars[2],
-            degree: scalars[3] as usize,
-            current_spacing: scalars[4],
-            member_offsets: i1("member_offsets")?,
-            members: i1("members")?.into_iter().map(|m| m as u32).collect(),
-            uv: vec2(&uv).0.chunks(2).map(|c| [c[0], c[1]]).collect(),
-            weights: f1("weights")?,
-            n_core: i1("n_core")?,
-            knot_offsets_u: i1("knot_offsets_u")?,
-            knots_u: f1("knots_u")?,
-            knot_offsets_v: i1("knot_offsets_v")?,
-            knots_v: f1("knots_v")?,
-            ctrl_offsets: i1("ctrl_offsets")?,
-            ctrl: f1("ctrl")?,
-            sign: f1("sign")?,
-            radius: f1("radius")?,
-            fit_error: f1("fit_error")?,
-            frame: f1("frame")?,
-            map: f1("map")?,
-            stats: crate::evolve::Stats {
-                gauss_seidel_patches: st[0] as u64,
-                gauss_seidel_sweeps: st[1] as u64,
-                max_interp_error: st[2],
-                knot_insertions: st[3] as u64,
-                points_removed: st[4] as u64,
-                points_inserted: st[5] as u64,
-                repatches: st[6] as u64,
-                substeps: st[7] as u64,
-            },
-        };
-        let inner = Evolver::from_snapshot(snap, o).py_err()?;
-        Ok(PyEvolver { inner, law, pool })
     }
 }
 
