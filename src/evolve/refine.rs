@@ -54,12 +54,12 @@ fn direct_solve(p: &mut EvolvingPatch) -> bool {
     let n = p.normal.n;
     let mut x = vec![0.0; n];
     for d in 0..3 {
-        for i in 0..n {
-            x[i] = p.normal.b[i * 3 + d] + eps * p.surface.c[i * 3 + d];
+        for (i, xi) in x.iter_mut().enumerate() {
+            *xi = p.normal.b[i * 3 + d] + eps * p.surface.c[i * 3 + d];
         }
         lsq::solve(l, n, &mut x);
-        for i in 0..n {
-            p.surface.c[i * 3 + d] = x[i];
+        for (i, &xi) in x.iter().enumerate() {
+            p.surface.c[i * 3 + d] = xi;
         }
     }
     true
