@@ -17,20 +17,9 @@ use crate::patch::{patching, Options as PatchOptions, Weighting};
 
 /// Gaussian weights of `pts` around `center` with width `sigma * rho` (uniform when unweighted).
 pub fn weights_around(pts: &[Vec3], center: &Vec3, weighting: Weighting, rho: f64) -> Vec<f64> {
-    match weighting {
-        Weighting::Uniform => vec![1.0; pts.len()],
-        Weighting::Gaussian { sigma } => {
-            let s2 = 2.0 * (sigma * rho).powi(2);
-            pts.iter()
-                .map(|p| {
-                    let d2 = (p[0] - center[0]).powi(2)
-                        + (p[1] - center[1]).powi(2)
-                        + (p[2] - center[2]).powi(2);
-                    (-d2 / s2).exp()
-                })
-                .collect()
-        }
-    }
+    let mut w = vec![1.0; pts.len()];
+    crate::patch::gaussian(&mut w, pts, center, weighting, rho);
+    w
 }
 
 /// Inverse of the affine parameter map: local `(x', y')` of `(u, v)`.

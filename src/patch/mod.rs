@@ -222,7 +222,8 @@ fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
     Ok(())
 }
 
-fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho: f64) {
+/// Fit weights of `pts` around `at`: `exp(-d^2 / (2 (sigma rho)^2))`, or all ones when unweighted.
+pub fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho: f64) {
     match weights {
         Weighting::Uniform => w.fill(1.0),
         Weighting::Gaussian { sigma } => {

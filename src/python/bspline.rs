@@ -173,8 +173,7 @@ fn surface(
     q: usize,
 ) -> PyResult<TensorSurface> {
     let (data, shape) = vec3(c);
-    let tu = KnotVector::new(vec1(tu), p).map_err(|e| rename(e, "t", "tu", "k", "p"))?;
-    let tv = KnotVector::new(vec1(tv), q).map_err(|e| rename(e, "t", "tv", "k", "q"))?;
+    let (tu, tv) = design(tu, tv, p, q)?;
     if shape[0] != tu.n_coef() || shape[1] != tv.n_coef() {
         return Err(pyo3::exceptions::PyValueError::new_err(format!(
             "c: expected shape ({}, {}, dim) from the knot vectors, got {:?}",
@@ -244,6 +243,7 @@ fn surface_derivatives<'py>(
     array(py, out, &[u.len(), derivative_orders(order).len(), s.dim])
 }
 
+/// The knot vectors `tu` (degree `p`) and `tv` (degree `q`); errors name `tu`/`tv`/`p`/`q`.
 fn design(
     tu: &PyReadonlyArray1<'_, f64>,
     tv: &PyReadonlyArray1<'_, f64>,
