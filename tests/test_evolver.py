@@ -168,6 +168,26 @@ def test_save_load_continue_is_bit_exact(tmp_path):
     assert back.stats == straight.stats
 
 
+def test_knot_insertion_keeps_the_surface_and_survives_a_restart(tmp_path):
+    """Section 3.4: with a tight deviation tolerance every net is refined after the first step. Boehm
+    insertion leaves each surface unchanged, so the geometry right after it equals a run without it
+    (the later solves differ: the spline space is larger); refined nets restart bit for bit."""
+    refined = small(deviation_tol=1e-6, density=None)
+    plain = small(density=None)
+    refined.step(1)
+    plain.step(1)
+    assert refined.stats["knot_insertions"] == refined.n_patches
+    assert plain.stats["knot_insertions"] == 0
+    np.testing.assert_allclose(refined.mean_curvature, plain.mean_curvature, rtol=1e-9)
+    np.testing.assert_allclose(refined.normals, plain.normals, atol=1e-11)
+    refined.save(tmp_path / "refined.npz")
+    back = lb.Evolver.load(tmp_path / "refined.npz")
+    refined.step(3)
+    back.step(3)
+    assert back.points.tobytes() == refined.points.tobytes()
+    assert back.stats == refined.stats
+
+
 def test_interrupted_run_leaves_a_resumable_checkpoint(tmp_path):
     straight = small()
     straight.run(0.012)

@@ -112,7 +112,7 @@ class Evolver:
         n_ctrl: int = 5,
         sigma: float | None = ...,
         interp_tol: float = 1e-06,
-        deviation_tol: float = 0.05,
+        deviation_tol: float = 0.25,
         gs_max_iter: int = 200,
         solver: str = "direct",
         density: tuple[float, float] | None = None,

@@ -82,7 +82,14 @@ class Evolver:
         A net is refined when its interpolation error grows by more than ``interp_tol`` times the
         initial point spacing.
     deviation_tol : float
-        Greville-deviation tolerance relative to the patch radius.
+        Knot insertion (paper section 3.4): after each step, a patch whose Greville deviation
+        ``max |P_ij - S(u_i^G, v_j^G)|`` exceeds ``deviation_tol`` times its current radius gets a knot
+        at the Greville abscissae of the worst control point (the surface is unchanged; at most
+        ``n_ctrl + 2`` control points per direction; counted in ``stats["knot_insertions"]``). The
+        default 0.25 inserts none on the built-in sphere (N >= 800), ellipsoid and torus at the
+        paper's sampling: measured on a sphere of 800 points, nets refined everywhere make the
+        linearised curvature operator non-dissipative (largest growth rate 182 against the physical
+        2), so refinement is kept for nets that really deviate.
     gs_max_iter : int
         Sweeps per refinement for ``solver="gauss-seidel"``.
     solver : {"direct", "gauss-seidel"}
@@ -116,7 +123,7 @@ class Evolver:
         n_ctrl: int = 5,
         sigma: float | None = 0.3,
         interp_tol: float = 1e-6,
-        deviation_tol: float = 0.05,
+        deviation_tol: float = 0.25,
         gs_max_iter: int = 200,
         solver: str = "direct",
         density: str | tuple[float, float] | None = None,

@@ -6,6 +6,7 @@
 
 pub mod basis;
 pub mod curve;
+pub mod derivative_design;
 pub mod design;
 pub mod greville;
 pub mod insertion;
@@ -14,6 +15,7 @@ pub mod surface;
 
 pub use basis::{basis_derivatives_at, basis_values_at, BasisTable};
 pub use curve::Curve;
+pub use derivative_design::DerivativeDesign;
 pub use design::SurfaceDesign;
 pub use greville::greville_abscissae;
 pub use insertion::{insert_knot_curve, insert_knot_surface, SurfaceDirection};

@@ -201,7 +201,7 @@ pub fn refresh(
     p.design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &u, &v, 0, 0)?;
     let targets: Vec<f64> = pts.iter().flat_map(|x| x.iter().copied()).collect();
     p.normal = NormalEquations::from_design(&p.design, &p.weights, &targets, 3)?;
-    super::refine::factorize(p);
+    super::refine::prepare(p)?;
     p.fit_error = super::refine::interpolation_error(p, &targets);
     Ok(())
 }

@@ -96,8 +96,9 @@ pub fn build_patch(
         radius,
         factor: None,
         fit_error: 0.0,
+        stage_basis: Default::default(),
     };
-    super::refine::factorize(&mut patch);
+    super::refine::prepare(&mut patch)?;
     patch.fit_error = super::refine::interpolation_error(&patch, &targets);
     Ok(patch)
 }

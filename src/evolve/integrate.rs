@@ -118,6 +118,8 @@ impl Evolver {
         if self.options.refit_always {
             self.repatch()?;
         } else {
+            // Section 3.4 then 3.6: refine nets that deviate, then keep the sampling density.
+            super::knots::insert_where_deviating(self)?;
             density::control(self)?;
         }
         Ok(())

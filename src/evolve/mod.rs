@@ -12,6 +12,7 @@
 pub mod density;
 pub mod init;
 pub mod integrate;
+pub mod knots;
 pub mod law;
 pub mod refine;
 pub mod snapshot;

@@ -6,18 +6,12 @@ use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
-use crate::linalg::{apply_design, gauss_seidel};
+use crate::linalg::{gauss_seidel, max_residual_3d};
 use crate::patch::lsq;
 
 /// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
 pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {
-    let s = apply_design(&p.design, &p.surface.c, 3);
-    s.chunks(3)
-        .zip(targets.chunks(3))
-        .map(|(a, b)| {
-            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-        })
-        .fold(0.0, f64::max)
+    max_residual_3d(&p.design, &p.surface.c, targets)
 }
 
 /// Outcome of [`restore`] over all patches.
@@ -33,6 +27,14 @@ pub struct RestoreReport {
 /// Ridge of the direct solver, relative to the largest diagonal entry: it keeps control points
 /// without data in their support where they are instead of making the system singular.
 const RIDGE: f64 = 1e-10;
+
+/// Everything a patch caches from its knots and member parameters: the Cholesky factor of its
+/// normal matrix and the basis where the stages evaluate it. Call after any change of either.
+pub fn prepare(p: &mut EvolvingPatch) -> crate::error::LbResult<()> {
+    factorize(p);
+    p.stage_basis = super::stage::stage_basis(p)?;
+    Ok(())
+}
 
 /// Factor `M^T W M + eps I` once per patch (the matrix is constant while parameters are fixed),
 /// with the same in-place Cholesky as the static fit.

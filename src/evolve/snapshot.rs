@@ -2,7 +2,7 @@
 //! steps is stored, and the derived linear algebra (design, normal matrices, factors) is rebuilt
 //! deterministically, so save → load → continue equals an uninterrupted run bit for bit.
 
-use super::refine::factorize;
+use super::refine::prepare;
 use super::state::{EvolveOptions, Evolver, EvolvingPatch, Stats};
 use crate::bspline::{KnotVector, SurfaceDesign, TensorSurface};
 use crate::error::{LbError, LbResult};
@@ -168,8 +168,9 @@ impl Evolver {
                     omega: m[6],
                 },
                 radius: s.radius[k],
+                stage_basis: Default::default(),
             };
-            factorize(&mut p);
+            prepare(&mut p)?;
             patches.push(p);
         }
         let mut ev = Evolver {

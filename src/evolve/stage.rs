@@ -5,9 +5,23 @@ use rayon::prelude::*;
 
 use super::law::{ExternalLaw, Law, StageGeometry, Velocities};
 use super::state::{Evolver, EvolvingPatch};
-use crate::bspline::greville_abscissae;
+use crate::bspline::{greville_abscissae, DerivativeDesign};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{from_derivatives, PointGeometry, Vec3};
+
+/// Positions and oriented geometry from rows of `S, S_u, S_v, S_uu, S_uv, S_vv` (dim 3).
+fn geometry_of_rows(p: &EvolvingPatch, d: &[f64]) -> (Vec<Vec3>, Vec<PointGeometry>) {
+    let rows = d.len() / 18;
+    let mut pos = Vec::with_capacity(rows);
+    let mut geo = Vec::with_capacity(rows);
+    for row in d.chunks_exact(18) {
+        let t = |k: usize| -> Vec3 { [row[3 * k], row[3 * k + 1], row[3 * k + 2]] };
+        pos.push(t(0));
+        let g = from_derivatives(&t(1), &t(2), &t(3), &t(4), &t(5)).unwrap_or(PointGeometry::NAN);
+        geo.push(if p.sign < 0.0 { g.flipped() } else { g });
+    }
+    (pos, geo)
+}
 
 /// Geometry of `surface` at `(u, v)` pairs, oriented by the patch sign.
 pub fn patch_geometry(
@@ -16,16 +30,21 @@ pub fn patch_geometry(
 ) -> LbResult<(Vec<Vec3>, Vec<PointGeometry>)> {
     let (u, v): (Vec<f64>, Vec<f64>) = uv.iter().map(|q| (q[0], q[1])).unzip();
     let d = p.surface.derivatives_serial(&u, &v, 2)?;
-    let mut pos = Vec::with_capacity(uv.len());
-    let mut geo = Vec::with_capacity(uv.len());
-    for r in 0..uv.len() {
-        let row = &d[r * 18..(r + 1) * 18];
-        let t = |k: usize| -> Vec3 { [row[3 * k], row[3 * k + 1], row[3 * k + 2]] };
-        pos.push(t(0));
-        let g = from_derivatives(&t(1), &t(2), &t(3), &t(4), &t(5)).unwrap_or(PointGeometry::NAN);
-        geo.push(if p.sign < 0.0 { g.flipped() } else { g });
-    }
-    Ok((pos, geo))
+    Ok(geometry_of_rows(p, &d))
+}
+
+/// The basis at a patch's core parameters followed by its Greville grid.
+pub fn stage_basis(p: &EvolvingPatch) -> LbResult<DerivativeDesign> {
+    let mut uv = p.uv[..p.n_core].to_vec();
+    uv.extend(greville_grid(p));
+    DerivativeDesign::new(&p.surface.tu, &p.surface.tv, &uv)
+}
+
+/// Geometry at the core points and at the Greville grid from the cached basis.
+fn cached_geometry(p: &EvolvingPatch) -> LbResult<(Vec<Vec3>, Vec<PointGeometry>)> {
+    let mut d = vec![0.0; p.stage_basis.rows() * 18];
+    p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
+    Ok(geometry_of_rows(p, &d))
 }
 
 /// Greville parameter pairs of a patch, row-major over the control net.
@@ -48,7 +67,9 @@ pub struct PatchStage {
 /// recentred on each core point did not remove the spurious growing modes at N = 1500, largest
 /// rate 9.8 against 2, so the single fit per patch is kept.)
 pub fn core_geometry(_ev: &Evolver, p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
-    Ok(patch_geometry(p, &p.uv[..p.n_core])?.1)
+    let (_, mut geo) = cached_geometry(p)?;
+    geo.truncate(p.n_core);
+    Ok(geo)
 }
 
 pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
@@ -56,8 +77,9 @@ pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
         .par_iter()
         .with_min_len(8)
         .map(|p| {
-            let core = core_geometry(ev, p)?;
-            let (greville_pos, greville) = patch_geometry(p, &greville_grid(p))?;
+            let (mut greville_pos, mut greville) = cached_geometry(p)?;
+            let core = greville.drain(..p.n_core).collect();
+            greville_pos.drain(..p.n_core);
             Ok(PatchStage {
                 core,
                 greville_pos,

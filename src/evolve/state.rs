@@ -1,7 +1,7 @@
 //! The evolving state: the cloud, its patches (each with a 3-D control net over fixed parameters)
 //! and the counters reported to users.
 
-use crate::bspline::{SurfaceDesign, TensorSurface};
+use crate::bspline::{DerivativeDesign, SurfaceDesign, TensorSurface};
 use crate::geometry::Vec3;
 use crate::linalg::NormalEquations;
 use crate::patch::frame::{Frame, ParamMap};
@@ -37,6 +37,9 @@ pub struct EvolvingPatch {
     pub map: ParamMap,
     /// Patch radius at construction (length scale of its tolerances).
     pub radius: f64,
+    /// Basis at the core parameters followed by the Greville grid, where every stage evaluates
+    /// the geometry (rebuilt by [`super::refine::prepare`] whenever knots or members change).
+    pub stage_basis: DerivativeDesign,
 }
 
 /// How a control net is pulled back to its data.

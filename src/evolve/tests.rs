@@ -174,15 +174,63 @@ fn profile_step_parts() {
         .ok()
         .and_then(|s| s.parse().ok())
         .unwrap_or(100_000);
+    // The Python defaults (python/lbspline_rs/evolver.py); CORE, OVERLAP, ... override them.
     let mut o = options(1e-3, Integrator::Euler);
-    o.patch.core_size = 1;
-    o.patch.overlap = 30;
-    o.patch.fit.degree = 2;
-    o.patch.fit.n_ctrl = 3;
-    o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.354 };
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<usize>().ok());
+    o.patch.core_size = env("CORE").unwrap_or(4);
+    o.patch.overlap = env("OVERLAP").unwrap_or(34);
+    o.patch.fit.degree = env("DEG").unwrap_or(4);
+    o.patch.fit.n_ctrl = env("NCTRL").unwrap_or(5);
+    o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
     let mut ev = Evolver::new(fibonacci_sphere(n, 1.0), o).unwrap();
     let law = Law::MeanCurvature { scale: 1.0 };
     ev.step(&law, None).unwrap();
+    // CPU time (all threads) of each part, repeated: robust to other load on the machine.
+    let reps = 20;
+    let cpu = || -> f64 {
+        let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
+        let f: Vec<&str> = stat
+            .rsplit(')')
+            .next()
+            .unwrap()
+            .split_whitespace()
+            .collect();
+        (f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()) * 10.0 // ms at 100 Hz
+    };
+    let c = cpu();
+    for _ in 0..reps {
+        let _stages = super::stage::evaluate(&ev).unwrap();
+    }
+    eprintln!("evaluate: {:.2} CPU-ms", (cpu() - c) / reps as f64);
+    let c = cpu();
+    for _ in 0..reps {
+        let mut patches = ev.patches.clone();
+        super::refine::restore(&ev.points, &mut patches, 0.0, ev.options.solver, 200);
+    }
+    let c2 = cpu();
+    for _ in 0..reps {
+        let _patches = ev.patches.clone();
+    }
+    eprintln!(
+        "restore (all patches): {:.2} CPU-ms",
+        (2.0 * c2 - c - cpu()) / reps as f64
+    );
+    let c = cpu();
+    for _ in 0..reps {
+        ev.step(&law, None).unwrap();
+    }
+    eprintln!("whole step: {:.2} CPU-ms", (cpu() - c) / reps as f64);
+    let mut o = ev.options.clone();
+    o.refit_always = true;
+    let mut refit = Evolver::new(ev.points.clone(), o).unwrap();
+    let c = cpu();
+    for _ in 0..reps {
+        refit.step(&law, None).unwrap();
+    }
+    eprintln!(
+        "whole step, refit always: {:.2} CPU-ms",
+        (cpu() - c) / reps as f64
+    );
     let t = std::time::Instant::now();
     let vel = super::stage::velocities(&ev, &law, None).unwrap();
     eprintln!("velocities {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
@@ -206,4 +254,20 @@ fn profile_step_parts() {
     let _m: Vec<Vec<f64>> = ev.patches.iter().map(|p| p.surface.c.clone()).collect();
     let _p = ev.points.clone();
     eprintln!("save moving {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
+}
+
+/// In-place steps only, for `perf record` (N, STEPS from the environment).
+#[test]
+#[ignore]
+fn profile_in_place_steps() {
+    let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<usize>().ok());
+    let mut o = options(1e-4, Integrator::Euler);
+    o.patch.core_size = 4;
+    o.patch.overlap = 34;
+    o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+    let mut ev = Evolver::new(fibonacci_sphere(env("N").unwrap_or(4890), 1.0), o).unwrap();
+    let law = Law::MeanCurvature { scale: 1.0 };
+    for _ in 0..env("STEPS").unwrap_or(200) {
+        ev.step(&law, None).unwrap();
+    }
 }

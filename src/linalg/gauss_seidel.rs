@@ -73,36 +73,103 @@ impl NormalEquations {
 impl NormalEquations {
     /// Replace the right-hand side by `M^T W X` for new targets (the matrix is unchanged).
     pub fn set_rhs(&mut self, design: &SurfaceDesign, weights: &[f64], targets: &[f64]) {
-        let nnz = (design.p + 1) * (design.q + 1);
         let dim = self.dim;
         self.b.fill(0.0);
-        for r in 0..design.rows() {
-            let w = weights[r];
-            for e in 0..nnz {
-                let wv = w * design.values[r * nnz + e];
-                let c = design.column(r, e);
-                for d in 0..dim {
-                    self.b[c * dim + d] += wv * targets[r * dim + d];
+        if dim == 3 {
+            // The evolving nets' case, on fixed-size rows.
+            let (wu, wv) = (design.p + 1, design.q + 1);
+            for (((&(su, sv), row), t), &w) in design
+                .spans
+                .iter()
+                .zip(design.values.chunks_exact(wu * wv))
+                .zip(targets.chunks_exact(3))
+                .zip(weights)
+            {
+                let first = (su - design.p) * design.n_v + (sv - design.q);
+                let wt = [w * t[0], w * t[1], w * t[2]];
+                for a in 0..wu {
+                    let cols = &mut self.b
+                        [(first + a * design.n_v) * 3..(first + a * design.n_v + wv) * 3];
+                    for (m, b) in row[a * wv..(a + 1) * wv]
+                        .iter()
+                        .zip(cols.chunks_exact_mut(3))
+                    {
+                        b[0] += m * wt[0];
+                        b[1] += m * wt[1];
+                        b[2] += m * wt[2];
+                    }
                 }
             }
+            return;
         }
+        for_each_entry(design, |r, c, value| {
+            let wv = weights[r] * value;
+            for d in 0..dim {
+                self.b[c * dim + d] += wv * targets[r * dim + d];
+            }
+        });
     }
 }
 
 /// Rows `M P` of a compact design matrix applied to coefficients `p (n, dim)`.
 pub fn apply_design(design: &SurfaceDesign, p: &[f64], dim: usize) -> Vec<f64> {
-    let nnz = (design.p + 1) * (design.q + 1);
     let mut out = vec![0.0; design.rows() * dim];
-    for r in 0..design.rows() {
-        for e in 0..nnz {
-            let v = design.values[r * nnz + e];
-            let c = design.column(r, e);
-            for d in 0..dim {
-                out[r * dim + d] += v * p[c * dim + d];
+    for_each_entry(design, |r, c, value| {
+        for d in 0..dim {
+            out[r * dim + d] += value * p[c * dim + d];
+        }
+    });
+    out
+}
+
+/// `max_r |targets_r - (M P)_r|` for a 3-D net, without forming `M P` (the interpolation error of
+/// eq. interpolation_error).
+pub fn max_residual_3d(design: &SurfaceDesign, p: &[f64], targets: &[f64]) -> f64 {
+    let (wu, wv) = (design.p + 1, design.q + 1);
+    let mut worst: f64 = 0.0;
+    for ((&(su, sv), row), t) in design
+        .spans
+        .iter()
+        .zip(design.values.chunks_exact(wu * wv))
+        .zip(targets.chunks_exact(3))
+    {
+        let first = (su - design.p) * design.n_v + (sv - design.q);
+        let mut s = [0.0f64; 3];
+        for a in 0..wu {
+            let cols = &p[(first + a * design.n_v) * 3..(first + a * design.n_v + wv) * 3];
+            for (w, c) in row[a * wv..(a + 1) * wv].iter().zip(cols.chunks_exact(3)) {
+                s[0] += w * c[0];
+                s[1] += w * c[1];
+                s[2] += w * c[2];
+            }
+        }
+        let d2 = (t[0] - s[0]).powi(2) + (t[1] - s[1]).powi(2) + (t[2] - s[2]).powi(2);
+        // `max` that keeps a NaN (a NaN residual must surface as divergence).
+        if !(d2 <= worst) {
+            worst = d2;
+        }
+    }
+    worst.sqrt()
+}
+
+/// Visit the non-zeros `(row, column, value)` of a compact design matrix in row order (the
+/// columns of a row are `(span_u - p + a) * n_v + span_v - q + b`, no index arithmetic per entry).
+#[inline]
+fn for_each_entry(design: &SurfaceDesign, mut f: impl FnMut(usize, usize, f64)) {
+    let (wu, wv) = (design.p + 1, design.q + 1);
+    for (r, (&(su, sv), row)) in design
+        .spans
+        .iter()
+        .zip(design.values.chunks_exact(wu * wv))
+        .enumerate()
+    {
+        let first = (su - design.p) * design.n_v + (sv - design.q);
+        for a in 0..wu {
+            for b in 0..wv {
+                f(r, first + a * design.n_v + b, row[a * wv + b]);
             }
         }
     }
-    out
 }
 
 /// Result of [`gauss_seidel`].

@@ -56,6 +56,26 @@ pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
     best
 }
 
+/// Greville abscissae `(u_i^G, v_j^G)` of control point `(i, j)`.
+pub fn greville_pair(s: &TensorSurface, i: usize, j: usize) -> (f64, f64) {
+    (greville_abscissae(&s.tu)[i], greville_abscissae(&s.tv)[j])
+}
+
+/// The insertion that refines around control point `(i, j)`: a knot at its Greville abscissae in
+/// each direction where that is interior and below full multiplicity; `None` when neither is.
+pub fn insertion_at_greville(s: &TensorSurface, i: usize, j: usize) -> Option<SurfaceDirection> {
+    let (u, v) = greville_pair(s, i, j);
+    let inside = |x: f64| x > 1e-9 && x < 1.0 - 1e-9;
+    let ok_u = inside(u) && s.tu.multiplicity(u) < s.tu.degree();
+    let ok_v = inside(v) && s.tv.multiplicity(v) < s.tv.degree();
+    match (ok_u, ok_v) {
+        (true, true) => Some(SurfaceDirection::Both(u, v)),
+        (true, false) => Some(SurfaceDirection::U(u)),
+        (false, true) => Some(SurfaceDirection::V(v)),
+        (false, false) => None,
+    }
+}
+
 /// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
 pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refinement {
     let mut s = surface.clone();
@@ -63,17 +83,10 @@ pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refin
     let mut insertions = 0;
     let (mut dev, mut i, mut j) = greville_deviation(&s);
     while dev > tol && insertions < max_insertions {
-        let (gu, gv) = (greville_abscissae(&s.tu), greville_abscissae(&s.tv));
-        let inside = |x: f64| x > 1e-9 && x < 1.0 - 1e-9;
-        let (u, v) = (gu[i], gv[j]);
-        let ok_u = inside(u) && s.tu.multiplicity(u) < s.tu.degree();
-        let ok_v = inside(v) && s.tv.multiplicity(v) < s.tv.degree();
-        let dir = match (ok_u, ok_v) {
-            (true, true) => SurfaceDirection::Both(u, v),
-            (true, false) => SurfaceDirection::U(u),
-            (false, true) => SurfaceDirection::V(v),
-            (false, false) => break,
+        let Some(dir) = insertion_at_greville(&s, i, j) else {
+            break;
         };
+        let (u, v) = greville_pair(&s, i, j);
         s = match insert_knot_surface(&s, dir) {
             Ok(r) => r,
             Err(_) => break,

@@ -289,7 +289,7 @@ fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
 #[pymethods]
 impl PyEvolver {
     #[new]
-    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.05, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None, state=None))]
+    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.25, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None, state=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,

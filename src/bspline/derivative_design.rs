@@ -1,0 +1,222 @@
+//! The 1-D factors of the design matrices of `S, S_u, S_v, S_uu, S_uv, S_vv` at fixed parameters.
+//! A Lagrangian patch evaluates its geometry at the same `(u, v)` every stage (its core points and
+//! Greville abscissae, paper eq. moving_controlpoints), so the basis is computed once and each
+//! evaluation is two small contractions with the control net.
+
+use super::basis::basis_derivatives_at;
+use super::knots::{KnotVector, MAX_DEGREE};
+use super::surface::TensorSurface;
+use crate::error::{LbError, LbResult};
+
+/// Number of terms per row: S, S_u, S_v, S_uu, S_uv, S_vv (the order of [`super::derivative_orders`]).
+pub const SECOND_ORDER_TERMS: usize = 6;
+const TERMS: [(usize, usize); SECOND_ORDER_TERMS] =
+    [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DerivativeDesign {
+    p: usize,
+    q: usize,
+    n_v: usize,
+    spans: Vec<(usize, usize)>,
+    /// `bu[r * 3 (p+1) + a (p+1) + i] = d^a/du^a N_{span_u - p + i}(u_r)`, orders 0..=2.
+    bu: Vec<f64>,
+    /// Likewise in `v`.
+    bv: Vec<f64>,
+}
+
+impl DerivativeDesign {
+    /// Basis factors at every `(u, v)` of `uv` (validated against the knot domains).
+    pub fn new(tu: &KnotVector, tv: &KnotVector, uv: &[[f64; 2]]) -> LbResult<Self> {
+        let (p, q) = (tu.degree(), tv.degree());
+        let (wu, wv) = (p + 1, q + 1);
+        let mut spans = Vec::with_capacity(uv.len());
+        let mut bu = vec![0.0; uv.len() * 3 * wu];
+        let mut bv = vec![0.0; uv.len() * 3 * wv];
+        let mut scratch = vec![0.0; 3 * (wu.max(wv))];
+        for (r, &[x, y]) in uv.iter().enumerate() {
+            tu.check_parameter(x, "u", r)?;
+            tv.check_parameter(y, "v", r)?;
+            let (su, sv) = (tu.find_span(x), tv.find_span(y));
+            spans.push((su, sv));
+            // Orders above the degree stay zero.
+            scratch.fill(0.0);
+            basis_derivatives_at(tu, su, x, 2.min(p), &mut scratch[..3 * wu]);
+            bu[r * 3 * wu..(r + 1) * 3 * wu].copy_from_slice(&scratch[..3 * wu]);
+            scratch.fill(0.0);
+            basis_derivatives_at(tv, sv, y, 2.min(q), &mut scratch[..3 * wv]);
+            bv[r * 3 * wv..(r + 1) * 3 * wv].copy_from_slice(&scratch[..3 * wv]);
+        }
+        Ok(DerivativeDesign {
+            p,
+            q,
+            n_v: tv.n_coef(),
+            spans,
+            bu,
+            bv,
+        })
+    }
+
+    pub fn rows(&self) -> usize {
+        self.spans.len()
+    }
+
+    /// Whether this design was built for the knot vectors of `s`.
+    fn fits(&self, s: &TensorSurface) -> bool {
+        s.tu.degree() == self.p && s.tv.degree() == self.q && s.tv.n_coef() == self.n_v
+    }
+}
+
+impl TensorSurface {
+    /// `S, S_u, S_v, S_uu, S_uv, S_vv` at the design's parameters, `dim * 6` values per row in that
+    /// order (like [`TensorSurface::derivatives`] with order 2), written into `out`.
+    pub fn derivatives_cached(&self, d: &DerivativeDesign, out: &mut [f64]) -> LbResult<()> {
+        let dim = self.dim;
+        let stride = SECOND_ORDER_TERMS * dim;
+        if !d.fits(self) || out.len() != d.rows() * stride {
+            return Err(LbError::invalid(
+                "design",
+                "the derivative design does not match this surface or the output size",
+            ));
+        }
+        if dim == 3 {
+            for (r, row) in out.chunks_exact_mut(stride).enumerate() {
+                let row: &mut [f64; 18] = row.try_into().expect("stride is 18 for dim 3");
+                self.row_dim3(d, r, row);
+            }
+            return Ok(());
+        }
+        let (wu, wv) = (d.p + 1, d.q + 1);
+        // tmp[i][b][dim]: the net contracted in v with the b-th v-derivative, for the wu rows in u.
+        let mut tmp = vec![0.0; wu * 3 * dim];
+        for (r, row) in out.chunks_mut(stride).enumerate() {
+            let (su, sv) = d.spans[r];
+            let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
+            let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
+            tmp.fill(0.0);
+            for i in 0..wu {
+                let base = (su - d.p + i) * d.n_v + (sv - d.q);
+                for j in 0..wv {
+                    let c = &self.c[(base + j) * dim..(base + j + 1) * dim];
+                    for b in 0..3 {
+                        let w = bv[b * wv + j];
+                        let t = &mut tmp[(i * 3 + b) * dim..(i * 3 + b + 1) * dim];
+                        for (t, &c) in t.iter_mut().zip(c) {
+                            *t += w * c;
+                        }
+                    }
+                }
+            }
+            row.fill(0.0);
+            for (k, &(a, b)) in TERMS.iter().enumerate() {
+                let acc = &mut row[k * dim..(k + 1) * dim];
+                for i in 0..wu {
+                    let w = bu[a * wu + i];
+                    let t = &tmp[(i * 3 + b) * dim..(i * 3 + b + 1) * dim];
+                    for (x, &t) in acc.iter_mut().zip(t) {
+                        *x += w * t;
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+impl TensorSurface {
+    /// `S` alone at rows `rows` of the design (`dim` values per row).
+    pub fn values_cached(&self, d: &DerivativeDesign, rows: std::ops::Range<usize>) -> Vec<f64> {
+        let (wu, wv, dim) = (d.p + 1, d.q + 1, self.dim);
+        let mut out = vec![0.0; rows.len() * dim];
+        for (r, acc) in rows.zip(out.chunks_exact_mut(dim)) {
+            let (su, sv) = d.spans[r];
+            let bu = &d.bu[r * 3 * wu..r * 3 * wu + wu];
+            let bv = &d.bv[r * 3 * wv..r * 3 * wv + wv];
+            for (i, &a) in bu.iter().enumerate() {
+                let base = (su - d.p + i) * d.n_v + (sv - d.q);
+                for (j, &b) in bv.iter().enumerate() {
+                    let w = a * b;
+                    let c = &self.c[(base + j) * dim..(base + j + 1) * dim];
+                    for (x, &c) in acc.iter_mut().zip(c) {
+                        *x += w * c;
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// One row of [`TensorSurface::derivatives_cached`] for a 3-D net, on fixed-size arrays.
+    #[inline]
+    fn row_dim3(&self, d: &DerivativeDesign, r: usize, row: &mut [f64; 18]) {
+        let (wu, wv) = (d.p + 1, d.q + 1);
+        let (su, sv) = d.spans[r];
+        let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
+        let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
+        let mut tmp = [[[0.0f64; 3]; 3]; MAX_DEGREE + 1];
+        for (i, t) in tmp.iter_mut().enumerate().take(wu) {
+            let base = (su - d.p + i) * d.n_v + (sv - d.q);
+            for j in 0..wv {
+                let c = &self.c[(base + j) * 3..(base + j) * 3 + 3];
+                let (c0, c1, c2) = (c[0], c[1], c[2]);
+                for (b, tb) in t.iter_mut().enumerate() {
+                    let w = bv[b * wv + j];
+                    tb[0] += w * c0;
+                    tb[1] += w * c1;
+                    tb[2] += w * c2;
+                }
+            }
+        }
+        for (k, &(a, b)) in TERMS.iter().enumerate() {
+            let mut acc = [0.0; 3];
+            for (i, t) in tmp.iter().enumerate().take(wu) {
+                let w = bu[a * wu + i];
+                acc[0] += w * t[b][0];
+                acc[1] += w * t[b][1];
+                acc[2] += w * t[b][2];
+            }
+            row[3 * k..3 * k + 3].copy_from_slice(&acc);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cached_derivatives_equal_direct_evaluation() {
+        for (p, q, nu, nv) in [(4, 4, 5, 5), (3, 2, 6, 4), (1, 2, 3, 5), (2, 1, 4, 2)] {
+            let tu = KnotVector::open_uniform(nu, p, 0.0, 1.0).unwrap();
+            let tv = KnotVector::open_uniform(nv, q, 0.0, 1.0).unwrap();
+            let c: Vec<f64> = (0..nu * nv * 3)
+                .map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let s = TensorSurface::new(tu.clone(), tv.clone(), c, 3).unwrap();
+            let uv: Vec<[f64; 2]> = (0..40)
+                .map(|k| [(k as f64 * 0.618) % 1.0, (k as f64 * 0.383 + 0.1) % 1.0])
+                .chain([[0.0, 0.0], [1.0, 1.0], [1.0, 0.0]])
+                .collect();
+            let d = DerivativeDesign::new(&tu, &tv, &uv).unwrap();
+            let mut got = vec![0.0; uv.len() * 18];
+            s.derivatives_cached(&d, &mut got).unwrap();
+            let (u, v): (Vec<f64>, Vec<f64>) = uv.iter().map(|x| (x[0], x[1])).unzip();
+            let want = s.derivatives(&u, &v, 2).unwrap();
+            for (a, b) in got.iter().zip(&want) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                    "{a} vs {b} (p={p}, q={q})"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn mismatched_surface_is_an_error() {
+        let tu = KnotVector::open_uniform(5, 4, 0.0, 1.0).unwrap();
+        let d = DerivativeDesign::new(&tu, &tu, &[[0.5, 0.5]]).unwrap();
+        let tv = KnotVector::open_uniform(6, 4, 0.0, 1.0).unwrap();
+        let s = TensorSurface::new(tu.clone(), tv, vec![0.0; 5 * 6 * 3], 3).unwrap();
+        assert!(s.derivatives_cached(&d, &mut [0.0; 18]).is_err());
+    }
+}
