@@ -27,7 +27,7 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--until", type=float, default=0.2)
     ap.add_argument("--integrator", default="ssprk3", choices=["euler", "ssprk3"])
-    ap.add_argument("--density", default="off", choices=["off", "auto"])
+    ap.add_argument("--density", default="auto", choices=["off", "auto"])
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

@@ -7,6 +7,7 @@ expects, and provides the run loop, progress display, callbacks and checkpoints.
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import time as _time
@@ -81,25 +82,31 @@ class Evolver:
     interp_tol : float
         A net is refined when its interpolation error grows by more than ``interp_tol`` times the
         initial point spacing.
-    deviation_tol : float
+    deviation_tol : float or None
         Knot insertion (paper section 3.4): after each step, a patch whose Greville deviation
         ``max |P_ij - S(u_i^G, v_j^G)|`` exceeds ``deviation_tol`` times its current radius gets a knot
         at the Greville abscissae of the worst control point (the surface is unchanged; at most
-        ``n_ctrl + 2`` control points per direction; counted in ``stats["knot_insertions"]``). The
-        default 0.25 inserts none on the built-in sphere (N >= 800), ellipsoid and torus at the
-        paper's sampling: measured on a sphere of 800 points, nets refined everywhere make the
-        linearised curvature operator non-dissipative (largest growth rate 182 against the physical
-        2), so refinement is kept for nets that really deviate.
+        ``n_ctrl + 2`` control points per direction; counted in ``stats["knot_insertions"]``).
+        ``None`` (the default) turns it off: the added control points are held only by the fit's
+        weak far-field weights, and measured here that makes the flow unstable — nets refined
+        everywhere on a sphere of 800 points give the linearised curvature operator a growth rate
+        of 182 against the physical 2, and with ``deviation_tol=0.25`` the ellipsoid (2, 1, 1.5)
+        run (67 insertions) tore at t = 0.053 while without insertion it runs to extinction.
+        ``0.25`` refines only nets that deviate strongly (none on the built-in shapes at t = 0).
     gs_max_iter : int
         Sweeps per refinement for ``solver="gauss-seidel"``.
     solver : {"direct", "gauss-seidel"}
     density : "auto", None or (d_min, d_max)
-        Density control bounds as multiples of the initial mean spacing: a point closer than
-        ``d_min`` to its nearest neighbour is removed (never both of a pair); a point farther than
-        ``d_max`` from its nearest core neighbour gets a new point at the parameter midpoint.
-        ``None`` (the default) disables it: measured on the shrinking sphere, the removals that
-        ``"auto"`` makes (when the spacing crosses ``d_min`` everywhere at once) end the run near
-        t = 0.13, while without them the run reaches t = 0.24 (BENCHMARKS.md).
+        Density control (section 3.6) with bounds as multiples of the initial mean spacing
+        (``"auto"``: ``AUTO_DENSITY`` = (0.7, 2.0), the default). Where two points come closer than
+        ``d_min`` the cloud is thinned so that no two kept points are closer than ``1.1 d_min``; a
+        point farther than ``d_max`` from its nearest core neighbour gets a new point at the
+        parameter midpoint. After either, points are spread evenly along the surface (tangential
+        repulsion projected onto the patches, the point centroid kept) and the patches are rebuilt
+        (``stats["repatches"]``). Measured on the shrinking sphere (N = 4890, dt = 1e-3, SSP-RK3): the
+        run reaches t = 0.24 with 292 points left and a radius error of -2.1e-5 at t = 0.2, whereas
+        removing one point of each close pair (the literal rule) tore the cloud at t = 0.137.
+        ``None`` disables it.
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
     stability : float or None
@@ -123,10 +130,10 @@ class Evolver:
         n_ctrl: int = 5,
         sigma: float | None = 0.3,
         interp_tol: float = 1e-6,
-        deviation_tol: float = 0.25,
+        deviation_tol: float | None = None,
         gs_max_iter: int = 200,
         solver: str = "direct",
-        density: str | tuple[float, float] | None = None,
+        density: str | tuple[float, float] | None = "auto",
         refit: str = "never",
         stability: float | None = None,
         n_threads: int | None = None,
@@ -158,7 +165,7 @@ class Evolver:
         out["n_ctrl"] = _count(o["n_ctrl"], "n_ctrl", out["degree"] + 1)
         out["gs_max_iter"] = _count(o["gs_max_iter"], "gs_max_iter", 1)
         out["interp_tol"] = _positive(o["interp_tol"], "interp_tol")
-        out["deviation_tol"] = _positive(o["deviation_tol"], "deviation_tol")
+        out["deviation_tol"] = None if o["deviation_tol"] is None else _positive(o["deviation_tol"], "deviation_tol")
         out["sigma"] = None if o["sigma"] is None else _positive(o["sigma"], "sigma")
         if o["density"] == "auto":
             out["density"] = AUTO_DENSITY
@@ -190,7 +197,7 @@ class Evolver:
         return dict(
             dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
             integrator=o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
-            n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=o["deviation_tol"],
+            n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=math.inf if o["deviation_tol"] is None else o["deviation_tol"],
             gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
             refit_always=o["refit"] == "always", stability=o["stability"], n_threads=o["n_threads"],
         )
@@ -239,6 +246,20 @@ class Evolver:
         if pts.shape[0] != self.n_points:
             raise ValueError(f"points: expected {self.n_points} points (the current count), got {pts.shape[0]}")
         self._core.set_points(pts)
+        self._geometry_cache = None
+
+    def redistribute(self) -> None:
+        """Spread the points evenly along the current surface and rebuild the patches.
+
+        Points move only tangentially (repulsion between neighbours, each move projected back onto
+        the point's patch surface) and the centroid of the cloud is kept, so the shape is unchanged
+        to the accuracy of the fits; time does not advance. Density control does the same after
+        each removal/insertion. Call it on an irregular initial cloud: measured on spheres,
+        irregular samplings give the curvature operator spurious growing modes (a random
+        Poisson-disk cloud of 3107 points: largest rate 18.8 against the physical 2), evenly spread
+        ones do not (2.000 after relaxing the same cloud). Counted in ``stats["repatches"]``.
+        """
+        self._core.redistribute()
         self._geometry_cache = None
 
     def run(

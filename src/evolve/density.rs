@@ -1,19 +1,21 @@
-//! Density control (paper section 3.6): points closer than `d_min` to their nearest neighbour are
-//! removed, and a point is inserted at the parameter midpoint `S((u_i + u_j) / 2, ...)` between
-//! a point and its nearest core neighbour farther than `d_max`. Patches that lose too many points
-//! for their fit trigger a re-patching of the cloud (counted in the stats).
+//! Density control (paper section 3.6): where points come closer than `d_min` the cloud is thinned
+//! so that no two are closer, and a point is inserted at the parameter midpoint
+//! `S((u_i + u_j) / 2, ...)` between a point and its nearest core neighbour farther than `d_max`.
+//! After either, the points are spread evenly along the surface (redistribute.rs) and the patches
+//! are rebuilt (counted in `stats.repatches`).
 
 use std::num::NonZero;
 
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
 
-use super::init::{build_patches, weights_around};
+use super::init::build_patches;
+use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
 use super::stage::patch_geometry;
 use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::SurfaceDesign;
 use crate::error::LbResult;
-use crate::geometry::{PointGeometry, Vec3};
+use crate::geometry::{dot, PointGeometry, Vec3};
 use crate::linalg::NormalEquations;
 use crate::patch::patching::Tree;
 
@@ -44,7 +46,7 @@ fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
     nearest(points).into_iter().map(|(d, _)| d).collect()
 }
 
-/// Apply removal and insertion; rebuild the patches when they no longer hold enough points.
+/// Apply removal and insertion (section 3.6), even out the sampling and rebuild the patches.
 pub fn control(ev: &mut Evolver) -> LbResult<()> {
     if ev.options.density.is_none() && ev.options.stability <= 0.0 {
         return Ok(());
@@ -56,18 +58,17 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
     };
     let (d_min, d_max) = (lo * ev.spacing, hi * ev.spacing);
     let n = ev.points.len();
-    // Removal (section 3.6), in index order: drop i when its nearest surviving neighbour is
-    // closer than d_min (never both points of a pair).
-    let mut removed = vec![false; n];
-    let mut n_removed = 0usize;
-    for i in 0..n {
-        let (d, j) = near[i];
-        if d < d_min && !removed[j as usize] {
-            removed[i] = true;
-            n_removed += 1;
-        }
-    }
-    // Insertion at parameter midpoints between core neighbours that are too far apart.
+    // Removal: where a point is closer than d_min to another, a Poisson-disk thinning at the
+    // midpoint of d_min and the initial spacing (see redistribute.rs for why not pairwise; the
+    // margin spaces the events out instead of re-patching every step as the cloud shrinks).
+    let removed = if near.iter().any(|&(d, _)| d < d_min) {
+        thin(&ev.points, 1.1 * d_min)
+    } else {
+        vec![false; n]
+    };
+    let n_removed = removed.iter().filter(|&&r| r).count();
+    // Insertion at parameter midpoints `S((u_i + u_j) / 2, ...)` between core neighbours that
+    // are too far apart.
     let mut inserted: Vec<(usize, [f64; 2])> = Vec::new();
     for i in 0..n {
         let (d, j) = near[i];
@@ -89,89 +90,133 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
     if n_removed == 0 && inserted.is_empty() {
         return Ok(());
     }
-    ev.stats.points_removed += n_removed as u64;
     ev.stats.points_inserted += inserted.len() as u64;
-    // Compact the point array and remap every patch.
-    let mut new_index = vec![u32::MAX; n];
-    let mut points = Vec::with_capacity(n - n_removed + inserted.len());
-    for i in 0..n {
-        if !removed[i] {
-            new_index[i] = points.len() as u32;
-            points.push(ev.points[i]);
-        }
+    ev.stats.points_removed += n_removed as u64;
+    resample(ev, &removed, &inserted, d_min)
+}
+
+/// Replace the cloud by its kept points plus the points at `inserted` (patch, parameters), spread
+/// them evenly along the surface (no pair closer than `d_min` afterwards) and rebuild the patches.
+fn resample(
+    ev: &mut Evolver,
+    removed: &[bool],
+    inserted: &[(usize, [f64; 2])],
+    d_min: f64,
+) -> LbResult<()> {
+    let n = ev.points.len();
+    let n_new = n - removed.iter().filter(|&&r| r).count() + inserted.len();
+    // New cloud with the normal of every point (for the relaxation and the orientation).
+    let geometry = ev.geometry()?;
+    let mut points = Vec::with_capacity(n_new);
+    let mut normals = Vec::with_capacity(n_new);
+    // The patch that carries each new point (its core patch) and its parameters there.
+    let mut home = Vec::with_capacity(n_new);
+    for i in (0..n).filter(|&i| !removed[i]) {
+        points.push(ev.points[i]);
+        normals.push(geometry[i].normal);
+        let k = ev.core_of[i] as usize;
+        home.push((k, ev.patches[k].uv[ev.core_slot[i] as usize]));
     }
-    let mut added_to: Vec<Vec<(u32, [f64; 2])>> = vec![Vec::new(); ev.patches.len()];
-    for (k, uv) in inserted {
-        let (pos, _) = patch_geometry(&ev.patches[k], &[uv])?;
-        added_to[k].push((points.len() as u32, uv));
+    for &(k, uv) in inserted {
+        let (pos, g) = patch_geometry(&ev.patches[k], &[uv])?;
         points.push(pos[0]);
+        normals.push(g[0].normal);
+        home.push((k, uv));
     }
-    let unknowns = ev.options.patch.fit.unknowns();
-    let min_members = (ev.options.repatch_below * unknowns as f64).ceil() as usize;
-    let mut need_repatch = false;
-    let opts = ev.options.patch.clone();
-    let mut patches = Vec::with_capacity(ev.patches.len());
-    for (k, p) in ev.patches.iter().enumerate() {
-        let keep = |m: &u32| !removed[*m as usize];
-        let core: Vec<u32> = p.members[..p.n_core]
-            .iter()
-            .filter(|m| keep(m))
-            .map(|&m| new_index[m as usize])
-            .collect();
-        let core_uv: Vec<[f64; 2]> = p.members[..p.n_core]
-            .iter()
-            .zip(&p.uv)
-            .filter(|(m, _)| keep(m))
-            .map(|(_, uv)| *uv)
-            .collect();
-        if core.is_empty() && added_to[k].is_empty() {
-            continue;
+    let patches_now = &ev.patches;
+    let project = |i: usize, x: &Vec3| closest_point(&patches_now[home[i].0], home[i].1, x);
+    relax(&mut points, &normals, RELAX_SWEEPS, project);
+    // Relaxation spreads points apart, but keep the bound exact: drop any pair it left below
+    // d_min before the centroid is restored, and again after (removing one point moves the
+    // centroid by ~r/N, so restore it again; the shifts are tiny, this ends at once in practice).
+    let mut n_close = drop_close(&mut points, &mut normals, &mut home, d_min);
+    let target = centroid(&ev.points);
+    for _ in 0..3 {
+        let patches_now = &ev.patches;
+        let project = |i: usize, x: &Vec3| closest_point(&patches_now[home[i].0], home[i].1, x);
+        keep_centroid(&mut points, &normals, &target, project);
+        let dropped = drop_close(&mut points, &mut normals, &mut home, d_min);
+        n_close += dropped;
+        if dropped == 0 {
+            break;
         }
-        let rest: Vec<u32> = p.members[p.n_core..]
-            .iter()
-            .filter(|m| keep(m))
-            .map(|&m| new_index[m as usize])
-            .collect();
-        let rest_uv: Vec<[f64; 2]> = p.members[p.n_core..]
-            .iter()
-            .zip(&p.uv[p.n_core..])
-            .filter(|(m, _)| keep(m))
-            .map(|(_, uv)| *uv)
-            .collect();
-        let mut members = core;
-        let mut uv = core_uv;
-        for &(m, q) in &added_to[k] {
-            members.push(m);
-            uv.push(q);
-        }
-        let n_core = members.len();
-        members.extend(rest);
-        uv.extend(rest_uv);
-        if members.len() < min_members {
-            need_repatch = true;
-        }
-        let mut q = p.clone();
-        q.members = members;
-        q.n_core = n_core;
-        q.uv = uv;
-        patches.push(q);
     }
-    if need_repatch {
-        let mut trial = ev.clone();
-        trial.points = points;
-        trial.patches = patches;
-        trial.repatch()?;
-        *ev = trial;
-        return Ok(());
-    }
-    // Same surfaces, new member sets: refresh the weights, design and normal matrices.
-    for p in patches.iter_mut() {
-        refresh(p, &points, &opts)?;
-    }
+    let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
+    ev.stats.points_removed += n_close as u64;
+    ev.stats.repatches += 1;
     ev.points = points;
     ev.patches = patches;
     ev.reindex();
+    ev.current_spacing = mean_spacing(&ev.points);
     Ok(())
+}
+
+impl Evolver {
+    /// Spread the points evenly along the current surface (tangential relaxation projected onto
+    /// the patches, centroid kept; the shape is unchanged) and rebuild the patches. Irregular
+    /// samplings give the curvature operator spurious growing modes (redistribute.rs); this
+    /// evens them out without removing points (unless two end up closer than `d_min`).
+    pub fn redistribute(&mut self) -> LbResult<()> {
+        let removed = vec![false; self.points.len()];
+        let d_min = self
+            .options
+            .density
+            .map_or(0.0, |(lo, _)| lo * self.spacing);
+        resample(self, &removed, &[], d_min)
+    }
+}
+
+/// Remove one point of every pair closer than `d_min` (Poisson-disk rule); returns how many.
+fn drop_close(
+    points: &mut Vec<Vec3>,
+    normals: &mut Vec<Vec3>,
+    home: &mut Vec<(usize, [f64; 2])>,
+    d_min: f64,
+) -> usize {
+    let close = thin(points, d_min);
+    let n_close = close.iter().filter(|&&c| c).count();
+    if n_close > 0 {
+        fn keep<T: Copy>(v: &mut Vec<T>, drop: &[bool]) {
+            *v = v
+                .iter()
+                .zip(drop)
+                .filter(|(_, &d)| !d)
+                .map(|(x, _)| *x)
+                .collect();
+        }
+        keep(points, &close);
+        keep(normals, &close);
+        keep(home, &close);
+    }
+    n_close
+}
+
+/// The point of patch `p`'s surface nearest `x`, by Gauss–Newton on `(u, v)` from `uv`
+/// (clamped to the parameter domain).
+pub fn closest_point(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> Vec3 {
+    let mut uv = uv;
+    let mut best = *x;
+    for _ in 0..4 {
+        let d = match p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 1) {
+            Ok(d) => d,
+            Err(_) => return *x,
+        };
+        let (s, su, sv) = ([d[0], d[1], d[2]], [d[3], d[4], d[5]], [d[6], d[7], d[8]]);
+        best = s;
+        let r = [x[0] - s[0], x[1] - s[1], x[2] - s[2]];
+        let (a, b, c) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
+        let (ru, rv) = (dot(&su, &r), dot(&sv, &r));
+        let det = a * c - b * b;
+        if !(det > 0.0) {
+            break;
+        }
+        uv[0] = ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0);
+        uv[1] = ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0);
+    }
+    if let Ok(s) = p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 0) {
+        best = [s[0], s[1], s[2]];
+    }
+    best
 }
 
 /// Recompute a patch's weights (around its core point nearest the core centroid, as in section
@@ -196,7 +241,7 @@ pub fn refresh(
         .iter()
         .min_by(|a, b| dist(a).total_cmp(&dist(b)))
         .unwrap_or(&pts[0]);
-    p.weights = weights_around(&pts, &center, opts.weights, p.radius);
+    p.weights = super::init::patch_weights(&pts, p.n_core, &center, opts.weights, p.radius);
     let (u, v): (Vec<f64>, Vec<f64>) = p.uv.iter().map(|q| (q[0], q[1])).unzip();
     p.design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &u, &v, 0, 0)?;
     let targets: Vec<f64> = pts.iter().flat_map(|x| x.iter().copied()).collect();
@@ -246,5 +291,46 @@ impl Evolver {
             }
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::integrate::Integrator;
+    use super::super::tests::{fibonacci_sphere, options, radius_stats};
+    use super::*;
+
+    /// A sphere shrunk below `d_min` everywhere (the uniform-shrink case of mean curvature flow):
+    /// thinning, relaxation and re-patching keep every point on the sphere and even the spacing.
+    #[test]
+    fn density_event_keeps_the_sphere() {
+        let mut o = options(1e-3, Integrator::Euler);
+        o.patch.core_size = 4;
+        o.patch.overlap = 34;
+        o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+        o.density = Some((0.7, 2.0));
+        let mut ev = Evolver::new(fibonacci_sphere(3000, 1.0), o).unwrap();
+        let shrunk: Vec<Vec3> = ev
+            .points
+            .iter()
+            .map(|p| [0.68 * p[0], 0.68 * p[1], 0.68 * p[2]])
+            .collect();
+        ev.set_positions(shrunk).unwrap();
+        control(&mut ev).unwrap();
+        assert!(ev.points.len() < 3000 && ev.stats.repatches == 1);
+        let worst = ev
+            .points
+            .iter()
+            .map(|p| (crate::geometry::norm(p) / 0.68 - 1.0).abs())
+            .fold(0.0, f64::max);
+        let (_, spread) = radius_stats(&ev.points);
+        eprintln!(
+            "{} points, largest radius error {worst:.2e}, spread {spread:.2e}",
+            ev.points.len()
+        );
+        assert!(worst < 1e-5, "radius error {worst}");
+        assert!(spread < 1e-5, "spread {spread}");
+        let near = nearest(&ev.points);
+        assert!(near.iter().all(|&(d, _)| d >= 0.7 * ev.spacing * 0.9));
     }
 }

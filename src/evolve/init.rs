@@ -22,6 +22,34 @@ pub fn weights_around(pts: &[Vec3], center: &Vec3, weighting: Weighting, rho: f6
     w
 }
 
+/// Weights of a patch's members for the nets' fit: the largest Gaussian over the core points (the
+/// points where the fit is evaluated), EXPERIMENT (LB_CORE_WEIGHTS=max|sum), else around `center`.
+pub fn patch_weights(
+    pts: &[Vec3],
+    n_core: usize,
+    center: &Vec3,
+    weighting: Weighting,
+    rho: f64,
+) -> Vec<f64> {
+    let mode = std::env::var("LB_CORE_WEIGHTS").unwrap_or_default();
+    if mode.is_empty() || matches!(weighting, Weighting::Uniform) {
+        return weights_around(pts, center, weighting, rho);
+    }
+    let mut w = vec![0.0; pts.len()];
+    let mut one = vec![0.0; pts.len()];
+    for c in &pts[..n_core.max(1)] {
+        crate::patch::gaussian(&mut one, pts, c, weighting, rho);
+        for (a, &b) in w.iter_mut().zip(&one) {
+            if mode == "sum" {
+                *a += b;
+            } else {
+                *a = f64::max(*a, b);
+            }
+        }
+    }
+    w
+}
+
 /// Inverse of the affine parameter map: local `(x', y')` of `(u, v)`.
 fn unmap(map: &ParamMap, uv: [f64; 2]) -> [f64; 2] {
     let a = &map.a;
@@ -56,7 +84,7 @@ pub fn build_patch(
     let local: Vec<Vec3> = pts.iter().map(|p| frame.to_local(p)).collect();
     let xy: Vec<[f64; 2]> = local.iter().map(|p| [p[0], p[1]]).collect();
     let z: Vec<f64> = local.iter().map(|p| p[2]).collect();
-    let weights = weights_around(&pts, &c, opts.weights, radius);
+    let weights = patch_weights(&pts, n_core, &c, opts.weights, radius);
     let fit_opts = FitOptions {
         mode: FitMode::LeastSquares,
         ..opts.fit
@@ -128,18 +156,26 @@ pub fn build_patches(
 
 /// `+1` when the patch normal agrees with the reference normals of its core points on average.
 pub fn orientation_sign(p: &EvolvingPatch, normals: &[Vec3]) -> f64 {
+    let core: Vec<Vec3> = p.members[..p.n_core]
+        .iter()
+        .map(|&m| normals[m as usize])
+        .collect();
+    sign_against(p, &core)
+}
+
+/// Like [`orientation_sign`] with the reference normals of the core points in core order.
+pub fn sign_against(p: &EvolvingPatch, core_normals: &[Vec3]) -> f64 {
     let (u, v): (Vec<f64>, Vec<f64>) = p.uv[..p.n_core].iter().map(|q| (q[0], q[1])).unzip();
     let d = match p.surface.derivatives(&u, &v, 1) {
         Ok(d) => d,
         Err(_) => return 1.0,
     };
     let mut agree = 0.0;
-    for (r, &m) in p.members[..p.n_core].iter().enumerate() {
+    for (r, reference) in core_normals.iter().enumerate().take(p.n_core) {
         let row = &d[r * 9..(r + 1) * 9];
         let n = cross(&[row[3], row[4], row[5]], &[row[6], row[7], row[8]]);
-        let reference = normals[m as usize];
         if reference[0].is_finite() {
-            agree += dot(&n, &reference).signum();
+            agree += dot(&n, reference).signum();
         }
     }
     if agree < 0.0 {
@@ -159,10 +195,16 @@ impl super::state::Evolver {
                 format!("must be a positive finite number, got {}", o.dt),
             ));
         }
-        for (name, value) in [
-            ("interp_tol", o.interp_tol),
-            ("deviation_tol", o.deviation_tol),
-        ] {
+        if !(o.deviation_tol > 0.0) {
+            return Err(LbError::invalid(
+                "deviation_tol",
+                format!(
+                    "must be a positive number (infinity: no knot insertion), got {}",
+                    o.deviation_tol
+                ),
+            ));
+        }
+        for (name, value) in [("interp_tol", o.interp_tol)] {
             if !(value > 0.0 && value.is_finite()) {
                 return Err(LbError::invalid(
                     name,

@@ -118,7 +118,9 @@ impl Evolver {
         if self.options.refit_always {
             self.repatch()?;
         } else {
-            // Section 3.4 then 3.6: refine nets that deviate, then keep the sampling density.
+            // Parameters that no longer suit their points, then section 3.4 (refine nets that
+            // deviate), then 3.6 (keep the sampling density).
+            super::reparameterize::reparameterize_where_needed(self)?;
             super::knots::insert_where_deviating(self)?;
             density::control(self)?;
         }

@@ -41,6 +41,9 @@ pub fn greville_deviation(p: &EvolvingPatch) -> (f64, usize, usize) {
 pub fn insert_where_deviating(ev: &mut Evolver) -> LbResult<u64> {
     let scale = ev.current_spacing / ev.spacing;
     let tol = ev.options.deviation_tol;
+    if tol.is_infinite() {
+        return Ok(0);
+    }
     let n_ctrl = ev.options.patch.fit.n_ctrl;
     let opts = ev.options.patch.clone();
     let points = &ev.points;

@@ -85,6 +85,8 @@ pub struct Stats {
     pub points_inserted: u64,
     pub repatches: u64,
     pub substeps: u64,
+    /// Single patches rebuilt because their fit error grew (reparameterize.rs).
+    pub reparameterizations: u64,
 }
 
 /// The evolving cloud.

@@ -246,7 +246,7 @@ fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
     let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;
     let scalars = f1("scalars")?;
     let st = f1("stats")?;
-    if scalars.len() != 5 || st.len() != 8 {
+    if scalars.len() != 5 || st.len() != 9 {
         return Err(PyValueError::new_err("state: malformed scalars or stats"));
     }
     let snap = Snapshot {
@@ -281,6 +281,7 @@ fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
             points_inserted: st[5] as u64,
             repatches: st[6] as u64,
             substeps: st[7] as u64,
+            reparameterizations: st[8] as u64,
         },
     };
     Ok(snap)
@@ -400,6 +401,14 @@ impl PyEvolver {
             .py_err()
     }
 
+    /// Spread the points evenly along the surface (shape kept) and rebuild the patches.
+    fn redistribute(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = &mut self.inner;
+        let pool = &self.pool;
+        py.detach(|| in_pool(pool, || inner.redistribute()))
+            .py_err()
+    }
+
     #[getter]
     fn time(&self) -> f64 {
         self.inner.time
@@ -460,6 +469,7 @@ impl PyEvolver {
             ("points_inserted", s.points_inserted as f64),
             ("repatches", s.repatches as f64),
             ("substeps", s.substeps as f64),
+            ("reparameterizations", s.reparameterizations as f64),
         ])
     }
 
@@ -542,8 +552,9 @@ impl PyEvolver {
                     st.points_inserted as f64,
                     st.repatches as f64,
                     st.substeps as f64,
+                    st.reparameterizations as f64,
                 ],
-                &[8],
+                &[9],
             )?,
         )?;
         Ok(d)

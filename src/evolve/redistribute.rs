@@ -1,0 +1,236 @@
+//! Even sampling after density control. Removing one point of every pair closer than `d_min`
+//! (the literal reading of paper section 3.6) punches holes into a regular cloud as it shrinks:
+//! measured on a Fibonacci sphere shrunk to 0.69 of its spacing, the pairwise rule removed 2/3 of
+//! the points and left neighbourhoods whose centroid sits 0.24 spacings off the point (0.05 before),
+//! and the curvature operator of that cloud had growth rates up to 800 against the physical 2.
+//! Here removal is a Poisson-disk thinning (no two kept points closer than `d_min`, visited in
+//! index order), followed by a few sweeps of tangential repulsion that move points along the
+//! surface to even out the spacing (the same cloud relaxed this way: largest rate 2.8).
+//!
+//! A thinned cloud's sampling also fluctuates at long wavelengths, which moves the centroid of
+//! the points (measured: 6.7e-3 of the radius for a sphere thinned from 3000 to 1562 points) and
+//! with it every centroid-based measure of the shape; a last tangential shift of the sampling
+//! restores the centroid that the points had before the event ([`keep_centroid`]).
+//!
+//! Each sweep moves points in their tangent plane and puts them back on the surface with a
+//! projection supplied by the caller (the evolver projects onto the point's core patch), so the
+//! shape is kept to the accuracy of the patch fits.
+
+use std::num::NonZero;
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
+use rayon::prelude::*;
+
+use crate::geometry::{dot, Vec3};
+use crate::patch::patching::Tree;
+
+/// Sweeps of tangential repulsion after a density event.
+pub const RELAX_SWEEPS: usize = 20;
+/// Neighbours that push a point.
+const NEIGHBOURS: usize = 6;
+/// Neighbours closer than this multiple of the mean neighbour distance push.
+const PUSH_RADIUS: f64 = 1.2;
+/// Step of each sweep as a fraction of the mean neighbour distance.
+const STEP: f64 = 0.3;
+
+/// Poisson-disk thinning: `true` for the points to remove so that no two kept points are closer
+/// than `d_min` (greedy in index order, so the result does not depend on the thread count).
+pub fn thin(points: &[Vec3], d_min: f64) -> Vec<bool> {
+    let tree: Tree = ImmutableKdTree::new_from_slice(points);
+    let mut removed = vec![false; points.len()];
+    for i in 0..points.len() {
+        if removed[i] {
+            continue;
+        }
+        for n in tree.within_unsorted::<SquaredEuclidean>(&points[i], d_min * d_min) {
+            let j = n.item as usize;
+            if j != i && n.distance < d_min * d_min {
+                removed[j] = true;
+            }
+        }
+    }
+    removed
+}
+
+/// Move `points` tangentially to even out their spacing (Jacobi sweeps, deterministic): each sweep
+/// pushes every point away from its nearest neighbours within the tangent plane of `normals[i]`,
+/// then `project(i, x)` puts point `i` back on the surface.
+pub fn relax(
+    points: &mut [Vec3],
+    normals: &[Vec3],
+    sweeps: usize,
+    project: impl Fn(usize, &Vec3) -> Vec3 + Sync,
+) {
+    if points.len() <= NEIGHBOURS {
+        return;
+    }
+    let k = NonZero::new(NEIGHBOURS + 1).unwrap();
+    for _ in 0..sweeps {
+        let tree: Tree = ImmutableKdTree::new_from_slice(points);
+        let near: Vec<Vec<(f64, usize)>> = points
+            .par_iter()
+            .with_min_len(256)
+            .enumerate()
+            .map(|(i, p)| {
+                tree.nearest_n::<SquaredEuclidean>(p, k)
+                    .into_iter()
+                    .filter(|n| n.item as usize != i)
+                    .map(|n| (n.distance.sqrt(), n.item as usize))
+                    .collect()
+            })
+            .collect();
+        let count: usize = near.iter().map(Vec::len).sum();
+        let h = near.iter().flatten().map(|&(d, _)| d).sum::<f64>() / count.max(1) as f64;
+        let moved: Vec<Vec3> = points
+            .par_iter()
+            .with_min_len(256)
+            .enumerate()
+            .map(|(i, p)| {
+                let mut f = [0.0; 3];
+                for &(d, j) in &near[i] {
+                    let strength = (1.0 - d / (PUSH_RADIUS * h)).max(0.0);
+                    if d > 0.0 && strength > 0.0 {
+                        for a in 0..3 {
+                            f[a] += (p[a] - points[j][a]) / d * strength * STEP * h;
+                        }
+                    }
+                }
+                let n = &normals[i];
+                let fn_ = dot(&f, n);
+                let x = [
+                    p[0] + f[0] - fn_ * n[0],
+                    p[1] + f[1] - fn_ * n[1],
+                    p[2] + f[2] - fn_ * n[2],
+                ];
+                project(i, &x)
+            })
+            .collect();
+        points.copy_from_slice(&moved);
+    }
+}
+
+pub fn centroid(points: &[Vec3]) -> Vec3 {
+    let mut c = [0.0; 3];
+    for p in points {
+        for a in 0..3 {
+            c[a] += p[a] / points.len() as f64;
+        }
+    }
+    c
+}
+
+/// Shift the sampling along the surface so that the centroid of `points` returns to `target`:
+/// `x_i += -(I - n_i n_i^T) a` with `mean_i (I - n_i n_i^T) a = centroid - target` (the mean
+/// tangential projector is `2/3 I` on a sphere), then `project` back onto the surface; twice.
+pub fn keep_centroid(
+    points: &mut [Vec3],
+    normals: &[Vec3],
+    target: &Vec3,
+    project: impl Fn(usize, &Vec3) -> Vec3 + Sync,
+) {
+    if points.is_empty() {
+        return;
+    }
+    let mut m = nalgebra::Matrix3::<f64>::zeros();
+    for n in normals {
+        let v = nalgebra::Vector3::new(n[0], n[1], n[2]);
+        m += nalgebra::Matrix3::identity() - v * v.transpose();
+    }
+    m /= normals.len() as f64;
+    let Some(inv) = m.try_inverse() else {
+        return;
+    };
+    for _ in 0..2 {
+        let c = centroid(points);
+        let a = inv * nalgebra::Vector3::new(c[0] - target[0], c[1] - target[1], c[2] - target[2]);
+        let a = [a[0], a[1], a[2]];
+        let moved: Vec<Vec3> = points
+            .par_iter()
+            .with_min_len(256)
+            .zip(normals.par_iter())
+            .enumerate()
+            .map(|(i, (p, n))| {
+                let an = dot(&a, n);
+                let x = [
+                    p[0] - (a[0] - an * n[0]),
+                    p[1] - (a[1] - an * n[1]),
+                    p[2] - (a[2] - an * n[2]),
+                ];
+                project(i, &x)
+            })
+            .collect();
+        points.copy_from_slice(&moved);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::fibonacci_sphere;
+    use super::*;
+
+    #[test]
+    fn thinning_keeps_no_close_pair_and_covers() {
+        let pts = fibonacci_sphere(3000, 1.0);
+        let d_min = 0.06;
+        let removed = thin(&pts, d_min);
+        let kept: Vec<Vec3> = pts
+            .iter()
+            .zip(&removed)
+            .filter(|(_, &r)| !r)
+            .map(|(p, _)| *p)
+            .collect();
+        assert!(kept.len() < pts.len() && kept.len() > pts.len() / 4);
+        let near = super::super::density::nearest(&kept);
+        assert!(near.iter().all(|&(d, _)| d >= d_min));
+        // Every removed point has a kept point within d_min (no holes beyond the disk radius).
+        let tree: Tree = ImmutableKdTree::new_from_slice(&kept);
+        for (p, _) in pts.iter().zip(&removed).filter(|(_, &r)| r) {
+            let n = tree.nearest_one::<SquaredEuclidean>(p);
+            assert!(n.distance.sqrt() < d_min);
+        }
+    }
+
+    #[test]
+    fn relaxation_keeps_points_on_the_sphere_and_evens_the_spacing() {
+        let pts = fibonacci_sphere(3000, 0.5);
+        let removed = thin(&pts, 0.035);
+        let mut kept: Vec<Vec3> = pts
+            .iter()
+            .zip(&removed)
+            .filter(|(_, &r)| !r)
+            .map(|(p, _)| *p)
+            .collect();
+        let spread = |p: &[Vec3]| {
+            let d: Vec<f64> = super::super::density::nearest(p)
+                .iter()
+                .map(|x| x.0)
+                .collect();
+            let m = d.iter().sum::<f64>() / d.len() as f64;
+            (d.iter().map(|x| (x - m).powi(2)).sum::<f64>() / d.len() as f64).sqrt() / m
+        };
+        let before = spread(&kept);
+        let normals: Vec<Vec3> = kept
+            .iter()
+            .map(|p| [2.0 * p[0], 2.0 * p[1], 2.0 * p[2]])
+            .collect();
+        let onto_sphere = |_: usize, x: &Vec3| {
+            let r = crate::geometry::norm(x) / 0.5;
+            [x[0] / r, x[1] / r, x[2] / r]
+        };
+        relax(&mut kept, &normals, RELAX_SWEEPS, onto_sphere);
+        assert!(spread(&kept) < before, "{} vs {before}", spread(&kept));
+        assert!(kept
+            .iter()
+            .all(|p| (crate::geometry::norm(p) - 0.5).abs() < 1e-12));
+        // The centroid shift of thinning is undone along the surface.
+        let target = [0.0; 3];
+        let before = crate::geometry::norm(&centroid(&kept));
+        keep_centroid(&mut kept, &normals, &target, onto_sphere);
+        let after = crate::geometry::norm(&centroid(&kept));
+        assert!(
+            before > 1e-4 && after < 1e-3 * before,
+            "{before:.2e} -> {after:.2e}"
+        );
+    }
+}
