@@ -16,6 +16,10 @@ pub struct Rows {
     pub n: usize,
     pub first: Vec<usize>,
     pub vals: Vec<f64>,
+    /// The `p + 1` non-zero univariate values in u and in v of every row (`vals` is their
+    /// tensor product).
+    pub bu: Vec<f64>,
+    pub bv: Vec<f64>,
 }
 
 impl Rows {
@@ -25,19 +29,37 @@ impl Rows {
         let w = p + 1;
         let mut first = Vec::new();
         let mut vals = Vec::new();
+        let (mut us, mut vs) = (Vec::new(), Vec::new());
         let (mut bu, mut bv) = ([0.0; W], [0.0; W]);
+        let bezier = is_unit_bezier(kv);
         for [u, v] in uv {
-            let (su, sv) = (kv.find_span(u), kv.find_span(v));
-            basis_values_at(kv, su, u, &mut bu);
-            basis_values_at(kv, sv, v, &mut bv);
+            let (su, sv) = if bezier {
+                bernstein(p, u, &mut bu);
+                bernstein(p, v, &mut bv);
+                (p, p)
+            } else {
+                let (su, sv) = (kv.find_span(u), kv.find_span(v));
+                basis_values_at(kv, su, u, &mut bu);
+                basis_values_at(kv, sv, v, &mut bv);
+                (su, sv)
+            };
             first.push((su - p) * n + (sv - p));
+            us.extend_from_slice(&bu[..w]);
+            vs.extend_from_slice(&bv[..w]);
             for a in 0..w {
                 for b in 0..w {
                     vals.push(bu[a] * bv[b]);
                 }
             }
         }
-        Rows { p, n, first, vals }
+        Rows {
+            p,
+            n,
+            first,
+            vals,
+            bu: us,
+            bv: vs,
+        }
     }
 
     pub fn len(&self) -> usize {
@@ -68,21 +90,246 @@ impl Rows {
     }
 }
 
-/// Dot product with four accumulators (vectorises; bounds checks hoisted).
+/// A single Bézier element on `[0, 1]` (open knots `0^{p+1} 1^{p+1}`): its B-splines are the
+/// Bernstein polynomials.
+pub fn is_unit_bezier(kv: &KnotVector) -> bool {
+    let t = kv.knots();
+    kv.n_coef() == kv.degree() + 1 && t[0] == 0.0 && t[t.len() - 1] == 1.0
+}
+
+/// Binomial coefficients `C(p, i)` for `p <= MAX_DEGREE` (Pascal's triangle at compile time).
+const BINOMIAL: [[f64; W]; W] = {
+    let mut t = [[0.0; W]; W];
+    let mut p = 0;
+    while p < W {
+        t[p][0] = 1.0;
+        let mut i = 1;
+        while i <= p {
+            t[p][i] = t[p - 1][i - 1] + if i < p { t[p - 1][i] } else { 0.0 };
+            i += 1;
+        }
+        p += 1;
+    }
+    t
+};
+
+/// Bernstein polynomials `C(p, i) x^i (1 - x)^(p - i)` into `out[..p + 1]` (`x` in `[0, 1]`), the
+/// values of `basis_values_at` for a unit Bézier element without the Cox–de Boor recursion.
 #[inline]
+pub fn bernstein(p: usize, x: f64, out: &mut [f64]) {
+    let y = 1.0 - x;
+    let binom = &BINOMIAL[p];
+    let mut xi = 1.0;
+    for (o, b) in out[..=p].iter_mut().zip(binom) {
+        *o = xi * b;
+        xi *= x;
+    }
+    let mut yi = 1.0;
+    for o in out[..=p].iter_mut().rev() {
+        *o *= yi;
+        yi *= y;
+    }
+}
+
+/// Run a kernel built for AVX2 where the CPU has it (wider vectors, same operations in the same
+/// order, so bit-identical results), the baseline build elsewhere.
+macro_rules! simd {
+    ($f:ident $(::<$c:literal>)? ($($a:expr),*)) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                unsafe { avx2::$f$(::<$c>)?($($a),*) }
+            } else {
+                generic::$f$(::<$c>)?($($a),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            generic::$f$(::<$c>)?($($a),*)
+        }
+    }};
+}
+
+/// The kernels, compiled once for the baseline target and once with AVX2 enabled.
+macro_rules! kernels {
+    ($($attr:meta)?; $($unsafe_:ident)?) => {
+        /// `G = A^T A` (upper triangle) and `rhs = A^T W^1/2 z` for dense rows `vals` (`m` rows of
+        /// `nnz` entries), `A = W^1/2 B`: the columns of `A` are gathered as contiguous rows.
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn gram_dense(
+            vals: &[f64],
+            m: usize,
+            nnz: usize,
+            z: &[f64],
+            w: &[f64],
+            g: &mut [f64],
+            rhs: &mut [f64],
+        ) {
+            let mut at = vec![0.0f64; nnz * m + m];
+            let (at, wz) = at.split_at_mut(nnz * m);
+            for r in 0..m {
+                let s = w[r].sqrt();
+                wz[r] = s * z[r];
+                for (e, &ve) in vals[r * nnz..(r + 1) * nnz].iter().enumerate() {
+                    at[e * m + r] = s * ve;
+                }
+            }
+            for i in 0..nnz {
+                let ai = &at[i * m..(i + 1) * m];
+                rhs[i] = super::dot(ai, wz);
+                for j in i..nnz {
+                    g[i * nnz + j] = super::dot(ai, &at[j * m..(j + 1) * m]);
+                }
+            }
+        }
+
+        /// `G = A^T A` (upper triangle) and `rhs = A^T W^1/2 z` for tensor rows `bu ⊗ bv` of
+        /// width `w` (one Bézier element), using the Kronecker symmetry of
+        /// `G[(a,b),(c,d)] = sum_r w_r U_a U_c V_b V_d`: only the `P = w(w+1)/2` pairs `a <= c` and
+        /// `b <= d` are summed, as the `P x P` product `H = (W U⊗U)^T (V⊗V)` (`PP >= P` padded).
+        $(#[$attr])?
+        #[allow(clippy::too_many_arguments)]
+        pub(super) $($unsafe_)? fn gram_kron<const PP: usize>(
+            bu: &[f64],
+            bv: &[f64],
+            m: usize,
+            w: usize,
+            z: &[f64],
+            wt: &[f64],
+            g: &mut [f64],
+            rhs: &mut [f64],
+        ) {
+            let np = w * (w + 1) / 2;
+            let mut pair = [[0usize; super::W]; super::W];
+            let mut k = 0;
+            for a in 0..w {
+                for c in a..w {
+                    pair[a][c] = k;
+                    pair[c][a] = k;
+                    k += 1;
+                }
+            }
+            let mut pu = vec![0.0f64; np * m]; // column (a, c) of W U⊗U, contiguous over rows
+            let mut qv = vec![[0.0f64; PP]; m]; // row r of V⊗V, padded with zeros
+            for r in 0..m {
+                let (u, v) = (&bu[r * w..(r + 1) * w], &bv[r * w..(r + 1) * w]);
+                let wr = wt[r];
+                let mut k = 0;
+                for a in 0..w {
+                    for c in a..w {
+                        pu[k * m + r] = wr * u[a] * u[c];
+                        qv[r][k] = v[a] * v[c];
+                        k += 1;
+                    }
+                }
+                let wz = wr * z[r];
+                for a in 0..w {
+                    let s = wz * u[a];
+                    for b in 0..w {
+                        rhs[a * w + b] += s * v[b];
+                    }
+                }
+            }
+            let mut h = vec![[0.0f64; PP]; np];
+            for (k, hk) in h.iter_mut().enumerate() {
+                let mut acc = [0.0f64; PP];
+                for (s, q) in pu[k * m..(k + 1) * m].iter().zip(&qv) {
+                    for l in 0..PP {
+                        acc[l] += s * q[l];
+                    }
+                }
+                *hk = acc;
+            }
+            let nc = w * w;
+            for i in 0..nc {
+                let (a, b) = (i / w, i % w);
+                for j in i..nc {
+                    let (c, d) = (j / w, j % w);
+                    g[i * nc + j] = h[pair[a][c]][pair[b][d]];
+                }
+            }
+        }
+
+        /// See [`super::factor`]: right-looking (outer-product) Cholesky `G = U^T U` on the upper
+        /// triangle, whose updates are contiguous row operations, then `L = U^T` mirrored below.
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
+            for k in 0..nc {
+                let s = g[k * nc + k];
+                if !(s > tol) {
+                    return false;
+                }
+                let d = s.sqrt();
+                let (top, bottom) = g.split_at_mut((k + 1) * nc);
+                let rk = &mut top[k * nc..];
+                rk[k] = d;
+                for x in rk[k + 1..].iter_mut() {
+                    *x /= d;
+                }
+                for i in k + 1..nc {
+                    let f = rk[i];
+                    let ri = &mut bottom[(i - k - 1) * nc..(i - k) * nc];
+                    for (x, y) in ri[i..].iter_mut().zip(&rk[i..]) {
+                        *x -= f * y;
+                    }
+                }
+            }
+            for i in 0..nc {
+                for j in 0..i {
+                    g[i * nc + j] = g[j * nc + i];
+                }
+            }
+            true
+        }
+
+        /// See [`super::solve`].
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
+            for i in 0..nc {
+                let s = x[i] - super::dot(&l[i * nc..i * nc + i], &x[..i]);
+                x[i] = s / l[i * nc + i];
+            }
+            // Back substitution with L^T by rows of L (contiguous): once x_i is final, remove
+            // its contribution from the equations above.
+            for i in (0..nc).rev() {
+                let xi = x[i] / l[i * nc + i];
+                x[i] = xi;
+                for (xk, lik) in x[..i].iter_mut().zip(&l[i * nc..i * nc + i]) {
+                    *xk -= lik * xi;
+                }
+            }
+        }
+    };
+}
+
+mod generic {
+    kernels!(;);
+}
+
+#[cfg(target_arch = "x86_64")]
+mod avx2 {
+    kernels!(target_feature(enable = "avx2"); unsafe);
+}
+
+/// Dot product with four accumulators (one vector register with AVX2; bounds checks hoisted).
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0; 4];
-    let chunks = n / 4;
-    for k in 0..chunks {
+    let mut acc = [0.0f64; 4];
+    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        let x: &[f64; 4] = x.try_into().unwrap();
+        let y: &[f64; 4] = y.try_into().unwrap();
         for l in 0..4 {
-            acc[l] += a[4 * k + l] * b[4 * k + l];
+            acc[l] += x[l] * y[l];
         }
     }
     let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for k in 4 * chunks..n {
-        s += a[k] * b[k];
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
     }
     s
 }
@@ -91,41 +338,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
 /// lower triangle receives `L`. `false` when a pivot is not above `tol`.
 pub(crate) fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
     // Mirror the upper triangle into the lower one, then factor row by row.
-    for i in 0..nc {
-        for j in 0..i {
-            g[i * nc + j] = g[j * nc + i];
-        }
-    }
-    for i in 0..nc {
-        for j in 0..=i {
-            let (ri, rj) = (i * nc, j * nc);
-            let s = g[ri + j] - dot(&g[ri..ri + j], &g[rj..rj + j]);
-            if i == j {
-                if !(s > tol) {
-                    return false;
-                }
-                g[ri + i] = s.sqrt();
-            } else {
-                g[ri + j] = s / g[rj + j];
-            }
-        }
-    }
-    true
+    simd!(factor(g, nc, tol))
 }
 
 /// Solve `L L^T x = b` in place.
 pub(crate) fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
-    for i in 0..nc {
-        let s = x[i] - dot(&l[i * nc..i * nc + i], &x[..i]);
-        x[i] = s / l[i * nc + i];
-    }
-    for i in (0..nc).rev() {
-        let mut s = x[i];
-        for k in i + 1..nc {
-            s -= l[k * nc + i] * x[k];
-        }
-        x[i] = s / l[i * nc + i];
-    }
+    simd!(solve(l, nc, x))
 }
 
 /// Weighted least squares `min sum w_r (B_r c - z_r)^2`: coefficients, `kappa_2(W^1/2 B)`
@@ -138,19 +356,22 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     let mut g = vec![0.0f64; nc * nc];
     let mut rhs = vec![0.0f64; nc];
     let single = rows.n == wdt; // one Bézier element: every row is dense and columns are 0..nc
-    for r in 0..rows.len() {
-        let v = &rows.vals[r * nnz..(r + 1) * nnz];
-        let wr = w[r];
-        if single {
-            for e1 in 0..nnz {
-                let wv = wr * v[e1];
-                rhs[e1] += wv * z[r];
-                let row = &mut g[e1 * nc + e1..(e1 + 1) * nc];
-                for (gij, &vj) in row.iter_mut().zip(&v[e1..]) {
-                    *gij += wv * vj;
-                }
-            }
-        } else {
+    if single {
+        let m = rows.len();
+        let (bu, bv) = (&rows.bu[..], &rows.bv[..]);
+        let (g, rhs) = (&mut g[..], &mut rhs[..]);
+        match wdt {
+            1 | 2 => simd!(gram_kron::<4>(bu, bv, m, wdt, z, w, g, rhs)),
+            3 => simd!(gram_kron::<8>(bu, bv, m, wdt, z, w, g, rhs)),
+            4 => simd!(gram_kron::<12>(bu, bv, m, wdt, z, w, g, rhs)),
+            5 => simd!(gram_kron::<16>(bu, bv, m, wdt, z, w, g, rhs)),
+            6 => simd!(gram_kron::<24>(bu, bv, m, wdt, z, w, g, rhs)),
+            _ => simd!(gram_dense(&rows.vals, m, nnz, z, w, g, rhs)),
+        }
+    } else {
+        for r in 0..rows.len() {
+            let v = &rows.vals[r * nnz..(r + 1) * nnz];
+            let wr = w[r];
             for e1 in 0..nnz {
                 let c1 = rows.col(r, e1);
                 let wv = wr * v[e1];
@@ -180,9 +401,14 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     // iteration with the factor; kappa_2(W^1/2 B) = sqrt(kappa(G)).
     let mut scratch = vec![0.0f64; nc];
     let mut matvec = |x: &[f64], y: &mut [f64]| {
+        // t = L^T x by rows of L, then y = L t.
         let t = &mut scratch[..];
-        for (k, tk) in t.iter_mut().enumerate() {
-            *tk = (k..nc).map(|i| g[i * nc + k] * x[i]).sum();
+        t.fill(0.0);
+        for i in 0..nc {
+            let xi = x[i];
+            for (tk, lik) in t[..=i].iter_mut().zip(&g[i * nc..i * nc + i + 1]) {
+                *tk += lik * xi;
+            }
         }
         for i in 0..nc {
             y[i] = dot(&g[i * nc..i * nc + i + 1], &t[..i + 1]);
@@ -280,6 +506,24 @@ mod tests {
             }
             assert!((value_at(&s, u, v) - want[0]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn bernstein_matches_cox_de_boor() {
+        for p in 1..=MAX_DEGREE {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            assert!(is_unit_bezier(&kv));
+            for k in 0..=20 {
+                let x = k as f64 / 20.0;
+                let (mut a, mut b) = ([0.0; W], [0.0; W]);
+                basis_values_at(&kv, kv.find_span(x), x, &mut a);
+                bernstein(p, x, &mut b);
+                for i in 0..=p {
+                    assert!((a[i] - b[i]).abs() < 1e-13, "p={p} x={x} i={i}");
+                }
+            }
+        }
+        assert!(!is_unit_bezier(&KnotVector::open_uniform(6, 3, 0.0, 1.0).unwrap()));
     }
 
     #[test]
