@@ -21,6 +21,26 @@ fn main() {
     let t_patch = t.elapsed().as_secs_f64() - t_tree;
     let t = std::time::Instant::now();
     let r = estimate(&pts, &Options::default()).unwrap();
+    let cpu = || -> f64 {
+        let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+        let f: Vec<&str> = s
+            .rsplit(')')
+            .next()
+            .unwrap_or("")
+            .split_whitespace()
+            .collect();
+        (f.get(11).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0)
+            + f.get(12).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0))
+            / 100.0
+    };
+    let c0 = cpu();
+    let t = std::time::Instant::now();
+    let r = estimate(&pts, &Options::default()).unwrap();
+    println!(
+        "second run: wall {:.3}s, cpu {:.2}s",
+        t.elapsed().as_secs_f64(),
+        cpu() - c0
+    );
     println!(
         "n={n} patches={} total {:.3}s (tree {:.3}s, patching {:.3}s)",
         r.n_patches.max(p.len()),

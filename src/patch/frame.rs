@@ -18,22 +18,27 @@ impl Frame {
     /// PCA of `pts` (eigenvectors of the covariance by decreasing eigenvalue); `None` when the
     /// points do not span a plane (collinear or coincident).
     pub fn pca(pts: &[Vec3]) -> Option<Frame> {
-        let n = pts.len() as f64;
+        let inv_n = 1.0 / pts.len() as f64;
         let mut mu = [0.0; 3];
         for p in pts {
             for d in 0..3 {
-                mu[d] += p[d] / n;
+                mu[d] += p[d];
             }
         }
-        let mut c = Matrix3::<f64>::zeros();
+        mu = mu.map(|m| m * inv_n);
+        // Upper triangle of the covariance (one division for the whole sum).
+        let mut s = [0.0; 6];
         for p in pts {
             let q = [p[0] - mu[0], p[1] - mu[1], p[2] - mu[2]];
-            for i in 0..3 {
-                for j in 0..3 {
-                    c[(i, j)] += q[i] * q[j] / n;
-                }
-            }
+            s[0] += q[0] * q[0];
+            s[1] += q[0] * q[1];
+            s[2] += q[0] * q[2];
+            s[3] += q[1] * q[1];
+            s[4] += q[1] * q[2];
+            s[5] += q[2] * q[2];
         }
+        let s = s.map(|x| x * inv_n);
+        let c = Matrix3::new(s[0], s[1], s[2], s[1], s[3], s[4], s[2], s[4], s[5]);
         if !c.iter().all(|x| x.is_finite()) {
             return None;
         }

@@ -27,9 +27,10 @@ impl Rows {
         let p = kv.degree();
         let n = kv.n_coef();
         let w = p + 1;
-        let mut first = Vec::new();
-        let mut vals = Vec::new();
-        let (mut us, mut vs) = (Vec::new(), Vec::new());
+        let cap = uv.size_hint().0;
+        let mut first = Vec::with_capacity(cap);
+        let mut vals = Vec::with_capacity(cap * w * w);
+        let (mut us, mut vs) = (Vec::with_capacity(cap * w), Vec::with_capacity(cap * w));
         let (mut bu, mut bv) = ([0.0; W], [0.0; W]);
         let bezier = is_unit_bezier(kv);
         for [u, v] in uv {
@@ -131,6 +132,44 @@ pub fn bernstein(p: usize, x: f64, out: &mut [f64]) {
     }
 }
 
+/// Bernstein values and first and second derivatives, laid out as `basis_derivatives_at` with
+/// `n = 2`: `out[r * (p + 1) + i]`. `B'_{i,p} = p (B_{i-1,p-1} - B_{i,p-1})` and
+/// `B''_{i,p} = p (p - 1) (B_{i-2,p-2} - 2 B_{i-1,p-2} + B_{i,p-2})`.
+#[inline]
+pub fn bernstein_ders2(p: usize, x: f64, out: &mut [f64]) {
+    let w = p + 1;
+    bernstein(p, x, &mut out[..w]);
+    let (mut b1, mut b2) = ([0.0; W], [0.0; W]);
+    let at = |b: &[f64; W], i: isize, deg: usize| -> f64 {
+        if i < 0 || i as usize > deg {
+            0.0
+        } else {
+            b[i as usize]
+        }
+    };
+    if p >= 1 {
+        bernstein(p - 1, x, &mut b1);
+    }
+    if p >= 2 {
+        bernstein(p - 2, x, &mut b2);
+    }
+    let pf = p as f64;
+    for i in 0..w {
+        let ii = i as isize;
+        out[w + i] = if p >= 1 {
+            pf * (at(&b1, ii - 1, p - 1) - at(&b1, ii, p - 1))
+        } else {
+            0.0
+        };
+        out[2 * w + i] = if p >= 2 {
+            pf * (pf - 1.0)
+                * (at(&b2, ii - 2, p - 2) - 2.0 * at(&b2, ii - 1, p - 2) + at(&b2, ii, p - 2))
+        } else {
+            0.0
+        };
+    }
+}
+
 /// Run a kernel built for AVX2 where the CPU has it (wider vectors, same operations in the same
 /// order, so bit-identical results), the baseline build elsewhere.
 macro_rules! simd {
@@ -210,8 +249,8 @@ macro_rules! kernels {
                     k += 1;
                 }
             }
-            let mut pu = vec![0.0f64; np * m]; // column (a, c) of W U⊗U, contiguous over rows
-            let mut qv = vec![[0.0f64; PP]; m]; // row r of V⊗V, padded with zeros
+            // Column (a, c) of W U⊗U, contiguous over rows; row r of V⊗V, padded with zeros.
+            let (mut pu, mut qv) = (vec![0.0f64; np * m], vec![[0.0f64; PP]; m]);
             for r in 0..m {
                 let (u, v) = (&bu[r * w..(r + 1) * w], &bv[r * w..(r + 1) * w]);
                 let wr = wt[r];
@@ -231,8 +270,8 @@ macro_rules! kernels {
                     }
                 }
             }
-            let mut h = vec![[0.0f64; PP]; np];
-            for (k, hk) in h.iter_mut().enumerate() {
+            let mut h = [[0.0f64; PP]; PP]; // PP >= np
+            for (k, hk) in h[..np].iter_mut().enumerate() {
                 let mut acc = [0.0f64; PP];
                 for (s, q) in pu[k * m..(k + 1) * m].iter().zip(&qv) {
                     for l in 0..PP {
@@ -353,7 +392,7 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     let nc = rows.n * rows.n;
     let wdt = rows.p + 1;
     let nnz = wdt * wdt;
-    let mut g = vec![0.0f64; nc * nc];
+    let mut g = vec![0.0f64; nc * nc + 3 * nc];
     let mut rhs = vec![0.0f64; nc];
     let single = rows.n == wdt; // one Bézier element: every row is dense and columns are 0..nc
     if single {
@@ -393,13 +432,15 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
         return None;
     }
     let mut c = rhs;
-    solve(&g, nc, &mut c);
+    solve(&g[..nc * nc], nc, &mut c);
     if !c.iter().all(|x| x.is_finite()) {
         return None;
     }
     // kappa(G): lambda_max by power iteration with G x = L (L^T x), lambda_min by inverse
     // iteration with the factor; kappa_2(W^1/2 B) = sqrt(kappa(G)).
-    let mut scratch = vec![0.0f64; nc];
+    let (g, work) = g.split_at_mut(nc * nc);
+    let (scratch, work) = work.split_at_mut(nc);
+    let (x, y) = work.split_at_mut(nc);
     let mut matvec = |x: &[f64], y: &mut [f64]| {
         // t = L^T x by rows of L, then y = L t.
         let t = &mut scratch[..];
@@ -415,25 +456,26 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
         }
     };
     let norm = |x: &[f64]| x.iter().map(|a| a * a).sum::<f64>().sqrt();
-    let mut x: Vec<f64> = (0..nc).map(|i| 1.0 + 0.1 * i as f64).collect();
-    let mut y = vec![0.0; nc];
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = 1.0 + 0.1 * i as f64;
+    }
     let mut lmax = 0.0;
     for _ in 0..3 {
-        matvec(&x, &mut y);
-        lmax = norm(&y) / norm(&x);
-        let s = norm(&y);
-        for (a, b) in x.iter_mut().zip(&y) {
+        matvec(x, y);
+        lmax = norm(y) / norm(x);
+        let s = norm(y);
+        for (a, b) in x.iter_mut().zip(y.iter()) {
             *a = b / s;
         }
     }
-    let mut x: Vec<f64> = (0..nc)
-        .map(|i| if i % 2 == 0 { 1.0 } else { -0.7 })
-        .collect();
+    for (i, xi) in x.iter_mut().enumerate() {
+        *xi = if i % 2 == 0 { 1.0 } else { -0.7 };
+    }
     let mut lmin_inv = 0.0;
     for _ in 0..2 {
-        let n0 = norm(&x);
-        solve(&g, nc, &mut x);
-        let n1 = norm(&x);
+        let n0 = norm(x);
+        solve(g, nc, x);
+        let n1 = norm(x);
         lmin_inv = n1 / n0;
         for a in x.iter_mut() {
             *a /= n1;
@@ -454,8 +496,16 @@ pub fn height_at(s: &TensorSurface, u: f64, v: f64) -> [f64; 6] {
     let (su, sv) = (s.tu.find_span(u), s.tv.find_span(v));
     let mut bu = [0.0; 3 * W];
     let mut bv = [0.0; 3 * W];
-    basis_derivatives_at(&s.tu, su, u, 2, &mut bu);
-    basis_derivatives_at(&s.tv, sv, v, 2, &mut bv);
+    if is_unit_bezier(&s.tu) {
+        bernstein_ders2(p, u, &mut bu);
+    } else {
+        basis_derivatives_at(&s.tu, su, u, 2, &mut bu);
+    }
+    if is_unit_bezier(&s.tv) {
+        bernstein_ders2(q, v, &mut bv);
+    } else {
+        basis_derivatives_at(&s.tv, sv, v, 2, &mut bv);
+    }
     let nv = s.tv.n_coef();
     let terms = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
     let mut out = [0.0; 6];
@@ -523,7 +573,24 @@ mod tests {
                 }
             }
         }
-        assert!(!is_unit_bezier(&KnotVector::open_uniform(6, 3, 0.0, 1.0).unwrap()));
+        assert!(!is_unit_bezier(
+            &KnotVector::open_uniform(6, 3, 0.0, 1.0).unwrap()
+        ));
+        for p in 0..=MAX_DEGREE {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            for k in 0..=20 {
+                let x = k as f64 / 20.0;
+                let (mut a, mut b) = ([0.0; 3 * W], [0.0; 3 * W]);
+                basis_derivatives_at(&kv, kv.find_span(x), x, 2, &mut a);
+                bernstein_ders2(p, x, &mut b);
+                for i in 0..3 * (p + 1) {
+                    assert!(
+                        (a[i] - b[i]).abs() < 1e-10 * (1.0 + a[i].abs()),
+                        "p={p} x={x} i={i}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -236,16 +236,30 @@ pub fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho:
     }
 }
 
+/// Per-thread buffers of `process_patch`, reused across patches.
+#[derive(Default)]
+struct Scratch {
+    idx: Vec<u32>,
+    pts: Vec<Vec3>,
+    xy: Vec<[f64; 2]>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+}
+
 fn process_patch(
     points: &[Vec3],
     tree: &Tree,
     patches: &patching::Patches,
     k: usize,
     o: &Options,
+    sc: &mut Scratch,
 ) -> PatchOut {
-    let idx = patching::patch_points(points, tree, patches, k, o.overlap);
+    patching::patch_points_into(points, tree, patches, k, o.overlap, &mut sc.idx);
+    let idx = &sc.idx;
     let n_core = patches.core(k).len();
-    let pts: Vec<Vec3> = idx.iter().map(|&i| points[i as usize]).collect();
+    sc.pts.clear();
+    sc.pts.extend(idx.iter().map(|&i| points[i as usize]));
+    let pts = &sc.pts;
     let mut neighbours: Vec<u32> = idx[n_core..]
         .iter()
         .map(|&i| patches.core_of[i as usize])
@@ -276,20 +290,27 @@ fn process_patch(
         neighbours: neighbours.clone(),
         area,
     };
-    let frame = match Frame::pca(&pts) {
+    let frame = match Frame::pca(pts) {
         Some(f) => f,
         None => return fail([0.0, 0.0, 1.0]),
     };
-    let local: Vec<Vec3> = pts.iter().map(|p| frame.to_local(p)).collect();
-    let xy: Vec<[f64; 2]> = local.iter().map(|p| [p[0], p[1]]).collect();
-    let z: Vec<f64> = local.iter().map(|p| p[2]).collect();
-    let mut w = vec![1.0; pts.len()];
-    gaussian(&mut w, &pts, &center, o.weights, rho);
+    sc.xy.clear();
+    sc.z.clear();
+    for p in pts {
+        let l = frame.to_local(p);
+        sc.xy.push([l[0], l[1]]);
+        sc.z.push(l[2]);
+    }
+    let (xy, z) = (&sc.xy, &sc.z);
+    sc.w.clear();
+    sc.w.resize(pts.len(), 1.0);
+    gaussian(&mut sc.w, pts, &center, o.weights, rho);
+    let w = &sc.w;
     let unknowns = o.fit.unknowns();
     let square_set: Option<Vec<usize>> =
         (o.fit.mode != FitMode::LeastSquares && n_core <= unknowns && pts.len() >= unknowns)
             .then(|| (0..unknowns).collect());
-    let fit = match fit_height(&xy, &z, &w, square_set.as_deref(), &o.fit) {
+    let fit = match fit_height(xy, z, w, square_set.as_deref(), &o.fit) {
         Some(f) => f,
         None => return fail(frame.axes[2]),
     };
@@ -313,17 +334,19 @@ fn process_patch(
         .map(|i| {
             if per_point && idx[i] != patches.center[k] {
                 let mut wi = vec![1.0; pts.len()];
-                gaussian(&mut wi, &pts, &pts[i], o.weights, rho);
+                gaussian(&mut wi, pts, &pts[i], o.weights, rho);
                 let lsq = FitOptions {
                     mode: FitMode::LeastSquares,
                     ..o.fit
                 };
-                match fit_height(&xy, &z, &wi, None, &lsq) {
+                match fit_height(xy, z, &wi, None, &lsq) {
                     Some(f) => geometry_at(&f.surface, &f.map, i),
                     None => PointGeometry::NAN,
                 }
             } else {
-                geometry_at(&refined.surface, &fit.map, i)
+                // Knot insertion leaves the surface unchanged (Lemma "knot insertion"): the
+                // single-element fit evaluates faster than its refined copy.
+                geometry_at(&fit.surface, &fit.map, i)
             }
         })
         .collect();
@@ -361,13 +384,29 @@ pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
 
 fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     let n = points.len();
+    // Phase timings on stderr when LBSPLINE_PROFILE is set (for benchmarks/results_geometry.md).
+    let prof = std::env::var_os("LBSPLINE_PROFILE").is_some();
+    let t0 = std::time::Instant::now();
+    let lap = |what: &str| {
+        if prof {
+            eprintln!(
+                "lbspline profile: {what} done at {:.3} s",
+                t0.elapsed().as_secs_f64()
+            )
+        }
+    };
     let tree: Tree = ImmutableKdTree::new_from_slice(points);
-    let patches = patching::build(points, &tree, o.core_size);
+    lap("tree");
+    let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
+    lap("patching");
     let outs: Vec<PatchOut> = (0..patches.len())
         .into_par_iter()
         .with_min_len(16)
-        .map(|k| process_patch(points, &tree, &patches, k, o))
+        .map_init(Scratch::default, |sc, k| {
+            process_patch(points, &tree, &patches, k, o, sc)
+        })
         .collect();
+    lap("fits");
     if outs.iter().all(|p| !p.quality.ok) {
         return Err(LbError::Numerical(
             "every patch was degenerate (are the points collinear or coincident?)".into(),
@@ -385,56 +424,93 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         a.dedup();
     }
     let axes: Vec<Vec3> = outs.iter().map(|p| p.axis).collect();
+    lap("adjacency");
     let (flip, comp) = orient::propagate(&axes, &adjacency);
+    lap("orient");
     let n_components = comp.iter().map(|&c| c as usize + 1).max().unwrap_or(0);
-    let mut geometry = vec![PointGeometry::NAN; n];
-    let mut quality = vec![outs[0].quality; n];
-    let mut area = vec![0.0; n];
-    for (k, p) in outs.iter().enumerate() {
-        for (g, &i) in p.geos.iter().zip(patches.core(k)) {
-            geometry[i as usize] = if flip[k] { g.flipped() } else { *g };
-            quality[i as usize] = p.quality;
-            area[i as usize] = p.area;
+    // Outward/inward: the signed volume of each component, sum (x - c) . n dA = 3 V > 0 for
+    // outward normals, summed per patch (in parallel) and then per component in patch order.
+    let mut flip = flip;
+    if let Orientation::Outward | Orientation::Inward = o.orientation {
+        let sums: Vec<([f64; 3], usize)> = (0..outs.len())
+            .into_par_iter()
+            .map(|k| {
+                let mut c = [0.0; 3];
+                for &i in patches.core(k) {
+                    for d in 0..3 {
+                        c[d] += points[i as usize][d];
+                    }
+                }
+                (c, patches.core(k).len())
+            })
+            .collect();
+        let mut centroid = vec![[0.0; 3]; n_components];
+        let mut count = vec![0usize; n_components];
+        for (k, (c, m)) in sums.iter().enumerate() {
+            let cc = comp[k] as usize;
+            count[cc] += m;
+            for d in 0..3 {
+                centroid[cc][d] += c[d];
+            }
+        }
+        for c in 0..n_components {
+            for d in 0..3 {
+                centroid[c][d] /= count[c].max(1) as f64;
+            }
+        }
+        let patch_vol: Vec<f64> = (0..outs.len())
+            .into_par_iter()
+            .map(|k| {
+                let c = &centroid[comp[k] as usize];
+                let sign = if flip[k] { -1.0 } else { 1.0 };
+                let mut v = 0.0;
+                for (g, &i) in outs[k].geos.iter().zip(patches.core(k)) {
+                    if g.normal[0].is_finite() {
+                        let p = &points[i as usize];
+                        let q = [p[0] - c[0], p[1] - c[1], p[2] - c[2]];
+                        v += sign * dot(&q, &g.normal) * outs[k].area;
+                    }
+                }
+                v
+            })
+            .collect();
+        let mut vol = vec![0.0; n_components];
+        for (k, v) in patch_vol.iter().enumerate() {
+            vol[comp[k] as usize] += v;
+        }
+        let inward = matches!(o.orientation, Orientation::Inward);
+        for (k, f) in flip.iter_mut().enumerate() {
+            *f ^= (vol[comp[k] as usize] < 0.0) != inward;
         }
     }
-    let point_comp: Vec<u32> = (0..n).map(|i| comp[patches.core_of[i] as usize]).collect();
-    match &o.orientation {
-        Orientation::Outward | Orientation::Inward => {
-            // Signed volume per component: sum (x - c) . n dA = 3 V > 0 for outward normals.
-            let mut centroid = vec![[0.0; 3]; n_components];
-            let mut count = vec![0usize; n_components];
-            for (i, p) in points.iter().enumerate() {
-                let c = point_comp[i] as usize;
-                count[c] += 1;
-                for d in 0..3 {
-                    centroid[c][d] += p[d];
-                }
-            }
-            for c in 0..n_components {
-                for d in 0..3 {
-                    centroid[c][d] /= count[c].max(1) as f64;
-                }
-            }
-            let mut vol = vec![0.0; n_components];
-            for (i, p) in points.iter().enumerate() {
-                let g = &geometry[i];
-                if g.normal[0].is_finite() {
-                    let c = point_comp[i] as usize;
-                    let q = [
-                        p[0] - centroid[c][0],
-                        p[1] - centroid[c][1],
-                        p[2] - centroid[c][2],
-                    ];
-                    vol[c] += dot(&q, &g.normal) * area[i];
-                }
-            }
-            let inward = matches!(o.orientation, Orientation::Inward);
-            for (i, g) in geometry.iter_mut().enumerate() {
-                if (vol[point_comp[i] as usize] < 0.0) != inward {
-                    *g = g.flipped();
-                }
-            }
+    // Scatter the patches' core geometry back to the points (a parallel gather: `slot[i]` is the
+    // position of point i in its core).
+    let mut slot = vec![0u32; n];
+    for k in 0..outs.len() {
+        for (j, &i) in patches.core(k).iter().enumerate() {
+            slot[i as usize] = j as u32;
         }
+    }
+    let mut geometry: Vec<PointGeometry> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let k = patches.core_of[i] as usize;
+            let g = &outs[k].geos[slot[i] as usize];
+            if flip[k] {
+                g.flipped()
+            } else {
+                *g
+            }
+        })
+        .collect();
+    let quality: Vec<Quality> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| outs[patches.core_of[i] as usize].quality)
+        .collect();
+    match &o.orientation {
+        Orientation::Outward | Orientation::Inward => {}
         Orientation::Consistent => {}
         Orientation::Viewpoint(v) => {
             for (i, g) in geometry.iter_mut().enumerate() {
@@ -456,6 +532,7 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             }
         }
     }
+    lap("end");
     Ok(GeometryResult {
         geometry,
         quality,

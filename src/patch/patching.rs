@@ -16,6 +16,7 @@ use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 use std::collections::VecDeque;
 use std::num::NonZero;
+use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
 use crate::geometry::Vec3;
 
@@ -36,6 +37,12 @@ pub struct Patches {
     pub core_of: Vec<u32>,
     /// Center point of every core.
     pub center: Vec<u32>,
+    /// The `ring_len` nearest points of every core's seed, nearest first (`rings[k * ring_len..]`),
+    /// found while seeding; the overlap reuses them where the center is the seed.
+    pub rings: Vec<u32>,
+    pub ring_len: usize,
+    /// Seed point of every core.
+    pub seed: Vec<u32>,
 }
 
 impl Patches {
@@ -50,6 +57,10 @@ impl Patches {
     pub fn core(&self, k: usize) -> &[u32] {
         &self.core_points[self.core_start[k]..self.core_start[k + 1]]
     }
+
+    fn ring(&self, k: usize) -> &[u32] {
+        &self.rings[k * self.ring_len..(k + 1) * self.ring_len]
+    }
 }
 
 fn nn(tree: &Tree, q: &Vec3, k: usize) -> Vec<u32> {
@@ -60,59 +71,204 @@ fn nn(tree: &Tree, q: &Vec3, k: usize) -> Vec<u32> {
         .collect()
 }
 
-/// Seeds along an advancing front (sequential and deterministic).
-fn seeds(points: &[Vec3], tree: &Tree, core_size: usize) -> Vec<u32> {
-    let n = points.len();
-    let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
-    let ring = (2 * cover + 4).min(n);
-    let mut covered = vec![false; n];
-    let mut queued = vec![false; n];
+/// Points per seeding block: larger clouds are split into blocks seeded in parallel.
+const BLOCK_POINTS: usize = 1 << 17;
+/// Ring length beyond the seeding's own needs, so that the overlap of most cores (whose center is
+/// their seed and whose size stays below this margin) comes from the seed's ring.
+const RING_MARGIN: usize = 16;
+
+/// Split the point indices into `2^depth` blocks of equal size by median cuts along the widest
+/// extent (ties broken by index): a fixed partition, whatever the number of threads.
+fn blocks(points: &[Vec3], depth: u32) -> Vec<Vec<u32>> {
+    fn split(points: &[Vec3], mut b: Vec<u32>, depth: u32) -> Vec<Vec<u32>> {
+        if depth == 0 {
+            b.sort_unstable();
+            return vec![b];
+        }
+        let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+        for &i in &b {
+            for d in 0..3 {
+                lo[d] = lo[d].min(points[i as usize][d]);
+                hi[d] = hi[d].max(points[i as usize][d]);
+            }
+        }
+        let axis = (0..3)
+            .max_by(|&a, &c| (hi[a] - lo[a]).total_cmp(&(hi[c] - lo[c])))
+            .unwrap();
+        let mid = b.len() / 2;
+        // Contiguous (coordinate, index) keys: the selection does not chase the points.
+        let mut keys: Vec<(f64, u32)> = b.iter().map(|&i| (points[i as usize][axis], i)).collect();
+        keys.select_nth_unstable_by(mid, |x, y| x.0.total_cmp(&y.0).then(x.1.cmp(&y.1)));
+        let right: Vec<u32> = keys[mid..].iter().map(|k| k.1).collect();
+        b.clear();
+        b.extend(keys[..mid].iter().map(|k| k.1));
+        drop(keys);
+        let (mut l, r) = rayon::join(
+            || split(points, b, depth - 1),
+            || split(points, right, depth - 1),
+        );
+        l.extend(r);
+        l
+    }
+    split(points, (0..points.len() as u32).collect(), depth)
+}
+
+/// Seeds along an advancing front inside one block (sequential and deterministic): the front
+/// and the coverage only ever touch the block's own points; the kNN rings come from the whole
+/// cloud. Returns the seeds with their rings (`ring_len` entries each).
+#[allow(clippy::too_many_arguments)]
+fn seed_block(
+    points: &[Vec3],
+    tree: &Tree,
+    own: &[u32],
+    block_of: &[u32],
+    b: u32,
+    state: &[AtomicU8],
+    cover: usize,
+    front_len: usize,
+    ring_len: usize,
+) -> (Vec<u32>, Vec<u32>) {
+    const COVERED: u8 = 1;
+    const QUEUED: u8 = 2;
+    let get = |i: usize| state[i].load(Ordering::Relaxed);
+    let set = |i: usize, f: u8| state[i].store(get(i) | f, Ordering::Relaxed);
     let mut front = VecDeque::new();
-    let mut out = Vec::new();
+    let (mut out, mut rings) = (Vec::new(), Vec::new());
     let mut next_root = 0usize;
     loop {
         let p = match front.pop_front() {
             Some(p) => p,
             None => {
-                while next_root < n && covered[next_root] {
+                while next_root < own.len() && get(own[next_root] as usize) & COVERED != 0 {
                     next_root += 1;
                 }
-                if next_root == n {
+                if next_root == own.len() {
                     break;
                 }
-                next_root
+                own[next_root] as usize
             }
         };
-        if covered[p] {
+        if get(p) & COVERED != 0 {
             continue;
         }
         out.push(p as u32);
-        covered[p] = true; // even when ties keep p out of its own kNN list
-        let near = nn(tree, &points[p], ring);
-        for (rank, &q) in near.iter().enumerate() {
+        set(p, COVERED); // even when ties keep p out of its own kNN list
+        let near = nn(tree, &points[p], ring_len);
+        for (rank, &q) in near.iter().take(front_len).enumerate() {
             let q = q as usize;
+            if block_of[q] != b {
+                continue;
+            }
             if rank < cover {
-                covered[q] = true;
-            } else if !covered[q] && !queued[q] {
-                queued[q] = true;
+                set(q, COVERED);
+            } else if get(q) & (COVERED | QUEUED) == 0 {
+                set(q, QUEUED);
                 front.push_back(q);
             }
         }
+        rings.extend_from_slice(&near);
     }
-    out
+    (out, rings)
+}
+
+/// Seeds along an advancing front: a seed covers its `cover` nearest points, and the next seed
+/// is the nearest uncovered point on the front (FIFO over the neighbours of earlier seeds).
+/// Clouds above `BLOCK_POINTS` are cut into fixed blocks seeded in parallel (seeds from two
+/// sides of a cut may sit closer than elsewhere, which only makes those cores smaller).
+fn seeds(points: &[Vec3], tree: &Tree, core_size: usize, ring_len: usize) -> (Vec<u32>, Vec<u32>) {
+    let n = points.len();
+    let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
+    let front_len = (2 * cover + 4).min(n);
+    let ring_len = ring_len.max(front_len).min(n);
+    let depth = n
+        .div_ceil(BLOCK_POINTS)
+        .next_power_of_two()
+        .trailing_zeros();
+    let parts = blocks(points, depth);
+    let mut block_of = vec![0u32; n];
+    for (b, part) in parts.iter().enumerate() {
+        for &i in part {
+            block_of[i as usize] = b as u32;
+        }
+    }
+    let state: Vec<AtomicU8> = (0..n).map(|_| AtomicU8::new(0)).collect();
+    let per_block: Vec<(Vec<u32>, Vec<u32>)> = parts
+        .par_iter()
+        .enumerate()
+        .map(|(b, own)| {
+            seed_block(
+                points, tree, own, &block_of, b as u32, &state, cover, front_len, ring_len,
+            )
+        })
+        .collect();
+    let mut seeds = Vec::new();
+    let mut rings = Vec::new();
+    for (s, r) in per_block {
+        seeds.extend(s);
+        rings.extend(r);
+    }
+    (seeds, rings)
+}
+
+/// Nearest seed of every point (the Voronoi partition). Every seed's ring lists its `ring_len`
+/// nearest points, so the best seed over the rings that list a point is its nearest seed
+/// whenever that distance is below the smallest ring radius (an unlisted seed is farther than its
+/// own ring radius); the other points (and any that no ring lists) query the seeds' kd-tree.
+fn nearest_seeds(points: &[Vec3], seed_idx: &[u32], rings: &[u32], ring_len: usize) -> Vec<u32> {
+    let n = points.len();
+    let d2 =
+        |a: &Vec3, b: &Vec3| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
+    // Best (squared distance as f32 bits, seed) per point, packed so that an atomic minimum keeps
+    // the nearest listing seed (ties: the lower seed index) in any order of the updates.
+    let best: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(u64::MAX)).collect();
+    let r_min = (0..seed_idx.len())
+        .into_par_iter()
+        .with_min_len(256)
+        .map(|k| {
+            let sp = points[seed_idx[k] as usize];
+            let ring = &rings[k * ring_len..(k + 1) * ring_len];
+            for &q in ring {
+                let d = d2(&points[q as usize], &sp) as f32;
+                let key = ((d.to_bits() as u64) << 32) | k as u64;
+                best[q as usize].fetch_min(key, Ordering::Relaxed);
+            }
+            if ring_len < n {
+                d2(&points[ring[ring_len - 1] as usize], &sp)
+            } else {
+                f64::INFINITY
+            }
+        })
+        .reduce(|| f64::INFINITY, f64::min);
+    // Margin for the f32 rounding of the listed distances.
+    let r_min = r_min * (1.0 - 1e-6);
+    let seed_pts: Vec<Vec3> = seed_idx.iter().map(|&s| points[s as usize]).collect();
+    let seed_tree: Tree = ImmutableKdTree::new_from_slice(&seed_pts);
+    best.par_iter()
+        .enumerate()
+        .with_min_len(4096)
+        .map(|(i, b)| {
+            let b = b.load(Ordering::Relaxed);
+            let (d, k) = (f32::from_bits((b >> 32) as u32) as f64, b as u32);
+            if b != u64::MAX && d < r_min {
+                k
+            } else {
+                seed_tree.nearest_one::<SquaredEuclidean>(&points[i]).item
+            }
+        })
+        .collect()
 }
 
 /// Build the cores (Voronoi cells of the seeds) and their centers.
 pub fn build(points: &[Vec3], tree: &Tree, core_size: usize) -> Patches {
+    build_with_rings(points, tree, core_size, 0)
+}
+
+/// [`build`], keeping for each core the `overlap + RING_MARGIN` nearest points of its seed.
+pub fn build_with_rings(points: &[Vec3], tree: &Tree, core_size: usize, overlap: usize) -> Patches {
     let n = points.len();
-    let seed_idx = seeds(points, tree, core_size);
-    let seed_pts: Vec<Vec3> = seed_idx.iter().map(|&s| points[s as usize]).collect();
-    let seed_tree: Tree = ImmutableKdTree::new_from_slice(&seed_pts);
-    let core_of: Vec<u32> = points
-        .par_iter()
-        .with_min_len(1024)
-        .map(|p| seed_tree.nearest_one::<SquaredEuclidean>(p).item)
-        .collect();
+    let (seed_idx, rings) = seeds(points, tree, core_size, overlap + RING_MARGIN);
+    let ring_len = rings.len() / seed_idx.len().max(1);
+    let core_of = nearest_seeds(points, &seed_idx, &rings, ring_len);
     let m = seed_idx.len();
     let mut count = vec![0usize; m + 1];
     for &c in &core_of {
@@ -134,6 +290,9 @@ pub fn build(points: &[Vec3], tree: &Tree, core_size: usize) -> Patches {
         core_points,
         core_of,
         center: Vec::new(),
+        rings,
+        ring_len,
+        seed: seed_idx,
     };
     if (0..m).any(|k| patches.core_start[k] == patches.core_start[k + 1]) {
         let keep: Vec<usize> = (0..m)
@@ -142,16 +301,20 @@ pub fn build(points: &[Vec3], tree: &Tree, core_size: usize) -> Patches {
         let mut remap = vec![u32::MAX; m];
         let mut starts = vec![0usize];
         let mut pts = Vec::with_capacity(n);
+        let mut rings = Vec::with_capacity(keep.len() * ring_len);
         for (new, &k) in keep.iter().enumerate() {
             remap[k] = new as u32;
             pts.extend_from_slice(patches.core(k));
             starts.push(pts.len());
+            rings.extend_from_slice(patches.ring(k));
         }
         for c in patches.core_of.iter_mut() {
             *c = remap[*c as usize];
         }
+        patches.seed = keep.iter().map(|&k| patches.seed[k]).collect();
         patches.core_start = starts;
         patches.core_points = pts;
+        patches.rings = rings;
     }
     let centers: Vec<u32> = (0..patches.core_start.len() - 1)
         .into_par_iter()
@@ -187,20 +350,43 @@ pub fn patch_points(
     k: usize,
     overlap: usize,
 ) -> Vec<u32> {
+    let mut out = Vec::new();
+    patch_points_into(points, tree, patches, k, overlap, &mut out);
+    out
+}
+
+/// [`patch_points`] into a reused buffer; the seed's ring serves when the center is the seed and
+/// the ring is long enough (the same points: both are the nearest points to the center in order).
+pub fn patch_points_into(
+    points: &[Vec3],
+    tree: &Tree,
+    patches: &Patches,
+    k: usize,
+    overlap: usize,
+    out: &mut Vec<u32>,
+) {
     let core = patches.core(k);
-    let mut out: Vec<u32> = core.to_vec();
+    out.clear();
+    out.extend_from_slice(core);
     if overlap == 0 {
-        return out;
+        return;
     }
     let want = (core.len() + overlap).min(points.len());
-    let near = nn(tree, &points[patches.center[k] as usize], want);
     let kk = k as u32;
-    out.extend(
-        near.into_iter()
-            .filter(|&i| patches.core_of[i as usize] != kk)
-            .take(overlap),
-    );
-    out
+    let others = |near: &[u32], out: &mut Vec<u32>| {
+        out.extend(
+            near.iter()
+                .copied()
+                .filter(|&i| patches.core_of[i as usize] != kk)
+                .take(overlap),
+        )
+    };
+    if patches.seed[k] == patches.center[k] && patches.ring_len >= want {
+        others(&patches.ring(k)[..want], out);
+    } else {
+        let near = nn(tree, &points[patches.center[k] as usize], want);
+        others(&near, out);
+    }
 }
 
 #[cfg(test)]
@@ -254,5 +440,47 @@ mod tests {
             let pp = patch_points(&pts, &tree, &p, 0, 20);
             assert_eq!(pp.len(), p.core(0).len() + 20);
         }
+    }
+
+    #[test]
+    fn blocked_seeding_is_deterministic_partitions_and_stays_compact() {
+        // Above BLOCK_POINTS the seeding runs in parallel blocks and the Voronoi cells come
+        // from the seeds' rings: the same for any number of threads, and still compact.
+        let pts = sphere(BLOCK_POINTS + 20_000);
+        let tree: Tree = ImmutableKdTree::new_from_slice(&pts);
+        let a = build_with_rings(&pts, &tree, 8, 30);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(3)
+            .build()
+            .unwrap();
+        let b = pool.install(|| build_with_rings(&pts, &tree, 8, 30));
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let c = one.install(|| build_with_rings(&pts, &tree, 8, 30));
+        for p in [&b, &c] {
+            assert_eq!(a.core_points, p.core_points);
+            assert_eq!(a.core_start, p.core_start);
+            assert_eq!(a.center, p.center);
+        }
+        // Voronoi cells: every point's core is its nearest seed (checked by brute force on a
+        // sample) and every core lies within a few spacings of its center.
+        let seed_pts: Vec<Vec3> = a.seed.iter().map(|&s| pts[s as usize]).collect();
+        let d2 = |p: &Vec3, q: &Vec3| (0..3).map(|d| (p[d] - q[d]).powi(2)).sum::<f64>();
+        for i in (0..pts.len()).step_by(997) {
+            let mine = d2(&pts[i], &seed_pts[a.core_of[i] as usize]);
+            let best = seed_pts.iter().map(|s| d2(&pts[i], s)).fold(f64::INFINITY, f64::min);
+            assert!(mine <= best * (1.0 + 1e-5), "point {i}: {mine} vs {best}");
+        }
+        let h = (4.0 * std::f64::consts::PI / pts.len() as f64).sqrt();
+        for k in 0..a.len() {
+            let c = pts[a.center[k] as usize];
+            for &i in a.core(k) {
+                assert!(d2(&pts[i as usize], &c).sqrt() < (1.5 + 8f64.sqrt()) * h);
+            }
+        }
+        let mean = pts.len() as f64 / a.len() as f64;
+        assert!(mean > 6.0 && mean < 9.0, "mean core {mean}");
     }
 }
