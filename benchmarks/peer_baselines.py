@@ -1,4 +1,4 @@
-"""Measure what the peer tools achieve on clouds with exact geometry; write ``results_peers.md``.
+"""Measure what the peer tools achieve on clouds with exact geometry; write ``results/peer_baselines.md``.
 
 Run from the repository root (the peers come from ``pip install '.[bench]'``; missing ones are skipped
 with a note)::
@@ -332,7 +332,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--quick", action="store_true", help="small sizes only (smoke run)")
     parser.add_argument("--no-memory", action="store_true", help="skip the peak-memory subprocesses")
     parser.add_argument("--memory-probe", nargs=3, metavar=("TASK", "LABEL", "N"), help=argparse.SUPPRESS)
-    parser.add_argument("--out", type=Path, default=HERE / "results_peers.md")
+    parser.add_argument("--out", type=Path, default=HERE / "results" / "peer_baselines.md")
     parser.add_argument("--report-only", type=Path, metavar="JSON", help="rewrite the Markdown from a results JSON")
     parser.add_argument("--sweep-only", action="store_true", help="add the five-N accuracy sweep to an existing results JSON")
     args = parser.parse_args(argv)
