@@ -53,11 +53,10 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import exact_shapes as es  # noqa: E402
+import lbspline_rs as lb  # noqa: E402
 import peer_baselines as pb  # noqa: E402
 import peers  # noqa: E402
 from _common import machine  # noqa: E402
-
-import lbspline_rs as lb  # noqa: E402
 
 PAPER_N = (948, 1806, 2964, 3816, 4890)
 SIZES = (4890, 100_000, 1_000_000)
@@ -102,7 +101,7 @@ def accuracy(sizes: tuple[int, ...]) -> list[dict]:
             s = cloud(name, n)
             pts, hn = s.points, s.mean_curvature
 
-            def add(tool: str, task: str, err: np.ndarray) -> None:
+            def add(tool: str, task: str, err: np.ndarray, name: str = name, n: int = n) -> None:
                 err = np.where(np.isfinite(err), err, np.inf)  # a NaN counts as a failure
                 rows.append({"shape": name, "n": n, "tool": tool, "task": task, "rms": _rms(err),
                              "max": float(err.max())})
