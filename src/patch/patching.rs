@@ -26,6 +26,9 @@ pub type Tree = ImmutableKdTree<f64, u32, 3, 32>;
 /// hexagonal packing alone would give `pi / (sqrt(3)/2 * 1.15^2) ~ 2.75` per point).
 const COVER_PER_CORE: f64 = 2.41;
 const COVER_OFFSET: f64 = 0.5;
+/// Relative tolerance (of the squared core extent) under which two core points are equally near
+/// the centroid; well above rounding (~1e-13 after a translation by 100 patch radii).
+const CENTER_TIE: f64 = 1e-9;
 
 #[derive(Debug, Clone)]
 pub struct Patches {
@@ -167,9 +170,14 @@ pub fn build(points: &[Vec3], tree: &Tree, core_size: usize) -> Patches {
                 let p = points[i as usize];
                 (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)
             };
+            // Ties (a two-point core is always one) go to the lowest index, with a tolerance
+            // relative to the core's extent: rounding after a rotation, translation or scaling
+            // must not pick the other point (tests/test_scale_invariance.py).
+            let far = core.iter().map(|&i| d2(i)).fold(0.0, f64::max);
+            let near = core.iter().map(|&i| d2(i)).fold(f64::INFINITY, f64::min);
             *core
                 .iter()
-                .min_by(|&&a, &&b| d2(a).total_cmp(&d2(b)).then(a.cmp(&b)))
+                .find(|&&i| d2(i) <= near + CENTER_TIE * far)
                 .unwrap()
         })
         .collect();
