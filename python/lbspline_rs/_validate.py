@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["as_float_array", "as_points", "as_parameters"]
+__all__ = ["as_float_array", "as_points", "as_parameters", "as_cloud", "first_occurrences"]
 
 
 def as_float_array(value: Any, name: str, ndim: int | None = None, finite: bool = True) -> NDArray[np.float64]:
@@ -47,8 +47,50 @@ def as_points(value: Any, name: str = "points", min_points: int = 1) -> NDArray[
         hint = " (did you mean .T?)" if arr.ndim == 2 and arr.shape[0] == 3 else ""
         raise ValueError(f"{name}: expected an (N, 3) array of points, got shape {arr.shape}{hint}")
     if arr.shape[0] < min_points:
-        raise ValueError(f"{name}: need at least {min_points} points, got {arr.shape[0]}")
+        raise ValueError(f"{name}: need at least {min_points} point{'s' if min_points != 1 else ''}, got {arr.shape[0]}")
     if not np.isfinite(arr).all():
         row = int(np.argwhere(~np.isfinite(arr))[0][0])
         raise ValueError(f"{name}: coordinates must be finite, row {row} is {arr[row].tolist()}")
+    return arr
+
+
+def first_occurrences(pts: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+    """Exact duplicate rows of ``pts``: ``(keep, where)`` or ``None`` when all rows are distinct.
+
+    ``keep`` lists the first occurrence of every distinct row in the original order and
+    ``pts[keep][where] == pts`` row by row. The common no-duplicate case costs one sort of an
+    exact (element-wise, so bitwise reproducible) linear key: equal rows give equal keys.
+    """
+    key = pts[:, 0] + pts[:, 1] * 1.6180339887498949 + pts[:, 2] * 2.414213562373095
+    ks = np.sort(key)
+    if not (ks[1:] == ks[:-1]).any():
+        return None
+    _, first, inverse = np.unique(pts, axis=0, return_index=True, return_inverse=True)
+    if first.size == pts.shape[0]:
+        return None
+    order = np.argsort(first, kind="stable")  # unique rows in order of first occurrence
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return first[order].astype(np.int64), rank[inverse.reshape(-1)].astype(np.int64)
+
+
+def as_cloud(value: Any, name: str = "points", min_points: int = 1, distinct: bool = False) -> NDArray[np.float64]:
+    """:func:`as_points` for a cloud that must sample a surface: refuses clouds whose points all lie
+    on one line (or coincide) and, with ``distinct``, clouds with exact duplicate rows."""
+    arr = as_points(value, name, min_points)
+    if arr.shape[0] >= 3:
+        centered = arr - arr.mean(axis=0)
+        lam = np.linalg.eigvalsh(centered.T @ centered)  # ascending; rounding leaves ~1e-16 lam[2]
+        if not lam[1] > 1e-14 * lam[2]:
+            what = "coincide" if not lam[2] > 0 else "lie on one line (width < 1e-7 of the length)"
+            raise ValueError(f"{name}: all {arr.shape[0]} points {what}; they do not sample a surface")
+    if distinct:
+        dup = first_occurrences(arr)
+        if dup is not None:
+            keep, where = dup
+            i = int(np.flatnonzero(keep[where] != np.arange(arr.shape[0]))[0])
+            raise ValueError(
+                f"{name}: {arr.shape[0] - keep.size} exact duplicate points (row {i} repeats row {int(keep[where[i]])}); "
+                "remove them first, e.g. points[np.sort(np.unique(points, axis=0, return_index=True)[1])]"
+            )
     return arr

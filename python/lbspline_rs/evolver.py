@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._checkpoint import load_checkpoint, save_checkpoint
-from ._validate import as_points
+from ._validate import as_cloud, as_points
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
 __all__ = ["Evolver"]
@@ -124,7 +124,7 @@ class Evolver:
         stability: float | None = None,
         n_threads: int | None = None,
     ) -> None:
-        pts = as_points(points, "points", min_points=4)
+        pts = as_cloud(points, "points", min_points=4, distinct=True)
         self._options = self._validate(
             dt=dt, integrator=integrator, core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl,
             sigma=sigma, interp_tol=interp_tol, deviation_tol=deviation_tol, gs_max_iter=gs_max_iter,
@@ -204,7 +204,11 @@ class Evolver:
 
             def bridge(stage: dict[str, Any]) -> Any:
                 out = law(Stage(**stage))
-                return np.ascontiguousarray(out, dtype=np.float64)
+                try:
+                    return np.ascontiguousarray(out, dtype=np.float64)
+                except (TypeError, ValueError):
+                    raise ValueError(f"velocity: the law must return float64 arrays of shape (M,) or (M, 3), "
+                                     f"got {type(out).__name__}") from None
 
             return "external", [], bridge
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")

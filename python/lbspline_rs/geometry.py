@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._validate import as_float_array, as_points
+from ._validate import as_cloud, as_float_array, first_occurrences
 
 __all__ = ["estimate_geometry", "Geometry", "Quality"]
 
@@ -114,7 +114,10 @@ def estimate_geometry(
     Parameters
     ----------
     points : (N, 3) array_like
-        Samples of a smooth surface (any float dtype or layout; NaN/inf refused).
+        Samples of a smooth surface, closed or open (patches at a boundary are one-sided); any
+        numeric dtype or layout; NaN/inf and clouds on one line are refused. Exact duplicate
+        points are merged before the fit (duplicates would shrink the patches below the fit's
+        unknowns) and every copy gets the geometry of the merged point.
     core_size : int
         Target number of points per core patch (paper ``m_c``). Cores are the Voronoi cells of seeds
         placed along an advancing front, so they are compact and their sizes vary around this.
@@ -157,8 +160,13 @@ def estimate_geometry(
     -------
     Geometry
     """
-    pts = as_points(points, "points")
+    options = dict(core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl, mode=mode, weights=weights,
+                   sigma=sigma, evaluate=evaluate, refine_tol=refine_tol, max_refine=max_refine, orient=orient,
+                   sweep_above=sweep_above, sweep_steps=sweep_steps, sigma_min_tol=sigma_min_tol, kappa_max=kappa_max)
+    pts = as_cloud(points, "points")
     degree = _int(degree, "degree", 1)
+    if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
+        raise ValueError(f"degree: must be in 1..5, got {degree}")
     n_ctrl = degree + 1 if n_ctrl is None else _int(n_ctrl, "n_ctrl", 1)
     core_size = _int(core_size, "core_size", 1)
     overlap = _int(overlap, "overlap", 0)
@@ -178,6 +186,14 @@ def estimate_geometry(
     if np.isnan(sweep_above):
         raise ValueError("sweep_above: must not be NaN")
     sigma_min_tol = _float(sigma_min_tol, "sigma_min_tol", positive=False)
+    if sigma_min_tol < 0:
+        raise ValueError(f"sigma_min_tol: must be >= 0, got {sigma_min_tol!r}")
+    if mode != "lsq" and core_size > n_ctrl * n_ctrl:
+        raise ValueError(
+            f"core_size: mode {mode!r} interpolates n_ctrl**2 = {n_ctrl * n_ctrl} points per patch, so cores of "
+            f"core_size = {core_size} points cannot be interpolated (every patch would fall back to least squares); "
+            f"use core_size <= {n_ctrl * n_ctrl} or mode='lsq'"
+        )
     kappa_max = _float(kappa_max, "kappa_max")
     viewpoint = None
     reference = None
@@ -196,6 +212,11 @@ def estimate_geometry(
                 f"orient: expected 'outward', 'inward', 'consistent', a (3,) viewpoint or ({pts.shape[0]}, 3) "
                 f"reference normals, got an array of shape {arr.shape}"
             )
+    dup = first_occurrences(pts)
+    if dup is not None:
+        keep, where = dup
+        ref = None if reference is None else np.ascontiguousarray(reference[keep])
+        return _expand(estimate_geometry(pts[keep], **{**options, "orient": orient if ref is None else ref}), where)
     raw = _core.estimate_geometry(
         pts,
         core_size,
@@ -234,4 +255,16 @@ def estimate_geometry(
         quality=quality,
         n_patches=int(raw["n_patches"]),
         n_components=int(raw["n_components"]),
+    )
+
+
+def _expand(geo: Geometry, where: NDArray[np.int64]) -> Geometry:
+    """Per-point arrays of the merged cloud repeated for every copy of a point."""
+    q = geo.quality
+    quality = Quality(**{f: getattr(q, f)[where] for f in q.__dataclass_fields__})
+    return Geometry(
+        normals=geo.normals[where], mean_curvature=geo.mean_curvature[where],
+        gaussian_curvature=geo.gaussian_curvature[where], principal_curvatures=geo.principal_curvatures[where],
+        principal_directions=geo.principal_directions[where], quality=quality, n_patches=geo.n_patches,
+        n_components=geo.n_components,
     )

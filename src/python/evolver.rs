@@ -362,7 +362,11 @@ impl PyEvolver {
         }
         let inner = &mut self.inner;
         let pool = &self.pool;
-        py.detach(|| {
+        // An exception raised by the law itself (KeyboardInterrupt included) is re-raised as it
+        // is once the step has been rolled back, not turned into a NumericalError.
+        let mut raised: Option<PyErr> = None;
+        let slot = &mut raised;
+        let result = py.detach(|| {
             in_pool(pool, || {
                 for _ in 0..n {
                     match &law {
@@ -373,9 +377,9 @@ impl PyEvolver {
                                         let d = stage_dict(py, t, sg)
                                             .map_err(|e| LbError::Numerical(e.to_string()))?;
                                         let out = f.bind(py).call1((d,)).map_err(|e| {
-                                            LbError::Numerical(format!(
-                                                "the velocity law raised: {e}"
-                                            ))
+                                            let msg = format!("the velocity law raised: {e}");
+                                            *slot = Some(e);
+                                            LbError::Numerical(msg)
                                         })?;
                                         velocities_of(&out, sg.positions.len())
                                     })
@@ -387,8 +391,16 @@ impl PyEvolver {
                 }
                 Ok::<(), LbError>(())
             })
-        })
-        .map_err(to_py)
+        });
+        match (result, raised) {
+            (Ok(()), _) => Ok(()),
+            (Err(e), Some(err)) => {
+                // Python >= 3.11: say where it happened; older versions just re-raise.
+                let _ = err.value(py).call_method1("add_note", (e.to_string(),));
+                Err(err)
+            }
+            (Err(e), None) => Err(to_py(e)),
+        }
     }
 
     /// Move the data points (same count) and re-solve every net, keeping patches and parameters.
