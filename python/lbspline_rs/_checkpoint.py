@@ -12,7 +12,6 @@ import io
 import json
 import os
 import tempfile
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -96,14 +95,18 @@ def load_checkpoint(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, 
     try:
         with np.load(io.BytesIO(raw), allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
-        raise CheckpointError(f"path: {path} is not a readable lbspline_rs checkpoint ({exc})") from None
+    except Exception as exc:  # zipfile and the .npy parser raise many types on damaged bytes
+        raise CheckpointError(
+            f"path: {path} is not a readable lbspline_rs checkpoint ({type(exc).__name__}: {exc})"
+        ) from None
     if _META not in arrays:
         raise CheckpointError(f"path: {path} is an .npz file but not an lbspline_rs checkpoint")
     try:
         header = json.loads(arrays.pop(_META).tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise CheckpointError(f"path: {path} has an unreadable header ({exc})") from None
+    if not isinstance(header, dict):
+        raise CheckpointError(f"path: {path} has an unreadable header (not a JSON object)")
     if header.get("format") != FORMAT:
         raise CheckpointError(f"path: {path} is not an lbspline_rs checkpoint (format {header.get('format')!r})")
     if header.get("version") != FORMAT_VERSION:
@@ -112,4 +115,6 @@ def load_checkpoint(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, 
         raise CheckpointError(f"path: {path} holds a {header.get('kind')!r} checkpoint, expected {kind!r}")
     if header.get("sha256") != _digest(arrays):
         raise CheckpointError(f"path: {path} fails its checksum: the file is corrupted")
+    if not isinstance(header.get("meta"), dict):
+        raise CheckpointError(f"path: {path} has no metadata")
     return arrays, header["meta"]

@@ -7,6 +7,7 @@ expects, and provides the run loop, progress display, callbacks and checkpoints.
 
 from __future__ import annotations
 
+import inspect
 import os
 import sys
 import time as _time
@@ -17,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._checkpoint import load_checkpoint, save_checkpoint
+from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ._validate import as_cloud, as_points
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
@@ -369,22 +370,36 @@ class Evolver:
         Built-in laws are restored from the file; a callable law must be passed again as ``velocity``.
         """
         arrays, meta = load_checkpoint(path, "Evolver")
-        opts = dict(meta["options"])
+        try:
+            opts = dict(meta["options"])
+            law = dict(meta["law"])
+            kind = law["kind"]
+        except (KeyError, TypeError, ValueError):
+            raise CheckpointError(f"path: {path} holds no Evolver options or law (written by another version?)") from None
         if isinstance(opts.get("density"), list):
             opts["density"] = tuple(opts["density"])
-        law = meta["law"]
         if velocity is None:
-            if law["kind"] == "callable":
+            if kind == "callable":
                 raise ValueError("velocity: this checkpoint was written with a callable law; pass it again")
+            if kind not in ("mcf", "translation", "rotation"):
+                raise CheckpointError(f"path: {path} holds an unknown velocity law {kind!r}")
             velocity = {
                 "mcf": lambda p: MeanCurvatureFlow(p[0]),
                 "translation": lambda p: RigidTranslation(tuple(p)),
                 "rotation": lambda p: RigidRotation(tuple(p[:3]), tuple(p[3:])),
             }[law["kind"]](law["params"])
         self = cls.__new__(cls)
-        self._options = cls._validate(**opts)
+        known = set(inspect.signature(cls.__init__).parameters) - {"self", "points", "velocity"}
+        try:
+            if set(opts) != known:
+                raise KeyError
+            self._options = cls._validate(**opts)
+        except (TypeError, KeyError):
+            raise CheckpointError(f"path: {path} holds options this version does not know: {sorted(opts)}") from None
         self._law_name, self._law_params, self._callback = cls._law(velocity)
         self._velocity = velocity
+        if "points" not in arrays:
+            raise CheckpointError(f"path: {path} holds no points")
         self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
         return self
 

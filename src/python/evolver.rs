@@ -394,9 +394,14 @@ impl PyEvolver {
         });
         match (result, raised) {
             (Ok(()), _) => Ok(()),
-            (Err(e), Some(err)) => {
+            (Err(_), Some(err)) => {
                 // Python >= 3.11: say where it happened; older versions just re-raise.
-                let _ = err.value(py).call_method1("add_note", (e.to_string(),));
+                let note = format!(
+                    "raised by the velocity law during step {} (t = {}); the Evolver keeps the state before that step",
+                    self.inner.step_count + 1,
+                    self.inner.time
+                );
+                let _ = err.value(py).call_method1("add_note", (note,));
                 Err(err)
             }
             (Err(e), None) => Err(to_py(e)),
