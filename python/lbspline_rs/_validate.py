@@ -80,6 +80,9 @@ def as_cloud(value: Any, name: str = "points", min_points: int = 1, distinct: bo
     arr = as_points(value, name, min_points)
     if arr.shape[0] >= 3:
         centered = arr - arr.mean(axis=0)
+        size = np.abs(centered).max()
+        if size > 0:
+            centered = centered / size  # no overflow for coordinates near the float64 limit
         lam = np.linalg.eigvalsh(centered.T @ centered)  # ascending; rounding leaves ~1e-16 lam[2]
         if not lam[1] > 1e-14 * lam[2]:
             what = "coincide" if not lam[2] > 0 else "lie on one line (width < 1e-7 of the length)"
