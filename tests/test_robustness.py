@@ -159,3 +159,28 @@ def test_run_with_a_checkpoint_saves_the_last_good_state_on_divergence(tmp_path)
     back = lb.Evolver.load(ck)
     assert state(back) == state(ev) and back.step_count >= 1
     assert np.isfinite(back.points).all() and np.isfinite(back.mean_curvature).all()
+
+
+# --- noise (the study is benchmarks/bench_noise.py) --------------------------------------------------
+
+@pytest.mark.parametrize("kw", [dict(), dict(degree=2, overlap=150)], ids=["defaults", "degree2-overlap150"])
+def test_least_squares_errors_grow_linearly_with_noise_without_flips(kw):
+    """Least squares degrades gracefully: normal and H errors grow in proportion to the noise (a
+    decade per decade, once above the noise-free error) and no normal flips, up to 1% of the radius."""
+    base = shapes.sphere(2500).points
+    rms = {}
+    for sigma in (1e-4, 1e-3, 1e-2):
+        pts = base + sigma * np.random.default_rng(1).normal(size=base.shape)
+        truth = pts / np.linalg.norm(pts, axis=1)[:, None]
+        geo = lb.estimate_geometry(pts, **kw)
+        dots = np.einsum("ij,ij->i", geo.normals, truth)
+        assert (dots > 0).all()  # no flipped normal
+        ang = np.arccos(np.clip(dots, -1, 1))
+        rms[sigma] = np.sqrt(np.mean(ang**2))
+        assert ang.max() <= 8 * rms[sigma]  # no isolated blow-ups
+        assert np.isfinite(geo.mean_curvature).all()
+    for lo, hi in ((1e-4, 1e-3), (1e-3, 1e-2)):
+        assert rms[hi] <= 12 * rms[lo], rms  # at most linear growth
+        assert rms[hi] >= rms[lo], rms
+    if not kw:  # the defaults are noise-dominated from 1e-4 on: close to linear
+        assert rms[1e-2] >= 5 * rms[1e-3], rms
