@@ -61,6 +61,8 @@ class Evolver:
     Parameters
     ----------
     points : array_like, shape (N, 3)
+        Distinct points (exact duplicates and clouds on one line are refused); open surfaces work,
+        their rim moves with the law like any other point.
     dt : float
         Time step.
     velocity : str, flow object or callable
