@@ -7,6 +7,7 @@ expects, and provides the run loop, progress display, callbacks and checkpoints.
 
 from __future__ import annotations
 
+import inspect
 import math
 import os
 import sys
@@ -18,8 +19,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._checkpoint import load_checkpoint, save_checkpoint
-from ._validate import as_points
+from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
+from ._validate import as_cloud, as_points
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
 __all__ = ["Evolver"]
@@ -61,6 +62,8 @@ class Evolver:
     Parameters
     ----------
     points : array_like, shape (N, 3)
+        Distinct points (exact duplicates and clouds on one line are refused); open surfaces work,
+        their rim moves with the law like any other point.
     dt : float
         Time step.
     velocity : str, flow object or callable
@@ -138,7 +141,7 @@ class Evolver:
         stability: float | None = None,
         n_threads: int | None = None,
     ) -> None:
-        pts = as_points(points, "points", min_points=4)
+        pts = as_cloud(points, "points", min_points=4, distinct=True)
         self._options = self._validate(
             dt=dt, integrator=integrator, core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl,
             sigma=sigma, interp_tol=interp_tol, deviation_tol=deviation_tol, gs_max_iter=gs_max_iter,
@@ -218,7 +221,11 @@ class Evolver:
 
             def bridge(stage: dict[str, Any]) -> Any:
                 out = law(Stage(**stage))
-                return np.ascontiguousarray(out, dtype=np.float64)
+                try:
+                    return np.ascontiguousarray(out, dtype=np.float64)
+                except (TypeError, ValueError):
+                    raise ValueError(f"velocity: the law must return float64 arrays of shape (M,) or (M, 3), "
+                                     f"got {type(out).__name__}") from None
 
             return "external", [], bridge
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
@@ -393,22 +400,36 @@ class Evolver:
         Built-in laws are restored from the file; a callable law must be passed again as ``velocity``.
         """
         arrays, meta = load_checkpoint(path, "Evolver")
-        opts = dict(meta["options"])
+        try:
+            opts = dict(meta["options"])
+            law = dict(meta["law"])
+            kind = law["kind"]
+        except (KeyError, TypeError, ValueError):
+            raise CheckpointError(f"path: {path} holds no Evolver options or law (written by another version?)") from None
         if isinstance(opts.get("density"), list):
             opts["density"] = tuple(opts["density"])
-        law = meta["law"]
         if velocity is None:
-            if law["kind"] == "callable":
+            if kind == "callable":
                 raise ValueError("velocity: this checkpoint was written with a callable law; pass it again")
+            if kind not in ("mcf", "translation", "rotation"):
+                raise CheckpointError(f"path: {path} holds an unknown velocity law {kind!r}")
             velocity = {
                 "mcf": lambda p: MeanCurvatureFlow(p[0]),
                 "translation": lambda p: RigidTranslation(tuple(p)),
                 "rotation": lambda p: RigidRotation(tuple(p[:3]), tuple(p[3:])),
             }[law["kind"]](law["params"])
         self = cls.__new__(cls)
-        self._options = cls._validate(**opts)
+        known = set(inspect.signature(cls.__init__).parameters) - {"self", "points", "velocity"}
+        try:
+            if set(opts) != known:
+                raise KeyError
+            self._options = cls._validate(**opts)
+        except (TypeError, KeyError):
+            raise CheckpointError(f"path: {path} holds options this version does not know: {sorted(opts)}") from None
         self._law_name, self._law_params, self._callback = cls._law(velocity)
         self._velocity = velocity
+        if "points" not in arrays:
+            raise CheckpointError(f"path: {path} holds no points")
         self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
         return self
 
