@@ -111,9 +111,10 @@ def test_a_two_point_core_picks_the_same_center_after_a_rotation():
 
 @pytest.mark.parametrize("s", [1e-3, 1e3])
 def test_evolver_is_scale_covariant(s):
-    """The Evolver at scale s with dt * s^2 (MCF time scales with length^2) follows the same path."""
-    ref = lb.Evolver(CLOUD, dt=1e-3)
-    ev = lb.Evolver(CLOUD * s, dt=1e-3 * s * s)
+    """The Evolver at scale s with dt * s^2 (MCF time scales with length^2) follows the same path
+    (density control off: its events are checked below)."""
+    ref = lb.Evolver(CLOUD, dt=1e-3, density=None)
+    ev = lb.Evolver(CLOUD * s, dt=1e-3 * s * s, density=None)
     eh, _ = rel_errors(ev, ref.mean_curvature, ref.gaussian_curvature, s)
     assert np.percentile(eh, 99) <= TARGET and eh.max() <= 100 * TARGET
     ref.step(3)
@@ -123,3 +124,19 @@ def test_evolver_is_scale_covariant(s):
     assert np.abs(ev.points / s - ref.points).max() <= 2 * TARGET * 2.0
     eh, _ = rel_errors(ev, ref.mean_curvature, ref.gaussian_curvature, s)
     assert np.percentile(eh, 99) <= 1e-8
+
+
+@pytest.mark.parametrize("s", [1e-3, 1e3])
+def test_density_events_are_scale_covariant(s):
+    """This random cloud has pairs below d_min, so every one of the first steps thins, relaxes
+    (20 sweeps, each projected onto the patches) and re-patches; the scaled run makes the same
+    events and ends at the same points up to rounding amplified by those sweeps (measured 7.1e-10
+    of the radius after 3 steps at s = 1e-3)."""
+    ref = lb.Evolver(CLOUD, dt=1e-3)
+    ev = lb.Evolver(CLOUD * s, dt=1e-3 * s * s)
+    ref.step(3)
+    ev.step(3)
+    assert ref.stats["repatches"] >= 1
+    for key in ("repatches", "points_removed", "points_inserted", "reparameterizations", "substeps"):
+        assert ev.stats[key] == ref.stats[key], key
+    assert np.abs(ev.points / s - ref.points).max() <= 2e-9
