@@ -8,6 +8,7 @@ use std::num::NonZero;
 
 use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
+use rayon::prelude::*;
 
 use super::init::build_patches;
 use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
@@ -30,7 +31,8 @@ pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
     let tree: Tree = ImmutableKdTree::new_from_slice(points);
     let two = NonZero::new(2).unwrap();
     points
-        .iter()
+        .par_iter()
+        .with_min_len(1024)
         .enumerate()
         .map(|(i, p)| {
             tree.nearest_n::<SquaredEuclidean>(p, two)
