@@ -8,6 +8,7 @@ pub mod error;
 pub mod evolve;
 pub mod geometry;
 pub mod linalg;
+pub mod operators;
 pub mod patch;
 
 #[cfg(feature = "python")]

@@ -8,6 +8,7 @@ from . import bspline, flows, selfcheck, shapes
 from ._core import NumericalError, __version__
 from .evolver import Evolver
 from .geometry import Geometry, estimate_geometry
+from .operators import SurfaceOperators, surface_operators
 
 __all__ = [
     "bspline",
@@ -16,6 +17,8 @@ __all__ = [
     "shapes",
     "estimate_geometry",
     "Geometry",
+    "surface_operators",
+    "SurfaceOperators",
     "Evolver",
     "NumericalError",
     "__version__",

@@ -8,6 +8,8 @@ from numpy.typing import NDArray
 __version__: str
 __all__ = [
     "estimate_geometry",
+    "evolver_surface_operators",
+    "surface_operators",
     "Evolver",
     "NumericalError",
     "__version__",
@@ -162,4 +164,22 @@ def estimate_geometry(
     sweep_steps: int = 12,
     sigma_min_tol: float = 1e-8,
     kappa_max: float = 1e4,
+) -> dict[str, Any]: ...
+
+# Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.
+def surface_operators(
+    points: NDArray[np.float64],
+    core_size: int,
+    overlap: int,
+    degree: int,
+    n_ctrl: int,
+    sigma: float | None,
+    evaluate: str = "patch",
+    area_cells: int = 4,
+) -> dict[str, Any]: ...
+def evolver_surface_operators(
+    evolver: Evolver,
+    evaluate: str = "patch",
+    sigma: float = 0.3,
+    area_cells: int = 4,
 ) -> dict[str, Any]: ...

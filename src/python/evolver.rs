@@ -41,7 +41,7 @@ type Arrays4<'py> = (
 /// The evolving cloud (see `lbspline_rs.Evolver` for the documented interface).
 #[pyclass(module = "lbspline_rs._core", name = "Evolver")]
 pub struct PyEvolver {
-    inner: Evolver,
+    pub(super) inner: Evolver,
     law: Law,
     /// Private rayon pool when `n_threads` is given (results do not depend on it).
     pool: Option<rayon::ThreadPool>,

@@ -7,6 +7,7 @@ mod convert;
 mod errors;
 mod evolver;
 mod geometry;
+mod operators;
 
 pub use errors::NumericalError;
 
@@ -21,5 +22,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     bspline::register(m)?;
     evolver::register(m)?;
     geometry::register(m)?;
+    operators::register(m)?;
     Ok(())
 }

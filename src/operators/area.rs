@@ -1,0 +1,153 @@
+//! Per-point area weights: a quadrature `int_Gamma f dA ~ sum_i a_i f_i` that is exact for the
+//! fitted fields. A smooth partition of unity over the patches,
+//! `beta_k(x) = phi(|x - c_k| / R_k) / sum_l phi(|x - c_l| / R_l)` with the C-infinity bump
+//! `phi(r) = exp(1 - 1 / (1 - r^2))`, splits the surface into pieces that each patch integrates
+//! over its own parameter square by Gauss–Legendre quadrature:
+//! `int f dA = sum_k int beta_k(S_k) f_k(u, v) |S_u x S_v| du dv`. With `f_k` the patch's weighted
+//! least-squares fit of the member values (linear in them, see [`super::weights`]) this is a fixed
+//! combination of the values; constants are reproduced, so `sum_i a_i` is the area of the
+//! patched surface up to quadrature and fit error.
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
+use rayon::prelude::*;
+
+use super::weights::{BasisJet, FieldFit};
+use crate::evolve::state::EvolvingPatch;
+use crate::geometry::{cross, norm, Vec3};
+
+/// 6-point Gauss–Legendre rule on `[-1, 1]`.
+const GL_X: [f64; 6] = [
+    -0.932_469_514_203_152,
+    -0.661_209_386_466_264_5,
+    -0.238_619_186_083_196_9,
+    0.238_619_186_083_196_9,
+    0.661_209_386_466_264_5,
+    0.932_469_514_203_152,
+];
+const GL_W: [f64; 6] = [
+    0.171_324_492_379_170_4,
+    0.360_761_573_048_138_6,
+    0.467_913_934_572_691,
+    0.467_913_934_572_691,
+    0.360_761_573_048_138_6,
+    0.171_324_492_379_170_4,
+];
+
+#[inline]
+fn bump(r: f64) -> f64 {
+    if r >= 1.0 {
+        0.0
+    } else {
+        (1.0 - 1.0 / (1.0 - r * r)).exp()
+    }
+}
+
+fn dist(a: &Vec3, b: &Vec3) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+/// `S, S_u, S_v` of a dim-3 patch from a basis jet of order >= 1.
+fn position(p: &EvolvingPatch, jet: &BasisJet) -> [Vec3; 3] {
+    let mut out = [[0.0; 3]; 3];
+    let c = &p.surface.c;
+    for i in 0..jet.wu {
+        for j in 0..jet.wv {
+            let e = i * jet.wv + j;
+            let col = jet.column(i, j);
+            for (o, vals) in out.iter_mut().zip(&jet.values[..3]) {
+                for d in 0..3 {
+                    o[d] += vals[e] * c[col * 3 + d];
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Support of a patch's blending function: centre `S(mean core uv)` and radius 0.95 times the
+/// distance from it to the nearest point of the parameter square's boundary (so the support
+/// stays where the patch has data).
+fn support(p: &EvolvingPatch) -> (Vec3, f64) {
+    let n = p.n_core.max(1) as f64;
+    let (mut uc, mut vc) = (0.0, 0.0);
+    for q in &p.uv[..p.n_core] {
+        uc += q[0] / n;
+        vc += q[1] / n;
+    }
+    let (tu, tv) = (&p.surface.tu, &p.surface.tv);
+    let at = |u: f64, v: f64| position(p, &BasisJet::new(tu, tv, u, v, 0))[0];
+    let c = at(uc, vc);
+    let mut r = f64::INFINITY;
+    let m = 48;
+    for s in 0..=m {
+        let t = s as f64 / m as f64;
+        for (u, v) in [(t, 0.0), (t, 1.0), (0.0, t), (1.0, t)] {
+            r = r.min(dist(&at(u, v), &c));
+        }
+    }
+    (c, 0.95 * r)
+}
+
+/// Area weights of every point (`n` points) from the patches and their field fits.
+pub fn area_weights(
+    n: usize,
+    patches: &[EvolvingPatch],
+    fits: &[FieldFit<'_>],
+    cells: usize,
+) -> Vec<f64> {
+    let supports: Vec<(Vec3, f64)> = patches.par_iter().map(support).collect();
+    let centres: Vec<Vec3> = supports.iter().map(|s| s.0).collect();
+    let r_max = supports.iter().map(|s| s.1).fold(0.0, f64::max);
+    let tree: ImmutableKdTree<f64, u32, 3, 32> = ImmutableKdTree::new_from_slice(&centres);
+    let contributions: Vec<Vec<(u32, f64)>> = fits
+        .par_iter()
+        .enumerate()
+        .map(|(k, fit)| {
+            let p = fit.patch;
+            let (ck, rk) = supports[k];
+            let reach = rk + r_max;
+            let mut nbrs: Vec<usize> = tree
+                .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
+                .into_iter()
+                .map(|nb| nb.item as usize)
+                .collect();
+            nbrs.sort_unstable();
+            let nc = p.normal.n;
+            let mut ell = vec![0.0; nc];
+            let (tu, tv) = (&p.surface.tu, &p.surface.tv);
+            let h = 1.0 / cells as f64;
+            for cu in 0..cells {
+                for cv in 0..cells {
+                    for (a, wa) in GL_X.iter().zip(&GL_W) {
+                        for (b, wb) in GL_X.iter().zip(&GL_W) {
+                            let u = h * (cu as f64 + 0.5 * (a + 1.0));
+                            let v = h * (cv as f64 + 0.5 * (b + 1.0));
+                            let jet = BasisJet::new(tu, tv, u, v, 1);
+                            let [x, xu, xv] = position(p, &jet);
+                            let own = bump(dist(&x, &ck) / rk);
+                            if own == 0.0 {
+                                continue;
+                            }
+                            let total: f64 = nbrs
+                                .iter()
+                                .map(|&l| bump(dist(&x, &supports[l].0) / supports[l].1))
+                                .sum();
+                            let w = 0.25 * h * h * wa * wb * own / total * norm(&cross(&xu, &xv));
+                            jet.add_values(w, &mut ell);
+                        }
+                    }
+                }
+            }
+            let row = fit.row(&ell);
+            p.members.iter().copied().zip(row).collect()
+        })
+        .collect();
+    let mut area = vec![0.0; n];
+    for c in contributions {
+        for (m, a) in c {
+            area[m as usize] += a;
+        }
+    }
+    area
+}

@@ -1,0 +1,310 @@
+//! Surface operators on the cloud from the patch fits (issue 5): the surface gradient, divergence
+//! and Laplace–Beltrami operator of a field given at the points, as sparse matrices, and per-point
+//! area weights for integrals.
+//!
+//! A patch fit is linear in the data ([`weights`]): at a core point the derivatives of the fitted
+//! field are fixed combinations of the values at the patch's members, and the operators are fixed
+//! combinations of those derivatives with coefficients from the patch metric ([`metric`]):
+//! `Delta f = (1/sqrt g) d_i (sqrt g g^{ij} d_j f)` and `grad f = g^{ij} f_j S_i` in the patch
+//! parameters (paper section 2.3's fundamental forms). Each point's row comes from its core
+//! patch; rows sum to zero exactly (constants are in the kernel). The patches are those of the
+//! Evolver ([`crate::evolve::init::build_patches`]): Gaussian-weighted least-squares fits, which
+//! is what keeps the spectrum clean (DESIGN.md).
+
+pub mod area;
+pub mod metric;
+pub mod weights;
+
+use rayon::prelude::*;
+
+use crate::bspline::MAX_DEGREE;
+use crate::error::{LbError, LbResult};
+use crate::evolve::init::build_patches;
+use crate::evolve::state::{Evolver, EvolvingPatch};
+use crate::geometry::Vec3;
+use crate::linalg::CsrMatrix;
+use crate::patch::{Evaluation, Options as PatchOptions, Weighting};
+use metric::{Jet, Metric};
+use weights::{BasisJet, FieldFit};
+
+/// How the operator rows are built.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OperatorOptions {
+    /// `Patch`: every core point uses its patch's fit (weights around the patch centre);
+    /// `Point`: one fit per core point with the Gaussian weights recentred on it.
+    pub evaluation: Evaluation,
+    /// Width of the recentred weights relative to the patch radius (`Point` only).
+    pub sigma: f64,
+    /// Quadrature cells per parameter direction for the area weights (6 x 6 Gauss points each).
+    pub area_cells: usize,
+}
+
+impl Default for OperatorOptions {
+    fn default() -> Self {
+        OperatorOptions {
+            evaluation: Evaluation::Point,
+            sigma: 0.3,
+            area_cells: 4,
+        }
+    }
+}
+
+/// The operators of one state of the cloud.
+#[derive(Debug, Clone)]
+pub struct SurfaceOperators {
+    /// `(N, N)` Laplace–Beltrami matrix.
+    pub laplacian: CsrMatrix,
+    /// `(N, N)` matrices of the x, y and z components of the surface gradient.
+    pub gradient: [CsrMatrix; 3],
+    /// Per-point area weights: `int f dA ~ sum_i area[i] f_i`.
+    pub area: Vec<f64>,
+    pub n_patches: usize,
+}
+
+/// Rows of one core point: `(point, laplacian row, gradient rows)` over global indices.
+type PointRows = (u32, Vec<(usize, f64)>, [Vec<(usize, f64)>; 3]);
+
+fn jet_at(p: &EvolvingPatch, uv: [f64; 2]) -> LbResult<Jet> {
+    let d = p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 2)?;
+    let t = |k: usize| -> Vec3 { [d[3 * k], d[3 * k + 1], d[3 * k + 2]] };
+    Ok([t(1), t(2), t(3), t(4), t(5)])
+}
+
+/// Row sums to zero exactly: move the rounding (or ridge) residue onto the diagonal.
+fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
+    let s: f64 = row.iter().map(|e| e.1).sum();
+    if let Some(e) = row.iter_mut().find(|e| e.0 == diag) {
+        e.1 -= s;
+    }
+}
+
+fn patch_rows(
+    points: &[Vec3],
+    p: &EvolvingPatch,
+    shared: Option<&FieldFit<'_>>,
+    o: &OperatorOptions,
+) -> LbResult<Vec<PointRows>> {
+    let (tu, tv) = (&p.surface.tu, &p.surface.tv);
+    let nc = p.normal.n;
+    let singular = |m: u32| {
+        LbError::Numerical(format!(
+            "the patch fit around point {m} is singular: its points do not span a surface"
+        ))
+    };
+    // Current patch radius about the core's centroid (the construction radius goes stale as the
+    // surface moves): the length scale of the recentred weights.
+    let pts: Vec<Vec3> = p.members.iter().map(|&m| points[m as usize]).collect();
+    let mut c = [0.0; 3];
+    for q in &pts[..p.n_core] {
+        for d in 0..3 {
+            c[d] += q[d] / p.n_core as f64;
+        }
+    }
+    let radius = pts
+        .iter()
+        .map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt())
+        .fold(0.0, f64::max);
+    let mut out = Vec::with_capacity(p.n_core);
+    for i in 0..p.n_core {
+        let me = p.members[i];
+        let own;
+        let fit = match (o.evaluation, shared) {
+            (Evaluation::Patch, Some(f)) => f,
+            _ => {
+                let mut w = vec![1.0; pts.len()];
+                crate::patch::gaussian(
+                    &mut w,
+                    &pts,
+                    &pts[i],
+                    Weighting::Gaussian { sigma: o.sigma },
+                    radius,
+                );
+                own = FieldFit::new(p, Some(w)).ok_or_else(|| singular(me))?;
+                &own
+            }
+        };
+        let metric = Metric::new(&jet_at(p, p.uv[i])?).ok_or_else(|| singular(me))?;
+        let basis = BasisJet::new(tu, tv, p.uv[i][0], p.uv[i][1], 2);
+        let mut ell = vec![0.0; nc];
+        basis.add_derivatives(&metric.laplacian(), 1.0, &mut ell);
+        let global = |r: Vec<f64>| -> Vec<(usize, f64)> {
+            p.members.iter().map(|&m| m as usize).zip(r).collect()
+        };
+        let mut lap = global(fit.row(&ell));
+        zero_sum(&mut lap, me as usize);
+        let (a, b) = metric.gradient();
+        let grad = [0, 1, 2].map(|d| {
+            let mut ell = vec![0.0; nc];
+            basis.add_derivatives(&[a[d], b[d], 0.0, 0.0, 0.0], 1.0, &mut ell);
+            let mut row = global(fit.row(&ell));
+            zero_sum(&mut row, me as usize);
+            row
+        });
+        out.push((me, lap, grad));
+    }
+    Ok(out)
+}
+
+/// Operators of a cloud whose patches (core first in each member list) are given.
+pub fn from_patches(
+    points: &[Vec3],
+    patches: &[EvolvingPatch],
+    o: &OperatorOptions,
+) -> LbResult<SurfaceOperators> {
+    let n = points.len();
+    if o.area_cells == 0 || o.area_cells > 64 {
+        return Err(LbError::invalid("area_cells", "must be in 1..=64"));
+    }
+    if !(o.sigma > 0.0 && o.sigma.is_finite()) {
+        return Err(LbError::invalid(
+            "sigma",
+            format!("must be a positive finite number, got {}", o.sigma),
+        ));
+    }
+    let fits: Vec<FieldFit<'_>> = patches
+        .par_iter()
+        .map(|p| {
+            FieldFit::new(p, None).ok_or_else(|| {
+                LbError::Numerical(format!(
+                    "the patch fit around point {} is singular",
+                    p.members[0]
+                ))
+            })
+        })
+        .collect::<LbResult<_>>()?;
+    let per_patch: Vec<Vec<PointRows>> = patches
+        .par_iter()
+        .zip(fits.par_iter())
+        .with_min_len(4)
+        .map(|(p, f)| patch_rows(points, p, Some(f), o))
+        .collect::<LbResult<_>>()?;
+    let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
+    let mut grad: [Vec<Vec<(usize, f64)>>; 3] = Default::default();
+    for g in grad.iter_mut() {
+        g.resize(n, Vec::new());
+    }
+    let mut seen = vec![false; n];
+    for rows in per_patch {
+        for (i, l, g) in rows {
+            let i = i as usize;
+            seen[i] = true;
+            lap[i] = l;
+            for (d, r) in g.into_iter().enumerate() {
+                grad[d][i] = r;
+            }
+        }
+    }
+    if let Some(i) = seen.iter().position(|s| !s) {
+        return Err(LbError::Numerical(format!("point {i} is in no core patch")));
+    }
+    let area = area::area_weights(n, patches, &fits, o.area_cells);
+    let [gx, gy, gz] = grad;
+    Ok(SurfaceOperators {
+        laplacian: CsrMatrix::from_rows(n, lap)?,
+        gradient: [
+            CsrMatrix::from_rows(n, gx)?,
+            CsrMatrix::from_rows(n, gy)?,
+            CsrMatrix::from_rows(n, gz)?,
+        ],
+        area,
+        n_patches: patches.len(),
+    })
+}
+
+fn validate(points: &[Vec3], p: &PatchOptions) -> LbResult<()> {
+    if p.core_size < 1 {
+        return Err(LbError::invalid("core_size", "must be at least 1"));
+    }
+    if p.fit.degree < 1 || p.fit.degree > MAX_DEGREE {
+        return Err(LbError::invalid(
+            "degree",
+            format!("must be in 1..={MAX_DEGREE}, got {}", p.fit.degree),
+        ));
+    }
+    if p.fit.n_ctrl < p.fit.degree + 1 || p.fit.n_ctrl > 40 {
+        return Err(LbError::invalid(
+            "n_ctrl",
+            format!(
+                "must be in degree + 1 = {}..=40, got {}",
+                p.fit.degree + 1,
+                p.fit.n_ctrl
+            ),
+        ));
+    }
+    let unknowns = p.fit.unknowns();
+    if p.overlap + 1 < unknowns {
+        return Err(LbError::invalid(
+            "overlap",
+            format!(
+                "a patch must hold at least the n_ctrl^2 = {unknowns} unknowns; use overlap >= {}",
+                unknowns - 1
+            ),
+        ));
+    }
+    let need = (p.overlap + 1).max(unknowns).max(p.core_size);
+    if points.len() < need {
+        return Err(LbError::invalid(
+            "points",
+            format!(
+                "need at least {need} points for these patch options, got {}",
+                points.len()
+            ),
+        ));
+    }
+    if points.len() >= u32::MAX as usize {
+        return Err(LbError::invalid("points", "more than 2^32 - 1 points"));
+    }
+    if let Some(i) = points.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
+        return Err(LbError::invalid(
+            "points",
+            format!("coordinates must be finite, row {i} is {:?}", points[i]),
+        ));
+    }
+    if let Weighting::Gaussian { sigma } = p.weights {
+        if !(sigma > 0.0 && sigma.is_finite()) {
+            return Err(LbError::invalid(
+                "sigma",
+                format!("must be a positive finite number, got {sigma}"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Operators of a point cloud: patches as the Evolver builds them (weighted least-squares
+/// height fits turned into 3-D nets), then [`from_patches`].
+pub fn for_cloud(
+    points: &[Vec3],
+    patch: &PatchOptions,
+    o: &OperatorOptions,
+) -> LbResult<SurfaceOperators> {
+    validate(points, patch)?;
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        // Orientation does not enter the operators: no reference normals.
+        let normals = vec![[f64::NAN; 3]; points.len()];
+        let (patches, _) = build_patches(points, &normals, patch)?;
+        from_patches(points, &patches, o)
+    }))
+    .unwrap_or_else(|_| {
+        Err(LbError::Numerical(
+            "internal error while building the surface operators".into(),
+        ))
+    })
+}
+
+impl Evolver {
+    /// Operators of the current state, from the evolving patches and their current nets.
+    pub fn surface_operators(&self, o: &OperatorOptions) -> LbResult<SurfaceOperators> {
+        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            from_patches(&self.points, &self.patches, o)
+        }))
+        .unwrap_or_else(|_| {
+            Err(LbError::Numerical(
+                "internal error while building the surface operators".into(),
+            ))
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests;

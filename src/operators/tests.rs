@@ -1,0 +1,53 @@
+use super::*;
+
+fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let s = (1.0 - z * z).sqrt();
+            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
+            [r * s * a.cos(), r * s * a.sin(), r * z]
+        })
+        .collect()
+}
+
+fn opts() -> PatchOptions {
+    let mut p = PatchOptions {
+        core_size: 4,
+        overlap: 34,
+        ..PatchOptions::default()
+    };
+    p.weights = Weighting::Gaussian { sigma: 0.3 };
+    p
+}
+
+fn rel(a: &[f64], b: &[f64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+#[test]
+fn laplacian_of_spherical_harmonics_and_area() {
+    let pts = fibonacci_sphere(2000, 1.0);
+    let ops = for_cloud(&pts, &opts(), &OperatorOptions::default()).unwrap();
+    // Re (x + i y)^2 = x^2 - y^2 has Delta = -6 f on the unit sphere; z has -2 z.
+    let f: Vec<f64> = pts.iter().map(|p| p[0] * p[0] - p[1] * p[1]).collect();
+    let lf = ops.laplacian.matvec(&f);
+    let want: Vec<f64> = f.iter().map(|v| -6.0 * v).collect();
+    let e2 = rel(&lf, &want);
+    let z: Vec<f64> = pts.iter().map(|p| p[2]).collect();
+    let e1 = rel(
+        &ops.laplacian.matvec(&z),
+        &z.iter().map(|v| -2.0 * v).collect::<Vec<_>>(),
+    );
+    let area: f64 = ops.area.iter().sum();
+    let ea = (area / (4.0 * std::f64::consts::PI) - 1.0).abs();
+    eprintln!("l=1 {e1:.3e} l=2 {e2:.3e} area {ea:.3e}");
+    assert!(e1 < 1e-2 && e2 < 1e-2, "{e1} {e2}");
+    assert!(ea < 1e-4, "area error {ea}");
+    // Constants are in the kernel.
+    let ones = vec![1.0; pts.len()];
+    let l1 = ops.laplacian.matvec(&ones);
+    assert!(l1.iter().all(|v| v.abs() < 1e-8));
+}

@@ -1,0 +1,145 @@
+//! A patch fit is linear in the data: the weighted least-squares coefficients of a field `f` given
+//! at the patch's members are `c = G^{-1} B^T W f` with `G = B^T W B` (the normal matrix of the
+//! geometry fit, eqs. least_squares_min). Any linear functional `l . c` of the fitted field (a
+//! derivative combination at a core point, an integral) is therefore the fixed combination
+//! `sum_m r_m f_m` of the member values with `r = W B G^{-1} l` — one small solve per functional.
+
+use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
+use crate::evolve::state::EvolvingPatch;
+use crate::linalg::NormalEquations;
+use crate::patch::lsq;
+
+const W: usize = MAX_DEGREE + 1;
+
+/// Factored normal matrix of one patch's field fit with the weights it was assembled with.
+pub struct FieldFit<'a> {
+    pub patch: &'a EvolvingPatch,
+    pub weights: Vec<f64>,
+    /// Cholesky factor of `G` (row-major, `L` in the lower triangle).
+    chol: Vec<f64>,
+    nc: usize,
+}
+
+impl<'a> FieldFit<'a> {
+    /// The fit with the patch's own weights (`weights = None`) or with other per-member weights
+    /// (e.g. recentred on one core point). `None` when the normal matrix is not positive definite
+    /// even after a tiny ridge.
+    pub fn new(patch: &'a EvolvingPatch, weights: Option<Vec<f64>>) -> Option<FieldFit<'a>> {
+        let nc = patch.normal.n;
+        let (weights, mut g) = match weights {
+            None => (patch.weights.clone(), patch.normal.a.clone()),
+            Some(w) => {
+                let zeros = vec![0.0; w.len()];
+                let ne = NormalEquations::from_design(&patch.design, &w, &zeros, 1).ok()?;
+                (w, ne.a)
+            }
+        };
+        let diag_max = (0..nc).map(|i| g[i * nc + i]).fold(0.0, f64::max);
+        if diag_max.is_nan() || diag_max <= 0.0 || !diag_max.is_finite() {
+            return None;
+        }
+        let keep = g.clone();
+        if !lsq::factor(&mut g, nc, 1e-14 * diag_max) {
+            // Control points without data in their support: a ridge keeps them at zero (the
+            // fitted field then reproduces constants only to about the ridge's size).
+            g = keep;
+            for i in 0..nc {
+                g[i * nc + i] += 1e-10 * diag_max;
+            }
+            if !lsq::factor(&mut g, nc, 0.0) {
+                return None;
+            }
+        }
+        Some(FieldFit {
+            patch,
+            weights,
+            chol: g,
+            nc,
+        })
+    }
+
+    /// Member weights `r = W B G^{-1} l` of the functional `l` (dense over the control points).
+    pub fn row(&self, ell: &[f64]) -> Vec<f64> {
+        let mut s = ell.to_vec();
+        lsq::solve(&self.chol, self.nc, &mut s);
+        let d = &self.patch.design;
+        let nnz = (d.p + 1) * (d.q + 1);
+        (0..d.rows())
+            .map(|m| {
+                let vals = &d.values[m * nnz..(m + 1) * nnz];
+                let bs: f64 = (0..nnz).map(|e| vals[e] * s[d.column(m, e)]).sum();
+                self.weights[m] * bs
+            })
+            .collect()
+    }
+}
+
+/// Basis functions of a tensor space at one `(u, v)` with derivatives up to order `order`
+/// (at most 2): `(first column in u, first in v, values)`, values indexed `[t][a * wv + b]` for
+/// the terms `t` of [`crate::bspline::derivative_orders`] (`1, d_u, d_v, d_uu, d_uv, d_vv`).
+pub struct BasisJet {
+    pub first_u: usize,
+    pub first_v: usize,
+    pub n_v: usize,
+    pub wu: usize,
+    pub wv: usize,
+    pub values: [[f64; W * W]; 6],
+}
+
+impl BasisJet {
+    pub fn new(tu: &KnotVector, tv: &KnotVector, u: f64, v: f64, order: usize) -> BasisJet {
+        let (p, q) = (tu.degree(), tv.degree());
+        let (wu, wv) = (p + 1, q + 1);
+        let (su, sv) = (tu.find_span(u), tv.find_span(v));
+        let mut bu = [0.0; 3 * W];
+        let mut bv = [0.0; 3 * W];
+        basis_derivatives_at(tu, su, u, order, &mut bu);
+        basis_derivatives_at(tv, sv, v, order, &mut bv);
+        let terms = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+        let mut values = [[0.0; W * W]; 6];
+        for (t, &(a, b)) in terms.iter().enumerate() {
+            if a + b > order {
+                continue;
+            }
+            for i in 0..wu {
+                for j in 0..wv {
+                    values[t][i * wv + j] = bu[a * wu + i] * bv[b * wv + j];
+                }
+            }
+        }
+        BasisJet {
+            first_u: su - p,
+            first_v: sv - q,
+            n_v: tv.n_coef(),
+            wu,
+            wv,
+            values,
+        }
+    }
+
+    #[inline]
+    pub fn column(&self, i: usize, j: usize) -> usize {
+        (self.first_u + i) * self.n_v + self.first_v + j
+    }
+
+    /// Add `scale * sum_t coef[t] * D_t B_j` to the dense functional `ell` (terms `t = 1..6` of
+    /// the derivative list: `d_u, d_v, d_uu, d_uv, d_vv`).
+    pub fn add_derivatives(&self, coef: &[f64; 5], scale: f64, ell: &mut [f64]) {
+        for i in 0..self.wu {
+            for j in 0..self.wv {
+                let e = i * self.wv + j;
+                let s: f64 = (0..5).map(|t| coef[t] * self.values[t + 1][e]).sum();
+                ell[self.column(i, j)] += scale * s;
+            }
+        }
+    }
+
+    /// Add `scale * B_j` (the values) to `ell`.
+    pub fn add_values(&self, scale: f64, ell: &mut [f64]) {
+        for i in 0..self.wu {
+            for j in 0..self.wv {
+                ell[self.column(i, j)] += scale * self.values[0][i * self.wv + j];
+            }
+        }
+    }
+}
