@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 __version__: str
 __all__ = [
     "estimate_geometry",
+    "evolver_semi_implicit_step",
     "evolver_surface_operators",
     "surface_operators",
     "Evolver",
@@ -183,3 +184,8 @@ def evolver_surface_operators(
     sigma: float = 0.3,
     area_cells: int = 4,
 ) -> dict[str, Any]: ...
+def evolver_semi_implicit_step(
+    evolver: Evolver,
+    scale: float,
+    tol: float = 1e-10,
+) -> tuple[int, float]: ...

@@ -23,7 +23,7 @@ from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, Ve
 
 __all__ = ["Evolver"]
 
-_INTEGRATORS = ("euler", "ssprk3")
+_INTEGRATORS = ("euler", "ssprk3", "semi-implicit")
 _SOLVERS = ("direct", "gauss-seidel")
 #: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
 #: (quadratic, higher). Measured on spheres: the most negative eigenvalue of the linearised curvature
@@ -66,8 +66,11 @@ class Evolver:
         ``"mcf"`` (``V = -(k1 + k2) n``, exact on spheres: ``r(t) = sqrt(r0^2 - 4t)``), a
         :mod:`lbspline_rs.flows` object, or ``law(stage) -> speeds (M,) | velocities (M, 3)``
         called once per stage with whole arrays (see :class:`lbspline_rs.flows.Stage`).
-    integrator : {"euler", "ssprk3"}
-        Forward Euler (the paper) or three-stage SSP Runge–Kutta.
+    integrator : {"euler", "ssprk3", "semi-implicit"}
+        Forward Euler (the paper), three-stage SSP Runge–Kutta, or (mean curvature flow only) the
+        linearly implicit step ``(I - Δt L) x⁺ = x`` with ``L`` the Laplace–Beltrami matrix of the
+        current surface (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud): no
+        ``Δt ~ h²`` limit, first order in time (``src/evolve/implicit.rs``).
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
@@ -131,6 +134,7 @@ class Evolver:
             solver=solver, density=density, refit=refit, stability=stability, n_threads=n_threads,
         )
         self._law_name, self._law_params, self._callback = self._law(velocity)
+        self._check_integrator()
         self._velocity = velocity
         self._core = _core.Evolver(pts, **self._core_kwargs())
 
@@ -165,7 +169,9 @@ class Evolver:
             out["density"] = (lo, hi)
         if o["refit"] not in ("never", "always"):
             raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
-        if o.get("stability") is None:
+        if o["integrator"] == "semi-implicit":
+            out["stability"] = 0.0  # no explicit stages to split
+        elif o.get("stability") is None:
             out["stability"] = STABILITY[(o["integrator"], out["degree"] <= 2)]
         else:
             try:
@@ -182,7 +188,7 @@ class Evolver:
         o = self._options
         return dict(
             dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
-            integrator=o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
+            integrator="euler" if o["integrator"] == "semi-implicit" else o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
             n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=o["deviation_tol"],
             gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
             refit_always=o["refit"] == "always", stability=o["stability"], n_threads=o["n_threads"],
@@ -209,6 +215,10 @@ class Evolver:
             return "external", [], bridge
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
 
+    def _check_integrator(self) -> None:
+        if self._options["integrator"] == "semi-implicit" and self._law_name != "mcf":
+            raise ValueError("integrator: 'semi-implicit' is for mean curvature flow (velocity='mcf') only")
+
     # ----------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` time steps.
@@ -219,7 +229,12 @@ class Evolver:
             When a step diverges; the message names the step, the time and the indicator, and the
             state stays at the last good step (readable and saveable).
         """
-        self._core.step(_count(n, "n", 0), self._callback)
+        n = _count(n, "n", 0)
+        if self._options["integrator"] == "semi-implicit":
+            for _ in range(n):
+                _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]))
+        else:
+            self._core.step(n, self._callback)
         self._geometry_cache = None
 
     def set_points(self, points: Any) -> None:
@@ -380,6 +395,7 @@ class Evolver:
         self = cls.__new__(cls)
         self._options = cls._validate(**opts)
         self._law_name, self._law_params, self._callback = cls._law(velocity)
+        self._check_integrator()
         self._velocity = velocity
         self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
         return self

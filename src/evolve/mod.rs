@@ -10,6 +10,7 @@
 //! `(u, v)` while they move.
 
 pub mod density;
+pub mod implicit;
 pub mod init;
 pub mod integrate;
 pub mod law;

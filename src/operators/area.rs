@@ -34,17 +34,23 @@ const GL_W: [f64; 6] = [
     0.171_324_492_379_170_4,
 ];
 
+/// `phi` of `r^2 = |x - c|^2 / R^2` (no square root needed).
 #[inline]
-fn bump(r: f64) -> f64 {
-    if r >= 1.0 {
+fn bump2(r2: f64) -> f64 {
+    if r2 >= 1.0 {
         0.0
     } else {
-        (1.0 - 1.0 / (1.0 - r * r)).exp()
+        (1.0 - 1.0 / (1.0 - r2)).exp()
     }
 }
 
+#[inline]
+fn dist2(a: &Vec3, b: &Vec3) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
 fn dist(a: &Vec3, b: &Vec3) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    dist2(a, b).sqrt()
 }
 
 /// `S, S_u, S_v` of a dim-3 patch from a basis jet of order >= 1.
@@ -107,12 +113,17 @@ pub fn area_weights(
             let p = fit.patch;
             let (ck, rk) = supports[k];
             let reach = rk + r_max;
-            let mut nbrs: Vec<usize> = tree
+            // Patches whose support can meet this one's: |c_l - c_k| < R_k + R_l.
+            let mut nbrs: Vec<(Vec3, f64)> = tree
                 .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
                 .into_iter()
                 .map(|nb| nb.item as usize)
+                .filter(|&l| dist(&supports[l].0, &ck) < rk + supports[l].1)
+                .map(|l| (supports[l].0, 1.0 / (supports[l].1 * supports[l].1)))
                 .collect();
-            nbrs.sort_unstable();
+            // A fixed order keeps the sums identical whatever the tree returns.
+            nbrs.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
+            let inv_rk2 = 1.0 / (rk * rk);
             let nc = p.normal.n;
             let mut ell = vec![0.0; nc];
             let (tu, tv) = (&p.surface.tu, &p.surface.tv);
@@ -125,14 +136,12 @@ pub fn area_weights(
                             let v = h * (cv as f64 + 0.5 * (b + 1.0));
                             let jet = BasisJet::new(tu, tv, u, v, 1);
                             let [x, xu, xv] = position(p, &jet);
-                            let own = bump(dist(&x, &ck) / rk);
+                            let own = bump2(dist2(&x, &ck) * inv_rk2);
                             if own == 0.0 {
                                 continue;
                             }
-                            let total: f64 = nbrs
-                                .iter()
-                                .map(|&l| bump(dist(&x, &supports[l].0) / supports[l].1))
-                                .sum();
+                            let total: f64 =
+                                nbrs.iter().map(|(c, inv)| bump2(dist2(&x, c) * inv)).sum();
                             let w = 0.25 * h * h * wa * wb * own / total * norm(&cross(&xu, &xv));
                             jet.add_values(w, &mut ell);
                         }

@@ -35,7 +35,8 @@ pub struct OperatorOptions {
     pub evaluation: Evaluation,
     /// Width of the recentred weights relative to the patch radius (`Point` only).
     pub sigma: f64,
-    /// Quadrature cells per parameter direction for the area weights (6 x 6 Gauss points each).
+    /// Quadrature cells per parameter direction for the area weights (6 x 6 Gauss points each);
+    /// 0 skips the area weights (`area` is then empty).
     pub area_cells: usize,
 }
 
@@ -152,8 +153,8 @@ pub fn from_patches(
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
     let n = points.len();
-    if o.area_cells == 0 || o.area_cells > 64 {
-        return Err(LbError::invalid("area_cells", "must be in 1..=64"));
+    if o.area_cells > 64 {
+        return Err(LbError::invalid("area_cells", "must be in 1..=64 (0: no area weights)"));
     }
     if !(o.sigma > 0.0 && o.sigma.is_finite()) {
         return Err(LbError::invalid(
@@ -197,7 +198,11 @@ pub fn from_patches(
     if let Some(i) = seen.iter().position(|s| !s) {
         return Err(LbError::Numerical(format!("point {i} is in no core patch")));
     }
-    let area = area::area_weights(n, patches, &fits, o.area_cells);
+    let area = if o.area_cells == 0 {
+        Vec::new()
+    } else {
+        area::area_weights(n, patches, &fits, o.area_cells)
+    };
     let [gx, gy, gz] = grad;
     Ok(SurfaceOperators {
         laplacian: CsrMatrix::from_rows(n, lap)?,

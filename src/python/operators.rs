@@ -115,7 +115,28 @@ fn evolver_surface_operators<'py>(
     to_dict(py, &ops)
 }
 
+/// One linearly implicit MCF step of the Evolver (`integrator="semi-implicit"`, Dziuk's scheme).
+/// Returns `(BiCGSTAB iterations, largest relative residual)`.
+#[pyfunction]
+#[pyo3(signature = (evolver, scale, tol=1e-10))]
+fn evolver_semi_implicit_step(
+    py: Python<'_>,
+    mut evolver: PyRefMut<'_, PyEvolver>,
+    scale: f64,
+    tol: f64,
+) -> PyResult<(usize, f64)> {
+    if !(tol > 0.0 && tol < 1.0) {
+        return Err(PyValueError::new_err(format!(
+            "tol: must be in (0, 1), got {tol}"
+        )));
+    }
+    let ev = &mut evolver.inner;
+    let rep = py.detach(|| ev.step_semi_implicit(scale, tol)).py_err()?;
+    Ok((rep.iterations, rep.max_relative_residual))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(evolver_semi_implicit_step, m)?)?;
     m.add_function(wrap_pyfunction!(surface_operators, m)?)?;
     m.add_function(wrap_pyfunction!(evolver_surface_operators, m)?)?;
     Ok(())
