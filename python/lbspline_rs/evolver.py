@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from . import _core
 from ._checkpoint import load_checkpoint, save_checkpoint
 from ._validate import as_points
+from .fields import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
 __all__ = ["Evolver"]
@@ -32,6 +33,8 @@ _SOLVERS = ("direct", "gauss-seidel")
 STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37, ("ssprk3", False): 0.47}
 #: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
 AUTO_DENSITY = (0.7, 2.0)
+#: Checkpoint array names of the fields: ``field:<name>``.
+_FIELD_PREFIX = "field:"
 
 
 def _positive(value: Any, name: str) -> float:
@@ -137,6 +140,7 @@ class Evolver:
         self._check_integrator()
         self._velocity = velocity
         self._core = _core.Evolver(pts, **self._core_kwargs())
+        self._fields = Fields(lambda: self.n_points)
 
     # ----------------------------------------------------------------- options and laws
     @staticmethod
@@ -230,6 +234,8 @@ class Evolver:
             state stays at the last good step (readable and saveable).
         """
         n = _count(n, "n", 0)
+        if len(self._fields) and self._options["density"] is not None:
+            raise ValueError("fields: carried only with density=None (insertions/removals do not map them yet)")
         if self._options["integrator"] == "semi-implicit":
             for _ in range(n):
                 _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]))
@@ -358,6 +364,13 @@ class Evolver:
         return self._geometry()[3]
 
     @property
+    def fields(self) -> Fields:
+        """Named per-point fields (``ev.fields["u"] = values``): they travel with the points and are
+        saved and loaded with the state. Evolve them with :class:`lbspline_rs.fields.ReactionDiffusion`
+        (or read them in a velocity law). Carried only with ``density=None`` for now."""
+        return self._fields
+
+    @property
     def stats(self) -> dict[str, float]:
         """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches."""
         return dict(self._core.stats)
@@ -370,7 +383,9 @@ class Evolver:
             else {"kind": self._law_name, "params": [float(p) for p in self._law_params]}
         )
         state = dict(self._core.get_state())
-        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta}
+        state.update({_FIELD_PREFIX + k: v for k, v in self._fields.items()})
+        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta,
+                "fields": list(self._fields)}
         save_checkpoint(path, "Evolver", state, meta)
 
     @classmethod
@@ -397,7 +412,11 @@ class Evolver:
         self._law_name, self._law_params, self._callback = cls._law(velocity)
         self._check_integrator()
         self._velocity = velocity
+        fields = {name: arrays.pop(_FIELD_PREFIX + name) for name in meta.get("fields", [])}
         self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
+        self._fields = Fields(lambda: self.n_points)
+        for name, values in fields.items():
+            self._fields[name] = values
         return self
 
     def __repr__(self) -> str:

@@ -1,0 +1,259 @@
+"""Scalar fields on an evolving cloud and a reaction–diffusion driver (issue 5).
+
+:class:`Fields` is the ``ev.fields`` mapping of an :class:`~lbspline_rs.Evolver`: named per-point
+arrays that travel with the (Lagrangian) points and are saved and loaded with the state.
+
+:class:`ReactionDiffusion` advances fields on a moving or static surface in the material-derivative
+form for normally moving points, ``∂•u + u ∇_Γ·V = D_u Δ_Γ u + f(u, w, ...)``. Written with the
+area weights ``a_i`` of :func:`~lbspline_rs.surface_operators` (``d a_i/dt = a_i ∇_Γ·V`` for points
+moving with the surface), a step of the second-order IMEX scheme (SBDF2; backward/forward Euler on
+the first step) is
+
+    (3 a⁺u⁺ − 4 a u + a⁻u⁻) / (2Δt) = a⁺ (D L̃⁺ u⁺ + 2 f(u) − f(u⁻)),
+
+diffusion implicit (one sparse LU solve per field and step), reactions explicit. ``L̃ = L − 1 cᵀ/A``
+with ``c = Lᵀ a`` and ``A = Σ a`` is the Laplace–Beltrami matrix corrected by a rank-one term so that
+``aᵀ L̃ = 0`` exactly (and still ``L̃ 1 = 0``): without reactions the discrete mass ``Σ a_i u_i`` is then
+conserved to the solver's round-off, and ``∫ u dA`` to the area weights' accuracy.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator, Mapping, MutableMapping
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validate import as_float_array
+
+__all__ = ["Fields", "ReactionDiffusion"]
+
+Array = NDArray[np.float64]
+Reaction = Callable[[float, Mapping[str, Array]], Mapping[str, Any]]
+
+
+class Fields(MutableMapping[str, Array]):
+    """Named per-point arrays of length ``n_points`` (float64, finite), kept in insertion order."""
+
+    def __init__(self, n_points: Callable[[], int]) -> None:
+        self._n = n_points
+        self._data: dict[str, Array] = {}
+
+    def __getitem__(self, name: str) -> Array:
+        return self._data[name]
+
+    def __setitem__(self, name: str, value: Any) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"fields: names must be non-empty strings, got {name!r}")
+        arr = as_float_array(value, f"fields[{name!r}]")
+        n = self._n()
+        if arr.ndim == 0:
+            arr = np.full(n, float(arr))
+        if arr.shape != (n,):
+            raise ValueError(f"fields[{name!r}]: expected shape ({n},) (one value per point), got {arr.shape}")
+        self._data[name] = arr.copy()
+
+    def __delitem__(self, name: str) -> None:
+        del self._data[name]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._data)
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def __repr__(self) -> str:
+        return f"Fields({list(self._data)})"
+
+
+class ReactionDiffusion:
+    """Reaction–diffusion of named fields on an Evolver's moving surface or on a static cloud.
+
+    Parameters
+    ----------
+    surface : lbspline_rs.Evolver or (N, 3) array_like
+        An Evolver: every :meth:`step` first advances its geometry by one ``ev.dt`` (its own
+        velocity law, which may read ``ev.fields``), then the fields on the new surface; the fields
+        live in ``ev.fields``. A point array: a static surface (operators built once).
+    diffusion : dict of str to float
+        Diffusion coefficient of every field (``0`` allowed); the fields must exist (in
+        ``ev.fields`` or in ``initial``).
+    reaction : callable, optional
+        ``reaction(t, fields) -> {name: rate (N,)}`` for any subset of the fields, evaluated
+        explicitly at the old values.
+    dt : float, optional
+        Time step of a static surface (an Evolver's step is ``ev.dt``).
+    initial : dict of str to array, optional
+        Initial values (written into ``ev.fields`` for an Evolver).
+    operator_options : dict, optional
+        Passed to :func:`~lbspline_rs.surface_operators`.
+    """
+
+    def __init__(
+        self,
+        surface: Any,
+        diffusion: Mapping[str, float],
+        reaction: Reaction | None = None,
+        *,
+        dt: float | None = None,
+        initial: Mapping[str, Any] | None = None,
+        operator_options: Mapping[str, Any] | None = None,
+    ) -> None:
+        from .evolver import Evolver
+        from .operators import surface_operators
+
+        self._ops_fn = surface_operators
+        self._opts = dict(operator_options or {})
+        self.evolver: Evolver | None = surface if isinstance(surface, Evolver) else None
+        if self.evolver is not None:
+            self.fields = self.evolver.fields
+            if dt is not None and float(dt) != self.evolver.dt:
+                raise ValueError(f"dt: an Evolver's fields step with ev.dt = {self.evolver.dt}, got {dt}")
+            self.dt = self.evolver.dt
+            if self.evolver._options["density"] is not None:
+                raise ValueError("surface: fields are carried only with density=None (no insertions/removals yet)")
+            self._points: Array | None = None
+        else:
+            from ._validate import as_points
+
+            self._points = as_points(surface, "surface", min_points=4)
+            n = self._points.shape[0]
+            self.fields = Fields(lambda: n)
+            if dt is None:
+                raise ValueError("dt: a static surface needs a time step")
+            self.dt = float(dt)
+        if not (np.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt: must be a positive finite number, got {dt!r}")
+        for name, value in (initial or {}).items():
+            self.fields[name] = value
+        self.diffusion: dict[str, float] = {}
+        for name, d in diffusion.items():
+            if name not in self.fields:
+                raise ValueError(f"diffusion: no field named {name!r} (fields: {list(self.fields)})")
+            d = float(d)
+            if not (np.isfinite(d) and d >= 0):
+                raise ValueError(f"diffusion[{name!r}]: must be a finite number >= 0, got {d!r}")
+            self.diffusion[name] = d
+        self.reaction = reaction
+        self.time = 0.0 if self.evolver is None else self.evolver.time
+        self.steps = 0
+        self._ops = self._operators()
+        self._prev: tuple[Array, dict[str, Array], dict[str, Array]] | None = None
+        self._factors: dict[tuple[float, float], Callable[[Array], Array]] = {}
+        self._factors_of: Any = None
+
+    # ------------------------------------------------------------------ operators
+    def _operators(self) -> Any:
+        src = self.evolver if self.evolver is not None else self._points
+        return self._ops_fn(src, **self._opts)
+
+    @property
+    def operators(self) -> Any:
+        """The :class:`~lbspline_rs.operators.SurfaceOperators` of the current surface."""
+        return self._ops
+
+    def mass(self, name: str) -> float:
+        """``∫ u dA`` of field ``name`` by the current area weights."""
+        return float(self._ops.area @ self.fields[name])
+
+    def _solver(self, ops: Any, alpha: float, coef: float) -> Callable[[Array], Array]:
+        """Solve ``(alpha I - coef L̃) x = y`` (``L̃``: the mass-conserving correction of L).
+
+        Static surfaces factor the matrix once (SuperLU, Sherman–Morrison for the rank-one term);
+        moving ones run Jacobi-preconditioned BiCGSTAB on the new matrix every step.
+        """
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as sla
+
+        if self._factors_of is not ops:  # solvers of an older surface are dropped
+            self._factors, self._factors_of = {}, ops
+        key = (alpha, coef)
+        if key in self._factors:
+            return self._factors[key]
+        n = ops.n_points
+        a = ops.area
+        total = float(a.sum())
+        c = np.asarray(ops.laplacian.T @ a)
+        mat = (alpha * sp.identity(n, format="csr") - coef * ops.laplacian).tocsr()
+        k = coef / total  # L̃ = L - 1 cᵀ / A, so alpha I - coef L̃ = mat + k 1 cᵀ
+        if self.evolver is None:
+            lu = sla.splu(mat.tocsc())
+            b1 = lu.solve(np.ones(n))
+            denom = 1.0 + k * float(c @ b1)
+
+            def solve(y: Array) -> Array:
+                x = lu.solve(y)
+                return np.asarray(x - b1 * (k * float(c @ x) / denom))
+        else:
+            op = sla.LinearOperator((n, n), matvec=lambda x: mat @ x + k * float(c @ x), dtype=np.float64)
+            inv_diag = 1.0 / mat.diagonal()
+            pre = sla.LinearOperator((n, n), matvec=lambda x: inv_diag * x, dtype=np.float64)
+
+            def solve(y: Array) -> Array:
+                x, info = sla.bicgstab(op, y, x0=y / alpha, rtol=1e-13, atol=0.0, maxiter=5000, M=pre)
+                if info != 0:
+                    from ._core import NumericalError
+
+                    raise NumericalError(f"the implicit diffusion solve did not converge (info {info}) at t = {self.time:.6g}")
+                return np.asarray(x)
+
+        self._factors[key] = solve
+        return solve
+
+    # ------------------------------------------------------------------ stepping
+    def _rates(self, t: float) -> dict[str, Array]:
+        n = self._ops.n_points
+        out = {name: np.zeros(n) for name in self.fields}
+        if self.reaction is not None:
+            got = self.reaction(t, {k: v.copy() for k, v in self.fields.items()})
+            for name, r in got.items():
+                if name not in self.fields:
+                    raise ValueError(f"reaction: returned a rate for unknown field {name!r}")
+                r = as_float_array(r, f"reaction[{name!r}]")
+                out[name] = np.broadcast_to(r, (n,)).astype(np.float64)
+        return out
+
+    def step(self, n: int = 1) -> None:
+        """Advance geometry (for an Evolver) and fields by ``n`` steps."""
+        for _ in range(int(n)):
+            self._step()
+
+    def _step(self) -> None:
+        dt = self.dt
+        rates = self._rates(self.time)
+        old_ops = self._ops
+        a0 = old_ops.area
+        if self.evolver is not None:
+            keep = {k: v.copy() for k, v in self.fields.items()}
+            self.evolver.step()
+            if self.evolver.n_points != a0.shape[0]:
+                raise RuntimeError("the Evolver changed its number of points; fields cannot follow (density=None)")
+            for k, v in keep.items():  # the Evolver's step must not touch them
+                self.fields[k] = v
+            self._ops = self._operators()
+        ops = self._ops
+        a1 = ops.area
+        values = {k: v.copy() for k, v in self.fields.items()}
+        if self._prev is None:
+            for name, u in values.items():
+                rhs = a0 * u / a1 + dt * rates[name]
+                d = self.diffusion.get(name, 0.0)
+                self.fields[name] = self._solver(ops, 1.0, dt * d)(rhs) if d > 0 else rhs
+        else:
+            am, um, rm = self._prev
+            for name, u in values.items():
+                rhs = (4 * a0 * u - am * um[name]) / a1 + 2 * dt * (2 * rates[name] - rm[name])
+                d = self.diffusion.get(name, 0.0)
+                self.fields[name] = self._solver(ops, 3.0, 2 * dt * d)(rhs) if d > 0 else rhs / 3.0
+        self._prev = (a0, values, rates)
+        self.time = self.evolver.time if self.evolver is not None else self.time + dt
+        self.steps += 1
+
+    def run(self, until: float, callback: Callable[[ReactionDiffusion], Any] | None = None) -> ReactionDiffusion:
+        """Step until ``time >= until`` (within half a step); ``callback(self)`` after each step."""
+        while self.time < float(until) - 0.5 * self.dt:
+            self._step()
+            if callback is not None and callback(self) is False:
+                break
+        return self

@@ -1,0 +1,106 @@
+"""Fields on the Evolver and the reaction–diffusion driver (issue 5), against exact solutions.
+
+- shrinking unit sphere under MCF (r² = 1 − 4t): u = Y_l(ω) a(t) with
+  a(t) = (r0/r)² exp(−l(l+1) ∫ dt/r²) solves ∂•u + u ∇_Γ·V = Δ_Γ u;
+- without reactions ∫ u dA is conserved (and equals its exact initial value);
+- a homogeneous steady state of the tumour kinetics stays put;
+- a static sphere: u = Y_l exp(−l(l+1) D t), second order in time.
+"""
+
+from __future__ import annotations
+
+import lbspline_rs as lb
+import numpy as np
+import pytest
+from lbspline_rs.fields import ReactionDiffusion
+
+
+def harmonic(p: np.ndarray, l: int) -> np.ndarray:
+    return np.real((p[:, 0] + 1j * p[:, 1]) ** l)
+
+
+def rel(a, b) -> float:
+    return float(np.linalg.norm(a - b) / np.linalg.norm(b))
+
+
+def test_shrinking_sphere_closed_form_and_mass():
+    p = lb.shapes.sphere(948).points
+    ev = lb.Evolver(p, dt=2e-3, integrator="ssprk3")
+    m_field = 1.0 + 0.3 * p[:, 2] + 0.2 * p[:, 0] ** 2
+    rd = ReactionDiffusion(ev, {"u": 1.0, "m": 1.0}, initial={"u": harmonic(p, 2), "m": m_field})
+    exact_mass = 4 * np.pi * (1 + 0.2 / 3)  # ∫ (1 + 0.3 z + 0.2 x²) dA on the unit sphere
+    assert abs(rd.mass("m") / exact_mass - 1) <= 1e-4
+    rd.run(until=0.1)
+    t = ev.time
+    assert t == pytest.approx(0.1)
+    x = ev.points
+    c = x.mean(axis=0)
+    omega = (x - c) / np.linalg.norm(x - c, axis=1)[:, None]
+    r2 = 1 - 4 * t
+    a = np.exp(-6 * (-np.log(r2) / 4)) / r2
+    assert rel(ev.fields["u"], a * harmonic(omega, 2)) <= 1e-3
+    assert abs(rd.mass("m") / exact_mass - 1) <= 1e-4
+
+
+def test_homogeneous_steady_state_stays_put():
+    a, b, gamma, d = 0.1, 0.9, 30.0, 10.0
+    p = lb.shapes.sphere(948).points
+
+    def kinetics(t, f):
+        u, w = f["u"], f["w"]
+        return {"u": gamma * (a - u + u * u * w), "w": gamma * (b - u * u * w)}
+
+    u0, w0 = a + b, b / (a + b) ** 2
+    rd = ReactionDiffusion(p, {"u": 1.0, "w": d}, kinetics, dt=1e-3, initial={"u": u0, "w": w0})
+    rd.run(until=0.05)
+    assert np.abs(rd.fields["u"] - u0).max() <= 1e-10
+    assert np.abs(rd.fields["w"] - w0).max() <= 1e-10
+
+
+def test_static_sphere_decay_is_second_order_in_time():
+    p = lb.shapes.sphere(1806).points
+    errs = []
+    for dt in (4e-3, 2e-3):
+        rd = ReactionDiffusion(p, {"u": 1.0}, dt=dt, initial={"u": harmonic(p, 3)})
+        rd.run(until=0.04)
+        errs.append(rel(rd.fields["u"], np.exp(-12 * 0.04) * harmonic(p, 3)))
+    assert errs[1] <= 1e-3
+    # The time error dominates at these steps: order ~2 (SBDF2).
+    assert np.log2(errs[0] / errs[1]) >= 1.5, errs
+
+
+def test_reaction_only_matches_the_ode():
+    p = lb.shapes.sphere(948).points
+    rd = ReactionDiffusion(p, {"u": 0.0}, lambda t, f: {"u": -2.0 * f["u"]}, dt=1e-3, initial={"u": 1.0})
+    rd.run(until=0.1)
+    assert np.abs(rd.fields["u"] - np.exp(-0.2)).max() <= 1e-5
+
+
+def test_fields_are_saved_and_loaded_with_the_state(tmp_path):
+    p = lb.shapes.sphere(948).points
+    ev = lb.Evolver(p, dt=1e-3)
+    ev.fields["u"] = harmonic(p, 2)
+    ev.fields["c"] = 3.0
+    ev.step(2)
+    ev.save(tmp_path / "ck.npz")
+    back = lb.Evolver.load(tmp_path / "ck.npz")
+    assert list(back.fields) == ["u", "c"]
+    np.testing.assert_array_equal(back.fields["u"], ev.fields["u"])
+    np.testing.assert_array_equal(back.fields["c"], np.full(948, 3.0))
+
+
+def test_bad_fields_are_refused():
+    p = lb.shapes.sphere(948).points
+    ev = lb.Evolver(p, dt=1e-3)
+    with pytest.raises(ValueError, match="fields"):
+        ev.fields["u"] = np.ones(10)
+    with pytest.raises(ValueError, match="fields"):
+        ev.fields[""] = np.ones(948)
+    with pytest.raises(ValueError, match="diffusion"):
+        ReactionDiffusion(ev, {"missing": 1.0})
+    with pytest.raises(ValueError, match="dt"):
+        ReactionDiffusion(p, {"u": 1.0}, initial={"u": 0.0})
+    ev2 = lb.Evolver(p, dt=1e-3, density="auto")
+    ev2.fields["u"] = 1.0
+    with pytest.raises(ValueError, match="density"):
+        ev2.step()
