@@ -22,10 +22,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import exact_shapes as es  # noqa: E402
+import lbspline_rs as lb  # noqa: E402
 import peers  # noqa: E402
 from _common import machine, record  # noqa: E402
-
-import lbspline_rs as lb  # noqa: E402
 
 
 def radius(p: np.ndarray) -> tuple[float, float]:
