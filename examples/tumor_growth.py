@@ -146,7 +146,7 @@ def main() -> None:
     try:
         from lbspline_rs import plotting
 
-        path = plotting.plot_snapshots([(t, x, u) for t, x, u in snaps], out / "tumor_growth_snapshots.png")
+        path = plotting.plot_snapshots([(t, x, u) for t, x, u in snaps], out / "tumor_growth_snapshots.png", label="u")
         print("wrote", path)
     except ImportError:
         print("matplotlib not installed: no figure")

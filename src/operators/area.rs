@@ -2,7 +2,7 @@
 //! fitted fields. A smooth partition of unity over the patches,
 //! `beta_k(x) = phi(|x - c_k| / R_k) / sum_l phi(|x - c_l| / R_l)` with the C-infinity bump
 //! `phi(r) = exp(1 - 1 / (1 - r^2))`, splits the surface into pieces that each patch integrates
-//! over its own parameter square by Gauss–Legendre quadrature:
+//! over the part of its parameter square that can reach its support by Gauss–Legendre quadrature:
 //! `int f dA = sum_k int beta_k(S_k) f_k(u, v) |S_u x S_v| du dv`. With `f_k` the patch's weighted
 //! least-squares fit of the member values (linear in them, see [`super::weights`]) this is a fixed
 //! combination of the values; constants are reproduced, so `sum_i a_i` is the area of the
@@ -71,10 +71,19 @@ fn position(p: &EvolvingPatch, jet: &BasisJet) -> [Vec3; 3] {
     out
 }
 
-/// Support of a patch's blending function: centre `S(mean core uv)` and radius 0.95 times the
-/// distance from it to the nearest point of the parameter square's boundary (so the support
-/// stays where the patch has data).
-fn support(p: &EvolvingPatch) -> (Vec3, f64) {
+/// Support of a patch's blending function: a ball around `S(mean core uv)` and the box of
+/// parameters whose image can reach it.
+struct Support {
+    centre: Vec3,
+    radius: f64,
+    /// `[u0, u1, v0, v1]` inside `[0, 1]^2`.
+    uv_box: [f64; 4],
+}
+
+/// The radius is three times the core's radius (the centres are about two apart, so the supports
+/// cover the surface with overlap), between half and 0.95 times the distance from the centre to
+/// the image of the parameter square's boundary (so the support stays where the patch has data).
+fn support(p: &EvolvingPatch) -> Support {
     let n = p.n_core.max(1) as f64;
     let (mut uc, mut vc) = (0.0, 0.0);
     for q in &p.uv[..p.n_core] {
@@ -83,16 +92,43 @@ fn support(p: &EvolvingPatch) -> (Vec3, f64) {
     }
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
     let at = |u: f64, v: f64| position(p, &BasisJet::new(tu, tv, u, v, 0))[0];
-    let c = at(uc, vc);
-    let mut r = f64::INFINITY;
+    let [c, su, sv] = position(p, &BasisJet::new(tu, tv, uc, vc, 1));
+    let mut inscribed = f64::INFINITY;
     let m = 48;
     for s in 0..=m {
         let t = s as f64 / m as f64;
         for (u, v) in [(t, 0.0), (t, 1.0), (0.0, t), (1.0, t)] {
-            r = r.min(dist(&at(u, v), &c));
+            inscribed = inscribed.min(dist(&at(u, v), &c));
         }
     }
-    (c, 0.95 * r)
+    let core = p.uv[..p.n_core]
+        .iter()
+        .map(|q| dist(&at(q[0], q[1]), &c))
+        .fold(0.0, f64::max);
+    let radius = (3.0 * core).clamp(0.5 * inscribed, 0.95 * inscribed);
+    // Parameters within radius / sigma_min(J) of the centre map into the ball to first order
+    // (J = [S_u S_v]); 1.5 times that leaves room for the patch's curvature.
+    let (e, f, g) = (
+        su[0] * su[0] + su[1] * su[1] + su[2] * su[2],
+        su[0] * sv[0] + su[1] * sv[1] + su[2] * sv[2],
+        sv[0] * sv[0] + sv[1] * sv[1] + sv[2] * sv[2],
+    );
+    let lmin = 0.5 * (e + g) - (0.25 * (e - g) * (e - g) + f * f).sqrt();
+    let half = if lmin > 0.0 {
+        1.5 * radius / lmin.sqrt()
+    } else {
+        1.0
+    };
+    Support {
+        centre: c,
+        radius,
+        uv_box: [
+            (uc - half).max(0.0),
+            (uc + half).min(1.0),
+            (vc - half).max(0.0),
+            (vc + half).min(1.0),
+        ],
+    }
 }
 
 /// Area weights of every point (`n` points) from the patches and their field fits.
@@ -102,24 +138,30 @@ pub fn area_weights(
     fits: &[FieldFit<'_>],
     cells: usize,
 ) -> Vec<f64> {
-    let supports: Vec<(Vec3, f64)> = patches.par_iter().map(support).collect();
-    let centres: Vec<Vec3> = supports.iter().map(|s| s.0).collect();
-    let r_max = supports.iter().map(|s| s.1).fold(0.0, f64::max);
+    let supports: Vec<Support> = patches.par_iter().map(support).collect();
+    let centres: Vec<Vec3> = supports.iter().map(|s| s.centre).collect();
+    let r_max = supports.iter().map(|s| s.radius).fold(0.0, f64::max);
     let tree: ImmutableKdTree<f64, u32, 3, 32> = ImmutableKdTree::new_from_slice(&centres);
     let contributions: Vec<Vec<(u32, f64)>> = fits
         .par_iter()
         .enumerate()
         .map(|(k, fit)| {
             let p = fit.patch;
-            let (ck, rk) = supports[k];
+            let (ck, rk) = (supports[k].centre, supports[k].radius);
+            let [u0, u1, v0, v1] = supports[k].uv_box;
             let reach = rk + r_max;
             // Patches whose support can meet this one's: |c_l - c_k| < R_k + R_l.
             let mut nbrs: Vec<(Vec3, f64)> = tree
                 .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
                 .into_iter()
                 .map(|nb| nb.item as usize)
-                .filter(|&l| dist(&supports[l].0, &ck) < rk + supports[l].1)
-                .map(|l| (supports[l].0, 1.0 / (supports[l].1 * supports[l].1)))
+                .filter(|&l| dist(&supports[l].centre, &ck) < rk + supports[l].radius)
+                .map(|l| {
+                    (
+                        supports[l].centre,
+                        1.0 / (supports[l].radius * supports[l].radius),
+                    )
+                })
                 .collect();
             // A fixed order keeps the sums identical whatever the tree returns.
             nbrs.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
@@ -127,13 +169,13 @@ pub fn area_weights(
             let nc = p.normal.n;
             let mut ell = vec![0.0; nc];
             let (tu, tv) = (&p.surface.tu, &p.surface.tv);
-            let h = 1.0 / cells as f64;
+            let (hu, hv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
             for cu in 0..cells {
                 for cv in 0..cells {
                     for (a, wa) in GL_X.iter().zip(&GL_W) {
                         for (b, wb) in GL_X.iter().zip(&GL_W) {
-                            let u = h * (cu as f64 + 0.5 * (a + 1.0));
-                            let v = h * (cv as f64 + 0.5 * (b + 1.0));
+                            let u = u0 + hu * (cu as f64 + 0.5 * (a + 1.0));
+                            let v = v0 + hv * (cv as f64 + 0.5 * (b + 1.0));
                             let jet = BasisJet::new(tu, tv, u, v, 1);
                             let [x, xu, xv] = position(p, &jet);
                             let own = bump2(dist2(&x, &ck) * inv_rk2);
@@ -142,7 +184,7 @@ pub fn area_weights(
                             }
                             let total: f64 =
                                 nbrs.iter().map(|(c, inv)| bump2(dist2(&x, c) * inv)).sum();
-                            let w = 0.25 * h * h * wa * wb * own / total * norm(&cross(&xu, &xv));
+                            let w = 0.25 * hu * hv * wa * wb * own / total * norm(&cross(&xu, &xv));
                             jet.add_values(w, &mut ell);
                         }
                     }

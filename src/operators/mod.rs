@@ -154,7 +154,10 @@ pub fn from_patches(
 ) -> LbResult<SurfaceOperators> {
     let n = points.len();
     if o.area_cells > 64 {
-        return Err(LbError::invalid("area_cells", "must be in 1..=64 (0: no area weights)"));
+        return Err(LbError::invalid(
+            "area_cells",
+            "must be in 1..=64 (0: no area weights)",
+        ));
     }
     if !(o.sigma > 0.0 && o.sigma.is_finite()) {
         return Err(LbError::invalid(
