@@ -104,3 +104,31 @@ def test_bad_fields_are_refused():
     ev2.fields["u"] = 1.0
     with pytest.raises(ValueError, match="density"):
         ev2.step()
+
+
+@pytest.mark.parametrize("d", [10.0, 5.0])
+def test_turing_mode_grows_at_the_linear_theory_rate(d):
+    """Tumour kinetics linearised at (u*, w*): the l = 3 mode on the unit sphere grows for d = 10 and
+    decays for d = 5 (threshold d ≈ 8.57), at the largest eigenvalue of J − l(l+1) diag(1, d)."""
+    a, b, gamma = 0.1, 0.9, 30.0
+    u0, w0 = a + b, b / (a + b) ** 2
+    jac = gamma * np.array([[-1 + 2 * u0 * w0, u0**2], [-2 * u0 * w0, -(u0**2)]])
+    lam, vec = np.linalg.eig(jac - 12.0 * np.diag([1.0, d]))
+    k = int(np.argmax(lam.real))
+    rate, v = float(lam[k].real), vec[:, k].real
+    p = lb.shapes.sphere(948).points
+    y = harmonic(p, 3)
+    eps = 1e-6
+
+    def kinetics(t, f):
+        u, w = f["u"], f["w"]
+        return {"u": gamma * (a - u + u * u * w), "w": gamma * (b - u * u * w)}
+
+    rd = ReactionDiffusion(p, {"u": 1.0, "w": d}, kinetics, dt=1e-3,
+                           initial={"u": u0 + eps * v[0] * y, "w": w0 + eps * v[1] * y})
+    rd.run(until=0.5)
+    area = rd.operators.area
+    amp = float((area * (rd.fields["u"] - u0) * y).sum() / (area * y * y).sum())
+    want = eps * v[0] * np.exp(rate * 0.5)
+    assert (rate > 0) == (d > 8.57)
+    assert abs(amp / want - 1) <= 1e-2, f"d={d}: amplitude {amp:.4e}, linear theory {want:.4e} (rate {rate:.3f})"
