@@ -82,7 +82,7 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
 fn patch_rows(
     points: &[Vec3],
     p: &EvolvingPatch,
-    shared: Option<&FieldFit<'_>>,
+    shared: &FieldFit<'_>,
     o: &OperatorOptions,
 ) -> LbResult<Vec<PointRows>> {
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
@@ -109,9 +109,9 @@ fn patch_rows(
     for i in 0..p.n_core {
         let me = p.members[i];
         let own;
-        let fit = match (o.evaluation, shared) {
-            (Evaluation::Patch, Some(f)) => f,
-            _ => {
+        let fit = match o.evaluation {
+            Evaluation::Patch => shared,
+            Evaluation::Point => {
                 let mut w = vec![1.0; pts.len()];
                 crate::patch::gaussian(
                     &mut w,
@@ -120,7 +120,7 @@ fn patch_rows(
                     Weighting::Gaussian { sigma: o.sigma },
                     radius,
                 );
-                own = FieldFit::new(p, Some(w)).ok_or_else(|| singular(me))?;
+                own = FieldFit::new(p, Some(w), shared.dense()).ok_or_else(|| singular(me))?;
                 &own
             }
         };
@@ -165,10 +165,12 @@ pub fn from_patches(
             format!("must be a positive finite number, got {}", o.sigma),
         ));
     }
+    let designs: Vec<Vec<f64>> = patches.par_iter().map(|p| p.design.dense()).collect();
     let fits: Vec<FieldFit<'_>> = patches
         .par_iter()
-        .map(|p| {
-            FieldFit::new(p, None).ok_or_else(|| {
+        .zip(designs.par_iter())
+        .map(|(p, dense)| {
+            FieldFit::new(p, None, dense).ok_or_else(|| {
                 LbError::Numerical(format!(
                     "the patch fit around point {} is singular",
                     p.members[0]
@@ -180,7 +182,7 @@ pub fn from_patches(
         .par_iter()
         .zip(fits.par_iter())
         .with_min_len(4)
-        .map(|(p, f)| patch_rows(points, p, Some(f), o))
+        .map(|(p, f)| patch_rows(points, p, f, o))
         .collect::<LbResult<_>>()?;
     let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     let mut grad: [Vec<Vec<(usize, f64)>>; 3] = Default::default();

@@ -6,7 +6,6 @@
 
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
 use crate::evolve::state::EvolvingPatch;
-use crate::linalg::NormalEquations;
 use crate::patch::lsq;
 
 const W: usize = MAX_DEGREE + 1;
@@ -15,6 +14,8 @@ const W: usize = MAX_DEGREE + 1;
 pub struct FieldFit<'a> {
     pub patch: &'a EvolvingPatch,
     pub weights: Vec<f64>,
+    /// Dense design matrix `B` of the patch's members, row-major `(members, nc)`.
+    dense: &'a [f64],
     /// Cholesky factor of `G` (row-major, `L` in the lower triangle).
     chol: Vec<f64>,
     nc: usize,
@@ -22,16 +23,31 @@ pub struct FieldFit<'a> {
 
 impl<'a> FieldFit<'a> {
     /// The fit with the patch's own weights (`weights = None`) or with other per-member weights
-    /// (e.g. recentred on one core point). `None` when the normal matrix is not positive definite
-    /// even after a tiny ridge.
-    pub fn new(patch: &'a EvolvingPatch, weights: Option<Vec<f64>>) -> Option<FieldFit<'a>> {
+    /// (e.g. recentred on one core point); `dense` is `patch.design.dense()`. `None` when the
+    /// normal matrix is not positive definite even after a tiny ridge.
+    pub fn new(
+        patch: &'a EvolvingPatch,
+        weights: Option<Vec<f64>>,
+        dense: &'a [f64],
+    ) -> Option<FieldFit<'a>> {
         let nc = patch.normal.n;
         let (weights, mut g) = match weights {
             None => (patch.weights.clone(), patch.normal.a.clone()),
             Some(w) => {
-                let zeros = vec![0.0; w.len()];
-                let ne = NormalEquations::from_design(&patch.design, &w, &zeros, 1).ok()?;
-                (w, ne.a)
+                // Upper triangle of B^T W B from the dense rows (the factor mirrors it).
+                let mut g = vec![0.0; nc * nc];
+                for (row, &wm) in dense.chunks_exact(nc).zip(&w) {
+                    for i in 0..nc {
+                        let wi = wm * row[i];
+                        if wi == 0.0 {
+                            continue;
+                        }
+                        for (gij, &bj) in g[i * nc + i..(i + 1) * nc].iter_mut().zip(&row[i..]) {
+                            *gij += wi * bj;
+                        }
+                    }
+                }
+                (w, g)
             }
         };
         let diag_max = (0..nc).map(|i| g[i * nc + i]).fold(0.0, f64::max);
@@ -53,23 +69,25 @@ impl<'a> FieldFit<'a> {
         Some(FieldFit {
             patch,
             weights,
+            dense,
             chol: g,
             nc,
         })
+    }
+
+    /// The dense design matrix the fit was built from.
+    pub fn dense(&self) -> &'a [f64] {
+        self.dense
     }
 
     /// Member weights `r = W B G^{-1} l` of the functional `l` (dense over the control points).
     pub fn row(&self, ell: &[f64]) -> Vec<f64> {
         let mut s = ell.to_vec();
         lsq::solve(&self.chol, self.nc, &mut s);
-        let d = &self.patch.design;
-        let nnz = (d.p + 1) * (d.q + 1);
-        (0..d.rows())
-            .map(|m| {
-                let vals = &d.values[m * nnz..(m + 1) * nnz];
-                let bs: f64 = (0..nnz).map(|e| vals[e] * s[d.column(m, e)]).sum();
-                self.weights[m] * bs
-            })
+        self.dense
+            .chunks_exact(self.nc)
+            .zip(&self.weights)
+            .map(|(b, &w)| w * b.iter().zip(&s).map(|(x, y)| x * y).sum::<f64>())
             .collect()
     }
 }
