@@ -2,11 +2,13 @@
 with a field u of large gradients solved on the moving surface by diffusion,
 ∂•u + u ∇_Γ·V = D Δ_Γ u (:class:`lbspline_rs.fields.ReactionDiffusion`).
 
-The paper gives no ε, δ or u; here ε = 0.01, δ = 0.2, D = 1 and u₀ = tanh(10 sin θ) (θ the angle
+The paper gives no ε, δ or u; here ε = 0.01, δ = 0.1, D = 1 and u₀ = tanh(10 sin θ) (θ the angle
 around the z axis): one half of the torus swells, the other thins, and diffusion smooths the fronts.
-Snapshots at t = 0, 0.25, 0.5 like the paper's figure.
+Snapshots at t = 0, 0.25, 0.5 like the paper's figure. (Measured 2026-12-14: with δ = 0.2 the run
+stops at t = 0.391, when a patch's fit error exceeds a quarter of the point spacing on the thinning
+side; the patches are never rebuilt with density control off.)
 
-    python examples/torus_coupled.py [--out examples/results] [--n 4890] [--dt 1e-3] [--until 0.5]
+    python examples/torus_coupled.py [--out examples/results] [--n 4890] [--dt 1e-3] [--until 0.5] [--delta 0.1]
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ import numpy as np
 from lbspline_rs.fields import ReactionDiffusion
 from scipy.spatial import cKDTree
 
-EPS, DELTA, D = 0.01, 0.2, 1.0
+EPS, D = 0.01, 1.0
 
 
 def main() -> None:
@@ -29,6 +31,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=4890)
     ap.add_argument("--dt", type=float, default=1e-3)
     ap.add_argument("--until", type=float, default=0.5)
+    ap.add_argument("--delta", type=float, default=0.1)
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -46,7 +49,7 @@ def main() -> None:
             res[m:] = (w * vals[idx]).sum(axis=1) / w.sum(axis=1)
         return res
 
-    ev = lb.Evolver(p, dt=args.dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, DELTA, u_at))
+    ev = lb.Evolver(p, dt=args.dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, args.delta, u_at))
     box["ev"] = ev
     theta = np.arctan2(p[:, 1], p[:, 0])
     rd = ReactionDiffusion(ev, {"u": D}, initial={"u": np.tanh(10 * np.sin(theta))})
