@@ -21,11 +21,12 @@ from numpy.typing import NDArray
 from . import _core
 from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ._validate import as_cloud, as_points
+from .fields import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
 __all__ = ["Evolver"]
 
-_INTEGRATORS = ("euler", "ssprk3")
+_INTEGRATORS = ("euler", "ssprk3", "semi-implicit")
 _SOLVERS = ("direct", "gauss-seidel")
 #: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
 #: (quadratic, higher). Measured on spheres: the most negative eigenvalue of the linearised curvature
@@ -34,6 +35,8 @@ _SOLVERS = ("direct", "gauss-seidel")
 STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37, ("ssprk3", False): 0.47}
 #: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
 AUTO_DENSITY = (0.7, 2.0)
+#: Checkpoint array names of the fields: ``field:<name>``.
+_FIELD_PREFIX = "field:"
 
 
 def _positive(value: Any, name: str) -> float:
@@ -70,8 +73,11 @@ class Evolver:
         ``"mcf"`` (``V = -(k1 + k2) n``, exact on spheres: ``r(t) = sqrt(r0^2 - 4t)``), a
         :mod:`lbspline_rs.flows` object, or ``law(stage) -> speeds (M,) | velocities (M, 3)``
         called once per stage with whole arrays (see :class:`lbspline_rs.flows.Stage`).
-    integrator : {"euler", "ssprk3"}
-        Forward Euler (the paper) or three-stage SSP Runge–Kutta.
+    integrator : {"euler", "ssprk3", "semi-implicit"}
+        Forward Euler (the paper), three-stage SSP Runge–Kutta, or (mean curvature flow only) the
+        linearly implicit step ``(I - Δt L) x⁺ = x`` with ``L`` the Laplace–Beltrami matrix of the
+        current surface (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud): no
+        ``Δt ~ h²`` limit, first order in time (``src/evolve/implicit.rs``).
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
@@ -148,8 +154,10 @@ class Evolver:
             solver=solver, density=density, refit=refit, stability=stability, n_threads=n_threads,
         )
         self._law_name, self._law_params, self._callback = self._law(velocity)
+        self._check_integrator()
         self._velocity = velocity
         self._core = _core.Evolver(pts, **self._core_kwargs())
+        self._fields = Fields(lambda: self.n_points)
 
     # ----------------------------------------------------------------- options and laws
     @staticmethod
@@ -182,7 +190,9 @@ class Evolver:
             out["density"] = (lo, hi)
         if o["refit"] not in ("never", "always"):
             raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
-        if o.get("stability") is None:
+        if o["integrator"] == "semi-implicit":
+            out["stability"] = 0.0  # no explicit stages to split
+        elif o.get("stability") is None:
             out["stability"] = STABILITY[(o["integrator"], out["degree"] <= 2)]
         else:
             try:
@@ -199,8 +209,9 @@ class Evolver:
         o = self._options
         return dict(
             dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
-            integrator=o["integrator"], core_size=o["core_size"], overlap=o["overlap"], degree=o["degree"],
-            n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"], deviation_tol=math.inf if o["deviation_tol"] is None else o["deviation_tol"],
+            integrator="euler" if o["integrator"] == "semi-implicit" else o["integrator"], core_size=o["core_size"],
+            overlap=o["overlap"], degree=o["degree"], n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"],
+            deviation_tol=math.inf if o["deviation_tol"] is None else o["deviation_tol"],
             gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
             refit_always=o["refit"] == "always", stability=o["stability"], n_threads=o["n_threads"],
         )
@@ -230,6 +241,10 @@ class Evolver:
             return "external", [], bridge
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
 
+    def _check_integrator(self) -> None:
+        if self._options["integrator"] == "semi-implicit" and self._law_name != "mcf":
+            raise ValueError("integrator: 'semi-implicit' is for mean curvature flow (velocity='mcf') only")
+
     # ----------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> None:
         """Advance ``n`` time steps.
@@ -240,7 +255,15 @@ class Evolver:
             When a step diverges; the message names the step, the time and the indicator, and the
             state stays at the last good step (readable and saveable).
         """
-        self._core.step(_count(n, "n", 0), self._callback)
+        n = _count(n, "n", 0)
+        if len(self._fields) and self._options["density"] is not None:
+            raise ValueError("fields: carried only with density=None (density control, on by default, does not map "
+                             "them through insertions/removals yet); create the Evolver with density=None")
+        if self._options["integrator"] == "semi-implicit":
+            for _ in range(n):
+                _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]))
+        else:
+            self._core.step(n, self._callback)
         self._geometry_cache = None
 
     def set_points(self, points: Any) -> None:
@@ -378,6 +401,13 @@ class Evolver:
         return self._geometry()[3]
 
     @property
+    def fields(self) -> Fields:
+        """Named per-point fields (``ev.fields["u"] = values``): they travel with the points and are
+        saved and loaded with the state. Evolve them with :class:`lbspline_rs.fields.ReactionDiffusion`
+        (or read them in a velocity law). Carried only with ``density=None`` for now."""
+        return self._fields
+
+    @property
     def stats(self) -> dict[str, float]:
         """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches."""
         return dict(self._core.stats)
@@ -390,7 +420,9 @@ class Evolver:
             else {"kind": self._law_name, "params": [float(p) for p in self._law_params]}
         )
         state = dict(self._core.get_state())
-        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta}
+        state.update({_FIELD_PREFIX + k: v for k, v in self._fields.items()})
+        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta,
+                "fields": list(self._fields)}
         save_checkpoint(path, "Evolver", state, meta)
 
     @classmethod
@@ -427,10 +459,15 @@ class Evolver:
         except (TypeError, KeyError):
             raise CheckpointError(f"path: {path} holds options this version does not know: {sorted(opts)}") from None
         self._law_name, self._law_params, self._callback = cls._law(velocity)
+        self._check_integrator()
         self._velocity = velocity
         if "points" not in arrays:
             raise CheckpointError(f"path: {path} holds no points")
+        fields = {name: arrays.pop(_FIELD_PREFIX + name) for name in meta.get("fields", [])}
         self._core = _core.Evolver(arrays["points"], **self._core_kwargs(), state=arrays)
+        self._fields = Fields(lambda: self.n_points)
+        for name, values in fields.items():
+            self._fields[name] = values
         return self
 
     def __repr__(self) -> str:
