@@ -102,6 +102,7 @@ BAD_CONFIGS = [
     (_replace("output", 'fields = ["u"]'), '[output] fields: "u" exists only for flow "coupled"'),
     (_replace("output", "plots = 1"), "[output] plots must be true or false, got 1"),
     (_replace("output", "folder = 3"), "[output] folder must be a string, got 3"),
+    (_replace("output", "checkpoint_every = -1"), "[output] checkpoint_every must be an integer >= 0, got -1"),
     (GOOD + "\n[geometry]\ndegree = 0\n", "[geometry] degree must be an integer >= 1 and <= 7, got 0"),
     (GOOD + "\n[geometry]\nknots = 3\n", "[geometry] unknown key 'knots'; expected one of degree, core_size, overlap"),
     (GOOD + "\n[solver]\ntol = 1\n", "unknown section [solver]; expected any of [input], [geometry], [flow], [time], [output]"),
@@ -274,8 +275,8 @@ class _FakeLibrary:
                 self.points = self.points + self.dt * self.speed()[:, None] * self.normals
                 self.time += self.dt
 
-            def run(self, until, callback=None, progress=False):
-                self.progress = progress
+            def run(self, until, callback=None, progress=False, checkpoint=None, checkpoint_every=None):
+                self.progress, self.checkpoint = progress, (checkpoint, checkpoint_every)
                 while self.time < until - 0.5 * self.dt:
                     self.step()
                     if callback is not None:
@@ -385,11 +386,15 @@ needs_geometry = pytest.mark.skipif(not hasattr(lb, "estimate_geometry"), reason
 
 @needs_evolver
 def test_real_sphere_run(tmp_path: Path, capsys) -> None:
-    text = GOOD.replace("n = 300", "n = 948")
+    text = GOOD.replace("n = 300", "n = 948").replace("plots = false", "plots = false\ncheckpoint_every = 4")
     code, out, err = _run(["run", str(_write(tmp_path, text)), "--no-progress"], capsys)
     assert code == 0, err
     last = [line.split() for line in out.splitlines() if line.startswith("  0.0100")][-1]
     assert float(last[3]) < 1e-3  # relative radius error at t = 0.01
+    # The periodic checkpoint holds the final state and resumes.
+    back = lb.Evolver.load(tmp_path / "out" / "checkpoint.npz")
+    assert back.step_count == 10 and back.n_points == 948
+    back.step(1)
 
 
 @needs_geometry

@@ -18,7 +18,9 @@ def radius(points: np.ndarray) -> tuple[float, float]:
 
 
 def test_sphere_follows_the_backward_euler_recursion_at_ten_times_the_paper_step():
-    ev = lb.Evolver(lb.shapes.sphere(1806).points, dt=1e-2, integrator="semi-implicit")
+    # Density control off: its thinning events change the cloud (measured: with them the radius
+    # leaves the recursion by 1.2e-4 at t = 0.2; the error against sqrt(1 - 4t) is unchanged).
+    ev = lb.Evolver(lb.shapes.sphere(1806).points, dt=1e-2, integrator="semi-implicit", density=None)
     r_be = 1.0
     while ev.time < 0.2 - 5e-3:
         ev.step()

@@ -96,3 +96,38 @@ def test_pyplot_state_untouched(tmp_path: Path) -> None:
     before = plt.get_fignums()
     plotting.plot_cloud(np.eye(3), np.arange(3.0), tmp_path / "x.png")
     assert plt.get_fignums() == before
+
+
+class _FakePolyData:
+    """Stands in for pyvista.PolyData: records the points and the point arrays it is given."""
+
+    def __init__(self, points):
+        self.points = np.asarray(points)
+
+        class _Data(dict):
+            active_normals_name = None
+
+        self.point_data = _Data()
+
+
+def test_pyvista_hand_off_carries_points_normals_curvatures_and_fields(monkeypatch):
+    import sys
+    import types
+
+    import lbspline_rs as lb
+
+    monkeypatch.setitem(sys.modules, "pyvista", types.SimpleNamespace(PolyData=_FakePolyData))
+    ev = lb.Evolver(lb.shapes.sphere(600).points, dt=1e-3, density=None)
+    ev.fields["u"] = np.arange(ev.n_points, dtype=float)
+    cloud = ev.to_pyvista()
+    np.testing.assert_array_equal(cloud.points, ev.points)
+    assert cloud.point_data.active_normals_name == "normals"
+    np.testing.assert_array_equal(cloud.point_data["normals"], ev.normals)
+    np.testing.assert_array_equal(cloud.point_data["mean_curvature"], ev.mean_curvature)
+    np.testing.assert_array_equal(cloud.point_data["u"], ev.fields["u"])
+    pts = lb.shapes.sphere(500).points
+    geo = lb.estimate_geometry(pts)
+    cloud = geo.to_pyvista(pts)
+    np.testing.assert_array_equal(cloud.point_data["principal_curvatures"], geo.principal_curvatures)
+    with pytest.raises(ValueError, match="mean_curvature"):
+        lb.plotting.to_pyvista(pts, mean_curvature=np.ones(3))

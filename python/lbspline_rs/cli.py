@@ -322,7 +322,11 @@ def run_config(cfg: Config, progress: bool = True, out: TextIO | None = None) ->
     start = _time.perf_counter()
     try:
         rec(ev)  # the initial state
-        ev.run(until=cfg.time.end, callback=lambda *_a, **_k: rec(ev), progress=progress)
+        ev.run(until=cfg.time.end, callback=lambda *_a, **_k: rec(ev), progress=progress,
+               checkpoint=cfg.output.checkpoint, checkpoint_every=cfg.output.checkpoint_every)
+    except BaseException:
+        print(f"the last good state is in {cfg.output.checkpoint} (lbspline_rs.Evolver.load resumes it)", file=out)
+        raise
     finally:
         if series is not None:
             series.close()

@@ -32,6 +32,7 @@ A complete example (every key but one of ``file``/``shape`` is optional)::
     fields = ["normals", "mean_curvature"]
     series = true           # ParaView .vtp/.pvd time series
     plots = true            # PNG figures
+    checkpoint_every = 100  # steps between checkpoints (<folder>/checkpoint.npz); 0: only on Ctrl-C
 
 Every problem is reported as one :class:`ConfigError` line naming the key and what was expected, e.g.
 ``[time] dt must be a positive number, got -1``.
@@ -145,6 +146,14 @@ class OutputConfig:
     fields: tuple[str, ...] = ("normals", "mean_curvature")
     series: bool = True
     plots: bool = True
+    #: Steps between exact checkpoints written to ``folder/checkpoint.npz`` (0: only when a run is
+    #: interrupted or diverges).
+    checkpoint_every: int = 0
+
+    @property
+    def checkpoint(self) -> Path:
+        """Where ``lbspline run`` keeps the exact state (:meth:`lbspline_rs.Evolver.load` resumes it)."""
+        return self.folder / "checkpoint.npz"
 
 
 @dataclass(frozen=True)
@@ -295,7 +304,8 @@ def _output(section: _Section, base: Path) -> OutputConfig:
     if bad:
         raise ConfigError(f"[output] fields: unknown field {_show(bad[0])}; expected any of {', '.join(FIELDS)}")
     return OutputConfig(folder=_resolve(base, section.string("folder", default="out")), fields=tuple(dict.fromkeys(raw)),
-                        series=section.boolean("series", True), plots=section.boolean("plots", True))
+                        series=section.boolean("series", True), plots=section.boolean("plots", True),
+                        checkpoint_every=section.integer("checkpoint_every", default=0, minimum=0))
 
 
 def _geometry(section: _Section) -> GeometryConfig:
@@ -336,7 +346,8 @@ def parse_config(data: Mapping[str, Any], base: str | os.PathLike[str] = ".") ->
     inp = _input(_Section("input", data["input"], ("file", "shape", "n", *sorted({k for p in SHAPES.values() for k in p}))), root)
     flow = _flow(_Section("flow", data.get("flow", {}), ("name", "scale", "epsilon", "delta", "u")))
     time = _time(_Section("time", data["time"], ("dt", "end", "every")))
-    out = _output(_Section("output", data.get("output", {}), ("folder", "fields", "series", "plots")), root)
+    out = _output(_Section("output", data.get("output", {}), ("folder", "fields", "series", "plots", "checkpoint_every")),
+                  root)
     if "u" in out.fields and flow.name != "coupled":
         raise ConfigError("[output] fields: \"u\" exists only for flow \"coupled\"")
     geo = _geometry(_Section("geometry", data.get("geometry", {}), ("degree", "core_size", "overlap")))

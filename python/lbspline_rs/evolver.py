@@ -299,6 +299,7 @@ class Evolver:
         every: int | None = None,
         progress: bool = False,
         checkpoint: str | os.PathLike[str] | None = None,
+        checkpoint_every: int | None = None,
     ) -> Evolver:
         """Step until ``time >= until`` (within half a step).
 
@@ -313,11 +314,17 @@ class Evolver:
         progress : bool
             Show a progress bar (tqdm when installed, else a line on stderr).
         checkpoint : path, optional
-            Saved atomically after every ``every`` steps and when the run is interrupted (Ctrl-C,
-            an exception in the callback, or divergence — then the last good state is saved).
+            Saved atomically every ``checkpoint_every`` steps, at the end, and when the run is
+            interrupted (Ctrl-C, an exception in the callback, or divergence — then the last good
+            state is saved); :meth:`load` resumes it bit for bit.
+        checkpoint_every : int, optional
+            Steps between checkpoints (default: ``every``; 0: only at the end and on interruption).
         """
         until = float(until)
         every = 1 if every is None else _count(every, "every", 1)
+        if checkpoint_every is None:
+            checkpoint_every = every
+        checkpoint_every = _count(checkpoint_every, "checkpoint_every", 0)
         dt = self._options["dt"]
         total = max(0, int(round((until - self.time) / dt)))
         bar = _Progress(total, until, enabled=progress)
@@ -327,11 +334,10 @@ class Evolver:
                 self.step()
                 done += 1
                 bar.update(self.time)
-                if done % every == 0:
-                    if checkpoint is not None:
-                        self.save(checkpoint)
-                    if callback is not None and callback(self) is False:
-                        break
+                if checkpoint is not None and checkpoint_every and done % checkpoint_every == 0:
+                    self.save(checkpoint)
+                if done % every == 0 and callback is not None and callback(self) is False:
+                    break
         except BaseException:
             if checkpoint is not None:
                 self.save(checkpoint)
@@ -469,6 +475,14 @@ class Evolver:
         for name, values in fields.items():
             self._fields[name] = values
         return self
+
+    def to_pyvista(self) -> Any:
+        """The current cloud as a ``pyvista.PolyData`` with normals, H, K and the fields as point
+        arrays (see :func:`lbspline_rs.plotting.to_pyvista`; pyvista is an optional extra)."""
+        from .plotting import to_pyvista
+
+        return to_pyvista(self.points, self.normals, mean_curvature=self.mean_curvature,
+                          gaussian_curvature=self.gaussian_curvature, **dict(self._fields))
 
     def __repr__(self) -> str:
         return f"Evolver(n_points={self.n_points}, n_patches={self.n_patches}, time={self.time:.6g}, dt={self.dt:g})"

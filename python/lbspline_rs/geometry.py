@@ -63,6 +63,14 @@ class Geometry:
     def __len__(self) -> int:
         return int(self.normals.shape[0])
 
+    def to_pyvista(self, points: Any) -> Any:
+        """``points`` as a ``pyvista.PolyData`` carrying this geometry (normals, H, K, k1, k2) as point
+        arrays (see :func:`lbspline_rs.plotting.to_pyvista`; pyvista is an optional extra)."""
+        from .plotting import to_pyvista
+
+        return to_pyvista(points, self.normals, mean_curvature=self.mean_curvature,
+                          gaussian_curvature=self.gaussian_curvature, principal_curvatures=self.principal_curvatures)
+
 
 def _int(value: Any, name: str, low: int) -> int:
     try:

@@ -24,7 +24,7 @@ from .io import _atomic_open
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
-__all__ = ["plot_radius_vs_exact", "plot_cloud", "plot_snapshots", "plot_accuracy_study"]
+__all__ = ["plot_radius_vs_exact", "plot_cloud", "plot_snapshots", "plot_accuracy_study", "to_pyvista"]
 
 PathLike = str | os.PathLike[str]
 _FORMATS = (".png", ".pdf", ".svg")
@@ -300,3 +300,39 @@ def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: st
     if title:
         fig.suptitle(title)
     return _save(fig, path)
+
+
+def to_pyvista(points: Any, normals: Any = None, **point_data: Any) -> Any:
+    """Hand a cloud to pyvista: a ``pyvista.PolyData`` of the points with per-point arrays.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+    normals : array_like, shape (N, 3), optional
+        Stored as the active normals (``cloud.point_data["normals"]``).
+    **point_data : array_like, shape (N,) or (N, k)
+        Further per-point arrays, by name (e.g. ``mean_curvature=geo.mean_curvature``).
+
+    Returns
+    -------
+    pyvista.PolyData
+        ``cloud.plot(scalars="mean_curvature")`` shows it; pyvista is an optional extra
+        (``pip install 'lbspline_rs[pyvista]'``).
+    """
+    try:
+        import pyvista
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("to_pyvista needs pyvista: pip install 'lbspline_rs[pyvista]'") from exc
+    pts = as_points(points, "points")
+    cloud = pyvista.PolyData(pts)
+    arrays = dict(point_data)
+    if normals is not None:
+        arrays = {"normals": normals, **arrays}
+    for name, values in arrays.items():
+        arr = as_float_array(values, name)
+        if arr.shape[0] != pts.shape[0]:
+            raise ValueError(f"{name}: expected {pts.shape[0]} rows (one per point), got shape {arr.shape}")
+        cloud.point_data[name] = arr
+    if normals is not None:
+        cloud.point_data.active_normals_name = "normals"
+    return cloud
