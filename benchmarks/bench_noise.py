@@ -98,9 +98,9 @@ def run(n: int, noise: list[float], seeds: int, ks: list[int]) -> list[dict]:
             pts = base + sigma * np.random.default_rng(seed).normal(size=base.shape)
             truth = pts / np.linalg.norm(pts, axis=1)[:, None]
             methods = {
-                "lbspline defaults (lsq)": lambda: lb.estimate_geometry(pts),
-                "lbspline lsq, degree 2, overlap 150": lambda: lb.estimate_geometry(pts, degree=2, overlap=150),
-                "lbspline square": lambda: lb.estimate_geometry(pts, mode="square"),
+                "lbspline defaults (lsq)": lambda pts=pts: lb.estimate_geometry(pts),
+                "lbspline lsq, degree 2, overlap 150": lambda pts=pts: lb.estimate_geometry(pts, degree=2, overlap=150),
+                "lbspline square": lambda pts=pts: lb.estimate_geometry(pts, mode="square"),
             }
             for name, fn in methods.items():
                 t0 = time.perf_counter()

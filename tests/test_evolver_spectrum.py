@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import lbspline_rs as lb
 import numpy as np
-import pytest
 from test_evolver import fibonacci_sphere
 
 
