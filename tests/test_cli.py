@@ -269,7 +269,7 @@ class _FakeLibrary:
                 if self.velocity[0] == "mcf":
                     return -2.0 * self.velocity[1] * self.mean_curvature
                 _, eps, delta, u = self.velocity
-                return -2 * eps * self.mean_curvature + delta * u(self.time, self.points)
+                return -2 * eps * self.mean_curvature + delta * u(self.points, self.time)  # u(points, t) as flows.CoupledFlow
 
             def step(self):
                 self.points = self.points + self.dt * self.speed()[:, None] * self.normals
@@ -433,3 +433,15 @@ class _Fixed:
     def parse_args(self, argv):
         self.args.func = self.func
         return self.args
+
+
+@needs_evolver
+def test_real_coupled_run(tmp_path: Path, capsys) -> None:
+    """The coupled law through the real Evolver: u(points, t) is called with the stage's points."""
+    text = GOOD.replace("n = 300", "n = 948").replace(
+        'name = "mcf"', 'name = "coupled"\nepsilon = 0.01\ndelta = 0.4\nu = { kind = "harmonic", l = 2, offset = 1.0, amplitude = 0.5 }')
+    code, out, err = _run(["run", str(_write(tmp_path, text)), "--no-progress"], capsys)
+    assert code == 0, err
+    back = lb.Evolver.load(tmp_path / "out" / "checkpoint.npz", velocity=lb.flows.CoupledFlow(0.01, 0.4, lambda x, t: 1.0 + 0 * x[:, 0]))
+    # Growth where u is high: V = -2 eps H + delta u > 0 everywhere here, so the cloud expanded.
+    assert np.linalg.norm(back.points, axis=1).mean() > 1.0

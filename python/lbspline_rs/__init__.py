@@ -5,6 +5,7 @@ See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, out
 """
 
 from . import bspline, fields, flows, selfcheck, shapes
+from ._checkpoint import CheckpointError
 from ._core import NumericalError, __version__
 from .evolver import Evolver
 from .geometry import Geometry, estimate_geometry
@@ -22,6 +23,7 @@ __all__ = [
     "SurfaceOperators",
     "Evolver",
     "NumericalError",
+    "CheckpointError",
     "__version__",
 ]
 

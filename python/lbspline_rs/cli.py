@@ -202,7 +202,7 @@ def _velocity(cfg: Config, lb: Any) -> Any:
     if flow.name == "mcf":
         return _require(flows, "MeanCurvatureFlow", "lbspline_rs.flows.MeanCurvatureFlow")(scale=flow.scale)
     coupled = _require(flows, "CoupledFlow", "lbspline_rs.flows.CoupledFlow")
-    return coupled(epsilon=flow.epsilon, delta=flow.delta, u=lambda t, x: field_values(flow.u, x, t))
+    return coupled(epsilon=flow.epsilon, delta=flow.delta, u=lambda x, t: field_values(flow.u, x, t))
 
 
 # ------------------------------------------------------------------------------------ recording

@@ -356,10 +356,12 @@ class Evolver:
 
     @property
     def step_count(self) -> int:
+        """Steps taken since construction (kept across save/load)."""
         return int(self._core.step_count)
 
     @property
     def dt(self) -> float:
+        """Time step of :meth:`step` (explicit stages may split it into substeps, ``stats["substeps"]``)."""
         return float(self._options["dt"])
 
     @property
@@ -369,10 +371,12 @@ class Evolver:
 
     @property
     def n_points(self) -> int:
+        """Current number of points (density control changes it)."""
         return int(self._core.n_points)
 
     @property
     def n_patches(self) -> int:
+        """Current number of patches (one per core)."""
         return int(self._core.n_patches)
 
     @property
@@ -399,6 +403,7 @@ class Evolver:
 
     @property
     def gaussian_curvature(self) -> NDArray[np.float64]:
+        """Gaussian curvature ``K = k1 k2`` at every point, ``(N,)``."""
         return self._geometry()[2]
 
     @property

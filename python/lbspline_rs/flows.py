@@ -58,6 +58,7 @@ class MeanCurvatureFlow:
     scale: float = 1.0
 
     def rust_law(self) -> tuple[str, list[float]]:
+        """The law's name and parameters as the Rust core takes them."""
         return "mcf", [float(self.scale)]
 
 
@@ -68,6 +69,7 @@ class RigidTranslation:
     velocity: tuple[float, float, float]
 
     def rust_law(self) -> tuple[str, list[float]]:
+        """The law's name and parameters as the Rust core takes them."""
         return "translation", [float(v) for v in self.velocity]
 
 
@@ -79,6 +81,7 @@ class RigidRotation:
     center: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def rust_law(self) -> tuple[str, list[float]]:
+        """The law's name and parameters as the Rust core takes them."""
         return "rotation", [float(v) for v in (*self.omega, *self.center)]
 
 

@@ -63,6 +63,7 @@ class SurfaceOperators:
 
     @property
     def n_points(self) -> int:
+        """Number of points the operators act on."""
         return int(self.area.shape[0])
 
     def grad(self, f: Any) -> Array:

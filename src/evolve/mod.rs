@@ -6,8 +6,12 @@
 //! moving_datavelocity); every patch whose interpolation error (eq. interpolation_error) exceeds
 //! `interp_tol` is pulled back to its data by Gauss–Seidel sweeps on the weighted normal equations
 //! (eqs. least_squares_min / gauss_seidel_update); the Greville deviation triggers knot insertion;
-//! density control (section 3.6) removes and inserts points. Points keep their patch parameters
+//! patches whose fit error grows are re-parameterized; density control (section 3.6) thins and
+//! inserts points and spreads them evenly along the surface. Points keep their patch parameters
 //! `(u, v)` while they move.
+
+// `!(x <= bound)` is deliberate throughout: it is also true for NaN (a NaN error must act).
+#![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod density;
 pub mod implicit;

@@ -124,6 +124,7 @@ pub fn apply_design(design: &SurfaceDesign, p: &[f64], dim: usize) -> Vec<f64> {
 
 /// `max_r |targets_r - (M P)_r|` for a 3-D net, without forming `M P` (the interpolation error of
 /// eq. interpolation_error).
+#[allow(clippy::neg_cmp_op_on_partial_ord)]
 pub fn max_residual_3d(design: &SurfaceDesign, p: &[f64], targets: &[f64]) -> f64 {
     let (wu, wv) = (design.p + 1, design.q + 1);
     let mut worst: f64 = 0.0;
