@@ -322,7 +322,8 @@ def laplacian(n: int, degrees: tuple[int, ...]) -> tuple[list[dict], list[str]]:
     pts = lb.shapes.sphere(n).points
     try:
         ops = lb.surface_operators(pts)
-        lap = next(getattr(ops, a) for a in ("laplace_beltrami", "laplacian", "apply_laplacian") if hasattr(ops, a))
+        matrix = ops.laplacian  # scipy.sparse CSR (N, N)
+        lap = matrix.dot
     except Exception as exc:  # an API this script does not know yet
         notes.append(f"lb.surface_operators present but not usable here: {type(exc).__name__}: {exc}")
         return rows, notes

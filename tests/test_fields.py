@@ -100,10 +100,6 @@ def test_bad_fields_are_refused():
         ReactionDiffusion(ev, {"missing": 1.0})
     with pytest.raises(ValueError, match="dt"):
         ReactionDiffusion(p, {"u": 1.0}, initial={"u": 0.0})
-    ev2 = lb.Evolver(p, dt=1e-3)  # density control on: the default
-    ev2.fields["u"] = 1.0
-    with pytest.raises(ValueError, match="density"):
-        ev2.step()
 
 
 @pytest.mark.parametrize("d", [10.0, 5.0])
@@ -132,3 +128,35 @@ def test_turing_mode_grows_at_the_linear_theory_rate(d):
     want = eps * v[0] * np.exp(rate * 0.5)
     assert (rate > 0) == (d > 8.57)
     assert abs(amp / want - 1) <= 1e-2, f"d={d}: amplitude {amp:.4e}, linear theory {want:.4e} (rate {rate:.3f})"
+
+
+def test_fields_follow_density_control():
+    """Density control (on by default) thins the shrinking sphere: removed points drop their values,
+    the moved and kept points get the patch fit of the field at their new place. A field that is a
+    function of the direction, u = x / |x|, must stay that function of the new points."""
+    ev = lb.Evolver(lb.shapes.sphere(1806).points, dt=1e-3, integrator="ssprk3")
+    ev.fields["u"] = ev.points[:, 0] / np.linalg.norm(ev.points, axis=1)
+    ev.fields["c"] = 2.5
+    n0 = ev.n_points
+    ev.run(0.16)
+    assert ev.n_points < n0 and ev.stats["repatches"] >= 1
+    direction = ev.points[:, 0] / np.linalg.norm(ev.points, axis=1)
+    assert ev.fields["u"].shape == (ev.n_points,)
+    # Radial motion keeps each point's direction; the mapping interpolates on the patches.
+    assert np.abs(ev.fields["u"] - direction).max() < 1e-4
+    np.testing.assert_allclose(ev.fields["c"], 2.5, rtol=1e-8)
+
+
+def test_reaction_diffusion_continues_through_density_events():
+    """With density control the diffusing Y_1 field on the shrinking sphere keeps its closed form
+    a(t) = (r0/r)^2 exp(-2 int dt/r^2) within 1e-3 across the thinning events (each restarts the
+    two-step scheme from the mapped values)."""
+    ev = lb.Evolver(lb.shapes.sphere(1806).points, dt=1e-3, integrator="ssprk3")
+    rd = ReactionDiffusion(ev, {"u": 1.0}, initial={"u": ev.points[:, 2]})
+    rd.run(0.16)
+    assert ev.stats["repatches"] >= 1
+    r = np.linalg.norm(ev.points, axis=1).mean()
+    # r^2 = 1 - 4t, so int_0^t ds / r^2 = -log(1 - 4t) / 4 and a = (1/r^2) (1 - 4t)^(1/2).
+    a = (1.0 / r**2) * (1 - 4 * ev.time) ** 0.5
+    z = ev.points[:, 2] / np.linalg.norm(ev.points, axis=1)
+    assert np.abs(rd.fields["u"] - a * z).max() <= 1e-3 * a

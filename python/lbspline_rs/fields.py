@@ -111,9 +111,6 @@ class ReactionDiffusion:
             if dt is not None and float(dt) != self.evolver.dt:
                 raise ValueError(f"dt: an Evolver's fields step with ev.dt = {self.evolver.dt}, got {dt}")
             self.dt = self.evolver.dt
-            if self.evolver._options["density"] is not None:
-                raise ValueError("surface: fields are carried only with density=None (no insertions/removals yet); "
-                                 "create the Evolver with density=None")
             self._points: Array | None = None
         else:
             from ._validate import as_points
@@ -139,6 +136,7 @@ class ReactionDiffusion:
         self.reaction = reaction
         self.time = 0.0 if self.evolver is None else self.evolver.time
         self.steps = 0
+        self._repatches = self.evolver.stats["repatches"] if self.evolver is not None else 0.0
         self._ops = self._operators()
         self._prev: tuple[Array, dict[str, Array], dict[str, Array]] | None = None
         self._factors: dict[tuple[float, float], Callable[[Array], Array]] = {}
@@ -225,11 +223,16 @@ class ReactionDiffusion:
         rates = self._rates(self.time)
         old_ops = self._ops
         a0 = old_ops.area
+        density = self.evolver is not None and self.evolver._options["density"] is not None
         if self.evolver is not None:
             keep = {k: v.copy() for k, v in self.fields.items()}
-            self.evolver.step()
-            if self.evolver.n_points != a0.shape[0]:
-                raise RuntimeError("the Evolver changed its number of points; fields cannot follow (density=None)")
+            # The geometry moves the same points; density control waits until the fields are
+            # updated on them (then maps them onto the resampled cloud, below).
+            self.evolver._core.defer_density = density
+            try:
+                self.evolver.step()
+            finally:
+                self.evolver._core.defer_density = False
             for k, v in keep.items():  # the Evolver's step must not touch them
                 self.fields[k] = v
             self._ops = self._operators()
@@ -248,6 +251,15 @@ class ReactionDiffusion:
                 d = self.diffusion.get(name, 0.0)
                 self.fields[name] = self._solver(ops, 3.0, 2 * dt * d)(rhs) if d > 0 else rhs / 3.0
         self._prev = (a0, values, rates)
+        if density:
+            assert self.evolver is not None
+            self.evolver._control_density()
+            if self.evolver.stats["repatches"] != self._repatches:
+                # Resampled: the fields were mapped onto the new cloud; restart the two-step
+                # scheme there (its history lives on the old points).
+                self._repatches = self.evolver.stats["repatches"]
+                self._ops = self._operators()
+                self._prev = None
         self.time = self.evolver.time if self.evolver is not None else self.time + dt
         self.steps += 1
 

@@ -143,6 +143,15 @@ fn resample(
             break;
         }
     }
+    if !ev.fields.is_empty() {
+        let patches_now = &ev.patches;
+        let at: Vec<(usize, [f64; 2])> = points
+            .par_iter()
+            .zip(home.par_iter())
+            .map(|(x, &(k, uv))| (k, closest_point_uv(&patches_now[k], uv, x).1))
+            .collect();
+        ev.fields = transfer_fields(&ev.patches, &ev.fields, &at)?;
+    }
     let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
     ev.stats.points_removed += n_close as u64;
     ev.stats.repatches += 1;
@@ -154,6 +163,11 @@ fn resample(
 }
 
 impl Evolver {
+    /// Density control on its own (when the steps defer it, see `defer_density`).
+    pub fn control_density(&mut self) -> LbResult<()> {
+        control(self)
+    }
+
     /// Spread the points evenly along the current surface (tangential relaxation projected onto
     /// the patches, centroid kept; the shape is unchanged) and rebuild the patches. Irregular
     /// samplings give the curvature operator spurious growing modes (redistribute.rs); this
@@ -196,15 +210,18 @@ fn drop_close(
 /// The point of patch `p`'s surface nearest `x`, by Gauss–Newton on `(u, v)` from `uv`
 /// (clamped to the parameter domain).
 pub fn closest_point(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> Vec3 {
+    closest_point_uv(p, uv, x).0
+}
+
+/// [`closest_point`] with its parameters.
+pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
     let mut uv = uv;
-    let mut best = *x;
     for _ in 0..4 {
         let d = match p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 1) {
             Ok(d) => d,
-            Err(_) => return *x,
+            Err(_) => return (*x, uv),
         };
         let (s, su, sv) = ([d[0], d[1], d[2]], [d[3], d[4], d[5]], [d[6], d[7], d[8]]);
-        best = s;
         let r = [x[0] - s[0], x[1] - s[1], x[2] - s[2]];
         let (a, b, c) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
         let (ru, rv) = (dot(&su, &r), dot(&sv, &r));
@@ -215,10 +232,79 @@ pub fn closest_point(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> Vec3 {
         uv[0] = ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0);
         uv[1] = ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0);
     }
-    if let Ok(s) = p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 0) {
-        best = [s[0], s[1], s[2]];
+    match p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 0) {
+        Ok(s) => ([s[0], s[1], s[2]], uv),
+        Err(_) => (*x, uv),
     }
-    best
+}
+
+/// Values of the fields at new points `(patch, uv)`: each field is fitted on the patch's members
+/// with the patch's weights and cached factor (the same weighted least squares as the nets, eq.
+/// least_squares_min, one scalar per point) and the fit is evaluated at `uv`.
+fn transfer_fields(
+    patches: &[EvolvingPatch],
+    fields: &[Vec<f64>],
+    home: &[(usize, [f64; 2])],
+) -> LbResult<Vec<Vec<f64>>> {
+    if fields.is_empty() {
+        return Ok(Vec::new());
+    }
+    let mut used = vec![false; patches.len()];
+    for &(k, _) in home {
+        used[k] = true;
+    }
+    // Per used patch, the coefficients of every field.
+    let coefficients: Vec<Option<Vec<Vec<f64>>>> = patches
+        .par_iter()
+        .zip(used.par_iter())
+        .map(|(p, &u)| {
+            if !u {
+                return None;
+            }
+            let n = p.normal.n;
+            let (l, _) = p.factor.as_ref()?;
+            let (wu, wv) = (p.design.p + 1, p.design.q + 1);
+            Some(
+                fields
+                    .iter()
+                    .map(|f| {
+                        let mut c = vec![0.0; n];
+                        for (r, (&(su, sv), row)) in p
+                            .design
+                            .spans
+                            .iter()
+                            .zip(p.design.values.chunks_exact(wu * wv))
+                            .enumerate()
+                        {
+                            let wf = p.weights[r] * f[p.members[r] as usize];
+                            let first = (su - p.design.p) * p.design.n_v + (sv - p.design.q);
+                            for a in 0..wu {
+                                for b in 0..wv {
+                                    c[first + a * p.design.n_v + b] += row[a * wv + b] * wf;
+                                }
+                            }
+                        }
+                        crate::patch::lsq::solve(l, n, &mut c);
+                        c
+                    })
+                    .collect(),
+            )
+        })
+        .collect();
+    let mut out = vec![Vec::with_capacity(home.len()); fields.len()];
+    for &(k, uv) in home {
+        let p = &patches[k];
+        let design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &[uv[0]], &[uv[1]], 0, 0)?;
+        let Some(coef) = coefficients[k].as_ref() else {
+            return Err(crate::error::LbError::Numerical(format!(
+                "patch {k} has no factor to carry the fields"
+            )));
+        };
+        for (o, c) in out.iter_mut().zip(coef) {
+            o.push(crate::linalg::apply_design(&design, c, 1)[0]);
+        }
+    }
+    Ok(out)
 }
 
 /// Recompute a patch's weights (around its core point nearest the core centroid, as in section
@@ -318,7 +404,21 @@ mod tests {
             .map(|p| [0.68 * p[0], 0.68 * p[1], 0.68 * p[2]])
             .collect();
         ev.set_positions(shrunk).unwrap();
+        // Fields: a linear function of position and a constant.
+        ev.fields = vec![
+            ev.points.iter().map(|p| p[0] + 2.0 * p[1] - p[2]).collect(),
+            vec![1.0; ev.points.len()],
+        ];
         control(&mut ev).unwrap();
+        assert!(ev.fields.iter().all(|f| f.len() == ev.points.len()));
+        let field_error = ev
+            .points
+            .iter()
+            .zip(&ev.fields[0])
+            .map(|(p, f)| (f - (p[0] + 2.0 * p[1] - p[2])).abs())
+            .fold(0.0, f64::max);
+        assert!(field_error < 1e-5, "field error {field_error}");
+        assert!(ev.fields[1].iter().all(|&c| (c - 1.0).abs() < 1e-8));
         assert!(ev.points.len() < 3000 && ev.stats.repatches == 1);
         let worst = ev
             .points

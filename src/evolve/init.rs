@@ -244,6 +244,8 @@ impl super::state::Evolver {
             spacing,
             current_spacing: spacing,
             stats: Default::default(),
+            fields: Vec::new(),
+            defer_density: false,
         };
         ev.reindex();
         Ok(ev)

@@ -122,7 +122,9 @@ impl Evolver {
             // deviate), then 3.6 (keep the sampling density).
             super::reparameterize::reparameterize_where_needed(self)?;
             super::knots::insert_where_deviating(self)?;
-            density::control(self)?;
+            if !self.defer_density {
+                density::control(self)?;
+            }
         }
         Ok(())
     }

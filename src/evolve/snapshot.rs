@@ -184,6 +184,8 @@ impl Evolver {
             spacing: s.spacing,
             current_spacing: s.current_spacing,
             stats: s.stats,
+            fields: Vec::new(),
+            defer_density: false,
         };
         ev.reindex();
         if ev.core_of.contains(&u32::MAX) {

@@ -106,4 +106,11 @@ pub struct Evolver {
     /// Mean nearest-neighbour spacing now (refreshed by density control).
     pub current_spacing: f64,
     pub stats: Stats,
+    /// Scalar fields carried by the points (one value per point each): density control drops the
+    /// values of removed points and gives moved and inserted points the value of the patch fit of
+    /// the field at their new parameters. Owned by the caller between steps (not checkpointed here).
+    pub fields: Vec<Vec<f64>>,
+    /// Leave density control to an explicit [`Evolver::control_density`] call after the step (a
+    /// field solver updates its fields on the moved points first).
+    pub defer_density: bool,
 }

@@ -478,7 +478,10 @@ mod tests {
         let d2 = |p: &Vec3, q: &Vec3| (0..3).map(|d| (p[d] - q[d]).powi(2)).sum::<f64>();
         for i in (0..pts.len()).step_by(997) {
             let mine = d2(&pts[i], &seed_pts[a.core_of[i] as usize]);
-            let best = seed_pts.iter().map(|s| d2(&pts[i], s)).fold(f64::INFINITY, f64::min);
+            let best = seed_pts
+                .iter()
+                .map(|s| d2(&pts[i], s))
+                .fold(f64::INFINITY, f64::min);
             assert!(mine <= best * (1.0 + 1e-5), "point {i}: {mine} vs {best}");
         }
         let h = (4.0 * std::f64::consts::PI / pts.len() as f64).sqrt();

@@ -418,6 +418,60 @@ impl PyEvolver {
             .py_err()
     }
 
+    /// Hand per-point scalar fields to the core for the next steps (density control maps them).
+    fn set_fields(&mut self, fields: Vec<PyReadonlyArray1<'_, f64>>) -> PyResult<()> {
+        let n = self.inner.points.len();
+        let mut out = Vec::with_capacity(fields.len());
+        for (k, f) in fields.iter().enumerate() {
+            let v = vec1(f);
+            if v.len() != n {
+                return Err(PyValueError::new_err(format!(
+                    "fields: field {k} has {} values, expected {n} (one per point)",
+                    v.len()
+                )));
+            }
+            if v.iter().any(|x| !x.is_finite()) {
+                return Err(PyValueError::new_err(format!(
+                    "fields: field {k} holds non-finite values"
+                )));
+            }
+            out.push(v);
+        }
+        self.inner.fields = out;
+        Ok(())
+    }
+
+    /// Run density control after steps taken with ``defer_density`` set (fields held by the core are
+    /// mapped onto the new cloud).
+    fn control_density(&mut self, py: Python<'_>) -> PyResult<()> {
+        let inner = &mut self.inner;
+        let pool = &self.pool;
+        py.detach(|| in_pool(pool, || inner.control_density()))
+            .py_err()
+    }
+
+    /// Whether steps leave density control to :meth:`control_density`.
+    #[getter]
+    fn get_defer_density(&self) -> bool {
+        self.inner.defer_density
+    }
+
+    #[setter]
+    fn set_defer_density(&mut self, value: bool) {
+        self.inner.defer_density = value;
+    }
+
+    /// Take the fields back (one array per field, in the order given), leaving none in the core.
+    fn take_fields<'py>(&mut self, py: Python<'py>) -> PyResult<Vec<Bound<'py, PyAny>>> {
+        std::mem::take(&mut self.inner.fields)
+            .into_iter()
+            .map(|f| {
+                let n = f.len();
+                array(py, f, &[n])
+            })
+            .collect()
+    }
+
     /// Spread the points evenly along the surface (shape kept) and rebuild the patches.
     fn redistribute(&mut self, py: Python<'_>) -> PyResult<()> {
         let inner = &mut self.inner;
