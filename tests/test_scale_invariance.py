@@ -83,11 +83,9 @@ def test_rigid_motions_leave_curvatures_unchanged(seed):
     np.testing.assert_array_less(1 - np.abs(np.einsum("ij,ij->i", d, REF.principal_directions[:, 0] @ q.T))[sep], 1e-8)
 
 
-@pytest.mark.xfail(strict=False, reason="rounding amplified by patch conditioning: measured max relative H error "
-                   "4.3e-10 (s = 1e-3) and 1.4e-9 (rotation + translation by 100) at 1-4 of 1500 points, all in "
-                   "patches with kappa_2 ~ 1e4 solved through the normal equations (kappa^2 ~ 1e8); "
-                   "the other 99% agree to 3e-11")
 def test_invariance_to_1e10_everywhere():
+    """Every point, not only 99%: before the fit refined its normal-equations solution with the
+    least-squares residual, 1-4 of 1500 points (patches with kappa_2 ~ 1e4) reached 4.3e-10 / 1.4e-9."""
     rng = np.random.default_rng(7)
     worst = 0.0
     for s in (1e-3, 1e3):

@@ -436,6 +436,28 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
     if !c.iter().all(|x| x.is_finite()) {
         return None;
     }
+    // One step of refinement with the residual of the least-squares problem itself (corrected
+    // semi-normal equations): the normal equations square kappa, and on patches with kappa ~ 1e4
+    // rounding then reached 1e-9 of H; the correction brings the solution to what the residual of
+    // B c (not of G c) allows.
+    let mut delta = vec![0.0; nc];
+    let w1 = rows.p + 1;
+    for r in 0..rows.len() {
+        let res = w[r] * (z[r] - rows.apply(r, &c));
+        let v = &rows.vals[r * nnz..(r + 1) * nnz];
+        for a in 0..w1 {
+            let base = rows.first[r] + a * rows.n;
+            for (d, &b) in delta[base..base + w1].iter_mut().zip(&v[a * w1..(a + 1) * w1]) {
+                *d += b * res;
+            }
+        }
+    }
+    solve(&g[..nc * nc], nc, &mut delta);
+    if delta.iter().all(|x| x.is_finite()) {
+        for (ci, di) in c.iter_mut().zip(&delta) {
+            *ci += di;
+        }
+    }
     // kappa(G): lambda_max by power iteration with G x = L (L^T x), lambda_min by inverse
     // iteration with the factor; kappa_2(W^1/2 B) = sqrt(kappa(G)).
     let (g, work) = g.split_at_mut(nc * nc);
