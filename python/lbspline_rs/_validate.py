@@ -6,6 +6,7 @@ shapes are refused with a ``ValueError`` that names the argument.
 
 from __future__ import annotations
 
+import operator
 from typing import Any
 
 import numpy as np
@@ -97,3 +98,27 @@ def as_cloud(value: Any, name: str = "points", min_points: int = 1, distinct: bo
                 "remove them first, e.g. points[np.sort(np.unique(points, axis=0, return_index=True)[1])]"
             )
     return arr
+
+
+def positive_number(value: Any, name: str) -> float:
+    """``value`` as a positive finite float, or a ``ValueError`` naming ``name``."""
+    try:
+        out = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
+    if not (np.isfinite(out) and out > 0):
+        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
+    return out
+
+
+def integer_at_least(value: Any, name: str, low: int) -> int:
+    """``value`` as an integer ``>= low`` (bools refused), or a ``ValueError`` naming ``name``."""
+    if isinstance(value, bool):
+        raise ValueError(f"{name}: expected an integer, got {value!r}")
+    try:
+        out = operator.index(value)
+    except TypeError:
+        raise ValueError(f"{name}: expected an integer, got {value!r}") from None
+    if out < low:
+        raise ValueError(f"{name}: must be >= {low}, got {out}")
+    return int(out)

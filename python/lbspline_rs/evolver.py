@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from . import _core
 from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ._validate import as_cloud, as_points
+from ._validate import positive_number as _positive
 from .fields import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
 
@@ -37,16 +38,6 @@ STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37
 AUTO_DENSITY = (0.7, 2.0)
 #: Checkpoint array names of the fields: ``field:<name>``.
 _FIELD_PREFIX = "field:"
-
-
-def _positive(value: Any, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
-    if not (np.isfinite(out) and out > 0):
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
-    return out
 
 
 def _count(value: Any, name: str, low: int) -> int:

@@ -8,7 +8,6 @@ patches, with the GIL released; results do not depend on the number of threads.
 
 from __future__ import annotations
 
-import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -17,6 +16,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._validate import as_cloud, as_float_array, first_occurrences
+from ._validate import integer_at_least as _int
 
 __all__ = ["estimate_geometry", "Geometry", "Quality"]
 
@@ -71,15 +71,6 @@ class Geometry:
         return to_pyvista(points, self.normals, mean_curvature=self.mean_curvature,
                           gaussian_curvature=self.gaussian_curvature, principal_curvatures=self.principal_curvatures)
 
-
-def _int(value: Any, name: str, low: int) -> int:
-    try:
-        out = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{name}: expected an integer, got {value!r}") from None
-    if out < low:
-        raise ValueError(f"{name}: must be >= {low}, got {out}")
-    return int(out)
 
 
 def _float(value: Any, name: str, positive: bool = True) -> float:

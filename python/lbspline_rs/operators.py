@@ -10,7 +10,6 @@ the operators combine them with the patch metric:
 
 from __future__ import annotations
 
-import operator
 from dataclasses import dataclass
 from typing import Any
 
@@ -19,6 +18,8 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._validate import as_float_array, as_points
+from ._validate import integer_at_least as _int
+from ._validate import positive_number as _positive
 
 __all__ = ["SurfaceOperators", "surface_operators"]
 
@@ -93,26 +94,6 @@ class SurfaceOperators:
         return f
 
 
-def _int(value: Any, name: str, low: int) -> int:
-    if isinstance(value, bool):
-        raise ValueError(f"{name}: expected an integer, got {value!r}")
-    try:
-        out = operator.index(value)
-    except TypeError:
-        raise ValueError(f"{name}: expected an integer, got {value!r}") from None
-    if out < low:
-        raise ValueError(f"{name}: must be >= {low}, got {out}")
-    return int(out)
-
-
-def _positive(value: Any, name: str) -> float:
-    try:
-        out = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a positive number, got {value!r}") from None
-    if not (np.isfinite(out) and out > 0):
-        raise ValueError(f"{name}: must be a positive finite number, got {value!r}")
-    return out
 
 
 def _build(raw: dict[str, Any], n: int) -> SurfaceOperators:
