@@ -19,8 +19,8 @@ fn main() {
     let t_tree = t.elapsed().as_secs_f64();
     let p = patching::build(&pts, &tree, Options::default().core_size);
     let t_patch = t.elapsed().as_secs_f64() - t_tree;
-    let t = std::time::Instant::now();
-    let r = estimate(&pts, &Options::default()).unwrap();
+    // Warm-up run (page faults, thread pool); the timed run follows.
+    estimate(&pts, &Options::default()).unwrap();
     let cpu = || -> f64 {
         let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
         let f: Vec<&str> = s

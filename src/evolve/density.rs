@@ -17,7 +17,7 @@ use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::SurfaceDesign;
 use crate::error::LbResult;
 use crate::geometry::{dot, PointGeometry, Vec3};
-use crate::linalg::NormalEquations;
+use crate::linalg::{weighted_transpose_apply, NormalEquations};
 use crate::patch::patching::Tree;
 
 /// Mean distance of each point to its nearest other point.
@@ -261,30 +261,14 @@ fn transfer_fields(
             if !u {
                 return None;
             }
-            let n = p.normal.n;
             let (l, _) = p.factor.as_ref()?;
-            let (wu, wv) = (p.design.p + 1, p.design.q + 1);
             Some(
                 fields
                     .iter()
                     .map(|f| {
-                        let mut c = vec![0.0; n];
-                        for (r, (&(su, sv), row)) in p
-                            .design
-                            .spans
-                            .iter()
-                            .zip(p.design.values.chunks_exact(wu * wv))
-                            .enumerate()
-                        {
-                            let wf = p.weights[r] * f[p.members[r] as usize];
-                            let first = (su - p.design.p) * p.design.n_v + (sv - p.design.q);
-                            for a in 0..wu {
-                                for b in 0..wv {
-                                    c[first + a * p.design.n_v + b] += row[a * wv + b] * wf;
-                                }
-                            }
-                        }
-                        crate::patch::lsq::solve(l, n, &mut c);
+                        let values: Vec<f64> = p.members.iter().map(|&m| f[m as usize]).collect();
+                        let mut c = weighted_transpose_apply(&p.design, &p.weights, &values);
+                        crate::patch::lsq::solve(l, p.normal.n, &mut c);
                         c
                     })
                     .collect(),

@@ -31,4 +31,4 @@ pub use law::{Law, StageGeometry, Velocities};
 pub use state::{EvolveOptions, Evolver, Solver, Stats};
 
 #[cfg(test)]
-mod tests;
+pub(crate) mod tests;

@@ -153,6 +153,13 @@ pub fn max_residual_3d(design: &SurfaceDesign, p: &[f64], targets: &[f64]) -> f6
     worst.sqrt()
 }
 
+/// `M^T W f` for one value per row (`f` scalar data on the design's points).
+pub fn weighted_transpose_apply(design: &SurfaceDesign, weights: &[f64], f: &[f64]) -> Vec<f64> {
+    let mut out = vec![0.0; design.n_u * design.n_v];
+    for_each_entry(design, |r, c, value| out[c] += value * weights[r] * f[r]);
+    out
+}
+
 /// Visit the non-zeros `(row, column, value)` of a compact design matrix in row order (the
 /// columns of a row are `(span_u - p + a) * n_v + span_v - q + b`, no index arithmetic per entry).
 #[inline]

@@ -11,5 +11,8 @@ pub mod krylov;
 pub mod reduce;
 
 pub use csr::CsrMatrix;
-pub use gauss_seidel::{apply_design, gauss_seidel, max_residual_3d, NormalEquations, SweepReport};
+pub use gauss_seidel::{
+    apply_design, gauss_seidel, max_residual_3d, weighted_transpose_apply, NormalEquations,
+    SweepReport,
+};
 pub use krylov::{bicgstab, conjugate_gradient, SolveReport};

@@ -1,15 +1,6 @@
 use super::*;
 
-fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-            let s = (1.0 - z * z).sqrt();
-            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
-            [r * s * a.cos(), r * s * a.sin(), r * z]
-        })
-        .collect()
-}
+use crate::evolve::tests::fibonacci_sphere;
 
 fn opts() -> PatchOptions {
     let mut p = PatchOptions {

@@ -447,7 +447,10 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
         let v = &rows.vals[r * nnz..(r + 1) * nnz];
         for a in 0..w1 {
             let base = rows.first[r] + a * rows.n;
-            for (d, &b) in delta[base..base + w1].iter_mut().zip(&v[a * w1..(a + 1) * w1]) {
+            for (d, &b) in delta[base..base + w1]
+                .iter_mut()
+                .zip(&v[a * w1..(a + 1) * w1])
+            {
                 *d += b * res;
             }
         }
