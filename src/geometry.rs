@@ -84,14 +84,23 @@ impl PointGeometry {
     }
 }
 
-/// Geometry from `S_u, S_v, S_uu, S_uv, S_vv`; `None` where the tangents are (nearly) parallel.
-pub fn from_derivatives(
-    su: &Vec3,
-    sv: &Vec3,
-    suu: &Vec3,
-    suv: &Vec3,
-    svv: &Vec3,
-) -> Option<PointGeometry> {
+/// Normal, fundamental forms and curvatures at one surface point (paper section 2.4).
+struct Forms {
+    n: Vec3,
+    e: f64,
+    f: f64,
+    g: f64,
+    l: f64,
+    m: f64,
+    nn: f64,
+    mean: f64,
+    gaussian: f64,
+    k1: f64,
+    k2: f64,
+    disc: f64,
+}
+
+fn forms(su: &Vec3, sv: &Vec3, suu: &Vec3, suv: &Vec3, svv: &Vec3) -> Option<Forms> {
     let c = cross(su, sv);
     let len = norm(&c);
     let (e, f, g) = (dot(su, su), dot(su, sv), dot(sv, sv));
@@ -105,7 +114,65 @@ pub fn from_derivatives(
     let mean = (e * nn - 2.0 * f * m + g * l) / (2.0 * det);
     let gaussian = (l * nn - m * m) / det;
     let disc = (mean * mean - gaussian).max(0.0).sqrt();
-    let (k1, k2) = (mean + disc, mean - disc);
+    Some(Forms {
+        n,
+        e,
+        f,
+        g,
+        l,
+        m,
+        nn,
+        mean,
+        gaussian,
+        k1: mean + disc,
+        k2: mean - disc,
+        disc,
+    })
+}
+
+/// Like [`from_derivatives`] without the principal directions (`d1`, `d2` are NaN): what a
+/// velocity law needs at the Greville points of a net, at a fraction of the cost.
+pub fn curvatures_from_derivatives(
+    su: &Vec3,
+    sv: &Vec3,
+    suu: &Vec3,
+    suv: &Vec3,
+    svv: &Vec3,
+) -> Option<PointGeometry> {
+    let fm = forms(su, sv, suu, suv, svv)?;
+    Some(PointGeometry {
+        normal: fm.n,
+        mean: fm.mean,
+        gaussian: fm.gaussian,
+        k1: fm.k1,
+        k2: fm.k2,
+        d1: [f64::NAN; 3],
+        d2: [f64::NAN; 3],
+    })
+}
+
+/// Geometry from `S_u, S_v, S_uu, S_uv, S_vv`; `None` where the tangents are (nearly) parallel.
+pub fn from_derivatives(
+    su: &Vec3,
+    sv: &Vec3,
+    suu: &Vec3,
+    suv: &Vec3,
+    svv: &Vec3,
+) -> Option<PointGeometry> {
+    let Forms {
+        n,
+        e,
+        f,
+        g,
+        l,
+        m,
+        nn,
+        mean,
+        gaussian,
+        k1,
+        k2,
+        disc,
+    } = forms(su, sv, suu, suv, svv)?;
     // Principal directions: (II - k I) (a, b)^T = 0, take the better-conditioned row.
     let dir = |k: f64| -> Vec3 {
         let (a11, a12, a22) = (l - k * e, m - k * f, nn - k * g);

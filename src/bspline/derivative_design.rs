@@ -124,28 +124,6 @@ impl TensorSurface {
 }
 
 impl TensorSurface {
-    /// `S` alone at rows `rows` of the design (`dim` values per row).
-    pub fn values_cached(&self, d: &DerivativeDesign, rows: std::ops::Range<usize>) -> Vec<f64> {
-        let (wu, wv, dim) = (d.p + 1, d.q + 1, self.dim);
-        let mut out = vec![0.0; rows.len() * dim];
-        for (r, acc) in rows.zip(out.chunks_exact_mut(dim)) {
-            let (su, sv) = d.spans[r];
-            let bu = &d.bu[r * 3 * wu..r * 3 * wu + wu];
-            let bv = &d.bv[r * 3 * wv..r * 3 * wv + wv];
-            for (i, &a) in bu.iter().enumerate() {
-                let base = (su - d.p + i) * d.n_v + (sv - d.q);
-                for (j, &b) in bv.iter().enumerate() {
-                    let w = a * b;
-                    let c = &self.c[(base + j) * dim..(base + j + 1) * dim];
-                    for (x, &c) in acc.iter_mut().zip(c) {
-                        *x += w * c;
-                    }
-                }
-            }
-        }
-        out
-    }
-
     /// One row of [`TensorSurface::derivatives_cached`] for a 3-D net, on fixed-size arrays.
     #[inline]
     fn row_dim3(&self, d: &DerivativeDesign, r: usize, row: &mut [f64; 18]) {

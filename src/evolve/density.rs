@@ -354,7 +354,7 @@ impl Evolver {
             use rayon::prelude::*;
             self.patches
                 .par_iter()
-                .map(|p| super::stage::core_geometry(self, p))
+                .map(|p| super::stage::core_geometry(p))
                 .collect()
         };
         for (p, g) in self.patches.iter().zip(per) {

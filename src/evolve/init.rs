@@ -125,6 +125,8 @@ pub fn build_patch(
         factor: None,
         fit_error: 0.0,
         stage_basis: Default::default(),
+        greville_basis: Default::default(),
+        projector: None,
     };
     super::refine::prepare(&mut patch)?;
     patch.fit_error = super::refine::interpolation_error(&patch, &targets);

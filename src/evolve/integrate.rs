@@ -164,6 +164,7 @@ impl Evolver {
                 tol,
                 self.options.solver,
                 self.options.gs_max_iter,
+                !self.options.refit_always,
             );
             self.stats.gauss_seidel_patches += rep.patches_refined;
             self.stats.gauss_seidel_sweeps += rep.sweeps;

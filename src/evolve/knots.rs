@@ -18,8 +18,13 @@ pub const MAX_EXTRA_KNOTS: usize = 2;
 
 /// Greville deviation of a 3-D net and the control point `(i, j)` where it is largest.
 pub fn greville_deviation(p: &EvolvingPatch) -> (f64, usize, usize) {
-    let rows = p.stage_basis.rows();
-    let s = p.surface.values_cached(&p.stage_basis, p.n_core..rows);
+    let mut s = vec![0.0; p.greville_basis.rows() * 3];
+    if p.surface
+        .grid_derivatives(&p.greville_basis, 0, &mut s)
+        .is_err()
+    {
+        return (f64::NAN, 0, 0);
+    }
     let nv = p.surface.tv.n_coef();
     let mut best = (0.0, 0, 0);
     for (k, (x, c)) in s

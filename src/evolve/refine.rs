@@ -32,7 +32,8 @@ const RIDGE: f64 = 1e-10;
 /// normal matrix and the basis where the stages evaluate it. Call after any change of either.
 pub fn prepare(p: &mut EvolvingPatch) -> crate::error::LbResult<()> {
     factorize(p);
-    p.stage_basis = super::stage::stage_basis(p)?;
+    p.projector = None;
+    (p.stage_basis, p.greville_basis) = super::stage::stage_bases(p)?;
     Ok(())
 }
 
@@ -68,18 +69,34 @@ fn direct_solve(p: &mut EvolvingPatch) -> bool {
 }
 
 /// Pull every patch whose interpolation error exceeds its post-fit error by more than `tol`
-/// (absolute length) back to its data.
+/// (absolute length) back to its data. With the direct solver and `cache_projectors`, each patch
+/// keeps its least-squares projection for the next stages ([`super::projector`]).
 pub fn restore(
     points: &[Vec3],
     patches: &mut [EvolvingPatch],
     tol: f64,
     solver: Solver,
     max_sweeps: usize,
+    cache_projectors: bool,
 ) -> RestoreReport {
     let reports: Vec<(bool, u64, f64, f64)> = patches
         .par_iter_mut()
         .with_min_len(8)
         .map(|p| {
+            if solver == Solver::Direct && cache_projectors && p.projector.is_none() {
+                p.projector = super::projector::Projector::new(p);
+            }
+            if let Some(projector) = &p.projector {
+                let threshold = p.fit_error + tol;
+                let r = projector.restore(&mut p.surface.c, points, &p.members, threshold);
+                return match r.after {
+                    Some(after) => {
+                        p.fit_error = after;
+                        (true, 1, r.before, after)
+                    }
+                    None => (false, 0, r.before, p.fit_error),
+                };
+            }
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
             let err = interpolation_error(p, &targets);
             if err <= p.fit_error + tol {

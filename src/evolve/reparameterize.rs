@@ -26,7 +26,7 @@ pub fn reparameterize_where_needed(ev: &mut Evolver) -> LbResult<u64> {
         return Ok(0);
     }
     let opts = ev.options.patch.clone();
-    let (points, this) = (&ev.points, &*ev);
+    let points = &ev.points;
     let rebuilt: Vec<LbResult<Option<super::state::EvolvingPatch>>> = ev
         .patches
         .par_iter()
@@ -34,7 +34,7 @@ pub fn reparameterize_where_needed(ev: &mut Evolver) -> LbResult<u64> {
             if p.fit_error <= bound {
                 return Ok(None);
             }
-            let normals: Vec<Vec3> = core_geometry(this, p)?.iter().map(|g| g.normal).collect();
+            let normals: Vec<Vec3> = core_geometry(p)?.iter().map(|g| g.normal).collect();
             let core = &p.members[..p.n_core];
             let mean = super::redistribute::centroid(
                 &core.iter().map(|&m| points[m as usize]).collect::<Vec<_>>(),

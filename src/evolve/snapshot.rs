@@ -169,6 +169,8 @@ impl Evolver {
                 },
                 radius: s.radius[k],
                 stage_basis: Default::default(),
+                greville_basis: Default::default(),
+                projector: None,
             };
             prepare(&mut p)?;
             patches.push(p);

@@ -1,7 +1,7 @@
 //! The evolving state: the cloud, its patches (each with a 3-D control net over fixed parameters)
 //! and the counters reported to users.
 
-use crate::bspline::{DerivativeDesign, SurfaceDesign, TensorSurface};
+use crate::bspline::{DerivativeDesign, GridDesign, SurfaceDesign, TensorSurface};
 use crate::geometry::Vec3;
 use crate::linalg::NormalEquations;
 use crate::patch::frame::{Frame, ParamMap};
@@ -37,9 +37,14 @@ pub struct EvolvingPatch {
     pub map: ParamMap,
     /// Patch radius at construction (length scale of its tolerances).
     pub radius: f64,
-    /// Basis at the core parameters followed by the Greville grid, where every stage evaluates
-    /// the geometry (rebuilt by [`super::refine::prepare`] whenever knots or members change).
+    /// Bases at the core parameters and on the Greville grid, where every stage evaluates the
+    /// geometry (rebuilt by [`super::refine::prepare`] whenever knots or members change).
     pub stage_basis: DerivativeDesign,
+    pub greville_basis: GridDesign,
+    /// The least-squares projection of the direct solver, built on the first restoration after
+    /// [`super::refine::prepare`] (in-place evolution only; `refit="always"` rebuilds the patches
+    /// every step and solves with the factor).
+    pub projector: Option<super::projector::Projector>,
 }
 
 /// How a control net is pulled back to its data.

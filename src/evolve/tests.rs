@@ -205,7 +205,7 @@ fn profile_step_parts() {
     let c = cpu();
     for _ in 0..reps {
         let mut patches = ev.patches.clone();
-        super::refine::restore(&ev.points, &mut patches, 0.0, ev.options.solver, 200);
+        super::refine::restore(&ev.points, &mut patches, 0.0, ev.options.solver, 200, true);
     }
     let c2 = cpu();
     for _ in 0..reps {
@@ -241,7 +241,14 @@ fn profile_step_parts() {
         }
     }
     let tol = ev.interp_tolerance();
-    let rep = super::refine::restore(&ev.points, &mut ev.patches, tol, ev.options.solver, 200);
+    let rep = super::refine::restore(
+        &ev.points,
+        &mut ev.patches,
+        tol,
+        ev.options.solver,
+        200,
+        true,
+    );
     eprintln!(
         "restore {:.1} ms ({} patches refined)",
         t.elapsed().as_secs_f64() * 1e3,

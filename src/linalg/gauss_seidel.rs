@@ -163,7 +163,7 @@ pub fn weighted_transpose_apply(design: &SurfaceDesign, weights: &[f64], f: &[f6
 /// Visit the non-zeros `(row, column, value)` of a compact design matrix in row order (the
 /// columns of a row are `(span_u - p + a) * n_v + span_v - q + b`, no index arithmetic per entry).
 #[inline]
-fn for_each_entry(design: &SurfaceDesign, mut f: impl FnMut(usize, usize, f64)) {
+pub fn for_each_entry(design: &SurfaceDesign, mut f: impl FnMut(usize, usize, f64)) {
     let (wu, wv) = (design.p + 1, design.q + 1);
     for (r, (&(su, sv), row)) in design
         .spans

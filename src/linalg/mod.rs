@@ -9,10 +9,11 @@ pub mod csr;
 pub mod gauss_seidel;
 pub mod krylov;
 pub mod reduce;
+pub mod small_dense;
 
 pub use csr::CsrMatrix;
 pub use gauss_seidel::{
-    apply_design, gauss_seidel, max_residual_3d, weighted_transpose_apply, NormalEquations,
-    SweepReport,
+    apply_design, for_each_entry, gauss_seidel, max_residual_3d, weighted_transpose_apply,
+    NormalEquations, SweepReport,
 };
 pub use krylov::{bicgstab, conjugate_gradient, SolveReport};

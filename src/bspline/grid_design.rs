@@ -1,0 +1,195 @@
+//! The basis of `S, S_u, S_v, S_uu, S_uv, S_vv` on a tensor grid of parameters `us x vs` (the
+//! Greville grid of a net, paper eq. moving_controlpoints). A grid shares its 1-D factors along
+//! rows and columns, so the net is contracted in `v` once per grid column (for all `u` rows of
+//! the net) and then in `u` per grid point: `nu * |vs| * 3 (q+1)` plus `|us| |vs| * 6 (p+1)`
+//! products instead of `|us| |vs| * 3 (p+1)(q+1)` point by point.
+
+use super::basis::basis_derivatives_at;
+use super::derivative_design::SECOND_ORDER_TERMS;
+use super::knots::KnotVector;
+use super::surface::TensorSurface;
+use crate::error::{LbError, LbResult};
+
+/// Orders `(a, b)` of `d^a/du^a d^b/dv^b` in the order of the output rows.
+const TERMS: [(usize, usize); SECOND_ORDER_TERMS] =
+    [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+
+/// 1-D factors along one grid direction: span and the basis derivatives of orders 0..=2.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct Axis {
+    degree: usize,
+    spans: Vec<usize>,
+    /// `ders[r * 3 (k+1) + a (k+1) + i] = d^a N_{span_r - k + i}(x_r)`.
+    ders: Vec<f64>,
+}
+
+impl Axis {
+    fn new(kv: &KnotVector, x: &[f64], name: &str) -> LbResult<Self> {
+        let k = kv.degree();
+        let w = k + 1;
+        let mut spans = Vec::with_capacity(x.len());
+        let mut ders = vec![0.0; x.len() * 3 * w];
+        for (r, &xr) in x.iter().enumerate() {
+            kv.check_parameter(xr, name, r)?;
+            let span = kv.find_span(xr);
+            spans.push(span);
+            // Orders above the degree stay zero.
+            basis_derivatives_at(
+                kv,
+                span,
+                xr,
+                2.min(k),
+                &mut ders[r * 3 * w..(r + 1) * 3 * w],
+            );
+        }
+        Ok(Axis {
+            degree: k,
+            spans,
+            ders,
+        })
+    }
+
+    fn width(&self) -> usize {
+        self.degree + 1
+    }
+
+    /// Basis derivative of order `a` at grid value `r`, with its first coefficient index.
+    fn factors(&self, r: usize, a: usize) -> (usize, &[f64]) {
+        let w = self.width();
+        let at = r * 3 * w + a * w;
+        (self.spans[r] - self.degree, &self.ders[at..at + w])
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct GridDesign {
+    u: Axis,
+    v: Axis,
+    n_u: usize,
+    n_v: usize,
+}
+
+impl GridDesign {
+    /// Basis factors on the grid `us x vs` (validated against the knot domains).
+    pub fn new(tu: &KnotVector, tv: &KnotVector, us: &[f64], vs: &[f64]) -> LbResult<Self> {
+        Ok(GridDesign {
+            u: Axis::new(tu, us, "u")?,
+            v: Axis::new(tv, vs, "v")?,
+            n_u: tu.n_coef(),
+            n_v: tv.n_coef(),
+        })
+    }
+
+    /// Number of grid points (`|us| * |vs|`), row-major with `v` fastest.
+    pub fn rows(&self) -> usize {
+        self.u.spans.len() * self.v.spans.len()
+    }
+
+    fn fits(&self, s: &TensorSurface) -> bool {
+        s.dim == 3
+            && s.tu.degree() == self.u.degree
+            && s.tv.degree() == self.v.degree
+            && s.tu.n_coef() == self.n_u
+            && s.tv.n_coef() == self.n_v
+    }
+}
+
+impl TensorSurface {
+    /// `S, S_u, S_v, S_uu, S_uv, S_vv` of a 3-D net at every grid point (18 values per point, in
+    /// that order, like [`TensorSurface::derivatives_cached`]); `order = 0` writes `S` alone (3
+    /// values per point).
+    pub fn grid_derivatives(&self, g: &GridDesign, order: usize, out: &mut [f64]) -> LbResult<()> {
+        let terms = if order == 0 { 1 } else { SECOND_ORDER_TERMS };
+        if !g.fits(self) || order > 2 || out.len() != g.rows() * terms * 3 {
+            return Err(LbError::invalid(
+                "design",
+                "the grid design does not match this 3-D surface or the output size",
+            ));
+        }
+        let nv = g.v.spans.len();
+        let bv_orders = if order == 0 { 1 } else { 3 };
+        // tmp[(i * nv + c) * 3 + b] = sum_j d^b N_j(v_c) P_ij: the net contracted in v, per net
+        // row i and grid column c.
+        let mut tmp = vec![[0.0f64; 3]; g.n_u * nv * 3];
+        for c in 0..nv {
+            for b in 0..bv_orders {
+                let (j0, bv) = g.v.factors(c, b);
+                for i in 0..g.n_u {
+                    let row = &self.c[(i * g.n_v + j0) * 3..(i * g.n_v + j0 + bv.len()) * 3];
+                    let mut acc = [0.0; 3];
+                    for (w, p) in bv.iter().zip(row.chunks_exact(3)) {
+                        acc[0] += w * p[0];
+                        acc[1] += w * p[1];
+                        acc[2] += w * p[2];
+                    }
+                    tmp[(i * nv + c) * 3 + b] = acc;
+                }
+            }
+        }
+        for (r, point) in out.chunks_exact_mut(terms * 3).enumerate() {
+            let (ru, c) = (r / nv, r % nv);
+            for (k, &(a, b)) in TERMS.iter().take(terms).enumerate() {
+                let (i0, bu) = g.u.factors(ru, a);
+                let mut acc = [0.0; 3];
+                for (di, w) in bu.iter().enumerate() {
+                    let t = &tmp[((i0 + di) * nv + c) * 3 + b];
+                    acc[0] += w * t[0];
+                    acc[1] += w * t[1];
+                    acc[2] += w * t[2];
+                }
+                point[3 * k..3 * k + 3].copy_from_slice(&acc);
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn grid_derivatives_equal_direct_evaluation() {
+        for (p, q, nu, nv) in [(4, 4, 5, 5), (3, 2, 7, 4), (1, 2, 3, 5), (2, 1, 4, 2)] {
+            let tu = KnotVector::open_uniform(nu, p, 0.0, 1.0).unwrap();
+            let tv = KnotVector::open_uniform(nv, q, 0.0, 1.0).unwrap();
+            let c: Vec<f64> = (0..nu * nv * 3)
+                .map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0)
+                .collect();
+            let s = TensorSurface::new(tu.clone(), tv.clone(), c, 3).unwrap();
+            let us = [0.0, 0.21, 0.5, 0.77, 1.0];
+            let vs = [0.0, 0.33, 0.9, 1.0];
+            let g = GridDesign::new(&tu, &tv, &us, &vs).unwrap();
+            let mut got = vec![0.0; g.rows() * 18];
+            s.grid_derivatives(&g, 2, &mut got).unwrap();
+            let mut values = vec![0.0; g.rows() * 3];
+            s.grid_derivatives(&g, 0, &mut values).unwrap();
+            let (u, v): (Vec<f64>, Vec<f64>) = us
+                .iter()
+                .flat_map(|&a| vs.iter().map(move |&b| (a, b)))
+                .unzip();
+            let want = s.derivatives(&u, &v, 2).unwrap();
+            for (a, b) in got.iter().zip(&want) {
+                assert!(
+                    (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
+                    "{a} vs {b} (p={p}, q={q})"
+                );
+            }
+            for (r, x) in values.chunks_exact(3).enumerate() {
+                assert_eq!(x, &got[r * 18..r * 18 + 3]);
+            }
+        }
+    }
+
+    #[test]
+    fn mismatched_surface_or_buffer_is_an_error() {
+        let tu = KnotVector::open_uniform(5, 4, 0.0, 1.0).unwrap();
+        let g = GridDesign::new(&tu, &tu, &[0.5], &[0.5]).unwrap();
+        let tv = KnotVector::open_uniform(6, 4, 0.0, 1.0).unwrap();
+        let s = TensorSurface::new(tu.clone(), tv, vec![0.0; 5 * 6 * 3], 3).unwrap();
+        assert!(s.grid_derivatives(&g, 2, &mut [0.0; 18]).is_err());
+        let s = TensorSurface::new(tu.clone(), tu.clone(), vec![0.0; 75], 3).unwrap();
+        assert!(s.grid_derivatives(&g, 2, &mut [0.0; 17]).is_err());
+        assert!(GridDesign::new(&tu, &tu, &[1.5], &[0.5]).is_err());
+    }
+}

@@ -1,0 +1,422 @@
+//! Small dense kernels of every stage's net restoration ([`crate::evolve::projector`]): products
+//! with the three coordinate columns of a 3-D net or cloud, and with the tensor design of a
+//! single-element patch (`M[i][(a, b)] = U_a(u_i) V_b(v_i)`) kept as its 1-D factors. Matrices are
+//! stored column by column with rows padded to whole blocks of four and the coordinates as
+//! separate vectors, so that four rows are updated with one vector operation (AVX2 where the CPU
+//! has it: the same operations in the same order, so the results are identical on every machine
+//! and for every thread count). Patches stream through these kernels once per stage, so their
+//! memory footprint is what costs: the factors take `(p+1) + (q+1)` values per point instead of
+//! `(p+1)(q+1)`.
+
+/// Rows rounded up to whole blocks of four.
+pub fn padded(rows: usize) -> usize {
+    rows.div_ceil(4) * 4
+}
+
+macro_rules! kernels {
+    ($($attr:meta)?; $($unsafe_:ident)?) => {
+        /// `y_d -= A x_d` for `d = 0, 1, 2`, with `A` column-major (`a[k * rows + i]`, `rows` a
+        /// multiple of four) and `x_d` of length `a.len() / rows`.
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn sub_mul3(a: &[f64], rows: usize, x: [&[f64]; 3], y: [&mut [f64]; 3]) {
+            let cols = x[0].len();
+            let [y0, y1, y2] = y;
+            for b in (0..rows).step_by(4) {
+                let mut acc = [[0.0f64; 4]; 3];
+                for k in 0..cols {
+                    let col: &[f64; 4] = a[k * rows + b..k * rows + b + 4].try_into().unwrap();
+                    let (x0, x1, x2) = (x[0][k], x[1][k], x[2][k]);
+                    for l in 0..4 {
+                        acc[0][l] += col[l] * x0;
+                        acc[1][l] += col[l] * x1;
+                        acc[2][l] += col[l] * x2;
+                    }
+                }
+                for l in 0..4 {
+                    y0[b + l] -= acc[0][l];
+                    y1[b + l] -= acc[1][l];
+                    y2[b + l] -= acc[2][l];
+                }
+            }
+        }
+
+        /// `r_d -= M c_d` for the tensor design with column-major factors `bu[a * rows + i]`,
+        /// `bv[b * rows + i]`; `c` interleaved `(a * wv + b) * 3 + d` (a 3-D net).
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn sub_tensor_apply(
+            bu: &[f64],
+            bv: &[f64],
+            rows: usize,
+            c: &[f64],
+            r: [&mut [f64]; 3],
+        ) {
+            let (wu, wv) = (bu.len() / rows, bv.len() / rows);
+            let [r0, r1, r2] = r;
+            for blk in (0..rows).step_by(4) {
+                let mut acc = [[0.0f64; 4]; 3];
+                for a in 0..wu {
+                    let mut t = [[0.0f64; 4]; 3];
+                    for b in 0..wv {
+                        let v: &[f64; 4] = bv[b * rows + blk..b * rows + blk + 4].try_into().unwrap();
+                        let cc: &[f64; 3] = c[(a * wv + b) * 3..(a * wv + b) * 3 + 3].try_into().unwrap();
+                        for l in 0..4 {
+                            t[0][l] += v[l] * cc[0];
+                            t[1][l] += v[l] * cc[1];
+                            t[2][l] += v[l] * cc[2];
+                        }
+                    }
+                    let u: &[f64; 4] = bu[a * rows + blk..a * rows + blk + 4].try_into().unwrap();
+                    for l in 0..4 {
+                        acc[0][l] += u[l] * t[0][l];
+                        acc[1][l] += u[l] * t[1][l];
+                        acc[2][l] += u[l] * t[2][l];
+                    }
+                }
+                for l in 0..4 {
+                    r0[blk + l] -= acc[0][l];
+                    r1[blk + l] -= acc[1][l];
+                    r2[blk + l] -= acc[2][l];
+                }
+            }
+        }
+
+        /// `out[(a * wv + b) * 3 + d] = sum_i U_a(u_i) V_b(v_i) w_i r_d[i]` (`M^T W r`, interleaved
+        /// like a net), partial sums per lane of four rows then added lane by lane.
+        $(#[$attr])?
+        pub(super) $($unsafe_)? fn tensor_transpose_apply(
+            bu: &[f64],
+            bv: &[f64],
+            rows: usize,
+            w: &[f64],
+            r: [&[f64]; 3],
+            out: &mut [f64],
+        ) {
+            let (wu, wv) = (bu.len() / rows, bv.len() / rows);
+            let mut lanes = [[[0.0f64; 4]; 3]; MAX_TERMS];
+            for blk in (0..rows).step_by(4) {
+                let wt: &[f64; 4] = w[blk..blk + 4].try_into().unwrap();
+                let mut wr = [[0.0f64; 4]; 3];
+                for d in 0..3 {
+                    let rd: &[f64; 4] = r[d][blk..blk + 4].try_into().unwrap();
+                    for l in 0..4 {
+                        wr[d][l] = wt[l] * rd[l];
+                    }
+                }
+                for a in 0..wu {
+                    let u: &[f64; 4] = bu[a * rows + blk..a * rows + blk + 4].try_into().unwrap();
+                    let mut g = [[0.0f64; 4]; 3];
+                    for d in 0..3 {
+                        for l in 0..4 {
+                            g[d][l] = u[l] * wr[d][l];
+                        }
+                    }
+                    for b in 0..wv {
+                        let v: &[f64; 4] = bv[b * rows + blk..b * rows + blk + 4].try_into().unwrap();
+                        let acc = &mut lanes[a * wv + b];
+                        for d in 0..3 {
+                            for l in 0..4 {
+                                acc[d][l] += g[d][l] * v[l];
+                            }
+                        }
+                    }
+                }
+            }
+            for (k, acc) in lanes.iter().take(wu * wv).enumerate() {
+                for d in 0..3 {
+                    out[k * 3 + d] = (acc[d][0] + acc[d][1]) + (acc[d][2] + acc[d][3]);
+                }
+            }
+        }
+    };
+}
+
+/// Most tensor terms a kernel handles: `(MAX_DEGREE + 1)^2`.
+pub const MAX_TERMS: usize = (crate::bspline::MAX_DEGREE + 1) * (crate::bspline::MAX_DEGREE + 1);
+
+mod generic {
+    use super::MAX_TERMS;
+    kernels!(;);
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(dead_code)] // the macro's builds of the two kernels written with intrinsics below
+mod avx2 {
+    use super::MAX_TERMS;
+    kernels!(target_feature(enable = "avx2"); unsafe);
+    pub(super) use super::intrinsics::{sub_mul3_x, sub_tensor_apply_x};
+}
+
+/// Hand-written AVX2 builds of the two hottest kernels (the compiler spills the generic ones'
+/// accumulators): the same multiplications and additions in the same order as [`generic`], so
+/// the results are the same bits.
+#[cfg(target_arch = "x86_64")]
+mod intrinsics {
+    use std::arch::x86_64::*;
+
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn sub_tensor_apply_x(
+        bu: &[f64],
+        bv: &[f64],
+        rows: usize,
+        c: &[f64],
+        r: [&mut [f64]; 3],
+    ) {
+        let (wu, wv) = (bu.len() / rows, bv.len() / rows);
+        let [r0, r1, r2] = r;
+        let (bu, bv, c) = (bu.as_ptr(), bv.as_ptr(), c.as_ptr());
+        for blk in (0..rows).step_by(4) {
+            let (mut a0, mut a1, mut a2) = (
+                _mm256_setzero_pd(),
+                _mm256_setzero_pd(),
+                _mm256_setzero_pd(),
+            );
+            for a in 0..wu {
+                let (mut t0, mut t1, mut t2) = (
+                    _mm256_setzero_pd(),
+                    _mm256_setzero_pd(),
+                    _mm256_setzero_pd(),
+                );
+                for b in 0..wv {
+                    let v = _mm256_loadu_pd(bv.add(b * rows + blk));
+                    let cc = c.add((a * wv + b) * 3);
+                    t0 = _mm256_add_pd(t0, _mm256_mul_pd(v, _mm256_set1_pd(*cc)));
+                    t1 = _mm256_add_pd(t1, _mm256_mul_pd(v, _mm256_set1_pd(*cc.add(1))));
+                    t2 = _mm256_add_pd(t2, _mm256_mul_pd(v, _mm256_set1_pd(*cc.add(2))));
+                }
+                let u = _mm256_loadu_pd(bu.add(a * rows + blk));
+                a0 = _mm256_add_pd(a0, _mm256_mul_pd(u, t0));
+                a1 = _mm256_add_pd(a1, _mm256_mul_pd(u, t1));
+                a2 = _mm256_add_pd(a2, _mm256_mul_pd(u, t2));
+            }
+            for (y, acc) in [(&mut *r0, a0), (&mut *r1, a1), (&mut *r2, a2)] {
+                let at = y.as_mut_ptr().add(blk);
+                _mm256_storeu_pd(at, _mm256_sub_pd(_mm256_loadu_pd(at), acc));
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    pub(crate) unsafe fn sub_mul3_x(a: &[f64], rows: usize, x: [&[f64]; 3], y: [&mut [f64]; 3]) {
+        let cols = x[0].len();
+        let [y0, y1, y2] = y;
+        let (a, x0, x1, x2) = (a.as_ptr(), x[0].as_ptr(), x[1].as_ptr(), x[2].as_ptr());
+        for b in (0..rows).step_by(4) {
+            let (mut s0, mut s1, mut s2) = (
+                _mm256_setzero_pd(),
+                _mm256_setzero_pd(),
+                _mm256_setzero_pd(),
+            );
+            for k in 0..cols {
+                let col = _mm256_loadu_pd(a.add(k * rows + b));
+                s0 = _mm256_add_pd(s0, _mm256_mul_pd(col, _mm256_set1_pd(*x0.add(k))));
+                s1 = _mm256_add_pd(s1, _mm256_mul_pd(col, _mm256_set1_pd(*x1.add(k))));
+                s2 = _mm256_add_pd(s2, _mm256_mul_pd(col, _mm256_set1_pd(*x2.add(k))));
+            }
+            for (y, acc) in [(&mut *y0, s0), (&mut *y1, s1), (&mut *y2, s2)] {
+                let at = y.as_mut_ptr().add(b);
+                _mm256_storeu_pd(at, _mm256_sub_pd(_mm256_loadu_pd(at), acc));
+            }
+        }
+    }
+}
+
+/// Run the AVX2 build of a kernel where the CPU has it, the baseline build elsewhere.
+macro_rules! dispatch {
+    ($f:ident($($a:expr),*)) => {
+        dispatch!($f($($a),*) else $f)
+    };
+    ($f:ident($($a:expr),*) else $g:ident) => {{
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above); the kernels index within
+                // the lengths asserted by their callers.
+                unsafe { avx2::$f($($a),*) }
+            } else {
+                generic::$g($($a),*)
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            generic::$g($($a),*)
+        }
+    }};
+}
+
+/// `y_d -= A x_d` for the three coordinates (see the module doc for the layout).
+pub fn sub_mul3(a: &[f64], rows: usize, x: [&[f64]; 3], y: [&mut [f64]; 3]) {
+    assert!(rows % 4 == 0 && x.iter().all(|v| a.len() == rows * v.len()));
+    assert!(y.iter().all(|v| v.len() == rows));
+    dispatch!(sub_mul3_x(a, rows, x, y) else sub_mul3)
+}
+
+/// Checks shared by the tensor kernels: factor tables of whole row blocks, at most
+/// [`MAX_TERMS`] terms, a net of `(p+1)(q+1)` 3-D points.
+fn check_tensor(bu: &[f64], bv: &[f64], rows: usize, net: usize) {
+    assert!(rows % 4 == 0 && rows > 0 && bu.len() % rows == 0 && bv.len() % rows == 0);
+    let terms = (bu.len() / rows) * (bv.len() / rows);
+    assert!(terms <= MAX_TERMS && net == 3 * terms);
+}
+
+/// `r_d -= M c_d` for a single-element tensor design given by its column-major factors.
+pub fn sub_tensor_apply(bu: &[f64], bv: &[f64], rows: usize, c: &[f64], r: [&mut [f64]; 3]) {
+    check_tensor(bu, bv, rows, c.len());
+    assert!(r.iter().all(|v| v.len() == rows));
+    dispatch!(sub_tensor_apply_x(bu, bv, rows, c, r) else sub_tensor_apply)
+}
+
+/// `M^T W r` for a single-element tensor design, interleaved like a 3-D net.
+pub fn tensor_transpose_apply(
+    bu: &[f64],
+    bv: &[f64],
+    rows: usize,
+    w: &[f64],
+    r: [&[f64]; 3],
+    out: &mut [f64],
+) {
+    check_tensor(bu, bv, rows, out.len());
+    assert!(w.len() == rows && r.iter().all(|v| v.len() == rows));
+    dispatch!(tensor_transpose_apply(bu, bv, rows, w, r, out))
+}
+
+/// Largest `sqrt(y0^2 + y1^2 + y2^2)` over the first `n` rows; a NaN anywhere gives NaN.
+pub fn max_norm3(y: [&[f64]; 3], n: usize) -> f64 {
+    let mut worst: f64 = 0.0;
+    for i in 0..n {
+        let d2 = y[0][i] * y[0][i] + y[1][i] * y[1][i] + y[2][i] * y[2][i];
+        if !(d2 <= worst) {
+            worst = d2;
+        }
+    }
+    worst.sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_a_plain_product() {
+        let (m, n) = (7, 5);
+        let rows = padded(m);
+        let a_of = |i: usize, k: usize| ((i * 31 + k * 17) % 13) as f64 / 7.0 - 0.9;
+        let mut a = vec![0.0; rows * n];
+        for k in 0..n {
+            for i in 0..m {
+                a[k * rows + i] = a_of(i, k);
+            }
+        }
+        let x: Vec<Vec<f64>> = (0..3)
+            .map(|d| (0..n).map(|k| (k + d) as f64 * 0.3 - 1.0).collect())
+            .collect();
+        let mut y: Vec<Vec<f64>> = (0..3).map(|d| vec![d as f64; rows]).collect();
+        let [y0, y1, y2] = &mut y[..] else {
+            unreachable!()
+        };
+        sub_mul3(&a, rows, [&x[0], &x[1], &x[2]], [y0, y1, y2]);
+        for d in 0..3 {
+            for i in 0..rows {
+                let want = if i < m {
+                    d as f64 - (0..n).map(|k| a_of(i, k) * x[d][k]).sum::<f64>()
+                } else {
+                    d as f64
+                };
+                assert!((y[d][i] - want).abs() < 1e-13, "{} vs {want}", y[d][i]);
+            }
+        }
+        assert_eq!(max_norm3([&y[0], &y[1], &y[2]], 0), 0.0);
+        let nan = vec![f64::NAN; rows];
+        assert!(max_norm3([&y[0], &nan, &y[2]], 2).is_nan());
+    }
+
+    #[test]
+    fn tensor_kernels_match_the_dense_design() {
+        let (m, wu, wv) = (9, 3, 4);
+        let rows = padded(m);
+        let mut bu = vec![0.0; wu * rows];
+        let mut bv = vec![0.0; wv * rows];
+        for i in 0..m {
+            for a in 0..wu {
+                bu[a * rows + i] = ((i * 7 + a * 3) % 11) as f64 / 5.0 - 1.0;
+            }
+            for b in 0..wv {
+                bv[b * rows + i] = ((i * 5 + b * 13) % 9) as f64 / 4.0 - 1.0;
+            }
+        }
+        let dense = |i: usize, k: usize| bu[(k / wv) * rows + i] * bv[(k % wv) * rows + i];
+        let c: Vec<f64> = (0..wu * wv * 3)
+            .map(|j| (j % 7) as f64 * 0.25 - 0.6)
+            .collect();
+        let mut r: Vec<Vec<f64>> = (0..3).map(|_| vec![0.0; rows]).collect();
+        {
+            let [r0, r1, r2] = &mut r[..] else {
+                unreachable!()
+            };
+            sub_tensor_apply(&bu, &bv, rows, &c, [r0, r1, r2]);
+        }
+        for d in 0..3 {
+            for i in 0..m {
+                let want: f64 = -(0..wu * wv)
+                    .map(|k| dense(i, k) * c[k * 3 + d])
+                    .sum::<f64>();
+                assert!((r[d][i] - want).abs() < 1e-13);
+            }
+        }
+        let w: Vec<f64> = (0..rows)
+            .map(|i| if i < m { 0.5 + i as f64 * 0.1 } else { 0.0 })
+            .collect();
+        let mut out = vec![0.0; wu * wv * 3];
+        tensor_transpose_apply(&bu, &bv, rows, &w, [&r[0], &r[1], &r[2]], &mut out);
+        for k in 0..wu * wv {
+            for d in 0..3 {
+                let want: f64 = (0..m).map(|i| dense(i, k) * w[i] * r[d][i]).sum();
+                assert!((out[k * 3 + d] - want).abs() < 1e-12);
+            }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn intrinsics_give_the_generic_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let (rows, wu, wv, cols) = (12, 5, 5, 7);
+        let f = |i: usize| ((i * 7919) % 1013) as f64 / 317.0 - 1.3;
+        let bu: Vec<f64> = (0..wu * rows).map(f).collect();
+        let bv: Vec<f64> = (0..wv * rows).map(|i| f(i + 5)).collect();
+        let c: Vec<f64> = (0..wu * wv * 3).map(|i| f(i + 11)).collect();
+        let mut got: Vec<Vec<f64>> = (0..3)
+            .map(|d| (0..rows).map(|i| f(i + d)).collect())
+            .collect();
+        let mut want = got.clone();
+        {
+            let [g0, g1, g2] = &mut got[..] else {
+                unreachable!()
+            };
+            let [w0, w1, w2] = &mut want[..] else {
+                unreachable!()
+            };
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { intrinsics::sub_tensor_apply_x(&bu, &bv, rows, &c, [g0, g1, g2]) };
+            generic::sub_tensor_apply(&bu, &bv, rows, &c, [w0, w1, w2]);
+        }
+        assert_eq!(got, want);
+        let a: Vec<f64> = (0..rows * cols).map(|i| f(i + 3)).collect();
+        let x: Vec<Vec<f64>> = (0..3)
+            .map(|d| (0..cols).map(|k| f(k * 3 + d)).collect())
+            .collect();
+        {
+            let [g0, g1, g2] = &mut got[..] else {
+                unreachable!()
+            };
+            let [w0, w1, w2] = &mut want[..] else {
+                unreachable!()
+            };
+            // SAFETY: as above.
+            unsafe { intrinsics::sub_mul3_x(&a, rows, [&x[0], &x[1], &x[2]], [g0, g1, g2]) };
+            generic::sub_mul3(&a, rows, [&x[0], &x[1], &x[2]], [w0, w1, w2]);
+        }
+        assert_eq!(got, want);
+    }
+}
