@@ -44,6 +44,43 @@ pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
         .collect()
 }
 
+/// Nearest neighbour of every point among its core patch's members (section 3.6's per-core
+/// density measure): the cloud's nearest neighbour whenever that lies in the patch, which it does
+/// for points inside their patch's member ball (a test checks every point of evolved clouds); a
+/// few contiguous distances per point instead of a kd-tree over the whole cloud every step.
+pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
+    let per: Vec<Vec<(f64, u32)>> = ev
+        .patches
+        .par_iter()
+        .with_min_len(8)
+        .map(|p| {
+            let members: Vec<Vec3> = p.members.iter().map(|&m| ev.points[m as usize]).collect();
+            members[..p.n_core]
+                .iter()
+                .enumerate()
+                .map(|(a, x)| {
+                    let mut best = (f64::INFINITY, p.members[a]);
+                    for (b, y) in members.iter().enumerate() {
+                        let d2 =
+                            (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
+                        if b != a && d2 < best.0 {
+                            best = (d2, p.members[b]);
+                        }
+                    }
+                    (best.0.sqrt(), best.1)
+                })
+                .collect()
+        })
+        .collect();
+    let mut out = vec![(f64::INFINITY, 0); ev.points.len()];
+    for (p, near) in ev.patches.iter().zip(per) {
+        for (&m, d) in p.members[..p.n_core].iter().zip(near) {
+            out[m as usize] = d;
+        }
+    }
+    out
+}
+
 fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
     nearest(points).into_iter().map(|(d, _)| d).collect()
 }
@@ -53,7 +90,7 @@ pub fn control(ev: &mut Evolver) -> LbResult<()> {
     if ev.options.density.is_none() && ev.options.stability <= 0.0 {
         return Ok(());
     }
-    let near = nearest(&ev.points);
+    let near = nearest_in_patches(ev);
     ev.current_spacing = near.iter().map(|&(d, _)| d).sum::<f64>() / near.len().max(1) as f64;
     let Some((lo, hi)) = ev.options.density else {
         return Ok(());
@@ -372,6 +409,32 @@ mod tests {
     use super::super::tests::{fibonacci_sphere, options, radius_stats};
     use super::*;
 
+    /// The per-patch nearest neighbours are the cloud's on an unevenly sampled ellipsoid, at
+    /// construction and after mean curvature flow has moved it.
+    #[test]
+    fn nearest_in_patches_matches_the_global_search() {
+        let mut o = options(2e-4, Integrator::Euler);
+        o.patch.core_size = 4;
+        o.patch.overlap = 34;
+        o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+        o.deviation_tol = f64::INFINITY;
+        let cloud = fibonacci_sphere(2500, 1.0)
+            .into_iter()
+            .map(|p| [2.0 * p[0], p[1], 1.5 * p[2]])
+            .collect();
+        let mut ev = Evolver::new(cloud, o).unwrap();
+        let law = super::super::law::Law::MeanCurvature { scale: 1.0 };
+        for round in 0..2 {
+            let (global, local) = (nearest(&ev.points), nearest_in_patches(&ev));
+            for (i, (a, b)) in global.iter().zip(&local).enumerate() {
+                assert!(a.0 == b.0, "round {round}, point {i}: {a:?} vs {b:?}");
+            }
+            for _ in 0..20 {
+                ev.step(&law, None).unwrap();
+            }
+        }
+    }
+
     /// A sphere shrunk below `d_min` everywhere (the uniform-shrink case of mean curvature flow):
     /// thinning, relaxation and re-patching keep every point on the sphere and even the spacing.
     #[test]
@@ -418,5 +481,13 @@ mod tests {
         assert!(spread < 1e-5, "spread {spread}");
         let near = nearest(&ev.points);
         assert!(near.iter().all(|&(d, _)| d >= 0.7 * ev.spacing * 0.9));
+        // The per-patch search finds every point's nearest neighbour in the cloud.
+        let local = nearest_in_patches(&ev);
+        for (i, (a, b)) in near.iter().zip(&local).enumerate() {
+            assert!(
+                (a.0 - b.0).abs() <= 1e-15 * a.0,
+                "point {i}: {a:?} vs {b:?}"
+            );
+        }
     }
 }
