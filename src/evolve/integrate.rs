@@ -5,7 +5,7 @@
 use super::density;
 use super::law::{ExternalLaw, Law};
 use super::refine::restore;
-use super::stage::velocities;
+use super::stage::{move_nets, velocities, Nets};
 use super::state::Evolver;
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
@@ -13,7 +13,7 @@ use crate::geometry::Vec3;
 /// The parts of the state that a step changes in place.
 struct Moving {
     points: Vec<Vec3>,
-    nets: Vec<Vec<f64>>,
+    nets: Nets,
     fit_errors: Vec<f64>,
     stats: super::state::Stats,
     time: f64,
@@ -24,7 +24,7 @@ impl Moving {
     fn save(ev: &Evolver) -> Self {
         Moving {
             points: ev.points.clone(),
-            nets: ev.patches.iter().map(|p| p.surface.c.clone()).collect(),
+            nets: Nets::save(&ev.patches),
             fit_errors: ev.patches.iter().map(|p| p.fit_error).collect(),
             stats: ev.stats.clone(),
             time: ev.time,
@@ -34,8 +34,8 @@ impl Moving {
 
     fn restore(self, ev: &mut Evolver) {
         ev.points = self.points;
-        for ((p, c), e) in ev.patches.iter_mut().zip(self.nets).zip(self.fit_errors) {
-            p.surface.c = c;
+        self.nets.restore(&mut ev.patches);
+        for (p, e) in ev.patches.iter_mut().zip(self.fit_errors) {
             p.fit_error = e;
         }
         ev.stats = self.stats;
@@ -138,23 +138,46 @@ impl Evolver {
         time0: f64,
         dt: f64,
     ) -> LbResult<()> {
-        let x0: Vec<Vec3> = self.points.clone();
-        let c0: Vec<Vec<f64>> = self.patches.iter().map(|p| p.surface.c.clone()).collect();
+        let stages = self.options.integrator.stages();
+        // The stage's start is needed only by stages that combine it with the current state.
+        let multi = stages.iter().any(|&(a, _)| a != 0.0);
+        let x0: Vec<Vec3> = if multi {
+            self.points.clone()
+        } else {
+            Vec::new()
+        };
+        let c0 = multi.then(|| Nets::save(&self.patches));
         let stage_times = match self.options.integrator {
             Integrator::Euler => [0.0, 0.0, 0.0],
             Integrator::Ssprk3 => [0.0, 1.0, 0.5],
         };
-        for (s, &(a, b)) in self.options.integrator.stages().iter().enumerate() {
+        for (s, &(a, b)) in stages.iter().enumerate() {
             self.time = time0 + stage_times[s] * dt;
-            let vel = velocities(self, law, external.as_deref_mut())?;
-            for (i, x) in self.points.iter_mut().enumerate() {
-                for d in 0..3 {
-                    x[d] = a * x0[i][d] + b * (x[d] + dt * vel.points[i][d]);
+            let from = |i: usize, d: usize| if multi { a * x0[i][d] } else { 0.0 };
+            match (law, external.as_deref_mut()) {
+                (Law::External, Some(callback)) => {
+                    let vel = velocities(self, callback)?;
+                    for (i, x) in self.points.iter_mut().enumerate() {
+                        for d in 0..3 {
+                            x[d] = from(i, d) + b * (x[d] + dt * vel.points[i][d]);
+                        }
+                    }
+                    for (k, p) in self.patches.iter_mut().enumerate() {
+                        let c0 = c0.as_ref().map(|n| n.net(k));
+                        for (j, c) in p.surface.c.iter_mut().enumerate() {
+                            let start = c0.map_or(0.0, |c0| a * c0[j]);
+                            *c = start + b * (*c + dt * vel.controls[k][j]);
+                        }
+                    }
                 }
-            }
-            for (k, p) in self.patches.iter_mut().enumerate() {
-                for (j, c) in p.surface.c.iter_mut().enumerate() {
-                    *c = a * c0[k][j] + b * (*c + dt * vel.controls[k][j]);
+                _ => {
+                    let geometry = move_nets(self, law, c0.as_ref(), (a, b, dt))?;
+                    for (i, (x, g)) in self.points.iter_mut().zip(&geometry).enumerate() {
+                        let v = law.velocity(x, g);
+                        for d in 0..3 {
+                            x[d] = from(i, d) + b * (x[d] + dt * v[d]);
+                        }
+                    }
                 }
             }
             let tol = self.interp_tolerance();

@@ -83,19 +83,22 @@ impl Projector {
     }
 
     /// Measure the interpolation error of `net` against the members' `points`; above `threshold`
-    /// move the net to its least-squares fit and measure again.
+    /// move the net to its least-squares fit and measure again. `scratch` is reused storage.
     pub fn restore(
         &self,
         net: &mut [f64],
         points: &[Vec3],
         members: &[u32],
         threshold: f64,
+        scratch: &mut Vec<f64>,
     ) -> Restoration {
         let (rows, cols, n) = (self.rows, self.cols, self.n);
         let (bu, bv) = (&self.bu[..], &self.bv[..]);
-        let mut buf = vec![0.0; 3 * rows + 3 * cols + 3 * n];
-        let (r, rest) = buf.split_at_mut(3 * rows);
-        let (delta, rhs) = rest.split_at_mut(3 * cols);
+        scratch.clear();
+        scratch.resize(3 * rows + 6 * cols + 3 * n, 0.0);
+        let (r, rest) = scratch.split_at_mut(3 * rows);
+        let (delta, rest) = rest.split_at_mut(3 * cols);
+        let (rhs_soa, rhs) = rest.split_at_mut(3 * cols);
         let [r0, r1, r2] = split3(r);
         for (i, &m) in members.iter().enumerate() {
             let x = points[m as usize];
@@ -111,15 +114,13 @@ impl Projector {
         }
         tensor_transpose_apply(bu, bv, rows, &self.weights, [r0, r1, r2], rhs);
         let [d0, d1, d2] = split3(delta);
-        let (b0, b1, b2): (Vec<f64>, Vec<f64>, Vec<f64>) =
-            rhs.chunks_exact(3).map(|b| (b[0], b[1], b[2])).collect();
+        let [b0, b1, b2] = split3(rhs_soa);
+        for (k, b) in rhs.chunks_exact(3).enumerate() {
+            (b0[k], b1[k], b2[k]) = (b[0], b[1], b[2]);
+        }
         // delta = -(0 - A^-1 rhs)
-        sub_mul3(
-            &self.inverse,
-            cols,
-            [&b0, &b1, &b2],
-            [&mut *d0, &mut *d1, &mut *d2],
-        );
+        let b = [&b0[..n], &b1[..n], &b2[..n]];
+        sub_mul3(&self.inverse, cols, b, [&mut *d0, &mut *d1, &mut *d2]);
         for (k, (p, q)) in net
             .chunks_exact_mut(3)
             .zip(rhs.chunks_exact_mut(3))

@@ -82,13 +82,13 @@ pub fn restore(
     let reports: Vec<(bool, u64, f64, f64)> = patches
         .par_iter_mut()
         .with_min_len(8)
-        .map(|p| {
+        .map_init(Vec::new, |scratch, p| {
             if solver == Solver::Direct && cache_projectors && p.projector.is_none() {
                 p.projector = super::projector::Projector::new(p);
             }
             if let Some(projector) = &p.projector {
                 let threshold = p.fit_error + tol;
-                let r = projector.restore(&mut p.surface.c, points, &p.members, threshold);
+                let r = projector.restore(&mut p.surface.c, points, &p.members, threshold, scratch);
                 return match r.after {
                     Some(after) => {
                         p.fit_error = after;

@@ -93,87 +93,139 @@ pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
         .collect()
 }
 
-/// Core geometry and control-point velocities of one patch under a closed-form law.
-fn patch_velocities(p: &EvolvingPatch, law: &Law) -> LbResult<(Vec<PointGeometry>, Vec<f64>)> {
-    let core = core_geometry(p)?;
-    let controls = if law.is_spatial() {
-        p.surface
-            .c
-            .chunks_exact(3)
-            .flat_map(|c| law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN))
-            .collect()
-    } else {
-        // Eq. moving_controlpoints: the velocity at the Greville point of each control point.
-        greville_derivatives(p)?
-            .chunks_exact(18)
-            .flat_map(|row| {
-                let g = oriented(p, row, curvatures_from_derivatives);
-                law.velocity(&[row[0], row[1], row[2]], &g)
-            })
-            .collect()
-    };
-    Ok((core, controls))
+/// Control nets of all patches in one buffer (the start of a multi-stage step, or the state to
+/// fall back to): one allocation instead of one per patch.
+#[derive(Debug, Clone, Default)]
+pub struct Nets {
+    values: Vec<f64>,
+    offsets: Vec<usize>,
+}
+
+impl Nets {
+    pub fn save(patches: &[EvolvingPatch]) -> Self {
+        let mut offsets = Vec::with_capacity(patches.len() + 1);
+        offsets.push(0);
+        for p in patches {
+            offsets.push(offsets.last().unwrap() + p.surface.c.len());
+        }
+        let mut values = Vec::with_capacity(*offsets.last().unwrap());
+        for p in patches {
+            values.extend_from_slice(&p.surface.c);
+        }
+        Nets { values, offsets }
+    }
+
+    pub fn net(&self, k: usize) -> &[f64] {
+        &self.values[self.offsets[k]..self.offsets[k + 1]]
+    }
+
+    pub fn restore(&self, patches: &mut [EvolvingPatch]) {
+        for (k, p) in patches.iter_mut().enumerate() {
+            p.surface.c.copy_from_slice(self.net(k));
+        }
+    }
+}
+
+/// A closed-form law's stage, fused per patch: the geometry at the core points from the net as
+/// it is, then the net moved to `a c0 + b (c + dt V)` with `V` the law at the Greville point of
+/// each control point (eq. moving_controlpoints; at the control point itself for rigid
+/// motions), `c0` the stage's start (`None` when `a = 0`). Returns every point's core geometry.
+pub fn move_nets(
+    ev: &mut Evolver,
+    law: &Law,
+    start: Option<&Nets>,
+    (a, b, dt): (f64, f64, f64),
+) -> LbResult<Vec<PointGeometry>> {
+    let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
+    let mut cores = vec![PointGeometry::NAN; total];
+    let mut slots = Vec::with_capacity(ev.patches.len());
+    let mut rest = &mut cores[..];
+    for p in &ev.patches {
+        let (slot, tail) = rest.split_at_mut(p.n_core);
+        slots.push(slot);
+        rest = tail;
+    }
+    ev.patches
+        .par_iter_mut()
+        .zip(slots)
+        .enumerate()
+        .with_min_len(8)
+        .map_init(
+            Vec::new,
+            |buf: &mut Vec<f64>, (k, (p, slot))| -> LbResult<()> {
+                buf.resize(p.stage_basis.rows().max(p.greville_basis.rows()) * 18, 0.0);
+                let d = &mut buf[..p.stage_basis.rows() * 18];
+                p.surface.derivatives_cached(&p.stage_basis, d)?;
+                for (g, row) in slot.iter_mut().zip(d.chunks_exact(18)) {
+                    *g = oriented(p, row, from_derivatives);
+                }
+                let c0 = start.map(|n| n.net(k));
+                let step = |j: usize, c: &mut f64, v: f64| {
+                    let from = c0.map_or(0.0, |c0| a * c0[j]);
+                    *c = from + b * (*c + dt * v);
+                };
+                if law.is_spatial() {
+                    for (i, c) in p.surface.c.chunks_exact_mut(3).enumerate() {
+                        let v = law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN);
+                        for d in 0..3 {
+                            step(3 * i + d, &mut c[d], v[d]);
+                        }
+                    }
+                    return Ok(());
+                }
+                let d = &mut buf[..p.greville_basis.rows() * 18];
+                p.surface.grid_derivatives(&p.greville_basis, 2, d)?;
+                for (i, row) in d.chunks_exact(18).enumerate() {
+                    let g = oriented(p, row, curvatures_from_derivatives);
+                    let v = law.velocity(&[row[0], row[1], row[2]], &g);
+                    for (dim, &vd) in v.iter().enumerate() {
+                        step(3 * i + dim, &mut p.surface.c[3 * i + dim], vd);
+                    }
+                }
+                Ok(())
+            },
+        )
+        .collect::<LbResult<()>>()?;
+    let mut geometry = vec![PointGeometry::NAN; ev.points.len()];
+    let mut at = 0;
+    for p in &ev.patches {
+        for (&m, g) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
+            geometry[m as usize] = *g;
+        }
+        at += p.n_core;
+    }
+    degenerate(ev, &geometry)?;
+    Ok(geometry)
+}
+
+/// A clear error at the first point whose geometry is not finite.
+fn degenerate(ev: &Evolver, geometry: &[PointGeometry]) -> LbResult<()> {
+    match geometry.iter().position(|g| !g.mean.is_finite()) {
+        Some(i) => Err(LbError::Numerical(format!(
+            "the surface is degenerate at point {i} (patch {}): its normal or curvature is not finite",
+            ev.core_of[i]
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// Velocities of the data points and of every patch's control points (flattened like `c`).
 pub struct StageVelocity {
     pub points: Vec<Vec3>,
     pub controls: Vec<Vec<f64>>,
-    pub geometry: Vec<PointGeometry>,
 }
 
-/// Evaluate the law on the current state.
-pub fn velocities(
-    ev: &Evolver,
-    law: &Law,
-    external: Option<&mut ExternalLaw<'_>>,
-) -> LbResult<StageVelocity> {
+/// Evaluate an external (callback) law on the current state.
+pub fn velocities(ev: &Evolver, callback: &mut ExternalLaw<'_>) -> LbResult<StageVelocity> {
     let n = ev.points.len();
     let mut geometry = vec![PointGeometry::NAN; n];
-    let scatter = |geometry: &mut [PointGeometry], p: &EvolvingPatch, core: &[PointGeometry]| {
-        for (&m, g) in p.members[..p.n_core].iter().zip(core) {
-            geometry[m as usize] = *g;
-        }
-    };
-    let degenerate = |geometry: &[PointGeometry]| -> LbResult<()> {
-        match geometry.iter().position(|g| !g.mean.is_finite()) {
-            Some(i) => Err(LbError::Numerical(format!(
-                "the surface is degenerate at point {i} (patch {}): its normal or curvature is not finite",
-                ev.core_of[i]
-            ))),
-            None => Ok(()),
-        }
-    };
-    let (Law::External, Some(callback)) = (law, external) else {
-        let per: Vec<(Vec<PointGeometry>, Vec<f64>)> = ev
-            .patches
-            .par_iter()
-            .with_min_len(8)
-            .map(|p| patch_velocities(p, law))
-            .collect::<LbResult<_>>()?;
-        let mut controls = Vec::with_capacity(per.len());
-        for (p, (core, c)) in ev.patches.iter().zip(per) {
-            scatter(&mut geometry, p, &core);
-            controls.push(c);
-        }
-        degenerate(&geometry)?;
-        let points = ev
-            .points
-            .iter()
-            .zip(&geometry)
-            .map(|(x, g)| law.velocity(x, g))
-            .collect();
-        return Ok(StageVelocity {
-            points,
-            controls,
-            geometry,
-        });
-    };
     let stages = evaluate(ev)?;
     for (p, s) in ev.patches.iter().zip(&stages) {
-        scatter(&mut geometry, p, &s.core);
+        for (&m, g) in p.members[..p.n_core].iter().zip(&s.core) {
+            geometry[m as usize] = *g;
+        }
     }
-    degenerate(&geometry)?;
+    degenerate(ev, &geometry)?;
     let mut sg = StageGeometry {
         n_points: n,
         ..Default::default()
@@ -220,9 +272,5 @@ pub fn velocities(
         );
         at += g;
     }
-    Ok(StageVelocity {
-        points,
-        controls,
-        geometry,
-    })
+    Ok(StageVelocity { points, controls })
 }

@@ -232,14 +232,18 @@ fn profile_step_parts() {
         (cpu() - c) / reps as f64
     );
     let t = std::time::Instant::now();
-    let vel = super::stage::velocities(&ev, &law, None).unwrap();
-    eprintln!("velocities {:.1} ms", t.elapsed().as_secs_f64() * 1e3);
-    let t = std::time::Instant::now();
-    for (i, x) in ev.points.iter_mut().enumerate() {
+    let geometry = super::stage::move_nets(&mut ev, &law, None, (0.0, 1.0, 1e-3)).unwrap();
+    for (x, g) in ev.points.iter_mut().zip(&geometry) {
+        let v = law.velocity(x, g);
         for d in 0..3 {
-            x[d] += 1e-3 * vel.points[i][d];
+            x[d] += 1e-3 * v[d];
         }
     }
+    eprintln!(
+        "move nets and points {:.1} ms",
+        t.elapsed().as_secs_f64() * 1e3
+    );
+    let t = std::time::Instant::now();
     let tol = ev.interp_tolerance();
     let rep = super::refine::restore(
         &ev.points,
