@@ -49,34 +49,40 @@ pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
 /// for points inside their patch's member ball (a test checks every point of evolved clouds); a
 /// few contiguous distances per point instead of a kd-tree over the whole cloud every step.
 pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
-    let per: Vec<Vec<(f64, u32)>> = ev
-        .patches
+    let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
+    let mut cores = vec![(f64::INFINITY, 0u32); total];
+    let mut slots = Vec::with_capacity(ev.patches.len());
+    let mut rest = &mut cores[..];
+    for p in &ev.patches {
+        let (slot, tail) = rest.split_at_mut(p.n_core);
+        slots.push(slot);
+        rest = tail;
+    }
+    ev.patches
         .par_iter()
+        .zip(slots)
         .with_min_len(8)
-        .map(|p| {
-            let members: Vec<Vec3> = p.members.iter().map(|&m| ev.points[m as usize]).collect();
-            members[..p.n_core]
-                .iter()
-                .enumerate()
-                .map(|(a, x)| {
-                    let mut best = (f64::INFINITY, p.members[a]);
-                    for (b, y) in members.iter().enumerate() {
-                        let d2 =
-                            (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
-                        if b != a && d2 < best.0 {
-                            best = (d2, p.members[b]);
-                        }
+        .for_each_init(Vec::new, |members: &mut Vec<Vec3>, (p, slot)| {
+            members.clear();
+            members.extend(p.members.iter().map(|&m| ev.points[m as usize]));
+            for (a, (x, out)) in members[..p.n_core].iter().zip(slot).enumerate() {
+                let mut best = (f64::INFINITY, p.members[a]);
+                for (b, y) in members.iter().enumerate() {
+                    let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
+                    if b != a && d2 < best.0 {
+                        best = (d2, p.members[b]);
                     }
-                    (best.0.sqrt(), best.1)
-                })
-                .collect()
-        })
-        .collect();
+                }
+                *out = (best.0.sqrt(), best.1);
+            }
+        });
     let mut out = vec![(f64::INFINITY, 0); ev.points.len()];
-    for (p, near) in ev.patches.iter().zip(per) {
-        for (&m, d) in p.members[..p.n_core].iter().zip(near) {
-            out[m as usize] = d;
+    let mut at = 0;
+    for p in &ev.patches {
+        for (&m, d) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
+            out[m as usize] = *d;
         }
+        at += p.n_core;
     }
     out
 }

@@ -5,7 +5,7 @@
 //! fields that moves the surface exactly as its points.
 
 use crate::error::LbResult;
-use crate::geometry::{cross, PointGeometry, Vec3};
+use crate::geometry::{cross, dot, PointGeometry, Vec3};
 
 /// Geometry of one stage, handed to external (Python) laws: first the data points (in global
 /// order), then the Greville points `S(u_i^G, v_j^G)` of every patch (patch by patch, row-major).
@@ -58,8 +58,60 @@ impl Law {
         }
     }
 
+    /// Mean curvature flow straight from `S_u, S_v, S_uu, S_uv, S_vv` (one row of 18 values from
+    /// position on): with `c = S_u x S_v`, `|c|^2 = EG - F^2` and
+    /// `-(k1 + k2) n = (E S_vv.c - 2F S_uv.c + G S_uu.c) c / |c|^4` (section 2.4 without the
+    /// square root, independent of the orientation). `None` for the other laws.
+    #[inline]
+    pub fn mean_curvature_velocity(&self, row: &[f64]) -> Option<Vec3> {
+        let Law::MeanCurvature { scale } = self else {
+            return None;
+        };
+        let t = |k: usize| -> Vec3 { [row[3 * k], row[3 * k + 1], row[3 * k + 2]] };
+        let (su, sv, suu, suv, svv) = (t(1), t(2), t(3), t(4), t(5));
+        let c = cross(&su, &sv);
+        let (e, f, g) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
+        let c2 = dot(&c, &c);
+        let s =
+            scale * (e * dot(&svv, &c) - 2.0 * f * dot(&suv, &c) + g * dot(&suu, &c)) / (c2 * c2);
+        Some([s * c[0], s * c[1], s * c[2]])
+    }
+
     /// Closed-form spatial fields move control points by the field at the control point.
     pub fn is_spatial(&self) -> bool {
         matches!(self, Law::Translation(_) | Law::Rotation { .. })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::from_derivatives;
+
+    /// The square-root-free mean curvature velocity equals `-(k1 + k2) n` from the full
+    /// geometry, whichever way the parameterization is oriented.
+    #[test]
+    fn mean_curvature_velocity_matches_the_geometry() {
+        let law = Law::MeanCurvature { scale: 0.7 };
+        for k in 0..50 {
+            let f = |i: usize| (((k * 31 + i * 17) * 7919) % 1009) as f64 / 500.0 - 1.0;
+            let mut row: Vec<f64> = (0..18).map(f).collect();
+            // Tangents well apart: S_u near e_x, S_v near e_y.
+            row[3] += 2.0;
+            row[7] += 2.0;
+            let t = |k: usize| -> Vec3 { [row[3 * k], row[3 * k + 1], row[3 * k + 2]] };
+            let g = from_derivatives(&t(1), &t(2), &t(3), &t(4), &t(5)).unwrap();
+            for g in [g, g.flipped()] {
+                let want = law.velocity(&t(0), &g);
+                let got = law.mean_curvature_velocity(&row).unwrap();
+                let scale = want.iter().map(|x| x.abs()).fold(1e-300, f64::max);
+                for d in 0..3 {
+                    assert!((got[d] - want[d]).abs() <= 1e-12 * scale, "{got:?} vs {want:?}");
+                }
+            }
+        }
+        assert!(Law::Translation([1.0, 0.0, 0.0])
+            .mean_curvature_velocity(&[0.0; 18])
+            .is_none());
     }
 }

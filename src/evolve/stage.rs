@@ -176,8 +176,10 @@ pub fn move_nets(
                 let d = &mut buf[..p.greville_basis.rows() * 18];
                 p.surface.grid_derivatives(&p.greville_basis, 2, d)?;
                 for (i, row) in d.chunks_exact(18).enumerate() {
-                    let g = oriented(p, row, curvatures_from_derivatives);
-                    let v = law.velocity(&[row[0], row[1], row[2]], &g);
+                    let v = law.mean_curvature_velocity(row).unwrap_or_else(|| {
+                        let g = oriented(p, row, curvatures_from_derivatives);
+                        law.velocity(&[row[0], row[1], row[2]], &g)
+                    });
                     for (dim, &vd) in v.iter().enumerate() {
                         step(3 * i + dim, &mut p.surface.c[3 * i + dim], vd);
                     }
