@@ -106,42 +106,96 @@ impl TensorSurface {
                 "the grid design does not match this 3-D surface or the output size",
             ));
         }
-        let nv = g.v.spans.len();
-        let bv_orders = if order == 0 { 1 } else { 3 };
-        // tmp[(i * nv + c) * 3 + b] = sum_j d^b N_j(v_c) P_ij: the net contracted in v, per net
-        // row i and grid column c.
-        let mut tmp = vec![[0.0f64; 3]; g.n_u * nv * 3];
-        for c in 0..nv {
-            for b in 0..bv_orders {
-                let (j0, bv) = g.v.factors(c, b);
-                for i in 0..g.n_u {
-                    let row = &self.c[(i * g.n_v + j0) * 3..(i * g.n_v + j0 + bv.len()) * 3];
-                    let mut acc = [0.0; 3];
-                    for (w, p) in bv.iter().zip(row.chunks_exact(3)) {
-                        acc[0] += w * p[0];
-                        acc[1] += w * p[1];
-                        acc[2] += w * p[2];
-                    }
-                    tmp[(i * nv + c) * 3 + b] = acc;
-                }
-            }
+        let lanes = self.c.len() / 3;
+        let mut net = vec![[0.0f64; 4]; lanes];
+        for (q, p) in net.iter_mut().zip(self.c.chunks_exact(3)) {
+            q[..3].copy_from_slice(p);
         }
-        for (r, point) in out.chunks_exact_mut(terms * 3).enumerate() {
-            let (ru, c) = (r / nv, r % nv);
-            for (k, &(a, b)) in TERMS.iter().take(terms).enumerate() {
-                let (i0, bu) = g.u.factors(ru, a);
-                let mut acc = [0.0; 3];
-                for (di, w) in bu.iter().enumerate() {
-                    let t = &tmp[((i0 + di) * nv + c) * 3 + b];
-                    acc[0] += w * t[0];
-                    acc[1] += w * t[1];
-                    acc[2] += w * t[2];
-                }
-                point[3 * k..3 * k + 3].copy_from_slice(&acc);
-            }
-        }
+        dispatch_grid(g, &net, terms, bv_orders(order), out);
         Ok(())
     }
+}
+
+fn bv_orders(order: usize) -> usize {
+    if order == 0 {
+        1
+    } else {
+        3
+    }
+}
+
+/// Run the AVX2 build of [`kernels::grid`] where the CPU has it (same operations, same bits).
+fn dispatch_grid(
+    g: &GridDesign,
+    net: &[[f64; 4]],
+    terms: usize,
+    bv_orders: usize,
+    out: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            return unsafe { kernels::grid_avx2(g, net, terms, bv_orders, out) };
+        }
+    }
+    kernels::grid(g, net, terms, bv_orders, out)
+}
+
+/// The contraction on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
+mod kernels {
+    use super::{GridDesign, TERMS};
+
+    macro_rules! grid_kernel {
+        ($name:ident $(, $attr:meta)?; $($unsafe_:ident)?) => {
+            $(#[$attr])?
+            pub(super) $($unsafe_)? fn $name(
+                g: &GridDesign,
+                net: &[[f64; 4]],
+                terms: usize,
+                bv_orders: usize,
+                out: &mut [f64],
+            ) {
+                let nv = g.v.spans.len();
+                // tmp[(i * nv + c) * 3 + b] = sum_j d^b N_j(v_c) P_ij: the net contracted in v,
+                // per net row i and grid column c.
+                let mut tmp = vec![[0.0f64; 4]; g.n_u * nv * 3];
+                for c in 0..nv {
+                    for b in 0..bv_orders {
+                        let (j0, bv) = g.v.factors(c, b);
+                        for i in 0..g.n_u {
+                            let row = &net[i * g.n_v + j0..i * g.n_v + j0 + bv.len()];
+                            let mut acc = [0.0f64; 4];
+                            for (w, p) in bv.iter().zip(row) {
+                                for l in 0..4 {
+                                    acc[l] += w * p[l];
+                                }
+                            }
+                            tmp[(i * nv + c) * 3 + b] = acc;
+                        }
+                    }
+                }
+                for (r, point) in out.chunks_exact_mut(terms * 3).enumerate() {
+                    let (ru, c) = (r / nv, r % nv);
+                    for (k, &(a, b)) in TERMS.iter().take(terms).enumerate() {
+                        let (i0, bu) = g.u.factors(ru, a);
+                        let mut acc = [0.0f64; 4];
+                        for (di, w) in bu.iter().enumerate() {
+                            let t = &tmp[((i0 + di) * nv + c) * 3 + b];
+                            for l in 0..4 {
+                                acc[l] += w * t[l];
+                            }
+                        }
+                        point[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
+                    }
+                }
+            }
+        };
+    }
+
+    grid_kernel!(grid;);
+    #[cfg(target_arch = "x86_64")]
+    grid_kernel!(grid_avx2, target_feature(enable = "avx2"); unsafe);
 }
 
 #[cfg(test)]
@@ -191,5 +245,26 @@ mod tests {
         let s = TensorSurface::new(tu.clone(), tu.clone(), vec![0.0; 75], 3).unwrap();
         assert!(s.grid_derivatives(&g, 2, &mut [0.0; 17]).is_err());
         assert!(GridDesign::new(&tu, &tu, &[1.5], &[0.5]).is_err());
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_build_gives_the_same_bits() {
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        let tu = KnotVector::open_uniform(5, 4, 0.0, 1.0).unwrap();
+        let g = GridDesign::new(&tu, &tu, &[0.0, 0.3, 0.61, 1.0], &[0.1, 0.5, 0.93]).unwrap();
+        let net: Vec<[f64; 4]> = (0..25)
+            .map(|i| {
+                let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
+                [f(0), f(1), f(2), 0.0]
+            })
+            .collect();
+        let (mut a, mut b) = (vec![0.0; g.rows() * 18], vec![0.0; g.rows() * 18]);
+        kernels::grid(&g, &net, 6, 3, &mut a);
+        // SAFETY: AVX2 is available (checked above).
+        unsafe { kernels::grid_avx2(&g, &net, 6, 3, &mut b) };
+        assert_eq!(a, b);
     }
 }

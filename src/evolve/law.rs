@@ -106,7 +106,10 @@ mod tests {
                 let got = law.mean_curvature_velocity(&row).unwrap();
                 let scale = want.iter().map(|x| x.abs()).fold(1e-300, f64::max);
                 for d in 0..3 {
-                    assert!((got[d] - want[d]).abs() <= 1e-12 * scale, "{got:?} vs {want:?}");
+                    assert!(
+                        (got[d] - want[d]).abs() <= 1e-12 * scale,
+                        "{got:?} vs {want:?}"
+                    );
                 }
             }
         }
