@@ -4,7 +4,7 @@
 //! evaluation is two small contractions with the control net.
 
 use super::basis::basis_derivatives_at;
-use super::knots::{KnotVector, MAX_DEGREE};
+use super::knots::KnotVector;
 use super::surface::TensorSurface;
 use crate::error::{LbError, LbResult};
 
@@ -80,10 +80,21 @@ impl TensorSurface {
             ));
         }
         if dim == 3 {
-            for (r, row) in out.chunks_exact_mut(stride).enumerate() {
-                let row: &mut [f64; 18] = row.try_into().expect("stride is 18 for dim 3");
-                self.row_dim3(d, r, row);
+            // 3-D nets on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
+            let net: Vec<[f64; 4]> = self
+                .c
+                .chunks_exact(3)
+                .map(|p| [p[0], p[1], p[2], 0.0])
+                .collect();
+            #[cfg(target_arch = "x86_64")]
+            {
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    // SAFETY: the CPU supports AVX2 (checked just above).
+                    unsafe { lanes::rows_avx2(d, &net, out) };
+                    return Ok(());
+                }
             }
+            lanes::rows(d, &net, out);
             return Ok(());
         }
         let (wu, wv) = (d.p + 1, d.q + 1);
@@ -123,39 +134,50 @@ impl TensorSurface {
     }
 }
 
-impl TensorSurface {
-    /// One row of [`TensorSurface::derivatives_cached`] for a 3-D net, on fixed-size arrays.
-    #[inline]
-    fn row_dim3(&self, d: &DerivativeDesign, r: usize, row: &mut [f64; 18]) {
-        let (wu, wv) = (d.p + 1, d.q + 1);
-        let (su, sv) = d.spans[r];
-        let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
-        let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
-        let mut tmp = [[[0.0f64; 3]; 3]; MAX_DEGREE + 1];
-        for (i, t) in tmp.iter_mut().enumerate().take(wu) {
-            let base = (su - d.p + i) * d.n_v + (sv - d.q);
-            for j in 0..wv {
-                let c = &self.c[(base + j) * 3..(base + j) * 3 + 3];
-                let (c0, c1, c2) = (c[0], c[1], c[2]);
-                for (b, tb) in t.iter_mut().enumerate() {
-                    let w = bv[b * wv + j];
-                    tb[0] += w * c0;
-                    tb[1] += w * c1;
-                    tb[2] += w * c2;
+/// The rows of [`TensorSurface::derivatives_cached`] for a 3-D net given as 4-lane points.
+mod lanes {
+    use super::{DerivativeDesign, TERMS};
+    use crate::bspline::MAX_DEGREE;
+
+    macro_rules! rows_kernel {
+        ($name:ident $(, $attr:meta)?; $($unsafe_:ident)?) => {
+            $(#[$attr])?
+            pub(super) $($unsafe_)? fn $name(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
+                let (wu, wv) = (d.p + 1, d.q + 1);
+                for (r, row) in out.chunks_exact_mut(18).enumerate() {
+                    let (su, sv) = d.spans[r];
+                    let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
+                    let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
+                    let mut tmp = [[[0.0f64; 4]; 3]; MAX_DEGREE + 1];
+                    for (i, t) in tmp.iter_mut().enumerate().take(wu) {
+                        let base = (su - d.p + i) * d.n_v + (sv - d.q);
+                        for (j, c) in net[base..base + wv].iter().enumerate() {
+                            for (b, tb) in t.iter_mut().enumerate() {
+                                let w = bv[b * wv + j];
+                                for l in 0..4 {
+                                    tb[l] += w * c[l];
+                                }
+                            }
+                        }
+                    }
+                    for (k, &(a, b)) in TERMS.iter().enumerate() {
+                        let mut acc = [0.0f64; 4];
+                        for (i, t) in tmp.iter().enumerate().take(wu) {
+                            let w = bu[a * wu + i];
+                            for l in 0..4 {
+                                acc[l] += w * t[b][l];
+                            }
+                        }
+                        row[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
+                    }
                 }
             }
-        }
-        for (k, &(a, b)) in TERMS.iter().enumerate() {
-            let mut acc = [0.0; 3];
-            for (i, t) in tmp.iter().enumerate().take(wu) {
-                let w = bu[a * wu + i];
-                acc[0] += w * t[b][0];
-                acc[1] += w * t[b][1];
-                acc[2] += w * t[b][2];
-            }
-            row[3 * k..3 * k + 3].copy_from_slice(&acc);
-        }
+        };
     }
+
+    rows_kernel!(rows;);
+    #[cfg(target_arch = "x86_64")]
+    rows_kernel!(rows_avx2, target_feature(enable = "avx2"); unsafe);
 }
 
 #[cfg(test)]

@@ -171,9 +171,8 @@ impl Evolver {
                     }
                 }
                 _ => {
-                    let geometry = move_nets(self, law, c0.as_ref(), (a, b, dt))?;
-                    for (i, (x, g)) in self.points.iter_mut().zip(&geometry).enumerate() {
-                        let v = law.velocity(x, g);
+                    let velocity = move_nets(self, law, c0.as_ref(), (a, b, dt))?;
+                    for (i, (x, v)) in self.points.iter_mut().zip(&velocity).enumerate() {
                         for d in 0..3 {
                             x[d] = from(i, d) + b * (x[d] + dt * v[d]);
                         }

@@ -126,18 +126,18 @@ impl Nets {
     }
 }
 
-/// A closed-form law's stage, fused per patch: the geometry at the core points from the net as
+/// A closed-form law's stage, fused per patch: the velocities of the core points from the net as
 /// it is, then the net moved to `a c0 + b (c + dt V)` with `V` the law at the Greville point of
 /// each control point (eq. moving_controlpoints; at the control point itself for rigid
-/// motions), `c0` the stage's start (`None` when `a = 0`). Returns every point's core geometry.
+/// motions), `c0` the stage's start (`None` when `a = 0`). Returns every point's velocity.
 pub fn move_nets(
     ev: &mut Evolver,
     law: &Law,
     start: Option<&Nets>,
     (a, b, dt): (f64, f64, f64),
-) -> LbResult<Vec<PointGeometry>> {
+) -> LbResult<Vec<Vec3>> {
     let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
-    let mut cores = vec![PointGeometry::NAN; total];
+    let mut cores = vec![[0.0; 3]; total];
     let mut slots = Vec::with_capacity(ev.patches.len());
     let mut rest = &mut cores[..];
     for p in &ev.patches {
@@ -145,6 +145,12 @@ pub fn move_nets(
         slots.push(slot);
         rest = tail;
     }
+    let points = &ev.points;
+    // The law at a point of the surface from its row of derivatives.
+    let at_row = |p: &EvolvingPatch, x: &Vec3, row: &[f64]| -> Vec3 {
+        law.mean_curvature_velocity(row)
+            .unwrap_or_else(|| law.velocity(x, &oriented(p, row, curvatures_from_derivatives)))
+    };
     ev.patches
         .par_iter_mut()
         .zip(slots)
@@ -153,18 +159,16 @@ pub fn move_nets(
         .map_init(
             Vec::new,
             |buf: &mut Vec<f64>, (k, (p, slot))| -> LbResult<()> {
-                buf.resize(p.stage_basis.rows().max(p.greville_basis.rows()) * 18, 0.0);
-                let d = &mut buf[..p.stage_basis.rows() * 18];
-                p.surface.derivatives_cached(&p.stage_basis, d)?;
-                for (g, row) in slot.iter_mut().zip(d.chunks_exact(18)) {
-                    *g = oriented(p, row, from_derivatives);
-                }
+                let core = &p.members[..p.n_core];
                 let c0 = start.map(|n| n.net(k));
                 let step = |j: usize, c: &mut f64, v: f64| {
                     let from = c0.map_or(0.0, |c0| a * c0[j]);
                     *c = from + b * (*c + dt * v);
                 };
                 if law.is_spatial() {
+                    for (v, &m) in slot.iter_mut().zip(core) {
+                        *v = law.velocity(&points[m as usize], &PointGeometry::NAN);
+                    }
                     for (i, c) in p.surface.c.chunks_exact_mut(3).enumerate() {
                         let v = law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN);
                         for d in 0..3 {
@@ -173,13 +177,16 @@ pub fn move_nets(
                     }
                     return Ok(());
                 }
+                buf.resize(p.stage_basis.rows().max(p.greville_basis.rows()) * 18, 0.0);
+                let d = &mut buf[..p.stage_basis.rows() * 18];
+                p.surface.derivatives_cached(&p.stage_basis, d)?;
+                for ((v, &m), row) in slot.iter_mut().zip(core).zip(d.chunks_exact(18)) {
+                    *v = at_row(p, &points[m as usize], row);
+                }
                 let d = &mut buf[..p.greville_basis.rows() * 18];
                 p.surface.grid_derivatives(&p.greville_basis, 2, d)?;
                 for (i, row) in d.chunks_exact(18).enumerate() {
-                    let v = law.mean_curvature_velocity(row).unwrap_or_else(|| {
-                        let g = oriented(p, row, curvatures_from_derivatives);
-                        law.velocity(&[row[0], row[1], row[2]], &g)
-                    });
+                    let v = at_row(p, &[row[0], row[1], row[2]], row);
                     for (dim, &vd) in v.iter().enumerate() {
                         step(3 * i + dim, &mut p.surface.c[3 * i + dim], vd);
                     }
@@ -188,25 +195,34 @@ pub fn move_nets(
             },
         )
         .collect::<LbResult<()>>()?;
-    let mut geometry = vec![PointGeometry::NAN; ev.points.len()];
+    let mut velocity = vec![[f64::NAN; 3]; ev.points.len()];
     let mut at = 0;
     for p in &ev.patches {
-        for (&m, g) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
-            geometry[m as usize] = *g;
+        for (&m, v) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
+            velocity[m as usize] = *v;
         }
         at += p.n_core;
     }
-    degenerate(ev, &geometry)?;
-    Ok(geometry)
+    if let Some(i) = velocity
+        .iter()
+        .position(|v| !v.iter().all(|x| x.is_finite()))
+    {
+        return Err(degenerate_at(ev, i));
+    }
+    Ok(velocity)
+}
+
+fn degenerate_at(ev: &Evolver, i: usize) -> LbError {
+    LbError::Numerical(format!(
+        "the surface is degenerate at point {i} (patch {}): its normal or curvature is not finite",
+        ev.core_of[i]
+    ))
 }
 
 /// A clear error at the first point whose geometry is not finite.
 fn degenerate(ev: &Evolver, geometry: &[PointGeometry]) -> LbResult<()> {
     match geometry.iter().position(|g| !g.mean.is_finite()) {
-        Some(i) => Err(LbError::Numerical(format!(
-            "the surface is degenerate at point {i} (patch {}): its normal or curvature is not finite",
-            ev.core_of[i]
-        ))),
+        Some(i) => Err(degenerate_at(ev, i)),
         None => Ok(()),
     }
 }

@@ -232,9 +232,8 @@ fn profile_step_parts() {
         (cpu() - c) / reps as f64
     );
     let t = std::time::Instant::now();
-    let geometry = super::stage::move_nets(&mut ev, &law, None, (0.0, 1.0, 1e-3)).unwrap();
-    for (x, g) in ev.points.iter_mut().zip(&geometry) {
-        let v = law.velocity(x, g);
+    let velocity = super::stage::move_nets(&mut ev, &law, None, (0.0, 1.0, 1e-3)).unwrap();
+    for (x, v) in ev.points.iter_mut().zip(&velocity) {
         for d in 0..3 {
             x[d] += 1e-3 * v[d];
         }
