@@ -195,5 +195,6 @@ def evolver_surface_operators(
 def evolver_semi_implicit_step(
     evolver: Evolver,
     scale: float,
+    order: int = 2,
     tol: float = 1e-10,
 ) -> tuple[int, float]: ...

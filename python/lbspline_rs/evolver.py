@@ -27,7 +27,9 @@ from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, Ve
 
 __all__ = ["Evolver"]
 
-_INTEGRATORS = ("euler", "ssprk3", "semi-implicit")
+_INTEGRATORS = ("euler", "ssprk3", "semi-implicit", "semi-implicit-euler")
+#: Time order of the linearly implicit MCF integrators (``src/evolve/implicit.rs``).
+_SEMI_IMPLICIT_ORDER = {"semi-implicit": 2, "semi-implicit-euler": 1}
 _SOLVERS = ("direct", "gauss-seidel")
 #: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
 #: (quadratic, higher). Measured on spheres: the most negative eigenvalue of the linearised curvature
@@ -64,11 +66,15 @@ class Evolver:
         ``"mcf"`` (``V = -(k1 + k2) n``, exact on spheres: ``r(t) = sqrt(r0^2 - 4t)``), a
         :mod:`lbspline_rs.flows` object, or ``law(stage) -> speeds (M,) | velocities (M, 3)``
         called once per stage with whole arrays (see :class:`lbspline_rs.flows.Stage`).
-    integrator : {"euler", "ssprk3", "semi-implicit"}
-        Forward Euler (the paper), three-stage SSP Runge–Kutta, or (mean curvature flow only) the
-        linearly implicit step ``(I - Δt L) x⁺ = x`` with ``L`` the Laplace–Beltrami matrix of the
-        current surface (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud): no
-        ``Δt ~ h²`` limit, first order in time (``src/evolve/implicit.rs``).
+    integrator : {"euler", "ssprk3", "semi-implicit", "semi-implicit-euler"}
+        Forward Euler (the paper), three-stage SSP Runge–Kutta, or (mean curvature flow only) a
+        linearly implicit step with ``L`` the Laplace–Beltrami matrix of the current surface
+        (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud), which has no
+        ``Δt ~ h²`` limit: ``"semi-implicit-euler"`` is ``(I - Δt L) x⁺ = x`` (first order in time);
+        ``"semi-implicit"`` its Richardson extrapolation (one full and two half steps, the correction
+        smoothed by ``(I - Δt L)⁻¹``), second order, about 2.4× the cost of a step (measured on the
+        sphere N = 4890 at Δt = 10⁻² to t = 0.2: radius error 1.0e-2 against backward Euler's 9.8e-2;
+        ``src/evolve/implicit.rs``).
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
@@ -181,7 +187,7 @@ class Evolver:
             out["density"] = (lo, hi)
         if o["refit"] not in ("never", "always"):
             raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
-        if o["integrator"] == "semi-implicit":
+        if o["integrator"] in _SEMI_IMPLICIT_ORDER:
             out["stability"] = 0.0  # no explicit stages to split
         elif o.get("stability") is None:
             out["stability"] = STABILITY[(o["integrator"], out["degree"] <= 2)]
@@ -200,7 +206,7 @@ class Evolver:
         o = self._options
         return dict(
             dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
-            integrator="euler" if o["integrator"] == "semi-implicit" else o["integrator"], core_size=o["core_size"],
+            integrator="euler" if o["integrator"] in _SEMI_IMPLICIT_ORDER else o["integrator"], core_size=o["core_size"],
             overlap=o["overlap"], degree=o["degree"], n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"],
             deviation_tol=math.inf if o["deviation_tol"] is None else o["deviation_tol"],
             gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
@@ -233,8 +239,8 @@ class Evolver:
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
 
     def _check_integrator(self) -> None:
-        if self._options["integrator"] == "semi-implicit" and self._law_name != "mcf":
-            raise ValueError("integrator: 'semi-implicit' is for mean curvature flow (velocity='mcf') only")
+        if self._options["integrator"] in _SEMI_IMPLICIT_ORDER and self._law_name != "mcf":
+            raise ValueError(f"integrator: {self._options['integrator']!r} is for mean curvature flow (velocity='mcf') only")
 
     # ----------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> None:
@@ -254,9 +260,10 @@ class Evolver:
         if carried:
             self._core.set_fields([self._fields[k] for k in names])
         try:
-            if self._options["integrator"] == "semi-implicit":
+            order = _SEMI_IMPLICIT_ORDER.get(self._options["integrator"])
+            if order is not None:
                 for _ in range(n):
-                    _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]))
+                    _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]), order)
             else:
                 self._core.step(n, self._callback)
         finally:

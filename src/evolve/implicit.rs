@@ -1,64 +1,151 @@
 //! Linearly implicit mean curvature flow (Dziuk's scheme on the cloud): MCF is `x_t = s Delta_Gamma x`
-//! (the mean curvature vector is `Delta_Gamma x = -(k1 + k2) n`), so with `L` the Laplace–Beltrami
-//! matrix of the current surface ([`crate::operators`]) a step solves
-//! `(I - dt s L) x+ = x` per coordinate (BiCGSTAB, `L` is not symmetric). This removes the
-//! explicit `dt ~ h^2` limit; the time error is backward Euler's (first order). (Measured: BDF2
-//! with `L` at the extrapolated `2 x - x-` reached 7.8e-3 on the sphere's radius at dt = 1e-2,
-//! t = 0.2, against 9.8e-2, but grew a non-uniform mode from t ~ 0.15, so it is not offered.) The patches and parameters are kept; the nets are re-solved to the
-//! moved points by [`Evolver::set_positions`].
+//! (the mean curvature vector is `Delta_Gamma x = -(k1 + k2) n`), so with `L(x)` the Laplace–Beltrami
+//! matrix of the surface through `x` ([`crate::operators`]) the linearly implicit Euler step
+//! `E_h(x)` solves `(I - h s L(x)) x+ = x` per coordinate (BiCGSTAB, `L` is not symmetric). This
+//! removes the explicit `dt ~ h^2` limit.
+//!
+//! Order 1 is that step, `x+ = E_dt(x)` (backward Euler's time error). Order 2 is its Richardson
+//! extrapolation (the linearly implicit Euler step has an asymptotic error expansion in `h`, the
+//! basis of extrapolation codes such as LIMEX): `f = E_dt(x)`, `m = E_dt/2(E_dt/2(x))`, and
+//! `x+ = f + (I - dt s L(x))^-1 2 (m - f)`. The correction `2 (m - f) = O(dt^2)` is smoothed by the
+//! full step's own matrix: that changes the local error by `O(dt^3)` only, so the order stays 2,
+//! and damps the stiff modes as backward Euler does. (Measured on the sphere N = 4890, dt = 1e-2:
+//! plain extrapolation `2 m - f`, and BDF2 with `L` at the extrapolated `2 x - x-`, grow a
+//! non-uniform mode from t ~ 0.13 and tear the cloud by t = 0.2; the smoothed correction keeps the
+//! radial spread at 3e-6.) On a sphere of radius r, `L(x) x = -2 x / r^2`, so both orders map r by
+//! closed-form recursions ([`sphere_recursion`]), an exact reference for the spatial error.
+//!
+//! The patches and parameters are kept; the nets are re-solved to the moved points by
+//! [`Evolver::set_positions`] (the half step on a copy of the state, so a failed step leaves the
+//! state unchanged).
 
 use super::state::Evolver;
 use crate::error::{LbError, LbResult};
-use crate::linalg::bicgstab;
+use crate::geometry::Vec3;
+use crate::linalg::{bicgstab, CsrMatrix};
 use crate::operators::OperatorOptions;
 
 /// Work of one implicit step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct ImplicitReport {
-    /// BiCGSTAB iterations summed over the three coordinates.
+    /// BiCGSTAB iterations summed over all solves (three coordinates each).
     pub iterations: usize,
     pub max_relative_residual: f64,
 }
 
+/// The radius after one step of order `order` from a sphere of radius `r` (`L x = -2 x / r^2`).
+pub fn sphere_recursion(r: f64, dt: f64, scale: f64, order: u8) -> f64 {
+    let euler = |r: f64, h: f64| r / (1.0 + 2.0 * h * scale / (r * r));
+    let full = euler(r, dt);
+    if order == 1 {
+        return full;
+    }
+    let mid = euler(euler(r, 0.5 * dt), 0.5 * dt);
+    full + 2.0 * (mid - full) / (1.0 + 2.0 * dt * scale / (r * r))
+}
+
+fn laplacian(ev: &Evolver) -> LbResult<CsrMatrix> {
+    let o = OperatorOptions {
+        area_cells: 0,
+        ..OperatorOptions::default()
+    };
+    Ok(ev.surface_operators(&o)?.laplacian)
+}
+
+/// Solve `a y = b` per coordinate, starting from `b` (the solution moves by O(dt)).
+fn solve3(
+    a: &CsrMatrix,
+    b: &[Vec3],
+    tol: f64,
+    time: f64,
+    rep: &mut ImplicitReport,
+) -> LbResult<Vec<Vec3>> {
+    let mut out = vec![[0.0; 3]; b.len()];
+    for d in 0..3 {
+        let rhs: Vec<f64> = b.iter().map(|x| x[d]).collect();
+        let mut x = rhs.clone();
+        let r = bicgstab(a, &rhs, &mut x, tol, 2000).map_err(|e| {
+            LbError::Numerical(format!(
+                "the implicit step's linear solve failed at t = {time:.6}: {e}"
+            ))
+        })?;
+        rep.iterations += r.iterations;
+        rep.max_relative_residual = rep.max_relative_residual.max(r.relative_residual);
+        for (p, v) in out.iter_mut().zip(x) {
+            p[d] = v;
+        }
+    }
+    Ok(out)
+}
+
 impl Evolver {
     /// One linearly implicit MCF step of length `options.dt` with speed scale `scale`
-    /// (`V = -scale (k1 + k2) n`). On error the state is unchanged.
-    pub fn step_semi_implicit(&mut self, scale: f64, tol: f64) -> LbResult<ImplicitReport> {
+    /// (`V = -scale (k1 + k2) n`), of time order `order` (1: linearly implicit Euler, 2: its
+    /// smoothed Richardson extrapolation, see the module notes). On error the state is unchanged.
+    pub fn step_semi_implicit(
+        &mut self,
+        scale: f64,
+        tol: f64,
+        order: u8,
+    ) -> LbResult<ImplicitReport> {
         if !(scale.is_finite() && scale > 0.0) {
             return Err(LbError::invalid(
                 "scale",
                 format!("the MCF scale must be positive and finite, got {scale}"),
             ));
         }
-        let dt = self.options.dt;
-        let o = OperatorOptions {
-            area_cells: 0,
-            ..OperatorOptions::default()
-        };
-        let lap = self.surface_operators(&o)?.laplacian;
-        let a = lap.shifted(1.0, -dt * scale)?;
-        let mut next = self.points.clone();
-        let mut report = ImplicitReport::default();
-        for d in 0..3 {
-            let b: Vec<f64> = self.points.iter().map(|x| x[d]).collect();
-            // Start from x itself (the solution moves by O(dt)).
-            let mut x = b.clone();
-            let rep = bicgstab(&a, &b, &mut x, tol, 2000).map_err(|e| {
-                LbError::Numerical(format!(
-                    "the implicit step's linear solve failed at t = {:.6}: {e}",
-                    self.time
-                ))
-            })?;
-            report.iterations += rep.iterations;
-            report.max_relative_residual = report.max_relative_residual.max(rep.relative_residual);
-            for (p, v) in next.iter_mut().zip(x) {
-                p[d] = v;
-            }
+        if !(order == 1 || order == 2) {
+            return Err(LbError::invalid(
+                "order",
+                format!("must be 1 or 2, got {order}"),
+            ));
         }
+        let (dt, t) = (self.options.dt, self.time);
+        let mut report = ImplicitReport::default();
+        let lap = laplacian(self)?;
+        let full_matrix = lap.shifted(1.0, -dt * scale)?;
+        let full = solve3(&full_matrix, &self.points, tol, t, &mut report)?;
+        let next = if order == 1 {
+            full
+        } else {
+            let half = solve3(
+                &lap.shifted(1.0, -0.5 * dt * scale)?,
+                &self.points,
+                tol,
+                t,
+                &mut report,
+            )?;
+            let mut mid_state = self.clone();
+            mid_state.set_positions(half.clone())?;
+            let lap_mid = laplacian(&mid_state)?;
+            drop(mid_state);
+            let mid = solve3(
+                &lap_mid.shifted(1.0, -0.5 * dt * scale)?,
+                &half,
+                tol,
+                t,
+                &mut report,
+            )?;
+            let corr: Vec<Vec3> = mid
+                .iter()
+                .zip(&full)
+                .map(|(m, f)| {
+                    [
+                        2.0 * (m[0] - f[0]),
+                        2.0 * (m[1] - f[1]),
+                        2.0 * (m[2] - f[2]),
+                    ]
+                })
+                .collect();
+            let smooth = solve3(&full_matrix, &corr, tol, t, &mut report)?;
+            full.iter()
+                .zip(&smooth)
+                .map(|(f, c)| [f[0] + c[0], f[1] + c[1], f[2] + c[2]])
+                .collect()
+        };
         if let Some(i) = next.iter().position(|x| !x.iter().all(|v| v.is_finite())) {
             return Err(LbError::Numerical(format!(
-                "point {i} is no longer finite after the implicit step at t = {:.6}",
-                self.time
+                "point {i} is no longer finite after the implicit step at t = {t:.6}"
             )));
         }
         // Validation only can fail here, before anything changes.

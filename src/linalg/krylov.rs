@@ -1,5 +1,8 @@
 //! Jacobi-preconditioned Krylov solvers: CG for symmetric positive definite systems, BiCGSTAB for
-//! general ones (the implicit diffusion and semi-implicit flow steps). Deterministic reductions.
+//! general ones (the implicit diffusion and semi-implicit flow steps), and [`solve_shifted`] for
+//! the reaction–diffusion systems `(alpha I - coef L + u v^T) x = b`. Deterministic reductions.
+
+use rayon::prelude::*;
 
 use super::csr::CsrMatrix;
 use super::reduce::{axpy, dot, norm};
@@ -111,9 +114,26 @@ pub fn bicgstab(
 ) -> LbResult<SolveReport> {
     check(a, b, x)?;
     let minv = jacobi(a)?;
+    bicgstab_op(&|v, out| a.matvec_into(v, out), &minv, b, x, tol, max_iter)
+}
+
+/// BiCGSTAB on the operator `apply` (`out = A v`) with the inverse diagonal `minv` as right
+/// preconditioner.
+fn bicgstab_op(
+    apply: &(dyn Fn(&[f64], &mut [f64]) + Sync),
+    minv: &[f64],
+    b: &[f64],
+    x: &mut [f64],
+    tol: f64,
+    max_iter: usize,
+) -> LbResult<SolveReport> {
     let n = b.len();
     let bnorm = norm(b).max(f64::MIN_POSITIVE);
-    let mut r: Vec<f64> = b.iter().zip(a.matvec(x)).map(|(bi, ax)| bi - ax).collect();
+    let mut r = vec![0.0; n];
+    apply(x, &mut r);
+    for (ri, bi) in r.iter_mut().zip(b) {
+        *ri = bi - *ri;
+    }
     let r0 = r.clone();
     let (mut rho, mut alpha, mut omega) = (1.0, 1.0, 1.0);
     let mut v = vec![0.0; n];
@@ -143,13 +163,13 @@ pub fn bicgstab(
             p[i] = r[i] + beta * (p[i] - omega * v[i]);
             y[i] = p[i] * minv[i];
         }
-        a.matvec_into(&y, &mut v);
+        apply(&y, &mut v);
         alpha = rho / dot(&r0, &v);
         for i in 0..n {
             s[i] = r[i] - alpha * v[i];
             zz[i] = s[i] * minv[i];
         }
-        a.matvec_into(&zz, &mut t);
+        apply(&zz, &mut t);
         let tt = dot(&t, &t);
         omega = if tt > 0.0 { dot(&t, &s) / tt } else { 0.0 };
         for i in 0..n {
@@ -158,6 +178,132 @@ pub fn bicgstab(
         }
     }
     unreachable!()
+}
+
+/// Solve `(alpha I - coef L + u v^T) x_k = b_k` for every right-hand side `b_k` (BiCGSTAB with
+/// Jacobi preconditioning on the diagonal of the whole matrix), the right-hand sides in parallel.
+/// This is the implicit diffusion step of IMEX schemes (`alpha` = 1 for backward Euler, 3 for
+/// SBDF2, `coef` = `dt D` or `2 dt D`); the optional rank-one term carries a mass-conserving
+/// correction of `L`. `x0` gives initial guesses (default `b / alpha`). Each solve is sequential
+/// in its reductions and chunked in its matrix products, so the result does not depend on the
+/// number of threads. Returns the solutions and the largest iteration count and residual.
+#[allow(clippy::too_many_arguments)]
+pub fn solve_shifted(
+    l: &CsrMatrix,
+    alpha: f64,
+    coef: f64,
+    rank_one: Option<(&[f64], &[f64])>,
+    rhs: &[Vec<f64>],
+    x0: Option<&[Vec<f64>]>,
+    tol: f64,
+    max_iter: usize,
+) -> LbResult<(Vec<Vec<f64>>, SolveReport)> {
+    let n = l.n_rows;
+    if l.n_cols != n {
+        return Err(LbError::invalid(
+            "matrix",
+            format!("must be square, got {}x{}", l.n_rows, l.n_cols),
+        ));
+    }
+    if !(alpha.is_finite() && alpha > 0.0) {
+        return Err(LbError::invalid(
+            "alpha",
+            format!("must be positive and finite, got {alpha}"),
+        ));
+    }
+    if !(coef.is_finite() && coef >= 0.0) {
+        return Err(LbError::invalid(
+            "coef",
+            format!("must be finite and >= 0, got {coef}"),
+        ));
+    }
+    if !(tol > 0.0 && tol < 1.0) {
+        return Err(LbError::invalid(
+            "tol",
+            format!("must be in (0, 1), got {tol}"),
+        ));
+    }
+    if let Some(k) = rhs.iter().position(|b| b.len() != n) {
+        return Err(LbError::invalid(
+            "rhs",
+            format!("row {k} has {} values, the matrix {n} rows", rhs[k].len()),
+        ));
+    }
+    if let Some(x0) = x0 {
+        if x0.len() != rhs.len() || x0.iter().any(|x| x.len() != n) {
+            return Err(LbError::invalid("x0", "must have the shape of rhs"));
+        }
+    }
+    if let Some((u, v)) = rank_one {
+        if u.len() != n || v.len() != n {
+            return Err(LbError::invalid(
+                "rank_one",
+                format!("u and v need {n} values, got {} and {}", u.len(), v.len()),
+            ));
+        }
+    }
+    let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
+    if !finite(&l.data)
+        || !rhs.iter().all(|b| finite(b))
+        || !rank_one.is_none_or(|(u, v)| finite(u) && finite(v))
+    {
+        return Err(LbError::invalid(
+            "rhs",
+            "the matrix, right-hand sides and rank-one term must be finite",
+        ));
+    }
+    let a = l.shifted(alpha, -coef)?;
+    let mut diag = a.diagonal();
+    if let Some((u, v)) = rank_one {
+        for ((d, ui), vi) in diag.iter_mut().zip(u).zip(v) {
+            *d += ui * vi;
+        }
+    }
+    let minv: Vec<f64> = diag
+        .iter()
+        .enumerate()
+        .map(|(i, &d)| {
+            if d != 0.0 && d.is_finite() {
+                Ok(1.0 / d)
+            } else {
+                Err(LbError::Numerical(format!(
+                    "zero diagonal entry in row {i} of alpha I - coef L: the system cannot be preconditioned"
+                )))
+            }
+        })
+        .collect::<LbResult<_>>()?;
+    let apply = |x: &[f64], y: &mut [f64]| {
+        a.matvec_into(x, y);
+        if let Some((u, v)) = rank_one {
+            let s = dot(v, x);
+            for (yi, ui) in y.iter_mut().zip(u) {
+                *yi += ui * s;
+            }
+        }
+    };
+    let solved: Vec<(Vec<f64>, SolveReport)> = rhs
+        .par_iter()
+        .enumerate()
+        .map(|(k, b)| {
+            let mut x = match x0 {
+                Some(x0) => x0[k].clone(),
+                None => b.iter().map(|v| v / alpha).collect(),
+            };
+            let rep = bicgstab_op(&apply, &minv, b, &mut x, tol, max_iter)?;
+            Ok((x, rep))
+        })
+        .collect::<LbResult<_>>()?;
+    let mut worst = SolveReport {
+        iterations: 0,
+        relative_residual: 0.0,
+    };
+    let mut out = Vec::with_capacity(solved.len());
+    for (x, rep) in solved {
+        worst.iterations = worst.iterations.max(rep.iterations);
+        worst.relative_residual = worst.relative_residual.max(rep.relative_residual);
+        out.push(x);
+    }
+    Ok((out, worst))
 }
 
 #[cfg(test)]
@@ -202,6 +348,69 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(err < 1e-9, "err {err}");
         }
+    }
+
+    #[test]
+    fn solve_shifted_matches_a_dense_reference_and_any_thread_count() {
+        let n = 300;
+        // A negative definite, non-symmetric "Laplacian" like the surface operators'.
+        let l = system(n, 0.2).shifted(0.0, -1.0).unwrap();
+        // alpha I - coef L + u v^T, applied densely to a known solution.
+        let (alpha, coef) = (3.0, 0.7);
+        let u: Vec<f64> = (0..n).map(|i| 0.01 * (i as f64).cos()).collect();
+        let v: Vec<f64> = (0..n).map(|i| 1.0 + (i % 7) as f64 * 0.1).collect();
+        let xs: Vec<Vec<f64>> = (0..3)
+            .map(|k| (0..n).map(|i| ((i + 13 * k) as f64 * 0.05).sin()).collect())
+            .collect();
+        let rhs: Vec<Vec<f64>> = xs
+            .iter()
+            .map(|x| {
+                let lx = l.matvec(x);
+                let vx: f64 = v.iter().zip(x).map(|(a, b)| a * b).sum();
+                (0..n)
+                    .map(|i| alpha * x[i] - coef * lx[i] + u[i] * vx)
+                    .collect()
+            })
+            .collect();
+        let (got, rep) =
+            solve_shifted(&l, alpha, coef, Some((&u, &v)), &rhs, None, 1e-13, 500).unwrap();
+        assert!(rep.relative_residual <= 1e-13);
+        for (g, x) in got.iter().zip(&xs) {
+            let err = g
+                .iter()
+                .zip(x)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            assert!(err < 1e-10, "err {err}");
+        }
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let one = pool
+            .install(|| solve_shifted(&l, alpha, coef, Some((&u, &v)), &rhs, None, 1e-13, 500))
+            .unwrap();
+        assert_eq!(one.0, got);
+        // Bad input: errors, not panics.
+        assert!(solve_shifted(&l, 0.0, coef, None, &rhs, None, 1e-13, 500).is_err());
+        assert!(solve_shifted(&l, alpha, -1.0, None, &rhs, None, 1e-13, 500).is_err());
+        assert!(
+            solve_shifted(&l, alpha, coef, None, &[vec![1.0; n - 1]], None, 1e-13, 500).is_err()
+        );
+        assert!(solve_shifted(
+            &l,
+            alpha,
+            coef,
+            None,
+            &[vec![f64::NAN; n]],
+            None,
+            1e-13,
+            500
+        )
+        .is_err());
+        assert!(
+            solve_shifted(&l, alpha, coef, Some((&u[1..], &v)), &rhs, None, 1e-13, 500).is_err()
+        );
     }
 
     #[test]

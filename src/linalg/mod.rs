@@ -15,4 +15,4 @@ pub use gauss_seidel::{
     apply_design, gauss_seidel, max_residual_3d, weighted_transpose_apply, NormalEquations,
     SweepReport,
 };
-pub use krylov::{bicgstab, conjugate_gradient, SolveReport};
+pub use krylov::{bicgstab, conjugate_gradient, solve_shifted, SolveReport};

@@ -76,7 +76,7 @@ fn semi_implicit_step_follows_the_backward_euler_recursion() {
     let mut ev = evolver(1200, 1e-2);
     let mut r_be = 1.0f64;
     for _ in 0..10 {
-        let rep = ev.step_semi_implicit(1.0, 1e-10).unwrap();
+        let rep = ev.step_semi_implicit(1.0, 1e-10, 1).unwrap();
         assert!(rep.max_relative_residual <= 1e-10);
         r_be /= 1.0 + 2.0 * 1e-2 / (r_be * r_be);
     }
@@ -88,5 +88,35 @@ fn semi_implicit_step_follows_the_backward_euler_recursion() {
         / ev.points.len() as f64;
     assert!((r / r_be - 1.0).abs() < 1e-4, "r {r} vs {r_be}");
     assert!((ev.time - 0.1).abs() < 1e-12 && ev.step_count == 10);
-    assert!(ev.step_semi_implicit(-1.0, 1e-10).is_err());
+    assert!(ev.step_semi_implicit(-1.0, 1e-10, 1).is_err());
+    assert!(ev.step_semi_implicit(1.0, 1e-10, 3).is_err());
+    assert!(ev.step_count == 10);
+}
+
+#[test]
+fn second_order_semi_implicit_step_follows_its_recursion() {
+    use crate::evolve::implicit::sphere_recursion;
+    let mut ev = evolver(1200, 1e-2);
+    let mut r_rec = 1.0f64;
+    for _ in 0..10 {
+        let rep = ev.step_semi_implicit(1.0, 1e-10, 2).unwrap();
+        assert!(rep.max_relative_residual <= 1e-10);
+        r_rec = sphere_recursion(r_rec, 1e-2, 1.0, 2);
+    }
+    let r: f64 = ev
+        .points
+        .iter()
+        .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
+        .sum::<f64>()
+        / ev.points.len() as f64;
+    assert!((r / r_rec - 1.0).abs() < 1e-4, "r {r} vs {r_rec}");
+    // Against the exact sqrt(1 - 4t): second order is far closer than backward Euler.
+    let (exact, be) = ((0.6f64).sqrt(), {
+        let mut r = 1.0f64;
+        for _ in 0..10 {
+            r = sphere_recursion(r, 1e-2, 1.0, 1);
+        }
+        r
+    });
+    assert!((r / exact - 1.0).abs() < 0.1 * (be / exact - 1.0).abs());
 }

@@ -1,16 +1,16 @@
 //! Bindings of the surface operators (`lbspline_rs.operators.surface_operators` wraps them):
 //! CSR matrices go out as `(data, indices, indptr)` triples for scipy.sparse.csr_matrix.
 
-use numpy::PyReadonlyArray2;
+use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
-use super::convert::{array, vec2};
+use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use super::evolver::PyEvolver;
 use crate::geometry::Vec3;
-use crate::linalg::CsrMatrix;
+use crate::linalg::{solve_shifted, CsrMatrix};
 use crate::operators::{for_cloud, OperatorOptions, SurfaceOperators};
 use crate::patch::{Evaluation, Options as PatchOptions, Weighting};
 
@@ -115,14 +115,16 @@ fn evolver_surface_operators<'py>(
     to_dict(py, &ops)
 }
 
-/// One linearly implicit MCF step of the Evolver (`integrator="semi-implicit"`, Dziuk's scheme).
-/// Returns `(BiCGSTAB iterations, largest relative residual)`.
+/// One linearly implicit MCF step of the Evolver (`integrator="semi-implicit"`: order 2,
+/// `"semi-implicit-euler"`: order 1; Dziuk's scheme). Returns `(BiCGSTAB iterations, largest
+/// relative residual)`.
 #[pyfunction]
-#[pyo3(signature = (evolver, scale, tol=1e-10))]
+#[pyo3(signature = (evolver, scale, order=2, tol=1e-10))]
 fn evolver_semi_implicit_step(
     py: Python<'_>,
     mut evolver: PyRefMut<'_, PyEvolver>,
     scale: f64,
+    order: u8,
     tol: f64,
 ) -> PyResult<(usize, f64)> {
     if !(tol > 0.0 && tol < 1.0) {
@@ -131,11 +133,104 @@ fn evolver_semi_implicit_step(
         )));
     }
     let ev = &mut evolver.inner;
-    let rep = py.detach(|| ev.step_semi_implicit(scale, tol)).py_err()?;
+    let rep = py
+        .detach(|| ev.step_semi_implicit(scale, tol, order))
+        .py_err()?;
     Ok((rep.iterations, rep.max_relative_residual))
 }
 
+/// A square CSR matrix from scipy's `(data, indices, indptr)`, checked (no panics on bad input).
+fn csr_from_parts(data: Vec<f64>, indices: &[i64], indptr: &[i64]) -> PyResult<CsrMatrix> {
+    let bad = |m: String| PyValueError::new_err(format!("matrix: {m}"));
+    if indptr.is_empty() {
+        return Err(bad("indptr is empty".into()));
+    }
+    let n = indptr.len() - 1;
+    if indptr[0] != 0 || indptr[n] as usize != data.len() || indices.len() != data.len() {
+        return Err(bad(format!(
+            "inconsistent CSR arrays: indptr runs {}..{}, {} indices, {} values",
+            indptr[0],
+            indptr[n],
+            indices.len(),
+            data.len()
+        )));
+    }
+    if indptr.windows(2).any(|w| w[1] < w[0]) {
+        return Err(bad("indptr must be non-decreasing".into()));
+    }
+    if let Some(&c) = indices.iter().find(|&&c| c < 0 || c as usize >= n) {
+        return Err(bad(format!(
+            "column index {c} out of range for a {n}x{n} matrix"
+        )));
+    }
+    Ok(CsrMatrix {
+        n_rows: n,
+        n_cols: n,
+        indptr: indptr.iter().map(|&v| v as usize).collect(),
+        indices: indices.iter().map(|&v| v as usize).collect(),
+        data,
+    })
+}
+
+/// Solve `(alpha I - coef L + u v^T) x = b` for each row `b` of `rhs` (`L` square CSR given as
+/// scipy's `(data, indices, indptr)` with int64 indices; `rank_one = (u, v)` optional). BiCGSTAB
+/// with Jacobi preconditioning, the rows in parallel with the GIL released; identical for any
+/// thread count. Returns `(solutions (m, N), largest iteration count, largest residual)`.
+#[pyfunction]
+#[pyo3(signature = (data, indices, indptr, alpha, coef, rhs, rank_one=None, x0=None, tol=1e-13, max_iter=5000))]
+#[allow(clippy::too_many_arguments)]
+fn shifted_solve<'py>(
+    py: Python<'py>,
+    data: PyReadonlyArray1<'py, f64>,
+    indices: PyReadonlyArray1<'py, i64>,
+    indptr: PyReadonlyArray1<'py, i64>,
+    alpha: f64,
+    coef: f64,
+    rhs: PyReadonlyArray2<'py, f64>,
+    rank_one: Option<(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>)>,
+    x0: Option<PyReadonlyArray2<'py, f64>>,
+    tol: f64,
+    max_iter: usize,
+) -> PyResult<(Bound<'py, PyAny>, usize, f64)> {
+    let l = csr_from_parts(vec1(&data), indices.as_slice()?, indptr.as_slice()?)?;
+    let n = l.n_rows;
+    let rows = |a: &PyReadonlyArray2<'py, f64>, name: &str| -> PyResult<Vec<Vec<f64>>> {
+        let (flat, cols) = vec2(a);
+        if cols != n {
+            return Err(PyValueError::new_err(format!(
+                "{name}: expected rows of {n} values (the matrix size), got {cols}"
+            )));
+        }
+        Ok(flat.chunks_exact(n.max(1)).map(|c| c.to_vec()).collect())
+    };
+    let b = rows(&rhs, "rhs")?;
+    let x0 = x0.map(|a| rows(&a, "x0")).transpose()?;
+    let uv = rank_one.map(|(u, v)| (vec1(&u), vec1(&v)));
+    let (x, rep) = py
+        .detach(|| {
+            solve_shifted(
+                &l,
+                alpha,
+                coef,
+                uv.as_ref().map(|(u, v)| (u.as_slice(), v.as_slice())),
+                &b,
+                x0.as_deref(),
+                tol,
+                max_iter,
+            )
+        })
+        .py_err()?;
+    let m = x.len();
+    let flat: Vec<f64> = x.into_iter().flatten().collect();
+    Ok((
+        array(py, flat, &[m, n])?.into_any(),
+        rep.iterations,
+        rep.relative_residual,
+    ))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(shifted_solve, m)?)?;
     m.add_function(wrap_pyfunction!(evolver_semi_implicit_step, m)?)?;
     m.add_function(wrap_pyfunction!(surface_operators, m)?)?;
     m.add_function(wrap_pyfunction!(evolver_surface_operators, m)?)?;
