@@ -9,6 +9,7 @@ __version__: str
 __all__ = [
     "estimate_geometry",
     "evolver_semi_implicit_step",
+    "shifted_solve",
     "evolver_surface_operators",
     "surface_operators",
     "Evolver",
@@ -192,6 +193,18 @@ def evolver_surface_operators(
     sigma: float = 0.3,
     area_cells: int = 4,
 ) -> dict[str, Any]: ...
+def shifted_solve(
+    data: NDArray[np.float64],
+    indices: NDArray[np.int64],
+    indptr: NDArray[np.int64],
+    alpha: float,
+    coefs: list[float],
+    rhs: NDArray[np.float64],
+    rank_one: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    x0: NDArray[np.float64] | None = None,
+    tol: float = 1e-13,
+    max_iter: int = 5000,
+) -> tuple[NDArray[np.float64], int, float]: ...
 def evolver_semi_implicit_step(
     evolver: Evolver,
     scale: float,

@@ -11,7 +11,8 @@ the first step) is
 
     (3 a⁺u⁺ − 4 a u + a⁻u⁻) / (2Δt) = a⁺ (D L̃⁺ u⁺ + 2 f(u) − f(u⁻)),
 
-diffusion implicit (one sparse LU solve per field and step), reactions explicit. ``L̃ = L − 1 cᵀ/A``
+diffusion implicit (per step one Rust call, :func:`lbspline_rs._core.shifted_solve`, solving every
+diffusing field's system with Jacobi-preconditioned BiCGSTAB, one field per thread), reactions explicit. ``L̃ = L − 1 cᵀ/A``
 with ``c = Lᵀ a`` and ``A = Σ a`` is the Laplace–Beltrami matrix corrected by a rank-one term so that
 ``aᵀ L̃ = 0`` exactly (and still ``L̃ 1 = 0``): without reactions the discrete mass ``Σ a_i u_i`` is then
 conserved to the solver's round-off, and ``∫ u dA`` to the area weights' accuracy.
@@ -25,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _core
 from ._validate import as_float_array
 
 __all__ = ["Fields", "ReactionDiffusion"]
@@ -139,8 +141,8 @@ class ReactionDiffusion:
         self._repatches = self.evolver.stats["repatches"] if self.evolver is not None else 0.0
         self._ops = self._operators()
         self._prev: tuple[Array, dict[str, Array], dict[str, Array]] | None = None
-        self._factors: dict[tuple[float, float], Callable[[Array], Array]] = {}
-        self._factors_of: Any = None
+        self._factors_of: Any = None  # the surface whose CSR arrays _csr holds
+        self._csr: tuple[Array, NDArray[np.int64], NDArray[np.int64], tuple[Array, Array]] | None = None
 
     # ------------------------------------------------------------------ operators
     def _operators(self) -> Any:
@@ -156,49 +158,49 @@ class ReactionDiffusion:
         """``∫ u dA`` of field ``name`` by the current area weights."""
         return float(self._ops.area @ self.fields[name])
 
-    def _solver(self, ops: Any, alpha: float, coef: float) -> Callable[[Array], Array]:
-        """Solve ``(alpha I - coef L̃) x = y`` (``L̃``: the mass-conserving correction of L).
+    def _solver(self, ops: Any, alpha: float, coefs: tuple[float, ...]) -> Callable[[Array], Array]:
+        """Solve ``(alpha I - coefs[k] L̃) x_k = y_k`` for the rows ``y_k`` of a ``(m, N)`` array
+        (``L̃ = L - 1 cᵀ / A`` with ``c = Lᵀ a``: the mass-conserving correction of L, ``aᵀ L̃ = 0``).
 
-        Static surfaces factor the matrix once (SuperLU, Sherman–Morrison for the rank-one term);
-        moving ones run Jacobi-preconditioned BiCGSTAB on the new matrix every step.
+        In Rust (:func:`lbspline_rs._core.shifted_solve`: Jacobi-preconditioned BiCGSTAB on the
+        operators' CSR with the rank-one term applied matrix-free, one system per thread with the
+        GIL released, identical for any thread count), from ``y / alpha`` to relative residual 1e-13.
         """
-        import scipy.sparse as sp
-        import scipy.sparse.linalg as sla
+        if self._factors_of is not ops:  # the arrays of an older surface are dropped
+            lap = ops.laplacian
+            a = ops.area
+            self._factors_of = ops
+            self._csr = (
+                np.ascontiguousarray(lap.data, dtype=np.float64),
+                np.ascontiguousarray(lap.indices, dtype=np.int64),
+                np.ascontiguousarray(lap.indptr, dtype=np.int64),
+                (np.full(ops.n_points, -1.0 / float(a.sum())), np.ascontiguousarray(lap.T @ a, dtype=np.float64)),
+            )
+        assert self._csr is not None
+        data, indices, indptr, rank_one = self._csr
 
-        if self._factors_of is not ops:  # solvers of an older surface are dropped
-            self._factors, self._factors_of = {}, ops
-        key = (alpha, coef)
-        if key in self._factors:
-            return self._factors[key]
-        n = ops.n_points
-        a = ops.area
-        total = float(a.sum())
-        c = np.asarray(ops.laplacian.T @ a)
-        mat = (alpha * sp.identity(n, format="csr") - coef * ops.laplacian).tocsr()
-        k = coef / total  # L̃ = L - 1 cᵀ / A, so alpha I - coef L̃ = mat + k 1 cᵀ
-        if self.evolver is None:
-            lu = sla.splu(mat.tocsc())
-            b1 = lu.solve(np.ones(n))
-            denom = 1.0 + k * float(c @ b1)
+        def solve(y: Array) -> Array:
+            try:
+                x, _, _ = _core.shifted_solve(data, indices, indptr, alpha, list(coefs),
+                                              np.ascontiguousarray(y, dtype=np.float64),
+                                              rank_one=rank_one, tol=1e-13, max_iter=5000)
+            except _core.NumericalError as e:
+                raise _core.NumericalError(f"the implicit diffusion solve failed at t = {self.time:.6g}: {e}") from None
+            return np.asarray(x)
 
-            def solve(y: Array) -> Array:
-                x = lu.solve(y)
-                return np.asarray(x - b1 * (k * float(c @ x) / denom))
-        else:
-            op = sla.LinearOperator((n, n), matvec=lambda x: mat @ x + k * float(c @ x), dtype=np.float64)
-            inv_diag = 1.0 / mat.diagonal()
-            pre = sla.LinearOperator((n, n), matvec=lambda x: inv_diag * x, dtype=np.float64)
-
-            def solve(y: Array) -> Array:
-                x, info = sla.bicgstab(op, y, x0=y / alpha, rtol=1e-13, atol=0.0, maxiter=5000, M=pre)
-                if info != 0:
-                    from ._core import NumericalError
-
-                    raise NumericalError(f"the implicit diffusion solve did not converge (info {info}) at t = {self.time:.6g}")
-                return np.asarray(x)
-
-        self._factors[key] = solve
         return solve
+
+    def _diffuse(self, ops: Any, alpha: float, scale: float, rhs: dict[str, Array]) -> None:
+        """``fields[name] = (alpha I - scale D_name L̃)⁻¹ rhs[name]`` (one Rust call for all diffusing fields)."""
+        names = [k for k in rhs if self.diffusion.get(k, 0.0) > 0]
+        for k in rhs:
+            if k not in names:
+                self.fields[k] = rhs[k] / alpha
+        if names:
+            coefs = tuple(scale * self.diffusion[k] for k in names)
+            out = self._solver(ops, alpha, coefs)(np.stack([rhs[k] for k in names]))
+            for k, x in zip(names, out):
+                self.fields[k] = x
 
     # ------------------------------------------------------------------ stepping
     def _rates(self, t: float) -> dict[str, Array]:
@@ -240,16 +242,11 @@ class ReactionDiffusion:
         a1 = ops.area
         values = {k: v.copy() for k, v in self.fields.items()}
         if self._prev is None:
-            for name, u in values.items():
-                rhs = a0 * u / a1 + dt * rates[name]
-                d = self.diffusion.get(name, 0.0)
-                self.fields[name] = self._solver(ops, 1.0, dt * d)(rhs) if d > 0 else rhs
+            self._diffuse(ops, 1.0, dt, {name: a0 * u / a1 + dt * rates[name] for name, u in values.items()})
         else:
             am, um, rm = self._prev
-            for name, u in values.items():
-                rhs = (4 * a0 * u - am * um[name]) / a1 + 2 * dt * (2 * rates[name] - rm[name])
-                d = self.diffusion.get(name, 0.0)
-                self.fields[name] = self._solver(ops, 3.0, 2 * dt * d)(rhs) if d > 0 else rhs / 3.0
+            self._diffuse(ops, 3.0, 2 * dt, {name: (4 * a0 * u - am * um[name]) / a1 + 2 * dt * (2 * rates[name] - rm[name])
+                                             for name, u in values.items()})
         self._prev = (a0, values, rates)
         if density:
             assert self.evolver is not None

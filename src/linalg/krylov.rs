@@ -180,18 +180,19 @@ fn bicgstab_op(
     unreachable!()
 }
 
-/// Solve `(alpha I - coef L + u v^T) x_k = b_k` for every right-hand side `b_k` (BiCGSTAB with
-/// Jacobi preconditioning on the diagonal of the whole matrix), the right-hand sides in parallel.
-/// This is the implicit diffusion step of IMEX schemes (`alpha` = 1 for backward Euler, 3 for
-/// SBDF2, `coef` = `dt D` or `2 dt D`); the optional rank-one term carries a mass-conserving
-/// correction of `L`. `x0` gives initial guesses (default `b / alpha`). Each solve is sequential
-/// in its reductions and chunked in its matrix products, so the result does not depend on the
-/// number of threads. Returns the solutions and the largest iteration count and residual.
+/// Solve `(alpha I - coef_k (L + u v^T)) x_k = b_k` for every right-hand side `b_k` (BiCGSTAB with
+/// Jacobi preconditioning on the diagonal of the whole matrix), the systems in parallel. This is
+/// the implicit diffusion step of IMEX schemes (`alpha` = 1 for backward Euler, 3 for SBDF2,
+/// `coef_k` = `dt D_k` or `2 dt D_k` per field); the optional rank-one term carries a
+/// mass-conserving correction of `L`. `x0` gives initial guesses (default `b / alpha`). Each
+/// system is solved on one thread (its products row by row, its reductions chunked in a fixed
+/// order), so the result does not depend on the number of threads. Returns the solutions and the
+/// largest iteration count and residual.
 #[allow(clippy::too_many_arguments)]
 pub fn solve_shifted(
     l: &CsrMatrix,
     alpha: f64,
-    coef: f64,
+    coefs: &[f64],
     rank_one: Option<(&[f64], &[f64])>,
     rhs: &[Vec<f64>],
     x0: Option<&[Vec<f64>]>,
@@ -211,10 +212,16 @@ pub fn solve_shifted(
             format!("must be positive and finite, got {alpha}"),
         ));
     }
-    if !(coef.is_finite() && coef >= 0.0) {
+    if coefs.len() != rhs.len() {
         return Err(LbError::invalid(
-            "coef",
-            format!("must be finite and >= 0, got {coef}"),
+            "coefs",
+            format!("one per right-hand side: {} for {}", coefs.len(), rhs.len()),
+        ));
+    }
+    if let Some(c) = coefs.iter().find(|c| !(c.is_finite() && **c >= 0.0)) {
+        return Err(LbError::invalid(
+            "coefs",
+            format!("must be finite and >= 0, got {c}"),
         ));
     }
     if !(tol > 0.0 && tol < 1.0) {
@@ -243,55 +250,64 @@ pub fn solve_shifted(
         }
     }
     let finite = |xs: &[f64]| xs.iter().all(|x| x.is_finite());
-    if !finite(&l.data)
-        || !rhs.iter().all(|b| finite(b))
-        || !rank_one.is_none_or(|(u, v)| finite(u) && finite(v))
-    {
+    if !finite(&l.data) || !rank_one.is_none_or(|(u, v)| finite(u) && finite(v)) {
         return Err(LbError::invalid(
-            "rhs",
-            "the matrix, right-hand sides and rank-one term must be finite",
+            "matrix",
+            "the matrix and the rank-one term must be finite",
         ));
     }
-    let a = l.shifted(alpha, -coef)?;
-    let mut diag = a.diagonal();
+    if let Some(k) = rhs.iter().position(|b| !finite(b)) {
+        return Err(LbError::invalid(
+            "rhs",
+            format!("row {k} has non-finite values"),
+        ));
+    }
+    // Diagonal of L + u v^T.
+    let mut ldiag = l.diagonal();
     if let Some((u, v)) = rank_one {
-        for ((d, ui), vi) in diag.iter_mut().zip(u).zip(v) {
+        for ((d, ui), vi) in ldiag.iter_mut().zip(u).zip(v) {
             *d += ui * vi;
         }
     }
-    let minv: Vec<f64> = diag
-        .iter()
-        .enumerate()
-        .map(|(i, &d)| {
-            if d != 0.0 && d.is_finite() {
-                Ok(1.0 / d)
-            } else {
-                Err(LbError::Numerical(format!(
-                    "zero diagonal entry in row {i} of alpha I - coef L: the system cannot be preconditioned"
-                )))
+    let solve_one = |k: usize| -> LbResult<(Vec<f64>, SolveReport)> {
+        let (b, coef) = (&rhs[k], coefs[k]);
+        let minv: Vec<f64> = ldiag
+            .iter()
+            .enumerate()
+            .map(|(i, &d)| {
+                let a = alpha - coef * d;
+                if a != 0.0 && a.is_finite() {
+                    Ok(1.0 / a)
+                } else {
+                    Err(LbError::Numerical(format!(
+                        "zero diagonal entry in row {i} of alpha I - coef L: the system cannot be preconditioned"
+                    )))
+                }
+            })
+            .collect::<LbResult<_>>()?;
+        let apply = |x: &[f64], y: &mut [f64]| {
+            let s = rank_one.map_or(0.0, |(_, v)| x.iter().zip(v).map(|(p, q)| p * q).sum());
+            for (r, yr) in y.iter_mut().enumerate() {
+                let (lo, hi) = (l.indptr[r], l.indptr[r + 1]);
+                let lx: f64 = l.indices[lo..hi]
+                    .iter()
+                    .zip(&l.data[lo..hi])
+                    .map(|(&c, &w)| w * x[c])
+                    .sum();
+                let uv = rank_one.map_or(0.0, |(u, _)| u[r] * s);
+                *yr = alpha * x[r] - coef * (lx + uv);
             }
-        })
-        .collect::<LbResult<_>>()?;
-    let apply = |x: &[f64], y: &mut [f64]| {
-        a.matvec_into(x, y);
-        if let Some((u, v)) = rank_one {
-            let s = dot(v, x);
-            for (yi, ui) in y.iter_mut().zip(u) {
-                *yi += ui * s;
-            }
-        }
+        };
+        let mut x = match x0 {
+            Some(x0) => x0[k].clone(),
+            None => b.iter().map(|v| v / alpha).collect(),
+        };
+        let rep = bicgstab_op(&apply, &minv, b, &mut x, tol, max_iter)?;
+        Ok((x, rep))
     };
-    let solved: Vec<(Vec<f64>, SolveReport)> = rhs
-        .par_iter()
-        .enumerate()
-        .map(|(k, b)| {
-            let mut x = match x0 {
-                Some(x0) => x0[k].clone(),
-                None => b.iter().map(|v| v / alpha).collect(),
-            };
-            let rep = bicgstab_op(&apply, &minv, b, &mut x, tol, max_iter)?;
-            Ok((x, rep))
-        })
+    let solved: Vec<(Vec<f64>, SolveReport)> = (0..rhs.len())
+        .into_par_iter()
+        .map(solve_one)
         .collect::<LbResult<_>>()?;
     let mut worst = SolveReport {
         iterations: 0,
@@ -355,8 +371,9 @@ mod tests {
         let n = 300;
         // A negative definite, non-symmetric "Laplacian" like the surface operators'.
         let l = system(n, 0.2).shifted(0.0, -1.0).unwrap();
-        // alpha I - coef L + u v^T, applied densely to a known solution.
-        let (alpha, coef) = (3.0, 0.7);
+        // alpha I - coef_k (L + u v^T), applied to known solutions.
+        let alpha = 3.0;
+        let coefs = [0.7, 0.0, 7.0];
         let u: Vec<f64> = (0..n).map(|i| 0.01 * (i as f64).cos()).collect();
         let v: Vec<f64> = (0..n).map(|i| 1.0 + (i % 7) as f64 * 0.1).collect();
         let xs: Vec<Vec<f64>> = (0..3)
@@ -364,16 +381,17 @@ mod tests {
             .collect();
         let rhs: Vec<Vec<f64>> = xs
             .iter()
-            .map(|x| {
+            .zip(coefs)
+            .map(|(x, coef)| {
                 let lx = l.matvec(x);
                 let vx: f64 = v.iter().zip(x).map(|(a, b)| a * b).sum();
                 (0..n)
-                    .map(|i| alpha * x[i] - coef * lx[i] + u[i] * vx)
+                    .map(|i| alpha * x[i] - coef * (lx[i] + u[i] * vx))
                     .collect()
             })
             .collect();
-        let (got, rep) =
-            solve_shifted(&l, alpha, coef, Some((&u, &v)), &rhs, None, 1e-13, 500).unwrap();
+        let uv = Some((u.as_slice(), v.as_slice()));
+        let (got, rep) = solve_shifted(&l, alpha, &coefs, uv, &rhs, None, 1e-13, 500).unwrap();
         assert!(rep.relative_residual <= 1e-13);
         for (g, x) in got.iter().zip(&xs) {
             let err = g
@@ -388,29 +406,20 @@ mod tests {
             .build()
             .unwrap();
         let one = pool
-            .install(|| solve_shifted(&l, alpha, coef, Some((&u, &v)), &rhs, None, 1e-13, 500))
+            .install(|| solve_shifted(&l, alpha, &coefs, uv, &rhs, None, 1e-13, 500))
             .unwrap();
         assert_eq!(one.0, got);
         // Bad input: errors, not panics.
-        assert!(solve_shifted(&l, 0.0, coef, None, &rhs, None, 1e-13, 500).is_err());
-        assert!(solve_shifted(&l, alpha, -1.0, None, &rhs, None, 1e-13, 500).is_err());
-        assert!(
-            solve_shifted(&l, alpha, coef, None, &[vec![1.0; n - 1]], None, 1e-13, 500).is_err()
-        );
-        assert!(solve_shifted(
-            &l,
-            alpha,
-            coef,
-            None,
-            &[vec![f64::NAN; n]],
-            None,
-            1e-13,
-            500
-        )
-        .is_err());
-        assert!(
-            solve_shifted(&l, alpha, coef, Some((&u[1..], &v)), &rhs, None, 1e-13, 500).is_err()
-        );
+        let b1 = &rhs[..1];
+        let bad = |alpha: f64, c: &[f64], uv, b: &[Vec<f64>]| {
+            solve_shifted(&l, alpha, c, uv, b, None, 1e-13, 500).is_err()
+        };
+        assert!(bad(0.0, &[0.7], None, b1));
+        assert!(bad(alpha, &[-1.0], None, b1));
+        assert!(bad(alpha, &[0.7, 0.7], None, b1));
+        assert!(bad(alpha, &[0.7], None, &[vec![1.0; n - 1]]));
+        assert!(bad(alpha, &[0.7], None, &[vec![f64::NAN; n]]));
+        assert!(bad(alpha, &[0.7], Some((&u[1..], &v)), b1));
     }
 
     #[test]

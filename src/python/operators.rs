@@ -172,12 +172,12 @@ fn csr_from_parts(data: Vec<f64>, indices: &[i64], indptr: &[i64]) -> PyResult<C
     })
 }
 
-/// Solve `(alpha I - coef L + u v^T) x = b` for each row `b` of `rhs` (`L` square CSR given as
-/// scipy's `(data, indices, indptr)` with int64 indices; `rank_one = (u, v)` optional). BiCGSTAB
-/// with Jacobi preconditioning, the rows in parallel with the GIL released; identical for any
-/// thread count. Returns `(solutions (m, N), largest iteration count, largest residual)`.
+/// Solve `(alpha I - coefs[k] (L + u v^T)) x_k = b_k` for each row `b_k` of `rhs` (`L` square CSR
+/// given as scipy's `(data, indices, indptr)` with int64 indices; `rank_one = (u, v)` optional).
+/// BiCGSTAB with Jacobi preconditioning, the rows in parallel with the GIL released; identical
+/// for any thread count. Returns `(solutions (m, N), largest iteration count, largest residual)`.
 #[pyfunction]
-#[pyo3(signature = (data, indices, indptr, alpha, coef, rhs, rank_one=None, x0=None, tol=1e-13, max_iter=5000))]
+#[pyo3(signature = (data, indices, indptr, alpha, coefs, rhs, rank_one=None, x0=None, tol=1e-13, max_iter=5000))]
 #[allow(clippy::too_many_arguments)]
 fn shifted_solve<'py>(
     py: Python<'py>,
@@ -185,7 +185,7 @@ fn shifted_solve<'py>(
     indices: PyReadonlyArray1<'py, i64>,
     indptr: PyReadonlyArray1<'py, i64>,
     alpha: f64,
-    coef: f64,
+    coefs: Vec<f64>,
     rhs: PyReadonlyArray2<'py, f64>,
     rank_one: Option<(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>)>,
     x0: Option<PyReadonlyArray2<'py, f64>>,
@@ -211,7 +211,7 @@ fn shifted_solve<'py>(
             solve_shifted(
                 &l,
                 alpha,
-                coef,
+                &coefs,
                 uv.as_ref().map(|(u, v)| (u.as_slice(), v.as_slice())),
                 &b,
                 x0.as_deref(),
