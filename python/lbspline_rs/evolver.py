@@ -72,7 +72,7 @@ class Evolver:
         (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud), which has no
         ``Δt ~ h²`` limit: ``"semi-implicit-euler"`` is ``(I - Δt L) x⁺ = x`` (first order in time);
         ``"semi-implicit"`` its Richardson extrapolation (one full and two half steps, the correction
-        smoothed by ``(I - Δt L)⁻¹``), second order, about 2.4× the cost of a step (measured on the
+        smoothed by ``(I - Δt L)⁻¹``), second order, 1.7–2.4× the cost of a backward Euler step (measured on the
         sphere N = 4890 at Δt = 10⁻² to t = 0.2: radius error 1.0e-2 against backward Euler's 9.8e-2;
         ``src/evolve/implicit.rs``).
     core_size, overlap, degree, n_ctrl : int
