@@ -160,3 +160,53 @@ def test_reaction_diffusion_continues_through_density_events():
     a = (1.0 / r**2) * (1 - 4 * ev.time) ** 0.5
     z = ev.points[:, 2] / np.linalg.norm(ev.points, axis=1)
     assert np.abs(rd.fields["u"] - a * z).max() <= 1e-3 * a
+
+
+def _tumour_example():
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
+    import tumor_growth
+
+    return tumor_growth
+
+
+def test_long_tumour_analysis_helpers_against_closed_forms():
+    tg = _tumour_example()
+    # The unstable band of the linearised kinetics, d k⁴ − (d f_u + g_w) k² + det J < 0, is
+    # k² ∈ (6, 15) γ / 30 for these parameters; on a sphere of radius R, k² = l (l + 1) / R².
+    for gamma, radius in ((30.0, 1.0), (100.0, 1.0), (100.0, 1.78)):
+        ls, rates = tg.dispersion(10.0, gamma=gamma, radius=radius)
+        k2 = ls * (ls + 1) / radius**2
+        inside = (k2 > 6 * gamma / 30 + 1e-9) & (k2 < 15 * gamma / 30 - 1e-9)
+        np.testing.assert_array_equal(rates > 1e-9, inside)
+    # The degree analysis recovers a pure Y_5 on a sphere of radius 1.7 off the origin.
+    p = lb.shapes.sphere(1806).points
+    x, y = p[:, 0], p[:, 1]
+    u = 1.0 + 0.3 * np.real((x + 1j * y) ** 5)
+    area = lb.surface_operators(p).area * 1.7**2
+    power, beyond = tg.harmonic_power(1.7 * p + [0.3, -0.2, 0.1], u, area)
+    assert np.argmax(power[1:]) + 1 == 5 and power[5] / power[1:].sum() > 1 - 1e-8 and beyond < 1e-6
+    assert tg.energy_degree_at(5.0, 1.0) == pytest.approx(5.0)
+    assert tg.energy_degree_at(5.0, 2.0) * (tg.energy_degree_at(5.0, 2.0) + 1) == pytest.approx(30 * 4)
+
+
+def test_turing_pattern_at_gamma_100_has_no_grid_scale_part_with_narrow_operator_weights():
+    # γ = 100 (the long run's kinetics) on a static sphere: the pattern's degree lies in the unstable
+    # band {5, 6} (l = 4 is marginal) and nothing grows beyond l = 20. Measured: with operator weights
+    # sigma = 0.2, 97 % of the power at l = 5 and a relative rms beyond l = 20 of 9e-5; with the
+    # default 0.3 the spurious eigenvalues -21 ... -33 lie in the band and that rms is 0.10.
+    tg = _tumour_example()
+    p = lb.shapes.sphere(1806).points
+    rng = np.random.default_rng(0)
+    rd = ReactionDiffusion(p, {"u": 1.0, "w": 10.0}, tg.kinetics_with(100.0), dt=2e-3,
+                           operator_options={"sigma": 0.2},
+                           initial={"u": tg.U0 + 0.01 * rng.standard_normal(1806), "w": tg.W0})
+    rd.run(1.5)
+    u = rd.fields["u"]
+    assert u.std() > 0.2  # saturated pattern (from noise of 0.01)
+    power, beyond = tg.harmonic_power(p, u, rd.operators.area)
+    ls, rates = tg.dispersion(10.0, gamma=100.0)
+    assert rates[np.argmax(power[1:]) + 1] > 0, power
+    assert beyond < 1e-3, beyond
