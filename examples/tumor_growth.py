@@ -31,7 +31,10 @@ the default 0.3 the Laplace–Beltrami matrix of the N = 1806 sphere has spuriou
 −21, −25, −28, −33, ... (grid-scale modes that the patch fits barely see), inside the unstable band
 (−50, −20) of γ = 100, so a grid-scale pattern grew (rms beyond l = 20: 0.10 against a pattern of 0.27
 on the static sphere) and roughened the surface until the fits failed at t = 0.49; with 0.2 the first
-400 eigenvalues are the exact ones up to −200 and that rms is 9e-5.
+400 eigenvalues are the exact ones up to −200 and that rms is 9e-5. sigma = 0.2 is no general remedy:
+on the sphere N = 2964 and on the ellipsoid (2, 1, 1.5) it has positive eigenvalues
+(``benchmarks/bench_spectrum_low_modes.py``), so the run prints the largest real part of its initial
+operator (none positive at N = 1806).
 """
 
 from __future__ import annotations
@@ -217,6 +220,10 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
     box["ev"] = ev
     rd = ReactionDiffusion(ev, {"u": 1.0, "w": 10.0}, kinetics_with(gamma), operator_options={"sigma": sigma},
                            initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0})
+    from scipy.sparse.linalg import eigs
+
+    lead = float(eigs(rd.operators.laplacian, k=3, which="LR", return_eigenvectors=False, maxiter=50000).real.max())
+    print(f"long run: largest real part of the fields' Laplacian at t = 0 (sigma = {sigma}): {lead:.1e}", flush=True)
     snap_times = np.linspace(0.0, until, 4)
     history, snaps = [], []
 
@@ -253,7 +260,7 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
         "energy_degree": energy_degree_at(pattern_degree(ops, ev.fields["u"]), radius),
         "unstable_band": band, "fastest_l": int(ls[np.argmax(rates)]), "max_rate": float(rates.max()),
         "power_by_l": [float(x) for x in power / power[1:].sum()], "relative_rms_beyond_l20": beyond,
-        "operator_sigma": sigma,
+        "operator_sigma": sigma, "largest_real_eigenvalue_t0": lead,
     }
     with open(out / "tumor_long.csv", "w", newline="") as fh:
         wr = csv.writer(fh)

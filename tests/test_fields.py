@@ -196,7 +196,8 @@ def test_turing_pattern_at_gamma_100_has_no_grid_scale_part_with_narrow_operator
     # γ = 100 (the long run's kinetics) on a static sphere: the pattern's degree lies in the unstable
     # band {5, 6} (l = 4 is marginal) and nothing grows beyond l = 20. Measured: with operator weights
     # sigma = 0.2, 97 % of the power at l = 5 and a relative rms beyond l = 20 of 9e-5; with the
-    # default 0.3 the spurious eigenvalues -21 ... -33 lie in the band and that rms is 0.10.
+    # default 0.3 the spurious eigenvalues -21 ... -33 lie in the band and that rms is 0.10. (0.2 is
+    # clean on this cloud only: benchmarks/bench_spectrum_low_modes.py.)
     tg = _tumour_example()
     p = lb.shapes.sphere(1806).points
     rng = np.random.default_rng(0)
