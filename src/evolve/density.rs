@@ -397,7 +397,7 @@ impl Evolver {
             use rayon::prelude::*;
             self.patches
                 .par_iter()
-                .map(|p| super::stage::core_geometry(p))
+                .map(super::stage::core_geometry)
                 .collect()
         };
         for (p, g) in self.patches.iter().zip(per) {

@@ -127,10 +127,10 @@ impl Projector {
             .enumerate()
         {
             let dk = [-d0[k], -d1[k], -d2[k]];
-            for d in 0..3 {
-                p[d] += dk[d];
-                q[d] = dk[d];
+            for (x, dx) in p.iter_mut().zip(dk) {
+                *x += dx;
             }
+            q.copy_from_slice(&dk);
         }
         sub_tensor_apply(bu, bv, rows, rhs, [&mut *r0, &mut *r1, &mut *r2]);
         Restoration {

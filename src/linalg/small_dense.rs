@@ -282,8 +282,10 @@ pub fn tensor_transpose_apply(
 /// Largest `sqrt(y0^2 + y1^2 + y2^2)` over the first `n` rows; a NaN anywhere gives NaN.
 pub fn max_norm3(y: [&[f64]; 3], n: usize) -> f64 {
     let mut worst: f64 = 0.0;
-    for i in 0..n {
-        let d2 = y[0][i] * y[0][i] + y[1][i] * y[1][i] + y[2][i] * y[2][i];
+    for ((a, b), c) in y[0][..n].iter().zip(&y[1][..n]).zip(&y[2][..n]) {
+        let d2 = a * a + b * b + c * c;
+        // `max` that keeps a NaN (a NaN residual must surface as divergence).
+        #[allow(clippy::neg_cmp_op_on_partial_ord)]
         if !(d2 <= worst) {
             worst = d2;
         }
