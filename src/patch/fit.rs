@@ -16,6 +16,7 @@
 
 use nalgebra::{DMatrix, DVector};
 
+use super::bezier;
 use super::frame::ParamMap;
 use super::lsq::{weighted_lsq, Rows};
 use crate::bspline::{KnotVector, SurfaceDesign, TensorSurface};
@@ -230,9 +231,18 @@ pub fn fit_height(
     // Least squares on the whole patch.
     let lsq_at = |omega: f64| -> Option<(ParamMap, (Vec<f64>, f64, f64))> {
         let map = ParamMap::fit(xy, omega)?;
+        let bezier = opts.n_ctrl == opts.degree + 1 && bezier::supported(opts.degree);
+        if bezier {
+            // One Bézier element: the allocation-free kernel (bit-identical to weighted_lsq).
+            if let Some(r) = bezier::weighted_lsq_bezier(opts.degree, &map, xy, z, w) {
+                return Some((map, r));
+            }
+        }
         let rows = Rows::new(&kv, xy.iter().map(|p| map.apply(p)));
-        if let Some(r) = weighted_lsq(&rows, z, w) {
-            return Some((map, r));
+        if !bezier {
+            if let Some(r) = weighted_lsq(&rows, z, w) {
+                return Some((map, r));
+            }
         }
         // Rank-deficient normal equations: minimum-norm solution by SVD.
         let (u, v) = uv_of(&map, xy);

@@ -353,7 +353,7 @@ mod avx2 {
 
 /// Dot product with four accumulators (one vector register with AVX2; bounds checks hoisted).
 #[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
     let n = a.len().min(b.len());
     let (a, b) = (&a[..n], &b[..n]);
     let mut acc = [0.0f64; 4];

@@ -11,6 +11,7 @@
     clippy::type_complexity
 )]
 
+pub mod bezier;
 pub mod fit;
 pub mod frame;
 pub mod lsq;
@@ -252,6 +253,7 @@ fn process_patch(
     patches: &patching::Patches,
     k: usize,
     o: &Options,
+    grev: &refine::GrevilleRows,
     sc: &mut Scratch,
 ) -> PatchOut {
     patching::patch_points_into(points, tree, patches, k, o.overlap, &mut sc.idx);
@@ -314,7 +316,8 @@ fn process_patch(
         Some(f) => f,
         None => return fail(frame.axes[2]),
     };
-    let refined = refine::refine(&fit.surface, o.refine_tol * 2.0 * rho, o.max_refine);
+    let refinements =
+        refine::insertions(&fit.surface, o.refine_tol * 2.0 * rho, o.max_refine, grev);
     let rot = frame.matrix();
     let geometry_at = |surface: &crate::bspline::TensorSurface,
                        map: &frame::ParamMap,
@@ -359,7 +362,7 @@ fn process_patch(
             residual: fit.residual,
             least_squares: fit.least_squares,
             swept: fit.swept,
-            refinements: refined.insertions as u32,
+            refinements: refinements as u32,
             ok,
         },
         axis: frame.axes[2],
@@ -399,11 +402,12 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
     lap("tree");
     let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
     lap("patching");
+    let grev = refine::GrevilleRows::new(&o.fit.knots());
     let outs: Vec<PatchOut> = (0..patches.len())
         .into_par_iter()
         .with_min_len(16)
         .map_init(Scratch::default, |sc, k| {
-            process_patch(points, &tree, &patches, k, o, sc)
+            process_patch(points, &tree, &patches, k, o, &grev, sc)
         })
         .collect();
     lap("fits");

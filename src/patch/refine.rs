@@ -8,7 +8,9 @@
 //! `y'(u, v)` are affine, which Greville control points reproduce exactly. Knot insertion leaves
 //! the surface unchanged (Lemma "knot insertion"), so static geometry is unaffected by it.
 
-use crate::bspline::{greville_abscissae, insert_knot_surface, SurfaceDirection, TensorSurface};
+use crate::bspline::{
+    greville_abscissae, insert_knot_surface, KnotVector, SurfaceDirection, TensorSurface,
+};
 
 #[derive(Debug, Clone)]
 pub struct Refinement {
@@ -20,12 +22,17 @@ pub struct Refinement {
     pub new_points: Vec<[f64; 3]>,
 }
 
-/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)` (basis rows at the abscissae are
-/// computed once per direction).
-pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
-    const W: usize = crate::bspline::MAX_DEGREE + 1;
-    let rows = |kv: &crate::bspline::KnotVector| -> Vec<(usize, [f64; W])> {
-        greville_abscissae(kv)
+const W: usize = crate::bspline::MAX_DEGREE + 1;
+
+/// Span and non-zero basis values at every Greville abscissa of a knot vector.
+pub struct GrevilleRows {
+    knots: Vec<f64>,
+    rows: Vec<(usize, [f64; W])>,
+}
+
+impl GrevilleRows {
+    pub fn new(kv: &KnotVector) -> GrevilleRows {
+        let rows = greville_abscissae(kv)
             .into_iter()
             .map(|g| {
                 let span = kv.find_span(g);
@@ -33,9 +40,30 @@ pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
                 crate::bspline::basis_values_at(kv, span, g, &mut b);
                 (span, b)
             })
-            .collect()
-    };
-    let (ru, rv) = (rows(&s.tu), rows(&s.tv));
+            .collect();
+        GrevilleRows {
+            knots: kv.knots().to_vec(),
+            rows,
+        }
+    }
+
+    fn of(&self, kv: &KnotVector) -> bool {
+        self.knots == kv.knots()
+    }
+}
+
+/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)` (basis rows at the abscissae are
+/// computed once per direction).
+pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
+    let (ru, rv) = (GrevilleRows::new(&s.tu), GrevilleRows::new(&s.tv));
+    deviation_with(s, &ru.rows, &rv.rows)
+}
+
+fn deviation_with(
+    s: &TensorSurface,
+    ru: &[(usize, [f64; W])],
+    rv: &[(usize, [f64; W])],
+) -> (f64, usize, usize) {
     let (p, q) = (s.tu.degree(), s.tv.degree());
     let nv = s.tv.n_coef();
     let mut best = (0.0, 0, 0);
@@ -74,6 +102,26 @@ pub fn insertion_at_greville(s: &TensorSurface, i: usize, j: usize) -> Option<Su
         (false, true) => Some(SurfaceDirection::V(v)),
         (false, false) => None,
     }
+}
+
+/// The number of insertions [`refine`] makes, without copying the surface where none is needed
+/// (the usual case); `rows` are the Greville rows of the patches' shared knot vector (same u and v).
+pub fn insertions(
+    surface: &TensorSurface,
+    tol: f64,
+    max_insertions: usize,
+    rows: &GrevilleRows,
+) -> usize {
+    if max_insertions == 0 {
+        return 0;
+    }
+    if rows.of(&surface.tu) && rows.of(&surface.tv) {
+        let (dev, _, _) = deviation_with(surface, &rows.rows, &rows.rows);
+        if !(dev > tol) {
+            return 0;
+        }
+    }
+    refine(surface, tol, max_insertions).insertions
 }
 
 /// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
@@ -117,7 +165,6 @@ pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bspline::KnotVector;
 
     #[test]
     fn refinement_reduces_deviation_and_keeps_the_surface() {
