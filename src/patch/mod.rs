@@ -14,12 +14,12 @@
 pub mod bezier;
 pub mod fit;
 pub mod frame;
+pub mod knn;
 pub mod lsq;
 pub mod orient;
 pub mod patching;
 pub mod refine;
 
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use rayon::prelude::*;
 
 use crate::bspline::MAX_DEGREE;
@@ -27,7 +27,6 @@ use crate::error::{LbError, LbResult};
 use crate::geometry::{dot, from_height, PointGeometry, Vec3};
 use fit::{fit_height, FitMode, FitOptions};
 use frame::Frame;
-use patching::Tree;
 
 /// Weights of the least-squares fit (the square system interpolates and ignores them).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -249,7 +248,7 @@ struct Scratch {
 
 fn process_patch(
     points: &[Vec3],
-    tree: &Tree,
+    tree: &knn::KnnTree,
     patches: &patching::Patches,
     k: usize,
     o: &Options,
@@ -398,7 +397,7 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             )
         }
     };
-    let tree: Tree = ImmutableKdTree::new_from_slice(points);
+    let tree = knn::KnnTree::new(points);
     lap("tree");
     let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
     lap("patching");

@@ -18,6 +18,7 @@ use std::collections::VecDeque;
 use std::num::NonZero;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
+use super::knn::KnnTree;
 use crate::geometry::Vec3;
 
 pub type Tree = ImmutableKdTree<f64, u32, 3, 32>;
@@ -74,6 +75,52 @@ fn nn(tree: &Tree, q: &Vec3, k: usize) -> Vec<u32> {
         .collect()
 }
 
+/// Reusable state of a sequence of nearby queries: a squared radius likely to hold the `k`
+/// nearest points (from the previous query) and a candidate buffer.
+pub struct Query {
+    hint: f64,
+    best: Vec<(f64, u32)>,
+}
+
+impl Default for Query {
+    fn default() -> Self {
+        Query {
+            hint: f64::INFINITY,
+            best: Vec::new(),
+        }
+    }
+}
+
+/// Hint margin on the squared radius of the previous query's `k`-th neighbour (seeds along the
+/// front are close, so their `k`-th distances differ little; a miss costs one exact query).
+const HINT_MARGIN: f64 = 1.3;
+
+/// A k-nearest-neighbour index of the cloud: the `k` nearest points to `q`, nearest first.
+pub trait Neighbours: Sync {
+    fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>);
+}
+
+impl Neighbours for Tree {
+    fn nearest(&self, q: &Vec3, k: usize, _state: &mut Query, out: &mut Vec<u32>) {
+        *out = nn(self, q, k);
+    }
+}
+
+impl Neighbours for KnnTree {
+    /// The same list as kiddo's `nearest_n` where distances are distinct (ties: lower index).
+    fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>) {
+        let hit = state.hint.is_finite()
+            && self.nearest_within_into(q, k, state.hint, &mut state.best, out);
+        if !hit {
+            self.nearest_into(q, k, &mut state.best, out);
+        }
+        state.hint = state
+            .best
+            .last()
+            .map_or(f64::INFINITY, |b| b.0 * HINT_MARGIN);
+    }
+}
+
 /// Points per seeding block: larger clouds are split into blocks seeded in parallel.
 const BLOCK_POINTS: usize = 1 << 17;
 /// Ring length beyond the seeding's own needs, so that the overlap of most cores (whose center is
@@ -120,9 +167,9 @@ fn blocks(points: &[Vec3], depth: u32) -> Vec<Vec<u32>> {
 /// and the coverage only ever touch the block's own points; the kNN rings come from the whole
 /// cloud. Returns the seeds with their rings (`ring_len` entries each).
 #[allow(clippy::too_many_arguments)]
-fn seed_block(
+fn seed_block<T: Neighbours>(
     points: &[Vec3],
-    tree: &Tree,
+    tree: &T,
     own: &[u32],
     block_of: &[u32],
     b: u32,
@@ -138,6 +185,7 @@ fn seed_block(
     let mut front = VecDeque::new();
     let (mut out, mut rings) = (Vec::new(), Vec::new());
     let mut next_root = 0usize;
+    let (mut query, mut near) = (Query::default(), Vec::new());
     loop {
         let p = match front.pop_front() {
             Some(p) => p,
@@ -156,7 +204,7 @@ fn seed_block(
         }
         out.push(p as u32);
         set(p, COVERED); // even when ties keep p out of its own kNN list
-        let near = nn(tree, &points[p], ring_len);
+        tree.nearest(&points[p], ring_len, &mut query, &mut near);
         for (rank, &q) in near.iter().take(front_len).enumerate() {
             let q = q as usize;
             if block_of[q] != b {
@@ -178,7 +226,12 @@ fn seed_block(
 /// is the nearest uncovered point on the front (FIFO over the neighbours of earlier seeds).
 /// Clouds above `BLOCK_POINTS` are cut into fixed blocks seeded in parallel (seeds from two
 /// sides of a cut may sit closer than elsewhere, which only makes those cores smaller).
-fn seeds(points: &[Vec3], tree: &Tree, core_size: usize, ring_len: usize) -> (Vec<u32>, Vec<u32>) {
+fn seeds<T: Neighbours>(
+    points: &[Vec3],
+    tree: &T,
+    core_size: usize,
+    ring_len: usize,
+) -> (Vec<u32>, Vec<u32>) {
     let n = points.len();
     let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
     let front_len = (2 * cover + 4).min(n);
@@ -262,12 +315,17 @@ fn nearest_seeds(points: &[Vec3], seed_idx: &[u32], rings: &[u32], ring_len: usi
 }
 
 /// Build the cores (Voronoi cells of the seeds) and their centers.
-pub fn build(points: &[Vec3], tree: &Tree, core_size: usize) -> Patches {
+pub fn build<T: Neighbours>(points: &[Vec3], tree: &T, core_size: usize) -> Patches {
     build_with_rings(points, tree, core_size, 0)
 }
 
 /// [`build`], keeping for each core the `overlap + RING_MARGIN` nearest points of its seed.
-pub fn build_with_rings(points: &[Vec3], tree: &Tree, core_size: usize, overlap: usize) -> Patches {
+pub fn build_with_rings<T: Neighbours>(
+    points: &[Vec3],
+    tree: &T,
+    core_size: usize,
+    overlap: usize,
+) -> Patches {
     let n = points.len();
     let (seed_idx, rings) = seeds(points, tree, core_size, overlap + RING_MARGIN);
     let ring_len = rings.len() / seed_idx.len().max(1);
@@ -351,9 +409,9 @@ pub fn build_with_rings(points: &[Vec3], tree: &Tree, core_size: usize, overlap:
 /// The patch of core `k`: its core points followed by the `overlap` nearest other points to the
 /// center (eq. core+overlap). Among the `|core| + overlap` nearest points at most `|core|` are
 /// core points, so exactly `overlap` others are found (when the cloud has that many).
-pub fn patch_points(
+pub fn patch_points<T: Neighbours>(
     points: &[Vec3],
-    tree: &Tree,
+    tree: &T,
     patches: &Patches,
     k: usize,
     overlap: usize,
@@ -365,9 +423,9 @@ pub fn patch_points(
 
 /// [`patch_points`] into a reused buffer; the seed's ring serves when the center is the seed and
 /// the ring is long enough (the same points: both are the nearest points to the center in order).
-pub fn patch_points_into(
+pub fn patch_points_into<T: Neighbours>(
     points: &[Vec3],
-    tree: &Tree,
+    tree: &T,
     patches: &Patches,
     k: usize,
     overlap: usize,
@@ -392,7 +450,9 @@ pub fn patch_points_into(
     if patches.seed[k] == patches.center[k] && patches.ring_len >= want {
         others(&patches.ring(k)[..want], out);
     } else {
-        let near = nn(tree, &points[patches.center[k] as usize], want);
+        let mut near = Vec::new();
+        let c = &points[patches.center[k] as usize];
+        tree.nearest(c, want, &mut Query::default(), &mut near);
         others(&near, out);
     }
 }

@@ -1,0 +1,326 @@
+//! A static kd-tree for the k-nearest-neighbour queries of the patching (section 3.1), built in
+//! parallel and queried with a small sorted candidate list instead of a binary heap.
+//!
+//! Shape: the points are split at the median (ties by index) along the widest extent of each
+//! node's bounding box, down to a fixed depth, so the tree depends only on the points — never on
+//! the number of threads. A query visits nodes nearest box first and prunes boxes farther than the
+//! current `k`-th candidate. Results are the `k` smallest `(d^2, index)` pairs in that order, with
+//! `d^2 = (dx^2 + dy^2) + dz^2` summed as kiddo sums it, so they agree with kiddo's `nearest_n`
+//! wherever distances are distinct.
+
+use rayon::prelude::*;
+
+use crate::geometry::Vec3;
+
+/// Points per leaf at most.
+const LEAF: usize = 16;
+/// Subtrees above this many points are built in parallel.
+const PAR_BUILD: usize = 1 << 14;
+
+pub struct KnnTree {
+    /// The points in leaf order, with their indices in the input.
+    pts: Vec<Vec3>,
+    idx: Vec<u32>,
+    /// Bounding boxes `[lo, hi]` of the nodes in heap order (children of `i`: `2i + 1`, `2i + 2`).
+    boxes: Vec<[Vec3; 2]>,
+    /// Leaf `j` (node `first_leaf + j`) holds `pts[leaf_start[j]..leaf_start[j + 1]]`.
+    leaf_start: Vec<usize>,
+    depth: u32,
+}
+
+#[inline(always)]
+fn d2(a: &Vec3, b: &Vec3) -> f64 {
+    let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
+    x * x + y * y + z * z
+}
+
+#[inline(always)]
+fn box_d2(b: &[Vec3; 2], q: &Vec3) -> f64 {
+    let mut s = 0.0;
+    for d in 0..3 {
+        let e = (b[0][d] - q[d]).max(q[d] - b[1][d]).max(0.0);
+        s += e * e;
+    }
+    s
+}
+
+fn bounds(pts: &[(Vec3, u32)]) -> [Vec3; 2] {
+    let mut b = [[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]];
+    for (p, _) in pts {
+        for d in 0..3 {
+            b[0][d] = b[0][d].min(p[d]);
+            b[1][d] = b[1][d].max(p[d]);
+        }
+    }
+    b
+}
+
+/// Median splits of `items` down to `depth` (ties broken by index): a fixed partition.
+fn split(items: &mut [(Vec3, u32)], depth: u32) {
+    if depth == 0 || items.len() < 2 {
+        return;
+    }
+    let b = bounds(items);
+    let axis = (0..3)
+        .max_by(|&a, &c| (b[1][a] - b[0][a]).total_cmp(&(b[1][c] - b[0][c])))
+        .unwrap();
+    let mid = items.len() / 2;
+    items.select_nth_unstable_by(mid, |x, y| {
+        x.0[axis].total_cmp(&y.0[axis]).then(x.1.cmp(&y.1))
+    });
+    let (l, r) = items.split_at_mut(mid);
+    if l.len() + r.len() > PAR_BUILD {
+        rayon::join(|| split(l, depth - 1), || split(r, depth - 1));
+    } else {
+        split(l, depth - 1);
+        split(r, depth - 1);
+    }
+}
+
+/// Start offsets of the `2^depth` leaves of a range of `n` points split at `n / 2` each time.
+fn leaf_starts(n: usize, depth: u32, start: usize, out: &mut Vec<usize>) {
+    if depth == 0 {
+        out.push(start);
+        return;
+    }
+    let mid = n / 2;
+    leaf_starts(mid, depth - 1, start, out);
+    leaf_starts(n - mid, depth - 1, start + mid, out);
+}
+
+impl KnnTree {
+    pub fn new(points: &[Vec3]) -> KnnTree {
+        let n = points.len();
+        let mut depth = 0u32;
+        while (n >> depth) > LEAF {
+            depth += 1;
+        }
+        let mut items: Vec<(Vec3, u32)> = points
+            .par_iter()
+            .with_min_len(1 << 14)
+            .enumerate()
+            .map(|(i, p)| (*p, i as u32))
+            .collect();
+        split(&mut items, depth);
+        let mut leaf_start = Vec::with_capacity((1 << depth) + 1);
+        leaf_starts(n, depth, 0, &mut leaf_start);
+        leaf_start.push(n);
+        let n_leaves = 1usize << depth;
+        let first_leaf = n_leaves - 1;
+        let mut boxes = vec![[[f64::INFINITY; 3], [f64::NEG_INFINITY; 3]]; 2 * n_leaves - 1];
+        boxes[first_leaf..]
+            .par_iter_mut()
+            .with_min_len(256)
+            .enumerate()
+            .for_each(|(j, b)| *b = bounds(&items[leaf_start[j]..leaf_start[j + 1]]));
+        for i in (0..first_leaf).rev() {
+            let (l, r) = (boxes[2 * i + 1], boxes[2 * i + 2]);
+            for d in 0..3 {
+                boxes[i][0][d] = l[0][d].min(r[0][d]);
+                boxes[i][1][d] = l[1][d].max(r[1][d]);
+            }
+        }
+        let (pts, idx) = items.into_iter().unzip();
+        KnnTree {
+            pts,
+            idx,
+            boxes,
+            leaf_start,
+            depth,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.pts.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.pts.is_empty()
+    }
+
+    /// Indices of the `k` nearest points to `q` (all of them when fewer), nearest first, ties by
+    /// index, into `out` (cleared); `best` is a reusable buffer.
+    pub fn nearest_into(&self, q: &Vec3, k: usize, best: &mut Vec<(f64, u32)>, out: &mut Vec<u32>) {
+        best.clear();
+        out.clear();
+        let k = k.min(self.pts.len());
+        if k == 0 {
+            return;
+        }
+        let first_leaf = (1usize << self.depth) - 1;
+        // Explicit stack of (box distance, node); depth + 1 entries at most are pending.
+        let mut stack: [(f64, usize); 64] = [(0.0, 0); 64];
+        let mut top = 1;
+        let mut worst = f64::INFINITY;
+        while top > 0 {
+            top -= 1;
+            let (bd, mut node) = stack[top];
+            if bd > worst {
+                continue;
+            }
+            // Descend to a leaf, nearer child first, pushing the other one.
+            while node < first_leaf {
+                let (l, r) = (2 * node + 1, 2 * node + 2);
+                let (dl, dr) = (box_d2(&self.boxes[l], q), box_d2(&self.boxes[r], q));
+                let (near, far, df) = if dl <= dr { (l, r, dr) } else { (r, l, dl) };
+                if df <= worst {
+                    stack[top] = (df, far);
+                    top += 1;
+                }
+                node = near;
+            }
+            let j = node - first_leaf;
+            let (s, e) = (self.leaf_start[j], self.leaf_start[j + 1]);
+            for t in s..e {
+                let d = d2(&self.pts[t], q);
+                if d > worst {
+                    continue;
+                }
+                let id = self.idx[t];
+                let key = (d, id);
+                if best.len() == k {
+                    let last = best[k - 1];
+                    if (key.0, key.1) >= (last.0, last.1) {
+                        continue;
+                    }
+                    best.pop();
+                }
+                let pos = best.partition_point(|&(bd, bi)| (bd, bi) < key);
+                best.insert(pos, key);
+                if best.len() == k {
+                    worst = best[k - 1].0;
+                }
+            }
+        }
+        out.extend(best.iter().map(|&(_, i)| i));
+    }
+
+    /// [`KnnTree::nearest_into`] when the `k`-th nearest distance is at most `sqrt(r2)`: all points
+    /// within it are collected and the `k` smallest `(d^2, index)` kept, which is the same list.
+    /// Returns `false` (and leaves `out` empty) when fewer than `k` points lie within `sqrt(r2)`.
+    pub fn nearest_within_into(
+        &self,
+        q: &Vec3,
+        k: usize,
+        r2: f64,
+        best: &mut Vec<(f64, u32)>,
+        out: &mut Vec<u32>,
+    ) -> bool {
+        best.clear();
+        out.clear();
+        let k = k.min(self.pts.len());
+        if k == 0 {
+            return true;
+        }
+        let first_leaf = (1usize << self.depth) - 1;
+        let mut stack: [usize; 64] = [0; 64];
+        let mut top = 1;
+        while top > 0 {
+            top -= 1;
+            let node = stack[top];
+            if node < first_leaf {
+                for c in [2 * node + 2, 2 * node + 1] {
+                    if box_d2(&self.boxes[c], q) <= r2 {
+                        stack[top] = c;
+                        top += 1;
+                    }
+                }
+                continue;
+            }
+            let j = node - first_leaf;
+            for t in self.leaf_start[j]..self.leaf_start[j + 1] {
+                let d = d2(&self.pts[t], q);
+                if d <= r2 {
+                    best.push((d, self.idx[t]));
+                }
+            }
+        }
+        if best.len() < k {
+            return false;
+        }
+        let order = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        if best.len() > k {
+            best.select_nth_unstable_by(k - 1, order);
+            best.truncate(k);
+        }
+        best.sort_unstable_by(order);
+        out.extend(best.iter().map(|&(_, i)| i));
+        true
+    }
+
+    /// [`KnnTree::nearest_into`] into a new vector.
+    pub fn nearest(&self, q: &Vec3, k: usize) -> Vec<u32> {
+        let (mut best, mut out) = (Vec::with_capacity(k), Vec::with_capacity(k));
+        self.nearest_into(q, k, &mut best, &mut out);
+        out
+    }
+
+    /// Index of the nearest point (ties: the lowest index).
+    pub fn nearest_one(&self, q: &Vec3) -> u32 {
+        let mut best = Vec::with_capacity(1);
+        let mut out = Vec::with_capacity(1);
+        self.nearest_into(q, 1, &mut best, &mut out);
+        out[0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_brute_force_with_ties() {
+        // A lattice (many exact ties) plus scattered points.
+        let mut pts: Vec<Vec3> = Vec::new();
+        for i in 0..12 {
+            for j in 0..12 {
+                pts.push([i as f64, j as f64, 0.0]);
+            }
+        }
+        for t in 0..500 {
+            let a = t as f64 * 2.399963;
+            pts.push([
+                6.0 + 4.0 * a.cos(),
+                6.0 + 3.0 * a.sin(),
+                (t as f64 * 0.37).sin(),
+            ]);
+        }
+        let tree = KnnTree::new(&pts);
+        for (qi, q) in pts.iter().enumerate().step_by(7) {
+            for k in [1usize, 5, 16, 46, 700] {
+                let got = tree.nearest(q, k);
+                let mut all: Vec<(f64, u32)> = pts
+                    .iter()
+                    .enumerate()
+                    .map(|(i, p)| (d2(p, q), i as u32))
+                    .collect();
+                all.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                let want: Vec<u32> = all.iter().take(k).map(|x| x.1).collect();
+                assert_eq!(got, want, "query {qi}, k {k}");
+            }
+        }
+        assert_eq!(tree.nearest_one(&[3.0, 4.0, 0.0]), 3 * 12 + 4);
+    }
+
+    #[test]
+    fn the_same_tree_for_any_number_of_threads() {
+        let pts: Vec<Vec3> = (0..(3 * PAR_BUILD))
+            .map(|i| {
+                let a = i as f64 * 2.399963;
+                [
+                    a.cos() * (i as f64).sqrt(),
+                    a.sin() * (i as f64).sqrt(),
+                    (i % 7) as f64,
+                ]
+            })
+            .collect();
+        let a = KnnTree::new(&pts);
+        let one = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .build()
+            .unwrap();
+        let b = one.install(|| KnnTree::new(&pts));
+        assert_eq!(a.idx, b.idx);
+        assert_eq!(a.leaf_start, b.leaf_start);
+    }
+}
