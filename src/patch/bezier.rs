@@ -1,14 +1,21 @@
 //! Fast path of the weighted least-squares height fit (section 3.3) for one Bézier element, the
-//! default `n_ctrl = degree + 1`: sizes fixed at compile time, buffers reused per thread, and the
-//! two pairs of independent triangular solves (fit and first inverse-iteration step; refinement
-//! and second step) done in one pass each. It performs the same floating-point operations in the
-//! same order as [`super::lsq::weighted_lsq`], so the results are bit-identical (checked in the
-//! tests); only the schedule changes.
+//! default `n_ctrl = degree + 1`: sizes fixed at compile time, buffers reused per thread, no
+//! allocation. The algorithm is that of [`super::lsq::weighted_lsq`] — normal equations by
+//! Cholesky, one corrected-semi-normal-equations refinement step, `kappa_2` from three power
+//! steps and two inverse-iteration steps — with a cheaper schedule:
+//! - the two pairs of independent triangular solves (fit with the first inverse-iteration step,
+//!   refinement with the second) share one pass each;
+//! - a row `B_r c` is one dot product over the `W^2` tensor entries;
+//! - the power steps multiply by a copy of `G` instead of `L (L^T x)`;
+//! - pivots are inverted once (multiplications instead of divisions).
+//!
+//! The results therefore agree with `weighted_lsq` up to rounding (checked in the tests: the
+//! same estimator, the same solution to ~1e-13 relative on well-conditioned patches).
 
 use std::cell::RefCell;
 
 use super::frame::ParamMap;
-use super::lsq::{bernstein, dot};
+use super::lsq::{bernstein, bernstein_ders2, dot};
 
 /// Reused per-thread row buffers: the Bernstein values of every row in u and v, the tensor rows
 /// and the two factors of the Kronecker Gram product.
@@ -53,6 +60,39 @@ pub fn weighted_lsq_bezier(
     })
 }
 
+/// `[z, z_u, z_v, z_uu, z_uv, z_vv]` of the single Bézier element of degree `p` (see
+/// [`supported`]) with coefficients `c` at `(u, v)`: the same operations as
+/// [`super::lsq::height_at`] without the span search.
+pub fn height_at_bezier(p: usize, c: &[f64], u: f64, v: f64) -> [f64; 6] {
+    match p {
+        1 => height::<2, 6>(c, u, v),
+        2 => height::<3, 9>(c, u, v),
+        3 => height::<4, 12>(c, u, v),
+        4 => height::<5, 15>(c, u, v),
+        5 => height::<6, 18>(c, u, v),
+        _ => panic!("height_at_bezier: unsupported degree {p}"),
+    }
+}
+
+#[inline(always)]
+fn height<const W: usize, const W3: usize>(c: &[f64], u: f64, v: f64) -> [f64; 6] {
+    let (mut bu, mut bv) = ([0.0; W3], [0.0; W3]);
+    bernstein_ders2(W - 1, u, &mut bu);
+    bernstein_ders2(W - 1, v, &mut bv);
+    let terms = [(0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)];
+    let mut out = [0.0; 6];
+    for i in 0..W {
+        let row = &c[i * W..(i + 1) * W];
+        for j in 0..W {
+            let cij = row[j];
+            for (t, &(a, b)) in terms.iter().enumerate() {
+                out[t] += bu[a * W + i] * bv[b * W + j] * cij;
+            }
+        }
+    }
+    out
+}
+
 fn run<const W: usize, const NC: usize, const PP: usize>(
     b: &mut Buffers,
     map: &ParamMap,
@@ -63,19 +103,18 @@ fn run<const W: usize, const NC: usize, const PP: usize>(
     let m = xy.len();
     let np = W * (W + 1) / 2;
     // Basis rows (as `Rows::new` builds them for a unit Bézier element).
-    b.bu.clear();
-    b.bv.clear();
-    b.vals.clear();
-    let (mut tu, mut tv) = ([0.0; W], [0.0; W]);
-    for q in xy {
+    b.bu.resize(W * m, 0.0);
+    b.bv.resize(W * m, 0.0);
+    b.vals.resize(NC * m, 0.0);
+    for (r, q) in xy.iter().enumerate() {
         let [u, v] = map.apply(q);
-        bernstein(W - 1, u, &mut tu);
-        bernstein(W - 1, v, &mut tv);
-        b.bu.extend_from_slice(&tu[..W]);
-        b.bv.extend_from_slice(&tv[..W]);
+        let (tu, tv) = (&mut b.bu[r * W..(r + 1) * W], &mut b.bv[r * W..(r + 1) * W]);
+        bernstein(W - 1, u, tu);
+        bernstein(W - 1, v, tv);
+        let row = &mut b.vals[r * NC..(r + 1) * NC];
         for a in 0..W {
             for c in 0..W {
-                b.vals.push(tu[a] * tv[c]);
+                row[a * W + c] = tu[a] * tv[c];
             }
         }
     }
@@ -112,14 +151,10 @@ unsafe fn solve_avx2<const W: usize, const NC: usize, const PP: usize>(
     solve_all::<W, NC, PP>(bu, bv, vals, pu, qv, z, w)
 }
 
-/// `B_r c` for a dense tensor row (`Rows::apply` with `first = 0`, `n = W`).
+/// `B_r c` for a dense tensor row.
 #[inline(always)]
-fn apply<const W: usize>(v: &[f64], c: &[f64]) -> f64 {
-    let mut s = 0.0;
-    for a in 0..W {
-        s += dot(&v[a * W..(a + 1) * W], &c[a * W..(a + 1) * W]);
-    }
-    s
+fn apply<const NC: usize>(v: &[f64], c: &[f64; NC]) -> f64 {
+    dot(&v[..NC], c)
 }
 
 #[inline(always)]
@@ -127,20 +162,25 @@ fn norm(x: &[f64]) -> f64 {
     x.iter().map(|a| a * a).sum::<f64>().sqrt()
 }
 
-/// Forward and back substitution with `L L^T` for two right-hand sides at once (each one exactly
-/// as `lsq::solve` does it).
+/// Forward and back substitution with `L L^T` for two right-hand sides at once; `inv[i]` is
+/// `1 / L_ii`.
 #[inline(always)]
-fn solve2<const NC: usize>(l: &[[f64; NC]; NC], x: &mut [f64; NC], y: &mut [f64; NC]) {
+fn solve2<const NC: usize>(
+    l: &[[f64; NC]; NC],
+    inv: &[f64; NC],
+    x: &mut [f64; NC],
+    y: &mut [f64; NC],
+) {
     for i in 0..NC {
         let li = &l[i][..i];
         let sx = x[i] - dot(li, &x[..i]);
         let sy = y[i] - dot(li, &y[..i]);
-        x[i] = sx / l[i][i];
-        y[i] = sy / l[i][i];
+        x[i] = sx * inv[i];
+        y[i] = sy * inv[i];
     }
     for i in (0..NC).rev() {
-        let xi = x[i] / l[i][i];
-        let yi = y[i] / l[i][i];
+        let xi = x[i] * inv[i];
+        let yi = y[i] * inv[i];
         x[i] = xi;
         y[i] = yi;
         for k in 0..i {
@@ -217,8 +257,16 @@ fn solve_all<const W: usize, const NC: usize, const PP: usize>(
     if !(diag_max > 0.0) || !diag_max.is_finite() {
         return None;
     }
+    // G itself (full) for the power steps of the kappa estimate.
+    let mut gf = g;
+    for i in 0..NC {
+        for j in 0..i {
+            gf[i][j] = gf[j][i];
+        }
+    }
     // Right-looking Cholesky G = U^T U on the upper triangle, then L = U^T mirrored (as `factor`).
     let tol = 1e-14 * diag_max;
+    let mut inv = [0.0f64; NC];
     for k in 0..NC {
         let s = g[k][k];
         if !(s > tol) {
@@ -226,8 +274,10 @@ fn solve_all<const W: usize, const NC: usize, const PP: usize>(
         }
         let d = s.sqrt();
         g[k][k] = d;
+        inv[k] = 1.0 / d;
+        let id = inv[k];
         for x in g[k][k + 1..].iter_mut() {
-            *x /= d;
+            *x *= id;
         }
         let rk = g[k];
         for i in k + 1..NC {
@@ -250,7 +300,7 @@ fn solve_all<const W: usize, const NC: usize, const PP: usize>(
         *xi = if i % 2 == 0 { 1.0 } else { -0.7 };
     }
     let n0 = norm(&x);
-    solve2(l, &mut c, &mut x);
+    solve2(l, &inv, &mut c, &mut x);
     if !c.iter().all(|x| x.is_finite()) {
         return None;
     }
@@ -263,32 +313,25 @@ fn solve_all<const W: usize, const NC: usize, const PP: usize>(
     let mut delta = [0.0f64; NC];
     for r in 0..m {
         let v = &vals[r * NC..(r + 1) * NC];
-        let res = wt[r] * (z[r] - apply::<W>(v, &c));
+        let res = wt[r] * (z[r] - apply::<NC>(v, &c));
         for (d, &b) in delta.iter_mut().zip(v) {
             *d += b * res;
         }
     }
     let n0b = norm(&x);
-    solve2(l, &mut delta, &mut x);
+    solve2(l, &inv, &mut delta, &mut x);
     let n1b = norm(&x);
     let lmin_inv = n1b / n0b;
-    let _ = n1 / n0; // the first step's ratio, overwritten by the second as in `weighted_lsq`
+    let _ = n1 / n0; // the first step's ratio; the estimate keeps the second, as weighted_lsq does
     if delta.iter().all(|x| x.is_finite()) {
         for (ci, di) in c.iter_mut().zip(&delta) {
             *ci += di;
         }
     }
-    // lambda_max(G) by three steps of power iteration with G x = L (L^T x).
+    // lambda_max(G) by three steps of power iteration.
     let matvec = |x: &[f64; NC], y: &mut [f64; NC]| {
-        let mut t = [0.0f64; NC];
         for i in 0..NC {
-            let xi = x[i];
-            for (tk, lik) in t[..=i].iter_mut().zip(&l[i][..=i]) {
-                *tk += lik * xi;
-            }
-        }
-        for i in 0..NC {
-            y[i] = dot(&l[i][..=i], &t[..=i]);
+            y[i] = dot(&gf[i], x);
         }
     };
     let mut x = [0.0f64; NC];
@@ -307,7 +350,7 @@ fn solve_all<const W: usize, const NC: usize, const PP: usize>(
     }
     let kappa = (lmax * lmin_inv).sqrt();
     let res = (0..m)
-        .map(|r| (apply::<W>(&vals[r * NC..(r + 1) * NC], &c) - z[r]).powi(2))
+        .map(|r| (apply::<NC>(&vals[r * NC..(r + 1) * NC], &c) - z[r]).powi(2))
         .sum::<f64>()
         / m as f64;
     Some((c.to_vec(), kappa, res.sqrt()))
@@ -320,7 +363,24 @@ mod tests {
     use crate::patch::lsq::{weighted_lsq, Rows};
 
     #[test]
-    fn bit_identical_to_the_general_fit() {
+    fn height_matches_the_general_evaluation_bit_for_bit() {
+        for p in 1..=5usize {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            let c: Vec<f64> = (0..(p + 1) * (p + 1))
+                .map(|i| ((i * 7) % 5) as f64 * 0.2 - 0.3)
+                .collect();
+            let s = crate::bspline::TensorSurface::new(kv.clone(), kv, c.clone(), 1).unwrap();
+            for k in 0..30 {
+                let (u, v) = ((k as f64 * 0.618).fract(), (k as f64 * 0.377).fract());
+                let want = crate::patch::lsq::height_at(&s, u, v);
+                let got = height_at_bezier(p, &c, u, v);
+                assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "p={p} k={k}");
+            }
+        }
+    }
+
+    #[test]
+    fn agrees_with_the_general_fit() {
         // Scattered points, a curved height with noise-like terms, uneven weights.
         for p in 1..=5usize {
             for seed in 0..20u64 {
@@ -345,15 +405,39 @@ mod tests {
                 let rows = Rows::new(&kv, xy.iter().map(|q| map.apply(q)));
                 let want = weighted_lsq(&rows, &z, &w).unwrap();
                 let got = weighted_lsq_bezier(p, &map, &xy, &z, &w).unwrap();
-                assert_eq!(want.1.to_bits(), got.1.to_bits(), "kappa p={p} seed={seed}");
-                assert_eq!(
-                    want.2.to_bits(),
-                    got.2.to_bits(),
-                    "residual p={p} seed={seed}"
+                // Rounding differences are amplified by kappa (up to ~1e3 here).
+                let tol = 1e-14 * want.1 * want.1;
+                assert!(
+                    (want.1 - got.1).abs() <= tol.max(1e-12) * want.1,
+                    "kappa p={p} seed={seed}: {} vs {}",
+                    want.1,
+                    got.1
                 );
+                assert!(
+                    (want.2 - got.2).abs() <= tol.max(1e-13) * (1.0 + want.2),
+                    "residual p={p}"
+                );
+                let scale = want.0.iter().fold(0.0f64, |a, b| a.max(b.abs()));
                 for (a, b) in want.0.iter().zip(&got.0) {
-                    assert_eq!(a.to_bits(), b.to_bits(), "coefficients p={p} seed={seed}");
+                    assert!(
+                        (a - b).abs() <= tol.max(1e-13) * scale,
+                        "p={p} seed={seed}: {a} vs {b}"
+                    );
                 }
+                // The coefficients solve the least-squares problem: B^T W (B c - z) ~ 0.
+                let nc = (p + 1) * (p + 1);
+                let mut grad = vec![0.0; nc];
+                for r in 0..m {
+                    let res = w[r] * (rows.apply(r, &got.0) - z[r]);
+                    for (e, gr) in grad.iter_mut().enumerate() {
+                        *gr += rows.vals[r * nc + e] * res;
+                    }
+                }
+                let gmax = grad.iter().fold(0.0f64, |a, b| a.max(b.abs()));
+                assert!(
+                    gmax < 1e-12,
+                    "normal-equation residual {gmax} p={p} seed={seed}"
+                );
             }
         }
     }

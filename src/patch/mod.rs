@@ -268,13 +268,14 @@ fn process_patch(
     neighbours.sort_unstable();
     neighbours.dedup();
     let center = points[patches.center[k] as usize];
+    // sqrt is monotone: the root of the largest squared distance is the largest distance.
     let rho = pts
         .iter()
         .map(|p| {
-            ((p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2) + (p[2] - center[2]).powi(2))
-                .sqrt()
+            (p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2) + (p[2] - center[2]).powi(2)
         })
-        .fold(0.0, f64::max);
+        .fold(0.0, f64::max)
+        .sqrt();
     let area = std::f64::consts::PI * rho * rho / pts.len() as f64;
     let fail = |axis: Vec3| PatchOut {
         geos: vec![PointGeometry::NAN; n_core],
@@ -318,12 +319,17 @@ fn process_patch(
     let refinements =
         refine::insertions(&fit.surface, o.refine_tol * 2.0 * rho, o.max_refine, grev);
     let rot = frame.matrix();
+    let bezier = o.fit.n_ctrl == o.fit.degree + 1 && bezier::supported(o.fit.degree);
     let geometry_at = |surface: &crate::bspline::TensorSurface,
                        map: &frame::ParamMap,
                        i: usize|
      -> PointGeometry {
         let uv = map.apply(&xy[i]);
-        let d = lsq::height_at(surface, uv[0], uv[1]);
+        let d = if bezier {
+            bezier::height_at_bezier(o.fit.degree, &surface.c, uv[0], uv[1])
+        } else {
+            lsq::height_at(surface, uv[0], uv[1])
+        };
         let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
         from_height(h[0], h[1], h[2], h[3], h[4])
             .map(|g| g.rotated(&rot))
@@ -384,6 +390,19 @@ pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     })
 }
 
+/// User + system CPU time of the process (Linux `/proc/self/stat`, 10 ms ticks; 0 elsewhere).
+fn process_cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
+}
+
 fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     let n = points.len();
     // Phase timings on stderr when LBSPLINE_PROFILE is set (for benchmarks/results_geometry.md).
@@ -392,8 +411,9 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
     let lap = |what: &str| {
         if prof {
             eprintln!(
-                "lbspline profile: {what} done at {:.3} s",
-                t0.elapsed().as_secs_f64()
+                "lbspline profile: {what} done at {:.3} s (process CPU {:.2} s)",
+                t0.elapsed().as_secs_f64(),
+                process_cpu_seconds()
             )
         }
     };
@@ -415,17 +435,54 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             "every patch was degenerate (are the points collinear or coincident?)".into(),
         ));
     }
-    // Symmetric patch graph for the orientation.
-    let mut adjacency: Vec<Vec<u32>> = outs.iter().map(|p| p.neighbours.clone()).collect();
+    // Symmetric patch graph for the orientation, as compressed rows: every patch's own
+    // neighbours followed by the patches that list it, then sorted and deduplicated per row.
+    let m = outs.len();
+    let mut start = vec![0usize; m + 1];
     for (k, p) in outs.iter().enumerate() {
+        start[k + 1] += p.neighbours.len();
         for &j in &p.neighbours {
-            adjacency[j as usize].push(k as u32);
+            start[j as usize + 1] += 1;
         }
     }
-    for a in adjacency.iter_mut() {
-        a.sort_unstable();
-        a.dedup();
+    for k in 0..m {
+        start[k + 1] += start[k];
     }
+    let mut fill = start.clone();
+    let mut flat = vec![0u32; start[m]];
+    for (k, p) in outs.iter().enumerate() {
+        for &j in &p.neighbours {
+            flat[fill[k]] = j;
+            fill[k] += 1;
+            flat[fill[j as usize]] = k as u32;
+            fill[j as usize] += 1;
+        }
+    }
+    let mut rows: Vec<&mut [u32]> = Vec::with_capacity(m);
+    let mut rest = &mut flat[..];
+    for k in 0..m {
+        let (row, tail) = rest.split_at_mut(start[k + 1] - start[k]);
+        rows.push(row);
+        rest = tail;
+    }
+    let lens: Vec<usize> = rows
+        .par_iter_mut()
+        .with_min_len(1024)
+        .map(|row| {
+            row.sort_unstable();
+            let mut n = 0;
+            for i in 0..row.len() {
+                if n == 0 || row[i] != row[n - 1] {
+                    row[n] = row[i];
+                    n += 1;
+                }
+            }
+            n
+        })
+        .collect();
+    let adjacency: Vec<&[u32]> = (0..m)
+        .map(|k| &flat[start[k]..start[k] + lens[k]])
+        .collect();
     let axes: Vec<Vec3> = outs.iter().map(|p| p.axis).collect();
     lap("adjacency");
     let (flip, comp) = orient::propagate(&axes, &adjacency);

@@ -10,7 +10,7 @@ use std::collections::BinaryHeap;
 use crate::geometry::{dot, Vec3};
 
 /// For every patch: whether to flip it, and the index of its connected component.
-pub fn propagate(axes: &[Vec3], adjacency: &[Vec<u32>]) -> (Vec<bool>, Vec<u32>) {
+pub fn propagate<A: AsRef<[u32]>>(axes: &[Vec3], adjacency: &[A]) -> (Vec<bool>, Vec<u32>) {
     let n = axes.len();
     let mut flip = vec![false; n];
     let mut comp = vec![u32::MAX; n];
@@ -23,7 +23,7 @@ pub fn propagate(axes: &[Vec3], adjacency: &[Vec<u32>]) -> (Vec<bool>, Vec<u32>)
         // (weight bits, Reverse(node), parent): weights are in [0, 1] so bit order = value order.
         let mut heap: BinaryHeap<(u64, Reverse<u32>, u32)> = BinaryHeap::new();
         let push = |heap: &mut BinaryHeap<_>, from: usize, comp: &Vec<u32>| {
-            for &j in &adjacency[from] {
+            for &j in adjacency[from].as_ref() {
                 if comp[j as usize] == u32::MAX {
                     let w = dot(&axes[from], &axes[j as usize]).abs().min(1.0);
                     heap.push((w.to_bits(), Reverse(j), from as u32));

@@ -4,15 +4,73 @@ use numpy::{PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use rayon::prelude::*;
 
 use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use crate::geometry::Vec3;
 use crate::patch::fit::FitMode;
-use crate::patch::{estimate, Evaluation, Options, Orientation, Weighting};
+use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
 fn rows3(data: Vec<f64>) -> Vec<Vec3> {
-    data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+    data.par_chunks_exact(3)
+        .with_min_len(4096)
+        .map(|c| [c[0], c[1], c[2]])
+        .collect()
+}
+
+/// The result as flat row-major arrays, filled in parallel without the GIL.
+struct Flat {
+    normals: Vec<f64>,
+    mean: Vec<f64>,
+    gaussian: Vec<f64>,
+    k12: Vec<f64>,
+    dirs: Vec<f64>,
+    patch: Vec<i64>,
+    kappa: Vec<f64>,
+    residual: Vec<f64>,
+    least_squares: Vec<bool>,
+    swept: Vec<bool>,
+    refinements: Vec<i64>,
+    ok: Vec<bool>,
+}
+
+/// `out[i * W..(i + 1) * W] = f(&src[i])` in parallel.
+fn fill<S: Sync, T: Copy + Default + Send, const W: usize>(
+    src: &[S],
+    f: impl Fn(&S) -> [T; W] + Sync,
+) -> Vec<T> {
+    let mut out = vec![T::default(); W * src.len()];
+    out.par_chunks_mut(W * 4096)
+        .zip(src.par_chunks(4096))
+        .for_each(|(d, s)| {
+            for (d, s) in d.chunks_exact_mut(W).zip(s) {
+                d.copy_from_slice(&f(s));
+            }
+        });
+    out
+}
+
+impl Flat {
+    fn new(r: &GeometryResult) -> Flat {
+        let (g, q) = (&r.geometry[..], &r.quality[..]);
+        Flat {
+            normals: fill(g, |g| g.normal),
+            mean: fill(g, |g| [g.mean]),
+            gaussian: fill(g, |g| [g.gaussian]),
+            k12: fill(g, |g| [g.k1, g.k2]),
+            dirs: fill(g, |g| {
+                [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
+            }),
+            patch: fill(q, |x| [x.patch as i64]),
+            kappa: fill(q, |x| [x.kappa]),
+            residual: fill(q, |x| [x.residual]),
+            least_squares: fill(q, |x| [x.least_squares]),
+            swept: fill(q, |x| [x.swept]),
+            refinements: fill(q, |x| [x.refinements as i64]),
+            ok: fill(q, |x| [x.ok]),
+        }
+    }
 }
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
@@ -120,52 +178,28 @@ fn estimate_geometry<'py>(
     o.refine_tol = refine_tol;
     o.max_refine = max_refine;
     o.orientation = orientation;
-    let res = py.detach(|| estimate(&pts, &o)).py_err()?;
+    let (res, flat) = py
+        .detach(|| {
+            estimate(&pts, &o).map(|r| {
+                let f = Flat::new(&r);
+                (r, f)
+            })
+        })
+        .py_err()?;
     let n = pts.len();
-    let mut normals = Vec::with_capacity(3 * n);
-    let mut dirs = Vec::with_capacity(6 * n);
-    let mut kk = Vec::with_capacity(2 * n);
-    let (mut h, mut k) = (Vec::with_capacity(n), Vec::with_capacity(n));
-    for g in &res.geometry {
-        normals.extend_from_slice(&g.normal);
-        dirs.extend_from_slice(&g.d1);
-        dirs.extend_from_slice(&g.d2);
-        kk.extend_from_slice(&[g.k1, g.k2]);
-        h.push(g.mean);
-        k.push(g.gaussian);
-    }
-    let q = &res.quality;
     let out = PyDict::new(py);
-    out.set_item("normals", array(py, normals, &[n, 3])?)?;
-    out.set_item("mean_curvature", array(py, h, &[n])?)?;
-    out.set_item("gaussian_curvature", array(py, k, &[n])?)?;
-    out.set_item("principal_curvatures", array(py, kk, &[n, 2])?)?;
-    out.set_item("principal_directions", array(py, dirs, &[n, 2, 3])?)?;
-    out.set_item(
-        "patch_index",
-        array(py, q.iter().map(|x| x.patch as i64).collect(), &[n])?,
-    )?;
-    out.set_item(
-        "condition_number",
-        array(py, q.iter().map(|x| x.kappa).collect(), &[n])?,
-    )?;
-    out.set_item(
-        "residual",
-        array(py, q.iter().map(|x| x.residual).collect(), &[n])?,
-    )?;
-    out.set_item(
-        "least_squares",
-        array(py, q.iter().map(|x| x.least_squares).collect(), &[n])?,
-    )?;
-    out.set_item(
-        "swept",
-        array(py, q.iter().map(|x| x.swept).collect(), &[n])?,
-    )?;
-    out.set_item(
-        "refinements",
-        array(py, q.iter().map(|x| x.refinements as i64).collect(), &[n])?,
-    )?;
-    out.set_item("ok", array(py, q.iter().map(|x| x.ok).collect(), &[n])?)?;
+    out.set_item("normals", array(py, flat.normals, &[n, 3])?)?;
+    out.set_item("mean_curvature", array(py, flat.mean, &[n])?)?;
+    out.set_item("gaussian_curvature", array(py, flat.gaussian, &[n])?)?;
+    out.set_item("principal_curvatures", array(py, flat.k12, &[n, 2])?)?;
+    out.set_item("principal_directions", array(py, flat.dirs, &[n, 2, 3])?)?;
+    out.set_item("patch_index", array(py, flat.patch, &[n])?)?;
+    out.set_item("condition_number", array(py, flat.kappa, &[n])?)?;
+    out.set_item("residual", array(py, flat.residual, &[n])?)?;
+    out.set_item("least_squares", array(py, flat.least_squares, &[n])?)?;
+    out.set_item("swept", array(py, flat.swept, &[n])?)?;
+    out.set_item("refinements", array(py, flat.refinements, &[n])?)?;
+    out.set_item("ok", array(py, flat.ok, &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
     Ok(out)
