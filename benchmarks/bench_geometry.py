@@ -5,17 +5,24 @@
 Each size runs in a fresh subprocess so that the peak RSS (ru_maxrss of the child) is that of one
 call. In the same run: scipy's cKDTree(points).query(points, k=16) (tree build included) as a
 reference, and Open3D's estimate_normals (KNN 16) when open3d is installed. Reports the best of
-``--repeat`` runs and the log-log slope of time vs N.
+``--repeat`` runs, the ratio to Open3D and the log-log slope of time vs N, and writes them with the
+date, machine and load average to ``benchmarks/results/bench_geometry.json``.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime
 import json
+import os
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import record  # noqa: E402
 
 CHILD = r"""
 import json, resource, sys, time
@@ -60,17 +67,29 @@ def main() -> None:
         tools = ["lbspline", "ckdtree", "open3d"]
     except ImportError:
         tools = ["lbspline", "ckdtree"]
-    print(f"{'N':>9s} " + " ".join(f"{t + ' s':>12s} {t + ' MB':>12s}" for t in tools) + "   ratio lb/ckdtree")
-    times = []
+    load_before = os.getloadavg()
+    started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    print(f"{'N':>9s} " + " ".join(f"{t + ' s':>12s} {t + ' MB':>12s}" for t in tools)
+          + "   lb/ckdtree" + ("   lb/open3d" if "open3d" in tools else ""))
+    times, rows = [], []
     for n in args.sizes:
         res = {t: run(n, args.repeat, t, kw) for t in tools}
         times.append(res["lbspline"]["seconds"])
         cols = " ".join(f"{res[t]['seconds']:12.3f} {res[t]['peak_mb']:12.0f}" for t in tools)
-        print(f"{n:9d} {cols}   {res['lbspline']['seconds'] / res['ckdtree']['seconds']:8.2f}", flush=True)
+        ratios = {f"lbspline/{t}": res["lbspline"]["seconds"] / res[t]["seconds"] for t in tools if t != "lbspline"}
+        print(f"{n:9d} {cols}   " + "   ".join(f"{r:9.2f}" for r in ratios.values()), flush=True)
+        rows.append({"n": n, **res, **ratios})
+    slope = None
     if len(args.sizes) > 1:
-        slope = np.polyfit(np.log(args.sizes[1:] if len(args.sizes) > 2 else args.sizes),
-                           np.log(times[1:] if len(args.sizes) > 2 else times), 1)[0]
+        slope = float(np.polyfit(np.log(args.sizes[1:] if len(args.sizes) > 2 else args.sizes),
+                                 np.log(times[1:] if len(args.sizes) > 2 else times), 1)[0])
         print(f"log-log slope of lbspline time vs N (sizes >= {args.sizes[1] if len(args.sizes) > 2 else args.sizes[0]}): {slope:.2f}")
+    load_after = os.getloadavg()
+    print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1-min)")
+    path = record("bench_geometry", {"started": started, "command": " ".join(sys.argv), "options": kw,
+                                     "repeat": args.repeat, "load_average_before": load_before,
+                                     "load_average_after": load_after, "rows": rows, "slope": slope})
+    print(f"wrote {path}")
 
 
 if __name__ == "__main__":

@@ -238,12 +238,13 @@ impl KnnTree {
         if best.len() < k {
             return false;
         }
-        let order = |a: &(f64, u32), b: &(f64, u32)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        // (d^2, index) as one integer key: d^2 >= +0 is finite, so its bits order as its value.
+        let key = |a: &(f64, u32)| ((a.0.to_bits() as u128) << 32) | a.1 as u128;
         if best.len() > k {
-            best.select_nth_unstable_by(k - 1, order);
+            best.select_nth_unstable_by_key(k - 1, key);
             best.truncate(k);
         }
-        best.sort_unstable_by(order);
+        best.sort_unstable_by_key(key);
         out.extend(best.iter().map(|&(_, i)| i));
         true
     }

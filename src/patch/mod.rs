@@ -261,12 +261,15 @@ fn process_patch(
     sc.pts.clear();
     sc.pts.extend(idx.iter().map(|&i| points[i as usize]));
     let pts = &sc.pts;
-    let mut neighbours: Vec<u32> = idx[n_core..]
-        .iter()
-        .map(|&i| patches.core_of[i as usize])
-        .collect();
+    // The distinct cores of the overlap points (a handful), ascending.
+    let mut neighbours: Vec<u32> = Vec::with_capacity(16);
+    for &i in &idx[n_core..] {
+        let c = patches.core_of[i as usize];
+        if !neighbours.contains(&c) {
+            neighbours.push(c);
+        }
+    }
     neighbours.sort_unstable();
-    neighbours.dedup();
     let center = points[patches.center[k] as usize];
     // sqrt is monotone: the root of the largest squared distance is the largest distance.
     let rho = pts
@@ -469,7 +472,7 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .par_iter_mut()
         .with_min_len(1024)
         .map(|row| {
-            row.sort_unstable();
+            row.sort(); // two ascending runs (own neighbours, then listing patches): merged
             let mut n = 0;
             for i in 0..row.len() {
                 if n == 0 || row[i] != row[n - 1] {

@@ -84,6 +84,28 @@ fn deviation_with(
     best
 }
 
+/// [`deviation_with`] for one Bézier element of `P = p + 1` coefficients per direction, the same
+/// rows in u and v (every span is `p`).
+fn deviation_bezier<const P: usize>(c: &[f64], rows: &[(usize, [f64; W])]) -> (f64, usize, usize) {
+    let c = &c[..P * P];
+    let mut best = (0.0, 0, 0);
+    for (i, (_, bu)) in rows[..P].iter().enumerate() {
+        for (j, (_, bv)) in rows[..P].iter().enumerate() {
+            let mut z = 0.0;
+            for a in 0..P {
+                for b in 0..P {
+                    z += bu[a] * bv[b] * c[a * P + b];
+                }
+            }
+            let d = (z - c[i * P + j]).abs();
+            if d > best.0 {
+                best = (d, i, j);
+            }
+        }
+    }
+    best
+}
+
 /// Greville abscissae `(u_i^G, v_j^G)` of control point `(i, j)`.
 pub fn greville_pair(s: &TensorSurface, i: usize, j: usize) -> (f64, f64) {
     (greville_abscissae(&s.tu)[i], greville_abscissae(&s.tv)[j])
@@ -116,7 +138,16 @@ pub fn insertions(
         return 0;
     }
     if rows.of(&surface.tu) && rows.of(&surface.tv) {
-        let (dev, _, _) = deviation_with(surface, &rows.rows, &rows.rows);
+        let (p, n) = (surface.tu.degree(), surface.tu.n_coef());
+        let (dev, _, _) = match (n == p + 1).then_some(p) {
+            // One Bézier element: fixed sizes, the same operations.
+            Some(1) => deviation_bezier::<2>(&surface.c, &rows.rows),
+            Some(2) => deviation_bezier::<3>(&surface.c, &rows.rows),
+            Some(3) => deviation_bezier::<4>(&surface.c, &rows.rows),
+            Some(4) => deviation_bezier::<5>(&surface.c, &rows.rows),
+            Some(5) => deviation_bezier::<6>(&surface.c, &rows.rows),
+            _ => deviation_with(surface, &rows.rows, &rows.rows),
+        };
         if !(dev > tol) {
             return 0;
         }
@@ -165,6 +196,39 @@ pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refin
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bezier_deviation_is_the_general_one() {
+        for p in 1..=5usize {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            let c: Vec<f64> = (0..(p + 1) * (p + 1))
+                .map(|i| ((i * 7) % 5) as f64 * 0.2 - 0.3)
+                .collect();
+            let s = TensorSurface::new(kv.clone(), kv.clone(), c, 1).unwrap();
+            let rows = GrevilleRows::new(&kv);
+            let (d, _, _) = greville_deviation(&s);
+            if p >= 2 {
+                // (Bilinear: the Greville points are the corners, no deviation.) At the deviation
+                // no insertion is needed, just below it one.
+                assert!(d > 0.0);
+                assert_eq!(insertions(&s, d, 1, &rows), 0);
+                assert_eq!(refine(&s, d, 1).insertions, 0);
+                assert_eq!(insertions(&s, d * (1.0 - 1e-12), 1, &rows), 1, "p={p}");
+            }
+            let fast = match p {
+                1 => deviation_bezier::<2>(&s.c, &rows.rows),
+                2 => deviation_bezier::<3>(&s.c, &rows.rows),
+                3 => deviation_bezier::<4>(&s.c, &rows.rows),
+                4 => deviation_bezier::<5>(&s.c, &rows.rows),
+                _ => deviation_bezier::<6>(&s.c, &rows.rows),
+            };
+            let general = greville_deviation(&s);
+            assert_eq!(
+                (fast.0.to_bits(), fast.1, fast.2),
+                (general.0.to_bits(), general.1, general.2)
+            );
+        }
+    }
 
     #[test]
     fn refinement_reduces_deviation_and_keeps_the_surface() {
