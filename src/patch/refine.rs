@@ -8,7 +8,9 @@
 //! `y'(u, v)` are affine, which Greville control points reproduce exactly. Knot insertion leaves
 //! the surface unchanged (Lemma "knot insertion"), so static geometry is unaffected by it.
 
-use crate::bspline::{greville_abscissae, insert_knot_surface, SurfaceDirection, TensorSurface};
+use crate::bspline::{
+    greville_abscissae, insert_knot_surface, KnotVector, SurfaceDirection, TensorSurface,
+};
 
 #[derive(Debug, Clone)]
 pub struct Refinement {
@@ -20,12 +22,17 @@ pub struct Refinement {
     pub new_points: Vec<[f64; 3]>,
 }
 
-/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)` (basis rows at the abscissae are
-/// computed once per direction).
-pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
-    const W: usize = crate::bspline::MAX_DEGREE + 1;
-    let rows = |kv: &crate::bspline::KnotVector| -> Vec<(usize, [f64; W])> {
-        greville_abscissae(kv)
+const W: usize = crate::bspline::MAX_DEGREE + 1;
+
+/// Span and non-zero basis values at every Greville abscissa of a knot vector.
+pub struct GrevilleRows {
+    knots: Vec<f64>,
+    rows: Vec<(usize, [f64; W])>,
+}
+
+impl GrevilleRows {
+    pub fn new(kv: &KnotVector) -> GrevilleRows {
+        let rows = greville_abscissae(kv)
             .into_iter()
             .map(|g| {
                 let span = kv.find_span(g);
@@ -33,9 +40,30 @@ pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
                 crate::bspline::basis_values_at(kv, span, g, &mut b);
                 (span, b)
             })
-            .collect()
-    };
-    let (ru, rv) = (rows(&s.tu), rows(&s.tv));
+            .collect();
+        GrevilleRows {
+            knots: kv.knots().to_vec(),
+            rows,
+        }
+    }
+
+    fn of(&self, kv: &KnotVector) -> bool {
+        self.knots == kv.knots()
+    }
+}
+
+/// `max_ij |z(u_i^G, v_j^G) - c_ij|` and its argmax `(i, j)` (basis rows at the abscissae are
+/// computed once per direction).
+pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
+    let (ru, rv) = (GrevilleRows::new(&s.tu), GrevilleRows::new(&s.tv));
+    deviation_with(s, &ru.rows, &rv.rows)
+}
+
+fn deviation_with(
+    s: &TensorSurface,
+    ru: &[(usize, [f64; W])],
+    rv: &[(usize, [f64; W])],
+) -> (f64, usize, usize) {
     let (p, q) = (s.tu.degree(), s.tv.degree());
     let nv = s.tv.n_coef();
     let mut best = (0.0, 0, 0);
@@ -48,6 +76,28 @@ pub fn greville_deviation(s: &TensorSurface) -> (f64, usize, usize) {
                 }
             }
             let d = (z - s.c[i * nv + j]).abs();
+            if d > best.0 {
+                best = (d, i, j);
+            }
+        }
+    }
+    best
+}
+
+/// [`deviation_with`] for one Bézier element of `P = p + 1` coefficients per direction, the same
+/// rows in u and v (every span is `p`).
+fn deviation_bezier<const P: usize>(c: &[f64], rows: &[(usize, [f64; W])]) -> (f64, usize, usize) {
+    let c = &c[..P * P];
+    let mut best = (0.0, 0, 0);
+    for (i, (_, bu)) in rows[..P].iter().enumerate() {
+        for (j, (_, bv)) in rows[..P].iter().enumerate() {
+            let mut z = 0.0;
+            for a in 0..P {
+                for b in 0..P {
+                    z += bu[a] * bv[b] * c[a * P + b];
+                }
+            }
+            let d = (z - c[i * P + j]).abs();
             if d > best.0 {
                 best = (d, i, j);
             }
@@ -74,6 +124,35 @@ pub fn insertion_at_greville(s: &TensorSurface, i: usize, j: usize) -> Option<Su
         (false, true) => Some(SurfaceDirection::V(v)),
         (false, false) => None,
     }
+}
+
+/// The number of insertions [`refine`] makes, without copying the surface where none is needed
+/// (the usual case); `rows` are the Greville rows of the patches' shared knot vector (same u and v).
+pub fn insertions(
+    surface: &TensorSurface,
+    tol: f64,
+    max_insertions: usize,
+    rows: &GrevilleRows,
+) -> usize {
+    if max_insertions == 0 {
+        return 0;
+    }
+    if rows.of(&surface.tu) && rows.of(&surface.tv) {
+        let (p, n) = (surface.tu.degree(), surface.tu.n_coef());
+        let (dev, _, _) = match (n == p + 1).then_some(p) {
+            // One Bézier element: fixed sizes, the same operations.
+            Some(1) => deviation_bezier::<2>(&surface.c, &rows.rows),
+            Some(2) => deviation_bezier::<3>(&surface.c, &rows.rows),
+            Some(3) => deviation_bezier::<4>(&surface.c, &rows.rows),
+            Some(4) => deviation_bezier::<5>(&surface.c, &rows.rows),
+            Some(5) => deviation_bezier::<6>(&surface.c, &rows.rows),
+            _ => deviation_with(surface, &rows.rows, &rows.rows),
+        };
+        if !(dev > tol) {
+            return 0;
+        }
+    }
+    refine(surface, tol, max_insertions).insertions
 }
 
 /// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
@@ -117,7 +196,39 @@ pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bspline::KnotVector;
+
+    #[test]
+    fn bezier_deviation_is_the_general_one() {
+        for p in 1..=5usize {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            let c: Vec<f64> = (0..(p + 1) * (p + 1))
+                .map(|i| ((i * 7) % 5) as f64 * 0.2 - 0.3)
+                .collect();
+            let s = TensorSurface::new(kv.clone(), kv.clone(), c, 1).unwrap();
+            let rows = GrevilleRows::new(&kv);
+            let (d, _, _) = greville_deviation(&s);
+            if p >= 2 {
+                // (Bilinear: the Greville points are the corners, no deviation.) At the deviation
+                // no insertion is needed, just below it one.
+                assert!(d > 0.0);
+                assert_eq!(insertions(&s, d, 1, &rows), 0);
+                assert_eq!(refine(&s, d, 1).insertions, 0);
+                assert_eq!(insertions(&s, d * (1.0 - 1e-12), 1, &rows), 1, "p={p}");
+            }
+            let fast = match p {
+                1 => deviation_bezier::<2>(&s.c, &rows.rows),
+                2 => deviation_bezier::<3>(&s.c, &rows.rows),
+                3 => deviation_bezier::<4>(&s.c, &rows.rows),
+                4 => deviation_bezier::<5>(&s.c, &rows.rows),
+                _ => deviation_bezier::<6>(&s.c, &rows.rows),
+            };
+            let general = greville_deviation(&s);
+            assert_eq!(
+                (fast.0.to_bits(), fast.1, fast.2),
+                (general.0.to_bits(), general.1, general.2)
+            );
+        }
+    }
 
     #[test]
     fn refinement_reduces_deviation_and_keeps_the_surface() {
