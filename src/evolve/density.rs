@@ -76,15 +76,7 @@ pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
                 *out = (best.0.sqrt(), best.1);
             }
         });
-    let mut out = vec![(f64::INFINITY, 0); ev.points.len()];
-    let mut at = 0;
-    for p in &ev.patches {
-        for (&m, d) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
-            out[m as usize] = *d;
-        }
-        at += p.n_core;
-    }
-    out
+    super::stage::gather_cores(ev, &cores)
 }
 
 fn nearest_distances(points: &[Vec3]) -> Vec<f64> {

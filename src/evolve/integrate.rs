@@ -2,6 +2,8 @@
 //! three-stage strong-stability-preserving Runge–Kutta scheme of Shu and Osher. Every stage moves
 //! the data points and the control nets with the same combination, then restores the nets.
 
+use rayon::prelude::*;
+
 use super::density;
 use super::law::{ExternalLaw, Law};
 use super::refine::restore;
@@ -105,8 +107,9 @@ impl Evolver {
         self.step_count += 1;
         if let Some(i) = self
             .points
-            .iter()
-            .position(|x| !x.iter().all(|v| v.is_finite()))
+            .par_iter()
+            .with_min_len(4096)
+            .position_first(|x| !x.iter().all(|v| v.is_finite()))
         {
             return Err(LbError::Numerical(format!("point {i} is no longer finite")));
         }
@@ -172,11 +175,16 @@ impl Evolver {
                 }
                 _ => {
                     let velocity = move_nets(self, law, c0.as_ref(), (a, b, dt))?;
-                    for (i, (x, v)) in self.points.iter_mut().zip(&velocity).enumerate() {
-                        for d in 0..3 {
-                            x[d] = from(i, d) + b * (x[d] + dt * v[d]);
-                        }
-                    }
+                    self.points
+                        .par_iter_mut()
+                        .zip(&velocity)
+                        .enumerate()
+                        .with_min_len(4096)
+                        .for_each(|(i, (x, v))| {
+                            for d in 0..3 {
+                                x[d] = from(i, d) + b * (x[d] + dt * v[d]);
+                            }
+                        });
                 }
             }
             let tol = self.interp_tolerance();

@@ -108,10 +108,19 @@ impl Nets {
         for p in patches {
             offsets.push(offsets.last().unwrap() + p.surface.c.len());
         }
-        let mut values = Vec::with_capacity(*offsets.last().unwrap());
+        let mut values = vec![0.0; *offsets.last().unwrap()];
+        let mut slots = Vec::with_capacity(patches.len());
+        let mut rest = &mut values[..];
         for p in patches {
-            values.extend_from_slice(&p.surface.c);
+            let (slot, tail) = rest.split_at_mut(p.surface.c.len());
+            slots.push(slot);
+            rest = tail;
         }
+        patches
+            .par_iter()
+            .zip(slots)
+            .with_min_len(64)
+            .for_each(|(p, slot)| slot.copy_from_slice(&p.surface.c));
         Nets { values, offsets }
     }
 
@@ -120,9 +129,10 @@ impl Nets {
     }
 
     pub fn restore(&self, patches: &mut [EvolvingPatch]) {
-        for (k, p) in patches.iter_mut().enumerate() {
-            p.surface.c.copy_from_slice(self.net(k));
-        }
+        patches
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(k, p)| p.surface.c.copy_from_slice(self.net(k)));
     }
 }
 
@@ -195,21 +205,31 @@ pub fn move_nets(
             },
         )
         .collect::<LbResult<()>>()?;
-    let mut velocity = vec![[f64::NAN; 3]; ev.points.len()];
-    let mut at = 0;
-    for p in &ev.patches {
-        for (&m, v) in p.members[..p.n_core].iter().zip(&cores[at..at + p.n_core]) {
-            velocity[m as usize] = *v;
-        }
-        at += p.n_core;
-    }
+    let velocity = gather_cores(ev, &cores);
     if let Some(i) = velocity
-        .iter()
-        .position(|v| !v.iter().all(|x| x.is_finite()))
+        .par_iter()
+        .with_min_len(4096)
+        .position_first(|v| !v.iter().all(|x| x.is_finite()))
     {
         return Err(degenerate_at(ev, i));
     }
     Ok(velocity)
+}
+
+/// Per-point values from values listed core by core (patch order), in parallel.
+pub fn gather_cores<T: Copy + Send + Sync>(ev: &Evolver, cores: &[T]) -> Vec<T> {
+    let mut offsets = Vec::with_capacity(ev.patches.len());
+    let mut at = 0;
+    for p in &ev.patches {
+        offsets.push(at);
+        at += p.n_core;
+    }
+    ev.core_of
+        .par_iter()
+        .zip(&ev.core_slot)
+        .with_min_len(4096)
+        .map(|(&k, &s)| cores[offsets[k as usize] + s as usize])
+        .collect()
 }
 
 fn degenerate_at(ev: &Evolver, i: usize) -> LbError {
