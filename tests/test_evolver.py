@@ -93,6 +93,21 @@ def test_sphere_mcf_short_time_radius():
     assert np.abs(ev.mean_curvature * r - 1.0).max() <= 1.2 * h_err0
 
 
+@pytest.mark.parametrize("integrator", ["euler", "ssprk3"])
+def test_refit_always_follows_the_same_flow(integrator):
+    """The traditional method (re-patch and re-fit every step) and the in-place method give the same
+    radius, both within forward Euler's (or SSP-RK3's) own error of the exact r(t) = sqrt(1 - 4t)."""
+    radii = {}
+    for refit in ("never", "always"):
+        ev = small(refit=refit, integrator=integrator)
+        ev.run(0.03)
+        radii[refit] = radius(ev.points)[0]
+    exact = np.sqrt(1 - 4 * 0.03)
+    errs = {k: r / exact - 1 for k, r in radii.items()}
+    assert abs(errs["always"] - errs["never"]) <= 0.1 * abs(errs["never"]) + 1e-6, errs
+    assert all(abs(e) < 3e-3 for e in errs.values()), errs
+
+
 def test_sphere_mcf_target_euler_t02():
     ev = lb.Evolver(fibonacci_sphere(4890), dt=1e-3)
     ev.run(0.2)

@@ -100,7 +100,15 @@ impl Evolver {
         };
         let h = dt / substeps as f64;
         for sub in 0..substeps {
-            self.advance(law, external.as_deref_mut(), time0 + sub as f64 * h, h)?;
+            // Before a re-patch (the traditional method) the last substep moves the points only.
+            let keep_nets = !(self.options.refit_always && sub + 1 == substeps);
+            self.advance(
+                law,
+                external.as_deref_mut(),
+                time0 + sub as f64 * h,
+                h,
+                keep_nets,
+            )?;
         }
         self.stats.substeps += substeps as u64;
         self.time = time0 + dt;
@@ -140,6 +148,7 @@ impl Evolver {
         mut external: Option<&mut ExternalLaw<'_>>,
         time0: f64,
         dt: f64,
+        keep_nets: bool,
     ) -> LbResult<()> {
         let stages = self.options.integrator.stages();
         // The stage's start is needed only by stages that combine it with the current state.
@@ -150,6 +159,9 @@ impl Evolver {
             Vec::new()
         };
         let c0 = multi.then(|| Nets::save(&self.patches));
+        // A single-stage step whose nets are rebuilt afterwards needs neither their motion nor
+        // their restoration (closed-form laws; callbacks also see the Greville points).
+        let points_only = !keep_nets && !multi && !matches!(law, Law::External);
         let stage_times = match self.options.integrator {
             Integrator::Euler => [0.0, 0.0, 0.0],
             Integrator::Ssprk3 => [0.0, 1.0, 0.5],
@@ -174,7 +186,7 @@ impl Evolver {
                     }
                 }
                 _ => {
-                    let velocity = move_nets(self, law, c0.as_ref(), (a, b, dt))?;
+                    let velocity = move_nets(self, law, c0.as_ref(), (a, b, dt), !points_only)?;
                     self.points
                         .par_iter_mut()
                         .zip(&velocity)
@@ -186,6 +198,9 @@ impl Evolver {
                             }
                         });
                 }
+            }
+            if points_only {
+                continue;
             }
             let tol = self.interp_tolerance();
             let rep = restore(

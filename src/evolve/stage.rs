@@ -139,12 +139,14 @@ impl Nets {
 /// A closed-form law's stage, fused per patch: the velocities of the core points from the net as
 /// it is, then the net moved to `a c0 + b (c + dt V)` with `V` the law at the Greville point of
 /// each control point (eq. moving_controlpoints; at the control point itself for rigid
-/// motions), `c0` the stage's start (`None` when `a = 0`). Returns every point's velocity.
+/// motions), `c0` the stage's start (`None` when `a = 0`). Returns every point's velocity. With
+/// `nets = false` only the velocities are computed (the last stage before a re-patch).
 pub fn move_nets(
     ev: &mut Evolver,
     law: &Law,
     start: Option<&Nets>,
     (a, b, dt): (f64, f64, f64),
+    nets: bool,
 ) -> LbResult<Vec<Vec3>> {
     let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
     let mut cores = vec![[0.0; 3]; total];
@@ -179,6 +181,9 @@ pub fn move_nets(
                     for (v, &m) in slot.iter_mut().zip(core) {
                         *v = law.velocity(&points[m as usize], &PointGeometry::NAN);
                     }
+                    if !nets {
+                        return Ok(());
+                    }
                     for (i, c) in p.surface.c.chunks_exact_mut(3).enumerate() {
                         let v = law.velocity(&[c[0], c[1], c[2]], &PointGeometry::NAN);
                         for d in 0..3 {
@@ -192,6 +197,9 @@ pub fn move_nets(
                 p.surface.derivatives_cached(&p.stage_basis, d)?;
                 for ((v, &m), row) in slot.iter_mut().zip(core).zip(d.chunks_exact(18)) {
                     *v = at_row(p, &points[m as usize], row);
+                }
+                if !nets {
+                    return Ok(());
                 }
                 let d = &mut buf[..p.greville_basis.rows() * 18];
                 p.surface.grid_derivatives(&p.greville_basis, 2, d)?;

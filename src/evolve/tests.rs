@@ -232,7 +232,7 @@ fn profile_step_parts() {
         (cpu() - c) / reps as f64
     );
     let t = std::time::Instant::now();
-    let velocity = super::stage::move_nets(&mut ev, &law, None, (0.0, 1.0, 1e-3)).unwrap();
+    let velocity = super::stage::move_nets(&mut ev, &law, None, (0.0, 1.0, 1e-3), true).unwrap();
     for (x, v) in ev.points.iter_mut().zip(&velocity) {
         for d in 0..3 {
             x[d] += 1e-3 * v[d];
