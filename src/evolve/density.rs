@@ -51,13 +51,7 @@ pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
 pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
     let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
     let mut cores = vec![(f64::INFINITY, 0u32); total];
-    let mut slots = Vec::with_capacity(ev.patches.len());
-    let mut rest = &mut cores[..];
-    for p in &ev.patches {
-        let (slot, tail) = rest.split_at_mut(p.n_core);
-        slots.push(slot);
-        rest = tail;
-    }
+    let slots = super::stage::split_by(&mut cores, ev.patches.iter().map(|p| p.n_core));
     ev.patches
         .par_iter()
         .zip(slots)

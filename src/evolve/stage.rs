@@ -109,13 +109,7 @@ impl Nets {
             offsets.push(offsets.last().unwrap() + p.surface.c.len());
         }
         let mut values = vec![0.0; *offsets.last().unwrap()];
-        let mut slots = Vec::with_capacity(patches.len());
-        let mut rest = &mut values[..];
-        for p in patches {
-            let (slot, tail) = rest.split_at_mut(p.surface.c.len());
-            slots.push(slot);
-            rest = tail;
-        }
+        let slots = split_by(&mut values, patches.iter().map(|p| p.surface.c.len()));
         patches
             .par_iter()
             .zip(slots)
@@ -150,13 +144,7 @@ pub fn move_nets(
 ) -> LbResult<Vec<Vec3>> {
     let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
     let mut cores = vec![[0.0; 3]; total];
-    let mut slots = Vec::with_capacity(ev.patches.len());
-    let mut rest = &mut cores[..];
-    for p in &ev.patches {
-        let (slot, tail) = rest.split_at_mut(p.n_core);
-        slots.push(slot);
-        rest = tail;
-    }
+    let slots = split_by(&mut cores, ev.patches.iter().map(|p| p.n_core));
     let points = &ev.points;
     // The law at a point of the surface from its row of derivatives.
     let at_row = |p: &EvolvingPatch, x: &Vec3, row: &[f64]| -> Vec3 {
@@ -222,6 +210,18 @@ pub fn move_nets(
         return Err(degenerate_at(ev, i));
     }
     Ok(velocity)
+}
+
+/// Consecutive parts of `buf` of the given lengths (one per patch), for parallel writes.
+pub fn split_by<T>(buf: &mut [T], lengths: impl Iterator<Item = usize>) -> Vec<&mut [T]> {
+    let mut parts = Vec::new();
+    let mut rest = buf;
+    for n in lengths {
+        let (part, tail) = std::mem::take(&mut rest).split_at_mut(n);
+        parts.push(part);
+        rest = tail;
+    }
+    parts
 }
 
 /// Per-point values from values listed core by core (patch order), in parallel.
