@@ -21,18 +21,7 @@ fn main() {
     let t_patch = t.elapsed().as_secs_f64() - t_tree;
     // Warm-up run (page faults, thread pool); the timed run follows.
     estimate(&pts, &Options::default()).unwrap();
-    let cpu = || -> f64 {
-        let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-        let f: Vec<&str> = s
-            .rsplit(')')
-            .next()
-            .unwrap_or("")
-            .split_whitespace()
-            .collect();
-        (f.get(11).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0)
-            + f.get(12).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0))
-            / 100.0
-    };
+    let cpu = lbspline_rs::patch::process_cpu_seconds;
     let c0 = cpu();
     let t = std::time::Instant::now();
     let r = estimate(&pts, &Options::default()).unwrap();

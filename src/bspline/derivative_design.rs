@@ -81,11 +81,7 @@ impl TensorSurface {
         }
         if dim == 3 {
             // 3-D nets on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
-            let net: Vec<[f64; 4]> = self
-                .c
-                .chunks_exact(3)
-                .map(|p| [p[0], p[1], p[2], 0.0])
-                .collect();
+            let net = self.lanes3();
             #[cfg(target_arch = "x86_64")]
             {
                 if std::arch::is_x86_feature_detected!("avx2") {
@@ -131,6 +127,16 @@ impl TensorSurface {
             }
         }
         Ok(())
+    }
+}
+
+impl TensorSurface {
+    /// A 3-D net as 4-lane points `(x, y, z, 0)`, the layout of the vector kernels.
+    pub(crate) fn lanes3(&self) -> Vec<[f64; 4]> {
+        self.c
+            .chunks_exact(3)
+            .map(|p| [p[0], p[1], p[2], 0.0])
+            .collect()
     }
 }
 

@@ -106,12 +106,7 @@ impl TensorSurface {
                 "the grid design does not match this 3-D surface or the output size",
             ));
         }
-        let lanes = self.c.len() / 3;
-        let mut net = vec![[0.0f64; 4]; lanes];
-        for (q, p) in net.iter_mut().zip(self.c.chunks_exact(3)) {
-            q[..3].copy_from_slice(p);
-        }
-        dispatch_grid(g, &net, terms, bv_orders(order), out);
+        dispatch_grid(g, &self.lanes3(), terms, bv_orders(order), out);
         Ok(())
     }
 }

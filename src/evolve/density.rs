@@ -401,14 +401,20 @@ mod tests {
     use super::super::tests::{fibonacci_sphere, options, radius_stats};
     use super::*;
 
+    /// Euler options with the Evolver's default patches (cores of 4, overlap 34, sigma 0.3).
+    fn default_patches(dt: f64) -> super::super::state::EvolveOptions {
+        let mut o = options(dt, Integrator::Euler);
+        o.patch.core_size = 4;
+        o.patch.overlap = 34;
+        o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+        o
+    }
+
     /// The per-patch nearest neighbours are the cloud's on an unevenly sampled ellipsoid, at
     /// construction and after mean curvature flow has moved it.
     #[test]
     fn nearest_in_patches_matches_the_global_search() {
-        let mut o = options(2e-4, Integrator::Euler);
-        o.patch.core_size = 4;
-        o.patch.overlap = 34;
-        o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+        let mut o = default_patches(2e-4);
         o.deviation_tol = f64::INFINITY;
         let cloud = fibonacci_sphere(2500, 1.0)
             .into_iter()
@@ -431,10 +437,7 @@ mod tests {
     /// thinning, relaxation and re-patching keep every point on the sphere and even the spacing.
     #[test]
     fn density_event_keeps_the_sphere() {
-        let mut o = options(1e-3, Integrator::Euler);
-        o.patch.core_size = 4;
-        o.patch.overlap = 34;
-        o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
+        let mut o = default_patches(1e-3);
         o.density = Some((0.7, 2.0));
         let mut ev = Evolver::new(fibonacci_sphere(3000, 1.0), o).unwrap();
         let shrunk: Vec<Vec3> = ev

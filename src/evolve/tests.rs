@@ -187,16 +187,7 @@ fn profile_step_parts() {
     ev.step(&law, None).unwrap();
     // CPU time (all threads) of each part, repeated: robust to other load on the machine.
     let reps = 20;
-    let cpu = || -> f64 {
-        let stat = std::fs::read_to_string("/proc/self/stat").unwrap();
-        let f: Vec<&str> = stat
-            .rsplit(')')
-            .next()
-            .unwrap()
-            .split_whitespace()
-            .collect();
-        (f[11].parse::<f64>().unwrap() + f[12].parse::<f64>().unwrap()) * 10.0 // ms at 100 Hz
-    };
+    let cpu = || crate::patch::process_cpu_seconds() * 1e3; // ms
     let c = cpu();
     for _ in 0..reps {
         let _stages = super::stage::evaluate(&ev).unwrap();

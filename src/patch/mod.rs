@@ -394,7 +394,7 @@ pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
 }
 
 /// User + system CPU time of the process (Linux `/proc/self/stat`, 10 ms ticks; 0 elsewhere).
-fn process_cpu_seconds() -> f64 {
+pub fn process_cpu_seconds() -> f64 {
     let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
     let f: Vec<&str> = s
         .rsplit(')')
