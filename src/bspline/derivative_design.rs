@@ -84,9 +84,9 @@ impl TensorSurface {
             let net = self.lanes3();
             #[cfg(target_arch = "x86_64")]
             {
-                if std::arch::is_x86_feature_detected!("avx2") {
-                    // SAFETY: the CPU supports AVX2 (checked just above).
-                    unsafe { lanes::rows_avx2(d, &net, out) };
+                if crate::linalg::has_avx2_fma() {
+                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                    unsafe { lanes::rows_x(d, &net, out) };
                     return Ok(());
                 }
             }
@@ -145,45 +145,120 @@ mod lanes {
     use super::{DerivativeDesign, TERMS};
     use crate::bspline::MAX_DEGREE;
 
-    macro_rules! rows_kernel {
-        ($name:ident $(, $attr:meta)?; $($unsafe_:ident)?) => {
-            $(#[$attr])?
-            pub(super) $($unsafe_)? fn $name(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
-                let (wu, wv) = (d.p + 1, d.q + 1);
-                for (r, row) in out.chunks_exact_mut(18).enumerate() {
-                    let (su, sv) = d.spans[r];
-                    let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
-                    let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
-                    let mut tmp = [[[0.0f64; 4]; 3]; MAX_DEGREE + 1];
-                    for (i, t) in tmp.iter_mut().enumerate().take(wu) {
-                        let base = (su - d.p + i) * d.n_v + (sv - d.q);
-                        for (j, c) in net[base..base + wv].iter().enumerate() {
-                            for (b, tb) in t.iter_mut().enumerate() {
-                                let w = bv[b * wv + j];
-                                for l in 0..4 {
-                                    tb[l] += w * c[l];
-                                }
-                            }
+    pub(super) fn rows(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
+        let (wu, wv) = (d.p + 1, d.q + 1);
+        for (r, row) in out.chunks_exact_mut(18).enumerate() {
+            let (su, sv) = d.spans[r];
+            let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
+            let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
+            let mut tmp = [[[0.0f64; 4]; 3]; MAX_DEGREE + 1];
+            for (i, t) in tmp.iter_mut().enumerate().take(wu) {
+                let base = (su - d.p + i) * d.n_v + (sv - d.q);
+                for (j, c) in net[base..base + wv].iter().enumerate() {
+                    for (b, tb) in t.iter_mut().enumerate() {
+                        let w = bv[b * wv + j];
+                        for l in 0..4 {
+                            tb[l] = w.mul_add(c[l], tb[l]);
                         }
-                    }
-                    for (k, &(a, b)) in TERMS.iter().enumerate() {
-                        let mut acc = [0.0f64; 4];
-                        for (i, t) in tmp.iter().enumerate().take(wu) {
-                            let w = bu[a * wu + i];
-                            for l in 0..4 {
-                                acc[l] += w * t[b][l];
-                            }
-                        }
-                        row[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
                     }
                 }
             }
-        };
+            for (k, &(a, b)) in TERMS.iter().enumerate() {
+                let mut acc = [0.0f64; 4];
+                for (i, t) in tmp.iter().enumerate().take(wu) {
+                    let w = bu[a * wu + i];
+                    for l in 0..4 {
+                        acc[l] = w.mul_add(t[b][l], acc[l]);
+                    }
+                }
+                row[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
+            }
+        }
     }
 
-    rows_kernel!(rows;);
+    /// The AVX2 + FMA build of [`rows`] with intrinsics: the same fused multiply-adds in the
+    /// same order (so the same bits), with the accumulations of a row interleaved (their latency
+    /// bounds a contraction of `p + 1` terms) and kept in registers for degrees 3 and 4.
     #[cfg(target_arch = "x86_64")]
-    rows_kernel!(rows_avx2, target_feature(enable = "avx2"); unsafe);
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn rows_x(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
+        match (d.p, d.q) {
+            (4, 4) => rows_fixed::<5>(d, net, out),
+            (3, 3) => rows_fixed::<4>(d, net, out),
+            _ => rows_fixed_any(d, net, out),
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn rows_fixed_any(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
+        use std::arch::x86_64::*;
+        let (wu, wv) = (d.p + 1, d.q + 1);
+        assert!(wu <= MAX_DEGREE + 1);
+        let (rows, end) = (out.len() / 18, out.len() / 18 * 18);
+        let out_at = out.as_mut_ptr();
+        for r in 0..rows {
+            let (su, sv) = d.spans[r];
+            let bu = &d.bu[r * 3 * wu..(r + 1) * 3 * wu];
+            let bv = &d.bv[r * 3 * wv..(r + 1) * 3 * wv];
+            let mut tmp = [[_mm256_setzero_pd(); 3]; MAX_DEGREE + 1];
+            for j in 0..wv {
+                let w = [0, 1, 2].map(|b| _mm256_set1_pd(bv[b * wv + j]));
+                for (i, t) in tmp.iter_mut().enumerate().take(wu) {
+                    let base = (su - d.p + i) * d.n_v + (sv - d.q);
+                    let c = _mm256_loadu_pd(net[base + j].as_ptr());
+                    for (tb, w) in t.iter_mut().zip(w) {
+                        *tb = _mm256_fmadd_pd(w, c, *tb);
+                    }
+                }
+            }
+            let mut acc = [_mm256_setzero_pd(); 6];
+            for (i, t) in tmp.iter().enumerate().take(wu) {
+                for (k, &(a, b)) in TERMS.iter().enumerate() {
+                    acc[k] = _mm256_fmadd_pd(_mm256_set1_pd(bu[a * wu + i]), t[b], acc[k]);
+                }
+            }
+            for (k, &a) in acc.iter().enumerate() {
+                crate::bspline::grid_design::intrinsics::store3(out_at, (r * 6 + k) * 3, end, a);
+            }
+        }
+    }
+
+    /// [`rows_fixed_any`] with `p + 1 = q + 1 = W` known at compile time.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn rows_fixed<const W: usize>(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
+        use std::arch::x86_64::*;
+        assert!(d.p + 1 == W && d.q + 1 == W);
+        let (rows, end) = (out.len() / 18, out.len() / 18 * 18);
+        let out_at = out.as_mut_ptr();
+        for r in 0..rows {
+            let (su, sv) = d.spans[r];
+            let bu = &d.bu[r * 3 * W..(r + 1) * 3 * W];
+            let bv = &d.bv[r * 3 * W..(r + 1) * 3 * W];
+            let base0 = (su - d.p) * d.n_v + (sv - d.q);
+            assert!(base0 + (W - 1) * d.n_v + W <= net.len());
+            let mut tmp = [[_mm256_setzero_pd(); 3]; W];
+            for j in 0..W {
+                let w = [0, 1, 2].map(|b| _mm256_set1_pd(bv[b * W + j]));
+                for (i, t) in tmp.iter_mut().enumerate() {
+                    let c = _mm256_loadu_pd(net.get_unchecked(base0 + i * d.n_v + j).as_ptr());
+                    for (tb, w) in t.iter_mut().zip(w) {
+                        *tb = _mm256_fmadd_pd(w, c, *tb);
+                    }
+                }
+            }
+            let mut acc = [_mm256_setzero_pd(); 6];
+            for (i, t) in tmp.iter().enumerate() {
+                for (k, &(a, b)) in TERMS.iter().enumerate() {
+                    acc[k] = _mm256_fmadd_pd(_mm256_set1_pd(bu[a * W + i]), t[b], acc[k]);
+                }
+            }
+            for (k, &a) in acc.iter().enumerate() {
+                crate::bspline::grid_design::intrinsics::store3(out_at, (r * 6 + k) * 3, end, a);
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -214,6 +289,34 @@ mod tests {
                     "{a} vs {b} (p={p}, q={q})"
                 );
             }
+        }
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn vector_build_gives_the_same_bits() {
+        if !crate::linalg::has_avx2_fma() {
+            return;
+        }
+        // Mixed degrees, and the two builds specialised at compile time.
+        for (nu, p, nv, q) in [(5, 4, 6, 3), (5, 4, 5, 4), (6, 3, 4, 3), (3, 2, 3, 2)] {
+            let tu = KnotVector::open_uniform(nu, p, 0.0, 1.0).unwrap();
+            let tv = KnotVector::open_uniform(nv, q, 0.0, 1.0).unwrap();
+            let uv: Vec<[f64; 2]> = (0..13)
+                .map(|k| [(k as f64 * 0.618) % 1.0, (k as f64 * 0.383 + 0.1) % 1.0])
+                .collect();
+            let d = DerivativeDesign::new(&tu, &tv, &uv).unwrap();
+            let net: Vec<[f64; 4]> = (0..nu * nv)
+                .map(|i| {
+                    let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
+                    [f(0), f(1), f(2), 0.0]
+                })
+                .collect();
+            let (mut a, mut b) = (vec![0.0; uv.len() * 18], vec![0.0; uv.len() * 18]);
+            lanes::rows(&d, &net, &mut a);
+            // SAFETY: AVX2 and FMA are available (checked above).
+            unsafe { lanes::rows_x(&d, &net, &mut b) };
+            assert_eq!(a, b, "p = {p}, q = {q}");
         }
     }
 

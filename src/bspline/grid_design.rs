@@ -119,7 +119,7 @@ fn bv_orders(order: usize) -> usize {
     }
 }
 
-/// Run the AVX2 build of [`kernels::grid`] where the CPU has it (same operations, same bits).
+/// Run the AVX2 + FMA build of [`kernels::grid`] where the CPU has it (same operations, same bits).
 fn dispatch_grid(
     g: &GridDesign,
     net: &[[f64; 4]],
@@ -129,73 +129,210 @@ fn dispatch_grid(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { kernels::grid_avx2(g, net, terms, bv_orders, out) };
+        if crate::linalg::has_avx2_fma() {
+            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+            return unsafe { intrinsics::grid_x(g, net, terms, bv_orders, out) };
         }
     }
     kernels::grid(g, net, terms, bv_orders, out)
 }
 
-/// The contraction on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
+/// The contraction on 4-lane points (x, y, z, 0): one fused vector multiply-add per term.
 mod kernels {
     use super::{GridDesign, TERMS};
 
-    macro_rules! grid_kernel {
-        ($name:ident $(, $attr:meta)?; $($unsafe_:ident)?) => {
-            $(#[$attr])?
-            pub(super) $($unsafe_)? fn $name(
-                g: &GridDesign,
-                net: &[[f64; 4]],
-                terms: usize,
-                bv_orders: usize,
-                out: &mut [f64],
-            ) {
-                let nv = g.v.spans.len();
-                // tmp[(i * nv + c) * 3 + b] = sum_j d^b N_j(v_c) P_ij: the net contracted in v,
-                // per net row i and grid column c.
-                let mut tmp = vec![[0.0f64; 4]; g.n_u * nv * 3];
-                for c in 0..nv {
-                    for b in 0..bv_orders {
-                        let (j0, bv) = g.v.factors(c, b);
-                        for i in 0..g.n_u {
-                            let row = &net[i * g.n_v + j0..i * g.n_v + j0 + bv.len()];
-                            let mut acc = [0.0f64; 4];
-                            for (w, p) in bv.iter().zip(row) {
-                                for l in 0..4 {
-                                    acc[l] += w * p[l];
-                                }
-                            }
-                            tmp[(i * nv + c) * 3 + b] = acc;
+    pub(super) fn grid(
+        g: &GridDesign,
+        net: &[[f64; 4]],
+        terms: usize,
+        bv_orders: usize,
+        out: &mut [f64],
+    ) {
+        let nv = g.v.spans.len();
+        // tmp[(i * nv + c) * 3 + b] = sum_j d^b N_j(v_c) P_ij: the net contracted in v,
+        // per net row i and grid column c.
+        let mut tmp = vec![[0.0f64; 4]; g.n_u * nv * 3];
+        for c in 0..nv {
+            for b in 0..bv_orders {
+                let (j0, bv) = g.v.factors(c, b);
+                for i in 0..g.n_u {
+                    let row = &net[i * g.n_v + j0..i * g.n_v + j0 + bv.len()];
+                    let mut acc = [0.0f64; 4];
+                    for (w, p) in bv.iter().zip(row) {
+                        for l in 0..4 {
+                            acc[l] = w.mul_add(p[l], acc[l]);
                         }
                     }
+                    tmp[(i * nv + c) * 3 + b] = acc;
                 }
-                for (r, point) in out.chunks_exact_mut(terms * 3).enumerate() {
-                    let (ru, c) = (r / nv, r % nv);
-                    for (k, &(a, b)) in TERMS.iter().take(terms).enumerate() {
-                        let (i0, bu) = g.u.factors(ru, a);
-                        let mut acc = [0.0f64; 4];
-                        for (di, w) in bu.iter().enumerate() {
-                            let t = &tmp[((i0 + di) * nv + c) * 3 + b];
-                            for l in 0..4 {
-                                acc[l] += w * t[l];
-                            }
+            }
+        }
+        for (r, point) in out.chunks_exact_mut(terms * 3).enumerate() {
+            let (ru, c) = (r / nv, r % nv);
+            for (k, &(a, b)) in TERMS.iter().take(terms).enumerate() {
+                let (i0, bu) = g.u.factors(ru, a);
+                let mut acc = [0.0f64; 4];
+                for (di, w) in bu.iter().enumerate() {
+                    let t = &tmp[((i0 + di) * nv + c) * 3 + b];
+                    for l in 0..4 {
+                        acc[l] = w.mul_add(t[l], acc[l]);
+                    }
+                }
+                point[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
+            }
+        }
+    }
+}
+
+/// The AVX2 + FMA build of [`kernels::grid`], written with intrinsics (the compiler does not
+/// keep the 4-lane points in vector registers): the same fused multiply-adds in the same order.
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod intrinsics {
+    use super::{GridDesign, TERMS};
+    use std::arch::x86_64::*;
+
+    /// Write lanes x, y, z of `v` at `out[at..at + 3]`: one 4-lane store that the next value
+    /// overwrites, except at the end of the buffer (no narrower reloads of a wide store).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn store3(out: *mut f64, at: usize, end: usize, v: __m256d) {
+        if at + 4 <= end {
+            _mm256_storeu_pd(out.add(at), v);
+        } else {
+            _mm_storeu_pd(out.add(at), _mm256_castpd256_pd128(v));
+            _mm_store_sd(out.add(at + 2), _mm256_extractf128_pd(v, 1));
+        }
+    }
+
+    /// Contracted values kept on the stack: a 7 x 7 net on a 7 x 7 grid (refined biquartics).
+    const STACK_TERMS: usize = 7 * 7 * 3;
+
+    /// Independent accumulations per pass (their latency, not the multiply-adds, bounds the
+    /// contraction when each sums only `p + 1` terms).
+    const CHAINS: usize = 8;
+
+    /// [`grid_x`] for a single element of `N x N` control points on its `N x N` Greville grid,
+    /// all six terms: the loops unroll and the accumulators stay in registers.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn grid_square<const N: usize>(g: &GridDesign, net: &[[f64; 4]], out: &mut [f64]) {
+        assert!(net.len() == N * N && out.len() == N * N * 18);
+        let mut tmp = [[[_mm256_setzero_pd(); 3]; N]; N];
+        for c in 0..N {
+            for b in 0..3 {
+                let bv = &g.v.ders[c * 3 * N + b * N..c * 3 * N + b * N + N];
+                let mut acc = [_mm256_setzero_pd(); N];
+                for j in 0..N {
+                    let w = _mm256_set1_pd(bv[j]);
+                    for i in 0..N {
+                        acc[i] =
+                            _mm256_fmadd_pd(w, _mm256_loadu_pd(net[i * N + j].as_ptr()), acc[i]);
+                    }
+                }
+                for i in 0..N {
+                    tmp[i][c][b] = acc[i];
+                }
+            }
+        }
+        let end = out.len();
+        let out = out.as_mut_ptr();
+        for ru in 0..N {
+            let bu = &g.u.ders[ru * 3 * N..(ru + 1) * 3 * N];
+            for c in 0..N {
+                let mut acc = [_mm256_setzero_pd(); 6];
+                for di in 0..N {
+                    let t = &tmp[di][c];
+                    for (k, &(a, b)) in TERMS.iter().enumerate() {
+                        acc[k] = _mm256_fmadd_pd(_mm256_set1_pd(bu[a * N + di]), t[b], acc[k]);
+                    }
+                }
+                for (k, &a) in acc.iter().enumerate() {
+                    store3(out, ((ru * N + c) * 6 + k) * 3, end, a);
+                }
+            }
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(super) unsafe fn grid_x(
+        g: &GridDesign,
+        net: &[[f64; 4]],
+        terms: usize,
+        bv_orders: usize,
+        out: &mut [f64],
+    ) {
+        let nv = g.v.spans.len();
+        let (wu, wv) = (g.u.width(), g.v.width());
+        let square = |n: usize| {
+            [g.n_u, g.n_v, wu, wv, nv, g.u.spans.len()]
+                .iter()
+                .all(|&x| x == n)
+                && terms == TERMS.len()
+                && bv_orders == 3
+        };
+        if square(5) {
+            return grid_square::<5>(g, net, out);
+        }
+        if square(4) {
+            return grid_square::<4>(g, net, out);
+        }
+        let len = g.n_u * nv * 3;
+        let mut on_stack = [_mm256_setzero_pd(); STACK_TERMS];
+        let mut on_heap = Vec::new();
+        let tmp: &mut [__m256d] = if len <= STACK_TERMS {
+            &mut on_stack[..len]
+        } else {
+            on_heap.resize(len, _mm256_setzero_pd());
+            &mut on_heap
+        };
+        assert!(net.len() >= g.n_u * g.n_v && out.len() >= g.rows() * terms * 3);
+        let net = net.as_ptr() as *const f64;
+        // The v-contraction: for each grid column and order, up to CHAINS net rows at once.
+        for c in 0..nv {
+            let (j0, _) = g.v.factors(c, 0);
+            assert!(j0 + wv <= g.n_v);
+            for b in 0..bv_orders {
+                let (_, bv) = g.v.factors(c, b);
+                for i0 in (0..g.n_u).step_by(CHAINS) {
+                    let rows = CHAINS.min(g.n_u - i0);
+                    let mut acc = [_mm256_setzero_pd(); CHAINS];
+                    for (j, &w) in bv.iter().enumerate() {
+                        let w = _mm256_set1_pd(w);
+                        for (di, a) in acc.iter_mut().enumerate().take(rows) {
+                            let p = net.add(4 * ((i0 + di) * g.n_v + j0 + j));
+                            *a = _mm256_fmadd_pd(w, _mm256_loadu_pd(p), *a);
                         }
-                        point[3 * k..3 * k + 3].copy_from_slice(&acc[..3]);
+                    }
+                    for (di, a) in acc.iter().enumerate().take(rows) {
+                        tmp[((i0 + di) * nv + c) * 3 + b] = *a;
                     }
                 }
             }
-        };
+        }
+        // The u-contraction: all terms of a grid point at once.
+        let end = g.rows() * terms * 3;
+        let out = out.as_mut_ptr();
+        for r in 0..g.rows() {
+            let (ru, c) = (r / nv, r % nv);
+            let (i0, _) = g.u.factors(ru, 0);
+            let bu = &g.u.ders[ru * 3 * wu..(ru + 1) * 3 * wu];
+            let mut acc = [_mm256_setzero_pd(); TERMS.len()];
+            for di in 0..wu {
+                let t = &tmp[((i0 + di) * nv + c) * 3..((i0 + di) * nv + c) * 3 + 3];
+                for (k, &(a, b)) in TERMS.iter().enumerate().take(terms) {
+                    acc[k] = _mm256_fmadd_pd(_mm256_set1_pd(bu[a * wu + di]), t[b], acc[k]);
+                }
+            }
+            for (k, &a) in acc.iter().enumerate().take(terms) {
+                store3(out, (r * terms + k) * 3, end, a);
+            }
+        }
     }
-
-    grid_kernel!(grid;);
-    #[cfg(target_arch = "x86_64")]
-    grid_kernel!(grid_avx2, target_feature(enable = "avx2"); unsafe);
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::bspline::greville_abscissae;
 
     #[test]
     fn grid_derivatives_equal_direct_evaluation() {
@@ -245,21 +382,50 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_build_gives_the_same_bits() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
+        if !crate::linalg::has_avx2_fma() {
             return;
         }
-        let tu = KnotVector::open_uniform(5, 4, 0.0, 1.0).unwrap();
-        let g = GridDesign::new(&tu, &tu, &[0.0, 0.3, 0.61, 1.0], &[0.1, 0.5, 0.93]).unwrap();
-        let net: Vec<[f64; 4]> = (0..25)
-            .map(|i| {
-                let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
-                [f(0), f(1), f(2), 0.0]
-            })
-            .collect();
-        let (mut a, mut b) = (vec![0.0; g.rows() * 18], vec![0.0; g.rows() * 18]);
-        kernels::grid(&g, &net, 6, 3, &mut a);
-        // SAFETY: AVX2 is available (checked above).
-        unsafe { kernels::grid_avx2(&g, &net, 6, 3, &mut b) };
-        assert_eq!(a, b);
+        // A general grid (rows of 7 control points, a refined net), and the Greville grids of
+        // single elements, which run builds specialised at compile time; all orders.
+        let knots = |n: usize, k: usize| KnotVector::open_uniform(n, k, 0.0, 1.0).unwrap();
+        let cases = [
+            (
+                knots(5, 4),
+                knots(7, 4),
+                vec![0.0, 0.3, 0.61, 1.0],
+                vec![0.1, 0.5, 0.93],
+            ),
+            (
+                knots(5, 4),
+                knots(5, 4),
+                greville_abscissae(&knots(5, 4)),
+                greville_abscissae(&knots(5, 4)),
+            ),
+            (
+                knots(4, 3),
+                knots(4, 3),
+                greville_abscissae(&knots(4, 3)),
+                greville_abscissae(&knots(4, 3)),
+            ),
+        ];
+        for (tu, tv, us, vs) in cases {
+            let g = GridDesign::new(&tu, &tv, &us, &vs).unwrap();
+            let net: Vec<[f64; 4]> = (0..tu.n_coef() * tv.n_coef())
+                .map(|i| {
+                    let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
+                    [f(0), f(1), f(2), 0.0]
+                })
+                .collect();
+            for (terms, orders) in [(6, 3), (1, 1)] {
+                let (mut a, mut b) = (
+                    vec![0.0; g.rows() * terms * 3],
+                    vec![0.0; g.rows() * terms * 3],
+                );
+                kernels::grid(&g, &net, terms, orders, &mut a);
+                // SAFETY: AVX2 and FMA are available (checked above).
+                unsafe { intrinsics::grid_x(&g, &net, terms, orders, &mut b) };
+                assert_eq!(a, b, "{} x {} grid, {terms} terms", us.len(), vs.len());
+            }
+        }
     }
 }

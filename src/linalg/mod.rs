@@ -12,6 +12,13 @@ pub mod reduce;
 pub mod small_dense;
 
 pub use csr::CsrMatrix;
+
+/// Whether the vector kernels' AVX2 + FMA builds can run here. Every kernel accumulates with
+/// fused multiply-adds (`f64::mul_add` in the portable builds), so both builds give the same bits.
+#[cfg(target_arch = "x86_64")]
+pub fn has_avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
 pub use gauss_seidel::{
     apply_design, for_each_entry, gauss_seidel, max_residual_3d, weighted_transpose_apply,
     NormalEquations, SweepReport,

@@ -27,9 +27,9 @@ macro_rules! kernels {
                     let col: &[f64; 4] = a[k * rows + b..k * rows + b + 4].try_into().unwrap();
                     let (x0, x1, x2) = (x[0][k], x[1][k], x[2][k]);
                     for l in 0..4 {
-                        acc[0][l] += col[l] * x0;
-                        acc[1][l] += col[l] * x1;
-                        acc[2][l] += col[l] * x2;
+                        acc[0][l] = col[l].mul_add(x0, acc[0][l]);
+                        acc[1][l] = col[l].mul_add(x1, acc[1][l]);
+                        acc[2][l] = col[l].mul_add(x2, acc[2][l]);
                     }
                 }
                 for l in 0..4 {
@@ -60,16 +60,16 @@ macro_rules! kernels {
                         let v: &[f64; 4] = bv[b * rows + blk..b * rows + blk + 4].try_into().unwrap();
                         let cc: &[f64; 3] = c[(a * wv + b) * 3..(a * wv + b) * 3 + 3].try_into().unwrap();
                         for l in 0..4 {
-                            t[0][l] += v[l] * cc[0];
-                            t[1][l] += v[l] * cc[1];
-                            t[2][l] += v[l] * cc[2];
+                            t[0][l] = v[l].mul_add(cc[0], t[0][l]);
+                            t[1][l] = v[l].mul_add(cc[1], t[1][l]);
+                            t[2][l] = v[l].mul_add(cc[2], t[2][l]);
                         }
                     }
                     let u: &[f64; 4] = bu[a * rows + blk..a * rows + blk + 4].try_into().unwrap();
                     for l in 0..4 {
-                        acc[0][l] += u[l] * t[0][l];
-                        acc[1][l] += u[l] * t[1][l];
-                        acc[2][l] += u[l] * t[2][l];
+                        acc[0][l] = u[l].mul_add(t[0][l], acc[0][l]);
+                        acc[1][l] = u[l].mul_add(t[1][l], acc[1][l]);
+                        acc[2][l] = u[l].mul_add(t[2][l], acc[2][l]);
                     }
                 }
                 for l in 0..4 {
@@ -115,7 +115,7 @@ macro_rules! kernels {
                         let acc = &mut lanes[a * wv + b];
                         for d in 0..3 {
                             for l in 0..4 {
-                                acc[d][l] += g[d][l] * v[l];
+                                acc[d][l] = g[d][l].mul_add(v[l], acc[d][l]);
                             }
                         }
                     }
@@ -142,18 +142,21 @@ mod generic {
 #[allow(dead_code)] // the macro's builds of the two kernels written with intrinsics below
 mod avx2 {
     use super::MAX_TERMS;
-    kernels!(target_feature(enable = "avx2"); unsafe);
+    kernels!(target_feature(enable = "avx2,fma"); unsafe);
     pub(super) use super::intrinsics::{sub_mul3_x, sub_tensor_apply_x};
 }
 
 /// Hand-written AVX2 builds of the two hottest kernels (the compiler spills the generic ones'
-/// accumulators): the same multiplications and additions in the same order as [`generic`], so
-/// the results are the same bits.
+/// accumulators): the same fused multiply-adds in the same order as [`generic`], so the results
+/// are the same bits.
 #[cfg(target_arch = "x86_64")]
 mod intrinsics {
     use std::arch::x86_64::*;
 
-    #[target_feature(enable = "avx2")]
+    /// Most factors per direction of the specialised builds.
+    const MAX_W: usize = crate::bspline::MAX_DEGREE + 1;
+
+    #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn sub_tensor_apply_x(
         bu: &[f64],
         bv: &[f64],
@@ -161,61 +164,128 @@ mod intrinsics {
         c: &[f64],
         r: [&mut [f64]; 3],
     ) {
-        let (wu, wv) = (bu.len() / rows, bv.len() / rows);
-        let [r0, r1, r2] = r;
-        let (bu, bv, c) = (bu.as_ptr(), bv.as_ptr(), c.as_ptr());
-        for blk in (0..rows).step_by(4) {
-            let (mut a0, mut a1, mut a2) = (
-                _mm256_setzero_pd(),
-                _mm256_setzero_pd(),
-                _mm256_setzero_pd(),
-            );
-            for a in 0..wu {
-                let (mut t0, mut t1, mut t2) = (
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                    _mm256_setzero_pd(),
-                );
-                for b in 0..wv {
-                    let v = _mm256_loadu_pd(bv.add(b * rows + blk));
-                    let cc = c.add((a * wv + b) * 3);
-                    t0 = _mm256_add_pd(t0, _mm256_mul_pd(v, _mm256_set1_pd(*cc)));
-                    t1 = _mm256_add_pd(t1, _mm256_mul_pd(v, _mm256_set1_pd(*cc.add(1))));
-                    t2 = _mm256_add_pd(t2, _mm256_mul_pd(v, _mm256_set1_pd(*cc.add(2))));
-                }
-                let u = _mm256_loadu_pd(bu.add(a * rows + blk));
-                a0 = _mm256_add_pd(a0, _mm256_mul_pd(u, t0));
-                a1 = _mm256_add_pd(a1, _mm256_mul_pd(u, t1));
-                a2 = _mm256_add_pd(a2, _mm256_mul_pd(u, t2));
-            }
-            for (y, acc) in [(&mut *r0, a0), (&mut *r1, a1), (&mut *r2, a2)] {
-                let at = y.as_mut_ptr().add(blk);
-                _mm256_storeu_pd(at, _mm256_sub_pd(_mm256_loadu_pd(at), acc));
-            }
+        match (bu.len() / rows, bv.len() / rows) {
+            (5, 5) => tensor_apply_w::<5, 5>(bu, bv, rows, c, r),
+            (4, 4) => tensor_apply_w::<4, 4>(bu, bv, rows, c, r),
+            (wu, wv) => tensor_apply_any(bu, bv, rows, wu, wv, c, r),
         }
     }
 
-    #[target_feature(enable = "avx2")]
+    /// `r_d -= M c_d` on one block of four rows, all `(p+1) x 3` inner sums interleaved (each
+    /// is short, so their latency, not the multiply-adds, would bound a sum-by-sum loop).
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn tensor_apply_block(
+        bu: *const f64,
+        bv: *const f64,
+        rows: usize,
+        (wu, wv): (usize, usize),
+        c: *const f64,
+        blk: usize,
+    ) -> [__m256d; 3] {
+        let mut t = [[_mm256_setzero_pd(); 3]; MAX_W];
+        for b in 0..wv {
+            let v = _mm256_loadu_pd(bv.add(b * rows + blk));
+            for (a, ta) in t.iter_mut().enumerate().take(wu) {
+                let cc = c.add((a * wv + b) * 3);
+                for (d, td) in ta.iter_mut().enumerate() {
+                    *td = _mm256_fmadd_pd(v, _mm256_set1_pd(*cc.add(d)), *td);
+                }
+            }
+        }
+        let mut acc = [_mm256_setzero_pd(); 3];
+        for (a, ta) in t.iter().enumerate().take(wu) {
+            let u = _mm256_loadu_pd(bu.add(a * rows + blk));
+            for (acc, &td) in acc.iter_mut().zip(ta) {
+                *acc = _mm256_fmadd_pd(u, td, *acc);
+            }
+        }
+        acc
+    }
+
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn subtract_block(r: &mut [&mut [f64]; 3], blk: usize, acc: [__m256d; 3]) {
+        for (y, acc) in r.iter_mut().zip(acc) {
+            let at = y.as_mut_ptr().add(blk);
+            _mm256_storeu_pd(at, _mm256_sub_pd(_mm256_loadu_pd(at), acc));
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn tensor_apply_w<const WU: usize, const WV: usize>(
+        bu: &[f64],
+        bv: &[f64],
+        rows: usize,
+        c: &[f64],
+        mut r: [&mut [f64]; 3],
+    ) {
+        for blk in (0..rows).step_by(4) {
+            let acc = tensor_apply_block(bu.as_ptr(), bv.as_ptr(), rows, (WU, WV), c.as_ptr(), blk);
+            subtract_block(&mut r, blk, acc);
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn tensor_apply_any(
+        bu: &[f64],
+        bv: &[f64],
+        rows: usize,
+        wu: usize,
+        wv: usize,
+        c: &[f64],
+        mut r: [&mut [f64]; 3],
+    ) {
+        assert!(wu <= MAX_W);
+        for blk in (0..rows).step_by(4) {
+            let acc = tensor_apply_block(bu.as_ptr(), bv.as_ptr(), rows, (wu, wv), c.as_ptr(), blk);
+            subtract_block(&mut r, blk, acc);
+        }
+    }
+
+    /// Row blocks of `sub_mul3_x` accumulated together (three coordinates each).
+    const BLOCKS: usize = 4;
+
+    #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn sub_mul3_x(a: &[f64], rows: usize, x: [&[f64]; 3], y: [&mut [f64]; 3]) {
+        let mut y = y;
+        let mut b = 0;
+        while b < rows {
+            match (rows - b) / 4 {
+                1 => mul3_blocks::<1>(a, rows, &x, &mut y, b),
+                2 => mul3_blocks::<2>(a, rows, &x, &mut y, b),
+                3 => mul3_blocks::<3>(a, rows, &x, &mut y, b),
+                _ => mul3_blocks::<BLOCKS>(a, rows, &x, &mut y, b),
+            }
+            b += 4 * BLOCKS.min((rows - b) / 4);
+        }
+    }
+
+    /// `G` blocks of four rows from row `b`: `3 G` independent sums over the columns.
+    #[inline]
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn mul3_blocks<const G: usize>(
+        a: &[f64],
+        rows: usize,
+        x: &[&[f64]; 3],
+        y: &mut [&mut [f64]; 3],
+        b: usize,
+    ) {
         let cols = x[0].len();
-        let [y0, y1, y2] = y;
+        assert!(b + 4 * G <= rows && a.len() >= cols * rows);
         let (a, x0, x1, x2) = (a.as_ptr(), x[0].as_ptr(), x[1].as_ptr(), x[2].as_ptr());
-        for b in (0..rows).step_by(4) {
-            let (mut s0, mut s1, mut s2) = (
-                _mm256_setzero_pd(),
-                _mm256_setzero_pd(),
-                _mm256_setzero_pd(),
-            );
-            for k in 0..cols {
-                let col = _mm256_loadu_pd(a.add(k * rows + b));
-                s0 = _mm256_add_pd(s0, _mm256_mul_pd(col, _mm256_set1_pd(*x0.add(k))));
-                s1 = _mm256_add_pd(s1, _mm256_mul_pd(col, _mm256_set1_pd(*x1.add(k))));
-                s2 = _mm256_add_pd(s2, _mm256_mul_pd(col, _mm256_set1_pd(*x2.add(k))));
+        let mut s = [[_mm256_setzero_pd(); 3]; G];
+        for k in 0..cols {
+            let w = [*x0.add(k), *x1.add(k), *x2.add(k)].map(|v| _mm256_set1_pd(v));
+            for (g, sg) in s.iter_mut().enumerate() {
+                let col = _mm256_loadu_pd(a.add(k * rows + b + 4 * g));
+                for (sd, &wd) in sg.iter_mut().zip(&w) {
+                    *sd = _mm256_fmadd_pd(col, wd, *sd);
+                }
             }
-            for (y, acc) in [(&mut *y0, s0), (&mut *y1, s1), (&mut *y2, s2)] {
-                let at = y.as_mut_ptr().add(b);
-                _mm256_storeu_pd(at, _mm256_sub_pd(_mm256_loadu_pd(at), acc));
-            }
+        }
+        for (g, sg) in s.into_iter().enumerate() {
+            subtract_block(y, b + 4 * g, sg);
         }
     }
 }
@@ -228,8 +298,8 @@ macro_rules! dispatch {
     ($f:ident($($a:expr),*) else $g:ident) => {{
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above); the kernels index within
+            if crate::linalg::has_avx2_fma() {
+                // SAFETY: the CPU supports AVX2 and FMA (checked just above); the kernels index within
                 // the lengths asserted by their callers.
                 unsafe { avx2::$f($($a),*) }
             } else {
@@ -380,45 +450,48 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn intrinsics_give_the_generic_bits() {
-        if !std::arch::is_x86_feature_detected!("avx2") {
+        if !crate::linalg::has_avx2_fma() {
             return;
         }
-        let (rows, wu, wv, cols) = (12, 5, 5, 7);
-        let f = |i: usize| ((i * 7919) % 1013) as f64 / 317.0 - 1.3;
-        let bu: Vec<f64> = (0..wu * rows).map(f).collect();
-        let bv: Vec<f64> = (0..wv * rows).map(|i| f(i + 5)).collect();
-        let c: Vec<f64> = (0..wu * wv * 3).map(|i| f(i + 11)).collect();
-        let mut got: Vec<Vec<f64>> = (0..3)
-            .map(|d| (0..rows).map(|i| f(i + d)).collect())
-            .collect();
-        let mut want = got.clone();
-        {
-            let [g0, g1, g2] = &mut got[..] else {
-                unreachable!()
-            };
-            let [w0, w1, w2] = &mut want[..] else {
-                unreachable!()
-            };
-            // SAFETY: AVX2 is available (checked above).
-            unsafe { intrinsics::sub_tensor_apply_x(&bu, &bv, rows, &c, [g0, g1, g2]) };
-            generic::sub_tensor_apply(&bu, &bv, rows, &c, [w0, w1, w2]);
+        // The builds specialised for biquartic and bicubic factors, a general one, and every
+        // grouping of row blocks in the dense product (28 rows: 4 + 3 blocks).
+        for (rows, wu, wv, cols) in [(12, 5, 5, 7), (28, 5, 5, 25), (8, 4, 4, 16), (20, 3, 4, 9)] {
+            let f = |i: usize| ((i * 7919) % 1013) as f64 / 317.0 - 1.3;
+            let bu: Vec<f64> = (0..wu * rows).map(f).collect();
+            let bv: Vec<f64> = (0..wv * rows).map(|i| f(i + 5)).collect();
+            let c: Vec<f64> = (0..wu * wv * 3).map(|i| f(i + 11)).collect();
+            let mut got: Vec<Vec<f64>> = (0..3)
+                .map(|d| (0..rows).map(|i| f(i + d)).collect())
+                .collect();
+            let mut want = got.clone();
+            {
+                let [g0, g1, g2] = &mut got[..] else {
+                    unreachable!()
+                };
+                let [w0, w1, w2] = &mut want[..] else {
+                    unreachable!()
+                };
+                // SAFETY: AVX2 is available (checked above).
+                unsafe { intrinsics::sub_tensor_apply_x(&bu, &bv, rows, &c, [g0, g1, g2]) };
+                generic::sub_tensor_apply(&bu, &bv, rows, &c, [w0, w1, w2]);
+            }
+            assert_eq!(got, want);
+            let a: Vec<f64> = (0..rows * cols).map(|i| f(i + 3)).collect();
+            let x: Vec<Vec<f64>> = (0..3)
+                .map(|d| (0..cols).map(|k| f(k * 3 + d)).collect())
+                .collect();
+            {
+                let [g0, g1, g2] = &mut got[..] else {
+                    unreachable!()
+                };
+                let [w0, w1, w2] = &mut want[..] else {
+                    unreachable!()
+                };
+                // SAFETY: as above.
+                unsafe { intrinsics::sub_mul3_x(&a, rows, [&x[0], &x[1], &x[2]], [g0, g1, g2]) };
+                generic::sub_mul3(&a, rows, [&x[0], &x[1], &x[2]], [w0, w1, w2]);
+            }
+            assert_eq!(got, want);
         }
-        assert_eq!(got, want);
-        let a: Vec<f64> = (0..rows * cols).map(|i| f(i + 3)).collect();
-        let x: Vec<Vec<f64>> = (0..3)
-            .map(|d| (0..cols).map(|k| f(k * 3 + d)).collect())
-            .collect();
-        {
-            let [g0, g1, g2] = &mut got[..] else {
-                unreachable!()
-            };
-            let [w0, w1, w2] = &mut want[..] else {
-                unreachable!()
-            };
-            // SAFETY: as above.
-            unsafe { intrinsics::sub_mul3_x(&a, rows, [&x[0], &x[1], &x[2]], [g0, g1, g2]) };
-            generic::sub_mul3(&a, rows, [&x[0], &x[1], &x[2]], [w0, w1, w2]);
-        }
-        assert_eq!(got, want);
     }
 }
