@@ -61,6 +61,12 @@ impl DerivativeDesign {
         self.spans.len()
     }
 
+    /// Where the arrays that an evaluation reads begin (for [`crate::linalg::prefetch_starts`]).
+    pub fn starts(&self) -> crate::linalg::Starts<3> {
+        use crate::linalg::start_of;
+        [start_of(&self.spans), start_of(&self.bu), start_of(&self.bv)]
+    }
+
     /// Whether this design was built for the knot vectors of `s`.
     fn fits(&self, s: &TensorSurface) -> bool {
         s.tu.degree() == self.p && s.tv.degree() == self.q && s.tv.n_coef() == self.n_v

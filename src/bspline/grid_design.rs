@@ -80,6 +80,17 @@ impl GridDesign {
         })
     }
 
+    /// Where the arrays that an evaluation reads begin (for [`crate::linalg::prefetch_starts`]).
+    pub fn starts(&self) -> crate::linalg::Starts<4> {
+        use crate::linalg::start_of;
+        [
+            start_of(&self.u.spans),
+            start_of(&self.u.ders),
+            start_of(&self.v.spans),
+            start_of(&self.v.ders),
+        ]
+    }
+
     /// Number of grid points (`|us| * |vs|`), row-major with `v` fastest.
     pub fn rows(&self) -> usize {
         self.u.spans.len() * self.v.spans.len()

@@ -9,6 +9,7 @@
 use super::state::EvolvingPatch;
 use crate::bspline::basis_values_at;
 use crate::geometry::Vec3;
+use crate::linalg::{start_of, Starts};
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
@@ -80,6 +81,16 @@ impl Projector {
             weights,
             inverse,
         })
+    }
+
+    /// Where the arrays that [`Projector::restore`] reads begin.
+    pub fn starts(&self) -> Starts<4> {
+        [
+            start_of(&self.bu),
+            start_of(&self.bv),
+            start_of(&self.weights),
+            start_of(&self.inverse),
+        ]
     }
 
     /// Measure the interpolation error of `net` against the members' `points`; above `threshold`

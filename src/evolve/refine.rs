@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
-use crate::linalg::{gauss_seidel, max_residual_3d};
+use crate::linalg::{gauss_seidel, max_residual_3d, prefetch_starts, start_of, Starts};
 use crate::patch::lsq;
 
 /// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
@@ -79,10 +79,22 @@ pub fn restore(
     max_sweeps: usize,
     cache_projectors: bool,
 ) -> RestoreReport {
+    // The arrays of each patch's restoration, fetched while the patches before it are restored.
+    let ahead: Vec<Starts<6>> = patches
+        .iter()
+        .map(|p| {
+            let [a, b, c, d] = p.projector.as_ref().map_or([0; 4], |q| q.starts());
+            [start_of(&p.members), start_of(&p.surface.c), a, b, c, d]
+        })
+        .collect();
     let reports: Vec<(bool, u64, f64, f64)> = patches
         .par_iter_mut()
+        .enumerate()
         .with_min_len(8)
-        .map_init(Vec::new, |scratch, p| {
+        .map_init(Vec::new, |scratch, (k, p)| {
+            if let Some(next) = ahead.get(k + 2) {
+                prefetch_starts(next);
+            }
             if solver == Solver::Direct && cache_projectors && p.projector.is_none() {
                 p.projector = super::projector::Projector::new(p);
             }

@@ -8,6 +8,7 @@ use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::{greville_abscissae, DerivativeDesign, GridDesign};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{curvatures_from_derivatives, from_derivatives, PointGeometry, Vec3};
+use crate::linalg::{prefetch_starts, start_of, Starts};
 
 /// Oriented geometry (full, with principal directions) from rows of `S, S_u, S_v, S_uu, S_uv,
 /// S_vv` (dim 3).
@@ -151,6 +152,16 @@ pub fn move_nets(
         law.mean_curvature_velocity(row)
             .unwrap_or_else(|| law.velocity(x, &oriented(p, row, curvatures_from_derivatives)))
     };
+    // The arrays of each patch's stage, fetched while the patches before it are evaluated.
+    let ahead: Vec<Starts<9>> = ev
+        .patches
+        .iter()
+        .map(|p| {
+            let [a, b, c] = p.stage_basis.starts();
+            let [d, e, f, g] = p.greville_basis.starts();
+            [start_of(&p.members), start_of(&p.surface.c), a, b, c, d, e, f, g]
+        })
+        .collect();
     ev.patches
         .par_iter_mut()
         .zip(slots)
@@ -159,6 +170,9 @@ pub fn move_nets(
         .map_init(
             Vec::new,
             |buf: &mut Vec<f64>, (k, (p, slot))| -> LbResult<()> {
+                if let Some(next) = ahead.get(k + 2) {
+                    prefetch_starts(next);
+                }
                 let core = &p.members[..p.n_core];
                 let c0 = start.map(|n| n.net(k));
                 let step = |j: usize, c: &mut f64, v: f64| {

@@ -13,6 +13,33 @@ pub mod small_dense;
 
 pub use csr::CsrMatrix;
 
+/// Start addresses of the arrays that one patch's work reads.
+pub type Starts<const K: usize> = [usize; K];
+
+/// Start address of a slice.
+pub fn start_of<T>(s: &[T]) -> usize {
+    s.as_ptr() as usize
+}
+
+/// Ask the CPU to bring the first two cache lines of each array into cache: a hint that reads
+/// nothing and cannot fault. Passes over patches call it for a patch ahead, because each patch's
+/// arrays are separate small allocations and the first touch of each would otherwise wait for
+/// memory (the hardware prefetcher follows the rest).
+#[inline]
+pub fn prefetch_starts(starts: &[usize]) {
+    #[cfg(target_arch = "x86_64")]
+    for &at in starts {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: prefetching is a hint and never faults, whatever the address.
+        unsafe {
+            _mm_prefetch(at as *const i8, _MM_HINT_T0);
+            _mm_prefetch(at.wrapping_add(64) as *const i8, _MM_HINT_T0);
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = starts;
+}
+
 /// Whether the vector kernels' AVX2 + FMA builds can run here. Every kernel accumulates with
 /// fused multiply-adds (`f64::mul_add` in the portable builds), so both builds give the same bits.
 #[cfg(target_arch = "x86_64")]
