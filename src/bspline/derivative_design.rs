@@ -64,7 +64,11 @@ impl DerivativeDesign {
     /// Where the arrays that an evaluation reads begin (for [`crate::linalg::prefetch_starts`]).
     pub fn starts(&self) -> crate::linalg::Starts<3> {
         use crate::linalg::start_of;
-        [start_of(&self.spans), start_of(&self.bu), start_of(&self.bv)]
+        [
+            start_of(&self.spans),
+            start_of(&self.bu),
+            start_of(&self.bv),
+        ]
     }
 
     /// Whether this design was built for the knot vectors of `s`.

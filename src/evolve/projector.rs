@@ -9,10 +9,10 @@
 use super::state::EvolvingPatch;
 use crate::bspline::basis_values_at;
 use crate::geometry::Vec3;
-use crate::linalg::{start_of, Starts};
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
+use crate::linalg::{start_of, Starts};
 use crate::patch::lsq;
 
 #[derive(Debug, Clone)]

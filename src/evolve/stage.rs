@@ -159,7 +159,17 @@ pub fn move_nets(
         .map(|p| {
             let [a, b, c] = p.stage_basis.starts();
             let [d, e, f, g] = p.greville_basis.starts();
-            [start_of(&p.members), start_of(&p.surface.c), a, b, c, d, e, f, g]
+            [
+                start_of(&p.members),
+                start_of(&p.surface.c),
+                a,
+                b,
+                c,
+                d,
+                e,
+                f,
+                g,
+            ]
         })
         .collect();
     ev.patches

@@ -143,7 +143,7 @@ mod generic {
 mod avx2 {
     use super::MAX_TERMS;
     kernels!(target_feature(enable = "avx2,fma"); unsafe);
-    pub(super) use super::intrinsics::{sub_mul3_x, sub_tensor_apply_x};
+    pub(super) use super::intrinsics::{sub_mul3_x, sub_tensor_apply_x, tensor_transpose_apply_x};
 }
 
 /// Hand-written AVX2 builds of the two hottest kernels (the compiler spills the generic ones'
@@ -240,6 +240,70 @@ mod intrinsics {
         for blk in (0..rows).step_by(4) {
             let acc = tensor_apply_block(bu.as_ptr(), bv.as_ptr(), rows, (wu, wv), c.as_ptr(), blk);
             subtract_block(&mut r, blk, acc);
+        }
+    }
+
+    #[target_feature(enable = "avx2,fma")]
+    pub(crate) unsafe fn tensor_transpose_apply_x(
+        bu: &[f64],
+        bv: &[f64],
+        rows: usize,
+        w: &[f64],
+        r: [&[f64]; 3],
+        out: &mut [f64],
+    ) {
+        match (bu.len() / rows, bv.len() / rows) {
+            (5, 5) => transpose_w::<5, 5>(bu, bv, rows, w, r, out),
+            (4, 4) => transpose_w::<4, 4>(bu, bv, rows, w, r, out),
+            _ => super::avx2::tensor_transpose_apply(bu, bv, rows, w, r, out),
+        }
+    }
+
+    /// Control points of one pass of `transpose_w` (three coordinates each, in registers).
+    const PASS: usize = 3;
+
+    /// [`super::generic::tensor_transpose_apply`] with the sums of `PASS` control points in
+    /// registers across all row blocks (the same products and sums in the same order).
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn transpose_w<const WU: usize, const WV: usize>(
+        bu: &[f64],
+        bv: &[f64],
+        rows: usize,
+        w: &[f64],
+        r: [&[f64]; 3],
+        out: &mut [f64],
+    ) {
+        assert!(bu.len() == WU * rows && bv.len() == WV * rows && w.len() == rows);
+        assert!(r.iter().all(|x| x.len() == rows) && out.len() == WU * WV * 3);
+        let (bu, bv) = (bu.as_ptr(), bv.as_ptr());
+        for a in 0..WU {
+            for b0 in (0..WV).step_by(PASS) {
+                let nb = PASS.min(WV - b0);
+                let mut acc = [[_mm256_setzero_pd(); 3]; PASS];
+                for blk in (0..rows).step_by(4) {
+                    let wt = _mm256_loadu_pd(w.as_ptr().add(blk));
+                    let u = _mm256_loadu_pd(bu.add(a * rows + blk));
+                    let g = [0, 1, 2].map(|d| {
+                        _mm256_mul_pd(
+                            u,
+                            _mm256_mul_pd(wt, _mm256_loadu_pd(r[d].as_ptr().add(blk))),
+                        )
+                    });
+                    for (db, ab) in acc.iter_mut().enumerate().take(nb) {
+                        let v = _mm256_loadu_pd(bv.add((b0 + db) * rows + blk));
+                        for (ad, &gd) in ab.iter_mut().zip(&g) {
+                            *ad = _mm256_fmadd_pd(gd, v, *ad);
+                        }
+                    }
+                }
+                for (db, ab) in acc.iter().enumerate().take(nb) {
+                    for (d, &ad) in ab.iter().enumerate() {
+                        let mut l = [0.0f64; 4];
+                        _mm256_storeu_pd(l.as_mut_ptr(), ad);
+                        out[(a * WV + b0 + db) * 3 + d] = (l[0] + l[1]) + (l[2] + l[3]);
+                    }
+                }
+            }
         }
     }
 
@@ -346,7 +410,7 @@ pub fn tensor_transpose_apply(
 ) {
     check_tensor(bu, bv, rows, out.len());
     assert!(w.len() == rows && r.iter().all(|v| v.len() == rows));
-    dispatch!(tensor_transpose_apply(bu, bv, rows, w, r, out))
+    dispatch!(tensor_transpose_apply_x(bu, bv, rows, w, r, out) else tensor_transpose_apply)
 }
 
 /// Largest `sqrt(y0^2 + y1^2 + y2^2)` over the first `n` rows; a NaN anywhere gives NaN.
@@ -492,6 +556,13 @@ mod tests {
                 generic::sub_mul3(&a, rows, [&x[0], &x[1], &x[2]], [w0, w1, w2]);
             }
             assert_eq!(got, want);
+            let w: Vec<f64> = (0..rows).map(|i| f(i + 7).abs()).collect();
+            let (mut fast, mut portable) = (vec![0.0; wu * wv * 3], vec![0.0; wu * wv * 3]);
+            let r = [&got[0][..], &got[1][..], &got[2][..]];
+            // SAFETY: as above.
+            unsafe { intrinsics::tensor_transpose_apply_x(&bu, &bv, rows, &w, r, &mut fast) };
+            generic::tensor_transpose_apply(&bu, &bv, rows, &w, r, &mut portable);
+            assert_eq!(fast, portable);
         }
     }
 }
