@@ -59,18 +59,27 @@ pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
         .for_each_init(Vec::new, |members: &mut Vec<Vec3>, (p, slot)| {
             members.clear();
             members.extend(p.members.iter().map(|&m| ev.points[m as usize]));
-            for (a, (x, out)) in members[..p.n_core].iter().zip(slot).enumerate() {
-                let mut best = (f64::INFINITY, p.members[a]);
-                for (b, y) in members.iter().enumerate() {
-                    let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
-                    if b != a && d2 < best.0 {
-                        best = (d2, p.members[b]);
-                    }
-                }
-                *out = (best.0.sqrt(), best.1);
-            }
+            nearest_among(&p.members, |b| members[b], slot);
         });
     super::stage::gather_cores(ev, &cores)
+}
+
+/// Nearest member (distance, global index) of each of a patch's first `out.len()` members (its
+/// core), with `at(b)` the position of member `b`: the first nearest in member order.
+#[inline]
+pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f64, u32)]) {
+    for (a, out) in out.iter_mut().enumerate() {
+        let x = at(a);
+        let mut best = (f64::INFINITY, members[a]);
+        for b in 0..members.len() {
+            let y = at(b);
+            let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
+            if b != a && d2 < best.0 {
+                best = (d2, members[b]);
+            }
+        }
+        *out = (best.0.sqrt(), best.1);
+    }
 }
 
 fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
@@ -79,10 +88,16 @@ fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
 
 /// Apply removal and insertion (section 3.6), even out the sampling and rebuild the patches.
 pub fn control(ev: &mut Evolver) -> LbResult<()> {
+    control_with(ev, None)
+}
+
+/// [`control`] with the per-core nearest neighbours when the step's last restoration already
+/// measured them at the current positions (the same values as [`nearest_in_patches`]).
+pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult<()> {
     if ev.options.density.is_none() && ev.options.stability <= 0.0 {
         return Ok(());
     }
-    let near = nearest_in_patches(ev);
+    let near = near.unwrap_or_else(|| nearest_in_patches(ev));
     ev.current_spacing = near.iter().map(|&(d, _)| d).sum::<f64>() / near.len().max(1) as f64;
     let Some((lo, hi)) = ev.options.density else {
         return Ok(());
@@ -429,6 +444,50 @@ mod tests {
             }
             for _ in 0..20 {
                 ev.step(&law, None).unwrap();
+            }
+        }
+    }
+
+    /// The nearest neighbours that a restoration measures on the way (cached projector, and the
+    /// Gauss–Seidel path of refined nets) equal the separate per-patch search, bit for bit.
+    #[test]
+    fn restoration_measures_the_same_nearest_neighbours() {
+        use super::super::refine::restore;
+        use super::super::state::Solver;
+        let cloud: Vec<Vec3> = fibonacci_sphere(1500, 1.0)
+            .into_iter()
+            .map(|p| [2.0 * p[0], p[1], 1.5 * p[2]])
+            .collect();
+        let law = super::super::law::Law::MeanCurvature { scale: 1.0 };
+        for solver in [Solver::Direct, Solver::GaussSeidel] {
+            let mut o = default_patches(2e-4);
+            o.solver = solver;
+            let mut ev = Evolver::new(cloud.clone(), o).unwrap();
+            for _ in 0..3 {
+                ev.step(&law, None).unwrap();
+            }
+            // Move the points off their nets, then restore with the measurement.
+            ev.points.iter_mut().for_each(|p| p[0] *= 1.0 + 1e-4);
+            let total = ev.patches.iter().map(|p| p.n_core).sum();
+            let mut cores = vec![(f64::NAN, 0u32); total];
+            let tol = ev.interp_tolerance();
+            restore(
+                &ev.points,
+                &mut ev.patches,
+                tol,
+                solver,
+                200,
+                true,
+                Some(&mut cores),
+            );
+            let measured = super::super::stage::gather_cores(&ev, &cores);
+            let separate = nearest_in_patches(&ev);
+            assert_eq!(measured.len(), ev.points.len());
+            for (i, (a, b)) in measured.iter().zip(&separate).enumerate() {
+                assert!(
+                    a.0 == b.0 && a.1 == b.1,
+                    "{solver:?}, point {i}: {a:?} vs {b:?}"
+                );
             }
         }
     }

@@ -99,15 +99,22 @@ impl Evolver {
             1
         };
         let h = dt / substeps as f64;
+        // Density control measures every core point's nearest neighbour; the last restoration
+        // of the step gathers the same positions, so it measures them on the way.
+        let density_now = !self.options.refit_always
+            && !self.defer_density
+            && (self.options.density.is_some() || self.options.stability > 0.0);
+        let mut nearest = None;
         for sub in 0..substeps {
             // Before a re-patch (the traditional method) the last substep moves the points only.
             let keep_nets = !(self.options.refit_always && sub + 1 == substeps);
-            self.advance(
+            nearest = self.advance(
                 law,
                 external.as_deref_mut(),
                 time0 + sub as f64 * h,
                 h,
                 keep_nets,
+                density_now && sub + 1 == substeps,
             )?;
         }
         self.stats.substeps += substeps as u64;
@@ -134,14 +141,15 @@ impl Evolver {
             super::reparameterize::reparameterize_where_needed(self)?;
             super::knots::insert_where_deviating(self)?;
             if !self.defer_density {
-                density::control(self)?;
+                density::control_with(self, nearest)?;
             }
         }
         Ok(())
     }
 
     /// One explicit step of length `dt` from time `time0` (all stages, each followed by the
-    /// restoration of the nets).
+    /// restoration of the nets). With `nearest`, the last restoration also measures the nearest
+    /// neighbour of every point within its core patch (returned, in point order).
     fn advance(
         &mut self,
         law: &Law,
@@ -149,7 +157,8 @@ impl Evolver {
         time0: f64,
         dt: f64,
         keep_nets: bool,
-    ) -> LbResult<()> {
+        nearest: bool,
+    ) -> LbResult<Option<Vec<(f64, u32)>>> {
         let stages = self.options.integrator.stages();
         // The stage's start is needed only by stages that combine it with the current state.
         let multi = stages.iter().any(|&(a, _)| a != 0.0);
@@ -162,6 +171,7 @@ impl Evolver {
         // A single-stage step whose nets are rebuilt afterwards needs neither their motion nor
         // their restoration (closed-form laws; callbacks also see the Greville points).
         let points_only = !keep_nets && !multi && !matches!(law, Law::External);
+        let mut measured = None;
         let stage_times = match self.options.integrator {
             Integrator::Euler => [0.0, 0.0, 0.0],
             Integrator::Ssprk3 => [0.0, 1.0, 0.5],
@@ -203,6 +213,11 @@ impl Evolver {
                 continue;
             }
             let tol = self.interp_tolerance();
+            let last = s + 1 == stages.len();
+            let mut cores = (nearest && last).then(|| {
+                let total = self.patches.iter().map(|p| p.n_core).sum();
+                vec![(f64::INFINITY, 0u32); total]
+            });
             let rep = restore(
                 &self.points,
                 &mut self.patches,
@@ -210,7 +225,11 @@ impl Evolver {
                 self.options.solver,
                 self.options.gs_max_iter,
                 !self.options.refit_always,
+                cores.as_deref_mut(),
             );
+            if let Some(cores) = cores {
+                measured = Some(super::stage::gather_cores(self, &cores));
+            }
             self.stats.gauss_seidel_patches += rep.patches_refined;
             self.stats.gauss_seidel_sweeps += rep.sweeps;
             self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
@@ -227,6 +246,6 @@ impl Evolver {
                 )));
             }
         }
-        Ok(())
+        Ok(measured)
     }
 }

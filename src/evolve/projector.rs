@@ -94,13 +94,16 @@ impl Projector {
     }
 
     /// Measure the interpolation error of `net` against the members' `points`; above `threshold`
-    /// move the net to its least-squares fit and measure again. `scratch` is reused storage.
+    /// move the net to its least-squares fit and measure again. With `nearest`, also find the
+    /// nearest member of each core point on the way (section 3.6's density measure, see
+    /// [`super::density::nearest_among`]). `scratch` is reused storage.
     pub fn restore(
         &self,
         net: &mut [f64],
         points: &[Vec3],
         members: &[u32],
         threshold: f64,
+        nearest: Option<&mut [(f64, u32)]>,
         scratch: &mut Vec<f64>,
     ) -> Restoration {
         let (rows, cols, n) = (self.rows, self.cols, self.n);
@@ -114,6 +117,9 @@ impl Projector {
         for (i, &m) in members.iter().enumerate() {
             let x = points[m as usize];
             (r0[i], r1[i], r2[i]) = (x[0], x[1], x[2]);
+        }
+        if let Some(out) = nearest {
+            super::density::nearest_among(members, |b| [r0[b], r1[b], r2[b]], out);
         }
         sub_tensor_apply(bu, bv, rows, net, [&mut *r0, &mut *r1, &mut *r2]);
         let before = max_norm3([r0, r1, r2], self.m);

@@ -70,7 +70,9 @@ fn direct_solve(p: &mut EvolvingPatch) -> bool {
 
 /// Pull every patch whose interpolation error exceeds its post-fit error by more than `tol`
 /// (absolute length) back to its data. With the direct solver and `cache_projectors`, each patch
-/// keeps its least-squares projection for the next stages ([`super::projector`]).
+/// keeps its least-squares projection for the next stages ([`super::projector`]). With `nearest`
+/// (one slot per core point, patch by patch) the nearest member of every core point is measured
+/// on the way, as [`super::density::nearest_in_patches`] would.
 pub fn restore(
     points: &[Vec3],
     patches: &mut [EvolvingPatch],
@@ -78,6 +80,7 @@ pub fn restore(
     solver: Solver,
     max_sweeps: usize,
     cache_projectors: bool,
+    nearest: Option<&mut [(f64, u32)]>,
 ) -> RestoreReport {
     // The arrays of each patch's restoration, fetched while the patches before it are restored.
     let ahead: Vec<Starts<6>> = patches
@@ -87,11 +90,20 @@ pub fn restore(
             [start_of(&p.members), start_of(&p.surface.c), a, b, c, d]
         })
         .collect();
+    let mut slots: Vec<Option<&mut [(f64, u32)]>> = match nearest {
+        Some(buf) => super::stage::split_by(buf, patches.iter().map(|p| p.n_core))
+            .into_iter()
+            .map(Some)
+            .collect(),
+        None => (0..patches.len()).map(|_| None).collect(),
+    };
     let reports: Vec<(bool, u64, f64, f64)> = patches
         .par_iter_mut()
+        .zip(slots.par_iter_mut())
         .enumerate()
         .with_min_len(8)
-        .map_init(Vec::new, |scratch, (k, p)| {
+        .map_init(Vec::new, |scratch, (k, (p, slot))| {
+            let nearest = slot.take();
             if let Some(next) = ahead.get(k + 2) {
                 prefetch_starts(next);
             }
@@ -100,7 +112,14 @@ pub fn restore(
             }
             if let Some(projector) = &p.projector {
                 let threshold = p.fit_error + tol;
-                let r = projector.restore(&mut p.surface.c, points, &p.members, threshold, scratch);
+                let r = projector.restore(
+                    &mut p.surface.c,
+                    points,
+                    &p.members,
+                    threshold,
+                    nearest,
+                    scratch,
+                );
                 return match r.after {
                     Some(after) => {
                         p.fit_error = after;
@@ -110,6 +129,10 @@ pub fn restore(
                 };
             }
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
+            if let Some(out) = nearest {
+                let at = |b: usize| [targets[3 * b], targets[3 * b + 1], targets[3 * b + 2]];
+                super::density::nearest_among(&p.members, at, out);
+            }
             let err = interpolation_error(p, &targets);
             if err <= p.fit_error + tol {
                 return (false, 0, err, p.fit_error);

@@ -196,7 +196,15 @@ fn profile_step_parts() {
     let c = cpu();
     for _ in 0..reps {
         let mut patches = ev.patches.clone();
-        super::refine::restore(&ev.points, &mut patches, 0.0, ev.options.solver, 200, true);
+        super::refine::restore(
+            &ev.points,
+            &mut patches,
+            0.0,
+            ev.options.solver,
+            200,
+            true,
+            None,
+        );
     }
     let c2 = cpu();
     for _ in 0..reps {
@@ -242,6 +250,7 @@ fn profile_step_parts() {
         ev.options.solver,
         200,
         true,
+        None,
     );
     eprintln!(
         "restore {:.1} ms ({} patches refined)",
