@@ -91,16 +91,16 @@ impl TensorSurface {
         }
         if dim == 3 {
             // 3-D nets on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
-            let net = self.lanes3();
-            #[cfg(target_arch = "x86_64")]
-            {
-                if crate::linalg::has_avx2_fma() {
-                    // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                    unsafe { lanes::rows_x(d, &net, out) };
-                    return Ok(());
+            self.with_lanes3(|net| {
+                #[cfg(target_arch = "x86_64")]
+                {
+                    if crate::linalg::has_avx2_fma() {
+                        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
+                        return unsafe { lanes::rows_x(d, net, out) };
+                    }
                 }
-            }
-            lanes::rows(d, &net, out);
+                lanes::rows(d, net, out)
+            });
             return Ok(());
         }
         let (wu, wv) = (d.p + 1, d.q + 1);
@@ -141,12 +141,25 @@ impl TensorSurface {
 }
 
 impl TensorSurface {
-    /// A 3-D net as 4-lane points `(x, y, z, 0)`, the layout of the vector kernels.
-    pub(crate) fn lanes3(&self) -> Vec<[f64; 4]> {
-        self.c
-            .chunks_exact(3)
-            .map(|p| [p[0], p[1], p[2], 0.0])
-            .collect()
+    /// Run `f` on the 3-D net as 4-lane points `(x, y, z, 0)`, the layout of the vector kernels
+    /// (on the stack for nets of up to 64 control points).
+    pub(crate) fn with_lanes3<R>(&self, f: impl FnOnce(&[[f64; 4]]) -> R) -> R {
+        const ON_STACK: usize = 64;
+        let n = self.c.len() / 3;
+        let fill = |out: &mut [[f64; 4]]| {
+            for (o, p) in out.iter_mut().zip(self.c.chunks_exact(3)) {
+                *o = [p[0], p[1], p[2], 0.0];
+            }
+        };
+        if n <= ON_STACK {
+            let mut buf = [[0.0; 4]; ON_STACK];
+            fill(&mut buf[..n]);
+            f(&buf[..n])
+        } else {
+            let mut buf = vec![[0.0; 4]; n];
+            fill(&mut buf);
+            f(&buf)
+        }
     }
 }
 

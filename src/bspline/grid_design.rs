@@ -117,7 +117,7 @@ impl TensorSurface {
                 "the grid design does not match this 3-D surface or the output size",
             ));
         }
-        dispatch_grid(g, &self.lanes3(), terms, bv_orders(order), out);
+        self.with_lanes3(|net| dispatch_grid(g, net, terms, bv_orders(order), out));
         Ok(())
     }
 }
