@@ -21,19 +21,19 @@ pub fn start_of<T>(s: &[T]) -> usize {
     s.as_ptr() as usize
 }
 
-/// Ask the CPU to bring the first two cache lines of each array into cache: a hint that reads
+/// Ask the CPU to bring the first four cache lines of each array into cache: a hint that reads
 /// nothing and cannot fault. Passes over patches call it for a patch ahead, because each patch's
 /// arrays are separate small allocations and the first touch of each would otherwise wait for
-/// memory (the hardware prefetcher follows the rest).
+/// memory (the hardware prefetcher follows the rest; measured at 10^5 points, 2, 4, 8 and 16
+/// lines: 4 to 8 were best, 5% below no prefetch).
 #[inline]
 pub fn prefetch_starts(starts: &[usize]) {
     #[cfg(target_arch = "x86_64")]
     for &at in starts {
         use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
         // SAFETY: prefetching is a hint and never faults, whatever the address.
-        unsafe {
-            _mm_prefetch(at as *const i8, _MM_HINT_T0);
-            _mm_prefetch(at.wrapping_add(64) as *const i8, _MM_HINT_T0);
+        for line in 0..4 {
+            unsafe { _mm_prefetch(at.wrapping_add(64 * line) as *const i8, _MM_HINT_T0) };
         }
     }
     #[cfg(not(target_arch = "x86_64"))]
