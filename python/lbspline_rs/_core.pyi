@@ -174,6 +174,10 @@ def estimate_geometry(
     sweep_steps: int = 12,
     sigma_min_tol: float = 1e-8,
     kappa_max: float = 1e4,
+    refit_above: float | None = None,
+    refit_residual: float = 100.0,
+    refit_overlap: int = 40,
+    refit_sigma: float = 0.2,
 ) -> dict[str, Any]: ...
 
 # Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.

@@ -45,6 +45,9 @@ class Quality:
     """Knot insertions of the Greville refinement of the patch (0: not needed)."""
     ok: NDArray[np.bool_]
     """False where the patch was degenerate; the geometry there is NaN."""
+    pointwise: NDArray[np.bool_]
+    """The patch spanned a large angle (PCA thickness above ``refit_above``) and its core points
+    were refitted one by one, each on its own patch."""
 
 
 @dataclass(frozen=True)
@@ -107,6 +110,10 @@ def estimate_geometry(
     sweep_steps: int = 12,
     sigma_min_tol: float = 1e-8,
     kappa_max: float = 1e4,
+    refit_above: float | None = 0.1,
+    refit_residual: float = 100.0,
+    refit_overlap: int = 40,
+    refit_sigma: float = 0.2,
 ) -> Geometry:
     """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
 
@@ -154,6 +161,18 @@ def estimate_geometry(
         only where the condition number at ``omega = 0`` exceeds ``sweep_above`` (a quarter turn
         leaves it unchanged). Default: 1e3 for 'square'/'auto' (cuts the normal error ~12x on the
         ellipsoid), never for 'lsq' (where it changes little).
+    refit_above, refit_residual, refit_overlap, refit_sigma :
+        Coarse sampling. A patch that spans a large angle of the surface (PCA thickness
+        ``t = sqrt(lambda_3 / (lambda_1 + lambda_2)) > refit_above``; a spherical cap of angular
+        radius ``theta`` has ``t ~ theta / 4.9``) biases its height fit, so its core points are
+        refitted one by one, each on its own patch of its ``refit_overlap`` nearest neighbours
+        with Gaussian width ``refit_sigma`` (core size 1). On the torus (1, 0.3) at N = 948 this
+        cuts the H error from 1.0e-1 to 1.7e-2 RMS. Narrow fits amplify noise: a patch whose RMS
+        residual exceeds ``refit_residual * rho * t**6`` (``rho``: patch radius; exact samples
+        stay below about 100 on the torus) keeps its wide fit. It never triggers on the sphere
+        from N = 948 up or on the ellipsoid (2, 1, 1.5) from N = 3816 up; ``refit_above=None``
+        turns it off (``Quality.pointwise`` shows where it ran). For noisy coarse clouds
+        (noise ~1e-4..1e-3 of the size) it can raise the H error up to 2x: turn it off there.
 
     Returns
     -------
@@ -161,7 +180,8 @@ def estimate_geometry(
     """
     options = dict(core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl, mode=mode, weights=weights,
                    sigma=sigma, evaluate=evaluate, refine_tol=refine_tol, max_refine=max_refine, orient=orient,
-                   sweep_above=sweep_above, sweep_steps=sweep_steps, sigma_min_tol=sigma_min_tol, kappa_max=kappa_max)
+                   sweep_above=sweep_above, sweep_steps=sweep_steps, sigma_min_tol=sigma_min_tol, kappa_max=kappa_max,
+                   refit_above=refit_above, refit_residual=refit_residual, refit_overlap=refit_overlap, refit_sigma=refit_sigma)
     pts = as_cloud(points, "points")
     degree = _int(degree, "degree", 1)
     if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
@@ -194,6 +214,13 @@ def estimate_geometry(
             f"use core_size <= {n_ctrl * n_ctrl} or mode='lsq'"
         )
     kappa_max = _float(kappa_max, "kappa_max")
+    if refit_above is not None:
+        refit_above = _float(refit_above, "refit_above", positive=False)
+        if refit_above < 0:
+            raise ValueError(f"refit_above: must be >= 0 or None, got {refit_above!r}")
+    refit_residual = _float(refit_residual, "refit_residual")
+    refit_overlap = _int(refit_overlap, "refit_overlap", n_ctrl * n_ctrl - 1)
+    refit_sigma = _float(refit_sigma, "refit_sigma")
     viewpoint = None
     reference = None
     if isinstance(orient, str):
@@ -235,6 +262,10 @@ def estimate_geometry(
         sweep_steps=sweep_steps,
         sigma_min_tol=sigma_min_tol,
         kappa_max=kappa_max,
+        refit_above=refit_above,
+        refit_residual=refit_residual,
+        refit_overlap=refit_overlap,
+        refit_sigma=refit_sigma,
     )
     quality = Quality(
         patch_index=raw["patch_index"],
@@ -244,6 +275,7 @@ def estimate_geometry(
         swept=raw["swept"],
         refinements=raw["refinements"],
         ok=raw["ok"],
+        pointwise=raw["pointwise"],
     )
     return Geometry(
         normals=raw["normals"],

@@ -12,6 +12,7 @@
 )]
 
 pub mod bezier;
+pub mod coarse;
 pub mod fit;
 pub mod frame;
 pub mod knn;
@@ -72,6 +73,10 @@ pub struct Options {
     pub refine_tol: f64,
     pub max_refine: usize,
     pub orientation: Orientation,
+    /// Point-by-point refit of the patches that span a large angle ([`coarse`]). Off here so that
+    /// the Evolver's and the operators' patches stay as they are; `estimate_geometry` in Python
+    /// turns it on by default.
+    pub coarse: Option<coarse::CoarseRefit>,
 }
 
 impl Default for Options {
@@ -93,6 +98,7 @@ impl Default for Options {
             refine_tol: 0.05,
             max_refine: 2,
             orientation: Orientation::Outward,
+            coarse: None,
         }
     }
 }
@@ -109,6 +115,8 @@ pub struct Quality {
     pub refinements: u32,
     /// False where the patch was degenerate (geometry is NaN there).
     pub ok: bool,
+    /// The patch spanned a large angle and its core points were refitted one by one ([`coarse`]).
+    pub pointwise: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -189,6 +197,37 @@ fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
             ));
         }
     }
+    if let Some(c) = &o.coarse {
+        if !(c.above >= 0.0) {
+            return Err(LbError::invalid(
+                "refit_above",
+                format!("must be a number >= 0, got {}", c.above),
+            ));
+        }
+        if !(c.residual >= 0.0) {
+            return Err(LbError::invalid(
+                "refit_residual",
+                format!("must be a number >= 0, got {}", c.residual),
+            ));
+        }
+        if c.overlap + 1 < unknowns {
+            return Err(LbError::invalid(
+                "refit_overlap",
+                format!(
+                    "a point's own patch must hold the n_ctrl^2 = {unknowns} unknowns of the fit: \
+                     use refit_overlap >= {} (got {})",
+                    unknowns - 1,
+                    c.overlap
+                ),
+            ));
+        }
+        if !(c.sigma > 0.0 && c.sigma.is_finite()) {
+            return Err(LbError::invalid(
+                "refit_sigma",
+                format!("must be a positive finite number, got {}", c.sigma),
+            ));
+        }
+    }
     if !(o.refine_tol > 0.0) {
         return Err(LbError::invalid(
             "refine_tol",
@@ -244,6 +283,7 @@ struct Scratch {
     xy: Vec<[f64; 2]>,
     z: Vec<f64>,
     w: Vec<f64>,
+    coarse: coarse::Buffers,
 }
 
 fn process_patch(
@@ -290,6 +330,7 @@ fn process_patch(
             swept: false,
             refinements: 0,
             ok: false,
+            pointwise: false,
         },
         axis,
         neighbours: neighbours.clone(),
@@ -341,7 +382,7 @@ fn process_patch(
     let per_point = o.evaluation == Evaluation::Point
         && fit.least_squares
         && matches!(o.weights, Weighting::Gaussian { .. });
-    let geos: Vec<PointGeometry> = (0..n_core)
+    let mut geos: Vec<PointGeometry> = (0..n_core)
         .map(|i| {
             if per_point && idx[i] != patches.center[k] {
                 let mut wi = vec![1.0; pts.len()];
@@ -361,6 +402,24 @@ fn process_patch(
             }
         })
         .collect();
+    // Coarse sampling: a thick patch spans a large angle; refit its core points one by one.
+    // Coarse sampling ([`coarse`]): a thick patch spans a large angle of the surface and its
+    // height fit is biased; refit its core points one by one, unless the residual is noise.
+    let pointwise = match &o.coarse {
+        Some(c) if coarse::triggers(c, xy, z, fit.residual, rho) => {
+            let side = frame.axes[2];
+            for (i, g) in geos.iter_mut().enumerate() {
+                let p = idx[i] as usize;
+                if let Some(r) =
+                    coarse::refit_point(points, tree, p, &side, c, &o.fit, &mut sc.coarse)
+                {
+                    *g = r;
+                }
+            }
+            true
+        }
+        _ => false,
+    };
     let ok = geos.iter().all(|g| g.mean.is_finite());
     PatchOut {
         geos,
@@ -372,6 +431,7 @@ fn process_patch(
             swept: fit.swept,
             refinements: refinements as u32,
             ok,
+            pointwise,
         },
         axis: frame.axes[2],
         neighbours,

@@ -105,3 +105,55 @@ fn invalid_input_is_refused() {
     let same = vec![[1.0, 2.0, 3.0]; 100];
     assert!(estimate(&same, &Options::default()).is_err());
 }
+
+#[test]
+fn thickness_of_a_spherical_cap_matches_its_leading_order() {
+    // Uniform (sunflower) disk of radius rho projected onto the unit sphere: t ~ rho k / 4.9.
+    let rho = 0.05;
+    let n = 2000;
+    let (mut xy, mut z) = (Vec::new(), Vec::new());
+    for i in 0..n {
+        let s = rho * ((i as f64 + 0.5) / n as f64).sqrt();
+        let a = i as f64 * std::f64::consts::PI * (3.0 - 5f64.sqrt());
+        xy.push([s * a.cos(), s * a.sin()]);
+        z.push(1.0 - (1.0 - s * s).sqrt());
+    }
+    let mean = z.iter().sum::<f64>() / n as f64;
+    let z: Vec<f64> = z.iter().map(|h| h - mean).collect();
+    let t = coarse::thickness(&xy, &z);
+    let expect = rho * (2.0f64 / 48.0).sqrt(); // rho^2/2 (2/16 - 1/24) = rho^2 / 24
+    assert!((t / expect - 1.0).abs() < 0.01, "{t} vs {expect}");
+}
+
+#[test]
+fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
+    let refit = coarse::CoarseRefit {
+        above: 0.1,
+        residual: 100.0,
+        overlap: 40,
+        sigma: 0.2,
+    };
+    let on = Options {
+        coarse: Some(refit),
+        ..Options::default()
+    };
+    // 300 points: patches of radius ~0.7 (t ~ 0.14) are refitted.
+    let pts = sphere(300, 1.0, [0.0; 3]);
+    let (a, b) = (
+        estimate(&pts, &Options::default()).unwrap(),
+        estimate(&pts, &on).unwrap(),
+    );
+    let (_, _, h_off, _) = errors(&pts, &a, 1.0, [0.0; 3]);
+    let (n_on, _, h_on, _) = errors(&pts, &b, 1.0, [0.0; 3]);
+    eprintln!("sphere 300: H rms {h_off:.2e} -> {h_on:.2e}");
+    assert!(b.quality.iter().all(|q| q.pointwise));
+    assert!(h_on < 0.5 * h_off && n_on < 1e-3);
+    // 4890 points: t ~ 0.05, nothing changes.
+    let pts = sphere(4890, 1.0, [0.0; 3]);
+    let (a, b) = (
+        estimate(&pts, &Options::default()).unwrap(),
+        estimate(&pts, &on).unwrap(),
+    );
+    assert!(b.quality.iter().all(|q| !q.pointwise));
+    assert_eq!(a.geometry, b.geometry);
+}

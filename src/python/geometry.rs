@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use crate::geometry::Vec3;
+use crate::patch::coarse::CoarseRefit;
 use crate::patch::fit::FitMode;
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
@@ -33,6 +34,7 @@ struct Flat {
     swept: Vec<bool>,
     refinements: Vec<i64>,
     ok: Vec<bool>,
+    pointwise: Vec<bool>,
 }
 
 /// `out[i * W..(i + 1) * W] = f(&src[i])` in parallel.
@@ -69,13 +71,14 @@ impl Flat {
             swept: fill(q, |x| [x.swept]),
             refinements: fill(q, |x| [x.refinements as i64]),
             ok: fill(q, |x| [x.ok]),
+            pointwise: fill(q, |x| [x.pointwise]),
         }
     }
 }
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=100.0, refit_overlap=40, refit_sigma=0.2))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
@@ -97,6 +100,10 @@ fn estimate_geometry<'py>(
     sweep_steps: usize,
     sigma_min_tol: f64,
     kappa_max: f64,
+    refit_above: Option<f64>,
+    refit_residual: f64,
+    refit_overlap: usize,
+    refit_sigma: f64,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (data, cols) = vec2(&points);
     if cols != 3 {
@@ -178,6 +185,12 @@ fn estimate_geometry<'py>(
     o.refine_tol = refine_tol;
     o.max_refine = max_refine;
     o.orientation = orientation;
+    o.coarse = refit_above.map(|above| CoarseRefit {
+        above,
+        residual: refit_residual,
+        overlap: refit_overlap,
+        sigma: refit_sigma,
+    });
     let (res, flat) = py
         .detach(|| {
             estimate(&pts, &o).map(|r| {
@@ -200,6 +213,7 @@ fn estimate_geometry<'py>(
     out.set_item("swept", array(py, flat.swept, &[n])?)?;
     out.set_item("refinements", array(py, flat.refinements, &[n])?)?;
     out.set_item("ok", array(py, flat.ok, &[n])?)?;
+    out.set_item("pointwise", array(py, flat.pointwise, &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
     Ok(out)

@@ -1,0 +1,124 @@
+//! Point-by-point refit of the patches that span a large angle of the surface (coarse sampling,
+//! issue 7). A height patch of `core_size + overlap` points over its PCA plane (paper 3.2) is
+//! biased once it turns through a large angle: on the torus (1, 0.3) at N = 948 a 38-point patch
+//! reaches about 75 degrees round the tube on either side of its center, and the default quartic
+//! fit misses H by 10% RMS. Such patches are recognised by their PCA thickness and refitted with
+//! core size 1 (paper 3.1 with `m_c = 1`): every core point gets its own patch of its `overlap`
+//! nearest neighbours, its own PCA frame and a narrower Gaussian centred on it (measured on the
+//! torus at N = 948: H 1.05e-1 -> 1.7e-2 RMS). Narrow fits amplify noise, so a patch whose fit
+//! residual is larger than the bias of an exact sample explains keeps its wide fit.
+
+use super::fit::{fit_height, FitMode, FitOptions};
+use super::frame::Frame;
+use super::{bezier, gaussian, knn, lsq, Weighting};
+use crate::geometry::{dot, from_height, PointGeometry, Vec3};
+
+/// When and how to refit a patch point by point.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CoarseRefit {
+    /// Refit the patches whose [`thickness`] `t` exceeds this.
+    pub above: f64,
+    /// ... unless the RMS residual of the patch fit exceeds `residual * rho * t^6` (`rho`: patch
+    /// radius), which is then noise rather than the bias of the fit.
+    pub residual: f64,
+    /// Neighbours of each point in its own patch (the point itself is added).
+    pub overlap: usize,
+    /// Gaussian width relative to the radius of that patch.
+    pub sigma: f64,
+}
+
+/// Dimensionless PCA thickness `sqrt(lambda_3 / (lambda_1 + lambda_2))` of a patch from its local
+/// coordinates (origin at the mean, `z` along the least-variance axis). For a uniformly sampled
+/// disk of radius `rho` on a surface of principal curvatures `k1, k2`, to leading order
+/// `t^2 = rho^2 / 2 ((k1^2 + k2^2) / 16 - k1 k2 / 24)`: `rho k / 4.9` on a sphere, `rho k / 11.3`
+/// on a cylinder. Noise of standard deviation `s` adds `2 s^2 / rho^2` to `t^2`.
+pub fn thickness(xy: &[[f64; 2]], z: &[f64]) -> f64 {
+    let (mut a, mut b) = (0.0, 0.0);
+    for (p, h) in xy.iter().zip(z) {
+        a += h * h;
+        b += p[0] * p[0] + p[1] * p[1];
+    }
+    if b > 0.0 {
+        (a / b).sqrt()
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Whether a patch with local coordinates `xy, z`, fit residual `residual` and radius `rho` is
+/// refitted point by point. The residual of an exact sample measured on the torus (1, 0.3) is
+/// `14..90 rho t^6` at N = 948..4890, up to `480 rho t^6` on the ellipsoid (2, 1, 1.5); noise of
+/// 1e-4 of the size lifts it to `30..280 rho t^6` on the torus at N = 2964.
+pub fn triggers(c: &CoarseRefit, xy: &[[f64; 2]], z: &[f64], residual: f64, rho: f64) -> bool {
+    let t = thickness(xy, z);
+    t > c.above && residual <= c.residual * rho * t.powi(6)
+}
+
+/// Reusable buffers of [`refit_point`].
+#[derive(Default)]
+pub struct Buffers {
+    best: Vec<(f64, u32)>,
+    idx: Vec<u32>,
+    pts: Vec<Vec3>,
+    xy: Vec<[f64; 2]>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+}
+
+/// Geometry at `points[i]` from its own Gaussian-weighted least-squares patch of `c.overlap + 1`
+/// nearest points (all of them in a smaller cloud), with the normal on the side of `side`; `None`
+/// where that fit fails.
+pub fn refit_point(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    i: usize,
+    side: &Vec3,
+    c: &CoarseRefit,
+    fit: &FitOptions,
+    b: &mut Buffers,
+) -> Option<PointGeometry> {
+    let p = points[i];
+    tree.nearest_into(&p, c.overlap + 1, &mut b.best, &mut b.idx);
+    b.pts.clear();
+    b.pts.extend(b.idx.iter().map(|&j| points[j as usize]));
+    let rho = b.best.last()?.0.sqrt();
+    let frame = Frame::pca(&b.pts)?;
+    b.xy.clear();
+    b.z.clear();
+    for q in &b.pts {
+        let l = frame.to_local(q);
+        b.xy.push([l[0], l[1]]);
+        b.z.push(l[2]);
+    }
+    b.w.clear();
+    b.w.resize(b.pts.len(), 1.0);
+    gaussian(
+        &mut b.w,
+        &b.pts,
+        &p,
+        Weighting::Gaussian { sigma: c.sigma },
+        rho,
+    );
+    let lsq_opts = FitOptions {
+        mode: FitMode::LeastSquares,
+        ..*fit
+    };
+    let f = fit_height(&b.xy, &b.z, &b.w, None, &lsq_opts)?;
+    let l = frame.to_local(&p);
+    let uv = f.map.apply(&[l[0], l[1]]);
+    let d = if fit.n_ctrl == fit.degree + 1 && bezier::supported(fit.degree) {
+        bezier::height_at_bezier(fit.degree, &f.surface.c, uv[0], uv[1])
+    } else {
+        lsq::height_at(&f.surface, uv[0], uv[1])
+    };
+    let h = f.map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
+    let g = from_height(h[0], h[1], h[2], h[3], h[4])?.rotated(&frame.matrix());
+    if !g.mean.is_finite() {
+        return None;
+    }
+    Some(if dot(&g.normal, side) < 0.0 {
+        g.flipped()
+    } else {
+        g
+    })
+}
