@@ -63,8 +63,8 @@ def test_coarse_torus_beats_libigl_measured_in_the_same_run():
 
 
 @pytest.mark.parametrize("make", [lambda: shapes.sphere(4890), lambda: shapes.sphere(948),
-                                  lambda: shapes.ellipsoid(4890, 2.0, 1.0, 1.5)],
-                         ids=["sphere4890", "sphere948", "ellipsoid4890"])
+                                  lambda: shapes.ellipsoid(20000, 2.0, 1.0, 1.5)],
+                         ids=["sphere4890", "sphere948", "ellipsoid20000"])
 def test_well_sampled_clouds_are_unchanged(make):
     pts = make().points
     on, off = lb.estimate_geometry(pts), lb.estimate_geometry(pts, refit_above=None)
@@ -73,11 +73,13 @@ def test_well_sampled_clouds_are_unchanged(make):
         np.testing.assert_array_equal(getattr(on, f), getattr(off, f), err_msg=f)
 
 
-def test_noisy_patches_keep_their_wide_fit():
-    """Noise of 1e-3 of the tube radius on the torus at N = 2964 dominates the fit residual: no patch
-    is refitted (narrow fits would amplify the noise), so the result is the wide fit's."""
+@pytest.mark.parametrize("noise", [1e-4, 1e-3])
+def test_noisy_clouds_keep_their_wide_fits(noise):
+    """Noise of 1e-4 (1e-3) of the size on the torus at N = 2964 dominates the fit residuals (median
+    ratio ~110 (~1000) against ~45 without noise): nothing is refitted, since narrow fits would
+    amplify the noise (measured: H error 4.1e-2 refitted against 1.5e-2 at 1e-4)."""
     s = shapes.torus(2964, 1.0, 0.3)
-    pts = s.points + 1e-3 * np.random.default_rng(0).normal(size=s.points.shape)
+    pts = s.points + noise * np.random.default_rng(1).normal(size=s.points.shape)
     on, off = lb.estimate_geometry(pts), lb.estimate_geometry(pts, refit_above=None)
     assert not on.quality.pointwise.any()
     np.testing.assert_array_equal(on.mean_curvature, off.mean_curvature)

@@ -175,7 +175,7 @@ def estimate_geometry(
     sigma_min_tol: float = 1e-8,
     kappa_max: float = 1e4,
     refit_above: float | None = None,
-    refit_residual: float = 100.0,
+    refit_residual: float = 75.0,
     refit_overlap: int = 40,
     refit_sigma: float = 0.2,
 ) -> dict[str, Any]: ...

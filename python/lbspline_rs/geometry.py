@@ -110,8 +110,8 @@ def estimate_geometry(
     sweep_steps: int = 12,
     sigma_min_tol: float = 1e-8,
     kappa_max: float = 1e4,
-    refit_above: float | None = 0.1,
-    refit_residual: float = 100.0,
+    refit_above: float | None = 0.09,
+    refit_residual: float = 75.0,
     refit_overlap: int = 40,
     refit_sigma: float = 0.2,
 ) -> Geometry:
@@ -162,17 +162,21 @@ def estimate_geometry(
         leaves it unchanged). Default: 1e3 for 'square'/'auto' (cuts the normal error ~12x on the
         ellipsoid), never for 'lsq' (where it changes little).
     refit_above, refit_residual, refit_overlap, refit_sigma :
-        Coarse sampling. A patch that spans a large angle of the surface (PCA thickness
-        ``t = sqrt(lambda_3 / (lambda_1 + lambda_2)) > refit_above``; a spherical cap of angular
-        radius ``theta`` has ``t ~ theta / 4.9``) biases its height fit, so its core points are
-        refitted one by one, each on its own patch of its ``refit_overlap`` nearest neighbours
-        with Gaussian width ``refit_sigma`` (core size 1). On the torus (1, 0.3) at N = 948 this
-        cuts the H error from 1.0e-1 to 1.7e-2 RMS. Narrow fits amplify noise: a patch whose RMS
-        residual exceeds ``refit_residual * rho * t**6`` (``rho``: patch radius; exact samples
-        stay below about 100 on the torus) keeps its wide fit. It never triggers on the sphere
-        from N = 948 up or on the ellipsoid (2, 1, 1.5) from N = 3816 up; ``refit_above=None``
-        turns it off (``Quality.pointwise`` shows where it ran). For noisy coarse clouds
-        (noise ~1e-4..1e-3 of the size) it can raise the H error up to 2x: turn it off there.
+        Coarse sampling. A patch that spans a large angle of the surface biases its height fit:
+        where its PCA thickness ``t = sqrt(lambda_3 / (lambda_1 + lambda_2))`` exceeds
+        ``refit_above`` (a spherical cap of angular radius ``theta`` has ``t ~ theta / 4.9``, a
+        cylinder ``theta / 11.3``), its core points are refitted one by one, each on its own patch
+        of its ``refit_overlap`` nearest neighbours with Gaussian width ``refit_sigma`` (core
+        size 1). On the torus (1, 0.3) this cuts the H error from 1.0e-1 to 1.7e-2 RMS at
+        N = 948 and 4x at N = 4890. Narrow fits amplify noise, so this runs only where the
+        median over the thick patches of ``residual / (rho t**6)`` (``rho``: patch radius) is at
+        most ``refit_residual``: 36-51 on exact samples of the torus (N = 948..4890), 57 on the
+        ellipsoid (2, 1, 1.5) at N = 2964 (92-99 at N = 948, 1806, which keep their wide fits);
+        noise of 1e-4 of the size lifts it above 110 from N = 2964 up. It never triggers on the
+        unit sphere from N = 948 up and on 1% of the ellipsoid at N = 4890;
+        ``Quality.pointwise`` shows where it ran and ``refit_above=None`` turns it off. Where
+        the bias still dominates the noise (torus, noise 1e-4 to 1e-3 of the size, N <= 1806)
+        it gives better normals but up to 1.25x larger H errors.
 
     Returns
     -------

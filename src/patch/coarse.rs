@@ -5,8 +5,8 @@
 //! fit misses H by 10% RMS. Such patches are recognised by their PCA thickness and refitted with
 //! core size 1 (paper 3.1 with `m_c = 1`): every core point gets its own patch of its `overlap`
 //! nearest neighbours, its own PCA frame and a narrower Gaussian centred on it (measured on the
-//! torus at N = 948: H 1.05e-1 -> 1.7e-2 RMS). Narrow fits amplify noise, so a patch whose fit
-//! residual is larger than the bias of an exact sample explains keeps its wide fit.
+//! torus at N = 948: H 1.05e-1 -> 1.7e-2 RMS). Narrow fits amplify noise, so a cloud whose fit
+//! residuals are larger than the bias of an exact sample explains keeps its wide fits.
 
 use super::fit::{fit_height, FitMode, FitOptions};
 use super::frame::Frame;
@@ -18,8 +18,8 @@ use crate::geometry::{dot, from_height, PointGeometry, Vec3};
 pub struct CoarseRefit {
     /// Refit the patches whose [`thickness`] `t` exceeds this.
     pub above: f64,
-    /// ... unless the RMS residual of the patch fit exceeds `residual * rho * t^6` (`rho`: patch
-    /// radius), which is then noise rather than the bias of the fit.
+    /// ... provided the median of their [`bias_ratio`]s is at most this; above it the residuals
+    /// are noise rather than the bias of the fits, which narrow fits would amplify.
     pub residual: f64,
     /// Neighbours of each point in its own patch (the point itself is added).
     pub overlap: usize,
@@ -45,13 +45,21 @@ pub fn thickness(xy: &[[f64; 2]], z: &[f64]) -> f64 {
     }
 }
 
-/// Whether a patch with local coordinates `xy, z`, fit residual `residual` and radius `rho` is
-/// refitted point by point. The residual of an exact sample measured on the torus (1, 0.3) is
-/// `14..90 rho t^6` at N = 948..4890, up to `480 rho t^6` on the ellipsoid (2, 1, 1.5); noise of
-/// 1e-4 of the size lifts it to `30..280 rho t^6` on the torus at N = 2964.
-pub fn triggers(c: &CoarseRefit, xy: &[[f64; 2]], z: &[f64], residual: f64, rho: f64) -> bool {
+/// `residual / (rho t^6)` of a patch with local coordinates `xy, z`, fit residual `residual` and
+/// radius `rho` when its thickness `t` exceeds `c.above` (else `None`). A quartic fit's residual
+/// on an exact sample grows like `rho t^6`. Medians over the thick patches, measured: 36..51 on
+/// the torus (1, 0.3) at N = 948..4890, 57..99 on the ellipsoid (2, 1, 1.5) at N = 948..2964, 19
+/// on the unit sphere at N = 300; noise of 1e-4 of the size lifts the torus' to 110 at N = 2964
+/// and 480 at N = 4890, noise of 1e-3 to 160 at N = 1806 (at N = 948 the bias still dominates).
+pub fn bias_ratio(
+    c: &CoarseRefit,
+    xy: &[[f64; 2]],
+    z: &[f64],
+    residual: f64,
+    rho: f64,
+) -> Option<f64> {
     let t = thickness(xy, z);
-    t > c.above && residual <= c.residual * rho * t.powi(6)
+    (t > c.above).then(|| residual / (rho * t.powi(6)))
 }
 
 /// Reusable buffers of [`refit_point`].

@@ -133,6 +133,8 @@ struct PatchOut {
     axis: Vec3,
     neighbours: Vec<u32>,
     area: f64,
+    /// `residual / (rho t^6)` of a patch thicker than `coarse.above` ([`coarse::bias_ratio`]).
+    coarse_ratio: Option<f64>,
 }
 
 fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
@@ -283,7 +285,6 @@ struct Scratch {
     xy: Vec<[f64; 2]>,
     z: Vec<f64>,
     w: Vec<f64>,
-    coarse: coarse::Buffers,
 }
 
 fn process_patch(
@@ -335,6 +336,7 @@ fn process_patch(
         axis,
         neighbours: neighbours.clone(),
         area,
+        coarse_ratio: None,
     };
     let frame = match Frame::pca(pts) {
         Some(f) => f,
@@ -382,7 +384,7 @@ fn process_patch(
     let per_point = o.evaluation == Evaluation::Point
         && fit.least_squares
         && matches!(o.weights, Weighting::Gaussian { .. });
-    let mut geos: Vec<PointGeometry> = (0..n_core)
+    let geos: Vec<PointGeometry> = (0..n_core)
         .map(|i| {
             if per_point && idx[i] != patches.center[k] {
                 let mut wi = vec![1.0; pts.len()];
@@ -402,24 +404,12 @@ fn process_patch(
             }
         })
         .collect();
-    // Coarse sampling: a thick patch spans a large angle; refit its core points one by one.
-    // Coarse sampling ([`coarse`]): a thick patch spans a large angle of the surface and its
-    // height fit is biased; refit its core points one by one, unless the residual is noise.
-    let pointwise = match &o.coarse {
-        Some(c) if coarse::triggers(c, xy, z, fit.residual, rho) => {
-            let side = frame.axes[2];
-            for (i, g) in geos.iter_mut().enumerate() {
-                let p = idx[i] as usize;
-                if let Some(r) =
-                    coarse::refit_point(points, tree, p, &side, c, &o.fit, &mut sc.coarse)
-                {
-                    *g = r;
-                }
-            }
-            true
-        }
-        _ => false,
-    };
+    // Coarse sampling ([`coarse`]): the bias indicator of a thick patch; the refit itself runs
+    // after all fits, once the cloud is known to be smooth (`coarse_pass`).
+    let coarse_ratio = o
+        .coarse
+        .as_ref()
+        .and_then(|c| coarse::bias_ratio(c, xy, z, fit.residual, rho));
     let ok = geos.iter().all(|g| g.mean.is_finite());
     PatchOut {
         geos,
@@ -431,12 +421,50 @@ fn process_patch(
             swept: fit.swept,
             refinements: refinements as u32,
             ok,
-            pointwise,
+            pointwise: false,
         },
         axis: frame.axes[2],
         neighbours,
         area,
+        coarse_ratio,
     }
+}
+
+/// Refit the core points of the thick patches one by one ([`coarse`]) when the median of their
+/// bias ratios shows a smooth cloud (at most `c.residual`); a noisy cloud keeps its wide fits.
+fn coarse_pass(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    o: &Options,
+    c: &coarse::CoarseRefit,
+    outs: &mut [PatchOut],
+) {
+    let mut ratios: Vec<f64> = outs.iter().filter_map(|p| p.coarse_ratio).collect();
+    if ratios.is_empty() {
+        return;
+    }
+    let mid = ratios.len() / 2;
+    let median = *ratios.select_nth_unstable_by(mid, f64::total_cmp).1;
+    if !(median <= c.residual) {
+        return;
+    }
+    outs.par_iter_mut()
+        .enumerate()
+        .with_min_len(4)
+        .for_each_init(coarse::Buffers::default, |b, (k, p)| {
+            if p.coarse_ratio.is_none() || !p.quality.ok {
+                return;
+            }
+            for (g, &i) in p.geos.iter_mut().zip(patches.core(k)) {
+                if let Some(r) =
+                    coarse::refit_point(points, tree, i as usize, &p.axis, c, &o.fit, b)
+                {
+                    *g = r;
+                }
+            }
+            p.quality.pointwise = true;
+        });
 }
 
 /// Per-point geometry of the cloud `points` (see the module doc).
@@ -492,6 +520,10 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             process_patch(points, &tree, &patches, k, o, &grev, sc)
         })
         .collect();
+    let mut outs = outs;
+    if let Some(c) = &o.coarse {
+        coarse_pass(points, &tree, &patches, o, c, &mut outs);
+    }
     lap("fits");
     if outs.iter().all(|p| !p.quality.ok) {
         return Err(LbError::Numerical(

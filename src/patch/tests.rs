@@ -129,7 +129,7 @@ fn thickness_of_a_spherical_cap_matches_its_leading_order() {
 fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
     let refit = coarse::CoarseRefit {
         above: 0.1,
-        residual: 100.0,
+        residual: 75.0,
         overlap: 40,
         sigma: 0.2,
     };

@@ -78,7 +78,7 @@ impl Flat {
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=100.0, refit_overlap=40, refit_sigma=0.2))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=75.0, refit_overlap=40, refit_sigma=0.2))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
