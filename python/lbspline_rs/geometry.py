@@ -166,13 +166,15 @@ def estimate_geometry(
         where its PCA thickness ``t = sqrt(lambda_3 / (lambda_1 + lambda_2))`` exceeds
         ``refit_above`` (a spherical cap of angular radius ``theta`` has ``t ~ theta / 4.9``, a
         cylinder ``theta / 11.3``), its core points are refitted one by one, each on its own patch
-        of its ``refit_overlap`` nearest neighbours with Gaussian width ``refit_sigma`` (core
-        size 1). On the torus (1, 0.3) this cuts the H error from 1.0e-1 to 1.7e-2 RMS at
+        of its ``refit_overlap`` nearest neighbours, fitted by least squares with Gaussian weights
+        of width ``refit_sigma`` whatever ``mode`` and ``weights`` say (core size 1; the Evolver
+        does not use it). On the torus (1, 0.3) this cuts the H error from 1.0e-1 to 1.7e-2 RMS at
         N = 948 and 4x at N = 4890. Narrow fits amplify noise, so this runs only where the
         median over the thick patches of ``residual / (rho t**6)`` (``rho``: patch radius) is at
         most ``refit_residual``: 36-51 on exact samples of the torus (N = 948..4890), 57 on the
         ellipsoid (2, 1, 1.5) at N = 2964 (92-99 at N = 948, 1806, which keep their wide fits);
-        noise of 1e-4 of the size lifts it above 110 from N = 2964 up. It never triggers on the
+        noise of 1e-4 of the size lifts it above 110 from N = 2964 up (calibrated for degree 4;
+        a cubic's residual grows faster and stays above it). It never triggers on the
         unit sphere from N = 948 up and on 1% of the ellipsoid at N = 4890;
         ``Quality.pointwise`` shows where it ran and ``refit_above=None`` turns it off. Where
         the bias still dominates the noise (torus, noise 1e-4 to 1e-3 of the size, N <= 1806)
