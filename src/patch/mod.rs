@@ -12,6 +12,7 @@
 )]
 
 pub mod bezier;
+pub mod coarse;
 pub mod fit;
 pub mod frame;
 pub mod knn;
@@ -72,6 +73,10 @@ pub struct Options {
     pub refine_tol: f64,
     pub max_refine: usize,
     pub orientation: Orientation,
+    /// Point-by-point refit of the patches that span a large angle ([`coarse`]). Off here so that
+    /// the Evolver's and the operators' patches stay as they are; `estimate_geometry` in Python
+    /// turns it on by default.
+    pub coarse: Option<coarse::CoarseRefit>,
 }
 
 impl Default for Options {
@@ -93,6 +98,7 @@ impl Default for Options {
             refine_tol: 0.05,
             max_refine: 2,
             orientation: Orientation::Outward,
+            coarse: None,
         }
     }
 }
@@ -109,6 +115,8 @@ pub struct Quality {
     pub refinements: u32,
     /// False where the patch was degenerate (geometry is NaN there).
     pub ok: bool,
+    /// The patch spanned a large angle and its core points were refitted one by one ([`coarse`]).
+    pub pointwise: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -125,6 +133,8 @@ struct PatchOut {
     axis: Vec3,
     neighbours: Vec<u32>,
     area: f64,
+    /// `residual / (rho t^6)` of a patch thicker than `coarse.above` ([`coarse::bias_ratio`]).
+    coarse_ratio: Option<f64>,
 }
 
 fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
@@ -186,6 +196,37 @@ fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
             return Err(LbError::invalid(
                 "sigma",
                 format!("must be a positive finite number, got {sigma}"),
+            ));
+        }
+    }
+    if let Some(c) = &o.coarse {
+        if !(c.above >= 0.0) {
+            return Err(LbError::invalid(
+                "refit_above",
+                format!("must be a number >= 0, got {}", c.above),
+            ));
+        }
+        if !(c.residual >= 0.0) {
+            return Err(LbError::invalid(
+                "refit_residual",
+                format!("must be a number >= 0, got {}", c.residual),
+            ));
+        }
+        if c.overlap + 1 < unknowns {
+            return Err(LbError::invalid(
+                "refit_overlap",
+                format!(
+                    "a point's own patch must hold the n_ctrl^2 = {unknowns} unknowns of the fit: \
+                     use refit_overlap >= {} (got {})",
+                    unknowns - 1,
+                    c.overlap
+                ),
+            ));
+        }
+        if !(c.sigma > 0.0 && c.sigma.is_finite()) {
+            return Err(LbError::invalid(
+                "refit_sigma",
+                format!("must be a positive finite number, got {}", c.sigma),
             ));
         }
     }
@@ -290,10 +331,12 @@ fn process_patch(
             swept: false,
             refinements: 0,
             ok: false,
+            pointwise: false,
         },
         axis,
         neighbours: neighbours.clone(),
         area,
+        coarse_ratio: None,
     };
     let frame = match Frame::pca(pts) {
         Some(f) => f,
@@ -361,6 +404,12 @@ fn process_patch(
             }
         })
         .collect();
+    // Coarse sampling ([`coarse`]): the bias indicator of a thick patch; the refit itself runs
+    // after all fits, once the cloud is known to be smooth (`coarse_pass`).
+    let coarse_ratio = o
+        .coarse
+        .as_ref()
+        .and_then(|c| coarse::bias_ratio(c, xy, z, fit.residual, rho));
     let ok = geos.iter().all(|g| g.mean.is_finite());
     PatchOut {
         geos,
@@ -372,11 +421,50 @@ fn process_patch(
             swept: fit.swept,
             refinements: refinements as u32,
             ok,
+            pointwise: false,
         },
         axis: frame.axes[2],
         neighbours,
         area,
+        coarse_ratio,
     }
+}
+
+/// Refit the core points of the thick patches one by one ([`coarse`]) when the median of their
+/// bias ratios shows a smooth cloud (at most `c.residual`); a noisy cloud keeps its wide fits.
+fn coarse_pass(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    o: &Options,
+    c: &coarse::CoarseRefit,
+    outs: &mut [PatchOut],
+) {
+    let mut ratios: Vec<f64> = outs.iter().filter_map(|p| p.coarse_ratio).collect();
+    if ratios.is_empty() {
+        return;
+    }
+    let mid = ratios.len() / 2;
+    let median = *ratios.select_nth_unstable_by(mid, f64::total_cmp).1;
+    if !(median <= c.residual) {
+        return;
+    }
+    outs.par_iter_mut()
+        .enumerate()
+        .with_min_len(4)
+        .for_each_init(coarse::Buffers::default, |b, (k, p)| {
+            if p.coarse_ratio.is_none() || !p.quality.ok {
+                return;
+            }
+            for (g, &i) in p.geos.iter_mut().zip(patches.core(k)) {
+                if let Some(r) =
+                    coarse::refit_point(points, tree, i as usize, &p.axis, c, &o.fit, b)
+                {
+                    *g = r;
+                }
+            }
+            p.quality.pointwise = true;
+        });
 }
 
 /// Per-point geometry of the cloud `points` (see the module doc).
@@ -432,6 +520,10 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             process_patch(points, &tree, &patches, k, o, &grev, sc)
         })
         .collect();
+    let mut outs = outs;
+    if let Some(c) = &o.coarse {
+        coarse_pass(points, &tree, &patches, o, c, &mut outs);
+    }
     lap("fits");
     if outs.iter().all(|p| !p.quality.ok) {
         return Err(LbError::Numerical(
