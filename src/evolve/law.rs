@@ -77,9 +77,74 @@ impl Law {
         Some([s * c[0], s * c[1], s * c[2]])
     }
 
+    /// [`Law::mean_curvature_velocity`] of every row of `rows` (18 values each) into `out`, four
+    /// rows at a time with AVX2 where the CPU has it (the same operations, so the same bits);
+    /// `false` (and nothing written) for the other laws.
+    pub fn mean_curvature_velocities(&self, rows: &[f64], out: &mut [Vec3]) -> bool {
+        let Law::MeanCurvature { scale } = *self else {
+            return false;
+        };
+        assert_eq!(rows.len(), 18 * out.len());
+        let mut done = 0;
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            for (r, o) in rows.chunks_exact(72).zip(out.chunks_exact_mut(4)) {
+                // SAFETY: the CPU supports AVX2 (checked above); chunks of 4 rows and 4 outputs.
+                unsafe { mean_curvature4(scale, r, o) };
+            }
+            done = out.len() / 4 * 4;
+        }
+        for (r, o) in rows[18 * done..].chunks_exact(18).zip(&mut out[done..]) {
+            *o = self.mean_curvature_velocity(r).unwrap();
+        }
+        true
+    }
+
     /// Closed-form spatial fields move control points by the field at the control point.
     pub fn is_spatial(&self) -> bool {
         matches!(self, Law::Translation(_) | Law::Rotation { .. })
+    }
+}
+
+/// [`Law::mean_curvature_velocity`] of four rows, one per lane, with the scalar formula's
+/// operations in its order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn mean_curvature4(scale: f64, rows: &[f64], out: &mut [Vec3]) {
+    use std::arch::x86_64::*;
+    assert!(rows.len() == 72 && out.len() == 4);
+    let at = |k: usize| _mm256_set_pd(rows[54 + k], rows[36 + k], rows[18 + k], rows[k]);
+    let v3 = |t: usize| [at(3 * t), at(3 * t + 1), at(3 * t + 2)];
+    let (su, sv, suu, suv, svv) = (v3(1), v3(2), v3(3), v3(4), v3(5));
+    let (mul, add, sub) = (
+        |a, b| _mm256_mul_pd(a, b),
+        |a, b| _mm256_add_pd(a, b),
+        |a, b| _mm256_sub_pd(a, b),
+    );
+    let dot = |a: &[__m256d; 3], b: &[__m256d; 3]| {
+        add(add(mul(a[0], b[0]), mul(a[1], b[1])), mul(a[2], b[2]))
+    };
+    let c = [
+        sub(mul(su[1], sv[2]), mul(su[2], sv[1])),
+        sub(mul(su[2], sv[0]), mul(su[0], sv[2])),
+        sub(mul(su[0], sv[1]), mul(su[1], sv[0])),
+    ];
+    let (e, f, g) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
+    let c2 = dot(&c, &c);
+    let numerator = add(
+        sub(
+            mul(e, dot(&svv, &c)),
+            mul(mul(_mm256_set1_pd(2.0), f), dot(&suv, &c)),
+        ),
+        mul(g, dot(&suu, &c)),
+    );
+    let s = _mm256_div_pd(mul(_mm256_set1_pd(scale), numerator), mul(c2, c2));
+    let mut lanes = [[0.0f64; 4]; 3];
+    for (l, &cd) in lanes.iter_mut().zip(&c) {
+        _mm256_storeu_pd(l.as_mut_ptr(), mul(s, cd));
+    }
+    for (k, o) in out.iter_mut().enumerate() {
+        *o = [lanes[0][k], lanes[1][k], lanes[2][k]];
     }
 }
 
@@ -116,5 +181,24 @@ mod tests {
         assert!(Law::Translation([1.0, 0.0, 0.0])
             .mean_curvature_velocity(&[0.0; 18])
             .is_none());
+    }
+
+    /// The batched (four rows per vector) velocities are the row-by-row ones, bit for bit.
+    #[test]
+    fn batched_mean_curvature_velocities_equal_the_rows() {
+        let law = Law::MeanCurvature { scale: 0.7 };
+        let n = 11;
+        let rows: Vec<f64> = (0..18 * n)
+            .map(|i| {
+                (((i * 7919) % 1009) as f64 / 500.0 - 1.0)
+                    + [0.0, 2.0][(i % 18 == 3 || i % 18 == 7) as usize]
+            })
+            .collect();
+        let mut out = vec![[0.0; 3]; n];
+        assert!(law.mean_curvature_velocities(&rows, &mut out));
+        for (r, o) in rows.chunks_exact(18).zip(&out) {
+            assert_eq!(*o, law.mean_curvature_velocity(r).unwrap());
+        }
+        assert!(!Law::Translation([1.0, 0.0, 0.0]).mean_curvature_velocities(&rows, &mut out));
     }
 }

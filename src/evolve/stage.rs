@@ -178,8 +178,8 @@ pub fn move_nets(
         .enumerate()
         .with_min_len(8)
         .map_init(
-            Vec::new,
-            |buf: &mut Vec<f64>, (k, (p, slot))| -> LbResult<()> {
+            || (Vec::new(), Vec::new()),
+            |(buf, velocities): &mut (Vec<f64>, Vec<Vec3>), (k, (p, slot))| -> LbResult<()> {
                 if let Some(next) = ahead.get(k + 2) {
                     prefetch_starts(next);
                 }
@@ -207,16 +207,23 @@ pub fn move_nets(
                 buf.resize(p.stage_basis.rows().max(p.greville_basis.rows()) * 18, 0.0);
                 let d = &mut buf[..p.stage_basis.rows() * 18];
                 p.surface.derivatives_cached(&p.stage_basis, d)?;
-                for ((v, &m), row) in slot.iter_mut().zip(core).zip(d.chunks_exact(18)) {
-                    *v = at_row(p, &points[m as usize], row);
+                if !law.mean_curvature_velocities(d, slot) {
+                    for ((v, &m), row) in slot.iter_mut().zip(core).zip(d.chunks_exact(18)) {
+                        *v = at_row(p, &points[m as usize], row);
+                    }
                 }
                 if !nets {
                     return Ok(());
                 }
                 let d = &mut buf[..p.greville_basis.rows() * 18];
                 p.surface.grid_derivatives(&p.greville_basis, 2, d)?;
-                for (i, row) in d.chunks_exact(18).enumerate() {
-                    let v = at_row(p, &[row[0], row[1], row[2]], row);
+                velocities.resize(p.greville_basis.rows(), [0.0; 3]);
+                if !law.mean_curvature_velocities(d, velocities) {
+                    for (v, row) in velocities.iter_mut().zip(d.chunks_exact(18)) {
+                        *v = at_row(p, &[row[0], row[1], row[2]], row);
+                    }
+                }
+                for (i, v) in velocities.iter().enumerate() {
                     for (dim, &vd) in v.iter().enumerate() {
                         step(3 * i + dim, &mut p.surface.c[3 * i + dim], vd);
                     }
