@@ -255,8 +255,17 @@ def _hull_area(points: np.ndarray) -> float:
     return float(ConvexHull(points).area)
 
 
-def mcf(n: int, dts: tuple[float, ...], until: float) -> list[dict]:
-    """Sphere radius runs, ours and libigl's."""
+def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float) -> dict:
+    run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until)
+    row = _radius_row("libigl implicit cotan MCF", "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
+                      len(run.step_seconds), None, 1e3 * float(np.median(run.step_seconds)), None)
+    print(f"  mcf libigl dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step", flush=True)
+    return row
+
+
+def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...] = ()) -> list[dict]:
+    """Sphere radius runs, ours and libigl's; ``igl_dts``: extra libigl-only time steps, small enough
+    for its error to reach ours (the time-to-solution comparison at equal error)."""
     rows = []
     sphere = lb.shapes.sphere(n).points
     have_igl = peers._load("libigl") is not None
@@ -267,10 +276,9 @@ def mcf(n: int, dts: tuple[float, ...], until: float) -> list[dict]:
                                     r["substeps"], r["ms_per_step"], r["error"]))
             print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step", flush=True)
         if have_igl:
-            run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until)
-            rows.append(_radius_row("libigl implicit cotan MCF", "implicit", dt_, n, run.points[-1], float(run.times[-1]),
-                                    len(run.step_seconds), None, 1e3 * float(np.median(run.step_seconds)), None))
-            print(f"  mcf libigl dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {rows[-1]['ms_per_step']:.1f} ms/step", flush=True)
+            rows.append(_libigl_mcf_row(sphere, dt_, until))
+    for dt_ in igl_dts if have_igl else ():
+        rows.append(_libigl_mcf_row(sphere, dt_, until))
     return rows
 
 
@@ -438,6 +446,26 @@ def report(res: dict) -> tuple[str, str]:
                            f"speed-up {igl['ms_per_step'] / r['ms_per_step']:.2g}×", "yes" if met else "no"])
         out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "rel. err vs exact", "rel. err vs ODE",
                     "spread", "ms/step", "libigl/ours time", "stopped"], body), ""]
+        # Time to solution: each of our runs against the fastest libigl run that is at least as accurate.
+        total = lambda r: r["ms_per_step"] * r["steps"] / 1e3  # noqa: E731
+        igls = [r for r in mc if r["tool"].startswith("libigl")]
+        eq = []
+        for r in mc:
+            if r["tool"].startswith("libigl") or r["error"]:
+                continue
+            ok = [g for g in igls if g["rel_err_exact"] <= r["rel_err_exact"]]
+            g = min(ok, key=total) if ok else None
+            eq.append([r["scheme"], f"{r['dt']:g}", f"{r['rel_err_exact']:.2e}", f"{total(r):.2f}",
+                       f"{g['dt']:g}, {g['rel_err_exact']:.2e}" if g else "none measured",
+                       f"{total(g):.2f}" if g else "–", f"{total(g) / total(r):.2g}" if g else "–"])
+            if g is not None:
+                hl.append([f"MCF N = {r['n']} to t = {r['t']:.2f}, {r['scheme']} Δt = {r['dt']:g}: time at equal or lower error",
+                           f"{total(r):.2f} s, {r['rel_err_exact']:.1e}", f"{total(g):.2f} s, {g['rel_err_exact']:.1e} (Δt = {g['dt']:g})",
+                           f"speed-up {total(g) / total(r):.2g}×", "—"])
+        if eq:
+            out += [f"Time to t = {mc[0]['t']:.2g} (median step × steps) against the fastest libigl run whose radius error is at most "
+                    "ours (libigl's error is first order in Δt, so it needs small steps to match ours):", "",
+                    _t(["ours", "Δt", "error", "ours (s)", "libigl Δt, error", "libigl (s)", "libigl / ours"], eq), ""]
         ext = res.get("extinction", [])
         if ext:
             out += ["Ellipsoid (2, 1, 1.5), N = 4890, Δt = 1e-3: run until the convex-hull area is below "
@@ -476,6 +504,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mcf-n", type=int, default=4890)
     ap.add_argument("--mcf-dt", type=float, nargs="+", default=[1e-3, 1e-2])
     ap.add_argument("--mcf-until", type=float, default=0.2)
+    ap.add_argument("--mcf-libigl-dt", type=float, nargs="*", default=[1.5e-4],
+                    help="extra libigl-only time steps for the time-to-solution comparison at equal error")
     ap.add_argument("--extinction-area", type=float, default=0.5)
     ap.add_argument("--quick", action="store_true", help="N ≤ 1806, sizes 4890 and 20000, MCF to t = 0.02")
     ap.add_argument("--out", type=Path, default=HERE / "results_peers.md")
@@ -508,7 +538,7 @@ def main(argv: list[str] | None = None) -> int:
     if "speed" in args.items:
         res["speed"] = speed(tuple(args.sizes), args.repeat)
     if "mcf" in args.items:
-        res["mcf"] = mcf(args.mcf_n, tuple(args.mcf_dt), args.mcf_until)
+        res["mcf"] = mcf(args.mcf_n, tuple(args.mcf_dt), args.mcf_until, tuple(args.mcf_libigl_dt))
     if "extinction" in args.items:
         res["extinction"] = extinction(args.mcf_n, args.extinction_area, tuple(args.extinction_integrators))
     if "laplacian" in args.items:
@@ -516,7 +546,9 @@ def main(argv: list[str] | None = None) -> int:
         res["notes"] = [n for n in res["notes"] if "surface_operators" not in n] + more
     res["load_after"] = os.getloadavg()[0]
     full, headline = report(res)
-    args.out.write_text(full)
+    # A smoke run (--quick) must not replace the recorded tables.
+    out = args.out.with_name(args.out.stem + "_quick" + args.out.suffix) if args.quick else args.out
+    out.write_text(full)
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / ("compare_peers_quick.json" if args.quick else "compare_peers.json")).write_text(
         json.dumps(res, indent=1, default=float))

@@ -225,6 +225,7 @@ pub(crate) mod intrinsics {
     /// [`grid_x`] for a single element of `N x N` control points on its `N x N` Greville grid,
     /// all six terms: the loops unroll and the accumulators stay in registers.
     #[target_feature(enable = "avx2,fma")]
+    #[allow(clippy::needless_range_loop)] // index loops over the tensor's axes read clearest here
     unsafe fn grid_square<const N: usize>(g: &GridDesign, net: &[[f64; 4]], out: &mut [f64]) {
         assert!(net.len() == N * N && out.len() == N * N * 18);
         let mut tmp = [[[_mm256_setzero_pd(); 3]; N]; N];

@@ -71,11 +71,11 @@ pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f6
     for (a, out) in out.iter_mut().enumerate() {
         let x = at(a);
         let mut best = (f64::INFINITY, members[a]);
-        for b in 0..members.len() {
+        for (b, &mb) in members.iter().enumerate() {
             let y = at(b);
             let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
             if b != a && d2 < best.0 {
-                best = (d2, members[b]);
+                best = (d2, mb);
             }
         }
         *out = (best.0.sqrt(), best.1);

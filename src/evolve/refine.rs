@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
-use crate::linalg::{gauss_seidel, max_residual_3d, prefetch_starts, start_of, Starts};
+use crate::linalg::{gauss_seidel, max_residual_3d, prefetch_starts};
 use crate::patch::lsq;
 
 /// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
@@ -83,13 +83,7 @@ pub fn restore(
     nearest: Option<&mut [(f64, u32)]>,
 ) -> RestoreReport {
     // The arrays of each patch's restoration, fetched while the patches before it are restored.
-    let ahead: Vec<Starts<6>> = patches
-        .iter()
-        .map(|p| {
-            let [a, b, c, d] = p.projector.as_ref().map_or([0; 4], |q| q.starts());
-            [start_of(&p.members), start_of(&p.surface.c), a, b, c, d]
-        })
-        .collect();
+    let ahead: Vec<_> = patches.iter().map(EvolvingPatch::restore_starts).collect();
     let mut slots: Vec<Option<&mut [(f64, u32)]>> = match nearest {
         Some(buf) => super::stage::split_by(buf, patches.iter().map(|p| p.n_core))
             .into_iter()

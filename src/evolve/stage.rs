@@ -8,7 +8,7 @@ use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::{greville_abscissae, DerivativeDesign, GridDesign};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{curvatures_from_derivatives, from_derivatives, PointGeometry, Vec3};
-use crate::linalg::{prefetch_starts, start_of, Starts};
+use crate::linalg::prefetch_starts;
 
 /// Oriented geometry (full, with principal directions) from rows of `S, S_u, S_v, S_uu, S_uv,
 /// S_vv` (dim 3).
@@ -147,31 +147,13 @@ pub fn move_nets(
     let mut cores = vec![[0.0; 3]; total];
     let slots = split_by(&mut cores, ev.patches.iter().map(|p| p.n_core));
     let points = &ev.points;
-    // The law at a point of the surface from its row of derivatives.
+    // The law at a point of the surface from its row of derivatives (mean curvature flow takes
+    // whole blocks of rows, `Law::mean_curvature_velocities`).
     let at_row = |p: &EvolvingPatch, x: &Vec3, row: &[f64]| -> Vec3 {
-        law.mean_curvature_velocity(row)
-            .unwrap_or_else(|| law.velocity(x, &oriented(p, row, curvatures_from_derivatives)))
+        law.velocity(x, &oriented(p, row, curvatures_from_derivatives))
     };
     // The arrays of each patch's stage, fetched while the patches before it are evaluated.
-    let ahead: Vec<Starts<9>> = ev
-        .patches
-        .iter()
-        .map(|p| {
-            let [a, b, c] = p.stage_basis.starts();
-            let [d, e, f, g] = p.greville_basis.starts();
-            [
-                start_of(&p.members),
-                start_of(&p.surface.c),
-                a,
-                b,
-                c,
-                d,
-                e,
-                f,
-                g,
-            ]
-        })
-        .collect();
+    let ahead: Vec<_> = ev.patches.iter().map(EvolvingPatch::stage_starts).collect();
     ev.patches
         .par_iter_mut()
         .zip(slots)

@@ -3,7 +3,7 @@
 
 use crate::bspline::{DerivativeDesign, GridDesign, SurfaceDesign, TensorSurface};
 use crate::geometry::Vec3;
-use crate::linalg::NormalEquations;
+use crate::linalg::{start_of, NormalEquations, Starts};
 use crate::patch::frame::{Frame, ParamMap};
 use crate::patch::Options as PatchOptions;
 
@@ -45,6 +45,30 @@ pub struct EvolvingPatch {
     /// [`super::refine::prepare`] (in-place evolution only; `refit="always"` rebuilds the patches
     /// every step and solves with the factor).
     pub projector: Option<super::projector::Projector>,
+}
+
+impl EvolvingPatch {
+    /// Where the arrays that a stage reads begin (members, net, both bases), for
+    /// [`crate::linalg::prefetch_starts`].
+    pub fn stage_starts(&self) -> Starts<9> {
+        let [a, b, c] = self.stage_basis.starts();
+        let [d, e, f, g] = self.greville_basis.starts();
+        let (m, n) = (start_of(&self.members), start_of(&self.surface.c));
+        [m, n, a, b, c, d, e, f, g]
+    }
+
+    /// Where the arrays that a restoration through the cached projector reads begin.
+    pub fn restore_starts(&self) -> Starts<6> {
+        let [a, b, c, d] = self.projector.as_ref().map_or([0; 4], |q| q.starts());
+        [
+            start_of(&self.members),
+            start_of(&self.surface.c),
+            a,
+            b,
+            c,
+            d,
+        ]
+    }
 }
 
 /// How a control net is pulled back to its data.
