@@ -2,11 +2,12 @@
 //! with the three coordinate columns of a 3-D net or cloud, and with the tensor design of a
 //! single-element patch (`M[i][(a, b)] = U_a(u_i) V_b(v_i)`) kept as its 1-D factors. Matrices are
 //! stored column by column with rows padded to whole blocks of four and the coordinates as
-//! separate vectors, so that four rows are updated with one vector operation (AVX2 where the CPU
-//! has it: the same operations in the same order, so the results are identical on every machine
-//! and for every thread count). Patches stream through these kernels once per stage, so their
-//! memory footprint is what costs: the factors take `(p+1) + (q+1)` values per point instead of
-//! `(p+1)(q+1)`.
+//! separate vectors, so that four rows are updated with one vector operation (AVX2 + FMA where the
+//! CPU has it: the same fused multiply-adds in the same order as the portable builds, so the
+//! results are identical on every machine and for every thread count). The factors take
+//! `(p+1) + (q+1)` values per point instead of `(p+1)(q+1)`. Each sum has only `p + 1` terms, so
+//! the vector builds interleave independent sums: measured, their latency (not the arithmetic or
+//! the memory traffic) was what bounded one-sum-at-a-time loops.
 
 /// Rows rounded up to whole blocks of four.
 pub fn padded(rows: usize) -> usize {
