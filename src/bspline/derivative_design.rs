@@ -242,7 +242,7 @@ mod lanes {
                 }
             }
             for (k, &a) in acc.iter().enumerate() {
-                crate::bspline::grid_design::intrinsics::store3(out_at, (r * 6 + k) * 3, end, a);
+                crate::linalg::store3(out_at, (r * 6 + k) * 3, end, a);
             }
         }
     }
@@ -278,10 +278,21 @@ mod lanes {
                 }
             }
             for (k, &a) in acc.iter().enumerate() {
-                crate::bspline::grid_design::intrinsics::store3(out_at, (r * 6 + k) * 3, end, a);
+                crate::linalg::store3(out_at, (r * 6 + k) * 3, end, a);
             }
         }
     }
+}
+
+/// A 4-lane net of `n` arbitrary but fixed points, for the kernels' bit-identity tests.
+#[cfg(test)]
+pub(crate) fn test_net(n: usize) -> Vec<[f64; 4]> {
+    (0..n)
+        .map(|i| {
+            let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
+            [f(0), f(1), f(2), 0.0]
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -329,12 +340,7 @@ mod tests {
                 .map(|k| [(k as f64 * 0.618) % 1.0, (k as f64 * 0.383 + 0.1) % 1.0])
                 .collect();
             let d = DerivativeDesign::new(&tu, &tv, &uv).unwrap();
-            let net: Vec<[f64; 4]> = (0..nu * nv)
-                .map(|i| {
-                    let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
-                    [f(0), f(1), f(2), 0.0]
-                })
-                .collect();
+            let net: Vec<[f64; 4]> = crate::bspline::derivative_design::test_net(nu * nv);
             let (mut a, mut b) = (vec![0.0; uv.len() * 18], vec![0.0; uv.len() * 18]);
             lanes::rows(&d, &net, &mut a);
             // SAFETY: AVX2 and FMA are available (checked above).

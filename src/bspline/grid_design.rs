@@ -198,22 +198,10 @@ mod kernels {
 /// The AVX2 + FMA build of [`kernels::grid`], written with intrinsics (the compiler does not
 /// keep the 4-lane points in vector registers): the same fused multiply-adds in the same order.
 #[cfg(target_arch = "x86_64")]
-pub(crate) mod intrinsics {
+mod intrinsics {
     use super::{GridDesign, TERMS};
+    use crate::linalg::store3;
     use std::arch::x86_64::*;
-
-    /// Write lanes x, y, z of `v` at `out[at..at + 3]`: one 4-lane store that the next value
-    /// overwrites, except at the end of the buffer (no narrower reloads of a wide store).
-    #[inline]
-    #[target_feature(enable = "avx2,fma")]
-    pub(crate) unsafe fn store3(out: *mut f64, at: usize, end: usize, v: __m256d) {
-        if at + 4 <= end {
-            _mm256_storeu_pd(out.add(at), v);
-        } else {
-            _mm_storeu_pd(out.add(at), _mm256_castpd256_pd128(v));
-            _mm_store_sd(out.add(at + 2), _mm256_extractf128_pd(v, 1));
-        }
-    }
 
     /// Contracted values kept on the stack: a 7 x 7 net on a 7 x 7 grid (refined biquartics).
     const STACK_TERMS: usize = 7 * 7 * 3;
@@ -422,12 +410,7 @@ mod tests {
         ];
         for (tu, tv, us, vs) in cases {
             let g = GridDesign::new(&tu, &tv, &us, &vs).unwrap();
-            let net: Vec<[f64; 4]> = (0..tu.n_coef() * tv.n_coef())
-                .map(|i| {
-                    let f = |k: usize| (((i * 3 + k) * 7919) % 1013) as f64 / 300.0 - 1.7;
-                    [f(0), f(1), f(2), 0.0]
-                })
-                .collect();
+            let net = crate::bspline::derivative_design::test_net(tu.n_coef() * tv.n_coef());
             for (terms, orders) in [(6, 3), (1, 1)] {
                 let (mut a, mut b) = (
                     vec![0.0; g.rows() * terms * 3],

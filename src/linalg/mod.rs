@@ -13,6 +13,26 @@ pub mod small_dense;
 
 pub use csr::CsrMatrix;
 
+/// Write lanes x, y, z of `v` at `out[at..at + 3]` (`end`: the buffer's length): one 4-lane
+/// store that the next value overwrites, except at the end of the buffer (the vector kernels'
+/// 3-D outputs, without narrower reloads of a wide store).
+///
+/// # Safety
+/// `out[at..at + 3]` must be valid for writes, and `out[at..end]` when `at + 4 <= end`; the CPU
+/// must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2")]
+pub(crate) unsafe fn store3(out: *mut f64, at: usize, end: usize, v: std::arch::x86_64::__m256d) {
+    use std::arch::x86_64::*;
+    if at + 4 <= end {
+        _mm256_storeu_pd(out.add(at), v);
+    } else {
+        _mm_storeu_pd(out.add(at), _mm256_castpd256_pd128(v));
+        _mm_store_sd(out.add(at + 2), _mm256_extractf128_pd(v, 1));
+    }
+}
+
 /// Start addresses of the arrays that one patch's work reads.
 pub type Starts<const K: usize> = [usize; K];
 

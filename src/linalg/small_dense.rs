@@ -166,9 +166,9 @@ mod intrinsics {
         r: [&mut [f64]; 3],
     ) {
         match (bu.len() / rows, bv.len() / rows) {
-            (5, 5) => tensor_apply_w::<5, 5>(bu, bv, rows, c, r),
-            (4, 4) => tensor_apply_w::<4, 4>(bu, bv, rows, c, r),
-            (wu, wv) => tensor_apply_any(bu, bv, rows, wu, wv, c, r),
+            (5, 5) => tensor_apply_rows(bu, bv, rows, (5, 5), c, r),
+            (4, 4) => tensor_apply_rows(bu, bv, rows, (4, 4), c, r),
+            w => tensor_apply_rows(bu, bv, rows, w, c, r),
         }
     }
 
@@ -213,27 +213,15 @@ mod intrinsics {
         }
     }
 
+    /// All row blocks; inlined into [`sub_tensor_apply_x`] so that its constant factor counts
+    /// unroll the inner sums.
+    #[inline]
     #[target_feature(enable = "avx2,fma")]
-    unsafe fn tensor_apply_w<const WU: usize, const WV: usize>(
+    unsafe fn tensor_apply_rows(
         bu: &[f64],
         bv: &[f64],
         rows: usize,
-        c: &[f64],
-        mut r: [&mut [f64]; 3],
-    ) {
-        for blk in (0..rows).step_by(4) {
-            let acc = tensor_apply_block(bu.as_ptr(), bv.as_ptr(), rows, (WU, WV), c.as_ptr(), blk);
-            subtract_block(&mut r, blk, acc);
-        }
-    }
-
-    #[target_feature(enable = "avx2,fma")]
-    unsafe fn tensor_apply_any(
-        bu: &[f64],
-        bv: &[f64],
-        rows: usize,
-        wu: usize,
-        wv: usize,
+        (wu, wv): (usize, usize),
         c: &[f64],
         mut r: [&mut [f64]; 3],
     ) {
