@@ -13,6 +13,7 @@ pub mod grid_design;
 pub mod insertion;
 pub mod knots;
 pub mod surface;
+pub mod tangents;
 
 pub use basis::{basis_derivatives_at, basis_values_at, BasisTable};
 pub use curve::Curve;

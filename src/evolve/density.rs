@@ -257,15 +257,19 @@ pub fn closest_point(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> Vec3 {
     closest_point_uv(p, uv, x).0
 }
 
-/// [`closest_point`] with its parameters.
+/// [`closest_point`] with its parameters. The iterations stop once the update is below 1e-14
+/// of the parameter domain (after one to three in practice).
 pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
+    let surface = &p.surface;
+    let ((a, b), (c, d)) = (surface.tu.domain(), surface.tv.domain());
+    let inside = |q: [f64; 2]| (a..=b).contains(&q[0]) && (c..=d).contains(&q[1]);
+    // Iterates are clamped to the unit square, which the patches' domain is.
     let mut uv = uv;
+    if surface.dim != 3 || !inside(uv) || !inside([0.0, 0.0]) || !inside([1.0, 1.0]) {
+        return (*x, uv);
+    }
     for _ in 0..4 {
-        let d = match p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 1) {
-            Ok(d) => d,
-            Err(_) => return (*x, uv),
-        };
-        let (s, su, sv) = ([d[0], d[1], d[2]], [d[3], d[4], d[5]], [d[6], d[7], d[8]]);
+        let [s, su, sv] = surface.point_and_tangents(uv[0], uv[1]);
         let r = [x[0] - s[0], x[1] - s[1], x[2] - s[2]];
         let (a, b, c) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
         let (ru, rv) = (dot(&su, &r), dot(&sv, &r));
@@ -273,13 +277,16 @@ pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f6
         if !(det > 0.0) {
             break;
         }
-        uv[0] = ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0);
-        uv[1] = ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0);
+        let next = [
+            ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0),
+            ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0),
+        ];
+        if (next[0] - uv[0]).abs().max((next[1] - uv[1]).abs()) < 1e-14 {
+            return (s, uv);
+        }
+        uv = next;
     }
-    match p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 0) {
-        Ok(s) => ([s[0], s[1], s[2]], uv),
-        Err(_) => (*x, uv),
-    }
+    (surface.point_and_tangents(uv[0], uv[1])[0], uv)
 }
 
 /// Values of the fields at new points `(patch, uv)`: each field is fitted on the patch's members

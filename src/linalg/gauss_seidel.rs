@@ -42,6 +42,29 @@ impl NormalEquations {
         let nnz = (design.p + 1) * (design.q + 1);
         let mut a = vec![0.0; n * n];
         let mut b = vec![0.0; n * dim];
+        if nnz == n {
+            // One element (the evolving patches' Bézier nets): every row covers every column in
+            // order, so the upper triangle is a dense rank-one update per row, mirrored at the end.
+            for r in 0..rows {
+                let w = weights[r];
+                let vals = &design.values[r * n..(r + 1) * n];
+                for e in 0..n {
+                    let wv = w * vals[e];
+                    for (a, &vf) in a[e * n + e..(e + 1) * n].iter_mut().zip(&vals[e..]) {
+                        *a += wv * vf;
+                    }
+                    for d in 0..dim {
+                        b[e * dim + d] += wv * targets[r * dim + d];
+                    }
+                }
+            }
+            for e in 0..n {
+                for f in 0..e {
+                    a[e * n + f] = a[f * n + e];
+                }
+            }
+            return Ok(NormalEquations { n, dim, a, b });
+        }
         let mut cols = vec![0usize; nnz];
         for r in 0..rows {
             let w = weights[r];
@@ -271,6 +294,48 @@ mod tests {
                 p[i],
                 reference[i]
             );
+        }
+    }
+
+    #[test]
+    fn assembles_the_dense_normal_equations() {
+        // One Bézier element (the dense fast path) and several elements (the scatter path), against
+        // M^T W M and M^T W X formed from the dense design.
+        for (n, k) in [(5, 4), (4, 3), (7, 3)] {
+            let t = KnotVector::open_uniform(n, k, 0.0, 1.0).unwrap();
+            let m = 40;
+            let u: Vec<f64> = (0..m).map(|i| (i as f64 * 0.618_034).fract()).collect();
+            let v: Vec<f64> = (0..m).map(|i| (i as f64 * 0.414_214).fract()).collect();
+            let w: Vec<f64> = (0..m)
+                .map(|i| {
+                    if i % 9 == 0 {
+                        0.0
+                    } else {
+                        0.1 + (i % 5) as f64 * 0.2
+                    }
+                })
+                .collect();
+            let x: Vec<f64> = (0..2 * m).map(|i| (i as f64 * 0.37).sin()).collect();
+            let design = SurfaceDesign::new(&t, &t, &u, &v, 0, 0).unwrap();
+            let ne = NormalEquations::from_design(&design, &w, &x, 2).unwrap();
+            let dense = DMatrix::from_row_slice(m, n * n, &design.dense());
+            let wm = DMatrix::from_diagonal(&DVector::from_column_slice(&w));
+            let a = dense.transpose() * &wm * &dense;
+            let b = dense.transpose() * &wm * DMatrix::from_row_slice(m, 2, &x);
+            for i in 0..n * n {
+                for j in 0..n * n {
+                    assert!(
+                        (ne.a[i * n * n + j] - a[(i, j)]).abs() < 1e-13,
+                        "A[{i},{j}], n = {n}"
+                    );
+                }
+                for d in 0..2 {
+                    assert!(
+                        (ne.b[i * 2 + d] - b[(i, d)]).abs() < 1e-13,
+                        "B[{i},{d}], n = {n}"
+                    );
+                }
+            }
         }
     }
 }
