@@ -1,8 +1,8 @@
-//! `S`, `S_u` and `S_v` of a surface in R^3 at one parameter pair, without checks or allocation (plain
-//! multiply-adds: `mul_add` without a compile-time FMA target is a libm call):
+//! `S`, `S_u` and `S_v` of a surface in R^3 at one parameter pair, without checks or allocation:
 //! the closest-point (Gauss–Newton) iterations of density control evaluate this a few times per
-//! point and relaxation sweep. Single-element knot vectors (the evolving patches' Bézier case) use
-//! Bernstein polynomials, others Cox–de Boor (A2.3).
+//! point and relaxation sweep. Single-element knot vectors of degree <= 5 (the evolving patches'
+//! Bézier case) use Bernstein polynomials, others Cox–de Boor (A2.3). Plain multiply-adds:
+//! `mul_add` without a compile-time FMA target is a libm call.
 
 use super::basis::basis_derivatives_at;
 use super::knots::{KnotVector, MAX_DEGREE};
@@ -17,25 +17,19 @@ fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
     let k = kv.degree();
     let mut values = [0.0; W];
     let mut slopes = [0.0; W];
-    if kv.n_coef() == k + 1 {
-        // One Bézier element on [a, b]: de Casteljau's triangle up to degree k - 1 gives the
-        // slopes k (B_{i-1}^{k-1} - B_i^{k-1}) / (b - a), one more row the values.
+    if kv.n_coef() == k + 1 && k <= 5 {
         let (a, b) = kv.domain();
         let t = (x - a) / (b - a);
-        values[0] = 1.0;
-        for j in 1..=k {
-            if j == k {
-                let scale = k as f64 / (b - a);
-                for i in 0..=k {
-                    let left = if i > 0 { values[i - 1] } else { 0.0 };
-                    let right = if i < k { values[i] } else { 0.0 };
-                    slopes[i] = scale * (left - right);
-                }
-            }
-            for i in (0..=j).rev() {
-                let left = if i > 0 { values[i - 1] } else { 0.0 };
-                values[i] = (1.0 - t) * values[i] + t * left;
-            }
+        let (values, mut slopes) = match k {
+            0 => bernstein::<0>(t),
+            1 => bernstein::<1>(t),
+            2 => bernstein::<2>(t),
+            3 => bernstein::<3>(t),
+            4 => bernstein::<4>(t),
+            _ => bernstein::<5>(t),
+        };
+        for s in &mut slopes[..=k] {
+            *s /= b - a;
         }
         return (0, values, slopes);
     }
@@ -45,6 +39,29 @@ fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
     values[..=k].copy_from_slice(&out[..=k]);
     slopes[..=k].copy_from_slice(&out[k + 1..2 * k + 2]);
     (span - k, values, slopes)
+}
+
+/// Bernstein polynomials of degree `K` at `t` in [0, 1] and their derivatives in `t`: de
+/// Casteljau's triangle up to degree `K - 1` gives the slopes `K (B_{i-1}^{K-1} - B_i^{K-1})`,
+/// one more row the values (`K` fixed so that the loops unroll; degree 0 has value 1, slope 0).
+#[inline]
+fn bernstein<const K: usize>(t: f64) -> ([f64; W], [f64; W]) {
+    let mut values = [0.0; W];
+    let mut slopes = [0.0; W];
+    values[0] = 1.0;
+    for j in 1..=K {
+        if j == K {
+            for i in 0..=K {
+                let left = if i > 0 { values[i - 1] } else { 0.0 };
+                slopes[i] = K as f64 * (left - values[i]);
+            }
+        }
+        for i in (1..=j).rev() {
+            values[i] = (1.0 - t) * values[i] + t * values[i - 1];
+        }
+        values[0] *= 1.0 - t;
+    }
+    (values, slopes)
 }
 
 impl TensorSurface {

@@ -169,18 +169,21 @@ fn resample(
         normals.push(g[0].normal);
         home.push((k, uv));
     }
+    // Each projection starts from the point's parameters of the previous one (warm start).
     let patches_now = &ev.patches;
-    let project = |i: usize, x: &Vec3| closest_point(&patches_now[home[i].0], home[i].1, x);
-    relax(&mut points, &normals, RELAX_SWEEPS, project);
+    let project = |home: &mut (usize, [f64; 2]), x: &Vec3| {
+        let (on, uv) = closest_point_uv(&patches_now[home.0], home.1, x);
+        home.1 = uv;
+        on
+    };
+    relax(&mut points, &normals, RELAX_SWEEPS, &mut home, project);
     // Relaxation spreads points apart, but keep the bound exact: drop any pair it left below
     // d_min before the centroid is restored, and again after (removing one point moves the
     // centroid by ~r/N, so restore it again; the shifts are tiny, this ends at once in practice).
     let mut n_close = drop_close(&mut points, &mut normals, &mut home, d_min);
     let target = centroid(&ev.points);
     for _ in 0..3 {
-        let patches_now = &ev.patches;
-        let project = |i: usize, x: &Vec3| closest_point(&patches_now[home[i].0], home[i].1, x);
-        keep_centroid(&mut points, &normals, &target, project);
+        keep_centroid(&mut points, &normals, &target, &mut home, project);
         let dropped = drop_close(&mut points, &mut normals, &mut home, d_min);
         n_close += dropped;
         if dropped == 0 {
@@ -188,13 +191,8 @@ fn resample(
         }
     }
     if !ev.fields.is_empty() {
-        let patches_now = &ev.patches;
-        let at: Vec<(usize, [f64; 2])> = points
-            .par_iter()
-            .zip(home.par_iter())
-            .map(|(x, &(k, uv))| (k, closest_point_uv(&patches_now[k], uv, x).1))
-            .collect();
-        ev.fields = transfer_fields(&ev.patches, &ev.fields, &at)?;
+        // `home` holds every point's parameters on its patch from its last projection.
+        ev.fields = transfer_fields(&ev.patches, &ev.fields, &home)?;
     }
     let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
     ev.stats.points_removed += n_close as u64;
@@ -251,14 +249,10 @@ fn drop_close(
     n_close
 }
 
-/// The point of patch `p`'s surface nearest `x`, by Gauss–Newton on `(u, v)` from `uv`
-/// (clamped to the parameter domain).
-pub fn closest_point(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> Vec3 {
-    closest_point_uv(p, uv, x).0
-}
-
-/// [`closest_point`] with its parameters. The iterations stop once the update is below 1e-14
-/// of the parameter domain (after one to three in practice).
+/// The point of patch `p`'s surface nearest `x` and its parameters, by Gauss–Newton on `(u, v)`
+/// from `uv` (clamped to the parameter domain). The result is `S(u, v)`, on the surface whatever
+/// the iteration count; the iterations stop once the update is below 1e-10 of the parameter
+/// domain, where the tangential distance to the true foot point is ~1e-11 of the patch size.
 pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
     let surface = &p.surface;
     let ((a, b), (c, d)) = (surface.tu.domain(), surface.tv.domain());
@@ -281,7 +275,7 @@ pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f6
             ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0),
             ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0),
         ];
-        if (next[0] - uv[0]).abs().max((next[1] - uv[1]).abs()) < 1e-14 {
+        if (next[0] - uv[0]).abs().max((next[1] - uv[1]).abs()) < 1e-10 {
             return (s, uv);
         }
         uv = next;

@@ -53,40 +53,124 @@ pub fn thin(points: &[Vec3], d_min: f64) -> Vec<bool> {
     removed
 }
 
+/// Candidate neighbours for the sweeps: the `CANDIDATES` nearest points of every point when the
+/// kd-tree was last built, and the distance of the farthest (`reach`). Points move little per
+/// sweep, so the tree is rebuilt only when a point's candidates can no longer be proven to hold
+/// its `NEIGHBOURS` nearest: every other point was at least `reach` away at the build and has
+/// come closer by at most twice the largest displacement since.
+struct Candidates {
+    built_at: Vec<Vec3>,
+    lists: Vec<[u32; CANDIDATES]>,
+    reach: Vec<f64>,
+}
+
+/// Candidate neighbours kept per point (the kd-tree query of a rebuild).
+const CANDIDATES: usize = 16;
+
+impl Candidates {
+    fn new(points: &[Vec3]) -> Self {
+        let tree: Tree = ImmutableKdTree::new_from_slice(points);
+        let k = NonZero::new(CANDIDATES + 1).unwrap();
+        let (lists, reach) = points
+            .par_iter()
+            .with_min_len(256)
+            .enumerate()
+            .map(|(i, p)| {
+                let mut list = [i as u32; CANDIDATES];
+                let mut reach = f64::INFINITY;
+                let found = tree.nearest_n::<SquaredEuclidean>(p, k);
+                // With fewer points than candidates every point is one and nothing lies beyond.
+                let full = found.len() == CANDIDATES + 1;
+                for (slot, n) in list
+                    .iter_mut()
+                    .zip(found.iter().filter(|n| n.item as usize != i))
+                {
+                    *slot = n.item;
+                    reach = n.distance.sqrt();
+                }
+                (list, if full { reach } else { f64::INFINITY })
+            })
+            .unzip();
+        Candidates {
+            built_at: points.to_vec(),
+            lists,
+            reach,
+        }
+    }
+
+    /// The `NEIGHBOURS` nearest other points of every point (distance, index), nearest first,
+    /// ties by index; the same sets as a fresh kd-tree query.
+    fn nearest(&mut self, points: &[Vec3]) -> Vec<Vec<(f64, usize)>> {
+        if let Some(near) = self.pick(points, false) {
+            return near;
+        }
+        *self = Candidates::new(points);
+        self.pick(points, true)
+            .expect("fresh candidate lists are trusted")
+    }
+
+    /// The nearest candidates of every point, or `None` when some point's set is not proven
+    /// (unless `trusted`: the lists were just queried at these positions).
+    fn pick(&self, points: &[Vec3], trusted: bool) -> Option<Vec<Vec<(f64, usize)>>> {
+        let moved = points
+            .par_iter()
+            .zip(&self.built_at)
+            .with_min_len(1024)
+            .map(|(p, q)| crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]]))
+            .reduce(|| 0.0, f64::max);
+        self.lists
+            .par_iter()
+            .zip(&self.reach)
+            .with_min_len(256)
+            .enumerate()
+            .map(|(i, (list, &reach))| {
+                let p = &points[i];
+                let mut near: Vec<(f64, usize)> = list
+                    .iter()
+                    .map(|&j| j as usize)
+                    .filter(|&j| j != i)
+                    .map(|j| {
+                        let q = &points[j];
+                        (
+                            crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]]),
+                            j,
+                        )
+                    })
+                    .collect();
+                near.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+                near.truncate(NEIGHBOURS);
+                let last = near.last().map_or(0.0, |n| n.0);
+                (trusted || last < reach - 2.0 * moved).then_some(near)
+            })
+            .collect()
+    }
+}
+
 /// Move `points` tangentially to even out their spacing (Jacobi sweeps, deterministic): each sweep
 /// pushes every point away from its nearest neighbours within the tangent plane of `normals[i]`,
-/// then `project(i, x)` puts point `i` back on the surface.
-pub fn relax(
+/// then `project(&mut state[i], x)` puts point `i` back on the surface (the state carries what
+/// the projection needs from one sweep to the next, the evolver's patch parameters).
+pub fn relax<S: Send>(
     points: &mut [Vec3],
     normals: &[Vec3],
     sweeps: usize,
-    project: impl Fn(usize, &Vec3) -> Vec3 + Sync,
+    state: &mut [S],
+    project: impl Fn(&mut S, &Vec3) -> Vec3 + Sync,
 ) {
     if points.len() <= NEIGHBOURS {
         return;
     }
-    let k = NonZero::new(NEIGHBOURS + 1).unwrap();
+    let mut candidates = Candidates::new(points);
     for _ in 0..sweeps {
-        let tree: Tree = ImmutableKdTree::new_from_slice(points);
-        let near: Vec<Vec<(f64, usize)>> = points
-            .par_iter()
-            .with_min_len(256)
-            .enumerate()
-            .map(|(i, p)| {
-                tree.nearest_n::<SquaredEuclidean>(p, k)
-                    .into_iter()
-                    .filter(|n| n.item as usize != i)
-                    .map(|n| (n.distance.sqrt(), n.item as usize))
-                    .collect()
-            })
-            .collect();
+        let near = candidates.nearest(points);
         let count: usize = near.iter().map(Vec::len).sum();
         let h = near.iter().flatten().map(|&(d, _)| d).sum::<f64>() / count.max(1) as f64;
         let moved: Vec<Vec3> = points
             .par_iter()
+            .zip(state.par_iter_mut())
             .with_min_len(256)
             .enumerate()
-            .map(|(i, p)| {
+            .map(|(i, (p, state))| {
                 let mut f = [0.0; 3];
                 for &(d, j) in &near[i] {
                     let strength = (1.0 - d / (PUSH_RADIUS * h)).max(0.0);
@@ -103,7 +187,7 @@ pub fn relax(
                     p[1] + f[1] - fn_ * n[1],
                     p[2] + f[2] - fn_ * n[2],
                 ];
-                project(i, &x)
+                project(state, &x)
             })
             .collect();
         points.copy_from_slice(&moved);
@@ -122,12 +206,14 @@ pub fn centroid(points: &[Vec3]) -> Vec3 {
 
 /// Shift the sampling along the surface so that the centroid of `points` returns to `target`:
 /// `x_i += -(I - n_i n_i^T) a` with `mean_i (I - n_i n_i^T) a = centroid - target` (the mean
-/// tangential projector is `2/3 I` on a sphere), then `project` back onto the surface; twice.
-pub fn keep_centroid(
+/// tangential projector is `2/3 I` on a sphere), then `project` back onto the surface (with
+/// per-point state as in [`relax`]); twice.
+pub fn keep_centroid<S: Send>(
     points: &mut [Vec3],
     normals: &[Vec3],
     target: &Vec3,
-    project: impl Fn(usize, &Vec3) -> Vec3 + Sync,
+    state: &mut [S],
+    project: impl Fn(&mut S, &Vec3) -> Vec3 + Sync,
 ) {
     if points.is_empty() {
         return;
@@ -149,15 +235,15 @@ pub fn keep_centroid(
             .par_iter()
             .with_min_len(256)
             .zip(normals.par_iter())
-            .enumerate()
-            .map(|(i, (p, n))| {
+            .zip(state.par_iter_mut())
+            .map(|((p, n), state)| {
                 let an = dot(&a, n);
                 let x = [
                     p[0] - (a[0] - an * n[0]),
                     p[1] - (a[1] - an * n[1]),
                     p[2] - (a[2] - an * n[2]),
                 ];
-                project(i, &x)
+                project(state, &x)
             })
             .collect();
         points.copy_from_slice(&moved);
@@ -192,6 +278,47 @@ mod tests {
     }
 
     #[test]
+    fn candidate_lists_give_the_nearest_neighbours_of_a_fresh_query() {
+        let mut pts = fibonacci_sphere(2000, 1.0);
+        let mut candidates = Candidates::new(&pts);
+        let fresh = |pts: &[Vec3]| -> Vec<Vec<f64>> {
+            let tree: Tree = ImmutableKdTree::new_from_slice(pts);
+            let k = NonZero::new(NEIGHBOURS + 1).unwrap();
+            pts.iter()
+                .enumerate()
+                .map(|(i, p)| {
+                    tree.nearest_n::<SquaredEuclidean>(p, k)
+                        .into_iter()
+                        .filter(|n| n.item as usize != i)
+                        .map(|n| n.distance.sqrt())
+                        .collect()
+                })
+                .collect()
+        };
+        // Small moves keep the lists, a large one forces a rebuild; the neighbour distances
+        // always match a kd-tree query at the current positions.
+        for (round, scale) in [0.002, 0.004, 0.006, 0.05, 0.001].into_iter().enumerate() {
+            for (i, p) in pts.iter_mut().enumerate() {
+                let a = (i * 7 + round * 13) as f64;
+                p[0] += scale * (a * 0.618).sin();
+                p[1] += scale * (a * 0.414).cos();
+                p[2] += scale * (a * 0.271).sin();
+            }
+            let near = candidates.nearest(&pts);
+            for (i, want) in fresh(&pts).iter().enumerate() {
+                let got: Vec<f64> = near[i].iter().map(|n| n.0).collect();
+                assert_eq!(got.len(), want.len());
+                for (g, w) in got.iter().zip(want) {
+                    assert!(
+                        (g - w).abs() < 1e-15,
+                        "round {round}, point {i}: {got:?} vs {want:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
     fn relaxation_keeps_points_on_the_sphere_and_evens_the_spacing() {
         let pts = fibonacci_sphere(3000, 0.5);
         let removed = thin(&pts, 0.035);
@@ -214,11 +341,12 @@ mod tests {
             .iter()
             .map(|p| [2.0 * p[0], 2.0 * p[1], 2.0 * p[2]])
             .collect();
-        let onto_sphere = |_: usize, x: &Vec3| {
+        let mut state = vec![(); kept.len()];
+        let onto_sphere = |_: &mut (), x: &Vec3| {
             let r = crate::geometry::norm(x) / 0.5;
             [x[0] / r, x[1] / r, x[2] / r]
         };
-        relax(&mut kept, &normals, RELAX_SWEEPS, onto_sphere);
+        relax(&mut kept, &normals, RELAX_SWEEPS, &mut state, onto_sphere);
         assert!(spread(&kept) < before, "{} vs {before}", spread(&kept));
         assert!(kept
             .iter()
@@ -226,7 +354,7 @@ mod tests {
         // The centroid shift of thinning is undone along the surface.
         let target = [0.0; 3];
         let before = crate::geometry::norm(&centroid(&kept));
-        keep_centroid(&mut kept, &normals, &target, onto_sphere);
+        keep_centroid(&mut kept, &normals, &target, &mut state, onto_sphere);
         let after = crate::geometry::norm(&centroid(&kept));
         assert!(
             before > 1e-4 && after < 1e-3 * before,
