@@ -231,12 +231,28 @@ def _run_ours(points: np.ndarray, dt_: float, until: float, integrator: str, sto
         if stop is not None and stop(ev.points):
             break
     stats = dict(ev.stats) if hasattr(ev, "stats") else {}
-    return {"points": ev.points, "time": ev.time, "steps": len(walls), "ms_per_step": 1e3 * float(np.median(walls)) if walls else float("nan"),
-            "substeps": stats.get("substeps"), "error": err}
+    return {"points": ev.points, "time": ev.time, "steps": len(walls), **_step_times(walls),
+            "substeps": stats.get("substeps"), "repatches": stats.get("repatches"), "error": err}
+
+
+#: Steps at the start of a run whose median is the cost at the initial N (density control lowers
+#: our N as the sphere shrinks; libigl keeps every vertex).
+FIRST_STEPS = 10
+
+
+def _step_times(walls) -> dict:
+    """Per-step wall times of a run: the mean (total / steps, every density event included: the
+    per-step figure the ratios use), the median, the median of the first steps, and the total."""
+    w = np.asarray(walls, dtype=float)
+    if w.size == 0:
+        nan = float("nan")
+        return {"ms_per_step": nan, "ms_median": nan, "ms_first": nan, "seconds_total": 0.0}
+    return {"ms_per_step": 1e3 * float(w.mean()), "ms_median": 1e3 * float(np.median(w)),
+            "ms_first": 1e3 * float(np.median(w[:FIRST_STEPS])), "seconds_total": float(w.sum())}
 
 
 def _radius_row(tool: str, scheme: str, dt_: float, n: int, pts: np.ndarray, t: float, steps: int,
-                substeps: int | None, ms: float, error: str | None) -> dict:
+                substeps: int | None, times: dict, error: str | None) -> dict:
     c = pts.mean(axis=0)
     d = np.linalg.norm(pts - c, axis=1)
     exact = float(np.sqrt(max(1.0 - 4.0 * t, 0.0)))
@@ -245,8 +261,8 @@ def _radius_row(tool: str, scheme: str, dt_: float, n: int, pts: np.ndarray, t: 
     mean = float(d.mean())
     return {"tool": tool, "scheme": scheme, "dt": dt_, "n": n, "t": t, "steps": steps, "substeps": sub,
             "mean_radius": mean, "exact": exact, "ode": r_ode, "rel_err_exact": abs(mean - exact) / exact,
-            "rel_err_ode": abs(mean - r_ode) / r_ode, "spread": float(d.std() / mean), "ms_per_step": ms,
-            "error": error}
+            "rel_err_ode": abs(mean - r_ode) / r_ode, "spread": float(d.std() / mean), **times,
+            "n_end": len(pts), "error": error}
 
 
 def _hull_area(points: np.ndarray) -> float:
@@ -258,7 +274,7 @@ def _hull_area(points: np.ndarray) -> float:
 def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float) -> dict:
     run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until)
     row = _radius_row("libigl implicit cotan MCF", "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
-                      len(run.step_seconds), None, 1e3 * float(np.median(run.step_seconds)), None)
+                      len(run.step_seconds), None, _step_times(run.step_seconds), None)
     print(f"  mcf libigl dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step", flush=True)
     return row
 
@@ -273,8 +289,11 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
         for integ in _our_integrators():
             r = _run_ours(sphere, dt_, until, integ)
             rows.append(_radius_row("lbspline_rs Evolver", integ, dt_, n, r["points"], r["time"], r["steps"],
-                                    r["substeps"], r["ms_per_step"], r["error"]))
-            print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step", flush=True)
+                                    r["substeps"], {k: r[k] for k in ("ms_per_step", "ms_median", "ms_first", "seconds_total")},
+                                    r["error"]))
+            rows[-1]["repatches"] = r["repatches"]
+            print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
+                  f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})", flush=True)
         if have_igl:
             rows.append(_libigl_mcf_row(sphere, dt_, until))
     for dt_ in igl_dts if have_igl else ():
@@ -311,7 +330,7 @@ def extinction(n: int, extinction_area: float, integrators: tuple[str, ...]) -> 
             t += 1e-3
         a = _hull_area(v)
         ext.append({"tool": "libigl implicit cotan MCF", "scheme": "implicit", "dt": 1e-3, "t_stop": t, "area_ratio": a / a0,
-                    "T": t + a / (16 * np.pi), "ms_per_step": 1e3 * float(np.median(walls)), "error": None})
+                    "T": t + a / (16 * np.pi), "ms_per_step": _step_times(walls)["ms_per_step"], "error": None})
         print(f"  extinction libigl: T ≈ {ext[-1]['T']:.4f}", flush=True)
     return ext
 
@@ -429,25 +448,36 @@ def report(res: dict) -> tuple[str, str]:
         out += ["## 3. Mean curvature flow, unit sphere", "",
                 "Exact mean radius sqrt(1 − 4t); 'ODE' is each scheme applied to the sphere's radius ODE r' = −2/r with "
                 "its own (sub)steps: explicit Euler, SSP-RK3, or libigl's linearised backward Euler r⁺ = r/(1 + 2Δt/r²). "
-                "Spread = std/mean of the distance to the centroid. ms/step: median wall time of one outer step "
-                "(our substeps included). Ratio = libigl ms / ours ms at the same Δt (≥ 20 is the issue's target).", ""]
+                "Spread = std/mean of the distance to the centroid. ms/step: mean wall time of one outer step, total / "
+                "steps (our substeps and density events — point removal, redistribution, re-patching — included); "
+                "median and the median of the first "
+                f"{FIRST_STEPS} steps (at the initial N: our density control lowers N as the sphere shrinks, "
+                "libigl keeps every vertex) beside it. Ratio = libigl ms / ours ms at the same Δt, on the means "
+                "(≥ 20 is the issue's target), and on the first steps in brackets.", ""]
+        # Rows written before the mean was recorded carry only the median as ms_per_step.
+        median = lambda r: r.get("ms_median", r["ms_per_step"])  # noqa: E731
+        first = lambda r: r.get("ms_first", median(r))  # noqa: E731
         body = []
         for r in mc:
             igl = next((x for x in mc if x["tool"].startswith("libigl") and x["dt"] == r["dt"]), None)
-            ratio = "–" if igl is None or r is igl else f"{igl['ms_per_step'] / r['ms_per_step']:.2g}"
+            ratio = ("–" if igl is None or r is igl else
+                     f"{igl['ms_per_step'] / r['ms_per_step']:.2g} ({first(igl) / first(r):.2g})")
             body.append([r["tool"], r["scheme"], f"{r['dt']:g}", f"{r['t']:.3f}", str(r["substeps"]),
-                         f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}", f"{r['spread']:.1e}",
-                         f"{r['ms_per_step']:.1f}", ratio, r["error"] or ""])
+                         str(r.get("n_end", "")), f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}",
+                         f"{r['spread']:.1e}", f"{r['ms_per_step']:.1f}", f"{median(r):.1f}", f"{first(r):.1f}",
+                         ratio, r["error"] or ""])
             if igl is not None and r is not igl:
                 met = igl["ms_per_step"] / r["ms_per_step"] >= 20 and r["rel_err_exact"] <= igl["rel_err_exact"]
-                hl.append([f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: ms/step, radius error",
-                           f"{r['ms_per_step']:.1f} ms, {r['rel_err_exact']:.1e}",
-                           f"{igl['ms_per_step']:.1f} ms, {igl['rel_err_exact']:.1e}",
-                           f"speed-up {igl['ms_per_step'] / r['ms_per_step']:.2g}×", "yes" if met else "no"])
-        out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "rel. err vs exact", "rel. err vs ODE",
-                    "spread", "ms/step", "libigl/ours time", "stopped"], body), ""]
+                hl.append([f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: mean ms/step (first steps), radius error",
+                           f"{r['ms_per_step']:.1f} ({first(r):.1f}) ms, {r['rel_err_exact']:.1e}",
+                           f"{igl['ms_per_step']:.1f} ({first(igl):.1f}) ms, {igl['rel_err_exact']:.1e}",
+                           f"speed-up {igl['ms_per_step'] / r['ms_per_step']:.2g}× ({first(igl) / first(r):.2g}×)",
+                           "yes" if met else "no"])
+        out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "N at end", "rel. err vs exact",
+                    "rel. err vs ODE", "spread", "ms/step (mean)", "median", "first steps", "libigl/ours time",
+                    "stopped"], body), ""]
         # Time to solution: each of our runs against the fastest libigl run that is at least as accurate.
-        total = lambda r: r["ms_per_step"] * r["steps"] / 1e3  # noqa: E731
+        total = lambda r: r.get("seconds_total", r["ms_per_step"] * r["steps"] / 1e3)  # noqa: E731
         igls = [r for r in mc if r["tool"].startswith("libigl")]
         eq = []
         for r in mc:
@@ -463,8 +493,9 @@ def report(res: dict) -> tuple[str, str]:
                            f"{total(r):.2f} s, {r['rel_err_exact']:.1e}", f"{total(g):.2f} s, {g['rel_err_exact']:.1e} (Δt = {g['dt']:g})",
                            f"speed-up {total(g) / total(r):.2g}×", "—"])
         if eq:
-            out += [f"Time to t = {mc[0]['t']:.2g} (median step × steps) against the fastest libigl run whose radius error is at most "
-                    "ours (libigl's error is first order in Δt, so it needs small steps to match ours):", "",
+            out += [f"Time to t = {mc[0]['t']:.2g} (the sum of the step times) against the fastest libigl run whose "
+                    "radius error is at most ours (libigl's error is first order in Δt, so it needs small steps to "
+                    "match ours):", "",
                     _t(["ours", "Δt", "error", "ours (s)", "libigl Δt, error", "libigl (s)", "libigl / ours"], eq), ""]
         ext = res.get("extinction", [])
         if ext:
