@@ -68,20 +68,65 @@ impl TensorSurface {
     /// `(S, S_u, S_v)` at `(x, y)`, which must lie in the domain; the surface must have `dim = 3`.
     pub fn point_and_tangents(&self, x: f64, y: f64) -> [Vec3; 3] {
         debug_assert_eq!(self.dim, 3);
-        let (p, q) = (self.tu.degree(), self.tv.degree());
         let (iu, bu, du) = values_and_slopes(&self.tu, x);
         let (iv, bv, dv) = values_and_slopes(&self.tv, y);
-        let nv = self.tv.n_coef();
+        let at = Window {
+            c: &self.c,
+            nv: self.tv.n_coef(),
+            iu,
+            iv,
+        };
+        // Fixed sizes for the patches' degrees, so that the sums unroll.
+        match (self.tu.degree(), self.tv.degree()) {
+            (4, 4) => at.sum::<5, 5>(&bu, &du, &bv, &dv),
+            (3, 3) => at.sum::<4, 4>(&bu, &du, &bv, &dv),
+            (2, 2) => at.sum::<3, 3>(&bu, &du, &bv, &dv),
+            (p, q) => at.sum_sized(p + 1, q + 1, &bu, &du, &bv, &dv),
+        }
+    }
+}
+
+/// The control points under the non-zero basis functions at one parameter pair.
+struct Window<'a> {
+    c: &'a [f64],
+    nv: usize,
+    iu: usize,
+    iv: usize,
+}
+
+impl Window<'_> {
+    #[inline]
+    fn sum<const WU: usize, const WV: usize>(
+        &self,
+        bu: &[f64; W],
+        du: &[f64; W],
+        bv: &[f64; W],
+        dv: &[f64; W],
+    ) -> [Vec3; 3] {
+        self.sum_sized(WU, WV, bu, du, bv, dv)
+    }
+
+    /// `sum_ij P_ij (N_i M_j, N_i' M_j, N_i M_j')` over `wu x wv` functions.
+    #[inline(always)]
+    fn sum_sized(
+        &self,
+        wu: usize,
+        wv: usize,
+        bu: &[f64; W],
+        du: &[f64; W],
+        bv: &[f64; W],
+        dv: &[f64; W],
+    ) -> [Vec3; 3] {
         let mut out = [[0.0; 3]; 3];
-        for i in 0..=p {
+        for i in 0..wu {
             // Row sums over v: sum_j P_ij M_j and sum_j P_ij M_j'.
+            let base = ((self.iu + i) * self.nv + self.iv) * 3;
+            let row = &self.c[base..base + 3 * wv];
             let (mut s, mut sv) = ([0.0; 3], [0.0; 3]);
-            for j in 0..=q {
-                let base = ((iu + i) * nv + iv + j) * 3;
+            for j in 0..wv {
                 for d in 0..3 {
-                    let c = self.c[base + d];
-                    s[d] += bv[j] * c;
-                    sv[d] += dv[j] * c;
+                    s[d] += bv[j] * row[3 * j + d];
+                    sv[d] += dv[j] * row[3 * j + d];
                 }
             }
             for d in 0..3 {
