@@ -561,7 +561,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.merge:
         old = json.loads(args.merge.read_text())
         res = {**old, "notes": old["notes"], "load_before": old["load_before"],
-               "date": f"{old['date']} (items {', '.join(args.items)} rerun {res['date']})",
+               # A rerun on another machine says so: its rows compare only with each other.
+               "date": f"{old['date']} (items {', '.join(args.items)} rerun {res['date']}"
+                       + ("" if res["machine"] == old["machine"] else f" on {res['machine']}") + ")",
                "command": f"{old['command']}; then {res['command']}", "extinction_area": args.extinction_area}
     print("peers:", res["available"], flush=True)
     if "accuracy" in args.items:
