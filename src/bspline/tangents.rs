@@ -15,8 +15,6 @@ const W: usize = MAX_DEGREE + 1;
 #[inline]
 fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
     let k = kv.degree();
-    let mut values = [0.0; W];
-    let mut slopes = [0.0; W];
     if kv.n_coef() == k + 1 && k <= 5 {
         let (a, b) = kv.domain();
         let t = (x - a) / (b - a);
@@ -36,6 +34,7 @@ fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
     let span = kv.find_span(x);
     let mut out = [0.0; 2 * W];
     basis_derivatives_at(kv, span, x, 1, &mut out);
+    let (mut values, mut slopes) = ([0.0; W], [0.0; W]);
     values[..=k].copy_from_slice(&out[..=k]);
     slopes[..=k].copy_from_slice(&out[k + 1..2 * k + 2]);
     (span - k, values, slopes)

@@ -100,7 +100,7 @@ impl Candidates {
 
     /// The `NEIGHBOURS` nearest other points of every point (distance, index), nearest first,
     /// ties by index; the same sets as a fresh kd-tree query.
-    fn nearest(&mut self, points: &[Vec3]) -> Vec<Vec<(f64, usize)>> {
+    fn nearest(&mut self, points: &[Vec3]) -> Vec<Neighbours> {
         if let Some(near) = self.pick(points, false) {
             return near;
         }
@@ -110,13 +110,14 @@ impl Candidates {
     }
 
     /// The nearest candidates of every point, or `None` when some point's set is not proven
-    /// (unless `trusted`: the lists were just queried at these positions).
-    fn pick(&self, points: &[Vec3], trusted: bool) -> Option<Vec<Vec<(f64, usize)>>> {
+    /// (unless `trusted`: the lists were just queried at these positions). Every point has at
+    /// least `NEIGHBOURS` other candidates since the cloud has more than `NEIGHBOURS` points.
+    fn pick(&self, points: &[Vec3], trusted: bool) -> Option<Vec<Neighbours>> {
         let moved = points
             .par_iter()
             .zip(&self.built_at)
             .with_min_len(1024)
-            .map(|(p, q)| crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]]))
+            .map(|(p, q)| distance(p, q))
             .reduce(|| 0.0, f64::max);
         self.lists
             .par_iter()
@@ -124,26 +125,27 @@ impl Candidates {
             .with_min_len(256)
             .enumerate()
             .map(|(i, (list, &reach))| {
-                let p = &points[i];
-                let mut near: Vec<(f64, usize)> = list
-                    .iter()
-                    .map(|&j| j as usize)
-                    .filter(|&j| j != i)
-                    .map(|j| {
-                        let q = &points[j];
-                        (
-                            crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]]),
-                            j,
-                        )
-                    })
-                    .collect();
+                let mut near = [(f64::INFINITY, usize::MAX); CANDIDATES];
+                for (slot, &j) in near
+                    .iter_mut()
+                    .zip(list.iter().filter(|&&j| j as usize != i))
+                {
+                    *slot = (distance(&points[i], &points[j as usize]), j as usize);
+                }
                 near.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-                near.truncate(NEIGHBOURS);
-                let last = near.last().map_or(0.0, |n| n.0);
-                (trusted || last < reach - 2.0 * moved).then_some(near)
+                let mut out = [(0.0, 0); NEIGHBOURS];
+                out.copy_from_slice(&near[..NEIGHBOURS]);
+                (trusted || out[NEIGHBOURS - 1].0 < reach - 2.0 * moved).then_some(out)
             })
             .collect()
     }
+}
+
+/// The `NEIGHBOURS` nearest other points of a point: (distance, index), nearest first.
+type Neighbours = [(f64, usize); NEIGHBOURS];
+
+fn distance(p: &Vec3, q: &Vec3) -> f64 {
+    crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]])
 }
 
 /// Move `points` tangentially to even out their spacing (Jacobi sweeps, deterministic): each sweep
@@ -163,7 +165,7 @@ pub fn relax<S: Send>(
     let mut candidates = Candidates::new(points);
     for _ in 0..sweeps {
         let near = candidates.nearest(points);
-        let count: usize = near.iter().map(Vec::len).sum();
+        let count = near.len() * NEIGHBOURS;
         let h = near.iter().flatten().map(|&(d, _)| d).sum::<f64>() / count.max(1) as f64;
         let moved: Vec<Vec3> = points
             .par_iter()
