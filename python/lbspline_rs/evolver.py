@@ -108,10 +108,12 @@ class Evolver:
         ``d_min`` the cloud is thinned so that no two kept points are closer than ``1.1 d_min``; a
         point farther than ``d_max`` from its nearest core neighbour gets a new point at the
         parameter midpoint. After either, points are spread evenly along the surface (tangential
-        repulsion projected onto the patches, the point centroid kept) and the patches are rebuilt
-        (``stats["repatches"]``). Measured on the shrinking sphere (N = 4890, dt = 1e-3, SSP-RK3): the
-        run reaches t = 0.24 with 292 points left and a radius error of -2.1e-5 at t = 0.2, whereas
-        removing one point of each close pair (the literal rule) tore the cloud at t = 0.137.
+        repulsion projected onto the patches, the point centroid kept; after a removal the spread
+        cloud keeps the ``1.1 d_min`` margin, so that the next event waits until the surface has
+        shrunk by it) and the patches are rebuilt (``stats["repatches"]``). Measured on the
+        shrinking sphere (N = 4890, dt = 1e-3, SSP-RK3): the run reaches t = 0.24 with 287 points
+        left (14 events) and a radius error of -2.8e-5 at t = 0.2, whereas removing one point of each
+        close pair (the literal rule) tore the cloud at t = 0.137.
         ``None`` disables it.
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
