@@ -235,6 +235,9 @@ def _run_ours(points: np.ndarray, dt_: float, until: float, integrator: str, sto
             "substeps": stats.get("substeps"), "repatches": stats.get("repatches"), "error": err}
 
 
+#: The timing fields of a run (and of its repeat, ``row["again"]``).
+_TIMES = ("ms_per_step", "ms_median", "ms_first", "seconds_total")
+
 #: Steps at the start of a run whose median is the cost at the initial N (density control lowers
 #: our N as the sphere shrinks; libigl keeps every vertex).
 FIRST_STEPS = 10
@@ -286,16 +289,26 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
     sphere = lb.shapes.sphere(n).points
     have_igl = peers._load("libigl") is not None
     for dt_ in dts:
+        ours = []
         for integ in _our_integrators():
             r = _run_ours(sphere, dt_, until, integ)
             rows.append(_radius_row("lbspline_rs Evolver", integ, dt_, n, r["points"], r["time"], r["steps"],
-                                    r["substeps"], {k: r[k] for k in ("ms_per_step", "ms_median", "ms_first", "seconds_total")},
-                                    r["error"]))
+                                    r["substeps"], {k: r[k] for k in _TIMES}, r["error"]))
             rows[-1]["repatches"] = r["repatches"]
+            ours.append(rows[-1])
             print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
                   f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})", flush=True)
         if have_igl:
-            rows.append(_libigl_mcf_row(sphere, dt_, until))
+            igl = _libigl_mcf_row(sphere, dt_, until)
+            rows.append(igl)
+            # The machine's speed drifts: every run again in the other order, ours after libigl's.
+            # The ratios take our slower and libigl's faster run (the report's `_slow` / `_fast`).
+            for row in ours:
+                r = _run_ours(sphere, dt_, until, row["scheme"])
+                row["again"] = {k: r[k] for k in _TIMES}
+                print(f"  mcf ours {row['scheme']} dt={dt_:g} again: {r['ms_per_step']:.1f} ms/step", flush=True)
+            again = _libigl_mcf_row(sphere, dt_, until)
+            igl["again"] = {k: again[k] for k in _TIMES}
     for dt_ in igl_dts if have_igl else ():
         rows.append(_libigl_mcf_row(sphere, dt_, until))
     return rows
@@ -453,31 +466,47 @@ def report(res: dict) -> tuple[str, str]:
                 "median and the median of the first "
                 f"{FIRST_STEPS} steps (at the initial N: our density control lowers N as the sphere shrinks, "
                 "libigl keeps every vertex) beside it. Ratio = libigl ms / ours ms at the same Δt, on the means "
-                "(≥ 20 is the issue's target), and on the first steps in brackets.", ""]
-        # Rows written before the mean was recorded carry only the median as ms_per_step.
+                "(≥ 20 is the issue's target), and on the first steps in brackets. At the main Δt every run is "
+                "repeated in the other order (ours after libigl's, 'a / b'): the ratio takes our slower and "
+                "libigl's faster run.", ""]
+        # Rows written before the mean was recorded carry only the median as ms_per_step. A row with a
+        # repeat ("again") counts its slower run for ours and its faster run for libigl.
         median = lambda r: r.get("ms_median", r["ms_per_step"])  # noqa: E731
         first = lambda r: r.get("ms_first", median(r))  # noqa: E731
+
+        def pick(r: dict, key) -> float:
+            runs = [key(r)] + ([key({**r, **r["again"]})] if "again" in r else [])
+            return min(runs) if r["tool"].startswith("libigl") else max(runs)
+
+        mean = lambda r: pick(r, lambda x: x["ms_per_step"])  # noqa: E731
+        first_c = lambda r: pick(r, first)  # noqa: E731
+
+        def shown(r: dict, key) -> str:
+            """The run's figure, and its repeat's after a slash."""
+            runs = [r] + ([{**r, **r["again"]}] if "again" in r else [])
+            return " / ".join(f"{key(x):.1f}" for x in runs)
+
         body = []
         for r in mc:
             igl = next((x for x in mc if x["tool"].startswith("libigl") and x["dt"] == r["dt"]), None)
             ratio = ("–" if igl is None or r is igl else
-                     f"{igl['ms_per_step'] / r['ms_per_step']:.2g} ({first(igl) / first(r):.2g})")
+                     f"{mean(igl) / mean(r):.2g} ({first_c(igl) / first_c(r):.2g})")
             body.append([r["tool"], r["scheme"], f"{r['dt']:g}", f"{r['t']:.3f}", str(r["substeps"]),
                          str(r.get("n_end", "")), f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}",
-                         f"{r['spread']:.1e}", f"{r['ms_per_step']:.1f}", f"{median(r):.1f}", f"{first(r):.1f}",
-                         ratio, r["error"] or ""])
+                         f"{r['spread']:.1e}", shown(r, lambda x: x["ms_per_step"]), shown(r, median),
+                         shown(r, first), ratio, r["error"] or ""])
             if igl is not None and r is not igl:
-                met = igl["ms_per_step"] / r["ms_per_step"] >= 20 and r["rel_err_exact"] <= igl["rel_err_exact"]
+                met = mean(igl) / mean(r) >= 20 and r["rel_err_exact"] <= igl["rel_err_exact"]
                 hl.append([f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: mean ms/step (first steps), radius error",
-                           f"{r['ms_per_step']:.1f} ({first(r):.1f}) ms, {r['rel_err_exact']:.1e}",
-                           f"{igl['ms_per_step']:.1f} ({first(igl):.1f}) ms, {igl['rel_err_exact']:.1e}",
-                           f"speed-up {igl['ms_per_step'] / r['ms_per_step']:.2g}× ({first(igl) / first(r):.2g}×)",
+                           f"{mean(r):.1f} ({first_c(r):.1f}) ms, {r['rel_err_exact']:.1e}",
+                           f"{mean(igl):.1f} ({first_c(igl):.1f}) ms, {igl['rel_err_exact']:.1e}",
+                           f"speed-up {mean(igl) / mean(r):.2g}× ({first_c(igl) / first_c(r):.2g}×)",
                            "yes" if met else "no"])
         out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "N at end", "rel. err vs exact",
                     "rel. err vs ODE", "spread", "ms/step (mean)", "median", "first steps", "libigl/ours time",
                     "stopped"], body), ""]
         # Time to solution: each of our runs against the fastest libigl run that is at least as accurate.
-        total = lambda r: r.get("seconds_total", r["ms_per_step"] * r["steps"] / 1e3)  # noqa: E731
+        total = lambda r: pick(r, lambda x: x.get("seconds_total", x["ms_per_step"] * x["steps"] / 1e3))  # noqa: E731
         igls = [r for r in mc if r["tool"].startswith("libigl")]
         eq = []
         for r in mc:

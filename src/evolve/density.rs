@@ -21,8 +21,8 @@ use crate::linalg::{weighted_transpose_apply, NormalEquations};
 use crate::patch::patching::Tree;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
-/// bound that spaces density events out (thinning to the initial spacing instead left a cloud too
-/// coarse for its patches before the sphere's t = 0.24, see BENCHMARKS.md).
+/// bound that spaces density events out (thinning to the midpoint of `d_min` and the initial
+/// spacing left the shrinking sphere too coarse for its patches, torn at t = 0.235; BENCHMARKS.md).
 const THINNING: f64 = 1.1;
 
 /// Mean distance of each point to its nearest other point.
@@ -583,6 +583,8 @@ mod tests {
         assert!(worst < 1e-5, "radius error {worst}");
         assert!(spread < 1e-5, "spread {spread}");
         let near = nearest(&ev.points);
+        let margin = THINNING * 0.7 * ev.spacing;
+        assert!(near.iter().all(|&(d, _)| d >= 0.999 * margin));
         // The per-patch search finds every point's nearest neighbour in the cloud.
         let local = nearest_in_patches(&ev);
         for (i, (a, b)) in near.iter().zip(&local).enumerate() {
