@@ -22,7 +22,9 @@ Items (``--items``, any subset, in this order):
 ``mcf``
     Mean curvature flow of the unit sphere, N = 4890, Δt = 10⁻³ and 10⁻², to t = 0.2: ours
     (``lb.Evolver``, Euler and SSP-RK3, and a semi-implicit integrator if the Evolver accepts one) and
-    libigl's implicit cotangent MCF (matrices rebuilt every step). Mean radius error against
+    libigl's implicit cotangent MCF (matrices rebuilt every step), each run twice in alternate order;
+    then libigl at ``--mcf-libigl-dt`` (default 1.5e-4, where its error reaches ours) between two of our
+    Euler runs at the same step. Mean radius error against
     ``sqrt(1 - 4t)`` and against each scheme's own time-discrete radius ODE, spread, ms per step; and the
     extinction time of the ellipsoid (2, 1, 1.5) by both, extrapolated from the hull area
     (``T ≈ t + A / (16π)`` once the area is below ``--extinction-area`` of its start, default 0.5).
@@ -302,7 +304,7 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
             igl = _libigl_mcf_row(sphere, dt_, until)
             rows.append(igl)
             # The machine's speed drifts: every run again in the other order, ours after libigl's.
-            # The ratios take our slower and libigl's faster run (the report's `_slow` / `_fast`).
+            # The ratios take our slower and libigl's faster run (the report's `pick`).
             for row in ours:
                 r = _run_ours(sphere, dt_, until, row["scheme"])
                 row["again"] = {k: r[k] for k in _TIMES}
@@ -310,7 +312,18 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
             again = _libigl_mcf_row(sphere, dt_, until)
             igl["again"] = {k: again[k] for k in _TIMES}
     for dt_ in igl_dts if have_igl else ():
+        # libigl at a step small enough to match our error, with our Euler at the same step around
+        # it: there one explicit stage per step is stable, so this is the per-step cost without
+        # substeps (the run after libigl's is the row's repeat).
+        first = _run_ours(sphere, dt_, until, "euler")
         rows.append(_libigl_mcf_row(sphere, dt_, until))
+        again = _run_ours(sphere, dt_, until, "euler")
+        row = _radius_row("lbspline_rs Evolver", "euler", dt_, n, first["points"], first["time"], first["steps"],
+                          first["substeps"], {k: first[k] for k in _TIMES}, first["error"])
+        row.update(repatches=first["repatches"], again={k: again[k] for k in _TIMES})
+        rows.insert(len(rows) - 1, row)
+        print(f"  mcf ours euler dt={dt_:g}: {row['rel_err_exact']:.2e}, {first['ms_per_step']:.1f} / "
+              f"{again['ms_per_step']:.1f} ms/step", flush=True)
     return rows
 
 
@@ -565,7 +578,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mcf-dt", type=float, nargs="+", default=[1e-3, 1e-2])
     ap.add_argument("--mcf-until", type=float, default=0.2)
     ap.add_argument("--mcf-libigl-dt", type=float, nargs="*", default=[1.5e-4],
-                    help="extra libigl-only time steps for the time-to-solution comparison at equal error")
+                    help="extra libigl time steps for the time-to-solution comparison at equal error (ours runs "
+                         "Euler at each as well)")
     ap.add_argument("--extinction-area", type=float, default=0.5)
     ap.add_argument("--quick", action="store_true", help="N ≤ 1806, sizes 4890 and 20000, MCF to t = 0.02")
     ap.add_argument("--out", type=Path, default=HERE / "results_peers.md")
