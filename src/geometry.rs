@@ -29,6 +29,11 @@ pub fn norm(a: &Vec3) -> f64 {
     dot(a, a).sqrt()
 }
 
+#[inline]
+pub fn distance(a: &Vec3, b: &Vec3) -> f64 {
+    norm(&[a[0] - b[0], a[1] - b[1], a[2] - b[2]])
+}
+
 /// Geometry at one surface point. `d1`, `d2` are unit principal directions of `k1 >= k2`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointGeometry {

@@ -272,11 +272,12 @@ fn drop_close(
 /// domain, where the tangential distance to the true foot point is ~1e-11 of the patch size.
 pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
     let surface = &p.surface;
-    let ((a, b), (c, d)) = (surface.tu.domain(), surface.tv.domain());
-    let inside = |q: [f64; 2]| (a..=b).contains(&q[0]) && (c..=d).contains(&q[1]);
-    // Iterates are clamped to the unit square, which the patches' domain is.
+    let (u_domain, v_domain) = (surface.tu.domain(), surface.tv.domain());
+    let inside = |q: [f64; 2]| {
+        (u_domain.0..=u_domain.1).contains(&q[0]) && (v_domain.0..=v_domain.1).contains(&q[1])
+    };
     let mut uv = uv;
-    if surface.dim != 3 || !inside(uv) || !inside([0.0, 0.0]) || !inside([1.0, 1.0]) {
+    if surface.dim != 3 || !inside(uv) {
         return (*x, uv);
     }
     for _ in 0..4 {
@@ -289,8 +290,8 @@ pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f6
             break;
         }
         let next = [
-            ((c * ru - b * rv) / det + uv[0]).clamp(0.0, 1.0),
-            ((a * rv - b * ru) / det + uv[1]).clamp(0.0, 1.0),
+            ((c * ru - b * rv) / det + uv[0]).clamp(u_domain.0, u_domain.1),
+            ((a * rv - b * ru) / det + uv[1]).clamp(v_domain.0, v_domain.1),
         ];
         if (next[0] - uv[0]).abs().max((next[1] - uv[1]).abs()) < 1e-10 {
             return (s, uv);

@@ -22,7 +22,7 @@ use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
-use crate::geometry::{dot, Vec3};
+use crate::geometry::{distance, dot, Vec3};
 use crate::patch::patching::Tree;
 
 /// Sweeps of tangential repulsion after a density event.
@@ -143,10 +143,6 @@ impl Candidates {
 
 /// The `NEIGHBOURS` nearest other points of a point: (distance, index), nearest first.
 type Neighbours = [(f64, usize); NEIGHBOURS];
-
-fn distance(p: &Vec3, q: &Vec3) -> f64 {
-    crate::geometry::norm(&[p[0] - q[0], p[1] - q[1], p[2] - q[2]])
-}
 
 /// Move `points` tangentially to even out their spacing (Jacobi sweeps, deterministic): each sweep
 /// pushes every point away from its nearest neighbours within the tangent plane of `normals[i]`,

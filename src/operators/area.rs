@@ -14,7 +14,7 @@ use rayon::prelude::*;
 
 use super::weights::{BasisJet, FieldFit};
 use crate::evolve::state::EvolvingPatch;
-use crate::geometry::{cross, norm, Vec3};
+use crate::geometry::{cross, distance, norm, Vec3};
 
 /// 6-point Gauss–Legendre rule on `[-1, 1]`.
 const GL_X: [f64; 6] = [
@@ -47,10 +47,6 @@ fn bump2(r2: f64) -> f64 {
 #[inline]
 fn dist2(a: &Vec3, b: &Vec3) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
-}
-
-fn dist(a: &Vec3, b: &Vec3) -> f64 {
-    dist2(a, b).sqrt()
 }
 
 /// `S, S_u, S_v` of a dim-3 patch from a basis jet of order >= 1.
@@ -98,12 +94,12 @@ fn support(p: &EvolvingPatch) -> Support {
     for s in 0..=m {
         let t = s as f64 / m as f64;
         for (u, v) in [(t, 0.0), (t, 1.0), (0.0, t), (1.0, t)] {
-            inscribed = inscribed.min(dist(&at(u, v), &c));
+            inscribed = inscribed.min(distance(&at(u, v), &c));
         }
     }
     let core = p.uv[..p.n_core]
         .iter()
-        .map(|q| dist(&at(q[0], q[1]), &c))
+        .map(|q| distance(&at(q[0], q[1]), &c))
         .fold(0.0, f64::max);
     let radius = (3.0 * core).clamp(0.5 * inscribed, 0.95 * inscribed);
     // Parameters within radius / sigma_min(J) of the centre map into the ball to first order
@@ -155,7 +151,7 @@ pub fn area_weights(
                 .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
                 .into_iter()
                 .map(|nb| nb.item as usize)
-                .filter(|&l| dist(&supports[l].centre, &ck) < rk + supports[l].radius)
+                .filter(|&l| distance(&supports[l].centre, &ck) < rk + supports[l].radius)
                 .map(|l| {
                     (
                         supports[l].centre,
