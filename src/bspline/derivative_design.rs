@@ -201,13 +201,14 @@ mod lanes {
 
     /// The AVX2 + FMA build of [`rows`] with intrinsics: the same fused multiply-adds in the
     /// same order (so the same bits), with the accumulations of a row interleaved (their latency
-    /// bounds a contraction of `p + 1` terms) and kept in registers for degrees 3 and 4.
+    /// bounds a contraction of `p + 1` terms) and kept in registers for degrees 2, 3 and 4.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2,fma")]
     pub(super) unsafe fn rows_x(d: &DerivativeDesign, net: &[[f64; 4]], out: &mut [f64]) {
         match (d.p, d.q) {
             (4, 4) => rows_fixed::<5>(d, net, out),
             (3, 3) => rows_fixed::<4>(d, net, out),
+            (2, 2) => rows_fixed::<3>(d, net, out),
             _ => rows_fixed_any(d, net, out),
         }
     }
@@ -332,8 +333,14 @@ mod tests {
         if !crate::linalg::has_avx2_fma() {
             return;
         }
-        // Mixed degrees, and the two builds specialised at compile time.
-        for (nu, p, nv, q) in [(5, 4, 6, 3), (5, 4, 5, 4), (6, 3, 4, 3), (3, 2, 3, 2)] {
+        // Mixed degrees, and the three builds specialised at compile time.
+        for (nu, p, nv, q) in [
+            (5, 4, 6, 3),
+            (5, 4, 5, 4),
+            (6, 3, 4, 3),
+            (3, 2, 3, 2),
+            (4, 2, 5, 2),
+        ] {
             let tu = KnotVector::open_uniform(nu, p, 0.0, 1.0).unwrap();
             let tv = KnotVector::open_uniform(nv, q, 0.0, 1.0).unwrap();
             let uv: Vec<[f64; 2]> = (0..13)

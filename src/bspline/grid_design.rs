@@ -275,6 +275,9 @@ mod intrinsics {
         if square(4) {
             return grid_square::<4>(g, net, out);
         }
+        if square(3) {
+            return grid_square::<3>(g, net, out);
+        }
         let len = g.n_u * nv * 3;
         let mut on_stack = [_mm256_setzero_pd(); STACK_TERMS];
         let mut on_heap = Vec::new();
@@ -406,6 +409,12 @@ mod tests {
                 knots(4, 3),
                 greville_abscissae(&knots(4, 3)),
                 greville_abscissae(&knots(4, 3)),
+            ),
+            (
+                knots(3, 2),
+                knots(3, 2),
+                greville_abscissae(&knots(3, 2)),
+                greville_abscissae(&knots(3, 2)),
             ),
         ];
         for (tu, tv, us, vs) in cases {

@@ -168,6 +168,7 @@ mod intrinsics {
         match (bu.len() / rows, bv.len() / rows) {
             (5, 5) => tensor_apply_rows(bu, bv, rows, (5, 5), c, r),
             (4, 4) => tensor_apply_rows(bu, bv, rows, (4, 4), c, r),
+            (3, 3) => tensor_apply_rows(bu, bv, rows, (3, 3), c, r),
             w => tensor_apply_rows(bu, bv, rows, w, c, r),
         }
     }
@@ -244,6 +245,7 @@ mod intrinsics {
         match (bu.len() / rows, bv.len() / rows) {
             (5, 5) => transpose_w::<5, 5>(bu, bv, rows, w, r, out),
             (4, 4) => transpose_w::<4, 4>(bu, bv, rows, w, r, out),
+            (3, 3) => transpose_w::<3, 3>(bu, bv, rows, w, r, out),
             _ => super::avx2::tensor_transpose_apply(bu, bv, rows, w, r, out),
         }
     }
@@ -506,9 +508,15 @@ mod tests {
         if !crate::linalg::has_avx2_fma() {
             return;
         }
-        // The builds specialised for biquartic and bicubic factors, a general one, and every
-        // grouping of row blocks in the dense product (28 rows: 4 + 3 blocks).
-        for (rows, wu, wv, cols) in [(12, 5, 5, 7), (28, 5, 5, 25), (8, 4, 4, 16), (20, 3, 4, 9)] {
+        // The builds specialised for biquartic, bicubic and biquadratic factors, a general one,
+        // and every grouping of row blocks in the dense product (28 rows: 4 + 3 blocks).
+        for (rows, wu, wv, cols) in [
+            (12, 5, 5, 7),
+            (28, 5, 5, 25),
+            (8, 4, 4, 16),
+            (16, 3, 3, 9),
+            (20, 3, 4, 9),
+        ] {
             let f = |i: usize| ((i * 7919) % 1013) as f64 / 317.0 - 1.3;
             let bu: Vec<f64> = (0..wu * rows).map(f).collect();
             let bv: Vec<f64> = (0..wv * rows).map(|i| f(i + 5)).collect();
