@@ -22,9 +22,10 @@ Items (``--items``, any subset, in this order):
 ``mcf``
     Mean curvature flow of the unit sphere, N = 4890, Δt = 10⁻³ and 10⁻², to t = 0.2: ours
     (``lb.Evolver``, Euler and SSP-RK3, and a semi-implicit integrator if the Evolver accepts one) and
-    libigl's implicit cotangent MCF (matrices rebuilt every step), each run twice in alternate order;
-    then libigl at ``--mcf-libigl-dt`` (default 1.5e-4, where its error reaches ours) between two of our
-    Euler runs at the same step. Mean radius error against
+    libigl's implicit cotangent MCF (matrices rebuilt every step; solved by a sparse LU, the issue's
+    reference, and by conjugate gradients warm-started from the positions), each run twice in alternate
+    order; then libigl at ``--mcf-libigl-dt`` (default 1.5e-4, where its error reaches ours) between two of
+    our Euler runs at the same step. Mean radius error against
     ``sqrt(1 - 4t)`` and against each scheme's own time-discrete radius ODE, spread, ms per step; and the
     extinction time of the ellipsoid (2, 1, 1.5) by both, extrapolated from the hull area
     (``T ≈ t + A / (16π)`` once the area is below ``--extinction-area`` of its start, default 0.5).
@@ -276,11 +277,18 @@ def _hull_area(points: np.ndarray) -> float:
     return float(ConvexHull(points).area)
 
 
-def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float) -> dict:
-    run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until)
-    row = _radius_row("libigl implicit cotan MCF", "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
+#: libigl's MCF rows by solver: the issue's reference (a sparse LU every step, as in the libigl Python
+#: tutorial's ``spsolve``) and warm-started conjugate gradients (the same matrices; a careful user's
+#: faster choice for this symmetric positive definite system).
+IGL_MCF = {"splu": "libigl implicit cotan MCF", "cg": "libigl implicit cotan MCF, CG"}
+
+
+def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float, solver: str = "splu") -> dict:
+    run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until, solver=solver)
+    row = _radius_row(IGL_MCF[solver], "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
                       len(run.step_seconds), None, _step_times(run.step_seconds), None)
-    print(f"  mcf libigl dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step", flush=True)
+    print(f"  mcf libigl ({solver}) dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step",
+          flush=True)
     return row
 
 
@@ -301,27 +309,28 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
             print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
                   f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})", flush=True)
         if have_igl:
-            igl = _libigl_mcf_row(sphere, dt_, until)
-            rows.append(igl)
+            igls = [_libigl_mcf_row(sphere, dt_, until, solver) for solver in IGL_MCF]
+            rows += igls
             # The machine's speed drifts: every run again in the other order, ours after libigl's.
             # The ratios take our slower and libigl's faster run (the report's `pick`).
             for row in ours:
                 r = _run_ours(sphere, dt_, until, row["scheme"])
                 row["again"] = {k: r[k] for k in _TIMES}
                 print(f"  mcf ours {row['scheme']} dt={dt_:g} again: {r['ms_per_step']:.1f} ms/step", flush=True)
-            again = _libigl_mcf_row(sphere, dt_, until)
-            igl["again"] = {k: again[k] for k in _TIMES}
+            for igl, solver in zip(igls, IGL_MCF):
+                again = _libigl_mcf_row(sphere, dt_, until, solver)
+                igl["again"] = {k: again[k] for k in _TIMES}
     for dt_ in igl_dts if have_igl else ():
         # libigl at a step small enough to match our error, with our Euler at the same step around
         # it: there one explicit stage per step is stable, so this is the per-step cost without
         # substeps (the run after libigl's is the row's repeat).
         first = _run_ours(sphere, dt_, until, "euler")
-        rows.append(_libigl_mcf_row(sphere, dt_, until))
+        igls = [_libigl_mcf_row(sphere, dt_, until, solver) for solver in IGL_MCF]
         again = _run_ours(sphere, dt_, until, "euler")
         row = _radius_row("lbspline_rs Evolver", "euler", dt_, n, first["points"], first["time"], first["steps"],
                           first["substeps"], {k: first[k] for k in _TIMES}, first["error"])
         row.update(repatches=first["repatches"], again={k: again[k] for k in _TIMES})
-        rows.insert(len(rows) - 1, row)
+        rows += [row, *igls]
         print(f"  mcf ours euler dt={dt_:g}: {row['rel_err_exact']:.2e}, {first['ms_per_step']:.1f} / "
               f"{again['ms_per_step']:.1f} ms/step", flush=True)
     return rows
@@ -479,7 +488,11 @@ def report(res: dict) -> tuple[str, str]:
                 "median and the median of the first "
                 f"{FIRST_STEPS} steps (at the initial N: our density control lowers N as the sphere shrinks, "
                 "libigl keeps every vertex) beside it. Ratio = libigl ms / ours ms at the same Δt, on the means "
-                "(≥ 20 is the issue's target), and on the first steps in brackets. At the main Δt every run is "
+                "(≥ 20 against the LU solve is the issue's target), and on the first steps in brackets. libigl "
+                "runs twice per Δt: a sparse LU (`splu`) every step, the reference of the issue and of libigl's "
+                f"Python tutorial, and conjugate gradients warm-started from the positions (relative residual "
+                f"{peers.CG_RTOL:g}; the same matrices and radii, a faster choice for this symmetric positive "
+                "definite system). At the main Δt every run is "
                 "repeated in the other order (ours after libigl's, 'a / b'): the ratio takes our slower and "
                 "libigl's faster run.", ""]
         # Rows written before the mean was recorded carry only the median as ms_per_step. A row with a
@@ -499,25 +512,32 @@ def report(res: dict) -> tuple[str, str]:
             runs = [r] + ([{**r, **r["again"]}] if "again" in r else [])
             return " / ".join(f"{key(x):.1f}" for x in runs)
 
+        def peer(r: dict, solver: str) -> dict | None:
+            return next((x for x in mc if x["tool"] == IGL_MCF[solver] and x["dt"] == r["dt"]), None)
+
         body = []
         for r in mc:
-            igl = next((x for x in mc if x["tool"].startswith("libigl") and x["dt"] == r["dt"]), None)
-            ratio = ("–" if igl is None or r is igl else
+            igl, cg = peer(r, "splu"), peer(r, "cg")
+            mine = not r["tool"].startswith("libigl")
+            ratio = ("–" if igl is None or not mine else
                      f"{mean(igl) / mean(r):.2g} ({first_c(igl) / first_c(r):.2g})")
+            ratio_cg = "–" if cg is None or not mine else f"{mean(cg) / mean(r):.2g} ({first_c(cg) / first_c(r):.2g})"
             body.append([r["tool"], r["scheme"], f"{r['dt']:g}", f"{r['t']:.3f}", str(r["substeps"]),
                          str(r.get("n_end", "")), f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}",
                          f"{r['spread']:.1e}", shown(r, lambda x: x["ms_per_step"]), shown(r, median),
-                         shown(r, first), ratio, r["error"] or ""])
-            if igl is not None and r is not igl:
+                         shown(r, first), ratio, ratio_cg, r["error"] or ""])
+            if igl is not None and mine:
                 met = mean(igl) / mean(r) >= 20 and r["rel_err_exact"] <= igl["rel_err_exact"]
+                versus_cg = "" if cg is None else f"; against CG {mean(cg) / mean(r):.2g}× ({first_c(cg) / first_c(r):.2g}×)"
                 hl.append([f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: mean ms/step (first steps), radius error",
                            f"{mean(r):.1f} ({first_c(r):.1f}) ms, {r['rel_err_exact']:.1e}",
-                           f"{mean(igl):.1f} ({first_c(igl):.1f}) ms, {igl['rel_err_exact']:.1e}",
-                           f"speed-up {mean(igl) / mean(r):.2g}× ({first_c(igl) / first_c(r):.2g}×)",
+                           f"{mean(igl):.1f} ({first_c(igl):.1f}) ms, {igl['rel_err_exact']:.1e}"
+                           + ("" if cg is None else f"; CG {mean(cg):.1f} ({first_c(cg):.1f}) ms"),
+                           f"speed-up {mean(igl) / mean(r):.2g}× ({first_c(igl) / first_c(r):.2g}×){versus_cg}",
                            "yes" if met else "no"])
         out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "N at end", "rel. err vs exact",
-                    "rel. err vs ODE", "spread", "ms/step (mean)", "median", "first steps", "libigl/ours time",
-                    "stopped"], body), ""]
+                    "rel. err vs ODE", "spread", "ms/step (mean)", "median", "first steps", "libigl LU / ours time",
+                    "libigl CG / ours time", "stopped"], body), ""]
         # Time to solution: each of our runs against the fastest libigl run that is at least as accurate.
         total = lambda r: pick(r, lambda x: x.get("seconds_total", x["ms_per_step"] * x["steps"] / 1e3))  # noqa: E731
         igls = [r for r in mc if r["tool"].startswith("libigl")]

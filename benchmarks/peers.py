@@ -244,7 +244,14 @@ class MCFResult:
     step_seconds: F64 = field(repr=False)
 
 
-def libigl_implicit_mcf(points: F64, faces: I64, dt: float, until: float) -> MCFResult:
+#: Solvers of the implicit MCF system: SuperLU (scipy's ``splu``/``spsolve``, the Python tutorials'
+#: choice) and conjugate gradients on the symmetric positive definite ``M - Δt L``, warm-started from
+#: the current positions (relative residual ``CG_RTOL``).
+MCF_SOLVERS = ("splu", "cg")
+CG_RTOL = 1e-10
+
+
+def libigl_implicit_mcf(points: F64, faces: I64, dt: float, until: float, solver: str = "splu") -> MCFResult:
     """Linearly implicit MCF ``(M - Δt L) x⁺ = M x`` with L, M rebuilt every step (libigl + scipy).
 
     Parameters
@@ -257,6 +264,9 @@ def libigl_implicit_mcf(points: F64, faces: I64, dt: float, until: float) -> MCF
         Time step.
     until : float
         End time; the number of steps is ``round(until / dt)``.
+    solver : {"splu", "cg"}
+        A sparse LU factorisation every step, or conjugate gradients per coordinate warm-started from
+        the current positions (see ``MCF_SOLVERS``).
 
     Returns
     -------
@@ -264,7 +274,24 @@ def libigl_implicit_mcf(points: F64, faces: I64, dt: float, until: float) -> MCF
     """
     import time as _time
 
-    from scipy.sparse.linalg import splu
+    from scipy.sparse.linalg import cg, splu
+
+    if solver not in MCF_SOLVERS:
+        raise ValueError(f"solver: expected one of {MCF_SOLVERS}, got {solver!r}")
+
+    def solve(a, b: F64, x0: F64) -> F64:
+        if solver == "splu":
+            return splu(a.tocsc()).solve(b)
+        a = a.tocsr()
+        out = np.empty_like(b)
+        for d in range(b.shape[1]):
+            try:
+                out[:, d], info = cg(a, b[:, d], x0=x0[:, d], rtol=CG_RTOL)
+            except TypeError:  # scipy < 1.12 names it tol
+                out[:, d], info = cg(a, b[:, d], x0=x0[:, d], tol=CG_RTOL)
+            if info != 0:
+                raise RuntimeError(f"conjugate gradients did not converge (info {info}) at dt = {dt}")
+        return out
 
     igl = _load("libigl")
     f = np.ascontiguousarray(faces, dtype=np.int64)
@@ -275,7 +302,7 @@ def libigl_implicit_mcf(points: F64, faces: I64, dt: float, until: float) -> MCF
         start = _time.perf_counter()
         lap = igl.cotmatrix(v, f)  # type: ignore[attr-defined]
         mass = igl.massmatrix(v, f, igl.MassMatrixType.MASSMATRIX_TYPE_VORONOI)  # type: ignore[attr-defined]
-        v = np.ascontiguousarray(splu((mass - dt * lap).tocsc()).solve(mass @ v))
+        v = np.ascontiguousarray(solve(mass - dt * lap, mass @ v, v))
         seconds[s] = _time.perf_counter() - start
         states.append(v)
     return MCFResult(dt * np.arange(steps + 1), states, seconds)
