@@ -82,6 +82,11 @@ class Evolver:
         measured on spheres of 300 to 2500 points, their linearised curvature operator has no
         spurious growing mode (largest rate 2.000–2.003 against the physical 2), whereas
         ``sigma=0.35`` has growing modes at N = 1500 (``tests/test_evolver_spectrum.py``).
+        Lower degrees are cheaper per stage and less stiff, but not clean: with the same spectrum
+        at N = 1500, single-element biquadratic patches (``degree=2, n_ctrl=3``; Euler stable to
+        about 1.8 h² instead of 0.6 h², one stage per step on the sphere N = 4890 at ``dt=1e-3``)
+        have a growing mode of rate 8.7, and bicubic ones (``degree=3, n_ctrl=4``) one of 2.5; the
+        biquadratic sphere MCF run without density control tore at t = 0.113.
     sigma : float or None
         Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
         fits (unstable under curvature flows, kept for comparison).
