@@ -22,8 +22,9 @@
 use super::state::Evolver;
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
-use crate::linalg::{bicgstab, CsrMatrix};
+use crate::linalg::{bicgstab, CsrMatrix, SolveReport};
 use crate::operators::OperatorOptions;
+use rayon::prelude::*;
 
 /// Work of one implicit step.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -45,14 +46,11 @@ pub fn sphere_recursion(r: f64, dt: f64, scale: f64, order: u8) -> f64 {
 }
 
 fn laplacian(ev: &Evolver) -> LbResult<CsrMatrix> {
-    let o = OperatorOptions {
-        area_cells: 0,
-        ..OperatorOptions::default()
-    };
-    Ok(ev.surface_operators(&o)?.laplacian)
+    ev.laplacian(&OperatorOptions::default())
 }
 
-/// Solve `a y = b` per coordinate, starting from `b` (the solution moves by O(dt)).
+/// Solve `a y = b` per coordinate, starting from `b` (the solution moves by O(dt)); the three
+/// solves run in parallel, each exactly as it would alone.
 fn solve3(
     a: &CsrMatrix,
     b: &[Vec3],
@@ -60,15 +58,21 @@ fn solve3(
     time: f64,
     rep: &mut ImplicitReport,
 ) -> LbResult<Vec<Vec3>> {
+    let solved: Vec<(Vec<f64>, SolveReport)> = (0..3)
+        .into_par_iter()
+        .map(|d| {
+            let rhs: Vec<f64> = b.iter().map(|x| x[d]).collect();
+            let mut x = rhs.clone();
+            let r = bicgstab(a, &rhs, &mut x, tol, 2000).map_err(|e| {
+                LbError::Numerical(format!(
+                    "the implicit step's linear solve failed at t = {time:.6}: {e}"
+                ))
+            })?;
+            Ok((x, r))
+        })
+        .collect::<LbResult<_>>()?;
     let mut out = vec![[0.0; 3]; b.len()];
-    for d in 0..3 {
-        let rhs: Vec<f64> = b.iter().map(|x| x[d]).collect();
-        let mut x = rhs.clone();
-        let r = bicgstab(a, &rhs, &mut x, tol, 2000).map_err(|e| {
-            LbError::Numerical(format!(
-                "the implicit step's linear solve failed at t = {time:.6}: {e}"
-            ))
-        })?;
+    for (d, (x, r)) in solved.into_iter().enumerate() {
         rep.iterations += r.iterations;
         rep.max_relative_residual = rep.max_relative_residual.max(r.relative_residual);
         for (p, v) in out.iter_mut().zip(x) {

@@ -79,11 +79,16 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
     }
 }
 
+/// Rows of a patch's core points. `dense` is the patch's design (`p.design.dense()`), `shared` its
+/// own fit (needed for `Evaluation::Patch` only); with `gradient = false` the gradient rows are
+/// left empty (the implicit MCF step needs the Laplacian alone).
 fn patch_rows(
     points: &[Vec3],
     p: &EvolvingPatch,
-    shared: &FieldFit<'_>,
+    dense: &[f64],
+    shared: Option<&FieldFit<'_>>,
     o: &OperatorOptions,
+    gradient: bool,
 ) -> LbResult<Vec<PointRows>> {
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
     let nc = p.normal.n;
@@ -109,9 +114,13 @@ fn patch_rows(
     for i in 0..p.n_core {
         let me = p.members[i];
         let own;
-        let fit = match o.evaluation {
-            Evaluation::Patch => shared,
-            Evaluation::Point => {
+        let fit = match (o.evaluation, shared) {
+            (Evaluation::Patch, Some(shared)) => shared,
+            (Evaluation::Patch, None) => {
+                own = FieldFit::new(p, None, dense).ok_or_else(|| singular(me))?;
+                &own
+            }
+            (Evaluation::Point, _) => {
                 let mut w = vec![1.0; pts.len()];
                 crate::patch::gaussian(
                     &mut w,
@@ -120,7 +129,7 @@ fn patch_rows(
                     Weighting::Gaussian { sigma: o.sigma },
                     radius,
                 );
-                own = FieldFit::new(p, Some(w), shared.dense()).ok_or_else(|| singular(me))?;
+                own = FieldFit::new(p, Some(w), dense).ok_or_else(|| singular(me))?;
                 &own
             }
         };
@@ -133,6 +142,10 @@ fn patch_rows(
         };
         let mut lap = global(fit.row(&ell));
         zero_sum(&mut lap, me as usize);
+        if !gradient {
+            out.push((me, lap, Default::default()));
+            continue;
+        }
         let (a, b) = metric.gradient();
         let grad = [0, 1, 2].map(|d| {
             let mut ell = vec![0.0; nc];
@@ -152,6 +165,29 @@ pub fn from_patches(
     patches: &[EvolvingPatch],
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
+    build(points, patches, o, true)
+}
+
+/// The Laplace–Beltrami matrix alone (the rows of [`from_patches`], without the gradient and
+/// area weights).
+pub fn laplacian_from_patches(
+    points: &[Vec3],
+    patches: &[EvolvingPatch],
+    o: &OperatorOptions,
+) -> LbResult<CsrMatrix> {
+    let o = OperatorOptions {
+        area_cells: 0,
+        ..*o
+    };
+    Ok(build(points, patches, &o, false)?.laplacian)
+}
+
+fn build(
+    points: &[Vec3],
+    patches: &[EvolvingPatch],
+    o: &OperatorOptions,
+    gradient: bool,
+) -> LbResult<SurfaceOperators> {
     let n = points.len();
     if o.area_cells > 64 {
         return Err(LbError::invalid(
@@ -166,23 +202,30 @@ pub fn from_patches(
         ));
     }
     let designs: Vec<Vec<f64>> = patches.par_iter().map(|p| p.design.dense()).collect();
-    let fits: Vec<FieldFit<'_>> = patches
-        .par_iter()
-        .zip(designs.par_iter())
-        .map(|(p, dense)| {
-            FieldFit::new(p, None, dense).ok_or_else(|| {
-                LbError::Numerical(format!(
-                    "the patch fit around point {} is singular",
-                    p.members[0]
-                ))
+    // Each patch's own fit serves the rows of `Evaluation::Patch` and the area weights; the
+    // rows of `Evaluation::Point` refit per point.
+    let fits: Vec<FieldFit<'_>> = if o.evaluation == Evaluation::Patch || o.area_cells > 0 {
+        patches
+            .par_iter()
+            .zip(designs.par_iter())
+            .map(|(p, dense)| {
+                FieldFit::new(p, None, dense).ok_or_else(|| {
+                    LbError::Numerical(format!(
+                        "the patch fit around point {} is singular",
+                        p.members[0]
+                    ))
+                })
             })
-        })
-        .collect::<LbResult<_>>()?;
+            .collect::<LbResult<_>>()?
+    } else {
+        Vec::new()
+    };
     let per_patch: Vec<Vec<PointRows>> = patches
         .par_iter()
-        .zip(fits.par_iter())
+        .zip(designs.par_iter())
+        .enumerate()
         .with_min_len(4)
-        .map(|(p, f)| patch_rows(points, p, f, o))
+        .map(|(k, (p, dense))| patch_rows(points, p, dense, fits.get(k), o, gradient))
         .collect::<LbResult<_>>()?;
     let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     let mut grad: [Vec<Vec<(usize, f64)>>; 3] = Default::default();
@@ -305,15 +348,22 @@ pub fn for_cloud(
 impl Evolver {
     /// Operators of the current state, from the evolving patches and their current nets.
     pub fn surface_operators(&self, o: &OperatorOptions) -> LbResult<SurfaceOperators> {
-        std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            from_patches(&self.points, &self.patches, o)
-        }))
-        .unwrap_or_else(|_| {
-            Err(LbError::Numerical(
-                "internal error while building the surface operators".into(),
-            ))
-        })
+        guarded(|| from_patches(&self.points, &self.patches, o))
     }
+
+    /// The Laplace–Beltrami matrix of the current state ([`laplacian_from_patches`]).
+    pub fn laplacian(&self, o: &OperatorOptions) -> LbResult<CsrMatrix> {
+        guarded(|| laplacian_from_patches(&self.points, &self.patches, o))
+    }
+}
+
+/// `f()`, with a panic turned into a numerical error instead of crossing the FFI boundary.
+fn guarded<T>(f: impl FnOnce() -> LbResult<T>) -> LbResult<T> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
+        Err(LbError::Numerical(
+            "internal error while building the surface operators".into(),
+        ))
+    })
 }
 
 #[cfg(test)]

@@ -34,19 +34,7 @@ impl<'a> FieldFit<'a> {
         let (weights, mut g) = match weights {
             None => (patch.weights.clone(), patch.normal.a.clone()),
             Some(w) => {
-                // Upper triangle of B^T W B from the dense rows (the factor mirrors it).
-                let mut g = vec![0.0; nc * nc];
-                for (row, &wm) in dense.chunks_exact(nc).zip(&w) {
-                    for i in 0..nc {
-                        let wi = wm * row[i];
-                        if wi == 0.0 {
-                            continue;
-                        }
-                        for (gij, &bj) in g[i * nc + i..(i + 1) * nc].iter_mut().zip(&row[i..]) {
-                            *gij += wi * bj;
-                        }
-                    }
-                }
+                let g = normal_matrix(dense, &w, nc);
                 (w, g)
             }
         };
@@ -89,6 +77,122 @@ impl<'a> FieldFit<'a> {
             .zip(&self.weights)
             .map(|(b, &w)| w * b.iter().zip(&s).map(|(x, y)| x * y).sum::<f64>())
             .collect()
+    }
+}
+
+/// Upper triangle of `B^T W B` from the dense rows of `B` (the factor mirrors it), on AVX2 where
+/// the CPU has it: the same products and sums in the same order (no fused multiply-adds), so the
+/// same bits, four columns at a time.
+fn normal_matrix(dense: &[f64], w: &[f64], nc: usize) -> Vec<f64> {
+    let mut g = vec![0.0; nc * nc];
+    #[cfg(target_arch = "x86_64")]
+    {
+        if crate::linalg::has_avx2_fma() {
+            // SAFETY: the CPU supports AVX2 (checked just above).
+            unsafe { accumulate_avx2(&mut g, dense, w, nc) };
+            return g;
+        }
+    }
+    accumulate(&mut g, dense, w, nc);
+    g
+}
+
+/// Blocks of four columns of `G` summed together in registers by [`accumulate_avx2`].
+#[cfg(target_arch = "x86_64")]
+const BLOCKS: usize = 7;
+
+/// [`accumulate`] with each entry's sum over the members kept in a register (the generic loop
+/// reloads and stores the row of `G` for every member): the same products added in the same
+/// member order, hence the same bits. A row's last block ends at the last column (overlapping
+/// the one before it, whose sums it recomputes identically); rows shorter than a block are summed
+/// one entry at a time.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn accumulate_avx2(g: &mut [f64], dense: &[f64], w: &[f64], nc: usize) {
+    let rows = w.len().min(dense.len() / nc);
+    assert!(g.len() >= nc * nc && dense.len() >= rows * nc);
+    let at = dense.as_ptr();
+    let mut starts = Vec::with_capacity(nc / 4 + 1);
+    for i in 0..nc {
+        if nc - i < 4 {
+            for j in i..nc {
+                let mut sum = 0.0;
+                for (m, &wm) in w.iter().enumerate().take(rows) {
+                    let wi = wm * dense[m * nc + i];
+                    if wi != 0.0 {
+                        sum += wi * dense[m * nc + j];
+                    }
+                }
+                g[i * nc + j] = sum;
+            }
+            continue;
+        }
+        starts.clear();
+        starts.extend((i..nc - 4).step_by(4));
+        starts.push(nc - 4);
+        for chunk in starts.chunks(BLOCKS) {
+            let out = g.as_mut_ptr().add(i * nc);
+            match chunk.len() {
+                1 => row_blocks::<1>(at, w, rows, nc, i, chunk, out),
+                2 => row_blocks::<2>(at, w, rows, nc, i, chunk, out),
+                3 => row_blocks::<3>(at, w, rows, nc, i, chunk, out),
+                4 => row_blocks::<4>(at, w, rows, nc, i, chunk, out),
+                5 => row_blocks::<5>(at, w, rows, nc, i, chunk, out),
+                6 => row_blocks::<6>(at, w, rows, nc, i, chunk, out),
+                _ => row_blocks::<BLOCKS>(at, w, rows, nc, i, chunk, out),
+            }
+        }
+    }
+}
+
+/// `B` blocks of four entries of row `i` of `G`, from the columns `starts`, summed over the
+/// members in registers (a fixed count, so that the accumulators are not spilled). Safety: `at`
+/// holds `rows` rows of `nc` values, `out` row `i` of `G`, and every start is at most `nc - 4`.
+#[cfg(target_arch = "x86_64")]
+#[inline]
+#[target_feature(enable = "avx2")]
+unsafe fn row_blocks<const B: usize>(
+    at: *const f64,
+    w: &[f64],
+    rows: usize,
+    nc: usize,
+    i: usize,
+    starts: &[usize],
+    out: *mut f64,
+) {
+    use std::arch::x86_64::*;
+    let starts: &[usize; B] = starts.try_into().unwrap();
+    let mut acc = [_mm256_setzero_pd(); B];
+    for (m, &wm) in w.iter().enumerate().take(rows) {
+        let row = at.add(m * nc);
+        let wi = wm * *row.add(i);
+        if wi == 0.0 {
+            continue;
+        }
+        let wv = _mm256_set1_pd(wi);
+        for b in 0..B {
+            acc[b] = _mm256_add_pd(
+                acc[b],
+                _mm256_mul_pd(wv, _mm256_loadu_pd(row.add(starts[b]))),
+            );
+        }
+    }
+    for b in 0..B {
+        _mm256_storeu_pd(out.add(starts[b]), acc[b]);
+    }
+}
+
+fn accumulate(g: &mut [f64], dense: &[f64], w: &[f64], nc: usize) {
+    for (row, &wm) in dense.chunks_exact(nc).zip(w) {
+        for i in 0..nc {
+            let wi = wm * row[i];
+            if wi == 0.0 {
+                continue;
+            }
+            for (gij, &bj) in g[i * nc + i..(i + 1) * nc].iter_mut().zip(&row[i..]) {
+                *gij += wi * bj;
+            }
+        }
     }
 }
 
@@ -157,6 +261,44 @@ impl BasisJet {
         for i in 0..self.wu {
             for j in 0..self.wv {
                 ell[self.column(i, j)] += scale * self.values[0][i * self.wv + j];
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx2_normal_matrix_gives_the_generic_bits() {
+        if !crate::linalg::has_avx2_fma() {
+            return;
+        }
+        // Biquartic, two elements of it (more blocks than registers), bicubic and odd sizes, with
+        // zero weights and zero basis values mixed in.
+        for (m, nc) in [(38, 25), (40, 36), (30, 16), (13, 9), (7, 5), (20, 3)] {
+            let f = |i: usize| ((i * 7919) % 1013) as f64 / 1013.0;
+            let dense: Vec<f64> = (0..m * nc)
+                .map(|i| if i % 11 == 3 { 0.0 } else { f(i) })
+                .collect();
+            let w: Vec<f64> = (0..m)
+                .map(|i| if i % 5 == 2 { 0.0 } else { f(i + 17) })
+                .collect();
+            let mut want = vec![0.0; nc * nc];
+            accumulate(&mut want, &dense, &w, nc);
+            let mut got = vec![0.0; nc * nc];
+            // SAFETY: AVX2 is available (checked above).
+            unsafe { accumulate_avx2(&mut got, &dense, &w, nc) };
+            for i in 0..nc {
+                for j in i..nc {
+                    assert_eq!(
+                        got[i * nc + j].to_bits(),
+                        want[i * nc + j].to_bits(),
+                        "({m}, {nc}) entry ({i}, {j})"
+                    );
+                }
             }
         }
     }
