@@ -13,6 +13,7 @@ use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
 use super::weights::{BasisJet, FieldFit};
+use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
 use crate::evolve::state::EvolvingPatch;
 use crate::geometry::{cross, distance, norm, Vec3};
 
@@ -65,6 +66,68 @@ fn position(p: &EvolvingPatch, jet: &BasisJet) -> [Vec3; 3] {
         }
     }
     out
+}
+
+/// The basis factors of one direction at one abscissa: the first non-zero function and the values
+/// and first derivatives, laid out as [`BasisJet::new`] computes them (`vals[order * w + i]`).
+#[derive(Clone, Copy)]
+struct Factor {
+    first: usize,
+    vals: [f64; 3 * W],
+}
+
+const W: usize = MAX_DEGREE + 1;
+
+impl Factor {
+    fn new(kv: &KnotVector, x: f64) -> Factor {
+        let span = kv.find_span(x);
+        let mut vals = [0.0; 3 * W];
+        basis_derivatives_at(kv, span, x, 1, &mut vals);
+        Factor {
+            first: span - kv.degree(),
+            vals,
+        }
+    }
+}
+
+/// [`position`] and the values for [`BasisJet::add_values`] at the tensor point of two factors,
+/// each tensor term formed on the fly (the same products in the same order as through a
+/// [`BasisJet`] of order 1, which the quadrature would build 36 times per cell).
+struct TensorPoint<'a> {
+    u: &'a Factor,
+    v: &'a Factor,
+    wu: usize,
+    wv: usize,
+    n_v: usize,
+}
+
+impl TensorPoint<'_> {
+    fn position(&self, p: &EvolvingPatch) -> [Vec3; 3] {
+        let mut out = [[0.0; 3]; 3];
+        let c = &p.surface.c;
+        let (wu, wv) = (self.wu, self.wv);
+        for i in 0..wu {
+            for j in 0..wv {
+                let col = (self.u.first + i) * self.n_v + self.v.first + j;
+                for (o, (a, b)) in out.iter_mut().zip([(0, 0), (1, 0), (0, 1)]) {
+                    let value = self.u.vals[a * wu + i] * self.v.vals[b * wv + j];
+                    for d in 0..3 {
+                        o[d] += value * c[col * 3 + d];
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn add_values(&self, scale: f64, ell: &mut [f64]) {
+        for i in 0..self.wu {
+            for j in 0..self.wv {
+                let col = (self.u.first + i) * self.n_v + self.v.first + j;
+                ell[col] += scale * (self.u.vals[i] * self.v.vals[j]);
+            }
+        }
+    }
 }
 
 /// Support of a patch's blending function: a ball around `S(mean core uv)` and the box of
@@ -166,14 +229,27 @@ pub fn area_weights(
             let mut ell = vec![0.0; nc];
             let (tu, tv) = (&p.surface.tu, &p.surface.tv);
             let (hu, hv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
+            // The factors of the cells' abscissae, once per direction (cell-major, then node).
+            let nodes = |kv: &KnotVector, lo: f64, h: f64| -> Vec<Factor> {
+                (0..cells)
+                    .flat_map(|c| GL_X.iter().map(move |a| (c, a)))
+                    .map(|(c, a)| Factor::new(kv, lo + h * (c as f64 + 0.5 * (a + 1.0))))
+                    .collect()
+            };
+            let (us, vs) = (nodes(tu, u0, hu), nodes(tv, v0, hv));
+            let (wu, wv, n_v) = (tu.degree() + 1, tv.degree() + 1, tv.n_coef());
             for cu in 0..cells {
                 for cv in 0..cells {
-                    for (a, wa) in GL_X.iter().zip(&GL_W) {
-                        for (b, wb) in GL_X.iter().zip(&GL_W) {
-                            let u = u0 + hu * (cu as f64 + 0.5 * (a + 1.0));
-                            let v = v0 + hv * (cv as f64 + 0.5 * (b + 1.0));
-                            let jet = BasisJet::new(tu, tv, u, v, 1);
-                            let [x, xu, xv] = position(p, &jet);
+                    for (ia, wa) in GL_W.iter().enumerate() {
+                        for (ib, wb) in GL_W.iter().enumerate() {
+                            let jet = TensorPoint {
+                                u: &us[cu * GL_X.len() + ia],
+                                v: &vs[cv * GL_X.len() + ib],
+                                wu,
+                                wv,
+                                n_v,
+                            };
+                            let [x, xu, xv] = jet.position(p);
                             let own = bump2(dist2(&x, &ck) * inv_rk2);
                             if own == 0.0 {
                                 continue;
