@@ -283,6 +283,14 @@ def _hull_area(points: np.ndarray) -> float:
 IGL_MCF = {"splu": "libigl implicit cotan MCF", "cg": "libigl implicit cotan MCF, CG"}
 
 
+def _ours_row(r: dict, integrator: str, dt_: float, n: int) -> dict:
+    """The radius row of one of our runs (``_run_ours``)."""
+    row = _radius_row("lbspline_rs Evolver", integrator, dt_, n, r["points"], r["time"], r["steps"], r["substeps"],
+                      {k: r[k] for k in _TIMES}, r["error"])
+    row["repatches"] = r["repatches"]
+    return row
+
+
 def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float, solver: str = "splu") -> dict:
     run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until, solver=solver)
     row = _radius_row(IGL_MCF[solver], "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
@@ -302,9 +310,7 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
         ours = []
         for integ in _our_integrators():
             r = _run_ours(sphere, dt_, until, integ)
-            rows.append(_radius_row("lbspline_rs Evolver", integ, dt_, n, r["points"], r["time"], r["steps"],
-                                    r["substeps"], {k: r[k] for k in _TIMES}, r["error"]))
-            rows[-1]["repatches"] = r["repatches"]
+            rows.append(_ours_row(r, integ, dt_, n))
             ours.append(rows[-1])
             print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
                   f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})", flush=True)
@@ -327,9 +333,8 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
         first = _run_ours(sphere, dt_, until, "euler")
         igls = [_libigl_mcf_row(sphere, dt_, until, solver) for solver in IGL_MCF]
         again = _run_ours(sphere, dt_, until, "euler")
-        row = _radius_row("lbspline_rs Evolver", "euler", dt_, n, first["points"], first["time"], first["steps"],
-                          first["substeps"], {k: first[k] for k in _TIMES}, first["error"])
-        row.update(repatches=first["repatches"], again={k: again[k] for k in _TIMES})
+        row = _ours_row(first, "euler", dt_, n)
+        row["again"] = {k: again[k] for k in _TIMES}
         rows += [row, *igls]
         print(f"  mcf ours euler dt={dt_:g}: {row['rel_err_exact']:.2e}, {first['ms_per_step']:.1f} / "
               f"{again['ms_per_step']:.1f} ms/step", flush=True)

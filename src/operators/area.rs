@@ -12,7 +12,7 @@ use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
-use super::weights::{BasisJet, FieldFit};
+use super::weights::FieldFit;
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
 use crate::evolve::state::EvolvingPatch;
 use crate::geometry::{cross, distance, norm, Vec3};
@@ -50,29 +50,13 @@ fn dist2(a: &Vec3, b: &Vec3) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
 }
 
-/// `S, S_u, S_v` of a dim-3 patch from a basis jet of order >= 1.
-fn position(p: &EvolvingPatch, jet: &BasisJet) -> [Vec3; 3] {
-    let mut out = [[0.0; 3]; 3];
-    let c = &p.surface.c;
-    for i in 0..jet.wu {
-        for j in 0..jet.wv {
-            let e = i * jet.wv + j;
-            let col = jet.column(i, j);
-            for (o, vals) in out.iter_mut().zip(&jet.values[..3]) {
-                for d in 0..3 {
-                    o[d] += vals[e] * c[col * 3 + d];
-                }
-            }
-        }
-    }
-    out
-}
-
-/// The basis factors of one direction at one abscissa: the first non-zero function and the values
-/// and first derivatives, laid out as [`BasisJet::new`] computes them (`vals[order * w + i]`).
+/// The basis factors of one direction at one abscissa: the first non-zero function, the number
+/// of non-zero functions, and their values and first derivatives, laid out as
+/// [`super::weights::BasisJet::new`] computes them (`vals[order * w + i]`).
 #[derive(Clone, Copy)]
 struct Factor {
     first: usize,
+    w: usize,
     vals: [f64; 3 * W],
 }
 
@@ -85,27 +69,28 @@ impl Factor {
         basis_derivatives_at(kv, span, x, 1, &mut vals);
         Factor {
             first: span - kv.degree(),
+            w: kv.degree() + 1,
             vals,
         }
     }
 }
 
-/// [`position`] and the values for [`BasisJet::add_values`] at the tensor point of two factors,
-/// each tensor term formed on the fly (the same products in the same order as through a
-/// [`BasisJet`] of order 1, which the quadrature would build 36 times per cell).
+/// A point of a patch given by the factors of its two parameters. Each tensor term is formed on
+/// the fly (the same products in the same order as a `BasisJet`, without building its table,
+/// which the quadrature would do 36 times per cell).
 struct TensorPoint<'a> {
     u: &'a Factor,
     v: &'a Factor,
-    wu: usize,
-    wv: usize,
+    /// Control points per net row (`tv.n_coef()`).
     n_v: usize,
 }
 
 impl TensorPoint<'_> {
+    /// `S, S_u, S_v` of a dim-3 patch.
     fn position(&self, p: &EvolvingPatch) -> [Vec3; 3] {
         let mut out = [[0.0; 3]; 3];
         let c = &p.surface.c;
-        let (wu, wv) = (self.wu, self.wv);
+        let (wu, wv) = (self.u.w, self.v.w);
         for i in 0..wu {
             for j in 0..wv {
                 let col = (self.u.first + i) * self.n_v + self.v.first + j;
@@ -120,14 +105,26 @@ impl TensorPoint<'_> {
         out
     }
 
+    /// Add `scale * B_j` (the basis values) to the dense functional `ell`.
     fn add_values(&self, scale: f64, ell: &mut [f64]) {
-        for i in 0..self.wu {
-            for j in 0..self.wv {
+        for i in 0..self.u.w {
+            for j in 0..self.v.w {
                 let col = (self.u.first + i) * self.n_v + self.v.first + j;
                 ell[col] += scale * (self.u.vals[i] * self.v.vals[j]);
             }
         }
     }
+}
+
+/// `S, S_u, S_v` of patch `p` at `(u, v)`.
+fn position_at(p: &EvolvingPatch, u: f64, v: f64) -> [Vec3; 3] {
+    let (tu, tv) = (&p.surface.tu, &p.surface.tv);
+    TensorPoint {
+        u: &Factor::new(tu, u),
+        v: &Factor::new(tv, v),
+        n_v: tv.n_coef(),
+    }
+    .position(p)
 }
 
 /// Support of a patch's blending function: a ball around `S(mean core uv)` and the box of
@@ -149,9 +146,8 @@ fn support(p: &EvolvingPatch) -> Support {
         uc += q[0] / n;
         vc += q[1] / n;
     }
-    let (tu, tv) = (&p.surface.tu, &p.surface.tv);
-    let at = |u: f64, v: f64| position(p, &BasisJet::new(tu, tv, u, v, 0))[0];
-    let [c, su, sv] = position(p, &BasisJet::new(tu, tv, uc, vc, 1));
+    let at = |u: f64, v: f64| position_at(p, u, v)[0];
+    let [c, su, sv] = position_at(p, uc, vc);
     let mut inscribed = f64::INFINITY;
     let m = 48;
     for s in 0..=m {
@@ -237,7 +233,6 @@ pub fn area_weights(
                     .collect()
             };
             let (us, vs) = (nodes(tu, u0, hu), nodes(tv, v0, hv));
-            let (wu, wv, n_v) = (tu.degree() + 1, tv.degree() + 1, tv.n_coef());
             for cu in 0..cells {
                 for cv in 0..cells {
                     for (ia, wa) in GL_W.iter().enumerate() {
@@ -245,9 +240,7 @@ pub fn area_weights(
                             let jet = TensorPoint {
                                 u: &us[cu * GL_X.len() + ia],
                                 v: &vs[cv * GL_X.len() + ib],
-                                wu,
-                                wv,
-                                n_v,
+                                n_v: tv.n_coef(),
                             };
                             let [x, xu, xv] = jet.position(p);
                             let own = bump2(dist2(&x, &ck) * inv_rk2);

@@ -80,8 +80,9 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
 }
 
 /// Rows of a patch's core points. `dense` is the patch's design (`p.design.dense()`), `shared` its
-/// own fit (needed for `Evaluation::Patch` only); with `gradient = false` the gradient rows are
-/// left empty (the implicit MCF step needs the Laplacian alone).
+/// own fit if the caller has it (built here for `Evaluation::Patch` otherwise); with
+/// `gradient = false` the gradient rows are left empty (the implicit MCF step needs the Laplacian
+/// alone).
 fn patch_rows(
     points: &[Vec3],
     p: &EvolvingPatch,
@@ -110,17 +111,24 @@ fn patch_rows(
         .iter()
         .map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt())
         .fold(0.0, f64::max);
+    // `Evaluation::Patch`: one fit serves every core point (the shared one when the caller built
+    // it for the area weights).
+    let patch_fit;
+    let whole_patch = match (o.evaluation, shared) {
+        (Evaluation::Point, _) => None,
+        (Evaluation::Patch, Some(shared)) => Some(shared),
+        (Evaluation::Patch, None) => {
+            patch_fit = FieldFit::new(p, None, dense).ok_or_else(|| singular(p.members[0]))?;
+            Some(&patch_fit)
+        }
+    };
     let mut out = Vec::with_capacity(p.n_core);
     for i in 0..p.n_core {
         let me = p.members[i];
         let own;
-        let fit = match (o.evaluation, shared) {
-            (Evaluation::Patch, Some(shared)) => shared,
-            (Evaluation::Patch, None) => {
-                own = FieldFit::new(p, None, dense).ok_or_else(|| singular(me))?;
-                &own
-            }
-            (Evaluation::Point, _) => {
+        let fit = match whole_patch {
+            Some(fit) => fit,
+            None => {
                 let mut w = vec![1.0; pts.len()];
                 crate::patch::gaussian(
                     &mut w,
@@ -202,9 +210,9 @@ fn build(
         ));
     }
     let designs: Vec<Vec<f64>> = patches.par_iter().map(|p| p.design.dense()).collect();
-    // Each patch's own fit serves the rows of `Evaluation::Patch` and the area weights; the
-    // rows of `Evaluation::Point` refit per point.
-    let fits: Vec<FieldFit<'_>> = if o.evaluation == Evaluation::Patch || o.area_cells > 0 {
+    // Each patch's own fit, for the area weights (and then shared with the rows of
+    // `Evaluation::Patch`, which otherwise build it themselves).
+    let fits: Vec<FieldFit<'_>> = if o.area_cells > 0 {
         patches
             .par_iter()
             .zip(designs.par_iter())

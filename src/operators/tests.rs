@@ -120,3 +120,21 @@ fn second_order_semi_implicit_step_follows_its_recursion() {
     });
     assert!((r / exact - 1.0).abs() < 0.1 * (be / exact - 1.0).abs());
 }
+
+/// The Laplacian built alone (the implicit MCF step's path: no gradient, no area weights, so in
+/// `Evaluation::Patch` the rows build the patch fits themselves) is the full build's, bit for bit.
+#[test]
+fn laplacian_alone_equals_the_full_build() {
+    let pts = fibonacci_sphere(600, 1.0);
+    let normals = vec![[f64::NAN; 3]; pts.len()];
+    let (patches, _) = build_patches(&pts, &normals, &opts()).unwrap();
+    for evaluation in [Evaluation::Point, Evaluation::Patch] {
+        let o = OperatorOptions {
+            evaluation,
+            ..OperatorOptions::default()
+        };
+        let full = from_patches(&pts, &patches, &o).unwrap().laplacian;
+        let alone = laplacian_from_patches(&pts, &patches, &o).unwrap();
+        assert_eq!(alone, full, "{evaluation:?}");
+    }
+}

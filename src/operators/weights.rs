@@ -255,15 +255,6 @@ impl BasisJet {
             }
         }
     }
-
-    /// Add `scale * B_j` (the values) to `ell`.
-    pub fn add_values(&self, scale: f64, ell: &mut [f64]) {
-        for i in 0..self.wu {
-            for j in 0..self.wv {
-                ell[self.column(i, j)] += scale * self.values[0][i * self.wv + j];
-            }
-        }
-    }
 }
 
 #[cfg(test)]
