@@ -58,10 +58,13 @@ def main() -> None:
     for k in range(args.runs):
         r = run(args.n, args.dt, args.until)
         runs.append(r)
-        print(f"run {k + 1}: total {r['seconds_total']:.2f} s, ms/step mean {r['ms_mean']:.1f} median "
-              f"{r['ms_median']:.1f} first 10 {r['ms_first10']:.1f}; {r['event_steps']} event steps, "
-              f"{r['seconds_in_event_steps']:.2f} s in them, other steps {r['ms_mean_other_steps']:.1f} ms; "
-              f"radius error {r['radius_error']:+.3e}, {r['n_end']} points left", flush=True)
+        print(
+            f"run {k + 1}: total {r['seconds_total']:.2f} s, ms/step mean {r['ms_mean']:.1f} median "
+            f"{r['ms_median']:.1f} first 10 {r['ms_first10']:.1f}; {r['event_steps']} event steps, "
+            f"{r['seconds_in_event_steps']:.2f} s in them, other steps {r['ms_mean_other_steps']:.1f} ms; "
+            f"radius error {r['radius_error']:+.3e}, {r['n_end']} points left",
+            flush=True,
+        )
     path = record("density_events", {"n": args.n, "dt": args.dt, "until": args.until, "runs": runs})
     print("recorded in", path)
 

@@ -81,7 +81,11 @@ def main() -> None:
         print(
             f"N={n}: build {build:.2f} s, in-place {row['inplace_s'] * 1e3:.1f} ms/step "
             f"({row['inplace_cpu_s'] * 1e3:.1f} CPU-ms)"
-            + (f", refit {row['refit_s'] * 1e3:.1f} ms/step ({row['refit_cpu_s'] * 1e3:.1f} CPU-ms)" if "refit_s" in row else ""),
+            + (
+                f", refit {row['refit_s'] * 1e3:.1f} ms/step ({row['refit_cpu_s'] * 1e3:.1f} CPU-ms)"
+                if "refit_s" in row
+                else ""
+            ),
             flush=True,
         )
     big = [r for r in rows if r["n"] >= 10_000]
@@ -104,7 +108,9 @@ def main() -> None:
     print("\nRadius errors vs the exact r(t) after the timed steps (both modes at the same time):")
     for r in rows:
         if "refit_s" in r:
-            print(f"  N = {r['n']:,}: in-place {r['inplace_radius_error']:+.3e}, refit always {r['refit_radius_error']:+.3e}")
+            print(
+                f"  N = {r['n']:,}: in-place {r['inplace_radius_error']:+.3e}, refit always {r['refit_radius_error']:+.3e}"
+            )
     print(f"\nlog-log slope of in-place wall time vs N from 10^4 up: {slope:.2f}")
     print(f"radius error at t = 0.05, N = 4890: in-place {ea:+.3e}, refit always {eb:+.3e}")
     path = record("bench_evolver", {"rows": rows, "slope": slope, "radius_error_t005": {"inplace": ea, "refit": eb}})

@@ -50,8 +50,12 @@ print(json.dumps({"seconds": best, "peak_mb": peak / 1024, "input_mb": base / 10
 
 
 def run(n: int, repeat: int, what: str, kw: dict) -> dict:
-    out = subprocess.run([sys.executable, "-c", CHILD, str(n), str(repeat), what, json.dumps(kw)],
-                         check=True, capture_output=True, text=True)
+    out = subprocess.run(
+        [sys.executable, "-c", CHILD, str(n), str(repeat), what, json.dumps(kw)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -64,13 +68,18 @@ def main() -> None:
     kw = {} if args.core_size is None else {"core_size": args.core_size}
     try:
         import open3d  # noqa: F401
+
         tools = ["lbspline", "ckdtree", "open3d"]
     except ImportError:
         tools = ["lbspline", "ckdtree"]
     load_before = os.getloadavg()
     started = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    print(f"{'N':>9s} " + " ".join(f"{t + ' s':>12s} {t + ' MB':>12s}" for t in tools)
-          + "   lb/ckdtree" + ("   lb/open3d" if "open3d" in tools else ""))
+    print(
+        f"{'N':>9s} "
+        + " ".join(f"{t + ' s':>12s} {t + ' MB':>12s}" for t in tools)
+        + "   lb/ckdtree"
+        + ("   lb/open3d" if "open3d" in tools else "")
+    )
     times, rows = [], []
     for n in args.sizes:
         res = {t: run(n, args.repeat, t, kw) for t in tools}
@@ -81,14 +90,31 @@ def main() -> None:
         rows.append({"n": n, **res, **ratios})
     slope = None
     if len(args.sizes) > 1:
-        slope = float(np.polyfit(np.log(args.sizes[1:] if len(args.sizes) > 2 else args.sizes),
-                                 np.log(times[1:] if len(args.sizes) > 2 else times), 1)[0])
-        print(f"log-log slope of lbspline time vs N (sizes >= {args.sizes[1] if len(args.sizes) > 2 else args.sizes[0]}): {slope:.2f}")
+        slope = float(
+            np.polyfit(
+                np.log(args.sizes[1:] if len(args.sizes) > 2 else args.sizes),
+                np.log(times[1:] if len(args.sizes) > 2 else times),
+                1,
+            )[0]
+        )
+        print(
+            f"log-log slope of lbspline time vs N (sizes >= {args.sizes[1] if len(args.sizes) > 2 else args.sizes[0]}): {slope:.2f}"
+        )
     load_after = os.getloadavg()
     print(f"load average before {load_before[0]:.2f}, after {load_after[0]:.2f} (1-min)")
-    path = record("bench_geometry", {"started": started, "command": " ".join(sys.argv), "options": kw,
-                                     "repeat": args.repeat, "load_average_before": load_before,
-                                     "load_average_after": load_after, "rows": rows, "slope": slope})
+    path = record(
+        "bench_geometry",
+        {
+            "started": started,
+            "command": " ".join(sys.argv),
+            "options": kw,
+            "repeat": args.repeat,
+            "load_average_before": load_before,
+            "load_average_after": load_after,
+            "rows": rows,
+            "slope": slope,
+        },
+    )
     print(f"wrote {path}")
 
 

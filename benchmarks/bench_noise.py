@@ -144,9 +144,13 @@ def main() -> None:
     print("| noise / R | method | normal RMS (rad) | normal max | flipped | H rel. RMS | H rel. max | mean H - 1 | s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        h = (f"{r['h_rms']:.2e} | {r['h_max']:.2e} | {r['h_mean']:+.1e}" if "h_rms" in r else "- | - | -")
-        print(f"| {r['noise']:g} | {r['method']} | {r['n_rms']:.2e} | {r['n_max']:.2e} | {int(r['flips'])} | {h} | {r['s']:.3f} |")
-    path = record("bench_noise", {"n": a.n, "seeds": a.seeds, "load": load, "rows": rows, "command": " ".join(sys.argv)})
+        h = f"{r['h_rms']:.2e} | {r['h_max']:.2e} | {r['h_mean']:+.1e}" if "h_rms" in r else "- | - | -"
+        print(
+            f"| {r['noise']:g} | {r['method']} | {r['n_rms']:.2e} | {r['n_max']:.2e} | {int(r['flips'])} | {h} | {r['s']:.3f} |"
+        )
+    path = record(
+        "bench_noise", {"n": a.n, "seeds": a.seeds, "load": load, "rows": rows, "command": " ".join(sys.argv)}
+    )
     print(f"\nwrote {path}")
 
 

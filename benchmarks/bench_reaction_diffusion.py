@@ -146,16 +146,33 @@ def main() -> None:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, n, (ss, sv), (rs, rv), diff in rows:
-        lines.append(f"| {label} | {n} | {ss:.4f} | {sv:.4f} | {rs:.4f} | {rv:.4f} | {ss / rs:.2f} | {sv / rv:.2f} |"
-                     f" {diff:.1e} |")
+        lines.append(
+            f"| {label} | {n} | {ss:.4f} | {sv:.4f} | {rs:.4f} | {rv:.4f} | {ss / rs:.2f} | {sv / rv:.2f} |"
+            f" {diff:.1e} |"
+        )
     lines.append("")
     with open(args.out, "a") as fh:
         fh.write("\n".join(lines))
-    record("bench_reaction_diffusion", {"when": when, "load": [load0, load1], "steps": args.steps,
-                                        "rows": [{"surface": r[0], "n": r[1], "scipy_s_per_step": r[2][0],
-                                                  "scipy_solve_s_per_step": r[2][1], "rust_s_per_step": r[3][0],
-                                                  "rust_solve_s_per_step": r[3][1], "max_diff_u": r[4]}
-                                                 for r in rows]})
+    record(
+        "bench_reaction_diffusion",
+        {
+            "when": when,
+            "load": [load0, load1],
+            "steps": args.steps,
+            "rows": [
+                {
+                    "surface": r[0],
+                    "n": r[1],
+                    "scipy_s_per_step": r[2][0],
+                    "scipy_solve_s_per_step": r[2][1],
+                    "rust_s_per_step": r[3][0],
+                    "rust_solve_s_per_step": r[3][1],
+                    "max_diff_u": r[4],
+                }
+                for r in rows
+            ],
+        },
+    )
     print("\n".join(lines))
 
 

@@ -75,14 +75,24 @@ def main() -> None:
         ev.run(until=args.until)
         sec = (time.perf_counter() - start) / steps
         r, spread = radius(ev.points)
-        rows.append((f"lbspline_rs integrator='{integrator}' (order {order})", args.dt, r, spread, sec, "completed",
-                     rec[order]))
+        rows.append(
+            (f"lbspline_rs integrator='{integrator}' (order {order})", args.dt, r, spread, sec, "completed", rec[order])
+        )
 
     if peers._load("libigl") is not None:
         run = peers.libigl_implicit_mcf(p, es.hull_faces(p), args.dt, args.until)
         r, spread = radius(run.points[-1])
-        rows.append(("libigl cotmatrix/massmatrix implicit (hull mesh)", args.dt, r, spread,
-                     float(np.mean(run.step_seconds)), "completed", rec[1]))
+        rows.append(
+            (
+                "libigl cotmatrix/massmatrix implicit (hull mesh)",
+                args.dt,
+                r,
+                spread,
+                float(np.mean(run.step_seconds)),
+                "completed",
+                rec[1],
+            )
+        )
 
     ev = lb.Evolver(p, dt=args.dt, integrator="euler", stability=0)
     start = time.perf_counter()
@@ -92,8 +102,17 @@ def main() -> None:
     except lb.NumericalError:
         status = f"diverged at t = {ev.time:.3f}"
     r, spread = radius(ev.points)
-    rows.append(("lbspline_rs explicit euler, no substeps", args.dt, r, spread,
-                 (time.perf_counter() - start) / max(ev.step_count, 1), status, float("nan")))
+    rows.append(
+        (
+            "lbspline_rs explicit euler, no substeps",
+            args.dt,
+            r,
+            spread,
+            (time.perf_counter() - start) / max(ev.step_count, 1),
+            status,
+            float("nan"),
+        )
+    )
     load1 = os.getloadavg()[0]
 
     lines = [
@@ -112,16 +131,27 @@ def main() -> None:
     for label, d, r, spread, sec, status, rc in rows:
         ratio = f"{igl[0] / abs(r / exact - 1):.2f}" if igl and status == "completed" else "–"
         vs_rec = f"{r / rc - 1:+.2e}" if np.isfinite(rc) else "–"
-        lines.append(f"| {label} | {d:g} | {r:.6f} | {r / exact - 1:+.4e} | {ratio} | {vs_rec} | {spread:.1e} |"
-                     f" {sec:.3f} | {status} |")
+        lines.append(
+            f"| {label} | {d:g} | {r:.6f} | {r / exact - 1:+.4e} | {ratio} | {vs_rec} | {spread:.1e} |"
+            f" {sec:.3f} | {status} |"
+        )
     lines.append("")
     with open(args.out, "a") as fh:
         fh.write("\n".join(lines))
-    record("bench_semi_implicit", {"when": when, "load": [load0, load1], "n": args.n, "dt": args.dt,
-                                   "until": args.until, "exact": exact, "recursion_order1": rec[1],
-                                   "recursion_order2": rec[2],
-                                   "rows": [dict(zip(("method", "dt", "r", "spread", "s_per_step", "status",
-                                                      "recursion"), x)) for x in rows]})
+    record(
+        "bench_semi_implicit",
+        {
+            "when": when,
+            "load": [load0, load1],
+            "n": args.n,
+            "dt": args.dt,
+            "until": args.until,
+            "exact": exact,
+            "recursion_order1": rec[1],
+            "recursion_order2": rec[2],
+            "rows": [dict(zip(("method", "dt", "r", "spread", "s_per_step", "status", "recursion"), x)) for x in rows],
+        },
+    )
     print("\n".join(lines))
 
 

@@ -76,8 +76,9 @@ def soak(kind: str, n: int, steps: int, sample: int, dt: float) -> dict:
         ev.step()
         times[k] = time.perf_counter() - t0
         if (k + 1) % sample == 0 or k + 1 == steps:
-            ok = bool(np.isfinite(ev.points).all() and np.isfinite(ev.mean_curvature).all()
-                      and np.isfinite(ev.normals).all())
+            ok = bool(
+                np.isfinite(ev.points).all() and np.isfinite(ev.mean_curvature).all() and np.isfinite(ev.normals).all()
+            )
             if not ok:
                 nonfinite += 1
                 first_bad = first_bad if first_bad is not None else k + 1
@@ -88,18 +89,28 @@ def soak(kind: str, n: int, steps: int, sample: int, dt: float) -> dict:
     base = s[np.searchsorted(s[:, 0], WARM)] if steps > WARM else s[0]
     end = s[-1]
     out = {
-        "law": kind, "n": n, "steps": steps, "dt": dt, "t_end": ev.time, "wall_s": wall,
-        "nonfinite_samples": nonfinite, "first_nonfinite_step": first_bad,
-        "rss_mb_after_warmup": base[1] / 2**20, "rss_mb_end": end[1] / 2**20,
-        "rss_mb_max_sampled": s[:, 1].max() / 2**20, "rss_growth": end[1] / base[1] - 1,
+        "law": kind,
+        "n": n,
+        "steps": steps,
+        "dt": dt,
+        "t_end": ev.time,
+        "wall_s": wall,
+        "nonfinite_samples": nonfinite,
+        "first_nonfinite_step": first_bad,
+        "rss_mb_after_warmup": base[1] / 2**20,
+        "rss_mb_end": end[1] / 2**20,
+        "rss_mb_max_sampled": s[:, 1].max() / 2**20,
+        "rss_growth": end[1] / base[1] - 1,
         "ru_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-        "py_heap_kb_after_warmup": base[2] / 1024, "py_heap_kb_end": end[2] / 1024,
+        "py_heap_kb_after_warmup": base[2] / 1024,
+        "py_heap_kb_end": end[2] / 1024,
         "step_ms_first_1000_median": 1e3 * float(np.median(times[: min(1000, steps)])),
-        "step_ms_last_1000_median": 1e3 * float(np.median(times[-min(1000, steps):])),
+        "step_ms_last_1000_median": 1e3 * float(np.median(times[-min(1000, steps) :])),
         "step_ms_first_1000_mean": 1e3 * float(np.mean(times[: min(1000, steps)])),
-        "step_ms_last_1000_mean": 1e3 * float(np.mean(times[-min(1000, steps):])),
+        "step_ms_last_1000_mean": 1e3 * float(np.mean(times[-min(1000, steps) :])),
         "step_ms_max": 1e3 * float(times.max()),
-        "n_points_end": ev.n_points, "stats": ev.stats,
+        "n_points_end": ev.n_points,
+        "stats": ev.stats,
         "rss_trace_mb": [[int(a), b / 2**20] for a, b, _ in samples[:: max(1, len(samples) // 50)]],
     }
     # The carried nets against nets fitted afresh to the final points (no degradation over the run).
@@ -135,20 +146,28 @@ def main() -> None:
     load = os.getloadavg()
     results = [soak(kind, a.n, a.steps, a.sample, a.dt) for kind in a.runs]
     print(f"# soak, {machine()}, load before {load[0]:.2f}, after {os.getloadavg()[0]:.2f}\n")
-    print("| law | steps | N end | t end | wall s | non-finite | RSS after 1000 -> end (MB) | growth | "
-          "Python heap (kB) | step ms first/last 1000 (median) | ratio | check |")
+    print(
+        "| law | steps | N end | t end | wall s | non-finite | RSS after 1000 -> end (MB) | growth | "
+        "Python heap (kB) | step ms first/last 1000 (median) | ratio | check |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in results:
-        check = (f"drift {r['position_drift_vs_discrete_exact']:.1e}" if r["law"] == "rotation"
-                 else f"r spread {r['radius_spread']:.1e}, dV {r['volume_rel_change']:+.1e}")
+        check = (
+            f"drift {r['position_drift_vs_discrete_exact']:.1e}"
+            if r["law"] == "rotation"
+            else f"r spread {r['radius_spread']:.1e}, dV {r['volume_rel_change']:+.1e}"
+        )
         check += f", H vs fresh fit {r['h_vs_fresh_fit_rel_max']:.1e}"
-        print(f"| {r['law']} | {r['steps']} | {r['n_points_end']} | {r['t_end']:.3g} | {r['wall_s']:.0f} | "
-              f"{r['nonfinite_samples']} | {r['rss_mb_after_warmup']:.1f} -> {r['rss_mb_end']:.1f} | "
-              f"{100 * r['rss_growth']:+.2f}% | {r['py_heap_kb_after_warmup']:.0f} -> {r['py_heap_kb_end']:.0f} | "
-              f"{r['step_ms_first_1000_median']:.1f} / {r['step_ms_last_1000_median']:.1f} | "
-              f"{r['step_time_ratio_last_first']:.2f} | {check} |")
-    path = record(a.name, {"load_before": load, "load_after": os.getloadavg(), "runs": results,
-                           "command": " ".join(sys.argv)})
+        print(
+            f"| {r['law']} | {r['steps']} | {r['n_points_end']} | {r['t_end']:.3g} | {r['wall_s']:.0f} | "
+            f"{r['nonfinite_samples']} | {r['rss_mb_after_warmup']:.1f} -> {r['rss_mb_end']:.1f} | "
+            f"{100 * r['rss_growth']:+.2f}% | {r['py_heap_kb_after_warmup']:.0f} -> {r['py_heap_kb_end']:.0f} | "
+            f"{r['step_ms_first_1000_median']:.1f} / {r['step_ms_last_1000_median']:.1f} | "
+            f"{r['step_time_ratio_last_first']:.2f} | {check} |"
+        )
+    path = record(
+        a.name, {"load_before": load, "load_after": os.getloadavg(), "runs": results, "command": " ".join(sys.argv)}
+    )
     print(f"\nwrote {path}")
     bad = [r["law"] for r in results if r["rss_growth"] > 0.05 or r["nonfinite_samples"]]
     if bad:

@@ -48,13 +48,23 @@ def main() -> None:
         spur = re[dev > 0.02]
         err5 = float(np.linalg.norm(lap @ f5 + 30 * f5) / np.linalg.norm(30 * f5))
         others = {}
-        for name, cloud in (("sphere 2964", lb.shapes.sphere(2964).points),
-                            ("ellipsoid 2964", lb.shapes.ellipsoid(2964, 2.0, 1.0, 1.5).points)):
+        for name, cloud in (
+            ("sphere 2964", lb.shapes.sphere(2964).points),
+            ("ellipsoid 2964", lb.shapes.ellipsoid(2964, 2.0, 1.0, 1.5).points),
+        ):
             other = lb.surface_operators(cloud, sigma=s).laplacian
             others[name] = float(sla.eigs(other, k=3, which="LR", return_eigenvectors=False, maxiter=50000).real.max())
-        rows.append({"sigma": s, "n_spurious": int(len(spur)), "first_spurious": [float(v) for v in spur[:5]],
-                     "smallest_of_k": float(re.min()), "largest_real": float(lead.real.max()), "y5_error": err5,
-                     "largest_real_other": others})
+        rows.append(
+            {
+                "sigma": s,
+                "n_spurious": int(len(spur)),
+                "first_spurious": [float(v) for v in spur[:5]],
+                "smallest_of_k": float(re.min()),
+                "largest_real": float(lead.real.max()),
+                "y5_error": err5,
+                "largest_real_other": others,
+            }
+        )
     lines = [
         "",
         "## Low end of the Laplace–Beltrami spectrum (spurious small modes)",
@@ -68,9 +78,11 @@ def main() -> None:
         "|---|---|---|---|---|---|---|",
     ]
     for r in rows:
-        lines.append(f"| {r['sigma']:g} | {r['n_spurious']} | {', '.join(f'{v:.1f}' for v in r['first_spurious'])} |"
-                     f" {r['smallest_of_k']:.1f} | {r['largest_real']:.1e} | {r['y5_error']:.1e} |"
-                     f" {' / '.join(f'{v:.1e}' for v in r['largest_real_other'].values())} |")
+        lines.append(
+            f"| {r['sigma']:g} | {r['n_spurious']} | {', '.join(f'{v:.1f}' for v in r['first_spurious'])} |"
+            f" {r['smallest_of_k']:.1f} | {r['largest_real']:.1e} | {r['y5_error']:.1e} |"
+            f" {' / '.join(f'{v:.1e}' for v in r['largest_real_other'].values())} |"
+        )
     lines.append("")
     with open(args.out, "a") as fh:
         fh.write("\n".join(lines))

@@ -106,8 +106,9 @@ def accuracy(sizes: tuple[int, ...]) -> list[dict]:
 
             def add(tool: str, task: str, err: np.ndarray, name: str = name, n: int = n) -> None:
                 err = np.where(np.isfinite(err), err, np.inf)  # a NaN counts as a failure
-                rows.append({"shape": name, "n": n, "tool": tool, "task": task, "rms": _rms(err),
-                             "max": float(err.max())})
+                rows.append(
+                    {"shape": name, "n": n, "tool": tool, "task": task, "rms": _rms(err), "max": float(err.max())}
+                )
 
             g = lb.estimate_geometry(pts)
             add(OURS, "normals", _angles(g.normals, s.normals, oriented=True))
@@ -234,8 +235,15 @@ def _run_ours(points: np.ndarray, dt_: float, until: float, integrator: str, sto
         if stop is not None and stop(ev.points):
             break
     stats = dict(ev.stats) if hasattr(ev, "stats") else {}
-    return {"points": ev.points, "time": ev.time, "steps": len(walls), **_step_times(walls),
-            "substeps": stats.get("substeps"), "repatches": stats.get("repatches"), "error": err}
+    return {
+        "points": ev.points,
+        "time": ev.time,
+        "steps": len(walls),
+        **_step_times(walls),
+        "substeps": stats.get("substeps"),
+        "repatches": stats.get("repatches"),
+        "error": err,
+    }
 
 
 #: The timing fields of a run (and of its repeat, ``row["again"]``).
@@ -253,22 +261,50 @@ def _step_times(walls) -> dict:
     if w.size == 0:
         nan = float("nan")
         return {"ms_per_step": nan, "ms_median": nan, "ms_first": nan, "seconds_total": 0.0}
-    return {"ms_per_step": 1e3 * float(w.mean()), "ms_median": 1e3 * float(np.median(w)),
-            "ms_first": 1e3 * float(np.median(w[:FIRST_STEPS])), "seconds_total": float(w.sum())}
+    return {
+        "ms_per_step": 1e3 * float(w.mean()),
+        "ms_median": 1e3 * float(np.median(w)),
+        "ms_first": 1e3 * float(np.median(w[:FIRST_STEPS])),
+        "seconds_total": float(w.sum()),
+    }
 
 
-def _radius_row(tool: str, scheme: str, dt_: float, n: int, pts: np.ndarray, t: float, steps: int,
-                substeps: int | None, times: dict, error: str | None) -> dict:
+def _radius_row(
+    tool: str,
+    scheme: str,
+    dt_: float,
+    n: int,
+    pts: np.ndarray,
+    t: float,
+    steps: int,
+    substeps: int | None,
+    times: dict,
+    error: str | None,
+) -> dict:
     c = pts.mean(axis=0)
     d = np.linalg.norm(pts - c, axis=1)
     exact = float(np.sqrt(max(1.0 - 4.0 * t, 0.0)))
     sub = int(round(substeps)) if substeps else steps
     r_ode = _ode_radius(scheme, t / max(sub, 1), sub)
     mean = float(d.mean())
-    return {"tool": tool, "scheme": scheme, "dt": dt_, "n": n, "t": t, "steps": steps, "substeps": sub,
-            "mean_radius": mean, "exact": exact, "ode": r_ode, "rel_err_exact": abs(mean - exact) / exact,
-            "rel_err_ode": abs(mean - r_ode) / r_ode, "spread": float(d.std() / mean), **times,
-            "n_end": len(pts), "error": error}
+    return {
+        "tool": tool,
+        "scheme": scheme,
+        "dt": dt_,
+        "n": n,
+        "t": t,
+        "steps": steps,
+        "substeps": sub,
+        "mean_radius": mean,
+        "exact": exact,
+        "ode": r_ode,
+        "rel_err_exact": abs(mean - exact) / exact,
+        "rel_err_ode": abs(mean - r_ode) / r_ode,
+        "spread": float(d.std() / mean),
+        **times,
+        "n_end": len(pts),
+        "error": error,
+    }
 
 
 def _hull_area(points: np.ndarray) -> float:
@@ -285,18 +321,39 @@ IGL_MCF = {"splu": "libigl implicit cotan MCF", "cg": "libigl implicit cotan MCF
 
 def _ours_row(r: dict, integrator: str, dt_: float, n: int) -> dict:
     """The radius row of one of our runs (``_run_ours``)."""
-    row = _radius_row("lbspline_rs Evolver", integrator, dt_, n, r["points"], r["time"], r["steps"], r["substeps"],
-                      {k: r[k] for k in _TIMES}, r["error"])
+    row = _radius_row(
+        "lbspline_rs Evolver",
+        integrator,
+        dt_,
+        n,
+        r["points"],
+        r["time"],
+        r["steps"],
+        r["substeps"],
+        {k: r[k] for k in _TIMES},
+        r["error"],
+    )
     row["repatches"] = r["repatches"]
     return row
 
 
 def _libigl_mcf_row(sphere: np.ndarray, dt_: float, until: float, solver: str = "splu") -> dict:
     run = peers.libigl_implicit_mcf(sphere, es.hull_faces(sphere), dt_, until, solver=solver)
-    row = _radius_row(IGL_MCF[solver], "implicit", dt_, len(sphere), run.points[-1], float(run.times[-1]),
-                      len(run.step_seconds), None, _step_times(run.step_seconds), None)
-    print(f"  mcf libigl ({solver}) dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step",
-          flush=True)
+    row = _radius_row(
+        IGL_MCF[solver],
+        "implicit",
+        dt_,
+        len(sphere),
+        run.points[-1],
+        float(run.times[-1]),
+        len(run.step_seconds),
+        None,
+        _step_times(run.step_seconds),
+        None,
+    )
+    print(
+        f"  mcf libigl ({solver}) dt={dt_:g}: {row['rel_err_exact']:.2e}, {row['ms_per_step']:.1f} ms/step", flush=True
+    )
     return row
 
 
@@ -312,8 +369,11 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
             r = _run_ours(sphere, dt_, until, integ)
             rows.append(_ours_row(r, integ, dt_, n))
             ours.append(rows[-1])
-            print(f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
-                  f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})", flush=True)
+            print(
+                f"  mcf ours {integ} dt={dt_:g}: {rows[-1]['rel_err_exact']:.2e}, {r['ms_per_step']:.1f} ms/step "
+                f"(median {r['ms_median']:.1f}, first steps {r['ms_first']:.1f})",
+                flush=True,
+            )
         if have_igl:
             igls = [_libigl_mcf_row(sphere, dt_, until, solver) for solver in IGL_MCF]
             rows += igls
@@ -336,8 +396,11 @@ def mcf(n: int, dts: tuple[float, ...], until: float, igl_dts: tuple[float, ...]
         row = _ours_row(first, "euler", dt_, n)
         row["again"] = {k: again[k] for k in _TIMES}
         rows += [row, *igls]
-        print(f"  mcf ours euler dt={dt_:g}: {row['rel_err_exact']:.2e}, {first['ms_per_step']:.1f} / "
-              f"{again['ms_per_step']:.1f} ms/step", flush=True)
+        print(
+            f"  mcf ours euler dt={dt_:g}: {row['rel_err_exact']:.2e}, {first['ms_per_step']:.1f} / "
+            f"{again['ms_per_step']:.1f} ms/step",
+            flush=True,
+        )
     return rows
 
 
@@ -352,8 +415,18 @@ def extinction(n: int, extinction_area: float, integrators: tuple[str, ...]) -> 
     for integ in integrators:
         r = _run_ours(ell, 1e-3, 2.0, integ, stop=stop)
         a = _hull_area(r["points"])
-        ext.append({"tool": "lbspline_rs Evolver", "scheme": integ, "dt": 1e-3, "t_stop": r["time"], "area_ratio": a / a0,
-                    "T": r["time"] + a / (16 * np.pi), "ms_per_step": r["ms_per_step"], "error": r["error"]})
+        ext.append(
+            {
+                "tool": "lbspline_rs Evolver",
+                "scheme": integ,
+                "dt": 1e-3,
+                "t_stop": r["time"],
+                "area_ratio": a / a0,
+                "T": r["time"] + a / (16 * np.pi),
+                "ms_per_step": r["ms_per_step"],
+                "error": r["error"],
+            }
+        )
         print(f"  extinction ours: T ≈ {ext[-1]['T']:.4f}", flush=True)
     if have_igl:
         from scipy.sparse.linalg import splu
@@ -369,8 +442,18 @@ def extinction(n: int, extinction_area: float, integrators: tuple[str, ...]) -> 
             walls.append(time.perf_counter() - t0)
             t += 1e-3
         a = _hull_area(v)
-        ext.append({"tool": "libigl implicit cotan MCF", "scheme": "implicit", "dt": 1e-3, "t_stop": t, "area_ratio": a / a0,
-                    "T": t + a / (16 * np.pi), "ms_per_step": _step_times(walls)["ms_per_step"], "error": None})
+        ext.append(
+            {
+                "tool": "libigl implicit cotan MCF",
+                "scheme": "implicit",
+                "dt": 1e-3,
+                "t_stop": t,
+                "area_ratio": a / a0,
+                "T": t + a / (16 * np.pi),
+                "ms_per_step": _step_times(walls)["ms_per_step"],
+                "error": None,
+            }
+        )
         print(f"  extinction libigl: T ≈ {ext[-1]['T']:.4f}", flush=True)
     return ext
 
@@ -383,8 +466,10 @@ def laplacian(n: int, degrees: tuple[int, ...]) -> tuple[list[dict], list[str]]:
     notes = []
     rows = pb.harmonics(n, degrees)
     if not hasattr(lb, "surface_operators"):
-        notes.append("lbspline_rs has no `surface_operators` in this build (another helper is adding it): "
-                     "no Laplace–Beltrami row for lbspline_rs")
+        notes.append(
+            "lbspline_rs has no `surface_operators` in this build (another helper is adding it): "
+            "no Laplace–Beltrami row for lbspline_rs"
+        )
         return rows, notes
     pts = lb.shapes.sphere(n).points
     try:
@@ -399,8 +484,16 @@ def laplacian(n: int, degrees: tuple[int, ...]) -> tuple[list[dict], list[str]]:
         f = np.real(z**l)
         lam = l * (l + 1)
         err = np.abs(np.asarray(lap(f)) + lam * f) / (lam * np.abs(f).max())
-        rows.append({"peer": "lbspline_rs surface_operators", "l": l, "n": n, "rms": _rms(err),
-                     "max": float(err.max()), "eig_rel_err": float("nan")})
+        rows.append(
+            {
+                "peer": "lbspline_rs surface_operators",
+                "l": l,
+                "n": n,
+                "rms": _rms(err),
+                "max": float(err.max()),
+                "eig_rel_err": float("nan"),
+            }
+        )
     return rows, notes
 
 
@@ -408,24 +501,33 @@ def laplacian(n: int, degrees: tuple[int, ...]) -> tuple[list[dict], list[str]]:
 
 
 def _t(header: list[str], body: list[list[str]]) -> str:
-    return "\n".join(["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-                     + ["| " + " | ".join(r) + " |" for r in body])
+    return "\n".join(
+        ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+        + ["| " + " | ".join(r) + " |" for r in body]
+    )
 
 
 def report(res: dict) -> tuple[str, str]:
     """(full Markdown for results_peers.md, headline Markdown for BENCHMARKS.md)."""
-    head = [f"Measured {res['date']} on {res['machine']}, Python {res['python']}, lbspline_rs {res['version']}; "
-            f"command `{res['command']}`; 1-minute load average {res['load_before']:.1f} before, "
-            f"{res['load_after']:.1f} after (the machine is shared: compare the same-run ratios). Peers: "
-            + ", ".join(f"{k} {v}" for k, v in res["available"].items()) + "."]
+    head = [
+        f"Measured {res['date']} on {res['machine']}, Python {res['python']}, lbspline_rs {res['version']}; "
+        f"command `{res['command']}`; 1-minute load average {res['load_before']:.1f} before, "
+        f"{res['load_after']:.1f} after (the machine is shared: compare the same-run ratios). Peers: "
+        + ", ".join(f"{k} {v}" for k, v in res["available"].items())
+        + "."
+    ]
     out = ["# lbspline_rs against its peers (benchmarks/compare_peers.py)", "", *head, ""]
     hl = []
     acc = res.get("accuracy", [])
     if acc:
-        out += ["## 1. Accuracy at t = 0 (same `lbspline_rs.shapes` clouds)", "",
-                "Normal angle in radians (peers unoriented: angle to the nearer of ±n; ours oriented), H relative "
-                "error |H − H_exact| / |H_exact|, H = (k1 + k2)/2. Mesh-based peers: convex hull (sphere, ellipsoid), "
-                "periodic Delaunay of the torus angles. Ratio = ours / best peer (< 1: ours better).", ""]
+        out += [
+            "## 1. Accuracy at t = 0 (same `lbspline_rs.shapes` clouds)",
+            "",
+            "Normal angle in radians (peers unoriented: angle to the nearer of ±n; ours oriented), H relative "
+            "error |H − H_exact| / |H_exact|, H = (k1 + k2)/2. Mesh-based peers: convex hull (sphere, ellipsoid), "
+            "periodic Delaunay of the torus angles. Ratio = ours / best peer (< 1: ours better).",
+            "",
+        ]
         ns = sorted({r["n"] for r in acc})
         for task in ("normals", "H"):
             body = []
@@ -439,34 +541,62 @@ def report(res: dict) -> tuple[str, str]:
                     best = min(others, key=lambda r: r["rms"]) if others else None
                     cells = [name, str(n), f"{ours['rms']:.2e} / {ours['max']:.2e}"]
                     if best:
-                        cells += [best["tool"], f"{best['rms']:.2e} / {best['max']:.2e}",
-                                  f"{ours['rms'] / best['rms']:.2g}", f"{ours['max'] / best['max']:.2g}"]
+                        cells += [
+                            best["tool"],
+                            f"{best['rms']:.2e} / {best['max']:.2e}",
+                            f"{ours['rms'] / best['rms']:.2g}",
+                            f"{ours['max'] / best['max']:.2g}",
+                        ]
                     else:
                         cells += ["–"] * 4
                     body.append(cells)
                     if n == max(ns) and best:
-                        hl.append([f"{name} {task} (N = {n})", f"{ours['rms']:.2e}", f"{best['rms']:.2e} ({best['tool']})",
-                                   f"{ours['rms'] / best['rms']:.2g}", "yes" if ours["rms"] <= best["rms"] else "no"])
-            out += [f"### {task}", "", _t(["shape", "N", "ours RMS / max", "best peer (by RMS)", "peer RMS / max",
-                                           "ratio RMS", "ratio max"], body), ""]
+                        hl.append(
+                            [
+                                f"{name} {task} (N = {n})",
+                                f"{ours['rms']:.2e}",
+                                f"{best['rms']:.2e} ({best['tool']})",
+                                f"{ours['rms'] / best['rms']:.2g}",
+                                "yes" if ours["rms"] <= best["rms"] else "no",
+                            ]
+                        )
+            out += [
+                f"### {task}",
+                "",
+                _t(
+                    ["shape", "N", "ours RMS / max", "best peer (by RMS)", "peer RMS / max", "ratio RMS", "ratio max"],
+                    body,
+                ),
+                "",
+            ]
         n_top = max(ns)
         body = []
         for task in ("normals", "H"):
             for tool in dict.fromkeys(r["tool"] for r in acc if r["task"] == task):
                 cells = [task, tool]
                 for name in SHAPES:
-                    r = next((x for x in acc if x["tool"] == tool and x["task"] == task and x["shape"] == name
-                              and x["n"] == n_top), None)
+                    r = next(
+                        (
+                            x
+                            for x in acc
+                            if x["tool"] == tool and x["task"] == task and x["shape"] == name and x["n"] == n_top
+                        ),
+                        None,
+                    )
                     cells.append("–" if r is None else f"{r['rms']:.2e} / {r['max']:.2e}")
                 body.append(cells)
         out += [f"### Every tool at N = {n_top} (RMS / max)", "", _t(["task", "tool", *SHAPES], body), ""]
     sp = res.get("speed", [])
     if sp:
-        out += ["## 2. Speed and peak memory, unit sphere", "",
-                "Best of the repeats (one fewer at 10⁶), each tool in a fresh process; peak = `ru_maxrss` of that "
-                "process (Python, imports, input and outputs included; 'growth' = peak minus the peak before the call). Ours is the whole geometry (normals, H, K, "
-                "principal curvatures and directions, quality); ours ran again after the peers (second figure) "
-                "because the load moves. Ratio = ours (best of both) / tool.", ""]
+        out += [
+            "## 2. Speed and peak memory, unit sphere",
+            "",
+            "Best of the repeats (one fewer at 10⁶), each tool in a fresh process; peak = `ru_maxrss` of that "
+            "process (Python, imports, input and outputs included; 'growth' = peak minus the peak before the call). Ours is the whole geometry (normals, H, K, "
+            "principal curvatures and directions, quality); ours ran again after the peers (second figure) "
+            "because the load moves. Ratio = ours (best of both) / tool.",
+            "",
+        ]
         body = []
         for n in sorted({r["n"] for r in sp}):
             rs = [r for r in sp if r["n"] == n]
@@ -477,29 +607,50 @@ def report(res: dict) -> tuple[str, str]:
                 if r["tool"] == OURS and "seconds_again" in r:
                     secs += f" ({r['seconds_again']:.3f})"
                 ratio = "–" if ob is None or r["tool"] == OURS else f"{ob / r['seconds']:.2f}"
-                body.append([str(n), r["tool"], r["task"], secs, f"{r['peak_mb']:.0f}",
-                             f"{r['peak_mb'] - r['before_mb']:.0f}", ratio, f"{r['load']:.1f}"])
+                body.append(
+                    [
+                        str(n),
+                        r["tool"],
+                        r["task"],
+                        secs,
+                        f"{r['peak_mb']:.0f}",
+                        f"{r['peak_mb'] - r['before_mb']:.0f}",
+                        ratio,
+                        f"{r['load']:.1f}",
+                    ]
+                )
                 if r["tool"].startswith("Open3D") and n == max(x["n"] for x in sp) and ob is not None:
-                    hl.append([f"time, N = {n}: our full geometry vs Open3D normals", f"{ob:.2f} s",
-                               f"{r['seconds']:.2f} s", f"{ob / r['seconds']:.2f}", "yes" if ob <= r["seconds"] else "no"])
+                    hl.append(
+                        [
+                            f"time, N = {n}: our full geometry vs Open3D normals",
+                            f"{ob:.2f} s",
+                            f"{r['seconds']:.2f} s",
+                            f"{ob / r['seconds']:.2f}",
+                            "yes" if ob <= r["seconds"] else "no",
+                        ]
+                    )
         out += [_t(["N", "tool", "task", "seconds", "peak MB", "growth MB", "ours / tool", "load"], body), ""]
     mc = res.get("mcf", [])
     if mc:
-        out += ["## 3. Mean curvature flow, unit sphere", "",
-                "Exact mean radius sqrt(1 − 4t); 'ODE' is each scheme applied to the sphere's radius ODE r' = −2/r with "
-                "its own (sub)steps: explicit Euler, SSP-RK3, or libigl's linearised backward Euler r⁺ = r/(1 + 2Δt/r²). "
-                "Spread = std/mean of the distance to the centroid. ms/step: mean wall time of one outer step, total / "
-                "steps (our substeps and density events — point removal, redistribution, re-patching — included); "
-                "median and the median of the first "
-                f"{FIRST_STEPS} steps (at the initial N: our density control lowers N as the sphere shrinks, "
-                "libigl keeps every vertex) beside it. Ratio = libigl ms / ours ms at the same Δt, on the means "
-                "(≥ 20 against the LU solve is the issue's target), and on the first steps in brackets. libigl "
-                "runs twice per Δt: a sparse LU (`splu`) every step, the reference of the issue and of libigl's "
-                f"Python tutorial, and conjugate gradients warm-started from the positions (relative residual "
-                f"{peers.CG_RTOL:g}; the same matrices and radii, a faster choice for this symmetric positive "
-                "definite system). At the main Δt every run is "
-                "repeated in the other order (ours after libigl's, 'a / b'): the ratio takes our slower and "
-                "libigl's faster run.", ""]
+        out += [
+            "## 3. Mean curvature flow, unit sphere",
+            "",
+            "Exact mean radius sqrt(1 − 4t); 'ODE' is each scheme applied to the sphere's radius ODE r' = −2/r with "
+            "its own (sub)steps: explicit Euler, SSP-RK3, or libigl's linearised backward Euler r⁺ = r/(1 + 2Δt/r²). "
+            "Spread = std/mean of the distance to the centroid. ms/step: mean wall time of one outer step, total / "
+            "steps (our substeps and density events — point removal, redistribution, re-patching — included); "
+            "median and the median of the first "
+            f"{FIRST_STEPS} steps (at the initial N: our density control lowers N as the sphere shrinks, "
+            "libigl keeps every vertex) beside it. Ratio = libigl ms / ours ms at the same Δt, on the means "
+            "(≥ 20 against the LU solve is the issue's target), and on the first steps in brackets. libigl "
+            "runs twice per Δt: a sparse LU (`splu`) every step, the reference of the issue and of libigl's "
+            f"Python tutorial, and conjugate gradients warm-started from the positions (relative residual "
+            f"{peers.CG_RTOL:g}; the same matrices and radii, a faster choice for this symmetric positive "
+            "definite system). At the main Δt every run is "
+            "repeated in the other order (ours after libigl's, 'a / b'): the ratio takes our slower and "
+            "libigl's faster run.",
+            "",
+        ]
         # Rows written before the mean was recorded carry only the median as ms_per_step. A row with a
         # repeat ("again") counts its slower run for ours and its faster run for libigl.
         median = lambda r: r.get("ms_median", r["ms_per_step"])  # noqa: E731
@@ -524,25 +675,65 @@ def report(res: dict) -> tuple[str, str]:
         for r in mc:
             igl, cg = peer(r, "splu"), peer(r, "cg")
             mine = not r["tool"].startswith("libigl")
-            ratio = ("–" if igl is None or not mine else
-                     f"{mean(igl) / mean(r):.2g} ({first_c(igl) / first_c(r):.2g})")
+            ratio = "–" if igl is None or not mine else f"{mean(igl) / mean(r):.2g} ({first_c(igl) / first_c(r):.2g})"
             ratio_cg = "–" if cg is None or not mine else f"{mean(cg) / mean(r):.2g} ({first_c(cg) / first_c(r):.2g})"
-            body.append([r["tool"], r["scheme"], f"{r['dt']:g}", f"{r['t']:.3f}", str(r["substeps"]),
-                         str(r.get("n_end", "")), f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}",
-                         f"{r['spread']:.1e}", shown(r, lambda x: x["ms_per_step"]), shown(r, median),
-                         shown(r, first), ratio, ratio_cg, r["error"] or ""])
+            body.append(
+                [
+                    r["tool"],
+                    r["scheme"],
+                    f"{r['dt']:g}",
+                    f"{r['t']:.3f}",
+                    str(r["substeps"]),
+                    str(r.get("n_end", "")),
+                    f"{r['rel_err_exact']:.2e}",
+                    f"{r['rel_err_ode']:.2e}",
+                    f"{r['spread']:.1e}",
+                    shown(r, lambda x: x["ms_per_step"]),
+                    shown(r, median),
+                    shown(r, first),
+                    ratio,
+                    ratio_cg,
+                    r["error"] or "",
+                ]
+            )
             if igl is not None and mine:
                 met = mean(igl) / mean(r) >= 20 and r["rel_err_exact"] <= igl["rel_err_exact"]
-                versus_cg = "" if cg is None else f"; against CG {mean(cg) / mean(r):.2g}× ({first_c(cg) / first_c(r):.2g}×)"
-                hl.append([f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: mean ms/step (first steps), radius error",
-                           f"{mean(r):.1f} ({first_c(r):.1f}) ms, {r['rel_err_exact']:.1e}",
-                           f"{mean(igl):.1f} ({first_c(igl):.1f}) ms, {igl['rel_err_exact']:.1e}"
-                           + ("" if cg is None else f"; CG {mean(cg):.1f} ({first_c(cg):.1f}) ms"),
-                           f"speed-up {mean(igl) / mean(r):.2g}× ({first_c(igl) / first_c(r):.2g}×){versus_cg}",
-                           "yes" if met else "no"])
-        out += [_t(["tool", "scheme", "Δt", "t reached", "(sub)steps", "N at end", "rel. err vs exact",
-                    "rel. err vs ODE", "spread", "ms/step (mean)", "median", "first steps", "libigl LU / ours time",
-                    "libigl CG / ours time", "stopped"], body), ""]
+                versus_cg = (
+                    "" if cg is None else f"; against CG {mean(cg) / mean(r):.2g}× ({first_c(cg) / first_c(r):.2g}×)"
+                )
+                hl.append(
+                    [
+                        f"MCF N = {r['n']}, Δt = {r['dt']:g}, {r['scheme']}: mean ms/step (first steps), radius error",
+                        f"{mean(r):.1f} ({first_c(r):.1f}) ms, {r['rel_err_exact']:.1e}",
+                        f"{mean(igl):.1f} ({first_c(igl):.1f}) ms, {igl['rel_err_exact']:.1e}"
+                        + ("" if cg is None else f"; CG {mean(cg):.1f} ({first_c(cg):.1f}) ms"),
+                        f"speed-up {mean(igl) / mean(r):.2g}× ({first_c(igl) / first_c(r):.2g}×){versus_cg}",
+                        "yes" if met else "no",
+                    ]
+                )
+        out += [
+            _t(
+                [
+                    "tool",
+                    "scheme",
+                    "Δt",
+                    "t reached",
+                    "(sub)steps",
+                    "N at end",
+                    "rel. err vs exact",
+                    "rel. err vs ODE",
+                    "spread",
+                    "ms/step (mean)",
+                    "median",
+                    "first steps",
+                    "libigl LU / ours time",
+                    "libigl CG / ours time",
+                    "stopped",
+                ],
+                body,
+            ),
+            "",
+        ]
         # Time to solution: each of our runs against the fastest libigl run that is at least as accurate.
         total = lambda r: pick(r, lambda x: x.get("seconds_total", x["ms_per_step"] * x["steps"] / 1e3))  # noqa: E731
         igls = [r for r in mc if r["tool"].startswith("libigl")]
@@ -552,59 +743,123 @@ def report(res: dict) -> tuple[str, str]:
                 continue
             ok = [g for g in igls if g["rel_err_exact"] <= r["rel_err_exact"]]
             g = min(ok, key=total) if ok else None
-            eq.append([r["scheme"], f"{r['dt']:g}", f"{r['rel_err_exact']:.2e}", f"{total(r):.2f}",
-                       f"{g['dt']:g}, {g['rel_err_exact']:.2e}" if g else "none measured",
-                       f"{total(g):.2f}" if g else "–", f"{total(g) / total(r):.2g}" if g else "–"])
+            eq.append(
+                [
+                    r["scheme"],
+                    f"{r['dt']:g}",
+                    f"{r['rel_err_exact']:.2e}",
+                    f"{total(r):.2f}",
+                    f"{g['dt']:g}, {g['rel_err_exact']:.2e}" if g else "none measured",
+                    f"{total(g):.2f}" if g else "–",
+                    f"{total(g) / total(r):.2g}" if g else "–",
+                ]
+            )
             if g is not None:
-                hl.append([f"MCF N = {r['n']} to t = {r['t']:.2f}, {r['scheme']} Δt = {r['dt']:g}: time at equal or lower error",
-                           f"{total(r):.2f} s, {r['rel_err_exact']:.1e}", f"{total(g):.2f} s, {g['rel_err_exact']:.1e} (Δt = {g['dt']:g})",
-                           f"speed-up {total(g) / total(r):.2g}×", "—"])
+                hl.append(
+                    [
+                        f"MCF N = {r['n']} to t = {r['t']:.2f}, {r['scheme']} Δt = {r['dt']:g}: time at equal or lower error",
+                        f"{total(r):.2f} s, {r['rel_err_exact']:.1e}",
+                        f"{total(g):.2f} s, {g['rel_err_exact']:.1e} (Δt = {g['dt']:g})",
+                        f"speed-up {total(g) / total(r):.2g}×",
+                        "—",
+                    ]
+                )
         if eq:
-            out += [f"Time to t = {mc[0]['t']:.2g} (the sum of the step times) against the fastest libigl run whose "
-                    "radius error is at most ours (libigl's error is first order in Δt, so it needs small steps to "
-                    "match ours):", "",
-                    _t(["ours", "Δt", "error", "ours (s)", "libigl Δt, error", "libigl (s)", "libigl / ours"], eq), ""]
+            out += [
+                f"Time to t = {mc[0]['t']:.2g} (the sum of the step times) against the fastest libigl run whose "
+                "radius error is at most ours (libigl's error is first order in Δt, so it needs small steps to "
+                "match ours):",
+                "",
+                _t(["ours", "Δt", "error", "ours (s)", "libigl Δt, error", "libigl (s)", "libigl / ours"], eq),
+                "",
+            ]
         ext = res.get("extinction", [])
         if ext:
-            out += ["Ellipsoid (2, 1, 1.5), N = 4890, Δt = 1e-3: run until the convex-hull area is below "
-                    f"{res['extinction_area']:.0%} of its start, then T ≈ t + A/(16π) (a shrinking round sphere). No exact "
-                    "reference exists; the two estimates check each other.", "",
-                    _t(["tool", "scheme", "t at stop", "area ratio", "extinction T", "ms/step", "stopped"],
-                       [[r["tool"], r["scheme"], f"{r['t_stop']:.3f}", f"{r['area_ratio']:.3f}", f"{r['T']:.4f}",
-                         f"{r['ms_per_step']:.1f}", r["error"] or ""] for r in ext]), ""]
+            out += [
+                "Ellipsoid (2, 1, 1.5), N = 4890, Δt = 1e-3: run until the convex-hull area is below "
+                f"{res['extinction_area']:.0%} of its start, then T ≈ t + A/(16π) (a shrinking round sphere). No exact "
+                "reference exists; the two estimates check each other.",
+                "",
+                _t(
+                    ["tool", "scheme", "t at stop", "area ratio", "extinction T", "ms/step", "stopped"],
+                    [
+                        [
+                            r["tool"],
+                            r["scheme"],
+                            f"{r['t_stop']:.3f}",
+                            f"{r['area_ratio']:.3f}",
+                            f"{r['T']:.4f}",
+                            f"{r['ms_per_step']:.1f}",
+                            r["error"] or "",
+                        ]
+                        for r in ext
+                    ],
+                ),
+                "",
+            ]
     lp = res.get("laplacian", [])
     if lp:
-        out += ["## 4. Laplace–Beltrami of Re (x + iy)^l, unit sphere (N = 4890)", "",
-                "Pointwise |Δf + l(l+1) f| / (l(l+1) max|f|), RMS / max, Δf = −M⁻¹S f for the peers.", ""]
+        out += [
+            "## 4. Laplace–Beltrami of Re (x + iy)^l, unit sphere (N = 4890)",
+            "",
+            "Pointwise |Δf + l(l+1) f| / (l(l+1) max|f|), RMS / max, Δf = −M⁻¹S f for the peers.",
+            "",
+        ]
         ls = sorted({r["l"] for r in lp})
-        body = [[p] + [next((f"{r['rms']:.2e} / {r['max']:.2e}" for r in lp if r["peer"] == p and r["l"] == l), "–")
-                       for l in ls] for p in dict.fromkeys(r["peer"] for r in lp)]
+        body = [
+            [p]
+            + [
+                next((f"{r['rms']:.2e} / {r['max']:.2e}" for r in lp if r["peer"] == p and r["l"] == l), "–")
+                for l in ls
+            ]
+            for p in dict.fromkeys(r["peer"] for r in lp)
+        ]
         out += [_t(["tool", *(f"l = {l}" for l in ls)], body), ""]
     if res["notes"]:
         out += ["## Notes and skipped tools", "", *(f"- {n}" for n in res["notes"]), ""]
-    headline = ["Same-run headline from `benchmarks/compare_peers.py` (" + res["date"] + ", " + res["machine"] +
-                f", load {res['load_before']:.1f}–{res['load_after']:.1f}); full tables in "
-                "[benchmarks/results_peers.md](benchmarks/results_peers.md).", "",
-                _t(["row", "lbspline_rs", "best / named peer", "ratio", "target met"], hl) if hl else "(no rows)", ""]
+    headline = [
+        "Same-run headline from `benchmarks/compare_peers.py` ("
+        + res["date"]
+        + ", "
+        + res["machine"]
+        + f", load {res['load_before']:.1f}–{res['load_after']:.1f}); full tables in "
+        "[benchmarks/results_peers.md](benchmarks/results_peers.md).",
+        "",
+        _t(["row", "lbspline_rs", "best / named peer", "ratio", "target met"], hl) if hl else "(no rows)",
+        "",
+    ]
     return "\n".join(out), "\n".join(headline)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--items", nargs="+", default=["accuracy", "speed", "mcf", "extinction", "laplacian"],
-                    choices=["accuracy", "speed", "mcf", "extinction", "laplacian"])
+    ap.add_argument(
+        "--items",
+        nargs="+",
+        default=["accuracy", "speed", "mcf", "extinction", "laplacian"],
+        choices=["accuracy", "speed", "mcf", "extinction", "laplacian"],
+    )
     ap.add_argument("--extinction-integrators", nargs="+", default=["euler", "ssprk3"])
-    ap.add_argument("--merge", type=Path, metavar="JSON", help="start from an earlier results JSON and replace "
-                    "only the items run now (the header then names both runs)")
+    ap.add_argument(
+        "--merge",
+        type=Path,
+        metavar="JSON",
+        help="start from an earlier results JSON and replace only the items run now (the header then names both runs)",
+    )
     ap.add_argument("--accuracy-n", type=int, nargs="+", default=list(PAPER_N))
     ap.add_argument("--sizes", type=int, nargs="+", default=list(SIZES))
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--mcf-n", type=int, default=4890)
     ap.add_argument("--mcf-dt", type=float, nargs="+", default=[1e-3, 1e-2])
     ap.add_argument("--mcf-until", type=float, default=0.2)
-    ap.add_argument("--mcf-libigl-dt", type=float, nargs="*", default=[1.5e-4],
-                    help="extra libigl time steps for the time-to-solution comparison at equal error (ours runs "
-                         "Euler at each as well)")
+    ap.add_argument(
+        "--mcf-libigl-dt",
+        type=float,
+        nargs="*",
+        default=[1.5e-4],
+        help="extra libigl time steps for the time-to-solution comparison at equal error (ours runs "
+        "Euler at each as well)",
+    )
     ap.add_argument("--extinction-area", type=float, default=0.5)
     ap.add_argument("--quick", action="store_true", help="N ≤ 1806, sizes 4890 and 20000, MCF to t = 0.02")
     ap.add_argument("--out", type=Path, default=HERE / "results_peers.md")
@@ -619,20 +874,34 @@ def main(argv: list[str] | None = None) -> int:
         args.accuracy_n, args.sizes, args.mcf_until, args.repeat = [948, 1806], [4890, 20_000], 0.02, 1
         args.extinction_area = 0.9
     notes = sorted({n for t in (peers.NORMALS, peers.CURVATURE, peers.LAPLACIAN) for n in peers.adapters(t)[1]})
-    notes.append("CGAL's Python bindings expose no jet/Monge curvature fitting, so no CGAL curvature (quadratic/cubic "
-                 "jet) row; Open3D and point-cloud-utils estimate normals only.")
-    res = {"date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(),
-           "python": sys.version.split()[0], "version": getattr(lb, "__version__", "0.1.0"),
-           "available": peers.available(), "notes": notes, "load_before": os.getloadavg()[0],
-           "command": "python benchmarks/compare_peers.py " + " ".join(argv if argv is not None else sys.argv[1:]),
-           "extinction_area": args.extinction_area}
+    notes.append(
+        "CGAL's Python bindings expose no jet/Monge curvature fitting, so no CGAL curvature (quadratic/cubic "
+        "jet) row; Open3D and point-cloud-utils estimate normals only."
+    )
+    res = {
+        "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine(),
+        "python": sys.version.split()[0],
+        "version": getattr(lb, "__version__", "0.1.0"),
+        "available": peers.available(),
+        "notes": notes,
+        "load_before": os.getloadavg()[0],
+        "command": "python benchmarks/compare_peers.py " + " ".join(argv if argv is not None else sys.argv[1:]),
+        "extinction_area": args.extinction_area,
+    }
     if args.merge:
         old = json.loads(args.merge.read_text())
-        res = {**old, "notes": old["notes"], "load_before": old["load_before"],
-               # A rerun on another machine says so: its rows compare only with each other.
-               "date": f"{old['date']} (items {', '.join(args.items)} rerun {res['date']}"
-                       + ("" if res["machine"] == old["machine"] else f" on {res['machine']}") + ")",
-               "command": f"{old['command']}; then {res['command']}", "extinction_area": args.extinction_area}
+        res = {
+            **old,
+            "notes": old["notes"],
+            "load_before": old["load_before"],
+            # A rerun on another machine says so: its rows compare only with each other.
+            "date": f"{old['date']} (items {', '.join(args.items)} rerun {res['date']}"
+            + ("" if res["machine"] == old["machine"] else f" on {res['machine']}")
+            + ")",
+            "command": f"{old['command']}; then {res['command']}",
+            "extinction_area": args.extinction_area,
+        }
     print("peers:", res["available"], flush=True)
     if "accuracy" in args.items:
         res["accuracy"] = accuracy(tuple(args.accuracy_n))
@@ -652,7 +921,8 @@ def main(argv: list[str] | None = None) -> int:
     out.write_text(full)
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / ("compare_peers_quick.json" if args.quick else "compare_peers.json")).write_text(
-        json.dumps(res, indent=1, default=float))
+        json.dumps(res, indent=1, default=float)
+    )
     print(full)
     print(headline)
     return 0

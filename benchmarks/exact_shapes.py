@@ -268,6 +268,7 @@ def torus_param_faces(points: F64, R: float = 1.0, r: float = 0.3) -> NDArray[np
     faces = (simp[keep] % n).astype(np.int64)
     del tile_of
     ring = np.hypot(points[:, 0], points[:, 1])
-    normals = np.column_stack([(ring - R) / r * points[:, 0] / ring, (ring - R) / r * points[:, 1] / ring,
-                               points[:, 2] / r])
+    normals = np.column_stack(
+        [(ring - R) / r * points[:, 0] / ring, (ring - R) / r * points[:, 1] / ring, points[:, 2] / r]
+    )
     return _orient_outward(points, normals, faces)

@@ -69,12 +69,28 @@ def accuracy(n: int) -> list[dict]:
         faces = _mesh(shape)
         for label, (_, fn) in normal_peers.items():
             ang = es.angle_errors_deg(fn(shape.points), shape.normals)
-            rows.append({"shape": shape.name, "n": shape.n, "peer": label, "task": "normals",
-                         "rms": _rms(ang), "max": float(ang.max())})
+            rows.append(
+                {
+                    "shape": shape.name,
+                    "n": shape.n,
+                    "peer": label,
+                    "task": "normals",
+                    "rms": _rms(ang),
+                    "max": float(ang.max()),
+                }
+            )
         for label, (_, fn) in curv_peers.items():
             rel = es.relative_errors(fn(shape.points, faces), shape.mean_curvature)
-            rows.append({"shape": shape.name, "n": shape.n, "peer": label, "task": "H",
-                         "rms": _rms(rel), "max": float(rel.max())})
+            rows.append(
+                {
+                    "shape": shape.name,
+                    "n": shape.n,
+                    "peer": label,
+                    "task": "H",
+                    "rms": _rms(rel),
+                    "max": float(rel.max()),
+                }
+            )
     return rows
 
 
@@ -94,17 +110,29 @@ def sweep_figure(rows: list[dict], path: Path) -> Path | None:
         from lbspline_rs.plotting import plot_accuracy_study
     except ImportError:
         return None
-    short = {"Open3D estimate_normals (KNN 16)": "Open3D", "CGAL jet_estimate_normals (k 16)": "CGAL jet",
-             "CGAL pca_estimate_normals (k 16)": "CGAL PCA", "point-cloud-utils normals (KNN 16)": "point-cloud-utils",
-             "libigl principal_curvature (mesh, default radius 5)": "libigl quadric r=5",
-             "libigl principal_curvature (mesh, radius 2)": "libigl quadric r=2",
-             "libigl cotan mean-curvature normal (mesh)": "libigl cotan"}
-    recs = [{"peer": short.get(r["peer"], r["peer"]), "n": r["n"], "error": r["rms"],
-             "panel": f"{'normal angle (deg)' if r['task'] == 'normals' else 'relative H'}, {r['shape']}",
-             "order": (r["task"] != "normals", ["sphere", "ellipsoid", "torus"].index(r["shape"]))} for r in rows]
+    short = {
+        "Open3D estimate_normals (KNN 16)": "Open3D",
+        "CGAL jet_estimate_normals (k 16)": "CGAL jet",
+        "CGAL pca_estimate_normals (k 16)": "CGAL PCA",
+        "point-cloud-utils normals (KNN 16)": "point-cloud-utils",
+        "libigl principal_curvature (mesh, default radius 5)": "libigl quadric r=5",
+        "libigl principal_curvature (mesh, radius 2)": "libigl quadric r=2",
+        "libigl cotan mean-curvature normal (mesh)": "libigl cotan",
+    }
+    recs = [
+        {
+            "peer": short.get(r["peer"], r["peer"]),
+            "n": r["n"],
+            "error": r["rms"],
+            "panel": f"{'normal angle (deg)' if r['task'] == 'normals' else 'relative H'}, {r['shape']}",
+            "order": (r["task"] != "normals", ["sphere", "ellipsoid", "torus"].index(r["shape"])),
+        }
+        for r in rows
+    ]
     recs.sort(key=lambda r: r["order"])  # first row normals, second row H; shapes left to right
-    return plot_accuracy_study(recs, path, group="peer", panel="panel", ylabel="RMS error", ncols=3,
-                               title="Peers on the paper's five N")
+    return plot_accuracy_study(
+        recs, path, group="peer", panel="panel", ylabel="RMS error", ncols=3, title="Peers on the paper's five N"
+    )
 
 
 def _best_time(fn: Callable[[], object], repeat: int) -> float:
@@ -169,15 +197,29 @@ def speed(sizes: tuple[int, ...], memory: bool) -> list[dict]:
         repeat = 1 if n >= 1_000_000 else 3
         for label, (_, fn) in normal_peers.items():
             seconds = _best_time(lambda fn=fn, pts=shape.points: fn(pts), repeat)
-            rows.append({"task": "normals", "peer": label, "n": n, "seconds": seconds,
-                         "peak_mib": _peak_rss_mib("normals", label, n) if memory else None})
+            rows.append(
+                {
+                    "task": "normals",
+                    "peer": label,
+                    "n": n,
+                    "seconds": seconds,
+                    "peak_mib": _peak_rss_mib("normals", label, n) if memory else None,
+                }
+            )
             print(f"  normals {label:<40s} N={n:>8d} {seconds:8.3f} s", flush=True)
         if n <= 100_000:
             faces = es.hull_faces(shape.points)
             for label, (_, fn) in curv_peers.items():
                 seconds = _best_time(lambda fn=fn, pts=shape.points, faces=faces: fn(pts, faces), repeat)
-                rows.append({"task": "H (mesh given)", "peer": label, "n": n, "seconds": seconds,
-                             "peak_mib": _peak_rss_mib("H", label, n) if memory else None})
+                rows.append(
+                    {
+                        "task": "H (mesh given)",
+                        "peer": label,
+                        "n": n,
+                        "seconds": seconds,
+                        "peak_mib": _peak_rss_mib("H", label, n) if memory else None,
+                    }
+                )
                 print(f"  H       {label:<40s} N={n:>8d} {seconds:8.3f} s", flush=True)
     return rows
 
@@ -197,11 +239,21 @@ def mcf(n: int, dts: tuple[float, ...], until: float) -> list[dict]:
         for _ in range(len(run.step_seconds)):
             r_ode = r_ode / (1.0 + 2.0 * step / r_ode**2)
         mean = float(radii.mean())
-        rows.append({"dt": step, "n": n, "t": until, "mean_radius": mean, "exact": exact, "ode": r_ode,
-                     "rel_err_exact": abs(mean - exact) / exact, "rel_err_ode": abs(mean - r_ode) / r_ode,
-                     "max_rel_err_exact": float(np.abs(radii - exact).max() / exact),
-                     "spread": float((radii.max() - radii.min()) / mean),
-                     "ms_per_step": 1e3 * float(np.median(run.step_seconds))})
+        rows.append(
+            {
+                "dt": step,
+                "n": n,
+                "t": until,
+                "mean_radius": mean,
+                "exact": exact,
+                "ode": r_ode,
+                "rel_err_exact": abs(mean - exact) / exact,
+                "rel_err_ode": abs(mean - r_ode) / r_ode,
+                "max_rel_err_exact": float(np.abs(radii - exact).max() / exact),
+                "spread": float((radii.max() - radii.min()) / mean),
+                "ms_per_step": 1e3 * float(np.median(run.step_seconds)),
+            }
+        )
     return rows
 
 
@@ -220,8 +272,16 @@ def harmonics(n: int, degrees: tuple[int, ...]) -> list[dict]:
             sf = stiffness @ f
             err = np.abs(-sf / mass + lam * f) / (lam * np.abs(f).max())
             rayleigh = float(f @ sf / (f @ (mass * f)))
-            rows.append({"peer": label, "l": l, "n": n, "rms": _rms(err), "max": float(err.max()),
-                         "eig_rel_err": abs(rayleigh - lam) / lam})
+            rows.append(
+                {
+                    "peer": label,
+                    "l": l,
+                    "n": n,
+                    "rms": _rms(err),
+                    "max": float(err.max()),
+                    "eig_rel_err": abs(rayleigh - lam) / lam,
+                }
+            )
     return rows
 
 
@@ -242,7 +302,8 @@ def report(results: dict) -> str:
         "`benchmarks/peer_baselines.py`; 1-minute load average "
         f"{results.get('load_before', float('nan')):.1f} before and {results.get('load_after', float('nan')):.1f} after "
         "(other jobs shared the machine; wall times are upper bounds). Peers: "
-        + ", ".join(f"{k} {v}" for k, v in results["available"].items()) + ".",
+        + ", ".join(f"{k} {v}" for k, v in results["available"].items())
+        + ".",
         "",
         "Normal errors are unoriented angles (the peers return unoriented normals). H is (k1 + k2)/2;",
         "mesh-based peers run on the convex hull of the points (sphere, ellipsoid) or on the structured grid",
@@ -289,16 +350,52 @@ def report(results: dict) -> str:
             cells.append("–" if r is None else f"{r['seconds']:.3g}{mem}")
         body.append(cells)
     out += [_table(["task", "peer", *(f"N = {n}" for n in sizes)], body), ""]
-    out += ["## 3. libigl implicit MCF, unit sphere (convex-hull mesh), to t = 0.2", "",
-            "Exact mean radius sqrt(1 − 4t); the scheme's time-discrete ODE r⁺ = r/(1 + 2Δt/r²).", ""]
-    body = [[f"{r['dt']:g}", str(r["n"]), f"{r['mean_radius']:.6f}", f"{r['exact']:.6f}", f"{r['ode']:.6f}",
-             f"{r['rel_err_exact']:.2e}", f"{r['rel_err_ode']:.2e}", f"{r['max_rel_err_exact']:.2e}",
-             f"{r['spread']:.1e}", f"{r['ms_per_step']:.1f}"] for r in results["mcf"]]
-    out += [_table(["Δt", "N", "mean r", "exact", "ODE", "rel. err vs exact", "rel. err vs ODE",
-                    "max rel. err (points)", "spread (max−min)/mean", "ms / step"], body), ""]
-    out += ["## 4. Laplace–Beltrami on Re (x + iy)^l, unit sphere", "",
-            "Pointwise error |Δf + l(l+1) f| / (l(l+1) max|f|), RMS / max, with Δf = −M⁻¹ S f; and the weak-form",
-            "eigenvalue error |R − l(l+1)| / l(l+1) of the Rayleigh quotient R = fᵀ S f / fᵀ M f.", ""]
+    out += [
+        "## 3. libigl implicit MCF, unit sphere (convex-hull mesh), to t = 0.2",
+        "",
+        "Exact mean radius sqrt(1 − 4t); the scheme's time-discrete ODE r⁺ = r/(1 + 2Δt/r²).",
+        "",
+    ]
+    body = [
+        [
+            f"{r['dt']:g}",
+            str(r["n"]),
+            f"{r['mean_radius']:.6f}",
+            f"{r['exact']:.6f}",
+            f"{r['ode']:.6f}",
+            f"{r['rel_err_exact']:.2e}",
+            f"{r['rel_err_ode']:.2e}",
+            f"{r['max_rel_err_exact']:.2e}",
+            f"{r['spread']:.1e}",
+            f"{r['ms_per_step']:.1f}",
+        ]
+        for r in results["mcf"]
+    ]
+    out += [
+        _table(
+            [
+                "Δt",
+                "N",
+                "mean r",
+                "exact",
+                "ODE",
+                "rel. err vs exact",
+                "rel. err vs ODE",
+                "max rel. err (points)",
+                "spread (max−min)/mean",
+                "ms / step",
+            ],
+            body,
+        ),
+        "",
+    ]
+    out += [
+        "## 4. Laplace–Beltrami on Re (x + iy)^l, unit sphere",
+        "",
+        "Pointwise error |Δf + l(l+1) f| / (l(l+1) max|f|), RMS / max, with Δf = −M⁻¹ S f; and the weak-form",
+        "eigenvalue error |R − l(l+1)| / l(l+1) of the Rayleigh quotient R = fᵀ S f / fᵀ M f.",
+        "",
+    ]
     rows = results["harmonics"]
     ls = sorted({r["l"] for r in rows})
     body = []
@@ -309,18 +406,21 @@ def report(results: dict) -> str:
             cells.append(f"{r['rms']:.2e} / {r['max']:.2e} / {r['eig_rel_err']:.1e}")
         body.append(cells)
     out += [_table(["peer", *(f"l = {l}: RMS / max / eigenvalue" for l in ls)], body), ""]
-    out += ["## Notes", "",
-            "- CGAL's Python bindings (`cgal` on PyPI) expose `jet_estimate_normals`/`pca_estimate_normals` but not",
-            "  the jet/Monge curvature fitting, so CGAL has no curvature row; Open3D and point-cloud-utils offer",
-            "  normals only. Curvature peers need a mesh: its construction (convex hull, grid) is not timed.",
-            "- Threads as each package ships them (this script sets none; point-cloud-utils' `num_threads=-1` uses",
-            "  all cores only above 10⁶ points, by its docs). With other jobs on the 2 cores, CPU/wall was ~0.67 for",
-            "  every peer, so no peer got both cores: compare ratios, not absolute times. CGAL normals leave the",
-            "  bindings through a binary PLY written by CGAL (included in the time).",
-            "- libigl's implicit MCF follows the scheme's own time-discrete ODE to ~1e-8: its radius error is the",
-            "  backward-Euler time error (first order in Δt), not a spatial error.",
-            "- robust-laplacian is built for the weak form: its eigenvalues are accurate while M⁻¹S f pointwise is not.",
-            ""]
+    out += [
+        "## Notes",
+        "",
+        "- CGAL's Python bindings (`cgal` on PyPI) expose `jet_estimate_normals`/`pca_estimate_normals` but not",
+        "  the jet/Monge curvature fitting, so CGAL has no curvature row; Open3D and point-cloud-utils offer",
+        "  normals only. Curvature peers need a mesh: its construction (convex hull, grid) is not timed.",
+        "- Threads as each package ships them (this script sets none; point-cloud-utils' `num_threads=-1` uses",
+        "  all cores only above 10⁶ points, by its docs). With other jobs on the 2 cores, CPU/wall was ~0.67 for",
+        "  every peer, so no peer got both cores: compare ratios, not absolute times. CGAL normals leave the",
+        "  bindings through a binary PLY written by CGAL (included in the time).",
+        "- libigl's implicit MCF follows the scheme's own time-discrete ODE to ~1e-8: its radius error is the",
+        "  backward-Euler time error (first order in Δt), not a spatial error.",
+        "- robust-laplacian is built for the weak form: its eigenvalues are accurate while M⁻¹S f pointwise is not.",
+        "",
+    ]
     if results["notes"]:
         out += ["## Skipped", "", *(f"- {n}" for n in results["notes"]), ""]
     return "\n".join(out)
@@ -334,7 +434,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--memory-probe", nargs=3, metavar=("TASK", "LABEL", "N"), help=argparse.SUPPRESS)
     parser.add_argument("--out", type=Path, default=HERE / "results" / "peer_baselines.md")
     parser.add_argument("--report-only", type=Path, metavar="JSON", help="rewrite the Markdown from a results JSON")
-    parser.add_argument("--sweep-only", action="store_true", help="add the five-N accuracy sweep to an existing results JSON")
+    parser.add_argument(
+        "--sweep-only", action="store_true", help="add the five-N accuracy sweep to an existing results JSON"
+    )
     args = parser.parse_args(argv)
     if args.report_only:
         args.out.write_text(report(json.loads(args.report_only.read_text())))
@@ -353,10 +455,16 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     sizes = (4890, 20_000) if args.quick else SIZES
     notes = sorted({n for t in (peers.NORMALS, peers.CURVATURE, peers.LAPLACIAN) for n in peers.adapters(t)[1]})
-    results = {"date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"), "machine": machine(),
-               "python": sys.version.split()[0], "available": peers.available(), "notes": notes,
-               "load_before": os.getloadavg()[0],
-               "n_accuracy": N_ACCURACY, "torus_n": es.torus(N_ACCURACY).n}
+    results = {
+        "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "machine": machine(),
+        "python": sys.version.split()[0],
+        "available": peers.available(),
+        "notes": notes,
+        "load_before": os.getloadavg()[0],
+        "n_accuracy": N_ACCURACY,
+        "torus_n": es.torus(N_ACCURACY).n,
+    }
     print("peers:", results["available"], flush=True)
     results["accuracy"] = accuracy(N_ACCURACY)
     results["sweep"] = accuracy_sweep(PAPER_N if not args.quick else (948, 1806))

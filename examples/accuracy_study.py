@@ -64,13 +64,27 @@ def main() -> None:
         for n in NS:
             s = make(name, n)
             for mc in CORES:  # the paper's figure: default fit, varying core size
-                rows.append({"shape": name, "N": n, "setting": "default (deg 4, gaussian)", "core_size": mc,
-                             **errors(s, lb.estimate_geometry(s.points, core_size=mc))})
+                rows.append(
+                    {
+                        "shape": name,
+                        "N": n,
+                        "setting": "default (deg 4, gaussian)",
+                        "core_size": mc,
+                        **errors(s, lb.estimate_geometry(s.points, core_size=mc)),
+                    }
+                )
             for setting, kw in SETTINGS.items():
                 if setting.startswith("default"):
                     continue
-                rows.append({"shape": name, "N": n, "setting": setting, "core_size": 8,
-                             **errors(s, lb.estimate_geometry(s.points, **kw))})
+                rows.append(
+                    {
+                        "shape": name,
+                        "N": n,
+                        "setting": setting,
+                        "core_size": 8,
+                        **errors(s, lb.estimate_geometry(s.points, **kw)),
+                    }
+                )
             print(name, n, "done", flush=True)
     with open(out / "accuracy.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
@@ -97,11 +111,15 @@ def main() -> None:
     fig.savefig(out / "accuracy.png", dpi=120)
 
     # Summary at N = 4890, core size 6, and convergence orders of the default.
-    print(f"\n{'shape':10s} {'setting':28s} {'normal rms':>11s} {'normal max':>11s} {'H rms':>10s} {'H max':>10s} {'K rms':>10s}")
+    print(
+        f"\n{'shape':10s} {'setting':28s} {'normal rms':>11s} {'normal max':>11s} {'H rms':>10s} {'H max':>10s} {'K rms':>10s}"
+    )
     for r in rows:
         if r["N"] == 4890 and r["core_size"] == 8:
-            print(f"{r['shape']:10s} {r['setting']:28s} {r['normal_rms']:11.2e} {r['normal_max']:11.2e} "
-                  f"{r['H_rms']:10.2e} {r['H_max']:10.2e} {r['K_rms']:10.2e}")
+            print(
+                f"{r['shape']:10s} {r['setting']:28s} {r['normal_rms']:11.2e} {r['normal_max']:11.2e} "
+                f"{r['H_rms']:10.2e} {r['H_max']:10.2e} {r['K_rms']:10.2e}"
+            )
     h = 1 / np.sqrt(np.array(NS, float))
     for name in ("sphere", "ellipsoid", "torus"):
         sel = [r for r in rows if r["shape"] == name and r["core_size"] == 8 and r["setting"].startswith("default")]

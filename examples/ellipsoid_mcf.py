@@ -58,8 +58,12 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     until = args.until if args.until is not None else 0.6 / args.scale
 
-    ev = lb.Evolver(lb.shapes.ellipsoid(args.n, 2.0, 1.0, 1.5).points, dt=args.dt, integrator=args.integrator,
-                    velocity=lb.flows.MeanCurvatureFlow(scale=args.scale))
+    ev = lb.Evolver(
+        lb.shapes.ellipsoid(args.n, 2.0, 1.0, 1.5).points,
+        dt=args.dt,
+        integrator=args.integrator,
+        velocity=lb.flows.MeanCurvatureFlow(scale=args.scale),
+    )
     rows: list[tuple[float, float, float, int]] = []
     # The paper's snapshot times 0, 0.2, ..., 0.8 are for the speed -H; rescale to this speed.
     snap_times = [t * 0.5 / args.scale for t in (0.2, 0.4, 0.6, 0.8)]

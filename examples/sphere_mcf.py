@@ -62,8 +62,13 @@ def main() -> None:
         w.writerow(["t", "mean_radius", "exact", "relative_error", "spread"])
         for t, r, s in zip(times, radii, spreads):
             w.writerow([f"{t:.6f}", f"{r:.10f}", f"{exact(t):.10f}", f"{r / exact(t) - 1:.3e}", f"{s:.3e}"])
-    plotting.plot_radius_vs_exact(times, radii, exact, out / "sphere_mcf_radius.png",
-                                  label=f"lbspline_rs ({args.integrator}, dt={args.dt:g}, N={args.n})")
+    plotting.plot_radius_vs_exact(
+        times,
+        radii,
+        exact,
+        out / "sphere_mcf_radius.png",
+        label=f"lbspline_rs ({args.integrator}, dt={args.dt:g}, N={args.n})",
+    )
     plotting.plot_snapshots(snaps, out / "sphere_mcf_snapshots.png")
     print(f"{'t':>6} {'r':>10} {'exact':>10} {'rel. error':>11} {'spread':>9}")
     for t, r, s in zip(times, radii, spreads):

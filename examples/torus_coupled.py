@@ -49,8 +49,9 @@ def main() -> None:
             res[m:] = (w * vals[idx]).sum(axis=1) / w.sum(axis=1)
         return res
 
-    ev = lb.Evolver(p, dt=args.dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, args.delta, u_at),
-                    density=None)
+    ev = lb.Evolver(
+        p, dt=args.dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, args.delta, u_at), density=None
+    )
     box["ev"] = ev
     theta = np.arctan2(p[:, 1], p[:, 0])
     rd = ReactionDiffusion(ev, {"u": D}, initial={"u": np.tanh(10 * np.sin(theta))})
@@ -63,7 +64,9 @@ def main() -> None:
         rows.append((ev.time, rd.mass("u"), float(np.ptp(ev.fields["u"]))))
         if any(abs(ev.time - s) < 0.5 * args.dt for s in marks):
             snaps.append((ev.time, ev.points.copy(), ev.fields["u"].copy()))
-            print(f"t = {ev.time:.3f}: range of u {rows[-1][2]:.3f}, mass drift {rows[-1][1] / m0 - 1:+.2e}", flush=True)
+            print(
+                f"t = {ev.time:.3f}: range of u {rows[-1][2]:.3f}, mass drift {rows[-1][1] / m0 - 1:+.2e}", flush=True
+            )
 
     try:
         rd.run(args.until, callback=record)

@@ -92,15 +92,24 @@ def turing_check(until: float, rng) -> list[dict]:
         amp0 = np.std(rd.fields["u"])
         rd.run(until)
         ls, rates = dispersion(d)
-        rows.append({
-            "d": d, "t": rd.time, "std_u_start": amp0, "std_u_end": float(np.std(rd.fields["u"])),
-            "observed_l": pattern_degree(rd.operators, rd.fields["u"]),
-            "linear_theory_l": int(ls[np.argmax(rates)]), "max_rate": float(rates.max()),
-            "unstable_l": [int(x) for x in ls[rates > 0]],
-        })
-        print(f"static sphere, d = {d:g}: std(u) {amp0:.2e} -> {rows[-1]['std_u_end']:.2e} at t = {rd.time:.2f};"
-              f" observed degree {rows[-1]['observed_l']:.1f}, linear theory l = {rows[-1]['linear_theory_l']}"
-              f" (unstable l: {rows[-1]['unstable_l']}, max rate {rows[-1]['max_rate']:.2f})", flush=True)
+        rows.append(
+            {
+                "d": d,
+                "t": rd.time,
+                "std_u_start": amp0,
+                "std_u_end": float(np.std(rd.fields["u"])),
+                "observed_l": pattern_degree(rd.operators, rd.fields["u"]),
+                "linear_theory_l": int(ls[np.argmax(rates)]),
+                "max_rate": float(rates.max()),
+                "unstable_l": [int(x) for x in ls[rates > 0]],
+            }
+        )
+        print(
+            f"static sphere, d = {d:g}: std(u) {amp0:.2e} -> {rows[-1]['std_u_end']:.2e} at t = {rd.time:.2f};"
+            f" observed degree {rows[-1]['observed_l']:.1f}, linear theory l = {rows[-1]['linear_theory_l']}"
+            f" (unstable l: {rows[-1]['unstable_l']}, max rate {rows[-1]['max_rate']:.2f})",
+            flush=True,
+        )
     return rows
 
 
@@ -121,8 +130,9 @@ def coupled(n: int, dt: float, until: float, delta: float, rng, snaps=(0.0, 0.02
 
     ev = lb.Evolver(p, dt=dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, delta, u_at), density=None)
     box["ev"] = ev
-    rd = ReactionDiffusion(ev, {"u": 1.0, "w": 10.0}, kinetics,
-                           initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0})
+    rd = ReactionDiffusion(
+        ev, {"u": 1.0, "w": 10.0}, kinetics, initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0}
+    )
     out, radii = [], []
 
     def record(rd):
@@ -218,8 +228,13 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
 
     ev = lb.Evolver(p, dt=dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, DELTA, u_at))
     box["ev"] = ev
-    rd = ReactionDiffusion(ev, {"u": 1.0, "w": 10.0}, kinetics_with(gamma), operator_options={"sigma": sigma},
-                           initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0})
+    rd = ReactionDiffusion(
+        ev,
+        {"u": 1.0, "w": 10.0},
+        kinetics_with(gamma),
+        operator_options={"sigma": sigma},
+        initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0},
+    )
     from scipy.sparse.linalg import eigs
 
     lead = float(eigs(rd.operators.laplacian, k=3, which="LR", return_eigenvectors=False, maxiter=50000).real.max())
@@ -241,8 +256,11 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
         record(rd)
         if rd.steps % every == 0:
             t, umax, umin, area, npts = history[-1]
-            print(f"  t = {t:.3f}: u in [{umin:.3f}, {umax:.3f}], area {area:.3f}, N = {npts},"
-                  f" {time.perf_counter() - start:.0f} s", flush=True)
+            print(
+                f"  t = {t:.3f}: u in [{umin:.3f}, {umax:.3f}], area {area:.3f}, N = {npts},"
+                f" {time.perf_counter() - start:.0f} s",
+                flush=True,
+            )
 
     rd.run(until, callback=progress)
     seconds = time.perf_counter() - start
@@ -253,14 +271,26 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
     ls, rates = dispersion(10.0, gamma=gamma, radius=radius)
     band = [int(x) for x in ls[rates > 0]]
     summary = {
-        "n_start": n, "n_end": ev.n_points, "dt": dt, "t_end": ev.time, "gamma": gamma, "seconds": seconds,
-        "area_end": area, "area_radius_end": radius, "u_max": float(ev.fields["u"].max()),
-        "u_min": float(ev.fields["u"].min()), "dominant_l": int(np.argmax(power[1:]) + 1),
+        "n_start": n,
+        "n_end": ev.n_points,
+        "dt": dt,
+        "t_end": ev.time,
+        "gamma": gamma,
+        "seconds": seconds,
+        "area_end": area,
+        "area_radius_end": radius,
+        "u_max": float(ev.fields["u"].max()),
+        "u_min": float(ev.fields["u"].min()),
+        "dominant_l": int(np.argmax(power[1:]) + 1),
         "power_fraction_dominant": float(power[1:].max() / power[1:].sum()),
         "energy_degree": energy_degree_at(pattern_degree(ops, ev.fields["u"]), radius),
-        "unstable_band": band, "fastest_l": int(ls[np.argmax(rates)]), "max_rate": float(rates.max()),
-        "power_by_l": [float(x) for x in power / power[1:].sum()], "relative_rms_beyond_l20": beyond,
-        "operator_sigma": sigma, "largest_real_eigenvalue_t0": lead,
+        "unstable_band": band,
+        "fastest_l": int(ls[np.argmax(rates)]),
+        "max_rate": float(rates.max()),
+        "power_by_l": [float(x) for x in power / power[1:].sum()],
+        "relative_rms_beyond_l20": beyond,
+        "operator_sigma": sigma,
+        "largest_real_eigenvalue_t0": lead,
     }
     with open(out / "tumor_long.csv", "w", newline="") as fh:
         wr = csv.writer(fh)
@@ -269,12 +299,16 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
     import json
 
     (out / "tumor_long.json").write_text(json.dumps(summary, indent=2) + "\n")
-    print(f"long run: N = {n} -> {ev.n_points}, t = {ev.time:.3f} in {seconds:.0f} s; area {history[0][3]:.3f} -> {area:.3f}"
-          f" (R = {radius:.3f}); u in [{summary['u_min']:.3f}, {summary['u_max']:.3f}]")
-    print(f"  dominant degree of the final u: l = {summary['dominant_l']} ({100 * summary['power_fraction_dominant']:.0f}%"
-          f" of the power; energy-weighted degree {summary['energy_degree']:.2f}); linear theory at R = {radius:.3f}:"
-          f" unstable l = {band}, fastest l = {summary['fastest_l']} (rate {summary['max_rate']:.2f});"
-          f" rms of u beyond l = 20: {beyond:.1e} of the pattern's")
+    print(
+        f"long run: N = {n} -> {ev.n_points}, t = {ev.time:.3f} in {seconds:.0f} s; area {history[0][3]:.3f} -> {area:.3f}"
+        f" (R = {radius:.3f}); u in [{summary['u_min']:.3f}, {summary['u_max']:.3f}]"
+    )
+    print(
+        f"  dominant degree of the final u: l = {summary['dominant_l']} ({100 * summary['power_fraction_dominant']:.0f}%"
+        f" of the power; energy-weighted degree {summary['energy_degree']:.2f}); linear theory at R = {radius:.3f}:"
+        f" unstable l = {band}, fastest l = {summary['fastest_l']} (rate {summary['max_rate']:.2f});"
+        f" rms of u beyond l = 20: {beyond:.1e} of the pattern's"
+    )
     try:
         plot_long(history, snaps, summary, out)
     except ImportError:
@@ -295,8 +329,12 @@ def main() -> None:
     ap.add_argument("--long-dt", type=float, default=2e-3)
     ap.add_argument("--long-until", type=float, default=2.0)
     ap.add_argument("--long-gamma", type=float, default=100.0)
-    ap.add_argument("--long-sigma", type=float, default=0.2,
-                    help="operator weight width of the fields' Laplacian (see the module notes)")
+    ap.add_argument(
+        "--long-sigma",
+        type=float,
+        default=0.2,
+        help="operator weight width of the fields' Laplacian (see the module notes)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

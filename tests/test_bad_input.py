@@ -134,8 +134,10 @@ def test_orient_arrays_are_converted_and_checked():
     want = lb.estimate_geometry(SPHERE, orient=ref)
     got = lb.estimate_geometry(SPHERE, orient=np.asfortranarray(ref.astype(np.float32)).astype(np.float64))
     assert got.normals.tobytes() == want.normals.tobytes()
-    assert lb.estimate_geometry(SPHERE, orient=[0, 0, 0]).normals.tobytes() == lb.estimate_geometry(
-        SPHERE, orient=np.zeros(3)).normals.tobytes()
+    assert (
+        lb.estimate_geometry(SPHERE, orient=[0, 0, 0]).normals.tobytes()
+        == lb.estimate_geometry(SPHERE, orient=np.zeros(3)).normals.tobytes()
+    )
     refused(lambda: lb.estimate_geometry(SPHERE, orient=with_value(ref, (4, 0), np.nan)), "orient", "finite")
     refused(lambda: lb.estimate_geometry(SPHERE, orient=[0, np.inf, 0]), "orient", "finite")
     refused(lambda: lb.estimate_geometry(SPHERE, orient=ref[:10]), "orient", "shape (10, 3)")
@@ -144,20 +146,41 @@ def test_orient_arrays_are_converted_and_checked():
 # --- options -----------------------------------------------------------------------------------
 
 GEOMETRY_OPTIONS = [
-    (dict(degree=0), "degree"), (dict(degree=6), "degree"), (dict(degree=1.5), "degree"), (dict(degree="4"), "degree"),
-    (dict(n_ctrl=3), "n_ctrl"), (dict(n_ctrl=0), "n_ctrl"),
-    (dict(core_size=0), "core_size"), (dict(core_size=-3), "core_size"), (dict(core_size=2.0), "core_size"),
-    (dict(mode="square", core_size=30), "core_size"), (dict(mode="auto", core_size=26), "core_size"),
-    (dict(overlap=-1), "overlap"), (dict(overlap=10), "overlap"),
-    (dict(mode="cubic"), "mode"), (dict(mode=None), "mode"),
-    (dict(weights="tent"), "weights"), (dict(evaluate="vertex"), "evaluate"),
-    (dict(sigma=0), "sigma"), (dict(sigma=-1.0), "sigma"), (dict(sigma=np.nan), "sigma"), (dict(sigma=np.inf), "sigma"),
-    (dict(refine_tol=0), "refine_tol"), (dict(refine_tol=-0.1), "refine_tol"), (dict(refine_tol=np.nan), "refine_tol"),
+    (dict(degree=0), "degree"),
+    (dict(degree=6), "degree"),
+    (dict(degree=1.5), "degree"),
+    (dict(degree="4"), "degree"),
+    (dict(n_ctrl=3), "n_ctrl"),
+    (dict(n_ctrl=0), "n_ctrl"),
+    (dict(core_size=0), "core_size"),
+    (dict(core_size=-3), "core_size"),
+    (dict(core_size=2.0), "core_size"),
+    (dict(mode="square", core_size=30), "core_size"),
+    (dict(mode="auto", core_size=26), "core_size"),
+    (dict(overlap=-1), "overlap"),
+    (dict(overlap=10), "overlap"),
+    (dict(mode="cubic"), "mode"),
+    (dict(mode=None), "mode"),
+    (dict(weights="tent"), "weights"),
+    (dict(evaluate="vertex"), "evaluate"),
+    (dict(sigma=0), "sigma"),
+    (dict(sigma=-1.0), "sigma"),
+    (dict(sigma=np.nan), "sigma"),
+    (dict(sigma=np.inf), "sigma"),
+    (dict(refine_tol=0), "refine_tol"),
+    (dict(refine_tol=-0.1), "refine_tol"),
+    (dict(refine_tol=np.nan), "refine_tol"),
     (dict(max_refine=-1), "max_refine"),
-    (dict(kappa_max=0), "kappa_max"), (dict(kappa_max=-1e4), "kappa_max"),
-    (dict(sigma_min_tol=-1e-8), "sigma_min_tol"), (dict(sigma_min_tol=np.nan), "sigma_min_tol"),
-    (dict(sweep_steps=0), "sweep_steps"), (dict(sweep_above=np.nan), "sweep_above"), (dict(sweep_above="x"), "sweep_above"),
-    (dict(orient="up"), "orient"), (dict(orient=np.zeros((4, 3))), "orient"), (dict(orient=np.zeros(2)), "orient"),
+    (dict(kappa_max=0), "kappa_max"),
+    (dict(kappa_max=-1e4), "kappa_max"),
+    (dict(sigma_min_tol=-1e-8), "sigma_min_tol"),
+    (dict(sigma_min_tol=np.nan), "sigma_min_tol"),
+    (dict(sweep_steps=0), "sweep_steps"),
+    (dict(sweep_above=np.nan), "sweep_above"),
+    (dict(sweep_above="x"), "sweep_above"),
+    (dict(orient="up"), "orient"),
+    (dict(orient=np.zeros((4, 3))), "orient"),
+    (dict(orient=np.zeros(2)), "orient"),
 ]
 
 
@@ -172,24 +195,46 @@ def test_square_mode_accepts_cores_up_to_the_unknowns():
 
 
 EVOLVER_OPTIONS = [
-    (dict(dt=0), "dt"), (dict(dt=-1e-3), "dt"), (dict(dt=np.nan), "dt"), (dict(dt=np.inf), "dt"), (dict(dt="fast"), "dt"),
+    (dict(dt=0), "dt"),
+    (dict(dt=-1e-3), "dt"),
+    (dict(dt=np.nan), "dt"),
+    (dict(dt=np.inf), "dt"),
+    (dict(dt="fast"), "dt"),
     (dict(dt=None), "dt"),
-    (dict(degree=0), "degree"), (dict(degree=6), "degree"), (dict(degree=2.0), "degree"),
+    (dict(degree=0), "degree"),
+    (dict(degree=6), "degree"),
+    (dict(degree=2.0), "degree"),
     (dict(degree=3, n_ctrl=3), "n_ctrl"),
-    (dict(core_size=0), "core_size"), (dict(overlap=-1), "overlap"), (dict(overlap=5), "overlap"),
-    (dict(sigma=0), "sigma"), (dict(sigma=-0.3), "sigma"),
-    (dict(interp_tol=0), "interp_tol"), (dict(interp_tol=-1e-6), "interp_tol"), (dict(interp_tol=np.nan), "interp_tol"),
-    (dict(deviation_tol=0), "deviation_tol"), (dict(deviation_tol=-1), "deviation_tol"),
+    (dict(core_size=0), "core_size"),
+    (dict(overlap=-1), "overlap"),
+    (dict(overlap=5), "overlap"),
+    (dict(sigma=0), "sigma"),
+    (dict(sigma=-0.3), "sigma"),
+    (dict(interp_tol=0), "interp_tol"),
+    (dict(interp_tol=-1e-6), "interp_tol"),
+    (dict(interp_tol=np.nan), "interp_tol"),
+    (dict(deviation_tol=0), "deviation_tol"),
+    (dict(deviation_tol=-1), "deviation_tol"),
     (dict(gs_max_iter=0), "gs_max_iter"),
-    (dict(stability=-1), "stability"), (dict(stability=np.inf), "stability"),
-    (dict(density=(2.0, 1.0)), "density"), (dict(density=(0.0, 1.0)), "density"), (dict(density="on"), "density"),
+    (dict(stability=-1), "stability"),
+    (dict(stability=np.inf), "stability"),
+    (dict(density=(2.0, 1.0)), "density"),
+    (dict(density=(0.0, 1.0)), "density"),
+    (dict(density="on"), "density"),
     (dict(density=(1.0, np.inf)), "density"),
-    (dict(velocity="flow"), "velocity"), (dict(velocity="willmore"), "velocity"), (dict(velocity="MCF"), "velocity"),
-    (dict(velocity=3), "velocity"), (dict(velocity=None), "velocity"),
-    (dict(velocity=MeanCurvatureFlow(np.nan)), "velocity"), (dict(velocity=RigidTranslation((0, np.inf, 0))), "velocity"),
+    (dict(velocity="flow"), "velocity"),
+    (dict(velocity="willmore"), "velocity"),
+    (dict(velocity="MCF"), "velocity"),
+    (dict(velocity=3), "velocity"),
+    (dict(velocity=None), "velocity"),
+    (dict(velocity=MeanCurvatureFlow(np.nan)), "velocity"),
+    (dict(velocity=RigidTranslation((0, np.inf, 0))), "velocity"),
     (dict(velocity=RigidRotation((0, 0, 1), (np.nan, 0, 0))), "velocity"),
-    (dict(integrator="rk4"), "integrator"), (dict(solver="lu"), "solver"), (dict(refit="sometimes"), "refit"),
-    (dict(n_threads=0), "n_threads"), (dict(n_threads=1.5), "n_threads"),
+    (dict(integrator="rk4"), "integrator"),
+    (dict(solver="lu"), "solver"),
+    (dict(refit="sometimes"), "refit"),
+    (dict(n_threads=0), "n_threads"),
+    (dict(n_threads=1.5), "n_threads"),
 ]
 
 
@@ -210,12 +255,15 @@ def test_evolver_method_arguments():
     refused(lambda: lb.Evolver.load(__file__), "path")  # not a checkpoint
 
 
-@pytest.mark.parametrize("bad, fragment", [
-    (lambda s: np.zeros(3), "speeds"),                       # wrong length
-    (lambda s: np.zeros((s.positions.shape[0], 2)), "shape"),  # wrong shape
-    (lambda s: "fast", "float64 arrays"),
-    (lambda s: None, "float64 arrays"),
-])
+@pytest.mark.parametrize(
+    "bad, fragment",
+    [
+        (lambda s: np.zeros(3), "speeds"),  # wrong length
+        (lambda s: np.zeros((s.positions.shape[0], 2)), "shape"),  # wrong shape
+        (lambda s: "fast", "float64 arrays"),
+        (lambda s: None, "float64 arrays"),
+    ],
+)
 def test_velocity_laws_returning_garbage_are_named(bad, fragment):
     ev = lb.Evolver(SPHERE, dt=1e-4, velocity=bad)
     refused(ev.step, "velocity")
@@ -250,8 +298,11 @@ BSPLINE = [
     ("greville", lambda t: bs.greville(t, 3), dict(t=T)),
     ("evaluate", lambda t, c, x: bs.evaluate(t, c, 3, x, nu=1), dict(t=T, c=C2, x=X)),
     ("insert_knot", lambda t, c: bs.insert_knot(t, c, 3, 0.3), dict(t=T, c=C1)),
-    ("surface_design_matrix", lambda u, v, tu, tv: bs.surface_design_matrix(u, v, tu, tv, 2, 3, 1, 1),
-     dict(u=X, v=X[::-1], tu=TU, tv=TV)),
+    (
+        "surface_design_matrix",
+        lambda u, v, tu, tv: bs.surface_design_matrix(u, v, tu, tv, 2, 3, 1, 1),
+        dict(u=X, v=X[::-1], tu=TU, tv=TV),
+    ),
     ("BSplineSurface", lambda tu, tv, c: bs.BSplineSurface(tu, tv, c, 2, 3)(X, X).copy(), dict(tu=TU, tv=TV, c=CS)),
     ("BSplineSurface.__call__", lambda u, v: SURF(u, v, 1, 0), dict(u=X, v=X)),
     ("BSplineSurface.derivatives", lambda u, v: SURF.derivatives(u, v)["S_uv"], dict(u=X, v=X)),
@@ -272,12 +323,15 @@ def bad_arrays(name, arr):
         yield "too many dims", arr[..., None, None]
 
 
-CASES = [(label, fn, args, name, kind, bad) for label, fn, args in BSPLINE for name in args
-         for kind, bad in bad_arrays(name, args[name])]
+CASES = [
+    (label, fn, args, name, kind, bad)
+    for label, fn, args in BSPLINE
+    for name in args
+    for kind, bad in bad_arrays(name, args[name])
+]
 
 
-@pytest.mark.parametrize("label, fn, args, name, kind, bad", CASES,
-                         ids=[f"{c[0]}-{c[3]}-{c[4]}" for c in CASES])
+@pytest.mark.parametrize("label, fn, args, name, kind, bad", CASES, ids=[f"{c[0]}-{c[3]}-{c[4]}" for c in CASES])
 def test_bspline_bad_arrays_name_the_argument(label, fn, args, name, kind, bad):
     refused(lambda: fn(**{**args, name: bad}), name)
 
@@ -287,23 +341,32 @@ def bspline_variants(arr):
     doubled = np.repeat(arr, 2, axis=0)
     ro = arr.copy()
     ro.setflags(write=False)
-    out = [("float32", f32, f32.astype(np.float64)), ("strided", doubled[::2], arr), ("read-only", ro, arr),
-           ("list", arr.tolist(), arr)]
+    out = [
+        ("float32", f32, f32.astype(np.float64)),
+        ("strided", doubled[::2], arr),
+        ("read-only", ro, arr),
+        ("list", arr.tolist(), arr),
+    ]
     if arr.ndim == 2:
         out.append(("fortran", np.asfortranarray(arr), arr))
     return out
 
 
-CONVERSIONS = [(label, fn, args, name, kind, a, r) for label, fn, args in BSPLINE for name in args
-               for kind, a, r in bspline_variants(args[name])]
+CONVERSIONS = [
+    (label, fn, args, name, kind, a, r)
+    for label, fn, args in BSPLINE
+    for name in args
+    for kind, a, r in bspline_variants(args[name])
+]
 
 
 def _bytes(out):
     return b"".join(np.ascontiguousarray(o).tobytes() for o in (out if isinstance(out, tuple) else (out,)))
 
 
-@pytest.mark.parametrize("label, fn, args, name, kind, arr, ref", CONVERSIONS,
-                         ids=[f"{c[0]}-{c[3]}-{c[4]}" for c in CONVERSIONS])
+@pytest.mark.parametrize(
+    "label, fn, args, name, kind, arr, ref", CONVERSIONS, ids=[f"{c[0]}-{c[3]}-{c[4]}" for c in CONVERSIONS]
+)
 def test_bspline_arrays_are_converted(label, fn, args, name, kind, arr, ref):
     try:
         want = fn(**{**args, name: np.ascontiguousarray(ref, dtype=np.float64)})
@@ -317,25 +380,36 @@ def test_bspline_integer_arrays_are_converted():
     x = np.array([0, 1, 2, 3])
     ref = bs.design_matrix(x.astype(float), t.astype(float), 2)
     assert bs.design_matrix(x, t, 2).tobytes() == ref.tobytes()
-    assert bs.evaluate(t, np.arange(5), 2, x).tobytes() == bs.evaluate(t.astype(float), np.arange(5.0), 2,
-                                                                          x.astype(float)).tobytes()
+    assert (
+        bs.evaluate(t, np.arange(5), 2, x).tobytes()
+        == bs.evaluate(t.astype(float), np.arange(5.0), 2, x.astype(float)).tobytes()
+    )
 
 
-@pytest.mark.parametrize("call, name", [
-    (lambda: bs.basis(T, 11, X), "k"), (lambda: bs.basis(T, -1, X), "k"), (lambda: bs.greville(T, 2.5), "k"),
-    (lambda: bs.open_uniform_knots(0, 3), "n"), (lambda: bs.open_uniform_knots(5, 3, 0.0, np.nan), "b"),
-    (lambda: bs.open_uniform_knots(5, 3, np.inf, 1.0), "a"), (lambda: bs.periodic_knots(5, 3, 1.0, 1.0), "interval"),
-    (lambda: bs.insert_knot(T, C1, 3, np.inf), "x"), (lambda: bs.insert_knot(T, C1, 3, 0.3, m=-1), "m"),
-    (lambda: bs.surface_design_matrix(X, X, TU, TV, 2, 3, du=-1), "du"),
-    (lambda: bs.BSplineSurface(TU, TV, CS, 2, 3)(X, X[:3]), "v"),
-    (lambda: SURF.derivatives(X, X, order=-1), "order"),
-    (lambda: bs.BSplineSurface(TU, TV, CS[None, None], 2, 3), "c"),
-])
+@pytest.mark.parametrize(
+    "call, name",
+    [
+        (lambda: bs.basis(T, 11, X), "k"),
+        (lambda: bs.basis(T, -1, X), "k"),
+        (lambda: bs.greville(T, 2.5), "k"),
+        (lambda: bs.open_uniform_knots(0, 3), "n"),
+        (lambda: bs.open_uniform_knots(5, 3, 0.0, np.nan), "b"),
+        (lambda: bs.open_uniform_knots(5, 3, np.inf, 1.0), "a"),
+        (lambda: bs.periodic_knots(5, 3, 1.0, 1.0), "interval"),
+        (lambda: bs.insert_knot(T, C1, 3, np.inf), "x"),
+        (lambda: bs.insert_knot(T, C1, 3, 0.3, m=-1), "m"),
+        (lambda: bs.surface_design_matrix(X, X, TU, TV, 2, 3, du=-1), "du"),
+        (lambda: bs.BSplineSurface(TU, TV, CS, 2, 3)(X, X[:3]), "v"),
+        (lambda: SURF.derivatives(X, X, order=-1), "order"),
+        (lambda: bs.BSplineSurface(TU, TV, CS[None, None], 2, 3), "c"),
+    ],
+)
 def test_bspline_scalar_arguments(call, name):
     refused(call, name)
 
 
 # --- degenerate and special clouds ---------------------------------------------------------------
+
 
 def sunflower(n, radius=1.0):
     i = np.arange(n) + 0.5

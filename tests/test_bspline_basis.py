@@ -151,5 +151,11 @@ def test_results_do_not_depend_on_thread_count(threads, tmp_path):
     )
     env = {"RAYON_NUM_THREADS": threads, "PATH": "/usr/bin:/bin"}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
-    ref = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={"RAYON_NUM_THREADS": "3", "PATH": "/usr/bin:/bin"}, check=True)
+    ref = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        env={"RAYON_NUM_THREADS": "3", "PATH": "/usr/bin:/bin"},
+        check=True,
+    )
     assert out.stdout == ref.stdout and len(out.stdout.strip()) == 64

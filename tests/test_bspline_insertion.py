@@ -103,7 +103,12 @@ def test_paper_refined_control_point_formula():
     for i in range(iu - p + 1, iu + 1):
         for j in range(iv - q + 1, iv + 1):
             a, b = alpha(tu, p, us, i), alpha(tv, q, vs, j)
-            want = (1 - a) * (1 - b) * P[i - 1, j - 1] + (1 - a) * b * P[i - 1, j] + a * (1 - b) * P[i, j - 1] + a * b * P[i, j]
+            want = (
+                (1 - a) * (1 - b) * P[i - 1, j - 1]
+                + (1 - a) * b * P[i - 1, j]
+                + a * (1 - b) * P[i, j - 1]
+                + a * b * P[i, j]
+            )
             np.testing.assert_allclose(refined.c[i, j], want, atol=1e-14)
 
 

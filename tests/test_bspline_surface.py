@@ -75,6 +75,7 @@ def test_tensor_basis_sums_to_one_and_matches_scipy_design(surf_uv):
 def test_least_squares_reproduces_polynomials(p, q, extra_u, extra_v, seed):
     rng = np.random.default_rng(seed)
     n_u, n_v = p + 1 + extra_u, q + 1 + extra_v
+
     def interior(count):
         # Random but separated knots (gaps >= 0.1), so that every knot span holds grid points and the
         # least-squares problem has full rank; otherwise "reproduction" is not even defined.

@@ -156,17 +156,20 @@ def _rewrite_header(path, out, edit):
     np.savez(out, __meta__=np.frombuffer(json.dumps(header).encode(), dtype=np.uint8), **arrays)
 
 
-@pytest.mark.parametrize("edit, message", [
-    (lambda h: {**h, "format": "other-lib"}, "not an lbspline_rs checkpoint"),
-    (lambda h: {**h, "version": 99}, "version 99"),
-    (lambda h: {**h, "kind": "Geometry"}, "expected 'Evolver'"),
-    (lambda h: {**h, "sha256": "0" * 64}, "checksum"),
-    (lambda h: [1, 2, 3], "not a JSON object"),
-    (lambda h: {k: v for k, v in h.items() if k != "meta"}, "no metadata"),
-    (lambda h: {**h, "meta": {"law": {"kind": "mcf", "params": [1.0]}}}, "no Evolver options"),
-    (lambda h: {**h, "meta": {**h["meta"], "law": {"kind": "willmore", "params": []}}}, "unknown velocity law"),
-    (lambda h: {**h, "meta": {**h["meta"], "options": {**h["meta"]["options"], "warp": 9}}}, "options"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (lambda h: {**h, "format": "other-lib"}, "not an lbspline_rs checkpoint"),
+        (lambda h: {**h, "version": 99}, "version 99"),
+        (lambda h: {**h, "kind": "Geometry"}, "expected 'Evolver'"),
+        (lambda h: {**h, "sha256": "0" * 64}, "checksum"),
+        (lambda h: [1, 2, 3], "not a JSON object"),
+        (lambda h: {k: v for k, v in h.items() if k != "meta"}, "no metadata"),
+        (lambda h: {**h, "meta": {"law": {"kind": "mcf", "params": [1.0]}}}, "no Evolver options"),
+        (lambda h: {**h, "meta": {**h["meta"], "law": {"kind": "willmore", "params": []}}}, "unknown velocity law"),
+        (lambda h: {**h, "meta": {**h["meta"], "options": {**h["meta"]["options"], "warp": 9}}}, "options"),
+    ],
+)
 def test_foreign_or_edited_headers_are_named(evolver_file, tmp_path, edit, message):
     path, _ = evolver_file
     out = tmp_path / "edited.npz"

@@ -89,15 +89,30 @@ BAD_CONFIGS = [
     (_replace("input", 'file = "a.ply"'), "[input] needs exactly one of file"),
     (GOOD.replace('shape = "sphere"\nn = 300', 'file = "cloud.stl"'), "[input] file must end in one of .ply"),
     (GOOD.replace('shape = "sphere"\nn = 300', 'file = "cloud.ply"\nn = 4'), "[input] n applies to a built-in shape"),
-    (GOOD.replace('shape = "sphere"', 'shape = "torus"\nR = 1.0\nr = 1.5'), "[input] r must be smaller than R for a torus"),
+    (
+        GOOD.replace('shape = "sphere"', 'shape = "torus"\nR = 1.0\nr = 1.5'),
+        "[input] r must be smaller than R for a torus",
+    ),
     (_replace("flow", 'name = "willmore"'), '[flow] name must be one of "mcf", "coupled", got "willmore"'),
     (_replace("flow", "scale = 0"), "[flow] scale must be a positive number, got 0"),
     (_replace("flow", "delta = 0.4"), '[flow] delta is not a parameter of flow "mcf"; expected one of scale'),
-    (GOOD.replace('name = "mcf"', 'name = "coupled"\nu = { kind = "wave" }'), '[flow.u] kind must be one of "constant", "harmonic", "azimuthal", got "wave"'),
-    (GOOD.replace('name = "mcf"', 'name = "coupled"\nu = { kind = "harmonic", l = -1 }'), "[flow.u] l must be an integer >= 0 and <= 32, got -1"),
+    (
+        GOOD.replace('name = "mcf"', 'name = "coupled"\nu = { kind = "wave" }'),
+        '[flow.u] kind must be one of "constant", "harmonic", "azimuthal", got "wave"',
+    ),
+    (
+        GOOD.replace('name = "mcf"', 'name = "coupled"\nu = { kind = "harmonic", l = -1 }'),
+        "[flow.u] l must be an integer >= 0 and <= 32, got -1",
+    ),
     (GOOD.replace('name = "mcf"', 'name = "coupled"\nu = "x"'), '[flow.u] must be a table, got "x"'),
-    (GOOD.replace('name = "mcf"', 'name = "coupled"\nepsilon = -0.1'), "[flow] epsilon must be a non-negative number, got -0.1"),
-    (_replace("output", 'fields = ["normals", "curl"]'), '[output] fields: unknown field "curl"; expected any of normals'),
+    (
+        GOOD.replace('name = "mcf"', 'name = "coupled"\nepsilon = -0.1'),
+        "[flow] epsilon must be a non-negative number, got -0.1",
+    ),
+    (
+        _replace("output", 'fields = ["normals", "curl"]'),
+        '[output] fields: unknown field "curl"; expected any of normals',
+    ),
     (_replace("output", 'fields = "normals"'), '[output] fields must be an array of strings, got "normals"'),
     (_replace("output", 'fields = ["u"]'), '[output] fields: "u" exists only for flow "coupled"'),
     (_replace("output", "plots = 1"), "[output] plots must be true or false, got 1"),
@@ -105,10 +120,13 @@ BAD_CONFIGS = [
     (_replace("output", "checkpoint_every = -1"), "[output] checkpoint_every must be an integer >= 0, got -1"),
     (GOOD + "\n[geometry]\ndegree = 0\n", "[geometry] degree must be an integer >= 1 and <= 7, got 0"),
     (GOOD + "\n[geometry]\nknots = 3\n", "[geometry] unknown key 'knots'; expected one of degree, core_size, overlap"),
-    (GOOD + "\n[solver]\ntol = 1\n", "unknown section [solver]; expected any of [input], [geometry], [flow], [time], [output]"),
+    (
+        GOOD + "\n[solver]\ntol = 1\n",
+        "unknown section [solver]; expected any of [input], [geometry], [flow], [time], [output]",
+    ),
     (GOOD.replace("[time]", "[timing]"), "unknown section [timing]"),
-    ("time = 3\n[input]\nshape = \"sphere\"\n", "[time] must be a table, got 3"),
-    ("[input]\nshape = \"sphere\"\n", "[time] section is missing"),
+    ('time = 3\n[input]\nshape = "sphere"\n', "[time] must be a table, got 3"),
+    ('[input]\nshape = "sphere"\n', "[time] section is missing"),
     ("[input\nshape = 1", "exp.toml is not valid TOML"),
 ]
 
@@ -129,7 +147,9 @@ def test_missing_config_file(tmp_path: Path, capsys) -> None:
 
 
 def test_good_config_parses(tmp_path: Path) -> None:
-    path = _write(tmp_path, GOOD.replace('name = "mcf"', 'name = "mcf"\nscale = 0.5') + "\n[geometry]\ncore_size = 30\n")
+    path = _write(
+        tmp_path, GOOD.replace('name = "mcf"', 'name = "mcf"\nscale = 0.5') + "\n[geometry]\ncore_size = 30\n"
+    )
     cfg = config.load_config(path)
     assert cfg.input.shape == "sphere" and cfg.input.n == 300 and cfg.input.params == {"radius": 1.0}
     assert cfg.flow.scale == 0.5 and cfg.time.n_steps == 10 and cfg.time.every == 0.005
@@ -172,7 +192,9 @@ def test_usage_errors(capsys) -> None:
 
 
 def test_module_entry_point() -> None:
-    done = subprocess.run([sys.executable, "-m", "lbspline_rs.cli", "--version"], capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-m", "lbspline_rs.cli", "--version"], capture_output=True, text=True, timeout=60
+    )
     assert done.returncode == 0 and done.stdout.startswith("lbspline_rs ")
 
 
@@ -193,7 +215,10 @@ def test_geometry_without_estimate_geometry(tmp_path: Path, capsys, monkeypatch)
     src = io.write_points(tmp_path / "in.npy", np.eye(3))
     code, _, err = _run(["geometry", str(src), "-o", str(tmp_path / "out.ply")], capsys)
     assert code == 3
-    assert err.strip() == "lbspline: static geometry estimation (lbspline_rs.estimate_geometry) is not available in this build yet"
+    assert (
+        err.strip()
+        == "lbspline: static geometry estimation (lbspline_rs.estimate_geometry) is not available in this build yet"
+    )
 
 
 def test_missing_shapes_and_flows(tmp_path: Path, capsys, monkeypatch) -> None:
@@ -269,7 +294,9 @@ class _FakeLibrary:
                 if self.velocity[0] == "mcf":
                     return -2.0 * self.velocity[1] * self.mean_curvature
                 _, eps, delta, u = self.velocity
-                return -2 * eps * self.mean_curvature + delta * u(self.points, self.time)  # u(points, t) as flows.CoupledFlow
+                return -2 * eps * self.mean_curvature + delta * u(
+                    self.points, self.time
+                )  # u(points, t) as flows.CoupledFlow
 
             def step(self):
                 self.points = self.points + self.dt * self.speed()[:, None] * self.normals
@@ -288,8 +315,9 @@ class _FakeLibrary:
             lib.geometry_options = options
             r = np.linalg.norm(points, axis=1)
             k = np.column_stack([1 / r, 1 / r])
-            return types.SimpleNamespace(normals=points / r[:, None], mean_curvature=1 / r, gaussian_curvature=1 / r**2,
-                                         principal_curvatures=k)
+            return types.SimpleNamespace(
+                normals=points / r[:, None], mean_curvature=1 / r, gaussian_curvature=1 / r**2, principal_curvatures=k
+            )
 
         self.estimate_geometry = estimate_geometry
 
@@ -342,7 +370,9 @@ def test_run_pipeline_with_stand_in(tmp_path: Path, capsys, monkeypatch) -> None
 
 def test_coupled_run_writes_u(tmp_path: Path, capsys, monkeypatch) -> None:
     _FakeLibrary().install(monkeypatch)
-    text = GOOD.replace('name = "mcf"', 'name = "coupled"\nu = { kind = "harmonic", l = 2, offset = 1.0, amplitude = 0.5 }')
+    text = GOOD.replace(
+        'name = "mcf"', 'name = "coupled"\nu = { kind = "harmonic", l = 2, offset = 1.0, amplitude = 0.5 }'
+    )
     text = text.replace('fields = ["normals", "mean_curvature"]', 'fields = ["u"]')
     code, _, err = _run(["run", str(_write(tmp_path, text)), "--no-progress"], capsys)
     assert code == 0, err
@@ -365,7 +395,9 @@ def test_geometry_pipeline_with_stand_in(tmp_path: Path, capsys, monkeypatch) ->
     x = rng.normal(size=(200, 3))
     x *= (1.5 / np.linalg.norm(x, axis=1))[:, None]
     src = io.write_ply(tmp_path / "in.ply", x)
-    code, out, err = _run(["geometry", str(src), "-o", str(tmp_path / "out.ply"), "--degree", "3", "--core-size", "20"], capsys)
+    code, out, err = _run(
+        ["geometry", str(src), "-o", str(tmp_path / "out.ply"), "--degree", "3", "--core-size", "20"], capsys
+    )
     assert code == 0, err
     assert fake.geometry_options == {"degree": 3, "core_size": 20}
     assert "200 points" in out
@@ -379,9 +411,13 @@ def test_geometry_pipeline_with_stand_in(tmp_path: Path, capsys, monkeypatch) ->
 # --------------------------------------------------------------------- the real library, when built
 
 
-needs_evolver = pytest.mark.skipif(not hasattr(lb, "Evolver") or not hasattr(lb, "shapes"),
-                                   reason="lbspline_rs.Evolver / shapes are not in this build yet")
-needs_geometry = pytest.mark.skipif(not hasattr(lb, "estimate_geometry"), reason="estimate_geometry is not in this build yet")
+needs_evolver = pytest.mark.skipif(
+    not hasattr(lb, "Evolver") or not hasattr(lb, "shapes"),
+    reason="lbspline_rs.Evolver / shapes are not in this build yet",
+)
+needs_geometry = pytest.mark.skipif(
+    not hasattr(lb, "estimate_geometry"), reason="estimate_geometry is not in this build yet"
+)
 
 
 @needs_evolver
@@ -439,9 +475,13 @@ class _Fixed:
 def test_real_coupled_run(tmp_path: Path, capsys) -> None:
     """The coupled law through the real Evolver: u(points, t) is called with the stage's points."""
     text = GOOD.replace("n = 300", "n = 948").replace(
-        'name = "mcf"', 'name = "coupled"\nepsilon = 0.01\ndelta = 0.4\nu = { kind = "harmonic", l = 2, offset = 1.0, amplitude = 0.5 }')
+        'name = "mcf"',
+        'name = "coupled"\nepsilon = 0.01\ndelta = 0.4\nu = { kind = "harmonic", l = 2, offset = 1.0, amplitude = 0.5 }',
+    )
     code, out, err = _run(["run", str(_write(tmp_path, text)), "--no-progress"], capsys)
     assert code == 0, err
-    back = lb.Evolver.load(tmp_path / "out" / "checkpoint.npz", velocity=lb.flows.CoupledFlow(0.01, 0.4, lambda x, t: 1.0 + 0 * x[:, 0]))
+    back = lb.Evolver.load(
+        tmp_path / "out" / "checkpoint.npz", velocity=lb.flows.CoupledFlow(0.01, 0.4, lambda x, t: 1.0 + 0 * x[:, 0])
+    )
     # Growth where u is high: V = -2 eps H + delta u > 0 everywhere here, so the cloud expanded.
     assert np.linalg.norm(back.points, axis=1).mean() > 1.0

@@ -62,9 +62,11 @@ def test_coarse_torus_beats_libigl_measured_in_the_same_run():
     assert ours[0] <= np.sqrt(np.mean(h_igl**2)) and ours[1] <= h_igl.max(), (ours, h_igl.max())
 
 
-@pytest.mark.parametrize("make", [lambda: shapes.sphere(4890), lambda: shapes.sphere(948),
-                                  lambda: shapes.ellipsoid(20000, 2.0, 1.0, 1.5)],
-                         ids=["sphere4890", "sphere948", "ellipsoid20000"])
+@pytest.mark.parametrize(
+    "make",
+    [lambda: shapes.sphere(4890), lambda: shapes.sphere(948), lambda: shapes.ellipsoid(20000, 2.0, 1.0, 1.5)],
+    ids=["sphere4890", "sphere948", "ellipsoid20000"],
+)
 def test_well_sampled_clouds_are_unchanged(make):
     pts = make().points
     on, off = lb.estimate_geometry(pts), lb.estimate_geometry(pts, refit_above=None)
@@ -90,22 +92,34 @@ def test_refit_is_oriented_and_bitwise_identical_for_1_and_2_threads():
     geo = lb.estimate_geometry(s.points)
     assert (np.einsum("ij,ij->i", geo.normals, s.normals) > 0.99).all()  # outward, inner equator too
     assert (geo.mean_curvature > 0).all()
-    script = ("import hashlib, lbspline_rs as lb; g = lb.estimate_geometry(lb.shapes.torus(948, 1.0, 0.3).points); "
-              "print(hashlib.sha256(g.normals.tobytes() + g.principal_curvatures.tobytes()).hexdigest())")
+    script = (
+        "import hashlib, lbspline_rs as lb; g = lb.estimate_geometry(lb.shapes.torus(948, 1.0, 0.3).points); "
+        "print(hashlib.sha256(g.normals.tobytes() + g.principal_curvatures.tobytes()).hexdigest())"
+    )
     out = []
     for threads in (1, 2):
-        res = subprocess.run([sys.executable, "-c", script], env={**os.environ, "RAYON_NUM_THREADS": str(threads)},
-                             capture_output=True, text=True, timeout=120)
+        res = subprocess.run(
+            [sys.executable, "-c", script],
+            env={**os.environ, "RAYON_NUM_THREADS": str(threads)},
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         assert res.returncode == 0, res.stderr
         out.append(res.stdout.strip())
     here = hashlib.sha256(geo.normals.tobytes() + geo.principal_curvatures.tobytes()).hexdigest()
     assert out[0] == out[1] == here
 
 
-@pytest.mark.parametrize("kwargs,name", [
-    (dict(refit_above=-1.0), "refit_above"), (dict(refit_residual=0.0), "refit_residual"),
-    (dict(refit_overlap=10), "refit_overlap"), (dict(refit_sigma=np.nan), "refit_sigma"),
-])
+@pytest.mark.parametrize(
+    "kwargs,name",
+    [
+        (dict(refit_above=-1.0), "refit_above"),
+        (dict(refit_residual=0.0), "refit_residual"),
+        (dict(refit_overlap=10), "refit_overlap"),
+        (dict(refit_sigma=np.nan), "refit_sigma"),
+    ],
+)
 def test_bad_refit_options_name_the_argument(kwargs, name):
     with pytest.raises(ValueError, match=name):
         lb.estimate_geometry(shapes.torus(948, 1.0, 0.3).points, **kwargs)

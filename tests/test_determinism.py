@@ -56,8 +56,9 @@ def test_estimate_geometry_is_bitwise_identical_for_1_2_4_threads():
     out = {}
     for threads in (1, 2, 4):
         env = {**os.environ, "RAYON_NUM_THREADS": str(threads)}
-        res = subprocess.run([sys.executable, "-c", SCRIPT.format(tests=tests)], env=env, capture_output=True,
-                             text=True, timeout=300)
+        res = subprocess.run(
+            [sys.executable, "-c", SCRIPT.format(tests=tests)], env=env, capture_output=True, text=True, timeout=300
+        )
         assert res.returncode == 0, res.stderr
         out[threads] = res.stdout.split()
     assert len(out[1]) == 3
@@ -75,8 +76,15 @@ def test_estimate_geometry_repeated_runs_are_identical():
 
 
 def evolver_digest(ev):
-    return digest(ev.points, ev.normals, ev.mean_curvature, ev.gaussian_curvature, ev.principal_curvatures,
-                  ev.patch_index, np.array(sorted(ev.stats.items()), dtype=object).astype(str).astype("S"))
+    return digest(
+        ev.points,
+        ev.normals,
+        ev.mean_curvature,
+        ev.gaussian_curvature,
+        ev.principal_curvatures,
+        ev.patch_index,
+        np.array(sorted(ev.stats.items()), dtype=object).astype(str).astype("S"),
+    )
 
 
 SPHERE = shapes.sphere(800).points
@@ -87,12 +95,16 @@ def bumpy_speed(stage):
     return -2.0 * stage.mean_curvature + 0.3 * stage.positions[:, 0] * stage.positions[:, 1]
 
 
-@pytest.mark.parametrize("kw", [
-    dict(),
-    dict(integrator="ssprk3", solver="gauss-seidel", gs_max_iter=20),
-    dict(velocity=bumpy_speed, density="auto"),
-    dict(refit="always"),
-], ids=["mcf-euler", "ssprk3-gauss-seidel", "callable-density", "refit-always"])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(),
+        dict(integrator="ssprk3", solver="gauss-seidel", gs_max_iter=20),
+        dict(velocity=bumpy_speed, density="auto"),
+        dict(refit="always"),
+    ],
+    ids=["mcf-euler", "ssprk3-gauss-seidel", "callable-density", "refit-always"],
+)
 def test_evolver_is_bitwise_identical_for_1_2_4_threads_and_repeats(kw):
     steps = 2 if kw.get("refit") or kw.get("solver") else 5
     digests = []

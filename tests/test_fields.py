@@ -120,8 +120,9 @@ def test_turing_mode_grows_at_the_linear_theory_rate(d):
         u, w = f["u"], f["w"]
         return {"u": gamma * (a - u + u * u * w), "w": gamma * (b - u * u * w)}
 
-    rd = ReactionDiffusion(p, {"u": 1.0, "w": d}, kinetics, dt=1e-3,
-                           initial={"u": u0 + eps * v[0] * y, "w": w0 + eps * v[1] * y})
+    rd = ReactionDiffusion(
+        p, {"u": 1.0, "w": d}, kinetics, dt=1e-3, initial={"u": u0 + eps * v[0] * y, "w": w0 + eps * v[1] * y}
+    )
     rd.run(until=0.5)
     area = rd.operators.area
     amp = float((area * (rd.fields["u"] - u0) * y).sum() / (area * y * y).sum())
@@ -201,9 +202,14 @@ def test_turing_pattern_at_gamma_100_has_no_grid_scale_part_with_narrow_operator
     tg = _tumour_example()
     p = lb.shapes.sphere(1806).points
     rng = np.random.default_rng(0)
-    rd = ReactionDiffusion(p, {"u": 1.0, "w": 10.0}, tg.kinetics_with(100.0), dt=2e-3,
-                           operator_options={"sigma": 0.2},
-                           initial={"u": tg.U0 + 0.01 * rng.standard_normal(1806), "w": tg.W0})
+    rd = ReactionDiffusion(
+        p,
+        {"u": 1.0, "w": 10.0},
+        tg.kinetics_with(100.0),
+        dt=2e-3,
+        operator_options={"sigma": 0.2},
+        initial={"u": tg.U0 + 0.01 * rng.standard_normal(1806), "w": tg.W0},
+    )
     rd.run(1.5)
     u = rd.fields["u"]
     assert u.std() > 0.2  # saturated pattern (from noise of 0.01)

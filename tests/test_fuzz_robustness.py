@@ -20,8 +20,9 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
-                derandomize=True)
+SETTINGS = dict(
+    deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large], derandomize=True
+)
 ALLOWED = (ValueError, lb.NumericalError)
 
 
@@ -82,8 +83,13 @@ evolver_clouds = st.builds(
 def check_geometry(geo, n):
     assert geo.normals.shape == (n, 3) and len(geo) == n
     ok = geo.quality.ok
-    for arr in (geo.normals, geo.mean_curvature, geo.gaussian_curvature, geo.principal_curvatures,
-                geo.principal_directions):
+    for arr in (
+        geo.normals,
+        geo.mean_curvature,
+        geo.gaussian_curvature,
+        geo.principal_curvatures,
+        geo.principal_directions,
+    ):
         finite = np.isfinite(arr).reshape(n, -1).all(axis=1)
         assert np.array_equal(finite, ok), "non-finite values where quality.ok is True (or finite where False)"
     assert np.isfinite(geo.quality.condition_number[ok]).all()
@@ -93,8 +99,9 @@ def check_geometry(geo, n):
 
 
 @settings(max_examples=40, **SETTINGS)
-@given(clouds, st.sampled_from(["lsq", "square", "auto"]), st.sampled_from([4, 8, 16]),
-       st.sampled_from(["patch", "point"]))
+@given(
+    clouds, st.sampled_from(["lsq", "square", "auto"]), st.sampled_from([4, 8, 16]), st.sampled_from(["patch", "point"])
+)
 def test_fuzzed_clouds_into_estimate_geometry(pts, mode, core_size, evaluate):
     try:
         geo = lb.estimate_geometry(pts, mode=mode, core_size=core_size, evaluate=evaluate)
@@ -104,8 +111,12 @@ def test_fuzzed_clouds_into_estimate_geometry(pts, mode, core_size, evaluate):
 
 
 @settings(max_examples=20, **SETTINGS)
-@given(evolver_clouds, st.sampled_from(["mcf", "callable", "rotation"]), st.sampled_from(["euler", "ssprk3"]),
-       st.sampled_from([None, "auto"]))
+@given(
+    evolver_clouds,
+    st.sampled_from(["mcf", "callable", "rotation"]),
+    st.sampled_from(["euler", "ssprk3"]),
+    st.sampled_from([None, "auto"]),
+)
 def test_fuzzed_clouds_into_short_evolver_runs(pts, law, integrator, density):
     scale = float(np.abs(pts).max()) / 4.0
     velocity = {
@@ -187,8 +198,9 @@ FUZZ = textwrap.dedent("""
 def test_fuzz_run_has_zero_panics():
     tests = os.path.dirname(__file__)
     env = {**os.environ, "RUST_BACKTRACE": "1"}
-    res = subprocess.run([sys.executable, "-c", FUZZ.format(tests=tests, n=120)], capture_output=True, text=True,
-                         timeout=240, env=env)
+    res = subprocess.run(
+        [sys.executable, "-c", FUZZ.format(tests=tests, n=120)], capture_output=True, text=True, timeout=240, env=env
+    )
     out = res.stdout + res.stderr
     assert "PanicException" not in out and "panicked" not in out, out[-3000:]
     assert res.returncode == 0, out[-3000:]

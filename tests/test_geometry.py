@@ -20,9 +20,12 @@ def errors(shape, geo):
     k_rel = (geo.gaussian_curvature - shape.gaussian_curvature) / shape.mean_curvature**2
     rms = lambda e: float(np.sqrt(np.mean(e**2)))  # noqa: E731
     return {
-        "n_rms": rms(ang), "n_max": float(ang.max()),
-        "h_rms": rms(h_rel), "h_max": float(np.abs(h_rel).max()),
-        "k_rms": rms(k_rel), "k_max": float(np.abs(k_rel).max()),
+        "n_rms": rms(ang),
+        "n_max": float(ang.max()),
+        "h_rms": rms(h_rel),
+        "h_max": float(np.abs(h_rel).max()),
+        "k_rms": rms(k_rel),
+        "k_max": float(np.abs(k_rel).max()),
     }
 
 
@@ -32,6 +35,7 @@ def order(ns, errs):
 
 
 # --- exact shapes -----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("r,center", [(1.0, (0, 0, 0)), (0.25, (3, -1, 2)), (40.0, (100, 0, -50))])
 def test_sphere_mean_curvature_is_one_over_r(r, center):
@@ -121,6 +125,7 @@ def test_two_components_are_each_outward():
 
 
 # --- options, quality record and validation ----------------------------------------------------
+
 
 def test_quality_record_and_patches():
     s = shapes.sphere(3000)
@@ -285,8 +290,11 @@ if given is not None:
 
     @settings(max_examples=25, deadline=None)
     @given(
-        arrays(np.float64, st.tuples(st.integers(1, 120), st.just(3)),
-               elements=st.floats(-1e3, 1e3, allow_nan=False, width=32)),
+        arrays(
+            np.float64,
+            st.tuples(st.integers(1, 120), st.just(3)),
+            elements=st.floats(-1e3, 1e3, allow_nan=False, width=32),
+        ),
         st.integers(1, 12),
         st.sampled_from(["lsq", "square", "auto"]),
     )

@@ -63,7 +63,16 @@ def test_write_ply_read_by_meshio(tmp_path: Path, cloud) -> None:
 @pytest.mark.parametrize("text", [True, False])
 def test_read_ply_written_by_plyfile(tmp_path: Path, cloud, text: bool, plyfile) -> None:
     x, n, h, _ = cloud
-    dt = [("x", "f4"), ("y", "f4"), ("z", "f8"), ("nx", "f8"), ("ny", "f8"), ("nz", "f8"), ("quality", "f8"), ("label", "u1")]
+    dt = [
+        ("x", "f4"),
+        ("y", "f4"),
+        ("z", "f8"),
+        ("nx", "f8"),
+        ("ny", "f8"),
+        ("nz", "f8"),
+        ("quality", "f8"),
+        ("label", "u1"),
+    ]
     arr = np.empty(len(x), dtype=dt)
     for j, c in enumerate("xyz"):
         arr[c] = x[:, j]
@@ -133,8 +142,13 @@ def test_text_without_header_and_with_comments(tmp_path: Path, cloud) -> None:
 def test_text_commented_header_and_column_order(tmp_path: Path, cloud) -> None:
     x, n, h, _ = cloud
     path = tmp_path / "c.csv"
-    np.savetxt(path, np.column_stack([h, x[:, 2], n, x[:, 0], x[:, 1]]), fmt="%.17g", delimiter=",",
-               header="H, Z, NX, NY, NZ, X, Y")  # savetxt prefixes '# '
+    np.savetxt(
+        path,
+        np.column_stack([h, x[:, 2], n, x[:, 0], x[:, 1]]),
+        fmt="%.17g",
+        delimiter=",",
+        header="H, Z, NX, NY, NZ, X, Y",
+    )  # savetxt prefixes '# '
     points, fields = io.read_points(path)
     np.testing.assert_array_equal(points, x)
     np.testing.assert_array_equal(fields["normals"], n)
@@ -242,7 +256,9 @@ def _read_vtp_independently(path: Path) -> dict[str, np.ndarray]:
     for arr in root.iter("DataArray"):
         off = marker + int(arr.get("offset"))
         nbytes = int(np.frombuffer(raw, header, 1, off)[0])
-        data = np.frombuffer(raw, types[arr.get("type")], nbytes // np.dtype(types[arr.get("type")]).itemsize, off + header.itemsize)
+        data = np.frombuffer(
+            raw, types[arr.get("type")], nbytes // np.dtype(types[arr.get("type")]).itemsize, off + header.itemsize
+        )
         comps = int(arr.get("NumberOfComponents", "1"))
         out[arr.get("Name")] = data.reshape(-1, comps) if comps > 1 else data
     piece = root.find("PolyData/Piece")
@@ -274,7 +290,9 @@ def _series(tmp_path: Path, dtype=np.float64):
     for i, t in enumerate([0.0, 1e-3, 0.25]):
         n_pts = 100 - 10 * i  # the number of points may change
         x = rng.normal(size=(n_pts, 3))
-        steps.append((t, x, x / np.linalg.norm(x, axis=1, keepdims=True), rng.normal(size=n_pts), rng.normal(size=(n_pts, 3))))
+        steps.append(
+            (t, x, x / np.linalg.norm(x, axis=1, keepdims=True), rng.normal(size=n_pts), rng.normal(size=(n_pts, 3)))
+        )
     with io.TimeSeriesWriter(tmp_path / "series", prefix="mcf", dtype=dtype) as writer:
         paths = [writer.write(t, x, normals=n, mean_curvature=h, velocity=v) for t, x, n, h, v in steps]
     return writer, paths, steps

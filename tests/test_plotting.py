@@ -67,8 +67,10 @@ def test_plot_accuracy_study(tmp_path: Path) -> None:
     for shape, c in [("sphere", 1.0), ("ellipsoid", 3.0), ("torus", 10.0)]:
         for n in [1000, 2000, 4890, 10000, 20000]:
             h = n**-0.5
-            rows += [{"shape": shape, "quantity": "normal angle (deg)", "n": n, "error": c * h**3},
-                     {"shape": shape, "quantity": "relative H", "n": n, "error": c * h**2}]
+            rows += [
+                {"shape": shape, "quantity": "normal angle (deg)", "n": n, "error": c * h**3},
+                {"shape": shape, "quantity": "relative H", "n": n, "error": c * h**2},
+            ]
     _image(plotting.plot_accuracy_study(rows, tmp_path / "acc.png", title="accuracy study"))
 
 
@@ -80,7 +82,10 @@ def test_plot_accuracy_study(tmp_path: Path) -> None:
         (lambda p: plotting.plot_cloud(np.zeros((5, 3)), np.zeros(5), p / "a.gif"), r"path: unknown figure extension"),
         (lambda p: plotting.plot_snapshots([], p / "a.png"), r"snapshots: expected at least one"),
         (lambda p: plotting.plot_snapshots([(0.0, np.zeros((3, 3)))], p / "a.png"), r"snapshots\[0\]: expected \(time"),
-        (lambda p: plotting.plot_radius_vs_exact([0, 1], [1], np.sqrt, p / "a.png"), r"radii: expected one radius per time"),
+        (
+            lambda p: plotting.plot_radius_vs_exact([0, 1], [1], np.sqrt, p / "a.png"),
+            r"radii: expected one radius per time",
+        ),
         (lambda p: plotting.plot_accuracy_study([{"shape": "s", "n": 1}], p / "a.png"), r"rows\[0\]: missing key"),
     ],
 )

@@ -19,8 +19,15 @@ END = 12 * 5e-4  # 12 steps
 
 
 def state(ev):
-    return (ev.step_count, ev.time, ev.points.tobytes(), ev.mean_curvature.tobytes(), ev.normals.tobytes(),
-            ev.patch_index.tobytes(), tuple(sorted(ev.stats.items())))
+    return (
+        ev.step_count,
+        ev.time,
+        ev.points.tobytes(),
+        ev.mean_curvature.tobytes(),
+        ev.normals.tobytes(),
+        ev.patch_index.tobytes(),
+        tuple(sorted(ev.stats.items())),
+    )
 
 
 def wavy(stage):
@@ -116,17 +123,26 @@ def test_repeated_save_load_cycles_are_bit_exact(tmp_path, straight):
 # --- divergence -----------------------------------------------------------------------------------
 
 MESSAGE = re.compile(r"^step (\d+) \(t = ([0-9.]+)\) failed: (.+)\. The last good state is kept")
-INDICATORS = ("the fit error", "is no longer finite", "the interpolation error is no longer finite",
-              "the surface is degenerate", "non-finite")
+INDICATORS = (
+    "the fit error",
+    "is no longer finite",
+    "the interpolation error is no longer finite",
+    "the surface is degenerate",
+    "non-finite",
+)
 
 
-@pytest.mark.parametrize("kw", [
-    dict(dt=0.05),  # far beyond the explicit limit: the fit error trips
-    dict(dt=0.05, integrator="ssprk3"),
-    dict(dt=1e-3, velocity=lambda s: np.full(s.positions.shape[0], 1e300)),  # overflow
-    dict(dt=1e-3, velocity=lambda s: np.where(s.positions[:, 2] > 0.9, np.inf, 0.0)),  # non-finite speeds
-    dict(dt=1e-3, velocity=lambda s: -2e3 * s.mean_curvature),  # blows up after a few steps
-], ids=["mcf-euler", "mcf-ssprk3", "overflow", "inf-speeds", "stiff-law"])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        dict(dt=0.05),  # far beyond the explicit limit: the fit error trips
+        dict(dt=0.05, integrator="ssprk3"),
+        dict(dt=1e-3, velocity=lambda s: np.full(s.positions.shape[0], 1e300)),  # overflow
+        dict(dt=1e-3, velocity=lambda s: np.where(s.positions[:, 2] > 0.9, np.inf, 0.0)),  # non-finite speeds
+        dict(dt=1e-3, velocity=lambda s: -2e3 * s.mean_curvature),  # blows up after a few steps
+    ],
+    ids=["mcf-euler", "mcf-ssprk3", "overflow", "inf-speeds", "stiff-law"],
+)
 def test_divergence_names_step_time_indicator_and_keeps_the_last_good_state(tmp_path, kw):
     ev = lb.Evolver(SPHERE, **{"stability": 0, **kw})
     snapshots = []
@@ -162,6 +178,7 @@ def test_run_with_a_checkpoint_saves_the_last_good_state_on_divergence(tmp_path)
 
 
 # --- noise (the study is benchmarks/bench_noise.py) --------------------------------------------------
+
 
 @pytest.mark.parametrize("kw", [dict(), dict(degree=2, overlap=150)], ids=["defaults", "degree2-overlap150"])
 def test_least_squares_errors_grow_linearly_with_noise_without_flips(kw):

@@ -40,7 +40,9 @@ def _digest(arrays: dict[str, NDArray[Any]]) -> str:
     return h.hexdigest()
 
 
-def save_checkpoint(path: str | os.PathLike[str], kind: str, arrays: dict[str, NDArray[Any]], meta: dict[str, Any]) -> Path:
+def save_checkpoint(
+    path: str | os.PathLike[str], kind: str, arrays: dict[str, NDArray[Any]], meta: dict[str, Any]
+) -> Path:
     """Atomically write ``arrays`` and JSON-serialisable ``meta`` to ``path``.
 
     Parameters
@@ -110,7 +112,9 @@ def load_checkpoint(path: str | os.PathLike[str], kind: str) -> tuple[dict[str, 
     if header.get("format") != FORMAT:
         raise CheckpointError(f"path: {path} is not an lbspline_rs checkpoint (format {header.get('format')!r})")
     if header.get("version") != FORMAT_VERSION:
-        raise CheckpointError(f"path: {path} has checkpoint version {header.get('version')}, this build reads {FORMAT_VERSION}")
+        raise CheckpointError(
+            f"path: {path} has checkpoint version {header.get('version')}, this build reads {FORMAT_VERSION}"
+        )
     if header.get("kind") != kind:
         raise CheckpointError(f"path: {path} holds a {header.get('kind')!r} checkpoint, expected {kind!r}")
     if header.get("sha256") != _digest(arrays):

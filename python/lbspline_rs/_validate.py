@@ -31,7 +31,9 @@ def as_float_array(value: Any, name: str, ndim: int | None = None, finite: bool 
     if finite and arr.size and not np.isfinite(arr).all():
         bad = np.argwhere(~np.isfinite(arr))[0]
         where = tuple(int(i) for i in bad)
-        raise ValueError(f"{name}: values must be finite, found {arr[where]} at index {where if len(where) > 1 else where[0]}")
+        raise ValueError(
+            f"{name}: values must be finite, found {arr[where]} at index {where if len(where) > 1 else where[0]}"
+        )
     return arr
 
 
@@ -48,7 +50,9 @@ def as_points(value: Any, name: str = "points", min_points: int = 1) -> NDArray[
         hint = " (did you mean .T?)" if arr.ndim == 2 and arr.shape[0] == 3 else ""
         raise ValueError(f"{name}: expected an (N, 3) array of points, got shape {arr.shape}{hint}")
     if arr.shape[0] < min_points:
-        raise ValueError(f"{name}: need at least {min_points} point{'s' if min_points != 1 else ''}, got {arr.shape[0]}")
+        raise ValueError(
+            f"{name}: need at least {min_points} point{'s' if min_points != 1 else ''}, got {arr.shape[0]}"
+        )
     if not np.isfinite(arr).all():
         row = int(np.argwhere(~np.isfinite(arr))[0][0])
         raise ValueError(f"{name}: coordinates must be finite, row {row} is {arr[row].tolist()}")

@@ -261,7 +261,16 @@ def surface_design_matrix(
     """
     uf = as_float_array(u, "u", ndim=1)
     vf = as_float_array(v, "v", ndim=1)
-    args = (uf, vf, _knots(tu, "tu"), _knots(tv, "tv"), _degree(p, "p"), _degree(q, "q"), _int(du, "du"), _int(dv, "dv"))
+    args = (
+        uf,
+        vf,
+        _knots(tu, "tu"),
+        _knots(tv, "tv"),
+        _degree(p, "p"),
+        _degree(q, "q"),
+        _int(du, "du"),
+        _int(dv, "dv"),
+    )
     if compact:
         return _core.surface_design_compact(*args)
     return _core.surface_design_matrix(*args)
@@ -333,7 +342,9 @@ class BSplineSurface:
                 names.append("S" if total == 0 else "S_" + "u" * a + "v" * (total - a))
         return {name: self._out(y[:, i, :], shape) for i, name in enumerate(names)}
 
-    def design_matrix(self, u: Any, v: Any, du: int = 0, dv: int = 0, compact: bool = False) -> Array | tuple[NDArray[np.int64], Array]:
+    def design_matrix(
+        self, u: Any, v: Any, du: int = 0, dv: int = 0, compact: bool = False
+    ) -> Array | tuple[NDArray[np.int64], Array]:
         """Design matrix of this surface's basis at ``(u, v)``; see :func:`surface_design_matrix`."""
         return surface_design_matrix(u, v, self.tu, self.tv, self.p, self.q, du, dv, compact)
 

@@ -198,7 +198,7 @@ def _velocity(cfg: Config, lb: Any) -> Any:
     flow = cfg.flow
     if flow.name == "mcf" and flow.scale == 1.0:
         return "mcf"
-    flows = _require(lb, "flows", f"flow \"{flow.name}\" with these parameters needs the flow objects, which")
+    flows = _require(lb, "flows", f'flow "{flow.name}" with these parameters needs the flow objects, which')
     if flow.name == "mcf":
         return _require(flows, "MeanCurvatureFlow", "lbspline_rs.flows.MeanCurvatureFlow")(scale=flow.scale)
     coupled = _require(flows, "CoupledFlow", "lbspline_rs.flows.CoupledFlow")
@@ -276,9 +276,15 @@ def _plots(cfg: Config, rec: _Recorder, folder: Path, out: TextIO) -> None:
         from . import plotting
 
         label = "u" if cfg.flow.name == "coupled" else "mean curvature H"
-        written = [plotting.plot_snapshots(rec.snapshots, folder / "snapshots.png", label=label,
-                                           title=f"{cfg.input.shape or 'cloud'}: {cfg.flow.name}",
-                                           shared_scale=cfg.flow.name == "coupled")]
+        written = [
+            plotting.plot_snapshots(
+                rec.snapshots,
+                folder / "snapshots.png",
+                label=label,
+                title=f"{cfg.input.shape or 'cloud'}: {cfg.flow.name}",
+                shared_scale=cfg.flow.name == "coupled",
+            )
+        ]
         exact = _exact_sphere_radius(cfg)
         if exact is not None:
             written.append(plotting.plot_radius_vs_exact(rec.times, rec.radii, exact, folder / "radius.png"))
@@ -322,16 +328,24 @@ def run_config(cfg: Config, progress: bool = True, out: TextIO | None = None) ->
     start = _time.perf_counter()
     try:
         rec(ev)  # the initial state
-        ev.run(until=cfg.time.end, callback=lambda *_a, **_k: rec(ev), progress=progress,
-               checkpoint=cfg.output.checkpoint, checkpoint_every=cfg.output.checkpoint_every)
+        ev.run(
+            until=cfg.time.end,
+            callback=lambda *_a, **_k: rec(ev),
+            progress=progress,
+            checkpoint=cfg.output.checkpoint,
+            checkpoint_every=cfg.output.checkpoint_every,
+        )
     except BaseException:
         print(f"the last good state is in {cfg.output.checkpoint} (lbspline_rs.Evolver.load resumes it)", file=out)
         raise
     finally:
         if series is not None:
             series.close()
-    print(f"{len(points)} points, {len(rec.times) - 1} steps of dt = {cfg.time.dt:g} to t = {float(ev.time):.4g} "
-          f"in {_time.perf_counter() - start:.1f} s", file=out)
+    print(
+        f"{len(points)} points, {len(rec.times) - 1} steps of dt = {cfg.time.dt:g} to t = {float(ev.time):.4g} "
+        f"in {_time.perf_counter() - start:.1f} s",
+        file=out,
+    )
     _report(cfg, rec, out)
     if series is not None:
         print(f"time series: {series.index_path}", file=out)
@@ -365,7 +379,11 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
     lb = _library()
     estimate = _require(lb, "estimate_geometry", "static geometry estimation")
     points, _ = read_points(args.input)
-    options = {k: v for k, v in (("degree", args.degree), ("core_size", args.core_size), ("overlap", args.overlap)) if v is not None}
+    options = {
+        k: v
+        for k, v in (("degree", args.degree), ("core_size", args.core_size), ("overlap", args.overlap))
+        if v is not None
+    }
     start = _time.perf_counter()
     geo = estimate(points, **options)
     seconds = _time.perf_counter() - start
@@ -391,22 +409,31 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"lbspline_rs {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="{demo,run,geometry}", required=True)
 
-    demo = sub.add_parser("demo", help="run one of the paper's experiments at its settings",
-                          description="Run one of the paper's experiments and write a time series and figures.")
+    demo = sub.add_parser(
+        "demo",
+        help="run one of the paper's experiments at its settings",
+        description="Run one of the paper's experiments and write a time series and figures.",
+    )
     demo.add_argument("name", choices=sorted(DEMOS), help="which experiment")
     demo.add_argument("-o", "--output", help="output folder (default: named after the demo)")
     demo.add_argument("--print-config", action="store_true", help="print the experiment as TOML and exit")
     demo.add_argument("--no-progress", action="store_true", help="no progress bar")
     demo.set_defaults(func=_cmd_demo)
 
-    run = sub.add_parser("run", help="run an experiment described by a TOML file",
-                         description="Run an experiment from a TOML file (see `lbspline demo sphere --print-config`).")
+    run = sub.add_parser(
+        "run",
+        help="run an experiment described by a TOML file",
+        description="Run an experiment from a TOML file (see `lbspline demo sphere --print-config`).",
+    )
     run.add_argument("config", help="experiment file (.toml)")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    geo = sub.add_parser("geometry", help="write normals and curvatures of a point cloud",
-                         description="Estimate normals and curvatures of a cloud (.ply/.xyz/.csv/.txt/.npy/.npz).")
+    geo = sub.add_parser(
+        "geometry",
+        help="write normals and curvatures of a point cloud",
+        description="Estimate normals and curvatures of a cloud (.ply/.xyz/.csv/.txt/.npy/.npz).",
+    )
     geo.add_argument("input", help="input cloud")
     geo.add_argument("-o", "--output", required=True, help="output file (.ply, .xyz, .csv, .txt or .npz)")
     geo.add_argument("--degree", type=int, help="B-spline degree")

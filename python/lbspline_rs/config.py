@@ -54,8 +54,20 @@ else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
 __all__ = [
-    "ConfigError", "Config", "InputConfig", "GeometryConfig", "FlowConfig", "FieldConfig", "TimeConfig",
-    "OutputConfig", "load_config", "parse_config", "SHAPES", "FLOWS", "FIELDS", "FIELD_KINDS",
+    "ConfigError",
+    "Config",
+    "InputConfig",
+    "GeometryConfig",
+    "FlowConfig",
+    "FieldConfig",
+    "TimeConfig",
+    "OutputConfig",
+    "load_config",
+    "parse_config",
+    "SHAPES",
+    "FLOWS",
+    "FIELDS",
+    "FIELD_KINDS",
 ]
 
 SHAPES: dict[str, dict[str, float]] = {
@@ -95,7 +107,11 @@ class GeometryConfig:
 
     def kwargs(self) -> dict[str, Any]:
         """The options that were set, as keyword arguments."""
-        return {k: v for k, v in (("degree", self.degree), ("core_size", self.core_size), ("overlap", self.overlap)) if v is not None}
+        return {
+            k: v
+            for k, v in (("degree", self.degree), ("core_size", self.core_size), ("overlap", self.overlap))
+            if v is not None
+        }
 
 
 @dataclass(frozen=True)
@@ -201,7 +217,9 @@ class _Section:
     def has(self, key: str) -> bool:
         return key in self.table
 
-    def number(self, key: str, default: float | None = None, positive: bool = False, nonnegative: bool = False) -> float:
+    def number(
+        self, key: str, default: float | None = None, positive: bool = False, nonnegative: bool = False
+    ) -> float:
         value = self.table.get(key, default)
         what = "a positive number" if positive else "a non-negative number" if nonnegative else "a number"
         if value is None or isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
@@ -210,9 +228,13 @@ class _Section:
             raise self.fail(key, what, value)
         return float(value)
 
-    def integer(self, key: str, default: int | None = None, minimum: int | None = None, maximum: int | None = None) -> int:
+    def integer(
+        self, key: str, default: int | None = None, minimum: int | None = None, maximum: int | None = None
+    ) -> int:
         value = self.table.get(key, default)
-        bounds = ("" if minimum is None else f" >= {minimum}") + ("" if maximum is None else f" and <= {maximum}" if minimum is not None else f" <= {maximum}")
+        bounds = ("" if minimum is None else f" >= {minimum}") + (
+            "" if maximum is None else f" and <= {maximum}" if minimum is not None else f" <= {maximum}"
+        )
         if value is None or isinstance(value, bool) or not isinstance(value, int):
             raise self.fail(key, f"an integer{bounds}", value)
         if (minimum is not None and value < minimum) or (maximum is not None and value > maximum):
@@ -240,7 +262,7 @@ def _resolve(base: Path, value: str) -> Path:
 
 def _input(section: _Section, base: Path) -> InputConfig:
     if section.has("file") == section.has("shape"):
-        raise ConfigError("[input] needs exactly one of file = \"cloud.ply\" or shape = \"sphere\"|\"ellipsoid\"|\"torus\"")
+        raise ConfigError('[input] needs exactly one of file = "cloud.ply" or shape = "sphere"|"ellipsoid"|"torus"')
     if section.has("file"):
         from .io import READ_EXTENSIONS
 
@@ -249,13 +271,17 @@ def _input(section: _Section, base: Path) -> InputConfig:
             raise ConfigError(f"[input] {extra[0]} applies to a built-in shape, not to file = ...")
         path = _resolve(base, section.string("file"))
         if path.suffix.lower() not in READ_EXTENSIONS:
-            raise ConfigError(f"[input] file must end in one of {', '.join(READ_EXTENSIONS)}, got {_show(str(path.name))}")
+            raise ConfigError(
+                f"[input] file must end in one of {', '.join(READ_EXTENSIONS)}, got {_show(str(path.name))}"
+            )
         return InputConfig(file=path)
     shape = section.string("shape", tuple(SHAPES))
     allowed = ("shape", "n", *SHAPES[shape])
     wrong = [k for k in section.table if k not in allowed]
     if wrong:
-        raise ConfigError(f"[input] {wrong[0]} is not a parameter of shape \"{shape}\"; expected one of {', '.join(allowed[1:])}")
+        raise ConfigError(
+            f'[input] {wrong[0]} is not a parameter of shape "{shape}"; expected one of {", ".join(allowed[1:])}'
+        )
     params = {k: section.number(k, d, positive=True) for k, d in SHAPES[shape].items()}
     if shape == "torus" and params["r"] >= params["R"]:
         raise ConfigError(f"[input] r must be smaller than R for a torus, got r = {params['r']:g}, R = {params['R']:g}")
@@ -266,9 +292,13 @@ def _field(value: Any) -> FieldConfig:
     if isinstance(value, (int, float)) and not isinstance(value, bool):
         return FieldConfig(kind="constant", offset=_Section("flow", {"u": value}, ("u",)).number("u"))
     s = _Section("flow.u", value, ("kind", "l", "offset", "amplitude", "decay"))
-    return FieldConfig(kind=s.string("kind", FIELD_KINDS, "constant"), l=s.integer("l", 1, minimum=0, maximum=32),
-                       offset=s.number("offset", 1.0), amplitude=s.number("amplitude", 0.0),
-                       decay=s.number("decay", 0.0, nonnegative=True))
+    return FieldConfig(
+        kind=s.string("kind", FIELD_KINDS, "constant"),
+        l=s.integer("l", 1, minimum=0, maximum=32),
+        offset=s.number("offset", 1.0),
+        amplitude=s.number("amplitude", 0.0),
+        decay=s.number("decay", 0.0, nonnegative=True),
+    )
 
 
 def _flow(section: _Section) -> FlowConfig:
@@ -276,11 +306,17 @@ def _flow(section: _Section) -> FlowConfig:
     own = {"mcf": ("name", "scale"), "coupled": ("name", "epsilon", "delta", "u")}[name]
     wrong = [k for k in section.table if k not in own]
     if wrong:
-        raise ConfigError(f"[flow] {wrong[0]} is not a parameter of flow \"{name}\"; expected one of {', '.join(own[1:])}")
+        raise ConfigError(
+            f'[flow] {wrong[0]} is not a parameter of flow "{name}"; expected one of {", ".join(own[1:])}'
+        )
     if name == "mcf":
         return FlowConfig(name=name, scale=section.number("scale", 1.0, positive=True))
-    return FlowConfig(name=name, epsilon=section.number("epsilon", 0.01, nonnegative=True),
-                      delta=section.number("delta", 0.4), u=_field(section.table.get("u", 1.0)))
+    return FlowConfig(
+        name=name,
+        epsilon=section.number("epsilon", 0.01, nonnegative=True),
+        delta=section.number("delta", 0.4),
+        u=_field(section.table.get("u", 1.0)),
+    )
 
 
 def _time(section: _Section) -> TimeConfig:
@@ -303,9 +339,13 @@ def _output(section: _Section, base: Path) -> OutputConfig:
     bad = [v for v in raw if v not in FIELDS]
     if bad:
         raise ConfigError(f"[output] fields: unknown field {_show(bad[0])}; expected any of {', '.join(FIELDS)}")
-    return OutputConfig(folder=_resolve(base, section.string("folder", default="out")), fields=tuple(dict.fromkeys(raw)),
-                        series=section.boolean("series", True), plots=section.boolean("plots", True),
-                        checkpoint_every=section.integer("checkpoint_every", default=0, minimum=0))
+    return OutputConfig(
+        folder=_resolve(base, section.string("folder", default="out")),
+        fields=tuple(dict.fromkeys(raw)),
+        series=section.boolean("series", True),
+        plots=section.boolean("plots", True),
+        checkpoint_every=section.integer("checkpoint_every", default=0, minimum=0),
+    )
 
 
 def _geometry(section: _Section) -> GeometryConfig:
@@ -343,13 +383,16 @@ def parse_config(data: Mapping[str, Any], base: str | os.PathLike[str] = ".") ->
         if required not in data:
             raise ConfigError(f"[{required}] section is missing")
     root = Path(base)
-    inp = _input(_Section("input", data["input"], ("file", "shape", "n", *sorted({k for p in SHAPES.values() for k in p}))), root)
+    inp = _input(
+        _Section("input", data["input"], ("file", "shape", "n", *sorted({k for p in SHAPES.values() for k in p}))), root
+    )
     flow = _flow(_Section("flow", data.get("flow", {}), ("name", "scale", "epsilon", "delta", "u")))
     time = _time(_Section("time", data["time"], ("dt", "end", "every")))
-    out = _output(_Section("output", data.get("output", {}), ("folder", "fields", "series", "plots", "checkpoint_every")),
-                  root)
+    out = _output(
+        _Section("output", data.get("output", {}), ("folder", "fields", "series", "plots", "checkpoint_every")), root
+    )
     if "u" in out.fields and flow.name != "coupled":
-        raise ConfigError("[output] fields: \"u\" exists only for flow \"coupled\"")
+        raise ConfigError('[output] fields: "u" exists only for flow "coupled"')
     geo = _geometry(_Section("geometry", data.get("geometry", {}), ("degree", "core_size", "overlap")))
     return Config(input=inp, flow=flow, time=time, output=out, geometry=geo)
 

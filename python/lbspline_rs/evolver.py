@@ -153,9 +153,21 @@ class Evolver:
     ) -> None:
         pts = as_cloud(points, "points", min_points=4, distinct=True)
         self._options = self._validate(
-            dt=dt, integrator=integrator, core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl,
-            sigma=sigma, interp_tol=interp_tol, deviation_tol=deviation_tol, gs_max_iter=gs_max_iter,
-            solver=solver, density=density, refit=refit, stability=stability, n_threads=n_threads,
+            dt=dt,
+            integrator=integrator,
+            core_size=core_size,
+            overlap=overlap,
+            degree=degree,
+            n_ctrl=n_ctrl,
+            sigma=sigma,
+            interp_tol=interp_tol,
+            deviation_tol=deviation_tol,
+            gs_max_iter=gs_max_iter,
+            solver=solver,
+            density=density,
+            refit=refit,
+            stability=stability,
+            n_threads=n_threads,
         )
         self._law_name, self._law_params, self._callback = self._law(velocity)
         self._check_integrator()
@@ -212,19 +224,32 @@ class Evolver:
     def _core_kwargs(self) -> dict[str, Any]:
         o = self._options
         return dict(
-            dt=o["dt"], velocity=self._law_name, velocity_params=np.asarray(self._law_params, dtype=np.float64),
-            integrator="euler" if o["integrator"] in _SEMI_IMPLICIT_ORDER else o["integrator"], core_size=o["core_size"],
-            overlap=o["overlap"], degree=o["degree"], n_ctrl=o["n_ctrl"], sigma=o["sigma"], interp_tol=o["interp_tol"],
+            dt=o["dt"],
+            velocity=self._law_name,
+            velocity_params=np.asarray(self._law_params, dtype=np.float64),
+            integrator="euler" if o["integrator"] in _SEMI_IMPLICIT_ORDER else o["integrator"],
+            core_size=o["core_size"],
+            overlap=o["overlap"],
+            degree=o["degree"],
+            n_ctrl=o["n_ctrl"],
+            sigma=o["sigma"],
+            interp_tol=o["interp_tol"],
             deviation_tol=math.inf if o["deviation_tol"] is None else o["deviation_tol"],
-            gs_max_iter=o["gs_max_iter"], solver=o["solver"], density=o["density"],
-            refit_always=o["refit"] == "always", stability=o["stability"], n_threads=o["n_threads"],
+            gs_max_iter=o["gs_max_iter"],
+            solver=o["solver"],
+            density=o["density"],
+            refit_always=o["refit"] == "always",
+            stability=o["stability"],
+            n_threads=o["n_threads"],
         )
 
     @staticmethod
     def _law(velocity: VelocityLaw) -> tuple[str, list[float], Callable[[dict[str, Any]], Any] | None]:
         if isinstance(velocity, str):
             if velocity != "mcf":
-                raise ValueError(f"velocity: unknown law {velocity!r}; use 'mcf', a lbspline_rs.flows object or a callable")
+                raise ValueError(
+                    f"velocity: unknown law {velocity!r}; use 'mcf', a lbspline_rs.flows object or a callable"
+                )
             velocity = MeanCurvatureFlow()
         if isinstance(velocity, (MeanCurvatureFlow, RigidTranslation, RigidRotation)):
             name, params = velocity.rust_law()
@@ -239,15 +264,19 @@ class Evolver:
                 try:
                     return np.ascontiguousarray(out, dtype=np.float64)
                 except (TypeError, ValueError):
-                    raise ValueError(f"velocity: the law must return float64 arrays of shape (M,) or (M, 3), "
-                                     f"got {type(out).__name__}") from None
+                    raise ValueError(
+                        f"velocity: the law must return float64 arrays of shape (M,) or (M, 3), "
+                        f"got {type(out).__name__}"
+                    ) from None
 
             return "external", [], bridge
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
 
     def _check_integrator(self) -> None:
         if self._options["integrator"] in _SEMI_IMPLICIT_ORDER and self._law_name != "mcf":
-            raise ValueError(f"integrator: {self._options['integrator']!r} is for mean curvature flow (velocity='mcf') only")
+            raise ValueError(
+                f"integrator: {self._options['integrator']!r} is for mean curvature flow (velocity='mcf') only"
+            )
 
     # ----------------------------------------------------------------- stepping
     def step(self, n: int = 1) -> None:
@@ -462,8 +491,11 @@ class Evolver:
         )
         state = dict(self._core.get_state())
         state.update({_FIELD_PREFIX + k: v for k, v in self._fields.items()})
-        meta = {"options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()}, "law": law_meta,
-                "fields": list(self._fields)}
+        meta = {
+            "options": {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._options.items()},
+            "law": law_meta,
+            "fields": list(self._fields),
+        }
         save_checkpoint(path, "Evolver", state, meta)
 
     @classmethod
@@ -478,7 +510,9 @@ class Evolver:
             law = dict(meta["law"])
             kind = law["kind"]
         except (KeyError, TypeError, ValueError):
-            raise CheckpointError(f"path: {path} holds no Evolver options or law (written by another version?)") from None
+            raise CheckpointError(
+                f"path: {path} holds no Evolver options or law (written by another version?)"
+            ) from None
         if isinstance(opts.get("density"), list):
             opts["density"] = tuple(opts["density"])
         if velocity is None:
@@ -516,8 +550,13 @@ class Evolver:
         arrays (see :func:`lbspline_rs.plotting.to_pyvista`; pyvista is an optional extra)."""
         from .plotting import to_pyvista
 
-        return to_pyvista(self.points, self.normals, mean_curvature=self.mean_curvature,
-                          gaussian_curvature=self.gaussian_curvature, **dict(self._fields))
+        return to_pyvista(
+            self.points,
+            self.normals,
+            mean_curvature=self.mean_curvature,
+            gaussian_curvature=self.gaussian_curvature,
+            **dict(self._fields),
+        )
 
     def __repr__(self) -> str:
         return f"Evolver(n_points={self.n_points}, n_patches={self.n_patches}, time={self.time:.6g}, dt={self.dt:g})"

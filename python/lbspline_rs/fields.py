@@ -181,9 +181,17 @@ class ReactionDiffusion:
 
         def solve(y: Array) -> Array:
             try:
-                x, _, _ = _core.shifted_solve(data, indices, indptr, alpha, list(coefs),
-                                              np.ascontiguousarray(y, dtype=np.float64),
-                                              rank_one=rank_one, tol=1e-13, max_iter=5000)
+                x, _, _ = _core.shifted_solve(
+                    data,
+                    indices,
+                    indptr,
+                    alpha,
+                    list(coefs),
+                    np.ascontiguousarray(y, dtype=np.float64),
+                    rank_one=rank_one,
+                    tol=1e-13,
+                    max_iter=5000,
+                )
             except _core.NumericalError as e:
                 raise _core.NumericalError(f"the implicit diffusion solve failed at t = {self.time:.6g}: {e}") from None
             return np.asarray(x)
@@ -245,8 +253,15 @@ class ReactionDiffusion:
             self._diffuse(ops, 1.0, dt, {name: a0 * u / a1 + dt * rates[name] for name, u in values.items()})
         else:
             am, um, rm = self._prev
-            self._diffuse(ops, 3.0, 2 * dt, {name: (4 * a0 * u - am * um[name]) / a1 + 2 * dt * (2 * rates[name] - rm[name])
-                                             for name, u in values.items()})
+            self._diffuse(
+                ops,
+                3.0,
+                2 * dt,
+                {
+                    name: (4 * a0 * u - am * um[name]) / a1 + 2 * dt * (2 * rates[name] - rm[name])
+                    for name, u in values.items()
+                },
+            )
         self._prev = (a0, values, rates)
         if density:
             assert self.evolver is not None

@@ -71,9 +71,13 @@ class Geometry:
         arrays (see :func:`lbspline_rs.plotting.to_pyvista`; pyvista is an optional extra)."""
         from .plotting import to_pyvista
 
-        return to_pyvista(points, self.normals, mean_curvature=self.mean_curvature,
-                          gaussian_curvature=self.gaussian_curvature, principal_curvatures=self.principal_curvatures)
-
+        return to_pyvista(
+            points,
+            self.normals,
+            mean_curvature=self.mean_curvature,
+            gaussian_curvature=self.gaussian_curvature,
+            principal_curvatures=self.principal_curvatures,
+        )
 
 
 def _float(value: Any, name: str, positive: bool = True) -> float:
@@ -184,10 +188,27 @@ def estimate_geometry(
     -------
     Geometry
     """
-    options = dict(core_size=core_size, overlap=overlap, degree=degree, n_ctrl=n_ctrl, mode=mode, weights=weights,
-                   sigma=sigma, evaluate=evaluate, refine_tol=refine_tol, max_refine=max_refine, orient=orient,
-                   sweep_above=sweep_above, sweep_steps=sweep_steps, sigma_min_tol=sigma_min_tol, kappa_max=kappa_max,
-                   refit_above=refit_above, refit_residual=refit_residual, refit_overlap=refit_overlap, refit_sigma=refit_sigma)
+    options = dict(
+        core_size=core_size,
+        overlap=overlap,
+        degree=degree,
+        n_ctrl=n_ctrl,
+        mode=mode,
+        weights=weights,
+        sigma=sigma,
+        evaluate=evaluate,
+        refine_tol=refine_tol,
+        max_refine=max_refine,
+        orient=orient,
+        sweep_above=sweep_above,
+        sweep_steps=sweep_steps,
+        sigma_min_tol=sigma_min_tol,
+        kappa_max=kappa_max,
+        refit_above=refit_above,
+        refit_residual=refit_residual,
+        refit_overlap=refit_overlap,
+        refit_sigma=refit_sigma,
+    )
     pts = as_cloud(points, "points")
     degree = _int(degree, "degree", 1)
     if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
@@ -300,8 +321,12 @@ def _expand(geo: Geometry, where: NDArray[np.int64]) -> Geometry:
     q = geo.quality
     quality = Quality(**{f: getattr(q, f)[where] for f in q.__dataclass_fields__})
     return Geometry(
-        normals=geo.normals[where], mean_curvature=geo.mean_curvature[where],
-        gaussian_curvature=geo.gaussian_curvature[where], principal_curvatures=geo.principal_curvatures[where],
-        principal_directions=geo.principal_directions[where], quality=quality, n_patches=geo.n_patches,
+        normals=geo.normals[where],
+        mean_curvature=geo.mean_curvature[where],
+        gaussian_curvature=geo.gaussian_curvature[where],
+        principal_curvatures=geo.principal_curvatures[where],
+        principal_directions=geo.principal_directions[where],
+        quality=quality,
+        n_patches=geo.n_patches,
         n_components=geo.n_components,
     )

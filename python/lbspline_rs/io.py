@@ -76,7 +76,9 @@ def _atomic_open(path: Path, mode: str = "wb") -> Iterator[IO[Any]]:
 def _extension(path: PathLike, allowed: tuple[str, ...], name: str = "path") -> str:
     ext = Path(path).suffix.lower()
     if ext not in allowed:
-        raise ValueError(f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(allowed)}")
+        raise ValueError(
+            f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(allowed)}"
+        )
     return ext
 
 
@@ -94,7 +96,9 @@ def _check_fields(fields: Mapping[str, Any], n: int, max_components: int = 1, re
     out: Fields = {}
     for key, value in fields.items():
         if not _NAME_RE.match(key):
-            raise ValueError(f"{key!r}: field names must be letters, digits, '_', '.', '-' and start with a letter or '_'")
+            raise ValueError(
+                f"{key!r}: field names must be letters, digits, '_', '.', '-' and start with a letter or '_'"
+            )
         if key.lower() in reserved:
             raise ValueError(f"{key}: this name is reserved for coordinates/normals; pass normals via normals=")
         arr = as_float_array(value, key)
@@ -401,7 +405,9 @@ def _vtk_type(arr: NDArray[Any]) -> str:
     return {"f8": "Float64", "f4": "Float32", "i8": "Int64"}[arr.dtype.str[1:]]
 
 
-def _vtp_bytes(points: NDArray[Any], normals: NDArray[Any] | None, fields: Mapping[str, NDArray[Any]], time: float) -> bytes:
+def _vtp_bytes(
+    points: NDArray[Any], normals: NDArray[Any] | None, fields: Mapping[str, NDArray[Any]], time: float
+) -> bytes:
     """A VTK XML PolyData file (raw appended data, UInt64 headers) with one vertex cell per point."""
     n = points.shape[0]
     blocks: list[bytes] = []
@@ -424,9 +430,13 @@ def _vtp_bytes(points: NDArray[Any], normals: NDArray[Any] | None, fields: Mappi
     points_xml = array_xml("Points", points)
     conn_xml = array_xml("connectivity", np.arange(n, dtype=np.int64))
     offs_xml = array_xml("offsets", np.arange(1, n + 1, dtype=np.int64))
-    pd_arrays = ([array_xml("Normals", normals)] if normals is not None else []) + [array_xml(k, v) for k, v in fields.items()]
+    pd_arrays = ([array_xml("Normals", normals)] if normals is not None else []) + [
+        array_xml(k, v) for k, v in fields.items()
+    ]
     scalars = next((k for k, v in fields.items() if v.ndim == 1), None)
-    attrs = (' Normals="Normals"' if normals is not None else "") + (f" Scalars={quoteattr(scalars)}" if scalars else "")
+    attrs = (' Normals="Normals"' if normals is not None else "") + (
+        f" Scalars={quoteattr(scalars)}" if scalars else ""
+    )
     xml = "\n".join(
         [
             '<?xml version="1.0"?>',
@@ -530,7 +540,11 @@ class TimeSeriesWriter:
     def _write_index(self) -> None:
         rows = [f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(p.name)}/>' for t, p in self.steps]
         text = "\n".join(
-            ['<?xml version="1.0"?>', '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "  <Collection>"]
+            [
+                '<?xml version="1.0"?>',
+                '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
+                "  <Collection>",
+            ]
             + rows
             + ["  </Collection>", "</VTKFile>", ""]
         )

@@ -94,8 +94,6 @@ class SurfaceOperators:
         return f
 
 
-
-
 def _build(raw: dict[str, Any], n: int) -> SurfaceOperators:
     sp = _sparse()
 

@@ -61,23 +61,43 @@ def _values(values: Any, n: int, name: str = "values") -> NDArray[np.float64]:
 def _color_limits(values: Iterable[NDArray[np.float64]], robust: bool) -> tuple[float, float]:
     """Common colour range; with ``robust`` the 1st–99th percentiles, so a few outliers do not wash it out."""
     allv = np.concatenate([np.ravel(v) for v in values])
-    lo, hi = (np.percentile(allv, [1, 99]) if robust else (allv.min(), allv.max()))
+    lo, hi = np.percentile(allv, [1, 99]) if robust else (allv.min(), allv.max())
     if hi - lo <= 1e-12 * max(1.0, abs(hi)):
         pad = 0.05 * max(abs(hi), 1e-12)  # constant field, e.g. H on a sphere: centre it
         lo, hi = lo - pad, hi + pad
     return float(lo), float(hi)
 
 
-def _scatter3d(ax: Any, points: NDArray[np.float64], values: NDArray[np.float64], cmap: str,
-               limits: tuple[float, float], box: tuple[NDArray[np.float64], NDArray[np.float64]],
-               elev: float, azim: float) -> Any:
+def _scatter3d(
+    ax: Any,
+    points: NDArray[np.float64],
+    values: NDArray[np.float64],
+    cmap: str,
+    limits: tuple[float, float],
+    box: tuple[NDArray[np.float64], NDArray[np.float64]],
+    elev: float,
+    azim: float,
+) -> Any:
     """Points coloured by ``values``, sorted back to front so the near side is drawn last."""
-    view = np.array([math.cos(math.radians(elev)) * math.cos(math.radians(azim)),
-                     math.cos(math.radians(elev)) * math.sin(math.radians(azim)), math.sin(math.radians(elev))])
+    view = np.array(
+        [
+            math.cos(math.radians(elev)) * math.cos(math.radians(azim)),
+            math.cos(math.radians(elev)) * math.sin(math.radians(azim)),
+            math.sin(math.radians(elev)),
+        ]
+    )
     order = np.argsort(points @ view)
     size = float(np.clip(2.0e4 / max(len(points), 1), 0.5, 40.0))  # dense enough to read as a surface
-    art = ax.scatter(*points[order].T, c=values[order], cmap=cmap, vmin=limits[0], vmax=limits[1],
-                     s=size, linewidths=0, depthshade=False)
+    art = ax.scatter(
+        *points[order].T,
+        c=values[order],
+        cmap=cmap,
+        vmin=limits[0],
+        vmax=limits[1],
+        s=size,
+        linewidths=0,
+        depthshade=False,
+    )
     lo, hi = box
     centre, half = (lo + hi) / 2, max(float((hi - lo).max()) / 2, 1e-12)
     ax.set_xlim(centre[0] - half, centre[0] + half)
@@ -96,9 +116,17 @@ def _scatter3d(ax: Any, points: NDArray[np.float64], values: NDArray[np.float64]
     return art
 
 
-def plot_cloud(points: Any, values: Any, path: PathLike, title: str = "", cmap: str = "viridis",
-               label: str = "mean curvature H", elev: float = 20.0, azim: float = -60.0,
-               robust: bool = True) -> Path:
+def plot_cloud(
+    points: Any,
+    values: Any,
+    path: PathLike,
+    title: str = "",
+    cmap: str = "viridis",
+    label: str = "mean curvature H",
+    elev: float = 20.0,
+    azim: float = -60.0,
+    robust: bool = True,
+) -> Path:
     """A 3-D scatter of a cloud coloured by a per-point scalar, with equal axis scales.
 
     Parameters
@@ -136,9 +164,17 @@ def plot_cloud(points: Any, values: Any, path: PathLike, title: str = "", cmap: 
     return _save(fig, path)
 
 
-def plot_snapshots(snapshots: Sequence[tuple[float, Any, Any]], path: PathLike, cmap: str = "viridis",
-                   label: str = "mean curvature H", title: str = "", shared_scale: bool = False,
-                   elev: float = 20.0, azim: float = -60.0, robust: bool = True) -> Path:
+def plot_snapshots(
+    snapshots: Sequence[tuple[float, Any, Any]],
+    path: PathLike,
+    cmap: str = "viridis",
+    label: str = "mean curvature H",
+    title: str = "",
+    shared_scale: bool = False,
+    elev: float = 20.0,
+    azim: float = -60.0,
+    robust: bool = True,
+) -> Path:
     """Snapshots of a moving cloud side by side, on common axes so that its motion shows.
 
     Parameters
@@ -186,9 +222,15 @@ def plot_snapshots(snapshots: Sequence[tuple[float, Any, Any]], path: PathLike, 
     return _save(fig, path)
 
 
-def plot_radius_vs_exact(times: Any, radii: Any, exact_fn: Callable[[NDArray[np.float64]], Any],
-                         path: PathLike, title: str = "Sphere under mean curvature flow",
-                         label: str = "lbspline_rs", exact_label: str = r"exact $\sqrt{r_0^2 - 4t}$") -> Path:
+def plot_radius_vs_exact(
+    times: Any,
+    radii: Any,
+    exact_fn: Callable[[NDArray[np.float64]], Any],
+    path: PathLike,
+    title: str = "Sphere under mean curvature flow",
+    label: str = "lbspline_rs",
+    exact_label: str = r"exact $\sqrt{r_0^2 - 4t}$",
+) -> Path:
     """Computed radius against the exact one, with the relative error below on a log scale.
 
     Parameters
@@ -243,9 +285,18 @@ def _slope(x: NDArray[np.float64], y: NDArray[np.float64]) -> float:
     return float(np.polyfit(np.log(x[ok]), np.log(y[ok]), 1)[0])
 
 
-def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: str = "n", y: str = "error",
-                        group: str = "shape", panel: str | None = "quantity", xlabel: str = "number of points N",
-                        ylabel: str = "error", title: str = "", ncols: int = 3) -> Path:
+def plot_accuracy_study(
+    rows: Iterable[Mapping[str, Any]],
+    path: PathLike,
+    x: str = "n",
+    y: str = "error",
+    group: str = "shape",
+    panel: str | None = "quantity",
+    xlabel: str = "number of points N",
+    ylabel: str = "error",
+    title: str = "",
+    ncols: int = 3,
+) -> Path:
     """Log–log error against a resolution parameter, one line per shape, with fitted slopes.
 
     Parameters
@@ -282,7 +333,7 @@ def plot_accuracy_study(rows: Iterable[Mapping[str, Any]], path: PathLike, x: st
     nrows = math.ceil(len(panels) / cols)
     fig = _figure(4.6 * cols + 0.6, 4.0 * nrows + (0.3 if title else 0.0))
     axes = np.atleast_1d(fig.subplots(nrows, cols, squeeze=False).ravel())
-    for extra in axes[len(panels):]:
+    for extra in axes[len(panels) :]:
         extra.set_visible(False)
     markers = "osD^v<>p*h"
     for ax, name in zip(axes, panels):
