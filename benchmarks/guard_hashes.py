@@ -21,9 +21,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-import numpy as np
-
 import lbspline_rs as lb
+import numpy as np
 
 
 def _h(*arrays: object) -> str:
