@@ -71,7 +71,8 @@ def save_checkpoint(
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, **{_META: encoded}, **arrays)
+            payload: dict[str, Any] = {_META: encoded, **arrays}  # the header first, as it is read
+            np.savez(fh, **payload)
             fh.flush()
             os.fsync(fh.fileno())
         os.replace(tmp, path)

@@ -130,6 +130,9 @@ class Evolver:
         Threads of a private pool (results are identical for any value).
     """
 
+    #: ``(step_count, core geometry)`` of the last :meth:`_geometry` call; reset by every state change.
+    _geometry_cache: tuple[int, tuple[NDArray[np.float64], ...]] | None = None
+
     def __init__(
         self,
         points: Any,
@@ -442,7 +445,7 @@ class Evolver:
         return self._core.patch_index
 
     def _geometry(self) -> tuple[NDArray[np.float64], ...]:
-        cache = getattr(self, "_geometry_cache", None)
+        cache = self._geometry_cache
         if cache is None or cache[0] != self.step_count:
             cache = (self.step_count, self._core.geometry())
             self._geometry_cache = cache
@@ -520,11 +523,12 @@ class Evolver:
                 raise ValueError("velocity: this checkpoint was written with a callable law; pass it again")
             if kind not in ("mcf", "translation", "rotation"):
                 raise CheckpointError(f"path: {path} holds an unknown velocity law {kind!r}")
-            velocity = {
+            builtin: dict[str, Callable[[Any], VelocityLaw]] = {
                 "mcf": lambda p: MeanCurvatureFlow(p[0]),
                 "translation": lambda p: RigidTranslation(tuple(p)),
                 "rotation": lambda p: RigidRotation(tuple(p[:3]), tuple(p[3:])),
-            }[law["kind"]](law["params"])
+            }
+            velocity = builtin[law["kind"]](law["params"])
         self = cls.__new__(cls)
         known = set(inspect.signature(cls.__init__).parameters) - {"self", "points", "velocity"}
         try:

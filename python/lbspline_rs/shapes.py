@@ -12,6 +12,7 @@ within the lattice's regularity (exactly the classic Fibonacci sphere for the sp
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import numpy as np
@@ -119,6 +120,13 @@ def _implicit_geometry(points: Array, grad: Array, hess: Array) -> tuple[Array, 
     return normals, mean, gauss, kk, np.ascontiguousarray(dirs)
 
 
+#: The trapezoidal rule: ``numpy.trapezoid`` (numpy >= 2.0), ``numpy.trapz`` before (removed in 2.4),
+#: looked up by name so that neither numpy's stubs nor its deprecation warning see the other one.
+_trapezoid: Callable[..., NDArray[np.float64]] = next(
+    getattr(np, name) for name in ("trapezoid", "trapz") if hasattr(np, name)
+)
+
+
 def ellipsoid(n: int, a: float, b: float, c: float) -> Shape:
     """``x^2/a^2 + y^2/b^2 + z^2/c^2 = 1``, sampled roughly uniformly by area."""
     n = _count(n)
@@ -131,7 +139,7 @@ def ellipsoid(n: int, a: float, b: float, c: float) -> Shape:
     # |X_z x X_phi| = sqrt(c^2 rho^2 (b^2 cos^2 phi + a^2 sin^2 phi) + a^2 b^2 z^2)
     rho2 = 1.0 - Z * Z
     dA = np.sqrt(c * c * rho2 * ((b * np.cos(P)) ** 2 + (a * np.sin(P)) ** 2) + (a * b * Z) ** 2)
-    marg = np.trapezoid(dA, pg, axis=1) if hasattr(np, "trapezoid") else np.trapz(dA, pg, axis=1)
+    marg = _trapezoid(dA, pg, axis=1)
     z = _inverse_cdf(zg, marg, s)
     # Conditional in phi at the nearest tabulated row pair (linear blend of the two CDFs).
     pos = np.clip(np.searchsorted(zg, z) - 1, 0, len(zg) - 2)
