@@ -10,6 +10,7 @@ pub mod geometry;
 pub mod linalg;
 pub mod operators;
 pub mod patch;
+pub mod simd;
 
 #[cfg(feature = "python")]
 mod python;

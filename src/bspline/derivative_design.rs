@@ -61,9 +61,9 @@ impl DerivativeDesign {
         self.spans.len()
     }
 
-    /// Where the arrays that an evaluation reads begin (for [`crate::linalg::prefetch_starts`]).
-    pub fn starts(&self) -> crate::linalg::Starts<3> {
-        use crate::linalg::start_of;
+    /// Where the arrays that an evaluation reads begin (for [`crate::simd::prefetch_starts`]).
+    pub fn starts(&self) -> crate::simd::Starts<3> {
+        use crate::simd::start_of;
         [
             start_of(&self.spans),
             start_of(&self.bu),
@@ -92,14 +92,8 @@ impl TensorSurface {
         if dim == 3 {
             // 3-D nets on 4-lane points (x, y, z, 0): one vector operation per multiply-add.
             self.with_lanes3(|net| {
-                #[cfg(target_arch = "x86_64")]
-                {
-                    if crate::linalg::has_avx2_fma() {
-                        // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-                        return unsafe { lanes::rows_x(d, net, out) };
-                    }
-                }
-                lanes::rows(d, net, out)
+                crate::simd::dispatch!(avx2_fma: lanes::rows_x(d, net, out),
+                    else lanes::rows(d, net, out))
             });
             return Ok(());
         }
@@ -243,7 +237,7 @@ mod lanes {
                 }
             }
             for (k, &a) in acc.iter().enumerate() {
-                crate::linalg::store3(out_at, (r * 6 + k) * 3, end, a);
+                crate::simd::store3(out_at, (r * 6 + k) * 3, end, a);
             }
         }
     }
@@ -279,7 +273,7 @@ mod lanes {
                 }
             }
             for (k, &a) in acc.iter().enumerate() {
-                crate::linalg::store3(out_at, (r * 6 + k) * 3, end, a);
+                crate::simd::store3(out_at, (r * 6 + k) * 3, end, a);
             }
         }
     }
@@ -330,7 +324,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn vector_build_gives_the_same_bits() {
-        if !crate::linalg::has_avx2_fma() {
+        if !crate::simd::cpu_has_avx2_fma() {
             return;
         }
         // Mixed degrees, and the three builds specialised at compile time.

@@ -80,9 +80,9 @@ impl GridDesign {
         })
     }
 
-    /// Where the arrays that an evaluation reads begin (for [`crate::linalg::prefetch_starts`]).
-    pub fn starts(&self) -> crate::linalg::Starts<4> {
-        use crate::linalg::start_of;
+    /// Where the arrays that an evaluation reads begin (for [`crate::simd::prefetch_starts`]).
+    pub fn starts(&self) -> crate::simd::Starts<4> {
+        use crate::simd::start_of;
         [
             start_of(&self.u.spans),
             start_of(&self.u.ders),
@@ -138,14 +138,8 @@ fn dispatch_grid(
     bv_orders: usize,
     out: &mut [f64],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    {
-        if crate::linalg::has_avx2_fma() {
-            // SAFETY: the CPU supports AVX2 and FMA (checked just above).
-            return unsafe { intrinsics::grid_x(g, net, terms, bv_orders, out) };
-        }
-    }
-    kernels::grid(g, net, terms, bv_orders, out)
+    crate::simd::dispatch!(avx2_fma: intrinsics::grid_x(g, net, terms, bv_orders, out),
+        else kernels::grid(g, net, terms, bv_orders, out))
 }
 
 /// The contraction on 4-lane points (x, y, z, 0): one fused vector multiply-add per term.
@@ -200,7 +194,7 @@ mod kernels {
 #[cfg(target_arch = "x86_64")]
 mod intrinsics {
     use super::{GridDesign, TERMS};
-    use crate::linalg::store3;
+    use crate::simd::store3;
     use std::arch::x86_64::*;
 
     /// Contracted values kept on the stack: a 7 x 7 net on a 7 x 7 grid (refined biquartics).
@@ -385,7 +379,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_build_gives_the_same_bits() {
-        if !crate::linalg::has_avx2_fma() {
+        if !crate::simd::cpu_has_avx2_fma() {
             return;
         }
         // A general grid (rows of 7 control points, a refined net), and the Greville grids of

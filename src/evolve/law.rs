@@ -85,15 +85,20 @@ impl Law {
             return false;
         };
         assert_eq!(rows.len(), 18 * out.len());
-        let mut done = 0;
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
+        // Chunks of 4 rows and 4 outputs in the AVX2 build; the rest one row at a time.
+        let four = |rows: &[f64], out: &mut [Vec3]| {
             for (r, o) in rows.chunks_exact(72).zip(out.chunks_exact_mut(4)) {
-                // SAFETY: the CPU supports AVX2 (checked above); chunks of 4 rows and 4 outputs.
-                unsafe { mean_curvature4(scale, r, o) };
+                // SAFETY: called only where the CPU has AVX2 (the dispatch below).
+                #[cfg(target_arch = "x86_64")]
+                unsafe {
+                    mean_curvature4(scale, r, o)
+                };
+                #[cfg(not(target_arch = "x86_64"))]
+                let _ = (r, o);
             }
-            done = out.len() / 4 * 4;
-        }
+            out.len() / 4 * 4
+        };
+        let done = crate::simd::dispatch!(avx2: four(rows, out), else 0);
         for (r, o) in rows[18 * done..].chunks_exact(18).zip(&mut out[done..]) {
             *o = self.mean_curvature_velocity(r).unwrap();
         }

@@ -12,8 +12,8 @@ use crate::geometry::Vec3;
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
-use crate::linalg::{start_of, Starts};
 use crate::patch::lsq;
+use crate::simd::{start_of, Starts};
 
 #[derive(Debug, Clone)]
 pub struct Projector {

@@ -6,8 +6,9 @@ use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
-use crate::linalg::{gauss_seidel, max_residual_3d, prefetch_starts};
+use crate::linalg::{gauss_seidel, max_residual_3d};
 use crate::patch::lsq;
+use crate::simd::prefetch_starts;
 
 /// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
 pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {

@@ -8,7 +8,7 @@ use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::{greville_abscissae, DerivativeDesign, GridDesign};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{curvatures_from_derivatives, from_derivatives, PointGeometry, Vec3};
-use crate::linalg::prefetch_starts;
+use crate::simd::prefetch_starts;
 
 /// Oriented geometry (full, with principal directions) from rows of `S, S_u, S_v, S_uu, S_uv,
 /// S_vv` (dim 3).

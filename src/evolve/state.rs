@@ -3,9 +3,10 @@
 
 use crate::bspline::{DerivativeDesign, GridDesign, SurfaceDesign, TensorSurface};
 use crate::geometry::Vec3;
-use crate::linalg::{start_of, NormalEquations, Starts};
+use crate::linalg::NormalEquations;
 use crate::patch::frame::{Frame, ParamMap};
 use crate::patch::Options as PatchOptions;
+use crate::simd::{start_of, Starts};
 
 use super::integrate::Integrator;
 
@@ -49,7 +50,7 @@ pub struct EvolvingPatch {
 
 impl EvolvingPatch {
     /// Where the arrays that a stage reads begin (members, net, both bases), for
-    /// [`crate::linalg::prefetch_starts`].
+    /// [`crate::simd::prefetch_starts`].
     pub fn stage_starts(&self) -> Starts<9> {
         let [a, b, c] = self.stage_basis.starts();
         let [d, e, f, g] = self.greville_basis.starts();

@@ -350,22 +350,9 @@ macro_rules! dispatch {
     ($f:ident($($a:expr),*)) => {
         dispatch!($f($($a),*) else $f)
     };
-    ($f:ident($($a:expr),*) else $g:ident) => {{
-        #[cfg(target_arch = "x86_64")]
-        {
-            if crate::linalg::has_avx2_fma() {
-                // SAFETY: the CPU supports AVX2 and FMA (checked just above); the kernels index within
-                // the lengths asserted by their callers.
-                unsafe { avx2::$f($($a),*) }
-            } else {
-                generic::$g($($a),*)
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            generic::$g($($a),*)
-        }
-    }};
+    ($f:ident($($a:expr),*) else $g:ident) => {
+        crate::simd::dispatch!(avx2_fma: avx2::$f($($a),*), else generic::$g($($a),*))
+    };
 }
 
 /// `y_d -= A x_d` for the three coordinates (see the module doc for the layout).
@@ -505,7 +492,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn intrinsics_give_the_generic_bits() {
-        if !crate::linalg::has_avx2_fma() {
+        if !crate::simd::cpu_has_avx2_fma() {
             return;
         }
         // The builds specialised for biquartic, bicubic and biquadratic factors, a general one,

@@ -85,15 +85,8 @@ impl<'a> FieldFit<'a> {
 /// same bits, four columns at a time.
 fn normal_matrix(dense: &[f64], w: &[f64], nc: usize) -> Vec<f64> {
     let mut g = vec![0.0; nc * nc];
-    #[cfg(target_arch = "x86_64")]
-    {
-        if crate::linalg::has_avx2_fma() {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            unsafe { accumulate_avx2(&mut g, dense, w, nc) };
-            return g;
-        }
-    }
-    accumulate(&mut g, dense, w, nc);
+    crate::simd::dispatch!(avx2: accumulate_avx2(&mut g, dense, w, nc),
+        else accumulate(&mut g, dense, w, nc));
     g
 }
 
@@ -264,7 +257,7 @@ mod tests {
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn avx2_normal_matrix_gives_the_generic_bits() {
-        if !crate::linalg::has_avx2_fma() {
+        if !crate::simd::cpu_has_avx2_fma() {
             return;
         }
         // Biquartic, two elements of it (more blocks than registers), bicubic and odd sizes, with

@@ -127,14 +127,8 @@ fn run<const W: usize, const NC: usize, const PP: usize>(
         pu,
         qv,
     } = b;
-    #[cfg(target_arch = "x86_64")]
-    {
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU supports AVX2 (checked just above).
-            return unsafe { solve_avx2::<W, NC, PP>(bu, bv, vals, pu, qv, z, w) };
-        }
-    }
-    solve_all::<W, NC, PP>(bu, bv, vals, pu, qv, z, w)
+    crate::simd::dispatch!(avx2: solve_avx2::<W, NC, PP>(bu, bv, vals, pu, qv, z, w),
+        else solve_all::<W, NC, PP>(bu, bv, vals, pu, qv, z, w))
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -361,6 +355,45 @@ mod tests {
     use super::*;
     use crate::bspline::KnotVector;
     use crate::patch::lsq::{weighted_lsq, Rows};
+
+    #[test]
+    fn avx2_solve_gives_the_portable_bits() {
+        if !crate::simd::cpu_has_avx2_fma() {
+            return;
+        }
+        fn both<const W: usize, const NC: usize, const PP: usize>(m: usize) {
+            let xy: Vec<[f64; 2]> = (0..m)
+                .map(|i| {
+                    let t = i as f64 * 0.618_033_988_749_895;
+                    [2.0 * (t.fract()) - 1.0, 2.0 * ((t * 1.37).fract()) - 1.0]
+                })
+                .collect();
+            let map = ParamMap::fit(&xy, 0.0).unwrap();
+            let z: Vec<f64> = xy
+                .iter()
+                .map(|p| 0.3 * p[0] * p[0] - 0.2 * p[0] * p[1])
+                .collect();
+            let w: Vec<f64> = (0..m).map(|i| 1.0 / (1.0 + i as f64 * 0.01)).collect();
+            let mut b = Buffers::default();
+            let _ = run::<W, NC, PP>(&mut b, &map, &xy, &z, &w);
+            let Buffers {
+                bu,
+                bv,
+                vals,
+                pu,
+                qv,
+            } = &mut b;
+            let (mut pu2, mut qv2) = (pu.clone(), qv.clone());
+            // SAFETY: AVX2 is available (checked above).
+            let fast = unsafe { solve_avx2::<W, NC, PP>(bu, bv, vals, pu, qv, &z, &w) };
+            let portable = solve_all::<W, NC, PP>(bu, bv, vals, &mut pu2, &mut qv2, &z, &w);
+            assert!(fast.is_some());
+            assert_eq!(fast, portable, "W = {W}");
+        }
+        both::<3, 9, 8>(40);
+        both::<4, 16, 12>(60);
+        both::<5, 25, 16>(80);
+    }
 
     #[test]
     fn height_matches_the_general_evaluation_bit_for_bit() {

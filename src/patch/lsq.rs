@@ -173,21 +173,10 @@ pub fn bernstein_ders2(p: usize, x: f64, out: &mut [f64]) {
 /// Run a kernel built for AVX2 where the CPU has it (wider vectors, same operations in the same
 /// order, so bit-identical results), the baseline build elsewhere.
 macro_rules! simd {
-    ($f:ident $(::<$c:literal>)? ($($a:expr),*)) => {{
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the CPU supports AVX2 (checked just above).
-                unsafe { avx2::$f$(::<$c>)?($($a),*) }
-            } else {
-                generic::$f$(::<$c>)?($($a),*)
-            }
-        }
-        #[cfg(not(target_arch = "x86_64"))]
-        {
-            generic::$f$(::<$c>)?($($a),*)
-        }
-    }};
+    ($f:ident $(::<$c:literal>)? ($($a:expr),*)) => {
+        crate::simd::dispatch!(avx2: avx2::$f$(::<$c>)?($($a),*),
+            else generic::$f$(::<$c>)?($($a),*))
+    };
 }
 
 /// The kernels, compiled once for the baseline target and once with AVX2 enabled.
@@ -580,6 +569,91 @@ mod tests {
                 assert!((want[t] - got[t]).abs() < 1e-12);
             }
             assert!((value_at(&s, u, v) - want[0]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn avx2_kernels_give_the_generic_bits() {
+        if !crate::simd::cpu_has_avx2_fma() {
+            return;
+        }
+        let f = |i: usize| ((i as f64 * 12.9898).sin() * 43758.5453).fract();
+        for (m, wdt) in [(9usize, 2usize), (31, 3), (40, 4), (57, 5), (70, 6)] {
+            let nnz = wdt * wdt;
+            let bu: Vec<f64> = (0..wdt * m).map(f).collect();
+            let bv: Vec<f64> = (0..wdt * m).map(|i| f(i + 100_003)).collect();
+            let vals: Vec<f64> = (0..m)
+                .flat_map(|r| {
+                    let (bu, bv) = (&bu[r * wdt..(r + 1) * wdt], &bv[r * wdt..(r + 1) * wdt]);
+                    (0..nnz).map(move |e| bu[e / wdt] * bv[e % wdt])
+                })
+                .collect();
+            let z: Vec<f64> = (0..m).map(|i| f(i + 11)).collect();
+            let w: Vec<f64> = (0..m).map(|i| f(i + 17).abs() + 0.1).collect();
+            let run = |fast: bool, kron: bool| {
+                let (mut g, mut rhs) = (vec![0.0; nnz * nnz + 3 * nnz], vec![0.0; nnz]);
+                // SAFETY: AVX2 is available (checked above).
+                match (fast, kron, wdt) {
+                    (true, false, _) => unsafe {
+                        avx2::gram_dense(&vals, m, nnz, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, false, _) => {
+                        generic::gram_dense(&vals, m, nnz, &z, &w, &mut g, &mut rhs)
+                    }
+                    (true, true, 2) => unsafe {
+                        avx2::gram_kron::<4>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, true, 2) => {
+                        generic::gram_kron::<4>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    }
+                    (true, true, 3) => unsafe {
+                        avx2::gram_kron::<8>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, true, 3) => {
+                        generic::gram_kron::<8>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    }
+                    (true, true, 4) => unsafe {
+                        avx2::gram_kron::<12>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, true, 4) => {
+                        generic::gram_kron::<12>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    }
+                    (true, true, 5) => unsafe {
+                        avx2::gram_kron::<16>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, true, 5) => {
+                        generic::gram_kron::<16>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    }
+                    (true, true, _) => unsafe {
+                        avx2::gram_kron::<24>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    },
+                    (false, true, _) => {
+                        generic::gram_kron::<24>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
+                    }
+                }
+                let diag_max = (0..nnz).map(|i| g[i * nnz + i]).fold(0.0, f64::max);
+                // SAFETY: as above.
+                let ok = if fast {
+                    unsafe { avx2::factor(&mut g, nnz, 1e-14 * diag_max) }
+                } else {
+                    generic::factor(&mut g, nnz, 1e-14 * diag_max)
+                };
+                let mut x = rhs.clone();
+                if ok {
+                    if fast {
+                        // SAFETY: as above.
+                        unsafe { avx2::solve(&g, nnz, &mut x) }
+                    } else {
+                        generic::solve(&g, nnz, &mut x)
+                    }
+                }
+                (g, rhs, ok, x)
+            };
+            for kron in [false, true] {
+                let (a, b) = (run(true, kron), run(false, kron));
+                assert!(a.2, "m={m} wdt={wdt} kron={kron}: the test system must factor");
+                assert_eq!(a, b, "m={m} wdt={wdt} kron={kron}");
+            }
         }
     }
 
