@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import lbspline_rs as lb
 import numpy as np
 from numpy.typing import NDArray
 
@@ -233,42 +234,8 @@ def relative_errors(estimated: F64, exact: F64) -> F64:
 
 
 def torus_param_faces(points: F64, R: float = 1.0, r: float = 0.3) -> NDArray[np.int64]:
-    """Triangles of the torus through *given* points: a periodic Delaunay triangulation of their angles.
+    """Triangles of the torus through *given* points (outward): :func:`lbspline_rs.shapes.torus_faces`.
 
-    The angles ``(phi, theta)`` (around the axis, around the tube) are scaled by the radii
-    ``(R, r)`` so that the parameter plane is roughly isometric, tiled 3 × 3 for periodicity, and
-    triangulated (scipy/Qhull); a triangle is kept once, by its tile-(0, 0) copy with the smallest
-    vertex first. Used to give mesh-based peers a mesh of exactly the cloud the others get.
-
-    Parameters
-    ----------
-    points : (N, 3) ndarray
-        Points on the torus ``(sqrt(x² + y²) - R)² + z² = r²``.
-    R, r : float, optional
-
-    Returns
-    -------
-    (F, 3) ndarray of int64
-        Oriented outward.
+    Used to give mesh-based peers a mesh of exactly the cloud the others get.
     """
-    from scipy.spatial import Delaunay
-
-    phi = np.arctan2(points[:, 1], points[:, 0]) % (2 * np.pi)
-    theta = np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1]) - R) % (2 * np.pi)
-    n = len(points)
-    lu, lv = 2 * np.pi * R, 2 * np.pi * r
-    uv = np.column_stack([phi * R, theta * r])
-    tiles = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
-    tiled = np.concatenate([uv + [a * lu, b * lv] for a, b in tiles])
-    tile_of = np.repeat(np.arange(len(tiles)), n)
-    simp = Delaunay(tiled).simplices
-    # Keep a triangle when its centroid lies in the central tile (each periodic triangle once).
-    c = tiled[simp].mean(axis=1)
-    keep = (c[:, 0] >= 0) & (c[:, 0] < lu) & (c[:, 1] >= 0) & (c[:, 1] < lv)
-    faces = (simp[keep] % n).astype(np.int64)
-    del tile_of
-    ring = np.hypot(points[:, 0], points[:, 1])
-    normals = np.column_stack(
-        [(ring - R) / r * points[:, 0] / ring, (ring - R) / r * points[:, 1] / ring, points[:, 2] / r]
-    )
-    return _orient_outward(points, normals, faces)
+    return lb.shapes.torus_faces(points, R, r)

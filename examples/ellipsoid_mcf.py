@@ -24,25 +24,10 @@ from pathlib import Path
 import lbspline_rs as lb
 import numpy as np
 from lbspline_rs import plotting
+from lbspline_rs.analysis import extents, extinction_time
 
 #: Reference extinction time for speed -(k1 + k2) (issue 4; the benchmark recomputes its own).
 T_STAR_REFERENCE = 0.504
-
-
-def extents(points: np.ndarray) -> np.ndarray:
-    """Extents of the cloud along its principal axes, largest first."""
-    q = points - points.mean(axis=0)
-    axes = np.linalg.svd(q, full_matrices=False)[2]
-    return np.ptp(q @ axes.T, axis=0)
-
-
-def extinction_time(times: np.ndarray, r2: np.ndarray, ratio: np.ndarray, round_below: float = 1.3) -> float:
-    """t* from a straight-line fit of r^2(t) over the stretch where max/min extent < round_below."""
-    late = ratio < round_below
-    if late.sum() < 3:
-        late = np.arange(len(times)) >= len(times) - max(3, len(times) // 5)
-    slope, intercept = np.polyfit(times[late], r2[late], 1)
-    return float(-intercept / slope)
 
 
 def main() -> None:

@@ -45,42 +45,13 @@ from pathlib import Path
 
 import lbspline_rs as lb
 import numpy as np
-from lbspline_rs.fields import ReactionDiffusion
+from lbspline_rs.analysis import energy_degree_at, harmonic_power, pattern_degree
+from lbspline_rs.fields import ReactionDiffusion, Schnakenberg
 from scipy.spatial import cKDTree
 
 A, B, GAMMA, EPS, DELTA = 0.1, 0.9, 30.0, 0.01, 0.4
-U0, W0 = A + B, B / (A + B) ** 2
-
-
-def kinetics_with(gamma: float):
-    def kinetics(t, f):
-        u, w = f["u"], f["w"]
-        return {"u": gamma * (A - u + u * u * w), "w": gamma * (B - u * u * w)}
-
-    return kinetics
-
-
-kinetics = kinetics_with(GAMMA)
-
-
-def dispersion(d: float, lmax: int = 40, gamma: float = GAMMA, radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-    """Largest real growth rate of mode l on a sphere of ``radius`` (linearised kinetics, k² = l(l+1)/R²)."""
-    fu, fw = gamma * (-1 + 2 * U0 * W0), gamma * U0**2
-    gu, gw = gamma * (-2 * U0 * W0), gamma * (-(U0**2))
-    ls = np.arange(lmax + 1)
-    rates = []
-    for l in ls:
-        k2 = l * (l + 1) / radius**2
-        jac = np.array([[fu - k2, fw], [gu, gw - d * k2]])
-        rates.append(np.linalg.eigvals(jac).real.max())
-    return ls, np.array(rates)
-
-
-def pattern_degree(ops, u: np.ndarray) -> float:
-    """l with l(l+1) = -∫u'Δu' / ∫u'², u' = u - mean (energy-weighted degree of the pattern)."""
-    v = u - ops.integrate(u) / ops.area.sum()
-    q = -ops.integrate(v * ops.lap(v)) / ops.integrate(v * v)
-    return float((-1 + np.sqrt(1 + 4 * max(q, 0.0))) / 2)
+KINETICS = Schnakenberg(GAMMA, A, B)
+U0, W0 = KINETICS.steady_state
 
 
 def turing_check(until: float, rng) -> list[dict]:
@@ -88,10 +59,10 @@ def turing_check(until: float, rng) -> list[dict]:
     rows = []
     for d in (10.0, 5.0):
         noise = 0.01 * rng.standard_normal(p.shape[0])
-        rd = ReactionDiffusion(p, {"u": 1.0, "w": d}, kinetics, dt=1e-3, initial={"u": U0 + noise, "w": W0})
+        rd = ReactionDiffusion(p, {"u": 1.0, "w": d}, KINETICS, dt=1e-3, initial={"u": U0 + noise, "w": W0})
         amp0 = np.std(rd.fields["u"])
         rd.run(until)
-        ls, rates = dispersion(d)
+        ls, rates = KINETICS.dispersion(d)
         rows.append(
             {
                 "d": d,
@@ -131,7 +102,7 @@ def coupled(n: int, dt: float, until: float, delta: float, rng, snaps=(0.0, 0.02
     ev = lb.Evolver(p, dt=dt, integrator="ssprk3", velocity=lb.flows.CoupledFlow(EPS, delta, u_at), density=None)
     box["ev"] = ev
     rd = ReactionDiffusion(
-        ev, {"u": 1.0, "w": 10.0}, kinetics, initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0}
+        ev, {"u": 1.0, "w": 10.0}, KINETICS, initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0}
     )
     out, radii = [], []
 
@@ -144,37 +115,6 @@ def coupled(n: int, dt: float, until: float, delta: float, rng, snaps=(0.0, 0.02
     record(rd)
     rd.run(until, callback=record)
     return out, radii
-
-
-def harmonic_power(points: np.ndarray, u: np.ndarray, area: np.ndarray, lmax: int = 20) -> np.ndarray:
-    """Power ``Σ_m c_lm²`` per degree l of ``u − mean`` in real spherical harmonics of the directions
-    from the area centroid (area-weighted least squares)."""
-    from scipy.special import sph_harm_y
-
-    c = (area[:, None] * points).sum(axis=0) / area.sum()
-    d = points - c
-    d /= np.linalg.norm(d, axis=1)[:, None]
-    theta, phi = np.arccos(np.clip(d[:, 2], -1, 1)), np.arctan2(d[:, 1], d[:, 0])
-    cols, deg = [], []
-    for l in range(lmax + 1):
-        for m in range(-l, l + 1):
-            y = sph_harm_y(l, abs(m), theta, phi)
-            cols.append(y.real if m == 0 else np.sqrt(2) * (y.real if m > 0 else y.imag))
-            deg.append(l)
-    w = np.sqrt(area)
-    v = u - (area * u).sum() / area.sum()
-    basis = np.array(cols).T
-    coef, *_ = np.linalg.lstsq(basis * w[:, None], v * w, rcond=None)
-    deg_arr = np.array(deg)
-    rest = v - basis @ coef  # the part beyond lmax (grid-scale noise if any)
-    power = np.array([float(np.sum(coef[deg_arr == l] ** 2)) for l in range(lmax + 1)])
-    return power, float(np.sqrt((area * rest**2).sum() / (area * v**2).sum()))
-
-
-def energy_degree_at(l_unit: float, radius: float) -> float:
-    """The degree l with l (l + 1) = q R², from ``pattern_degree``'s l (which solves l (l + 1) = q)."""
-    q = l_unit * (l_unit + 1) * radius**2
-    return float((-1 + np.sqrt(1 + 4 * q)) / 2)
 
 
 def plot_long(history: list, snaps: list, summary: dict, out: Path) -> None:
@@ -231,7 +171,7 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
     rd = ReactionDiffusion(
         ev,
         {"u": 1.0, "w": 10.0},
-        kinetics_with(gamma),
+        Schnakenberg(gamma, A, B),
         operator_options={"sigma": sigma},
         initial={"u": U0 + 0.01 * rng.standard_normal(n), "w": W0},
     )
@@ -268,7 +208,7 @@ def long_run(n: int, dt: float, until: float, gamma: float, sigma: float, out: P
     area = float(ops.area.sum())
     radius = float(np.sqrt(area / (4 * np.pi)))
     power, beyond = harmonic_power(ev.points, ev.fields["u"], ops.area)
-    ls, rates = dispersion(10.0, gamma=gamma, radius=radius)
+    ls, rates = Schnakenberg(gamma, A, B).dispersion(10.0, radius=radius)
     band = [int(x) for x in ls[rates > 0]]
     summary = {
         "n_start": n,

@@ -10,7 +10,6 @@ import hashlib
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import lbspline_rs as lb
 import numpy as np
@@ -47,17 +46,20 @@ def test_coarse_torus_at_least_as_accurate_as_the_best_peer(n):
     assert off["H"][0] > BEST_PEER[n]["H"][0] or off["H"][1] > BEST_PEER[n]["H"][1]
 
 
+def _libigl_cotan_mean_curvature(igl, points, faces):
+    """libigl's cotangent mean-curvature normal ``H = -(M⁻¹ L x) · n / 2`` (area-weighted normals):
+    the reference peer of ``BEST_PEER``'s H (``benchmarks/peers.py`` runs the same calls)."""
+    v, f = np.ascontiguousarray(points), np.ascontiguousarray(faces)
+    mass = igl.massmatrix(v, f, igl.MassMatrixType.MASSMATRIX_TYPE_VORONOI)
+    hn = (igl.cotmatrix(v, f) @ v) / mass.diagonal()[:, None]
+    return -0.5 * (hn * igl.per_vertex_normals(v, f)).sum(axis=1)
+
+
 def test_coarse_torus_beats_libigl_measured_in_the_same_run():
-    pytest.importorskip("igl")
-    sys.path.insert(0, str(Path(__file__).parents[1] / "benchmarks"))
-    try:
-        import exact_shapes
-        import peers
-    finally:
-        sys.path.pop(0)
+    igl = pytest.importorskip("igl")
     s = shapes.torus(948, 1.0, 0.3)
-    faces = exact_shapes.torus_param_faces(s.points, 1.0, 0.3)
-    h_igl = np.abs(peers.mean_curvature_libigl_cotan(s.points, faces) - s.mean_curvature) / s.mean_curvature
+    faces = shapes.torus_faces(s.points, 1.0, 0.3)
+    h_igl = np.abs(_libigl_cotan_mean_curvature(igl, s.points, faces) - s.mean_curvature) / s.mean_curvature
     ours = _errors(s, lb.estimate_geometry(s.points))["H"]
     assert ours[0] <= np.sqrt(np.mean(h_igl**2)) and ours[1] <= h_igl.max(), (ours, h_igl.max())
 

@@ -298,11 +298,7 @@ def test_ellipsoid_rounds_off_and_vanishes_on_time():
     """Issue 4's ellipsoid (2, 1, 1.5), N = 2842, dt = 1e-3: the extent ratio falls monotonically and
     the extinction time, extrapolated from the nearly round last stretch (r^2 = 4 (t* - t)), is within
     2% of the converged mesh reference t* = 0.504 (libigl implicit MCF refined in N and dt)."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-    from ellipsoid_mcf import extents, extinction_time
+    from lbspline_rs.analysis import extents, extinction_time
 
     ev = lb.Evolver(lb.shapes.ellipsoid(2842, 2.0, 1.0, 1.5).points, dt=1e-3, integrator="ssprk3")
     rows = []

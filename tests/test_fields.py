@@ -12,7 +12,8 @@ from __future__ import annotations
 import lbspline_rs as lb
 import numpy as np
 import pytest
-from lbspline_rs.fields import ReactionDiffusion
+from lbspline_rs import analysis
+from lbspline_rs.fields import ReactionDiffusion, Schnakenberg
 
 
 def harmonic(p: np.ndarray, l: int) -> np.ndarray:
@@ -163,22 +164,11 @@ def test_reaction_diffusion_continues_through_density_events():
     assert np.abs(rd.fields["u"] - a * z).max() <= 1e-3 * a
 
 
-def _tumour_example():
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "examples"))
-    import tumor_growth
-
-    return tumor_growth
-
-
 def test_long_tumour_analysis_helpers_against_closed_forms():
-    tg = _tumour_example()
     # The unstable band of the linearised kinetics, d k⁴ − (d f_u + g_w) k² + det J < 0, is
     # k² ∈ (6, 15) γ / 30 for these parameters; on a sphere of radius R, k² = l (l + 1) / R².
     for gamma, radius in ((30.0, 1.0), (100.0, 1.0), (100.0, 1.78)):
-        ls, rates = tg.dispersion(10.0, gamma=gamma, radius=radius)
+        ls, rates = Schnakenberg(gamma).dispersion(10.0, radius=radius)
         k2 = ls * (ls + 1) / radius**2
         inside = (k2 > 6 * gamma / 30 + 1e-9) & (k2 < 15 * gamma / 30 - 1e-9)
         np.testing.assert_array_equal(rates > 1e-9, inside)
@@ -187,10 +177,10 @@ def test_long_tumour_analysis_helpers_against_closed_forms():
     x, y = p[:, 0], p[:, 1]
     u = 1.0 + 0.3 * np.real((x + 1j * y) ** 5)
     area = lb.surface_operators(p).area * 1.7**2
-    power, beyond = tg.harmonic_power(1.7 * p + [0.3, -0.2, 0.1], u, area)
+    power, beyond = analysis.harmonic_power(1.7 * p + [0.3, -0.2, 0.1], u, area)
     assert np.argmax(power[1:]) + 1 == 5 and power[5] / power[1:].sum() > 1 - 1e-8 and beyond < 1e-6
-    assert tg.energy_degree_at(5.0, 1.0) == pytest.approx(5.0)
-    assert tg.energy_degree_at(5.0, 2.0) * (tg.energy_degree_at(5.0, 2.0) + 1) == pytest.approx(30 * 4)
+    assert analysis.energy_degree_at(5.0, 1.0) == pytest.approx(5.0)
+    assert analysis.energy_degree_at(5.0, 2.0) * (analysis.energy_degree_at(5.0, 2.0) + 1) == pytest.approx(30 * 4)
 
 
 def test_turing_pattern_at_gamma_100_has_no_grid_scale_part_with_narrow_operator_weights():
@@ -199,21 +189,34 @@ def test_turing_pattern_at_gamma_100_has_no_grid_scale_part_with_narrow_operator
     # sigma = 0.2, 97 % of the power at l = 5 and a relative rms beyond l = 20 of 9e-5; with the
     # default 0.3 the spurious eigenvalues -21 ... -33 lie in the band and that rms is 0.10. (0.2 is
     # clean on this cloud only: benchmarks/bench_spectrum_low_modes.py.)
-    tg = _tumour_example()
+    kinetics = Schnakenberg(100.0)
+    u0, w0 = kinetics.steady_state
     p = lb.shapes.sphere(1806).points
     rng = np.random.default_rng(0)
     rd = ReactionDiffusion(
         p,
         {"u": 1.0, "w": 10.0},
-        tg.kinetics_with(100.0),
+        kinetics,
         dt=2e-3,
         operator_options={"sigma": 0.2},
-        initial={"u": tg.U0 + 0.01 * rng.standard_normal(1806), "w": tg.W0},
+        initial={"u": u0 + 0.01 * rng.standard_normal(1806), "w": w0},
     )
     rd.run(1.5)
     u = rd.fields["u"]
     assert u.std() > 0.2  # saturated pattern (from noise of 0.01)
-    power, beyond = tg.harmonic_power(p, u, rd.operators.area)
-    ls, rates = tg.dispersion(10.0, gamma=100.0)
+    power, beyond = analysis.harmonic_power(p, u, rd.operators.area)
+    ls, rates = kinetics.dispersion(10.0)
     assert rates[np.argmax(power[1:]) + 1] > 0, power
     assert beyond < 1e-3, beyond
+
+
+def test_schnakenberg_kinetics_vanish_at_their_steady_state():
+    kinetics = Schnakenberg()  # the paper's a = 0.1, b = 0.9, gamma = 30
+    u0, w0 = kinetics.steady_state
+    assert (u0, w0) == (1.0, 0.9)
+    rates = kinetics(0.0, {"u": np.full(3, u0), "w": np.full(3, w0)})
+    np.testing.assert_allclose(rates["u"], 0.0, atol=1e-12)
+    np.testing.assert_allclose(rates["w"], 0.0, atol=1e-12)
+    ls, growth = kinetics.dispersion(5.0)  # below the Turing threshold d ≈ 8.57: every mode decays
+    assert ls[0] == 0 and np.all(growth < 0)
+    assert np.any(kinetics.dispersion(10.0)[1] > 0)

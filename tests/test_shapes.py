@@ -70,3 +70,17 @@ def test_invalid_counts(bad):
         shapes.sphere(bad)
     with pytest.raises(ValueError, match="r"):
         shapes.torus(10, 1.0, 2.0)
+
+
+def test_torus_faces_mesh_the_given_points_closed_and_outward():
+    pytest.importorskip("scipy")
+    s = shapes.torus(948, 1.0, 0.3)
+    faces = shapes.torus_faces(s.points, 1.0, 0.3)
+    assert faces.dtype == np.int64 and faces.shape[1] == 3
+    assert np.array_equal(np.unique(faces), np.arange(948))  # every point is a vertex
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    _, count = np.unique(edges, axis=0, return_counts=True)
+    assert np.all(count == 2)  # closed: every edge between two triangles
+    assert 948 - len(count) + len(faces) == 0  # Euler characteristic of the torus
+    v0, v1, v2 = (s.points[faces[:, k]] for k in range(3))
+    assert np.all((np.cross(v1 - v0, v2 - v0) * s.normals[faces].sum(axis=1)).sum(axis=1) > 0)

@@ -4,7 +4,7 @@ The numerical core is Rust (``lbspline_rs._core``); this package re-exports its 
 See ``README.md`` for the conventions (mean curvature ``H = (k1 + k2) / 2``, outward normals).
 """
 
-from . import bspline, fields, flows, selfcheck, shapes
+from . import analysis, bspline, fields, flows, selfcheck, shapes
 from ._checkpoint import CheckpointError
 from ._core import NumericalError, __version__
 from .evolver import Evolver
@@ -12,6 +12,7 @@ from .geometry import Geometry, estimate_geometry
 from .operators import SurfaceOperators, surface_operators
 
 __all__ = [
+    "analysis",
     "bspline",
     "fields",
     "flows",

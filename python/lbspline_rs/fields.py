@@ -21,6 +21,7 @@ conserved to the solver's round-off, and ``∫ u dA`` to the area weights' accur
 from __future__ import annotations
 
 from collections.abc import Callable, Iterator, Mapping, MutableMapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 from . import _core
 from ._validate import as_float_array
 
-__all__ = ["Fields", "ReactionDiffusion"]
+__all__ = ["Fields", "ReactionDiffusion", "Schnakenberg"]
 
 Array = NDArray[np.float64]
 Reaction = Callable[[float, Mapping[str, Array]], Mapping[str, Any]]
@@ -67,6 +68,46 @@ class Fields(MutableMapping[str, Array]):
 
     def __repr__(self) -> str:
         return f"Fields({list(self._data)})"
+
+
+@dataclass(frozen=True)
+class Schnakenberg:
+    """Activator–substrate (Schnakenberg) kinetics of the fields ``u`` and ``w``, a ``reaction`` for
+    :class:`ReactionDiffusion`: ``f_u = γ (a − u + u² w)``, ``f_w = γ (b − u² w)``.
+
+    With ``D_u = 1`` and ``D_w = d`` these are the kinetics of the paper's tumour-growth example
+    (section 4.4; Barreira–Elliott–Madzvamuse: a = 0.1, b = 0.9, γ = 30, d = 10), whose Turing
+    patterns grow for ``d`` above about 8.57.
+    """
+
+    gamma: float = 30.0
+    a: float = 0.1
+    b: float = 0.9
+
+    @property
+    def steady_state(self) -> tuple[float, float]:
+        """The uniform steady state ``(u₀, w₀) = (a + b, b / (a + b)²)``."""
+        return self.a + self.b, self.b / (self.a + self.b) ** 2
+
+    def __call__(self, t: float, fields: Mapping[str, Array]) -> dict[str, Array]:
+        u, w = fields["u"], fields["w"]
+        gamma, a, b = self.gamma, self.a, self.b
+        return {"u": gamma * (a - u + u * u * w), "w": gamma * (b - u * u * w)}
+
+    def dispersion(self, d: float, lmax: int = 40, radius: float = 1.0) -> tuple[NDArray[np.int64], Array]:
+        """Largest real growth rate of the modes ``l = 0 ... lmax`` on a sphere of ``radius``: the
+        kinetics linearised at :attr:`steady_state` with diffusion ``(1, d)``, ``k² = l (l + 1) / R²``."""
+        gamma = self.gamma
+        u0, w0 = self.steady_state
+        fu, fw = gamma * (-1 + 2 * u0 * w0), gamma * u0**2
+        gu, gw = gamma * (-2 * u0 * w0), gamma * (-(u0**2))
+        ls = np.arange(lmax + 1)
+        rates = []
+        for l in ls:
+            k2 = l * (l + 1) / radius**2
+            jac = np.array([[fu - k2, fw], [gu, gw - d * k2]])
+            rates.append(np.linalg.eigvals(jac).real.max())
+        return ls, np.array(rates)
 
 
 class ReactionDiffusion:

@@ -13,14 +13,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from ._validate import as_float_array
+from ._validate import as_float_array, as_points
 
-__all__ = ["Shape", "sphere", "ellipsoid", "torus"]
+__all__ = ["Shape", "sphere", "ellipsoid", "torus", "torus_faces"]
 
 Array = NDArray[np.float64]
 _GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
@@ -187,3 +187,46 @@ def torus(n: int, R: float, r: float) -> Shape:
         kk,
         np.ascontiguousarray(dirs),
     )
+
+
+def torus_faces(points: Any, R: float, r: float) -> NDArray[np.int64]:
+    """Triangles through *given* points of the torus ``(sqrt(x² + y²) - R)² + z² = r²``, oriented outward.
+
+    A periodic Delaunay triangulation of the points' angles: ``(phi, theta)`` (around the axis, around
+    the tube) are scaled by the radii ``(R, r)`` so that the parameter plane is roughly isometric,
+    tiled 3 × 3 for periodicity and triangulated (scipy/Qhull); a triangle is kept once, by the copy
+    whose centroid lies in the central tile. It gives mesh-based methods a mesh of exactly the cloud
+    that the point-based ones get (the peer comparisons, ``benchmarks/compare_peers.py``). Needs scipy.
+
+    Returns
+    -------
+    (F, 3) ndarray of int64
+    """
+    try:
+        from scipy.spatial import Delaunay
+    except ImportError as e:  # pragma: no cover - scipy is an optional dependency
+        raise ImportError("lbspline_rs.shapes.torus_faces needs scipy (pip install scipy)") from e
+
+    points = as_points(points, "points", min_points=3)
+    R, r = _positive(R, "R"), _positive(r, "r")
+    phi = np.arctan2(points[:, 1], points[:, 0]) % (2 * np.pi)
+    theta = np.arctan2(points[:, 2], np.hypot(points[:, 0], points[:, 1]) - R) % (2 * np.pi)
+    n = len(points)
+    lu, lv = 2 * np.pi * R, 2 * np.pi * r
+    uv = np.column_stack([phi * R, theta * r])
+    tiles = [(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)]
+    tiled = np.concatenate([uv + [a * lu, b * lv] for a, b in tiles])
+    simp = Delaunay(tiled).simplices
+    # Keep a triangle when its centroid lies in the central tile (each periodic triangle once).
+    c = tiled[simp].mean(axis=1)
+    keep = (c[:, 0] >= 0) & (c[:, 0] < lu) & (c[:, 1] >= 0) & (c[:, 1] < lv)
+    faces = (simp[keep] % n).astype(np.int64)
+    # Outward: flip every face whose geometric normal disagrees with the torus normals at its vertices.
+    ring = np.hypot(points[:, 0], points[:, 1])
+    normals = np.column_stack(
+        [(ring - R) / r * points[:, 0] / ring, (ring - R) / r * points[:, 1] / ring, points[:, 2] / r]
+    )
+    v0, v1, v2 = points[faces[:, 0]], points[faces[:, 1]], points[faces[:, 2]]
+    flip = (np.cross(v1 - v0, v2 - v0) * normals[faces].sum(axis=1)).sum(axis=1) < 0
+    faces[flip] = faces[flip][:, [0, 2, 1]]
+    return faces
