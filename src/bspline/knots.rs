@@ -5,6 +5,9 @@ use crate::error::{LbError, LbResult};
 /// Largest supported degree (fixed-size scratch arrays in the basis evaluation use it).
 pub const MAX_DEGREE: usize = 10;
 
+// The dense kernels below this layer size their stack arrays for this degree.
+const _: () = assert!(MAX_DEGREE < crate::linalg::small_dense::MAX_WIDTH);
+
 /// A non-decreasing knot vector `t` of degree `k` with `n = t.len() - k - 1 >= k + 1` basis functions.
 #[derive(Debug, Clone, PartialEq)]
 pub struct KnotVector {

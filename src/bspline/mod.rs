@@ -12,6 +12,7 @@ pub mod greville;
 pub mod grid_design;
 pub mod insertion;
 pub mod knots;
+pub mod normal_equations;
 pub mod surface;
 pub mod tangents;
 
@@ -23,4 +24,7 @@ pub use greville::greville_abscissae;
 pub use grid_design::GridDesign;
 pub use insertion::{insert_knot_curve, insert_knot_surface, SurfaceDirection};
 pub use knots::{KnotVector, MAX_DEGREE};
+pub use normal_equations::{
+    apply_design, for_each_entry, max_residual_3d, weighted_transpose_apply,
+};
 pub use surface::{derivative_orders, TensorSurface};

@@ -14,10 +14,11 @@ use super::init::build_patches;
 use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
 use super::stage::patch_geometry;
 use super::state::{Evolver, EvolvingPatch};
+use crate::bspline::weighted_transpose_apply;
 use crate::bspline::SurfaceDesign;
 use crate::error::LbResult;
 use crate::geometry::{dot, PointGeometry, Vec3};
-use crate::linalg::{weighted_transpose_apply, NormalEquations};
+use crate::linalg::NormalEquations;
 use crate::patch::patching::Tree;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
@@ -348,7 +349,7 @@ fn transfer_fields(
             )));
         };
         for (o, c) in out.iter_mut().zip(coef) {
-            o.push(crate::linalg::apply_design(&design, c, 1)[0]);
+            o.push(crate::bspline::apply_design(&design, c, 1)[0]);
         }
     }
     Ok(out)

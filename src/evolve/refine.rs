@@ -5,8 +5,9 @@
 use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
+use crate::bspline::max_residual_3d;
 use crate::geometry::Vec3;
-use crate::linalg::{gauss_seidel, max_residual_3d};
+use crate::linalg::gauss_seidel;
 use crate::patch::lsq;
 use crate::simd::prefetch_starts;
 

@@ -13,8 +13,5 @@ pub mod small_dense;
 
 pub use csr::CsrMatrix;
 
-pub use gauss_seidel::{
-    apply_design, for_each_entry, gauss_seidel, max_residual_3d, weighted_transpose_apply,
-    NormalEquations, SweepReport,
-};
+pub use gauss_seidel::{gauss_seidel, NormalEquations, SweepReport};
 pub use krylov::{bicgstab, conjugate_gradient, solve_shifted, SolveReport};

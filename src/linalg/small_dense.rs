@@ -1,4 +1,4 @@
-//! Small dense kernels of every stage's net restoration ([`crate::evolve::projector`]): products
+//! Small dense kernels of every stage's net restoration (the evolution's projector): products
 //! with the three coordinate columns of a 3-D net or cloud, and with the tensor design of a
 //! single-element patch (`M[i][(a, b)] = U_a(u_i) V_b(v_i)`) kept as its 1-D factors. Matrices are
 //! stored column by column with rows padded to whole blocks of four and the coordinates as
@@ -131,8 +131,12 @@ macro_rules! kernels {
     };
 }
 
-/// Most tensor terms a kernel handles: `(MAX_DEGREE + 1)^2`.
-pub const MAX_TERMS: usize = (crate::bspline::MAX_DEGREE + 1) * (crate::bspline::MAX_DEGREE + 1);
+/// Most factors per direction a kernel handles (B-spline degree + 1; the spline layer asserts that
+/// its largest degree fits).
+pub const MAX_WIDTH: usize = 11;
+
+/// Most tensor terms a kernel handles: `MAX_WIDTH^2`.
+pub const MAX_TERMS: usize = MAX_WIDTH * MAX_WIDTH;
 
 mod generic {
     use super::MAX_TERMS;
@@ -155,7 +159,7 @@ mod intrinsics {
     use std::arch::x86_64::*;
 
     /// Most factors per direction of the specialised builds.
-    const MAX_W: usize = crate::bspline::MAX_DEGREE + 1;
+    const MAX_W: usize = super::MAX_WIDTH;
 
     #[target_feature(enable = "avx2,fma")]
     pub(crate) unsafe fn sub_tensor_apply_x(

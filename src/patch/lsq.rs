@@ -651,7 +651,10 @@ mod tests {
             };
             for kron in [false, true] {
                 let (a, b) = (run(true, kron), run(false, kron));
-                assert!(a.2, "m={m} wdt={wdt} kron={kron}: the test system must factor");
+                assert!(
+                    a.2,
+                    "m={m} wdt={wdt} kron={kron}: the test system must factor"
+                );
                 assert_eq!(a, b, "m={m} wdt={wdt} kron={kron}");
             }
         }
