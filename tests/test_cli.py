@@ -2,8 +2,8 @@
 
 Config validation and the unavailable-feature path need nothing but the package. The run and geometry
 pipelines are exercised twice: against a stand-in library written here from the public contract in
-DESIGN.md (an exactly shrinking sphere), so the plumbing is tested in every build, and against the real
-``estimate_geometry``/``Evolver`` once they exist (skipped until then).
+docs/architecture.md, Conventions (an exactly shrinking sphere), so the plumbing is tested in every
+build, and against the real ``estimate_geometry``/``Evolver`` once they exist (skipped until then).
 """
 
 from __future__ import annotations
@@ -251,7 +251,7 @@ def test_geometry_bad_input_file(tmp_path: Path, capsys, monkeypatch) -> None:
 
 
 class _FakeLibrary:
-    """The public contract of DESIGN.md, implemented exactly for spheres (radial motion)."""
+    """The public contract of docs/architecture.md, Conventions, implemented exactly for spheres (radial motion)."""
 
     def __init__(self) -> None:
         def fib(n: int) -> np.ndarray:

@@ -1,4 +1,5 @@
-"""Spectrum of the linearised curvature response on a small sphere (the stability guard of DESIGN.md).
+"""Spectrum of the linearised curvature response on a small sphere (the stability guard of
+docs/architecture.md, Stability).
 
 Perturb each point radially by eps, measure the change of the radial MCF velocity -(k1 + k2) at every
 point (central differences), and check that no eigenvalue of that Jacobian exceeds the physical
@@ -44,7 +45,7 @@ def test_default_operator_is_clean_at_a_finer_sampling():
 
 
 def test_unweighted_and_wider_weights_have_growing_modes():
-    """The guard can fail: unweighted least squares is anti-diffusive (DESIGN.md); wider weights
+    """The guard can fail: unweighted least squares is anti-diffusive (docs/architecture.md, Stability); wider weights
     (sigma 0.35, the static default) leave semi-localised growing modes at N = 1500 (measured 7.5)."""
     assert spectrum(300, sigma=None).real.max() > 2.0 * 1.05
     assert spectrum(300, core_size=6, sigma=0.5).real.max() > 2.0 * 1.05

@@ -230,7 +230,8 @@ def test_sparse_eigensolver_finds_no_growing_mode():
 
 
 def test_the_spectrum_guard_can_fail():
-    """Unweighted fits and the static estimator's wider weights give growing modes (DESIGN.md)."""
+    """Unweighted fits and the static estimator's wider weights give growing modes (docs/architecture.md,
+    Stability)."""
     p = lb.shapes.sphere(400).points
     for kw in (dict(sigma=None), dict(core_size=8, overlap=30, sigma=0.35, evaluate="patch")):
         lam = np.linalg.eigvals(lb.surface_operators(p, **kw).laplacian.toarray())

@@ -1,6 +1,7 @@
 """Velocity laws for :class:`lbspline_rs.Evolver`.
 
-Normal speeds follow DESIGN.md: ``V = s n`` with ``n`` outward, positive ``s`` moves outward.
+Normal speeds follow docs/architecture.md, Conventions: ``V = s n`` with ``n`` outward, positive ``s``
+moves outward.
 
 - :class:`MeanCurvatureFlow` — ``V = -scale (k1 + k2) n = -2 scale H n``; ``scale = 1`` reproduces the
   sphere's exact ``r(t) = sqrt(r0^2 - 4t)``; ``scale = 0.5`` is the ``-H n`` convention under which the
