@@ -17,8 +17,8 @@ use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::weighted_transpose_apply;
 use crate::bspline::SurfaceDesign;
 use crate::error::LbResult;
-use crate::geometry::{dot, PointGeometry, Vec3};
-use crate::linalg::NormalEquations;
+use crate::geometry::{PointGeometry, Vec3};
+use crate::patch::closest_point_uv;
 use crate::patch::patching::Tree;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
@@ -267,41 +267,6 @@ fn drop_close(
     n_close
 }
 
-/// The point of patch `p`'s surface nearest `x` and its parameters, by Gauss–Newton on `(u, v)`
-/// from `uv` (clamped to the parameter domain). The result is `S(u, v)`, on the surface whatever
-/// the iteration count; the iterations stop once the update is below 1e-10 of the parameter
-/// domain, where the tangential distance to the true foot point is ~1e-11 of the patch size.
-pub fn closest_point_uv(p: &EvolvingPatch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
-    let surface = &p.surface;
-    let (u_domain, v_domain) = (surface.tu.domain(), surface.tv.domain());
-    let inside = |q: [f64; 2]| {
-        (u_domain.0..=u_domain.1).contains(&q[0]) && (v_domain.0..=v_domain.1).contains(&q[1])
-    };
-    let mut uv = uv;
-    if surface.dim != 3 || !inside(uv) {
-        return (*x, uv);
-    }
-    for _ in 0..4 {
-        let [s, su, sv] = surface.point_and_tangents(uv[0], uv[1]);
-        let r = [x[0] - s[0], x[1] - s[1], x[2] - s[2]];
-        let (a, b, c) = (dot(&su, &su), dot(&su, &sv), dot(&sv, &sv));
-        let (ru, rv) = (dot(&su, &r), dot(&sv, &r));
-        let det = a * c - b * b;
-        if !(det > 0.0) {
-            break;
-        }
-        let next = [
-            ((c * ru - b * rv) / det + uv[0]).clamp(u_domain.0, u_domain.1),
-            ((a * rv - b * ru) / det + uv[1]).clamp(v_domain.0, v_domain.1),
-        ];
-        if (next[0] - uv[0]).abs().max((next[1] - uv[1]).abs()) < 1e-10 {
-            return (s, uv);
-        }
-        uv = next;
-    }
-    (surface.point_and_tangents(uv[0], uv[1])[0], uv)
-}
-
 /// Values of the fields at new points `(patch, uv)`: each field is fitted on the patch's members
 /// with the patch's weights and cached factor (the same weighted least squares as the nets, eq.
 /// least_squares_min, one scalar per point) and the fit is evaluated at `uv`.
@@ -353,38 +318,6 @@ fn transfer_fields(
         }
     }
     Ok(out)
-}
-
-/// Recompute a patch's weights (around its core point nearest the core centroid, as in section
-/// 3.1), design and normal matrices for its current members, keeping its evolved net and
-/// Lagrangian parameters.
-pub fn refresh(
-    p: &mut EvolvingPatch,
-    points: &[Vec3],
-    opts: &crate::patch::Options,
-) -> LbResult<()> {
-    let pts: Vec<Vec3> = p.members.iter().map(|&m| points[m as usize]).collect();
-    let core = &pts[..p.n_core.max(1)];
-    let mut mean = [0.0; 3];
-    for q in core {
-        for d in 0..3 {
-            mean[d] += q[d] / core.len() as f64;
-        }
-    }
-    let dist =
-        |q: &Vec3| (q[0] - mean[0]).powi(2) + (q[1] - mean[1]).powi(2) + (q[2] - mean[2]).powi(2);
-    let center = *core
-        .iter()
-        .min_by(|a, b| dist(a).total_cmp(&dist(b)))
-        .unwrap_or(&pts[0]);
-    p.weights = super::init::patch_weights(&pts, p.n_core, &center, opts.weights, p.radius);
-    let (u, v): (Vec<f64>, Vec<f64>) = p.uv.iter().map(|q| (q[0], q[1])).unzip();
-    p.design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &u, &v, 0, 0)?;
-    let targets: Vec<f64> = pts.iter().flat_map(|x| x.iter().copied()).collect();
-    p.normal = NormalEquations::from_design(&p.design, &p.weights, &targets, 3)?;
-    super::refine::prepare(p)?;
-    p.fit_error = super::refine::interpolation_error(p, &targets);
-    Ok(())
 }
 
 impl Evolver {

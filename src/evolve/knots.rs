@@ -6,7 +6,6 @@
 
 use rayon::prelude::*;
 
-use super::density::refresh;
 use super::state::{Evolver, EvolvingPatch};
 use crate::bspline::insert_knot_surface;
 use crate::error::LbResult;
@@ -71,7 +70,8 @@ pub fn insert_where_deviating(ev: &mut Evolver) -> LbResult<u64> {
                 return Ok(false);
             };
             p.surface = insert_knot_surface(&p.surface, dir)?;
-            refresh(p, points, &opts)?;
+            p.patch.refresh(points, &opts)?;
+            super::refine::rebase(p)?;
             Ok(true)
         })
         .collect();

@@ -19,6 +19,7 @@ pub mod init;
 pub mod integrate;
 pub mod knots;
 pub mod law;
+pub mod operators;
 pub mod projector;
 pub mod redistribute;
 pub mod refine;

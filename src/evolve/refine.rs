@@ -5,16 +5,10 @@
 use rayon::prelude::*;
 
 use super::state::{Evolver, EvolvingPatch, Solver};
-use crate::bspline::max_residual_3d;
 use crate::geometry::Vec3;
 use crate::linalg::gauss_seidel;
-use crate::patch::lsq;
+use crate::patch::{lsq, Patch};
 use crate::simd::prefetch_starts;
-
-/// `max_m |x_m - S(u_m, v_m)|` over the patch's points.
-pub fn interpolation_error(p: &EvolvingPatch, targets: &[f64]) -> f64 {
-    max_residual_3d(&p.design, &p.surface.c, targets)
-}
 
 /// Outcome of [`restore`] over all patches.
 #[derive(Debug, Clone, Copy, Default)]
@@ -26,33 +20,23 @@ pub struct RestoreReport {
     pub max_error_after: f64,
 }
 
-/// Ridge of the direct solver, relative to the largest diagonal entry: it keeps control points
-/// without data in their support where they are instead of making the system singular.
-const RIDGE: f64 = 1e-10;
-
 /// Everything a patch caches from its knots and member parameters: the Cholesky factor of its
 /// normal matrix and the basis where the stages evaluate it. Call after any change of either.
 pub fn prepare(p: &mut EvolvingPatch) -> crate::error::LbResult<()> {
-    factorize(p);
+    p.patch.factorize();
+    rebase(p)
+}
+
+/// The stages' caches of a patch whose factor is current: no projector yet, the bases at the
+/// core parameters and on the Greville grid.
+pub fn rebase(p: &mut EvolvingPatch) -> crate::error::LbResult<()> {
     p.projector = None;
     (p.stage_basis, p.greville_basis) = super::stage::stage_bases(p)?;
     Ok(())
 }
 
-/// Factor `M^T W M + eps I` once per patch (the matrix is constant while parameters are fixed),
-/// with the same in-place Cholesky as the static fit.
-pub fn factorize(p: &mut EvolvingPatch) {
-    let n = p.normal.n;
-    let eps = RIDGE * (0..n).map(|i| p.normal.a[i * n + i]).fold(0.0, f64::max);
-    let mut g = p.normal.a.clone();
-    for i in 0..n {
-        g[i * n + i] += eps;
-    }
-    p.factor = lsq::factor(&mut g, n, 0.0).then_some((g, eps));
-}
-
 /// Solve `(A + eps I) P = B + eps P_current` with the cached factor, one coordinate at a time.
-fn direct_solve(p: &mut EvolvingPatch) -> bool {
+fn direct_solve(p: &mut Patch) -> bool {
     let Some((l, eps)) = p.factor.as_ref() else {
         return false;
     };
@@ -109,9 +93,9 @@ pub fn restore(
             if let Some(projector) = &p.projector {
                 let threshold = p.fit_error + tol;
                 let r = projector.restore(
-                    &mut p.surface.c,
+                    &mut p.patch.surface.c,
                     points,
-                    &p.members,
+                    &p.patch.members,
                     threshold,
                     nearest,
                     scratch,
@@ -124,12 +108,13 @@ pub fn restore(
                     None => (false, 0, r.before, p.fit_error),
                 };
             }
+            let p = &mut p.patch;
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
             if let Some(out) = nearest {
                 let at = |b: usize| [targets[3 * b], targets[3 * b + 1], targets[3 * b + 2]];
                 super::density::nearest_among(&p.members, at, out);
             }
-            let err = interpolation_error(p, &targets);
+            let err = p.interpolation_error(&targets);
             if err <= p.fit_error + tol {
                 return (false, 0, err, p.fit_error);
             }
@@ -140,7 +125,7 @@ pub fn restore(
                     gauss_seidel(&p.normal, &mut p.surface.c, 1e-3 * tol, max_sweeps).sweeps as u64
                 }
             };
-            p.fit_error = interpolation_error(p, &targets);
+            p.fit_error = p.interpolation_error(&targets);
             (true, sweeps, err, p.fit_error)
         })
         .collect();
@@ -177,12 +162,13 @@ impl Evolver {
         self.points = points;
         let pts = &self.points;
         self.patches.par_iter_mut().for_each(|p| {
+            let p = &mut p.patch;
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| pts[m as usize]).collect();
             p.normal.set_rhs(&p.design, &p.weights, &targets);
             if !direct_solve(p) {
                 gauss_seidel(&p.normal, &mut p.surface.c, 0.0, 10_000);
             }
-            p.fit_error = interpolation_error(p, &targets);
+            p.fit_error = p.interpolation_error(&targets);
         });
         Ok(())
     }

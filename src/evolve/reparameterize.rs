@@ -9,11 +9,12 @@
 
 use rayon::prelude::*;
 
-use super::init::{build_patch, sign_against};
 use super::stage::core_geometry;
 use super::state::Evolver;
+use super::state::EvolvingPatch;
 use crate::error::LbResult;
 use crate::geometry::Vec3;
+use crate::patch::Patch;
 
 /// Fit error, relative to the point spacing, above which a patch is re-parameterized (the
 /// divergence bound is 0.25).
@@ -47,9 +48,9 @@ pub fn reparameterize_where_needed(ev: &mut Evolver) -> LbResult<u64> {
                 .iter()
                 .min_by(|a, b| dist(a).total_cmp(&dist(b)))
                 .unwrap_or(&p.members[0]);
-            let mut q = build_patch(points, p.members.clone(), p.n_core, center, &opts)?;
-            q.sign = sign_against(&q, &normals);
-            Ok(Some(q))
+            let mut q = Patch::build(points, p.members.clone(), p.n_core, center, &opts)?;
+            q.sign = q.sign_against(&normals);
+            Ok(Some(EvolvingPatch::new(q)?))
         })
         .collect();
     let mut count = 0;

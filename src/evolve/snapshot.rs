@@ -2,13 +2,13 @@
 //! steps is stored, and the derived linear algebra (design, normal matrices, factors) is rebuilt
 //! deterministically, so save → load → continue equals an uninterrupted run bit for bit.
 
-use super::refine::prepare;
 use super::state::{EvolveOptions, Evolver, EvolvingPatch, Stats};
 use crate::bspline::{KnotVector, SurfaceDesign, TensorSurface};
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
 use crate::linalg::NormalEquations;
 use crate::patch::frame::{Frame, ParamMap};
+use crate::patch::Patch;
 
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Snapshot {
@@ -147,7 +147,7 @@ impl Evolver {
             let normal = NormalEquations::from_design(&design, &weights, &targets, 3)?;
             let f = &s.frame[12 * k..12 * k + 12];
             let m = &s.map[7 * k..7 * k + 7];
-            let mut p = EvolvingPatch {
+            let mut p = Patch {
                 n_core: s.n_core[k],
                 members,
                 uv,
@@ -168,12 +168,9 @@ impl Evolver {
                     omega: m[6],
                 },
                 radius: s.radius[k],
-                stage_basis: Default::default(),
-                greville_basis: Default::default(),
-                projector: None,
             };
-            prepare(&mut p)?;
-            patches.push(p);
+            p.factorize();
+            patches.push(EvolvingPatch::new(p)?);
         }
         let mut ev = Evolver {
             points: s.points,

@@ -1,43 +1,17 @@
 //! The evolving state: the cloud, its patches (each with a 3-D control net over fixed parameters)
 //! and the counters reported to users.
 
-use crate::bspline::{DerivativeDesign, GridDesign, SurfaceDesign, TensorSurface};
+use crate::bspline::{DerivativeDesign, GridDesign};
 use crate::geometry::Vec3;
-use crate::linalg::NormalEquations;
-use crate::patch::frame::{Frame, ParamMap};
-use crate::patch::Options as PatchOptions;
+use crate::patch::{Options as PatchOptions, Patch};
 use crate::simd::{start_of, Starts};
 
 use super::integrate::Integrator;
 
-/// One patch carried along by the flow.
+/// One patch carried along by the flow: the shared [`Patch`] with the caches of the stages.
 #[derive(Debug, Clone)]
 pub struct EvolvingPatch {
-    /// Global indices of the patch's points, its core first.
-    pub members: Vec<u32>,
-    pub n_core: usize,
-    /// Fixed (Lagrangian) parameters of the members.
-    pub uv: Vec<[f64; 2]>,
-    /// Fit weights of the members (Gaussian of the distance to the center at construction).
-    pub weights: Vec<f64>,
-    /// World-coordinate surface `S(u, v)` (dim 3).
-    pub surface: TensorSurface,
-    /// Design matrix at `uv` and the (constant) weighted normal matrix `M^T W M`.
-    pub design: SurfaceDesign,
-    pub normal: NormalEquations,
-    /// Cholesky factor of `M^T W M + eps I` (row-major, `L` in the lower triangle; direct
-    /// solver), and `eps`.
-    pub factor: Option<(Vec<f64>, f64)>,
-    /// Interpolation error right after the last solve: the fit's own residual, below which no
-    /// refinement can go (least squares does not interpolate).
-    pub fit_error: f64,
-    /// `+1` when `S_u x S_v` points outward, `-1` otherwise.
-    pub sign: f64,
-    /// Frame and parameter map of construction: `(u, v)` of any point near the patch.
-    pub frame: Frame,
-    pub map: ParamMap,
-    /// Patch radius at construction (length scale of its tolerances).
-    pub radius: f64,
+    pub patch: Patch,
     /// Bases at the core parameters and on the Greville grid, where every stage evaluates the
     /// geometry (rebuilt by [`super::refine::prepare`] whenever knots or members change).
     pub stage_basis: DerivativeDesign,
@@ -46,6 +20,25 @@ pub struct EvolvingPatch {
     /// [`super::refine::prepare`] (in-place evolution only; `refit="always"` rebuilds the patches
     /// every step and solves with the factor).
     pub projector: Option<super::projector::Projector>,
+}
+
+impl std::ops::Deref for EvolvingPatch {
+    type Target = Patch;
+    fn deref(&self) -> &Patch {
+        &self.patch
+    }
+}
+
+impl std::ops::DerefMut for EvolvingPatch {
+    fn deref_mut(&mut self) -> &mut Patch {
+        &mut self.patch
+    }
+}
+
+impl AsRef<Patch> for EvolvingPatch {
+    fn as_ref(&self) -> &Patch {
+        &self.patch
+    }
 }
 
 impl EvolvingPatch {

@@ -3,16 +3,7 @@ use super::*;
 use crate::geometry::Vec3;
 use crate::patch::Options as PatchOptions;
 
-pub fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-            let s = (1.0 - z * z).sqrt();
-            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
-            [r * s * a.cos(), r * s * a.sin(), r * z]
-        })
-        .collect()
-}
+pub use crate::geometry::fibonacci_sphere;
 
 pub fn options(dt: f64, integrator: Integrator) -> EvolveOptions {
     EvolveOptions {

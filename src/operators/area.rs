@@ -14,8 +14,8 @@ use rayon::prelude::*;
 
 use super::weights::FieldFit;
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
-use crate::evolve::state::EvolvingPatch;
 use crate::geometry::{cross, distance, norm, Vec3};
+use crate::patch::Patch;
 
 /// 6-point Gauss–Legendre rule on `[-1, 1]`.
 const GL_X: [f64; 6] = [
@@ -87,7 +87,7 @@ struct TensorPoint<'a> {
 
 impl TensorPoint<'_> {
     /// `S, S_u, S_v` of a dim-3 patch.
-    fn position(&self, p: &EvolvingPatch) -> [Vec3; 3] {
+    fn position(&self, p: &Patch) -> [Vec3; 3] {
         let mut out = [[0.0; 3]; 3];
         let c = &p.surface.c;
         let (wu, wv) = (self.u.w, self.v.w);
@@ -117,7 +117,7 @@ impl TensorPoint<'_> {
 }
 
 /// `S, S_u, S_v` of patch `p` at `(u, v)`.
-fn position_at(p: &EvolvingPatch, u: f64, v: f64) -> [Vec3; 3] {
+fn position_at(p: &Patch, u: f64, v: f64) -> [Vec3; 3] {
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
     TensorPoint {
         u: &Factor::new(tu, u),
@@ -139,7 +139,7 @@ struct Support {
 /// The radius is three times the core's radius (the centres are about two apart, so the supports
 /// cover the surface with overlap), between half and 0.95 times the distance from the centre to
 /// the image of the parameter square's boundary (so the support stays where the patch has data).
-fn support(p: &EvolvingPatch) -> Support {
+fn support(p: &Patch) -> Support {
     let n = p.n_core.max(1) as f64;
     let (mut uc, mut vc) = (0.0, 0.0);
     for q in &p.uv[..p.n_core] {
@@ -187,13 +187,8 @@ fn support(p: &EvolvingPatch) -> Support {
 }
 
 /// Area weights of every point (`n` points) from the patches and their field fits.
-pub fn area_weights(
-    n: usize,
-    patches: &[EvolvingPatch],
-    fits: &[FieldFit<'_>],
-    cells: usize,
-) -> Vec<f64> {
-    let supports: Vec<Support> = patches.par_iter().map(support).collect();
+pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: usize) -> Vec<f64> {
+    let supports: Vec<Support> = patches.par_iter().map(|p| support(p)).collect();
     let centres: Vec<Vec3> = supports.iter().map(|s| s.centre).collect();
     let r_max = supports.iter().map(|s| s.radius).fold(0.0, f64::max);
     let tree: ImmutableKdTree<f64, u32, 3, 32> = ImmutableKdTree::new_from_slice(&centres);

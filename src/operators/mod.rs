@@ -7,9 +7,10 @@
 //! combinations of those derivatives with coefficients from the patch metric ([`metric`]):
 //! `Delta f = (1/sqrt g) d_i (sqrt g g^{ij} d_j f)` and `grad f = g^{ij} f_j S_i` in the patch
 //! parameters (paper section 2.3's fundamental forms). Each point's row comes from its core
-//! patch; rows sum to zero exactly (constants are in the kernel). The patches are those of the
-//! Evolver ([`crate::evolve::init::build_patches`]): Gaussian-weighted least-squares fits, which
-//! is what keeps the spectrum clean (DESIGN.md).
+//! patch; rows sum to zero exactly (constants are in the kernel). The patches are the shared
+//! [`crate::patch::Patch`] (a static cloud's, or an evolving state's): Gaussian-weighted
+//! least-squares fits, which is what keeps the spectrum clean (docs/architecture.md,
+//! "Conventions").
 
 pub mod area;
 pub mod metric;
@@ -19,11 +20,9 @@ use rayon::prelude::*;
 
 use crate::bspline::MAX_DEGREE;
 use crate::error::{LbError, LbResult};
-use crate::evolve::init::build_patches;
-use crate::evolve::state::{Evolver, EvolvingPatch};
 use crate::geometry::Vec3;
 use crate::linalg::CsrMatrix;
-use crate::patch::{Evaluation, Options as PatchOptions, Weighting};
+use crate::patch::{build_patches, Evaluation, Options as PatchOptions, Patch, Weighting};
 use metric::{Jet, Metric};
 use weights::{BasisJet, FieldFit};
 
@@ -65,7 +64,7 @@ pub struct SurfaceOperators {
 /// Rows of one core point: `(point, laplacian row, gradient rows)` over global indices.
 type PointRows = (u32, Vec<(usize, f64)>, [Vec<(usize, f64)>; 3]);
 
-fn jet_at(p: &EvolvingPatch, uv: [f64; 2]) -> LbResult<Jet> {
+fn jet_at(p: &Patch, uv: [f64; 2]) -> LbResult<Jet> {
     let d = p.surface.derivatives_serial(&[uv[0]], &[uv[1]], 2)?;
     let t = |k: usize| -> Vec3 { [d[3 * k], d[3 * k + 1], d[3 * k + 2]] };
     Ok([t(1), t(2), t(3), t(4), t(5)])
@@ -85,7 +84,7 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
 /// alone).
 fn patch_rows(
     points: &[Vec3],
-    p: &EvolvingPatch,
+    p: &Patch,
     dense: &[f64],
     shared: Option<&FieldFit<'_>>,
     o: &OperatorOptions,
@@ -168,9 +167,9 @@ fn patch_rows(
 }
 
 /// Operators of a cloud whose patches (core first in each member list) are given.
-pub fn from_patches(
+pub fn from_patches<P: AsRef<Patch> + Sync>(
     points: &[Vec3],
-    patches: &[EvolvingPatch],
+    patches: &[P],
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
     build(points, patches, o, true)
@@ -178,9 +177,9 @@ pub fn from_patches(
 
 /// The Laplace–Beltrami matrix alone (the rows of [`from_patches`], without the gradient and
 /// area weights).
-pub fn laplacian_from_patches(
+pub fn laplacian_from_patches<P: AsRef<Patch> + Sync>(
     points: &[Vec3],
-    patches: &[EvolvingPatch],
+    patches: &[P],
     o: &OperatorOptions,
 ) -> LbResult<CsrMatrix> {
     let o = OperatorOptions {
@@ -190,9 +189,9 @@ pub fn laplacian_from_patches(
     Ok(build(points, patches, &o, false)?.laplacian)
 }
 
-fn build(
+fn build<P: AsRef<Patch> + Sync>(
     points: &[Vec3],
-    patches: &[EvolvingPatch],
+    patches: &[P],
     o: &OperatorOptions,
     gradient: bool,
 ) -> LbResult<SurfaceOperators> {
@@ -209,6 +208,7 @@ fn build(
             format!("must be a positive finite number, got {}", o.sigma),
         ));
     }
+    let patches: Vec<&Patch> = patches.iter().map(|p| p.as_ref()).collect();
     let designs: Vec<Vec<f64>> = patches.par_iter().map(|p| p.design.dense()).collect();
     // Each patch's own fit, for the area weights (and then shared with the rows of
     // `Evaluation::Patch`, which otherwise build it themselves).
@@ -257,7 +257,7 @@ fn build(
     let area = if o.area_cells == 0 {
         Vec::new()
     } else {
-        area::area_weights(n, patches, &fits, o.area_cells)
+        area::area_weights(n, &patches, &fits, o.area_cells)
     };
     let [gx, gy, gz] = grad;
     Ok(SurfaceOperators {
@@ -353,20 +353,8 @@ pub fn for_cloud(
     })
 }
 
-impl Evolver {
-    /// Operators of the current state, from the evolving patches and their current nets.
-    pub fn surface_operators(&self, o: &OperatorOptions) -> LbResult<SurfaceOperators> {
-        guarded(|| from_patches(&self.points, &self.patches, o))
-    }
-
-    /// The Laplace–Beltrami matrix of the current state ([`laplacian_from_patches`]).
-    pub fn laplacian(&self, o: &OperatorOptions) -> LbResult<CsrMatrix> {
-        guarded(|| laplacian_from_patches(&self.points, &self.patches, o))
-    }
-}
-
 /// `f()`, with a panic turned into a numerical error instead of crossing the FFI boundary.
-fn guarded<T>(f: impl FnOnce() -> LbResult<T>) -> LbResult<T> {
+pub fn guarded<T>(f: impl FnOnce() -> LbResult<T>) -> LbResult<T> {
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|_| {
         Err(LbError::Numerical(
             "internal error while building the surface operators".into(),

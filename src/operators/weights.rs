@@ -5,14 +5,14 @@
 //! `sum_m r_m f_m` of the member values with `r = W B G^{-1} l` — one small solve per functional.
 
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
-use crate::evolve::state::EvolvingPatch;
 use crate::patch::lsq;
+use crate::patch::Patch;
 
 const W: usize = MAX_DEGREE + 1;
 
 /// Factored normal matrix of one patch's field fit with the weights it was assembled with.
 pub struct FieldFit<'a> {
-    pub patch: &'a EvolvingPatch,
+    pub patch: &'a Patch,
     pub weights: Vec<f64>,
     /// Dense design matrix `B` of the patch's members, row-major `(members, nc)`.
     dense: &'a [f64],
@@ -26,7 +26,7 @@ impl<'a> FieldFit<'a> {
     /// (e.g. recentred on one core point); `dense` is `patch.design.dense()`. `None` when the
     /// normal matrix is not positive definite even after a tiny ridge.
     pub fn new(
-        patch: &'a EvolvingPatch,
+        patch: &'a Patch,
         weights: Option<Vec<f64>>,
         dense: &'a [f64],
     ) -> Option<FieldFit<'a>> {

@@ -12,14 +12,19 @@
 )]
 
 pub mod bezier;
+pub mod closest;
 pub mod coarse;
 pub mod fit;
 pub mod frame;
 pub mod knn;
 pub mod lsq;
+pub mod net;
 pub mod orient;
 pub mod patching;
 pub mod refine;
+
+pub use closest::closest_point_uv;
+pub use net::{build_patches, Patch};
 
 use rayon::prelude::*;
 
