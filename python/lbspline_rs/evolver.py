@@ -22,8 +22,9 @@ from . import _core
 from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from ._validate import as_cloud, as_points
 from ._validate import positive_number as _positive
-from .fields import Fields
+from .fieldstore import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
+from .operators import SurfaceOperators, evolver_options, from_core
 
 __all__ = ["Evolver"]
 
@@ -282,8 +283,16 @@ class Evolver:
             )
 
     # ----------------------------------------------------------------- stepping
-    def step(self, n: int = 1) -> None:
+    def step(self, n: int = 1, *, defer_density: bool = False) -> None:
         """Advance ``n`` time steps.
+
+        Parameters
+        ----------
+        n : int
+        defer_density : bool
+            Leave density control of these steps to a later :meth:`control_density` call (with
+            ``density=None`` there is none to defer). :class:`lbspline_rs.fields.ReactionDiffusion`
+            does this to update the fields on the moved points before they are resampled.
 
         Raises
         ------
@@ -298,6 +307,8 @@ class Evolver:
         carried = bool(names) and self._options["density"] is not None
         if carried:
             self._core.set_fields([self._fields[k] for k in names])
+        if defer_density:
+            self._core.defer_density = True
         try:
             order = _SEMI_IMPLICIT_ORDER.get(self._options["integrator"])
             if order is not None:
@@ -306,15 +317,15 @@ class Evolver:
             else:
                 self._core.step(n, self._callback)
         finally:
+            if defer_density:
+                self._core.defer_density = False
             if carried:
-                values = self._core.take_fields()
-                for k, v in zip(names, values):
-                    self._fields._data[k] = np.asarray(v)
+                self._fields.replace_all(dict(zip(names, self._core.take_fields())))
             self._geometry_cache = None
 
-    def _control_density(self) -> None:
-        """Density control after a step taken with it deferred (``ReactionDiffusion`` does this
-        once the fields are updated on the moved points); the fields are mapped as in :meth:`step`."""
+    def control_density(self) -> None:
+        """Density control now, after steps taken with ``defer_density=True``; the fields are mapped
+        as in :meth:`step`. Counted in ``stats`` like the control inside a step."""
         names = list(self._fields)
         if names:
             self._core.set_fields([self._fields[k] for k in names])
@@ -322,9 +333,20 @@ class Evolver:
             self._core.control_density()
         finally:
             if names:
-                for k, v in zip(names, self._core.take_fields()):
-                    self._fields._data[k] = np.asarray(v)
+                self._fields.replace_all(dict(zip(names, self._core.take_fields())))
             self._geometry_cache = None
+
+    def surface_operators(
+        self, *, evaluate: str = "point", sigma: float | None = 0.3, area_cells: int = 4
+    ) -> SurfaceOperators:
+        """Laplace–Beltrami, gradient, divergence and area weights of the current state.
+
+        The Evolver's current patches and control nets are used as they are; ``evaluate``, ``sigma``
+        (for ``evaluate="point"``; ``None`` means 0.3) and ``area_cells`` are those of
+        :func:`lbspline_rs.surface_operators`, which calls this method for an Evolver.
+        """
+        raw = _core.evolver_surface_operators(self._core, **evolver_options(evaluate, sigma, area_cells))
+        return from_core(raw, self.n_points)
 
     def set_points(self, points: Any) -> None:
         """Move the data points to ``points`` (same count) and refit every net in place.
@@ -418,6 +440,13 @@ class Evolver:
     def step_count(self) -> int:
         """Steps taken since construction (kept across save/load)."""
         return int(self._core.step_count)
+
+    @property
+    def density(self) -> tuple[float, float] | None:
+        """Density-control bounds ``(d_min, d_max)`` as multiples of the initial mean spacing, or
+        ``None`` when density control is off."""
+        density: tuple[float, float] | None = self._options["density"]
+        return density
 
     @property
     def dt(self) -> float:

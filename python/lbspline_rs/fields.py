@@ -1,7 +1,8 @@
 """Scalar fields on an evolving cloud and a reaction–diffusion driver (issue 5).
 
-:class:`Fields` is the ``ev.fields`` mapping of an :class:`~lbspline_rs.Evolver`: named per-point
-arrays that travel with the (Lagrangian) points and are saved and loaded with the state.
+:class:`Fields` (defined in :mod:`lbspline_rs.fieldstore`) is the ``ev.fields`` mapping of an
+:class:`~lbspline_rs.Evolver`: named per-point arrays that travel with the (Lagrangian) points and are
+saved and loaded with the state.
 
 :class:`ReactionDiffusion` advances fields on a moving or static surface in the material-derivative
 form for normally moving points, ``∂•u + u ∇_Γ·V = D_u Δ_Γ u + f(u, w, ...)``. Written with the
@@ -20,7 +21,7 @@ conserved to the solver's round-off, and ``∫ u dA`` to the area weights' accur
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator, Mapping, MutableMapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -28,46 +29,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._validate import as_float_array
+from ._validate import as_float_array, as_points
+from .evolver import Evolver
+from .fieldstore import Fields
+from .operators import SurfaceOperators, surface_operators
 
 __all__ = ["Fields", "ReactionDiffusion", "Schnakenberg"]
 
 Array = NDArray[np.float64]
 Reaction = Callable[[float, Mapping[str, Array]], Mapping[str, Any]]
-
-
-class Fields(MutableMapping[str, Array]):
-    """Named per-point arrays of length ``n_points`` (float64, finite), kept in insertion order."""
-
-    def __init__(self, n_points: Callable[[], int]) -> None:
-        self._n = n_points
-        self._data: dict[str, Array] = {}
-
-    def __getitem__(self, name: str) -> Array:
-        return self._data[name]
-
-    def __setitem__(self, name: str, value: Any) -> None:
-        if not isinstance(name, str) or not name:
-            raise ValueError(f"fields: names must be non-empty strings, got {name!r}")
-        arr = as_float_array(value, f"fields[{name!r}]")
-        n = self._n()
-        if arr.ndim == 0:
-            arr = np.full(n, float(arr))
-        if arr.shape != (n,):
-            raise ValueError(f"fields[{name!r}]: expected shape ({n},) (one value per point), got {arr.shape}")
-        self._data[name] = arr.copy()
-
-    def __delitem__(self, name: str) -> None:
-        del self._data[name]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._data)
-
-    def __len__(self) -> int:
-        return len(self._data)
-
-    def __repr__(self) -> str:
-        return f"Fields({list(self._data)})"
 
 
 @dataclass(frozen=True)
@@ -143,10 +113,6 @@ class ReactionDiffusion:
         initial: Mapping[str, Any] | None = None,
         operator_options: Mapping[str, Any] | None = None,
     ) -> None:
-        from .evolver import Evolver
-        from .operators import surface_operators
-
-        self._ops_fn = surface_operators
         self._opts = dict(operator_options or {})
         self.evolver: Evolver | None = surface if isinstance(surface, Evolver) else None
         if self.evolver is not None:
@@ -156,8 +122,6 @@ class ReactionDiffusion:
             self.dt = self.evolver.dt
             self._points: Array | None = None
         else:
-            from ._validate import as_points
-
             self._points = as_points(surface, "surface", min_points=4)
             n = self._points.shape[0]
             self.fields = Fields(lambda: n)
@@ -186,12 +150,12 @@ class ReactionDiffusion:
         self._csr: tuple[Array, NDArray[np.int64], NDArray[np.int64], tuple[Array, Array]] | None = None
 
     # ------------------------------------------------------------------ operators
-    def _operators(self) -> Any:
+    def _operators(self) -> SurfaceOperators:
         src = self.evolver if self.evolver is not None else self._points
-        return self._ops_fn(src, **self._opts)
+        return surface_operators(src, **self._opts)
 
     @property
-    def operators(self) -> Any:
+    def operators(self) -> SurfaceOperators:
         """The :class:`~lbspline_rs.operators.SurfaceOperators` of the current surface."""
         return self._ops
 
@@ -274,16 +238,12 @@ class ReactionDiffusion:
         rates = self._rates(self.time)
         old_ops = self._ops
         a0 = old_ops.area
-        density = self.evolver is not None and self.evolver._options["density"] is not None
+        density = self.evolver is not None and self.evolver.density is not None
         if self.evolver is not None:
             keep = {k: v.copy() for k, v in self.fields.items()}
             # The geometry moves the same points; density control waits until the fields are
             # updated on them (then maps them onto the resampled cloud, below).
-            self.evolver._core.defer_density = density
-            try:
-                self.evolver.step()
-            finally:
-                self.evolver._core.defer_density = False
+            self.evolver.step(defer_density=density)
             for k, v in keep.items():  # the Evolver's step must not touch them
                 self.fields[k] = v
             self._ops = self._operators()
@@ -306,7 +266,7 @@ class ReactionDiffusion:
         self._prev = (a0, values, rates)
         if density:
             assert self.evolver is not None
-            self.evolver._control_density()
+            self.evolver.control_density()
             if self.evolver.stats["repatches"] != self._repatches:
                 # Resampled: the fields were mapped onto the new cloud; restart the two-step
                 # scheme there (its history lives on the old points).

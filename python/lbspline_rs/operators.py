@@ -94,7 +94,23 @@ class SurfaceOperators:
         return f
 
 
-def _build(raw: dict[str, Any], n: int) -> SurfaceOperators:
+def evolver_options(evaluate: str, sigma: float | None, area_cells: int) -> dict[str, Any]:
+    """The checked keywords of ``_core.evolver_surface_operators`` (for :meth:`Evolver.surface_operators`):
+    ``sigma=None`` means 0.3 there, the Evolver's own weight width."""
+    _check_evaluate(evaluate)
+    area_cells = _int(area_cells, "area_cells", 1)
+    s = 0.3 if sigma is None else _positive(sigma, "sigma")
+    return {"evaluate": evaluate, "sigma": s, "area_cells": area_cells}
+
+
+def _check_evaluate(evaluate: str) -> None:
+    if evaluate not in ("patch", "point"):
+        raise ValueError(f"evaluate: expected 'patch' or 'point', got {evaluate!r}")
+
+
+def from_core(raw: dict[str, Any], n: int) -> SurfaceOperators:
+    """The :class:`SurfaceOperators` of the dict that ``_core.surface_operators`` and
+    ``_core.evolver_surface_operators`` return for ``n`` points."""
     sp = _sparse()
 
     def csr(t: tuple[Array, Array, Array]) -> Any:
@@ -128,9 +144,10 @@ def surface_operators(
     Parameters
     ----------
     points_or_evolver : (N, 3) array_like or lbspline_rs.Evolver
-        A cloud sampled from a smooth surface, or an Evolver: then its current patches and control
-        nets are used as they are (the patch options below are the Evolver's and are ignored, except
-        ``evaluate``, ``sigma`` for ``evaluate="point"`` and ``area_cells``).
+        A cloud sampled from a smooth surface, or an Evolver: then this is
+        :meth:`Evolver.surface_operators` (its current patches and control nets are used as they are;
+        the patch options below are the Evolver's and are ignored, except ``evaluate``, ``sigma`` for
+        ``evaluate="point"`` and ``area_cells``).
     core_size, overlap, degree, n_ctrl, sigma :
         Patches as :class:`~lbspline_rs.Evolver` builds them: cores of ``core_size`` points plus
         ``overlap`` neighbours, Gaussian-weighted (width ``sigma`` times the patch radius; ``None``
@@ -152,16 +169,11 @@ def surface_operators(
     -------
     SurfaceOperators
     """
-    if evaluate not in ("patch", "point"):
-        raise ValueError(f"evaluate: expected 'patch' or 'point', got {evaluate!r}")
+    # An Evolver (anything with this method; this module does not import the Evolver's) builds its own.
+    if callable(getattr(points_or_evolver, "surface_operators", None)):
+        return points_or_evolver.surface_operators(evaluate=evaluate, sigma=sigma, area_cells=area_cells)
+    _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
-    from .evolver import Evolver
-
-    if isinstance(points_or_evolver, Evolver):
-        ev = points_or_evolver
-        s = 0.3 if sigma is None else _positive(sigma, "sigma")
-        raw = _core.evolver_surface_operators(ev._core, evaluate=evaluate, sigma=s, area_cells=area_cells)
-        return _build(raw, ev.n_points)
     pts = as_points(points_or_evolver, "points_or_evolver", min_points=4)
     core_size = _int(core_size, "core_size", 1)
     overlap = _int(overlap, "overlap", 0)
@@ -171,4 +183,4 @@ def surface_operators(
     raw = _core.surface_operators(
         pts, core_size, overlap, degree, n_ctrl, sig, evaluate=evaluate, area_cells=area_cells
     )
-    return _build(raw, pts.shape[0])
+    return from_core(raw, pts.shape[0])
