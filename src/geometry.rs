@@ -231,6 +231,19 @@ pub fn from_height(zx: f64, zy: f64, zxx: f64, zxy: f64, zyy: f64) -> Option<Poi
     )
 }
 
+/// `n` points of the Fibonacci lattice on the sphere of radius `r` (the Rust tests' cloud).
+#[cfg(test)]
+pub fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {
+    (0..n)
+        .map(|i| {
+            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
+            let s = (1.0 - z * z).sqrt();
+            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
+            [r * s * a.cos(), r * s * a.sin(), r * z]
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -269,17 +282,4 @@ mod tests {
         )
         .is_none());
     }
-}
-
-/// `n` points of the Fibonacci lattice on the sphere of radius `r` (the Rust tests' cloud).
-#[cfg(test)]
-pub fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {
-    (0..n)
-        .map(|i| {
-            let z = 1.0 - 2.0 * (i as f64 + 0.5) / n as f64;
-            let s = (1.0 - z * z).sqrt();
-            let a = std::f64::consts::PI * (1.0 + 5f64.sqrt()) * i as f64;
-            [r * s * a.cos(), r * s * a.sin(), r * z]
-        })
-        .collect()
 }

@@ -4,51 +4,22 @@
 //! After either, the points are spread evenly along the surface (redistribute.rs) and the patches
 //! are rebuilt (counted in `stats.repatches`).
 
-use std::num::NonZero;
-
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
+use super::fields::transfer_fields;
 use super::init::build_patches;
+use super::neighbours::{mean_spacing, nearest_among};
 use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
 use super::stage::patch_geometry;
-use super::state::{Evolver, EvolvingPatch};
-use crate::bspline::weighted_transpose_apply;
-use crate::bspline::SurfaceDesign;
+use super::state::Evolver;
 use crate::error::LbResult;
-use crate::geometry::{PointGeometry, Vec3};
+use crate::geometry::Vec3;
 use crate::patch::closest_point_uv;
-use crate::patch::patching::Tree;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
 /// bound that spaces density events out (thinning to the midpoint of `d_min` and the initial
 /// spacing left the shrinking sphere too coarse for its patches, torn at t = 0.235; BENCHMARKS.md).
 const THINNING: f64 = 1.1;
-
-/// Mean distance of each point to its nearest other point.
-pub fn mean_spacing(points: &[Vec3]) -> f64 {
-    let d = nearest_distances(points);
-    d.iter().sum::<f64>() / d.len().max(1) as f64
-}
-
-/// Distance of every point to its nearest other point (and that neighbour).
-pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
-    let tree: Tree = ImmutableKdTree::new_from_slice(points);
-    let two = NonZero::new(2).unwrap();
-    points
-        .par_iter()
-        .with_min_len(1024)
-        .enumerate()
-        .map(|(i, p)| {
-            tree.nearest_n::<SquaredEuclidean>(p, two)
-                .into_iter()
-                .find(|n| n.item as usize != i)
-                .map(|n| (n.distance.sqrt(), n.item))
-                .unwrap_or((f64::INFINITY, i as u32))
-        })
-        .collect()
-}
 
 /// Nearest neighbour of every point among its core patch's members (section 3.6's per-core
 /// density measure): the cloud's nearest neighbour whenever that lies in the patch, which it does
@@ -68,28 +39,6 @@ pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
             nearest_among(&p.members, |b| members[b], slot);
         });
     super::stage::gather_cores(ev, &cores)
-}
-
-/// Nearest member (distance, global index) of each of a patch's first `out.len()` members (its
-/// core), with `at(b)` the position of member `b`: the first nearest in member order.
-#[inline]
-pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f64, u32)]) {
-    for (a, out) in out.iter_mut().enumerate() {
-        let x = at(a);
-        let mut best = (f64::INFINITY, members[a]);
-        for (b, &mb) in members.iter().enumerate() {
-            let y = at(b);
-            let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
-            if b != a && d2 < best.0 {
-                best = (d2, mb);
-            }
-        }
-        *out = (best.0.sqrt(), best.1);
-    }
-}
-
-fn nearest_distances(points: &[Vec3]) -> Vec<f64> {
-    nearest(points).into_iter().map(|(d, _)| d).collect()
 }
 
 /// Apply removal and insertion (section 3.6), even out the sampling and rebuild the patches.
@@ -267,105 +216,10 @@ fn drop_close(
     n_close
 }
 
-/// Values of the fields at new points `(patch, uv)`: each field is fitted on the patch's members
-/// with the patch's weights and cached factor (the same weighted least squares as the nets, eq.
-/// least_squares_min, one scalar per point) and the fit is evaluated at `uv`.
-fn transfer_fields(
-    patches: &[EvolvingPatch],
-    fields: &[Vec<f64>],
-    home: &[(usize, [f64; 2])],
-) -> LbResult<Vec<Vec<f64>>> {
-    if fields.is_empty() {
-        return Ok(Vec::new());
-    }
-    let mut used = vec![false; patches.len()];
-    for &(k, _) in home {
-        used[k] = true;
-    }
-    // Per used patch, the coefficients of every field.
-    let coefficients: Vec<Option<Vec<Vec<f64>>>> = patches
-        .par_iter()
-        .zip(used.par_iter())
-        .map(|(p, &u)| {
-            if !u {
-                return None;
-            }
-            let (l, _) = p.factor.as_ref()?;
-            Some(
-                fields
-                    .iter()
-                    .map(|f| {
-                        let values: Vec<f64> = p.members.iter().map(|&m| f[m as usize]).collect();
-                        let mut c = weighted_transpose_apply(&p.design, &p.weights, &values);
-                        crate::patch::lsq::solve(l, p.normal.n, &mut c);
-                        c
-                    })
-                    .collect(),
-            )
-        })
-        .collect();
-    let mut out = vec![Vec::with_capacity(home.len()); fields.len()];
-    for &(k, uv) in home {
-        let p = &patches[k];
-        let design = SurfaceDesign::new(&p.surface.tu, &p.surface.tv, &[uv[0]], &[uv[1]], 0, 0)?;
-        let Some(coef) = coefficients[k].as_ref() else {
-            return Err(crate::error::LbError::Numerical(format!(
-                "patch {k} has no factor to carry the fields"
-            )));
-        };
-        for (o, c) in out.iter_mut().zip(coef) {
-            o.push(crate::bspline::apply_design(&design, c, 1)[0]);
-        }
-    }
-    Ok(out)
-}
-
-impl Evolver {
-    /// Rebuild every patch from the current cloud (new cores, frames, parameters and fits).
-    pub fn repatch(&mut self) -> LbResult<()> {
-        let normals: Vec<Vec3> = self.geometry()?.iter().map(|g| g.normal).collect();
-        let (patches, _) = build_patches(&self.points, &normals, &self.options.patch)?;
-        self.patches = patches;
-        self.stats.repatches += 1;
-        self.reindex();
-        Ok(())
-    }
-
-    /// Recompute `core_of` and `core_slot` from the patches.
-    pub fn reindex(&mut self) {
-        let n = self.points.len();
-        self.core_of = vec![u32::MAX; n];
-        self.core_slot = vec![u32::MAX; n];
-        for (k, p) in self.patches.iter().enumerate() {
-            for (s, &m) in p.members[..p.n_core].iter().enumerate() {
-                self.core_of[m as usize] = k as u32;
-                self.core_slot[m as usize] = s as u32;
-            }
-        }
-    }
-
-    /// Geometry of every point from its core patch.
-    pub fn geometry(&self) -> LbResult<Vec<PointGeometry>> {
-        let mut out = vec![PointGeometry::NAN; self.points.len()];
-        let per: Vec<LbResult<Vec<PointGeometry>>> = {
-            use rayon::prelude::*;
-            self.patches
-                .par_iter()
-                .map(super::stage::core_geometry)
-                .collect()
-        };
-        for (p, g) in self.patches.iter().zip(per) {
-            for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {
-                out[m as usize] = gi;
-            }
-        }
-        Ok(out)
-    }
-}
-
 #[cfg(test)]
 mod tests {
-    use super::super::integrate::Integrator;
+    use super::super::neighbours::nearest;
+    use super::super::state::Integrator;
     use super::super::tests::{fibonacci_sphere, options, radius_stats};
     use super::*;
 

@@ -85,7 +85,7 @@ impl super::state::Evolver {
         let statics = crate::patch::estimate(&points, &o.patch)?;
         let normals: Vec<Vec3> = statics.geometry.iter().map(|g| g.normal).collect();
         let (patches, core_of) = build_patches(&points, &normals, &o.patch)?;
-        let spacing = super::density::mean_spacing(&points);
+        let spacing = super::neighbours::mean_spacing(&points);
         let mut ev = super::state::Evolver {
             points,
             patches,

@@ -8,7 +8,7 @@ use super::density;
 use super::law::{ExternalLaw, Law};
 use super::refine::restore;
 use super::stage::{move_nets, velocities, Nets};
-use super::state::Evolver;
+use super::state::{Evolver, Integrator};
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
 
@@ -44,12 +44,6 @@ impl Moving {
         ev.time = self.time;
         ev.step_count = self.step_count;
     }
-}
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Integrator {
-    Euler,
-    Ssprk3,
 }
 
 impl Integrator {

@@ -101,7 +101,7 @@ fn limit_to_room(
 
 #[cfg(test)]
 mod tests {
-    use super::super::integrate::Integrator;
+    use super::super::state::Integrator;
     use super::super::tests::{fibonacci_sphere, options};
     use super::*;
 

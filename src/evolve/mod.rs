@@ -14,23 +14,25 @@
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
 pub mod density;
+pub mod fields;
 pub mod implicit;
 pub mod init;
 pub mod integrate;
 pub mod knots;
 pub mod law;
+pub mod neighbours;
 pub mod operators;
 pub mod projector;
 pub mod redistribute;
 pub mod refine;
 pub mod reparameterize;
+pub mod repatch;
 pub mod snapshot;
 pub mod stage;
 pub mod state;
 
-pub use integrate::Integrator;
 pub use law::{Law, StageGeometry, Velocities};
-pub use state::{EvolveOptions, Evolver, Solver, Stats};
+pub use state::{EvolveOptions, Evolver, Integrator, Solver, Stats};
 
 #[cfg(test)]
 pub(crate) mod tests;

@@ -6,13 +6,13 @@
 //! matrix, so that a stage streams about `(p+q+2) m + n^2` values per patch through the kernels
 //! of [`crate::linalg::small_dense`].
 
-use super::state::EvolvingPatch;
 use crate::bspline::basis_values_at;
 use crate::geometry::Vec3;
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
 use crate::patch::lsq;
+use crate::patch::Patch;
 use crate::simd::{start_of, Starts};
 
 #[derive(Debug, Clone)]
@@ -40,7 +40,7 @@ pub struct Restoration {
 
 impl Projector {
     /// `None` unless the patch is one Bézier element per direction with a factored system.
-    pub fn new(p: &EvolvingPatch) -> Option<Self> {
+    pub fn new(p: &Patch) -> Option<Self> {
         let (l, _) = p.factor.as_ref()?;
         let (tu, tv) = (&p.surface.tu, &p.surface.tv);
         let (wu, wv) = (tu.degree() + 1, tv.degree() + 1);
@@ -96,7 +96,7 @@ impl Projector {
     /// Measure the interpolation error of `net` against the members' `points`; above `threshold`
     /// move the net to its least-squares fit and measure again. With `nearest`, also find the
     /// nearest member of each core point on the way (section 3.6's density measure, see
-    /// [`super::density::nearest_among`]). `scratch` is reused storage.
+    /// [`super::neighbours::nearest_among`]). `scratch` is reused storage.
     pub fn restore(
         &self,
         net: &mut [f64],
@@ -119,7 +119,7 @@ impl Projector {
             (r0[i], r1[i], r2[i]) = (x[0], x[1], x[2]);
         }
         if let Some(out) = nearest {
-            super::density::nearest_among(members, |b| [r0[b], r1[b], r2[b]], out);
+            super::neighbours::nearest_among(members, |b| [r0[b], r1[b], r2[b]], out);
         }
         sub_tensor_apply(bu, bv, rows, net, [&mut *r0, &mut *r1, &mut *r2]);
         let before = max_norm3([r0, r1, r2], self.m);

@@ -265,7 +265,7 @@ mod tests {
             .map(|(p, _)| *p)
             .collect();
         assert!(kept.len() < pts.len() && kept.len() > pts.len() / 4);
-        let near = super::super::density::nearest(&kept);
+        let near = super::super::neighbours::nearest(&kept);
         assert!(near.iter().all(|&(d, _)| d >= d_min));
         // Every removed point has a kept point within d_min (no holes beyond the disk radius).
         let tree: Tree = ImmutableKdTree::new_from_slice(&kept);
@@ -327,7 +327,7 @@ mod tests {
             .map(|(p, _)| *p)
             .collect();
         let spread = |p: &[Vec3]| {
-            let d: Vec<f64> = super::super::density::nearest(p)
+            let d: Vec<f64> = super::super::neighbours::nearest(p)
                 .iter()
                 .map(|x| x.0)
                 .collect();

@@ -58,7 +58,7 @@ fn direct_solve(p: &mut Patch) -> bool {
 /// (absolute length) back to its data. With the direct solver and `cache_projectors`, each patch
 /// keeps its least-squares projection for the next stages ([`super::projector`]). With `nearest`
 /// (one slot per core point, patch by patch) the nearest member of every core point is measured
-/// on the way, as [`super::density::nearest_in_patches`] would.
+/// on the way, as density control's `nearest_in_patches` would.
 pub fn restore(
     points: &[Vec3],
     patches: &mut [EvolvingPatch],
@@ -112,7 +112,7 @@ pub fn restore(
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
             if let Some(out) = nearest {
                 let at = |b: usize| [targets[3 * b], targets[3 * b + 1], targets[3 * b + 2]];
-                super::density::nearest_among(&p.members, at, out);
+                super::neighbours::nearest_among(&p.members, at, out);
             }
             let err = p.interpolation_error(&targets);
             if err <= p.fit_error + tol {

@@ -6,18 +6,16 @@ use crate::geometry::Vec3;
 use crate::patch::{Options as PatchOptions, Patch};
 use crate::simd::{start_of, Starts};
 
-use super::integrate::Integrator;
-
 /// One patch carried along by the flow: the shared [`Patch`] with the caches of the stages.
 #[derive(Debug, Clone)]
 pub struct EvolvingPatch {
     pub patch: Patch,
     /// Bases at the core parameters and on the Greville grid, where every stage evaluates the
-    /// geometry (rebuilt by [`super::refine::prepare`] whenever knots or members change).
+    /// geometry (rebuilt by `refine::prepare` whenever knots or members change).
     pub stage_basis: DerivativeDesign,
     pub greville_basis: GridDesign,
     /// The least-squares projection of the direct solver, built on the first restoration after
-    /// [`super::refine::prepare`] (in-place evolution only; `refit="always"` rebuilds the patches
+    /// `refine::prepare` (in-place evolution only; `refit="always"` rebuilds the patches
     /// every step and solves with the factor).
     pub projector: Option<super::projector::Projector>,
 }
@@ -63,6 +61,13 @@ impl EvolvingPatch {
             d,
         ]
     }
+}
+
+/// An explicit time integrator (its stages are in integrate.rs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Integrator {
+    Euler,
+    Ssprk3,
 }
 
 /// How a control net is pulled back to its data.

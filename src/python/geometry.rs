@@ -10,7 +10,7 @@ use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use crate::geometry::Vec3;
 use crate::patch::coarse::CoarseRefit;
-use crate::patch::fit::FitMode;
+use crate::patch::fit::{FitMode, FitOptions};
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
 fn rows3(data: Vec<f64>) -> Vec<Vec3> {
@@ -170,27 +170,30 @@ fn estimate_geometry<'py>(
             )))
         }
     };
-    let mut o = Options::default();
-    o.core_size = core_size;
-    o.overlap = overlap;
-    o.fit.degree = degree;
-    o.fit.n_ctrl = n_ctrl;
-    o.fit.mode = mode;
-    o.fit.sweep_above = sweep_above;
-    o.fit.sweep_steps = sweep_steps;
-    o.fit.sigma_min_tol = sigma_min_tol;
-    o.fit.kappa_max = kappa_max;
-    o.weights = weights;
-    o.evaluation = evaluation;
-    o.refine_tol = refine_tol;
-    o.max_refine = max_refine;
-    o.orientation = orientation;
-    o.coarse = refit_above.map(|above| CoarseRefit {
-        above,
-        residual: refit_residual,
-        overlap: refit_overlap,
-        sigma: refit_sigma,
-    });
+    let o = Options {
+        core_size,
+        overlap,
+        fit: FitOptions {
+            degree,
+            n_ctrl,
+            mode,
+            sweep_above,
+            sweep_steps,
+            sigma_min_tol,
+            kappa_max,
+        },
+        weights,
+        evaluation,
+        refine_tol,
+        max_refine,
+        orientation,
+        coarse: refit_above.map(|above| CoarseRefit {
+            above,
+            residual: refit_residual,
+            overlap: refit_overlap,
+            sigma: refit_sigma,
+        }),
+    };
     let (res, flat) = py
         .detach(|| {
             estimate(&pts, &o).map(|r| {

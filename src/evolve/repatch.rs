@@ -1,0 +1,50 @@
+//! Rebuilding an evolving state's patches from its current cloud, the point-to-core index, and
+//! the geometry of every point from its core patch.
+
+use super::init::build_patches;
+use super::state::Evolver;
+use crate::error::LbResult;
+use crate::geometry::{PointGeometry, Vec3};
+
+impl Evolver {
+    /// Rebuild every patch from the current cloud (new cores, frames, parameters and fits).
+    pub fn repatch(&mut self) -> LbResult<()> {
+        let normals: Vec<Vec3> = self.geometry()?.iter().map(|g| g.normal).collect();
+        let (patches, _) = build_patches(&self.points, &normals, &self.options.patch)?;
+        self.patches = patches;
+        self.stats.repatches += 1;
+        self.reindex();
+        Ok(())
+    }
+
+    /// Recompute `core_of` and `core_slot` from the patches.
+    pub fn reindex(&mut self) {
+        let n = self.points.len();
+        self.core_of = vec![u32::MAX; n];
+        self.core_slot = vec![u32::MAX; n];
+        for (k, p) in self.patches.iter().enumerate() {
+            for (s, &m) in p.members[..p.n_core].iter().enumerate() {
+                self.core_of[m as usize] = k as u32;
+                self.core_slot[m as usize] = s as u32;
+            }
+        }
+    }
+
+    /// Geometry of every point from its core patch.
+    pub fn geometry(&self) -> LbResult<Vec<PointGeometry>> {
+        let mut out = vec![PointGeometry::NAN; self.points.len()];
+        let per: Vec<LbResult<Vec<PointGeometry>>> = {
+            use rayon::prelude::*;
+            self.patches
+                .par_iter()
+                .map(super::stage::core_geometry)
+                .collect()
+        };
+        for (p, g) in self.patches.iter().zip(per) {
+            for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {
+                out[m as usize] = gi;
+            }
+        }
+        Ok(out)
+    }
+}
