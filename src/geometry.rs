@@ -2,7 +2,7 @@
 //! fundamental forms → unit normal (eq. normalvector), mean curvature (eq. mean_curvature),
 //! Gaussian and principal curvatures and principal directions.
 //!
-//! Sign convention (DESIGN.md): curvatures are positive where the surface bends away from the
+//! Sign convention (docs/architecture.md, Conventions): curvatures are positive where the surface bends away from the
 //! normal, so a sphere with outward normals has `H = (k1 + k2) / 2 = 1/r > 0`. With `L, M, N`
 //! taken against `n` as in the paper this is `H = -(EN - 2FM + GL) / (2(EG - F^2))`.
 

@@ -1,4 +1,4 @@
-"""The Rust modules form a one-way stack (tools/check_layers.py; docs/architecture.md, "Layers")."""
+"""The Rust modules form a one-way stack (tools/check_layers.py; docs/architecture.md, Layers)."""
 
 from __future__ import annotations
 

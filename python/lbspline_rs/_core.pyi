@@ -178,6 +178,7 @@ def estimate_geometry(
     refit_residual: float = 75.0,
     refit_overlap: int = 40,
     refit_sigma: float = 0.2,
+    n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 
 # Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.
@@ -190,6 +191,7 @@ def surface_operators(
     sigma: float | None,
     evaluate: str = "patch",
     area_cells: int = 4,
+    n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 def evolver_surface_operators(
     evolver: Evolver,

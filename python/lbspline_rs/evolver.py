@@ -342,8 +342,9 @@ class Evolver:
         """Laplace–Beltrami, gradient, divergence and area weights of the current state.
 
         The Evolver's current patches and control nets are used as they are; ``evaluate``, ``sigma``
-        (for ``evaluate="point"``; ``None`` means 0.3) and ``area_cells`` are those of
-        :func:`lbspline_rs.surface_operators`, which calls this method for an Evolver.
+        (for ``evaluate="point"``; ``None``: no recentred weights, as ``evaluate="patch"``) and
+        ``area_cells`` are those of :func:`lbspline_rs.surface_operators`, which calls this method
+        for an Evolver. It runs on the Evolver's ``n_threads``.
         """
         raw = _core.evolver_surface_operators(self._core, **evolver_options(evaluate, sigma, area_cells))
         return from_core(raw, self.n_points)

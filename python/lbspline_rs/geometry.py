@@ -118,6 +118,7 @@ def estimate_geometry(
     refit_residual: float = 75.0,
     refit_overlap: int = 40,
     refit_sigma: float = 0.2,
+    n_threads: int | None = None,
 ) -> Geometry:
     """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
 
@@ -183,6 +184,9 @@ def estimate_geometry(
         ``Quality.pointwise`` shows where it ran and ``refit_above=None`` turns it off. Where
         the bias still dominates the noise (torus, noise 1e-4 to 1e-3 of the size, N <= 1806)
         it gives better normals but up to 1.25x larger H errors.
+    n_threads : int, optional
+        Threads of a private pool (default: rayon's global pool, ``RAYON_NUM_THREADS`` or one per
+        core); results are identical for any value.
 
     Returns
     -------
@@ -208,7 +212,10 @@ def estimate_geometry(
         refit_residual=refit_residual,
         refit_overlap=refit_overlap,
         refit_sigma=refit_sigma,
+        n_threads=n_threads,
     )
+    if n_threads is not None:
+        n_threads = _int(n_threads, "n_threads", 1)
     pts = as_cloud(points, "points")
     degree = _int(degree, "degree", 1)
     if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
@@ -293,6 +300,7 @@ def estimate_geometry(
         refit_residual=refit_residual,
         refit_overlap=refit_overlap,
         refit_sigma=refit_sigma,
+        n_threads=n_threads,
     )
     quality = Quality(
         patch_index=raw["patch_index"],

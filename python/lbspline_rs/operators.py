@@ -95,12 +95,15 @@ class SurfaceOperators:
 
 
 def evolver_options(evaluate: str, sigma: float | None, area_cells: int) -> dict[str, Any]:
-    """The checked keywords of ``_core.evolver_surface_operators`` (for :meth:`Evolver.surface_operators`):
-    ``sigma=None`` means 0.3 there, the Evolver's own weight width."""
+    """The checked keywords of ``_core.evolver_surface_operators`` (for :meth:`Evolver.surface_operators`).
+
+    ``sigma=None`` means no recentred weights, as for a cloud: every point's rows come from its core
+    patch's own fit (``evaluate="patch"``)."""
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
-    s = 0.3 if sigma is None else _positive(sigma, "sigma")
-    return {"evaluate": evaluate, "sigma": s, "area_cells": area_cells}
+    if sigma is None:
+        return {"evaluate": "patch", "area_cells": area_cells}
+    return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells}
 
 
 def _check_evaluate(evaluate: str) -> None:
@@ -138,6 +141,7 @@ def surface_operators(
     sigma: float | None = 0.3,
     evaluate: str = "point",
     area_cells: int = 4,
+    n_threads: int | None = None,
 ) -> SurfaceOperators:
     """Laplace–Beltrami, gradient, divergence and area weights of a cloud or an Evolver's state.
 
@@ -151,7 +155,8 @@ def surface_operators(
     core_size, overlap, degree, n_ctrl, sigma :
         Patches as :class:`~lbspline_rs.Evolver` builds them: cores of ``core_size`` points plus
         ``overlap`` neighbours, Gaussian-weighted (width ``sigma`` times the patch radius; ``None``
-        for unweighted) least-squares B-spline fits of degree ``degree`` with ``n_ctrl`` control
+        for unweighted fits evaluated patch by patch, and for an Evolver no recentred weights:
+        ``evaluate="patch"``) least-squares B-spline fits of degree ``degree`` with ``n_ctrl`` control
         points per direction (default ``degree + 1``). The defaults are the Evolver's, whose
         weighted fits keep the spectrum clean (no growing mode of ``Δ_Γ``).
     evaluate : {"point", "patch"}
@@ -164,6 +169,9 @@ def surface_operators(
     area_cells : int
         Quadrature cells per parameter direction of a patch for the area weights (6 × 6 Gauss
         points each).
+    n_threads : int, optional
+        Threads of a private pool for a cloud (an Evolver uses its own ``n_threads``); results are
+        identical for any value.
 
     Returns
     -------
@@ -180,7 +188,9 @@ def surface_operators(
     degree = _int(degree, "degree", 1)
     n_ctrl = degree + 1 if n_ctrl is None else _int(n_ctrl, "n_ctrl", degree + 1)
     sig = None if sigma is None else _positive(sigma, "sigma")
+    if n_threads is not None:
+        n_threads = _int(n_threads, "n_threads", 1)
     raw = _core.surface_operators(
-        pts, core_size, overlap, degree, n_ctrl, sig, evaluate=evaluate, area_cells=area_cells
+        pts, core_size, overlap, degree, n_ctrl, sig, evaluate=evaluate, area_cells=area_cells, n_threads=n_threads
     )
     return from_core(raw, pts.shape[0])

@@ -1,4 +1,4 @@
-//! Velocity laws. Normal speeds are written `V . n` with `n` outward (DESIGN.md): positive moves
+//! Velocity laws. Normal speeds are written `V . n` with `n` outward (docs/architecture.md, Conventions): positive moves
 //! outward. Data points take their velocity from their core patch; control points from the same
 //! patch at their Greville abscissae (eq. moving_controlpoints), except for spatial fields given in
 //! closed form (rigid motions), which are evaluated at the control points themselves: for affine

@@ -38,7 +38,7 @@ use frame::Frame;
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Weighting {
     /// `w = exp(-d^2 / (2 (sigma rho)^2))`, `d` the distance to the evaluation point and `rho` the
-    /// patch radius. The default: unweighted fits make curvature flows unstable (DESIGN.md).
+    /// patch radius. The default: unweighted fits make curvature flows unstable (docs/architecture.md, Conventions).
     Gaussian {
         sigma: f64,
     },

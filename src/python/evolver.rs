@@ -10,6 +10,7 @@ use pyo3::types::PyDict;
 
 use super::convert::{array, vec1, vec2};
 use super::errors::{to_py, IntoPyResult};
+use super::pool::{in_pool, make_pool};
 use crate::error::LbError;
 use crate::evolve::snapshot::Snapshot;
 use crate::evolve::{EvolveOptions, Evolver, Integrator, Law, Solver, StageGeometry, Velocities};
@@ -44,28 +45,7 @@ pub struct PyEvolver {
     pub(super) inner: Evolver,
     law: Law,
     /// Private rayon pool when `n_threads` is given (results do not depend on it).
-    pool: Option<rayon::ThreadPool>,
-}
-
-fn make_pool(n_threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>> {
-    match n_threads {
-        None => Ok(None),
-        Some(0) => Err(PyValueError::new_err("n_threads: must be at least 1")),
-        Some(n) => rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build()
-            .map(Some)
-            .map_err(|e| {
-                PyValueError::new_err(format!("n_threads: could not start {n} threads ({e})"))
-            }),
-    }
-}
-
-fn in_pool<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Send) -> T {
-    match pool {
-        Some(p) => p.install(f),
-        None => f(),
-    }
+    pub(super) pool: Option<rayon::ThreadPool>,
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -8,6 +8,7 @@ use rayon::prelude::*;
 
 use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
+use super::pool::{in_pool, make_pool};
 use crate::geometry::Vec3;
 use crate::patch::coarse::CoarseRefit;
 use crate::patch::fit::{FitMode, FitOptions};
@@ -78,7 +79,7 @@ impl Flat {
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=75.0, refit_overlap=40, refit_sigma=0.2))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=75.0, refit_overlap=40, refit_sigma=0.2, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
@@ -104,7 +105,9 @@ fn estimate_geometry<'py>(
     refit_residual: f64,
     refit_overlap: usize,
     refit_sigma: f64,
+    n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let pool = make_pool(n_threads)?;
     let (data, cols) = vec2(&points);
     if cols != 3 {
         return Err(PyValueError::new_err(format!(
@@ -196,9 +199,11 @@ fn estimate_geometry<'py>(
     };
     let (res, flat) = py
         .detach(|| {
-            estimate(&pts, &o).map(|r| {
-                let f = Flat::new(&r);
-                (r, f)
+            in_pool(&pool, || {
+                estimate(&pts, &o).map(|r| {
+                    let f = Flat::new(&r);
+                    (r, f)
+                })
             })
         })
         .py_err()?;

@@ -8,6 +8,7 @@ mod errors;
 mod evolver;
 mod geometry;
 mod operators;
+mod pool;
 
 pub use errors::NumericalError;
 

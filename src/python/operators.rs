@@ -9,6 +9,7 @@ use pyo3::types::{PyDict, PyTuple};
 use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use super::evolver::PyEvolver;
+use super::pool::{in_pool, make_pool};
 use crate::geometry::Vec3;
 use crate::linalg::{solve_shifted, CsrMatrix};
 use crate::operators::{for_cloud, OperatorOptions, SurfaceOperators};
@@ -59,7 +60,7 @@ fn operator_options(evaluate: &str, sigma: f64, area_cells: usize) -> PyResult<O
 
 /// Operators of an `(N, 3)` cloud; returns a dict (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate="patch", area_cells=4))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate="patch", area_cells=4, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn surface_operators<'py>(
     py: Python<'py>,
@@ -71,7 +72,9 @@ fn surface_operators<'py>(
     sigma: Option<f64>,
     evaluate: &str,
     area_cells: usize,
+    n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let pool = make_pool(n_threads)?;
     let (data, cols) = vec2(&points);
     if cols != 3 {
         return Err(PyValueError::new_err(format!(
@@ -95,7 +98,9 @@ fn surface_operators<'py>(
         // Unweighted fits: recentring uniform weights changes nothing.
         o.evaluation = Evaluation::Patch;
     }
-    let ops = py.detach(|| for_cloud(&pts, &p, &o)).py_err()?;
+    let ops = py
+        .detach(|| in_pool(&pool, || for_cloud(&pts, &p, &o)))
+        .py_err()?;
     to_dict(py, &ops)
 }
 
@@ -110,8 +115,10 @@ fn evolver_surface_operators<'py>(
     area_cells: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
     let o = operator_options(evaluate, sigma, area_cells)?;
-    let ev = &evolver.inner;
-    let ops = py.detach(|| ev.surface_operators(&o)).py_err()?;
+    let (ev, pool) = (&evolver.inner, &evolver.pool);
+    let ops = py
+        .detach(|| in_pool(pool, || ev.surface_operators(&o)))
+        .py_err()?;
     to_dict(py, &ops)
 }
 
@@ -132,9 +139,9 @@ fn evolver_semi_implicit_step(
             "tol: must be in (0, 1), got {tol}"
         )));
     }
-    let ev = &mut evolver.inner;
+    let PyEvolver { inner, pool, .. } = &mut *evolver;
     let rep = py
-        .detach(|| ev.step_semi_implicit(scale, tol, order))
+        .detach(|| in_pool(pool, || inner.step_semi_implicit(scale, tol, order)))
         .py_err()?;
     Ok((rep.iterations, rep.max_relative_residual))
 }
