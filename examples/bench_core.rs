@@ -21,7 +21,7 @@ fn main() {
     let t_patch = t.elapsed().as_secs_f64() - t_tree;
     // Warm-up run (page faults, thread pool); the timed run follows.
     estimate(&pts, &Options::default()).unwrap();
-    let cpu = lbspline_rs::patch::process_cpu_seconds;
+    let cpu = process_cpu_seconds;
     let c0 = cpu();
     let t = std::time::Instant::now();
     let r = estimate(&pts, &Options::default()).unwrap();
@@ -37,4 +37,17 @@ fn main() {
         t_tree,
         t_patch
     );
+}
+
+/// User + system CPU time of the process (Linux `/proc/self/stat`, 10 ms ticks; 0 elsewhere).
+fn process_cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let f: Vec<&str> = s
+        .rsplit(')')
+        .next()
+        .unwrap_or("")
+        .split_whitespace()
+        .collect();
+    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
+    (tick(11) + tick(12)) / 100.0
 }

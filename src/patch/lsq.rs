@@ -535,23 +535,6 @@ pub fn height_at(s: &TensorSurface, u: f64, v: f64) -> [f64; 6] {
     out
 }
 
-/// The height value only.
-pub fn value_at(s: &TensorSurface, u: f64, v: f64) -> f64 {
-    let (p, q) = (s.tu.degree(), s.tv.degree());
-    let (su, sv) = (s.tu.find_span(u), s.tv.find_span(v));
-    let (mut bu, mut bv) = ([0.0; W], [0.0; W]);
-    basis_values_at(&s.tu, su, u, &mut bu);
-    basis_values_at(&s.tv, sv, v, &mut bv);
-    let nv = s.tv.n_coef();
-    let mut z = 0.0;
-    for i in 0..=p {
-        for j in 0..=q {
-            z += bu[i] * bv[j] * s.c[(su - p + i) * nv + (sv - q + j)];
-        }
-    }
-    z
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -568,7 +551,6 @@ mod tests {
             for t in 0..6 {
                 assert!((want[t] - got[t]).abs() < 1e-12);
             }
-            assert!((value_at(&s, u, v) - want[0]).abs() < 1e-12);
         }
     }
 

@@ -486,37 +486,10 @@ pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     })
 }
 
-/// User + system CPU time of the process (Linux `/proc/self/stat`, 10 ms ticks; 0 elsewhere).
-pub fn process_cpu_seconds() -> f64 {
-    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
-    let f: Vec<&str> = s
-        .rsplit(')')
-        .next()
-        .unwrap_or("")
-        .split_whitespace()
-        .collect();
-    let tick = |i: usize| f.get(i).and_then(|x| x.parse::<f64>().ok()).unwrap_or(0.0);
-    (tick(11) + tick(12)) / 100.0
-}
-
 fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     let n = points.len();
-    // Phase timings on stderr when LBSPLINE_PROFILE is set (for benchmarks/results_geometry.md).
-    let prof = std::env::var_os("LBSPLINE_PROFILE").is_some();
-    let t0 = std::time::Instant::now();
-    let lap = |what: &str| {
-        if prof {
-            eprintln!(
-                "lbspline profile: {what} done at {:.3} s (process CPU {:.2} s)",
-                t0.elapsed().as_secs_f64(),
-                process_cpu_seconds()
-            )
-        }
-    };
     let tree = knn::KnnTree::new(points);
-    lap("tree");
     let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
-    lap("patching");
     let grev = refine::GrevilleRows::new(&o.fit.knots());
     let outs: Vec<PatchOut> = (0..patches.len())
         .into_par_iter()
@@ -529,7 +502,6 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
     if let Some(c) = &o.coarse {
         coarse_pass(points, &tree, &patches, o, c, &mut outs);
     }
-    lap("fits");
     if outs.iter().all(|p| !p.quality.ok) {
         return Err(LbError::Numerical(
             "every patch was degenerate (are the points collinear or coincident?)".into(),
@@ -584,9 +556,7 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .map(|k| &flat[start[k]..start[k] + lens[k]])
         .collect();
     let axes: Vec<Vec3> = outs.iter().map(|p| p.axis).collect();
-    lap("adjacency");
     let (flip, comp) = orient::propagate(&axes, &adjacency);
-    lap("orient");
     let n_components = comp.iter().map(|&c| c as usize + 1).max().unwrap_or(0);
     // Outward/inward: the signed volume of each component, sum (x - c) . n dA = 3 V > 0 for
     // outward normals, summed per patch (in parallel) and then per component in patch order.
@@ -692,7 +662,6 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             }
         }
     }
-    lap("end");
     Ok(GeometryResult {
         geometry,
         quality,
