@@ -33,9 +33,10 @@ _INTEGRATORS = ("euler", "ssprk3", "semi-implicit", "semi-implicit-euler")
 _SEMI_IMPLICIT_ORDER = {"semi-implicit": 2, "semi-implicit-euler": 1}
 _SOLVERS = ("direct", "gauss-seidel")
 #: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
-#: (quadratic, higher). Measured on spheres: the most negative eigenvalue of the linearised curvature
-#: operator is about -1.0 / h^2 for weighted biquadratic patches and -4.2 / h^2 for biquartic ones;
-#: Euler and SSP-RK3 are stable for dt |lambda| <= 2 and 2.51. The factors keep a 20% margin.
+#: (quadratic, higher): Euler and SSP-RK3 are stable for dt |lambda| <= 2 and 2.51, lambda the most
+#: negative eigenvalue of the linearised curvature operator measured on spheres (a multiple of -1 / h^2,
+#: larger for higher degrees); the factors keep a 20% margin. The eigenvalues: BENCHMARKS.md,
+#: "Figures behind the defaults and docstrings", "Evolver".
 STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37, ("ssprk3", False): 0.47}
 #: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
 AUTO_DENSITY = (0.7, 2.0)
@@ -73,21 +74,21 @@ class Evolver:
         (:func:`lbspline_rs.surface_operators`; Dziuk's scheme on the cloud), which has no
         ``Δt ~ h²`` limit: ``"semi-implicit-euler"`` is ``(I - Δt L) x⁺ = x`` (first order in time);
         ``"semi-implicit"`` its Richardson extrapolation (one full and two half steps, the correction
-        smoothed by ``(I - Δt L)⁻¹``), second order, 1.7–2.4× the cost of a backward Euler step (measured on the
-        sphere N = 4890 at Δt = 10⁻² to t = 0.2: radius error 1.0e-2 against backward Euler's 9.8e-2;
-        ``src/evolve/implicit.rs``).
+        smoothed by ``(I - Δt L)⁻¹``), second order: costlier per step than ``"semi-implicit-euler"``,
+        but with a much smaller time error at large ``Δt`` (``src/evolve/implicit.rs``; figures:
+        BENCHMARKS.md, "Figures behind the defaults and docstrings", "Evolver").
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
-        those of :func:`estimate_geometry`, on cores of 4 with narrower weights (``sigma=0.3``):
-        measured on spheres of 300 to 2500 points, their linearised curvature operator has no
-        spurious growing mode (largest rate 2.000–2.003 against the physical 2), whereas
-        ``sigma=0.35`` has growing modes at N = 1500 (``tests/test_evolver_spectrum.py``).
-        Lower degrees are cheaper per stage and less stiff, but not clean: with the same spectrum
-        at N = 1500, single-element biquadratic patches (``degree=2, n_ctrl=3``; Euler stable to
-        about 1.8 h² instead of 0.6 h², one stage per step on the sphere N = 4890 at ``dt=1e-3``)
-        have a growing mode of rate 8.7, and bicubic ones (``degree=3, n_ctrl=4``) one of 2.5; the
-        biquadratic sphere MCF run without density control tore at t = 0.113.
+        those of :func:`estimate_geometry`, on cores of 4 with narrower weights (``sigma=0.3``): on
+        evenly sampled spheres their linearised curvature operator has no spurious growing mode (its
+        largest rate is the physical one of the uniform shrink), whereas the static default
+        ``sigma=0.35`` has growing modes (``tests/test_evolver_spectrum.py``). Lower degrees are
+        cheaper per stage and less stiff (a longer explicit step), but not clean: single-element
+        biquadratic (``degree=2, n_ctrl=3``) and bicubic (``degree=3, n_ctrl=4``) patches have
+        spurious growing modes, and the biquadratic sphere MCF run without density control tears.
+        Change them to study the fits; keep them for flows. Figures: BENCHMARKS.md,
+        "Figures behind the defaults and docstrings", "Evolver".
     sigma : float or None
         Width of the Gaussian fit weights relative to the patch radius; ``None`` for unweighted
         fits (unstable under curvature flows, kept for comparison).
@@ -100,11 +101,11 @@ class Evolver:
         at the Greville abscissae of the worst control point (the surface is unchanged; at most
         ``n_ctrl + 2`` control points per direction; counted in ``stats["knot_insertions"]``).
         ``None`` (the default) turns it off: the added control points are held only by the fit's
-        weak far-field weights, and measured here that makes the flow unstable — nets refined
-        everywhere on a sphere of 800 points give the linearised curvature operator a growth rate
-        of 182 against the physical 2, and with ``deviation_tol=0.25`` the ellipsoid (2, 1, 1.5)
-        run (67 insertions) tore at t = 0.053 while without insertion it runs to extinction.
-        ``0.25`` refines only nets that deviate strongly (none on the built-in shapes at t = 0).
+        weak far-field weights, which makes the flow unstable — refined nets give the linearised
+        curvature operator growth rates far above the physical one, and with ``deviation_tol=0.25``
+        the ellipsoid (2, 1, 1.5) run tears early while without insertion it runs to extinction.
+        ``0.25`` refines only nets that deviate strongly. Figures: BENCHMARKS.md,
+        "Figures behind the defaults and docstrings", "Evolver".
     gs_max_iter : int
         Sweeps per refinement for ``solver="gauss-seidel"``.
     solver : {"direct", "gauss-seidel"}
@@ -116,17 +117,18 @@ class Evolver:
         parameter midpoint. After either, points are spread evenly along the surface (tangential
         repulsion projected onto the patches, the point centroid kept; after a removal the spread
         cloud keeps the ``1.1 d_min`` margin, so that the next event waits until the surface has
-        shrunk by it) and the patches are rebuilt (``stats["repatches"]``). Measured on the
-        shrinking sphere (N = 4890, dt = 1e-3, SSP-RK3): the run reaches t = 0.24 with 287 points
-        left (14 events) and a radius error of -2.8e-5 at t = 0.2, whereas removing one point of each
-        close pair (the literal rule) tore the cloud at t = 0.137.
+        shrunk by it) and the patches are rebuilt (``stats["repatches"]``). This keeps the shrinking
+        sphere's MCF run accurate until few points are left, whereas removing one point of each close
+        pair (the literal rule) tears the cloud (figures: BENCHMARKS.md,
+        "Figures behind the defaults and docstrings", "Evolver").
         ``None`` disables it.
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).
     stability : float or None
         Each step is split into substeps of at most ``stability * h^2`` (``h`` the current mean point
-        spacing) — the explicit limit of the stiff curvature operator; ``None`` picks a measured
-        default per integrator, 0 disables substepping. The count is in ``stats["substeps"]``.
+        spacing) — the explicit limit of the stiff curvature operator; ``None`` picks the default
+        of the integrator and degree (``STABILITY``, from the operator's spectrum measured on
+        spheres), 0 disables substepping. The count is in ``stats["substeps"]``.
     n_threads : int or None
         Threads of a private pool (results are identical for any value).
     """
@@ -367,10 +369,10 @@ class Evolver:
         Points move only tangentially (repulsion between neighbours, each move projected back onto
         the point's patch surface) and the centroid of the cloud is kept, so the shape is unchanged
         to the accuracy of the fits; time does not advance. Density control does the same after
-        each removal/insertion. Call it on an irregular initial cloud: measured on spheres,
-        irregular samplings give the curvature operator spurious growing modes (a random
-        Poisson-disk cloud of 3107 points: largest rate 18.8 against the physical 2), evenly spread
-        ones do not (2.000 after relaxing the same cloud). Counted in ``stats["repatches"]``.
+        each removal/insertion. Call it on an irregular initial cloud: on spheres, irregular
+        samplings (such as a random Poisson-disk cloud) give the curvature operator spurious
+        growing modes, evenly spread ones do not (figures: BENCHMARKS.md,
+        "Figures behind the defaults and docstrings", "Evolver"). Counted in ``stats["repatches"]``.
         """
         self._core.redistribute()
         self._geometry_cache = None
@@ -506,8 +508,9 @@ class Evolver:
         """Named per-point fields (``ev.fields["u"] = values``): they travel with the points and are
         saved and loaded with the state. Evolve them with :class:`lbspline_rs.fields.ReactionDiffusion`
         (or read them in a velocity law). Density control maps them: removed points drop their values,
-        moved and inserted points get the patch fit of the field at their new parameters (measured on
-        the shrinking sphere through five thinning events: a field u = x/|x| stays within 8.5e-6)."""
+        moved and inserted points get the patch fit of the field at their new parameters, so a
+        smooth field stays close to that function of the new points (figures:
+        BENCHMARKS.md, "Figures behind the defaults and docstrings", "Evolver")."""
         return self._fields
 
     @property

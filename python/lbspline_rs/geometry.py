@@ -137,8 +137,9 @@ def estimate_geometry(
         the ``n_ctrl**2`` unknowns of the fit, so ``overlap >= n_ctrl**2 - 1``.
     degree : int
         B-spline degree in u and v. The default 4 reproduces quartic height terms; with degree 3 the
-        mean-curvature error on the sphere is about 2e-3 at N = 4890 (see ``benchmarks``), above
-        the issue's 1.5e-3 target.
+        mean-curvature error on the sphere misses the 1.5e-3 target of BENCHMARKS.md,
+        "Static geometry (issue 3)" (figures: BENCHMARKS.md,
+        "Figures behind the defaults and docstrings", "estimate_geometry").
     n_ctrl : int, optional
         Control points per direction (default ``degree + 1``: one Bézier element per patch).
     mode : {'lsq', 'square', 'auto'}
@@ -164,8 +165,9 @@ def estimate_geometry(
         reference normals choose each normal's side.
     sweep_above, sweep_steps : rotations ``omega in [0, pi/2)`` (``sweep_steps`` of them) are tried
         only where the condition number at ``omega = 0`` exceeds ``sweep_above`` (a quarter turn
-        leaves it unchanged). Default: 1e3 for 'square'/'auto' (cuts the normal error ~12x on the
-        ellipsoid), never for 'lsq' (where it changes little).
+        leaves it unchanged). Default: 1e3 for 'square'/'auto' (where it lowers the normal error
+        on the ellipsoid many times), never for 'lsq' (where it changes little); figures:
+        BENCHMARKS.md, "Figures behind the defaults and docstrings", "estimate_geometry".
     refit_above, refit_residual, refit_overlap, refit_sigma :
         Coarse sampling. A patch that spans a large angle of the surface biases its height fit:
         where its PCA thickness ``t = sqrt(lambda_3 / (lambda_1 + lambda_2))`` exceeds
@@ -173,17 +175,19 @@ def estimate_geometry(
         cylinder ``theta / 11.3``), its core points are refitted one by one, each on its own patch
         of its ``refit_overlap`` nearest neighbours, fitted by least squares with Gaussian weights
         of width ``refit_sigma`` whatever ``mode`` and ``weights`` say (core size 1; the Evolver
-        does not use it). On the torus (1, 0.3) this cuts the H error from 1.0e-1 to 1.7e-2 RMS at
-        N = 948 and 4x at N = 4890. Narrow fits amplify noise, so this runs only where the
-        median over the thick patches of ``residual / (rho t**6)`` (``rho``: patch radius) is at
-        most ``refit_residual``: 36-51 on exact samples of the torus (N = 948..4890), 57 on the
-        ellipsoid (2, 1, 1.5) at N = 2964 (92-99 at N = 948, 1806, which keep their wide fits);
-        noise of 1e-4 of the size lifts it above 110 from N = 2964 up (calibrated for degree 4;
-        a cubic's residual grows faster and stays above it). It never triggers on the
-        unit sphere from N = 948 up and on 1% of the ellipsoid at N = 4890;
-        ``Quality.pointwise`` shows where it ran and ``refit_above=None`` turns it off. Where
-        the bias still dominates the noise (torus, noise 1e-4 to 1e-3 of the size, N <= 1806)
-        it gives better normals but up to 1.25x larger H errors.
+        does not use it). On coarse samplings of the torus (1, 0.3) this cuts the H error several
+        times. Narrow fits amplify noise, so this runs only where the median over the thick patches
+        of ``residual / (rho t**6)`` (``rho``: patch radius) is at most ``refit_residual``: the
+        default lets exact samples of the torus and of the finer ellipsoids (2, 1, 1.5) through
+        (the coarsest ellipsoids keep their wide fits) and stops clouds with noise of 1e-4 of the
+        size from moderate N up; it is calibrated for degree 4 (a cubic's residual grows faster and
+        stays above it). On the unit sphere it does not trigger at the sizes measured, on the
+        ellipsoid it refits only a small part; ``Quality.pointwise`` shows where it ran and
+        ``refit_above=None`` turns it off. Where the bias still dominates the noise (coarse tori
+        with noise of 1e-4 to 1e-3 of the size) it gives better normals but somewhat larger H
+        errors. Figures:
+        BENCHMARKS.md, "Figures behind the defaults and docstrings", "estimate_geometry", and
+        ``benchmarks/results_coarse.md``.
     n_threads : int, optional
         Threads of a private pool (default: rayon's global pool, ``RAYON_NUM_THREADS`` or one per
         core); results are identical for any value.

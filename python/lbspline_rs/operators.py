@@ -162,10 +162,10 @@ def surface_operators(
     evaluate : {"point", "patch"}
         ``"point"`` (default): one fit per point with the Gaussian weights recentred on it
         (``sigma`` wide), on its core patch's points and parameters. ``"patch"``: each point's rows
-        come from its core patch's own fit (weights around the patch centre). Measured on the unit
-        sphere, N = 4890: relative error of ``Δ_Γ Y_6`` 1.8e-3 ("point") against 3.4e-3 ("patch");
-        both spectra clean at N = 300–2000, and "point" stays clean on a sphere of 1000 points
-        jittered by 10% of the spacing where "patch" has a growing mode (0.33).
+        come from its core patch's own fit (weights around the patch centre). "point" is the more
+        accurate on the unit sphere; both keep the spectrum of ``Δ_Γ`` clean on evenly sampled
+        spheres, but on a jittered sphere only "point" does ("patch" has a growing mode). Figures:
+        BENCHMARKS.md, "Figures behind the defaults and docstrings", "surface_operators".
     area_cells : int
         Quadrature cells per parameter direction of a patch for the area weights (6 × 6 Gauss
         points each).
