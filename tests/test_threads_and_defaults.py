@@ -7,6 +7,8 @@ cloud and for an Evolver.
 
 from __future__ import annotations
 
+import inspect
+
 import lbspline_rs as lb
 import numpy as np
 import pytest
@@ -67,3 +69,47 @@ def test_sigma_none_means_no_recentred_weights_for_a_cloud_and_an_evolver() -> N
     assert _ops_equal(
         lb.surface_operators(pts, sigma=None, evaluate="point"), lb.surface_operators(pts, sigma=None, evaluate="patch")
     )
+
+
+# --- One set of defaults: the Rust option structs (docs/architecture.md, Defaults) ---------------
+
+_PUBLIC = {
+    "evolver": lambda: inspect.signature(lb.Evolver.__init__),
+    "estimate_geometry": lambda: inspect.signature(lb.estimate_geometry),
+    "surface_operators": lambda: inspect.signature(lb.surface_operators),
+}
+
+
+@pytest.mark.parametrize("name", sorted(_PUBLIC))
+def test_public_defaults_are_the_rust_defaults(name: str) -> None:
+    rust = lb._core.defaults()[name]
+    params = _PUBLIC[name]().parameters
+    shared = [k for k in rust if k in params]
+    assert len(shared) >= 6, shared
+    for key in shared:
+        assert params[key].default == rust[key], key
+
+
+def test_the_core_states_no_option_defaults() -> None:
+    # Only n_threads (the global pool) and the Evolver's checkpoint `state` may default in `_core`.
+    for fn in (lb._core.estimate_geometry, lb._core.surface_operators, lb._core.evolver_surface_operators):
+        sig = fn.__text_signature__ or ""
+        assert [p for p in sig.strip("()").split(", ") if "=" in p and not p.startswith("n_threads")] == []
+    sig = lb._core.Evolver.__text_signature__ or ""
+    assert {p for p in sig.strip("()").split(", ") if "=" in p} == {"n_threads=None", "state=None"}
+
+
+def test_semi_implicit_steps_go_through_the_core_integrator() -> None:
+    assert not hasattr(lb._core, "evolver_semi_implicit_step")
+    assert "semi-implicit" in lb._core.defaults()["evolver"]["integrators"]
+    ev = lb.Evolver(lb.shapes.sphere(600).points, dt=1e-2, integrator="semi-implicit-euler", density=None)
+    ev.step(3)
+    r = np.linalg.norm(ev.points, axis=1).mean()
+    r_be = 1.0
+    for _ in range(3):
+        r_be /= 1.0 + 2.0 * 1e-2 / r_be**2
+    assert abs(r / r_be - 1) < 1e-3
+    assert ev.time == pytest.approx(0.03) and ev.step_count == 3
+    # The explicit default substep factor of the implicit integrators is 0: no explicit stages.
+    assert lb._core.default_stability("semi-implicit", 4) == 0.0
+    assert lb._core.default_stability("euler", 4) > 0.0

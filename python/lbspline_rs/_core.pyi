@@ -7,8 +7,9 @@ from numpy.typing import NDArray
 
 __version__: str
 __all__ = [
+    "defaults",
+    "default_stability",
     "estimate_geometry",
-    "evolver_semi_implicit_step",
     "shifted_solve",
     "evolver_surface_operators",
     "surface_operators",
@@ -108,20 +109,20 @@ class Evolver:
         points: NDArray[np.float64],
         dt: float,
         velocity: str,
-        velocity_params: NDArray[np.float64] | None = None,
-        integrator: str = "euler",
-        core_size: int = 6,
-        overlap: int = 30,
-        degree: int = 4,
-        n_ctrl: int = 5,
-        sigma: float | None = ...,
-        interp_tol: float = 1e-06,
-        deviation_tol: float = 0.25,
-        gs_max_iter: int = 200,
-        solver: str = "direct",
-        density: tuple[float, float] | None = None,
-        refit_always: bool = False,
-        stability: float = 0.0,
+        velocity_params: NDArray[np.float64] | None,
+        integrator: str,
+        core_size: int,
+        overlap: int,
+        degree: int,
+        n_ctrl: int,
+        sigma: float | None,
+        interp_tol: float,
+        deviation_tol: float,
+        gs_max_iter: int,
+        solver: str,
+        density: tuple[float, float] | None,
+        refit_always: bool,
+        stability: float | None,
         n_threads: int | None = None,
         state: dict[str, NDArray[Any]] | None = None,
     ) -> Evolver: ...
@@ -168,16 +169,16 @@ def estimate_geometry(
     refine_tol: float,
     max_refine: int,
     orient: str,
-    viewpoint: NDArray[np.float64] | None = None,
-    reference: NDArray[np.float64] | None = None,
-    sweep_above: float = 1e8,
-    sweep_steps: int = 12,
-    sigma_min_tol: float = 1e-8,
-    kappa_max: float = 1e4,
-    refit_above: float | None = None,
-    refit_residual: float = 75.0,
-    refit_overlap: int = 40,
-    refit_sigma: float = 0.2,
+    viewpoint: NDArray[np.float64] | None,
+    reference: NDArray[np.float64] | None,
+    sweep_above: float | None,
+    sweep_steps: int,
+    sigma_min_tol: float,
+    kappa_max: float,
+    refit_above: float | None,
+    refit_residual: float,
+    refit_overlap: int,
+    refit_sigma: float,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 
@@ -189,15 +190,15 @@ def surface_operators(
     degree: int,
     n_ctrl: int,
     sigma: float | None,
-    evaluate: str = "patch",
-    area_cells: int = 4,
+    evaluate: str,
+    area_cells: int,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 def evolver_surface_operators(
     evolver: Evolver,
-    evaluate: str = "patch",
-    sigma: float = 0.3,
-    area_cells: int = 4,
+    evaluate: str,
+    sigma: float,
+    area_cells: int,
 ) -> dict[str, Any]: ...
 def shifted_solve(
     data: NDArray[np.float64],
@@ -211,9 +212,7 @@ def shifted_solve(
     tol: float = 1e-13,
     max_iter: int = 5000,
 ) -> tuple[NDArray[np.float64], int, float]: ...
-def evolver_semi_implicit_step(
-    evolver: Evolver,
-    scale: float,
-    order: int = 2,
-    tol: float = 1e-10,
-) -> tuple[int, float]: ...
+
+# Public defaults (src/python/defaults.rs), from the Rust option structs' Default impls.
+def defaults() -> dict[str, dict[str, Any]]: ...
+def default_stability(integrator: str, degree: int) -> float: ...

@@ -24,22 +24,20 @@ from ._validate import as_cloud, as_points
 from ._validate import positive_number as _positive
 from .fieldstore import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
+from .operators import DEFAULTS as OPERATOR_DEFAULTS
 from .operators import SurfaceOperators, evolver_options, from_core
 
 __all__ = ["Evolver"]
 
-_INTEGRATORS = ("euler", "ssprk3", "semi-implicit", "semi-implicit-euler")
-#: Time order of the linearly implicit MCF integrators (``src/evolve/implicit.rs``).
-_SEMI_IMPLICIT_ORDER = {"semi-implicit": 2, "semi-implicit-euler": 1}
+#: The public defaults, from the Rust option structs (their one home: ``EvolveOptions::default()``
+#: in ``src/evolve/state.rs``; docs/architecture.md, Defaults).
+_D = _core.defaults()["evolver"]
+_INTEGRATORS = tuple(_D["integrators"])
+#: The linearly implicit MCF integrators (``src/evolve/implicit.rs``), stepped by the core like the others.
+_SEMI_IMPLICIT = ("semi-implicit", "semi-implicit-euler")
 _SOLVERS = ("direct", "gauss-seidel")
-#: Substep limits ``dt_sub <= factor * h^2`` (h: current mean spacing) by integrator and by fit degree
-#: (quadratic, higher): Euler and SSP-RK3 are stable for dt |lambda| <= 2 and 2.51, lambda the most
-#: negative eigenvalue of the linearised curvature operator measured on spheres (a multiple of -1 / h^2,
-#: larger for higher degrees); the factors keep a 20% margin. The eigenvalues: BENCHMARKS.md,
-#: "Figures behind the defaults and docstrings", "Evolver".
-STABILITY = {("euler", True): 1.6, ("ssprk3", True): 2.0, ("euler", False): 0.37, ("ssprk3", False): 0.47}
 #: Density bounds of ``density="auto"`` as multiples of the initial mean nearest-neighbour spacing.
-AUTO_DENSITY = (0.7, 2.0)
+AUTO_DENSITY: tuple[float, float] = tuple(_D["auto_density"])
 #: Checkpoint array names of the fields: ``field:<name>``.
 _FIELD_PREFIX = "field:"
 
@@ -111,7 +109,7 @@ class Evolver:
     solver : {"direct", "gauss-seidel"}
     density : "auto", None or (d_min, d_max)
         Density control (section 3.6) with bounds as multiples of the initial mean spacing
-        (``"auto"``: ``AUTO_DENSITY`` = (0.7, 2.0), the default). Where two points come closer than
+        (``"auto"``: ``AUTO_DENSITY``, the default). Where two points come closer than
         ``d_min`` the cloud is thinned so that no two kept points are closer than ``1.1 d_min``; a
         point farther than ``d_max`` from its nearest core neighbour gets a new point at the
         parameter midpoint. After either, points are spread evenly along the surface (tangential
@@ -127,8 +125,8 @@ class Evolver:
     stability : float or None
         Each step is split into substeps of at most ``stability * h^2`` (``h`` the current mean point
         spacing) — the explicit limit of the stiff curvature operator; ``None`` picks the default
-        of the integrator and degree (``STABILITY``, from the operator's spectrum measured on
-        spheres), 0 disables substepping. The count is in ``stats["substeps"]``.
+        of the integrator and degree (``lbspline_rs._core.default_stability``, from the operator's spectrum
+        measured on spheres), 0 disables substepping. The count is in ``stats["substeps"]``.
     n_threads : int or None
         Threads of a private pool (results are identical for any value).
     """
@@ -142,19 +140,19 @@ class Evolver:
         *,
         dt: float,
         velocity: VelocityLaw = "mcf",
-        integrator: str = "euler",
-        core_size: int = 4,
-        overlap: int = 34,
-        degree: int = 4,
-        n_ctrl: int = 5,
-        sigma: float | None = 0.3,
-        interp_tol: float = 1e-6,
-        deviation_tol: float | None = None,
-        gs_max_iter: int = 200,
-        solver: str = "direct",
-        density: str | tuple[float, float] | None = "auto",
-        refit: str = "never",
-        stability: float | None = None,
+        integrator: str = _D["integrator"],
+        core_size: int = _D["core_size"],
+        overlap: int = _D["overlap"],
+        degree: int = _D["degree"],
+        n_ctrl: int = _D["n_ctrl"],
+        sigma: float | None = _D["sigma"],
+        interp_tol: float = _D["interp_tol"],
+        deviation_tol: float | None = _D["deviation_tol"],
+        gs_max_iter: int = _D["gs_max_iter"],
+        solver: str = _D["solver"],
+        density: str | tuple[float, float] | None = _D["density"],
+        refit: str = _D["refit"],
+        stability: float | None = _D["stability"],
         n_threads: int | None = None,
     ) -> None:
         pts = as_cloud(points, "points", min_points=4, distinct=True)
@@ -212,10 +210,10 @@ class Evolver:
             out["density"] = (lo, hi)
         if o["refit"] not in ("never", "always"):
             raise ValueError(f"refit: expected 'never' or 'always', got {o['refit']!r}")
-        if o["integrator"] in _SEMI_IMPLICIT_ORDER:
+        if o["integrator"] in _SEMI_IMPLICIT:
             out["stability"] = 0.0  # no explicit stages to split
         elif o.get("stability") is None:
-            out["stability"] = STABILITY[(o["integrator"], out["degree"] <= 2)]
+            out["stability"] = None  # the core's default for the integrator and degree
         else:
             try:
                 out["stability"] = float(o["stability"])
@@ -233,7 +231,7 @@ class Evolver:
             dt=o["dt"],
             velocity=self._law_name,
             velocity_params=np.asarray(self._law_params, dtype=np.float64),
-            integrator="euler" if o["integrator"] in _SEMI_IMPLICIT_ORDER else o["integrator"],
+            integrator=o["integrator"],
             core_size=o["core_size"],
             overlap=o["overlap"],
             degree=o["degree"],
@@ -279,7 +277,7 @@ class Evolver:
         raise ValueError(f"velocity: expected 'mcf', a lbspline_rs.flows object or a callable, got {velocity!r}")
 
     def _check_integrator(self) -> None:
-        if self._options["integrator"] in _SEMI_IMPLICIT_ORDER and self._law_name != "mcf":
+        if self._options["integrator"] in _SEMI_IMPLICIT and self._law_name != "mcf":
             raise ValueError(
                 f"integrator: {self._options['integrator']!r} is for mean curvature flow (velocity='mcf') only"
             )
@@ -312,12 +310,7 @@ class Evolver:
         if defer_density:
             self._core.defer_density = True
         try:
-            order = _SEMI_IMPLICIT_ORDER.get(self._options["integrator"])
-            if order is not None:
-                for _ in range(n):
-                    _core.evolver_semi_implicit_step(self._core, float(self._law_params[0]), order)
-            else:
-                self._core.step(n, self._callback)
+            self._core.step(n, self._callback)
         finally:
             if defer_density:
                 self._core.defer_density = False
@@ -339,7 +332,11 @@ class Evolver:
             self._geometry_cache = None
 
     def surface_operators(
-        self, *, evaluate: str = "point", sigma: float | None = 0.3, area_cells: int = 4
+        self,
+        *,
+        evaluate: str = OPERATOR_DEFAULTS["evaluate"],
+        sigma: float | None = OPERATOR_DEFAULTS["sigma"],
+        area_cells: int = OPERATOR_DEFAULTS["area_cells"],
     ) -> SurfaceOperators:
         """Laplace–Beltrami, gradient, divergence and area weights of the current state.
 

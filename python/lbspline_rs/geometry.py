@@ -21,6 +21,9 @@ from ._validate import integer_at_least as _int
 __all__ = ["estimate_geometry", "Geometry", "Quality"]
 
 Array = NDArray[np.float64]
+#: The public defaults, from the Rust option structs (``Options::default()`` in ``src/patch/mod.rs``;
+#: docs/architecture.md, Defaults).
+_D: dict[str, Any] = _core.defaults()["estimate_geometry"]
 
 _MODES = ("lsq", "square", "auto")
 _WEIGHTS = ("gaussian", "uniform")
@@ -99,25 +102,25 @@ def _choice(value: Any, name: str, options: tuple[str, ...]) -> str:
 def estimate_geometry(
     points: Any,
     *,
-    core_size: int = 8,
-    overlap: int = 30,
-    degree: int = 4,
+    core_size: int = _D["core_size"],
+    overlap: int = _D["overlap"],
+    degree: int = _D["degree"],
     n_ctrl: int | None = None,
-    mode: str = "lsq",
-    weights: str | None = "gaussian",
-    sigma: float = 0.35,
-    evaluate: str = "patch",
-    refine_tol: float = 0.05,
-    max_refine: int = 2,
-    orient: Any = "outward",
-    sweep_above: float | None = None,
-    sweep_steps: int = 12,
-    sigma_min_tol: float = 1e-8,
-    kappa_max: float = 1e4,
-    refit_above: float | None = 0.09,
-    refit_residual: float = 75.0,
-    refit_overlap: int = 40,
-    refit_sigma: float = 0.2,
+    mode: str = _D["mode"],
+    weights: str | None = _D["weights"],
+    sigma: float = _D["sigma"],
+    evaluate: str = _D["evaluate"],
+    refine_tol: float = _D["refine_tol"],
+    max_refine: int = _D["max_refine"],
+    orient: Any = _D["orient"],
+    sweep_above: float | None = _D["sweep_above"],
+    sweep_steps: int = _D["sweep_steps"],
+    sigma_min_tol: float = _D["sigma_min_tol"],
+    kappa_max: float = _D["kappa_max"],
+    refit_above: float | None = _D["refit_above"],
+    refit_residual: float = _D["refit_residual"],
+    refit_overlap: int = _D["refit_overlap"],
+    refit_sigma: float = _D["refit_sigma"],
     n_threads: int | None = None,
 ) -> Geometry:
     """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
@@ -234,14 +237,14 @@ def estimate_geometry(
     refine_tol = _float(refine_tol, "refine_tol")
     max_refine = _int(max_refine, "max_refine", 0)
     sweep_steps = _int(sweep_steps, "sweep_steps", 1)
-    if sweep_above is None:
-        sweep_above = np.inf if mode == "lsq" else 1e3
-    try:
-        sweep_above = float(sweep_above)
-    except (TypeError, ValueError):
-        raise ValueError(f"sweep_above: expected a real number or None, got {sweep_above!r}") from None
-    if np.isnan(sweep_above):
-        raise ValueError("sweep_above: must not be NaN")
+    # None: the core's default for the mode (``FitOptions::default_sweep_above``).
+    if sweep_above is not None:
+        try:
+            sweep_above = float(sweep_above)
+        except (TypeError, ValueError):
+            raise ValueError(f"sweep_above: expected a real number or None, got {sweep_above!r}") from None
+        if np.isnan(sweep_above):
+            raise ValueError("sweep_above: must not be NaN")
     sigma_min_tol = _float(sigma_min_tol, "sigma_min_tol", positive=False)
     if sigma_min_tol < 0:
         raise ValueError(f"sigma_min_tol: must be >= 0, got {sigma_min_tol!r}")

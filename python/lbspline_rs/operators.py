@@ -24,6 +24,9 @@ from ._validate import positive_number as _positive
 __all__ = ["SurfaceOperators", "surface_operators"]
 
 Array = NDArray[np.float64]
+#: The public defaults, from the Rust option structs (``Options::flow()`` and
+#: ``OperatorOptions::default()``; docs/architecture.md, Defaults).
+DEFAULTS: dict[str, Any] = _core.defaults()["surface_operators"]
 
 
 def _sparse() -> Any:
@@ -102,7 +105,7 @@ def evolver_options(evaluate: str, sigma: float | None, area_cells: int) -> dict
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
     if sigma is None:
-        return {"evaluate": "patch", "area_cells": area_cells}
+        return {"evaluate": "patch", "sigma": DEFAULTS["sigma"], "area_cells": area_cells}
     return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells}
 
 
@@ -134,13 +137,13 @@ def from_core(raw: dict[str, Any], n: int) -> SurfaceOperators:
 def surface_operators(
     points_or_evolver: Any,
     *,
-    core_size: int = 4,
-    overlap: int = 34,
-    degree: int = 4,
+    core_size: int = DEFAULTS["core_size"],
+    overlap: int = DEFAULTS["overlap"],
+    degree: int = DEFAULTS["degree"],
     n_ctrl: int | None = None,
-    sigma: float | None = 0.3,
-    evaluate: str = "point",
-    area_cells: int = 4,
+    sigma: float | None = DEFAULTS["sigma"],
+    evaluate: str = DEFAULTS["evaluate"],
+    area_cells: int = DEFAULTS["area_cells"],
     n_threads: int | None = None,
 ) -> SurfaceOperators:
     """Laplace–Beltrami, gradient, divergence and area weights of a cloud or an Evolver's state.

@@ -156,7 +156,7 @@ impl Evolver {
         self.set_positions(next)?;
         self.time += dt;
         self.step_count += 1;
-        if self.options.density.is_some() {
+        if self.options.density.is_some() && !self.defer_density {
             super::density::control(self)?;
         }
         Ok(report)

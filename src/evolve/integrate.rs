@@ -52,6 +52,8 @@ impl Integrator {
         match self {
             Integrator::Euler => &[(0.0, 1.0)],
             Integrator::Ssprk3 => &[(0.0, 1.0), (0.75, 0.25), (1.0 / 3.0, 2.0 / 3.0)],
+            // Stepped by implicit.rs, never by `advance`.
+            Integrator::SemiImplicitEuler | Integrator::SemiImplicit => &[],
         }
     }
 }
@@ -59,6 +61,20 @@ impl Integrator {
 impl Evolver {
     /// Advance one time step; on error the state is left as it was before the step.
     pub fn step(&mut self, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+        if let Some(order) = self.options.integrator.implicit_order() {
+            let Law::MeanCurvature { scale } = *law else {
+                return Err(LbError::invalid(
+                    "integrator",
+                    format!(
+                        "{:?} is for mean curvature flow (velocity='mcf') only",
+                        self.options.integrator.name()
+                    ),
+                ));
+            };
+            return self
+                .step_semi_implicit(scale, super::state::IMPLICIT_TOL, order)
+                .map(|_| ());
+        }
         // Only the moving parts change before density control, which replaces the structure
         // atomically at its end: saving them suffices to restore the last good state.
         let saved = Moving::save(self);
@@ -169,6 +185,7 @@ impl Evolver {
         let stage_times = match self.options.integrator {
             Integrator::Euler => [0.0, 0.0, 0.0],
             Integrator::Ssprk3 => [0.0, 1.0, 0.5],
+            Integrator::SemiImplicitEuler | Integrator::SemiImplicit => [0.0; 3],
         };
         for (s, &(a, b)) in stages.iter().enumerate() {
             self.time = time0 + stage_times[s] * dt;

@@ -40,6 +40,182 @@ pub struct Snapshot {
     pub stats: Stats,
 }
 
+/// One named array of a checkpoint: float64 or int64 values and their shape.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Column {
+    F64(Vec<f64>, Vec<usize>),
+    I64(Vec<i64>, Vec<usize>),
+}
+
+impl Stats {
+    /// The counters' names, in the order of [`Stats::values`] (the checkpoint's `stats` array and
+    /// the Python `stats` dict).
+    pub const NAMES: [&'static str; 9] = [
+        "gauss_seidel_patches",
+        "gauss_seidel_sweeps",
+        "max_interp_error",
+        "knot_insertions",
+        "points_removed",
+        "points_inserted",
+        "repatches",
+        "substeps",
+        "reparameterizations",
+    ];
+
+    pub fn values(&self) -> [f64; 9] {
+        [
+            self.gauss_seidel_patches as f64,
+            self.gauss_seidel_sweeps as f64,
+            self.max_interp_error,
+            self.knot_insertions as f64,
+            self.points_removed as f64,
+            self.points_inserted as f64,
+            self.repatches as f64,
+            self.substeps as f64,
+            self.reparameterizations as f64,
+        ]
+    }
+
+    pub fn from_values(v: &[f64]) -> Option<Stats> {
+        let v: &[f64; 9] = v.try_into().ok()?;
+        Some(Stats {
+            gauss_seidel_patches: v[0] as u64,
+            gauss_seidel_sweeps: v[1] as u64,
+            max_interp_error: v[2],
+            knot_insertions: v[3] as u64,
+            points_removed: v[4] as u64,
+            points_inserted: v[5] as u64,
+            repatches: v[6] as u64,
+            substeps: v[7] as u64,
+            reparameterizations: v[8] as u64,
+        })
+    }
+}
+
+/// Names of the checkpoint's `scalars` array, in order.
+pub const SCALARS: [&str; 5] = ["time", "step_count", "spacing", "degree", "current_spacing"];
+
+impl Snapshot {
+    /// The checkpoint's named arrays (the one codec of the format; `from_columns` reads it).
+    pub fn columns(&self) -> Vec<(&'static str, Column)> {
+        let f = |v: Vec<f64>| {
+            let n = v.len();
+            Column::F64(v, vec![n])
+        };
+        let i = |v: &[usize]| Column::I64(v.iter().map(|&x| x as i64).collect(), vec![v.len()]);
+        vec![
+            (
+                "points",
+                Column::F64(
+                    self.points.iter().flatten().copied().collect(),
+                    vec![self.points.len(), 3],
+                ),
+            ),
+            (
+                "scalars",
+                f(vec![
+                    self.time,
+                    self.step_count as f64,
+                    self.spacing,
+                    self.degree as f64,
+                    self.current_spacing,
+                ]),
+            ),
+            ("member_offsets", i(&self.member_offsets)),
+            (
+                "members",
+                Column::I64(
+                    self.members.iter().map(|&m| m as i64).collect(),
+                    vec![self.members.len()],
+                ),
+            ),
+            (
+                "uv",
+                Column::F64(
+                    self.uv.iter().flatten().copied().collect(),
+                    vec![self.uv.len(), 2],
+                ),
+            ),
+            ("weights", f(self.weights.clone())),
+            ("n_core", i(&self.n_core)),
+            ("knot_offsets_u", i(&self.knot_offsets_u)),
+            ("knots_u", f(self.knots_u.clone())),
+            ("knot_offsets_v", i(&self.knot_offsets_v)),
+            ("knots_v", f(self.knots_v.clone())),
+            ("ctrl_offsets", i(&self.ctrl_offsets)),
+            ("ctrl", f(self.ctrl.clone())),
+            ("sign", f(self.sign.clone())),
+            ("radius", f(self.radius.clone())),
+            ("fit_error", f(self.fit_error.clone())),
+            ("frame", f(self.frame.clone())),
+            ("map", f(self.map.clone())),
+            ("stats", f(self.stats.values().to_vec())),
+        ]
+    }
+
+    /// The snapshot of named arrays as [`Snapshot::columns`] writes them; `get` returns the
+    /// values of a name (float64 arrays as `F64`, index arrays as `I64`). Shapes are checked by
+    /// `from_snapshot`'s consistency checks.
+    pub fn from_columns(mut get: impl FnMut(&str) -> LbResult<Column>) -> LbResult<Snapshot> {
+        let bad = |what: String| LbError::invalid("state", format!("malformed checkpoint: {what}"));
+        let mut f = |k: &str| match get(k)? {
+            Column::F64(v, _) => Ok(v),
+            Column::I64(..) => Err(bad(format!("{k:?} must hold floats"))),
+        };
+        let points = f("points")?;
+        let uv = f("uv")?;
+        let scalars = f("scalars")?;
+        let stats = f("stats")?;
+        let (weights, knots_u, knots_v, ctrl) =
+            (f("weights")?, f("knots_u")?, f("knots_v")?, f("ctrl")?);
+        let (sign, radius, fit_error) = (f("sign")?, f("radius")?, f("fit_error")?);
+        let (frame, map) = (f("frame")?, f("map")?);
+        let mut idx = |k: &str| match get(k)? {
+            Column::I64(v, _) => v
+                .into_iter()
+                .map(|x| usize::try_from(x).map_err(|_| bad(format!("negative entry in {k:?}"))))
+                .collect::<LbResult<Vec<usize>>>(),
+            Column::F64(..) => Err(bad(format!("{k:?} must hold integers"))),
+        };
+        if scalars.len() != SCALARS.len() || points.len() % 3 != 0 || uv.len() % 2 != 0 {
+            return Err(bad("the scalars, points or uv have the wrong size".into()));
+        }
+        if let Some(i) = points.iter().position(|x| !x.is_finite()) {
+            return Err(bad(format!("point {} is not finite", i / 3)));
+        }
+        let members = idx("members")?;
+        if members.iter().any(|&m| m > u32::MAX as usize) {
+            return Err(bad("member index out of range".into()));
+        }
+        Ok(Snapshot {
+            points: points.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect(),
+            time: scalars[0],
+            step_count: scalars[1] as u64,
+            spacing: scalars[2],
+            degree: scalars[3] as usize,
+            current_spacing: scalars[4],
+            member_offsets: idx("member_offsets")?,
+            members: members.into_iter().map(|m| m as u32).collect(),
+            uv: uv.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
+            weights,
+            n_core: idx("n_core")?,
+            knot_offsets_u: idx("knot_offsets_u")?,
+            knots_u,
+            knot_offsets_v: idx("knot_offsets_v")?,
+            knots_v,
+            ctrl_offsets: idx("ctrl_offsets")?,
+            ctrl,
+            sign,
+            radius,
+            fit_error,
+            frame,
+            map,
+            stats: Stats::from_values(&stats)
+                .ok_or_else(|| bad("the stats have the wrong size".into()))?,
+        })
+    }
+}
+
 impl Evolver {
     pub fn snapshot(&self) -> Snapshot {
         let mut s = Snapshot {

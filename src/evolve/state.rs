@@ -63,12 +63,71 @@ impl EvolvingPatch {
     }
 }
 
-/// An explicit time integrator (its stages are in integrate.rs).
+/// A time integrator: the explicit ones' stages are in integrate.rs, the linearly implicit mean
+/// curvature flow steps in implicit.rs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Integrator {
+    /// Forward Euler (the paper's eqs. moving_datavelocity / moving_controlpoints).
     Euler,
+    /// Three-stage strong-stability-preserving Runge–Kutta (Shu and Osher).
     Ssprk3,
+    /// Linearly implicit Euler on `x_t = s Delta x` (mean curvature flow only), order 1.
+    SemiImplicitEuler,
+    /// Its smoothed Richardson extrapolation, order 2.
+    SemiImplicit,
 }
+
+impl Integrator {
+    /// The public names, in the order of the variants.
+    pub const NAMES: [&'static str; 4] =
+        ["euler", "ssprk3", "semi-implicit-euler", "semi-implicit"];
+
+    /// The integrator of a public name.
+    pub fn from_name(name: &str) -> Option<Integrator> {
+        match name {
+            "euler" => Some(Integrator::Euler),
+            "ssprk3" => Some(Integrator::Ssprk3),
+            "semi-implicit-euler" => Some(Integrator::SemiImplicitEuler),
+            "semi-implicit" => Some(Integrator::SemiImplicit),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        Self::NAMES[self as usize]
+    }
+
+    /// Time order of a linearly implicit integrator; `None` for the explicit ones.
+    pub fn implicit_order(self) -> Option<u8> {
+        match self {
+            Integrator::SemiImplicitEuler => Some(1),
+            Integrator::SemiImplicit => Some(2),
+            Integrator::Euler | Integrator::Ssprk3 => None,
+        }
+    }
+
+    /// The default substep limit factor `c` of `dt_sub <= c h^2` (h: current mean spacing) for
+    /// patches of `degree` (docs/architecture.md, Stability): the most negative eigenvalue of the
+    /// linearised curvature operator scales as `-a / h^2` with `a` larger for biquartic than for
+    /// biquadratic patches, forward Euler is stable for `dt |lambda| <= 2` and SSP-RK3 for `<= 2.51`,
+    /// and the factors keep a 20% margin (the measurements are in BENCHMARKS.md). The implicit
+    /// steps have no explicit stages to split: 0.
+    pub fn default_stability(self, degree: usize) -> f64 {
+        match (self, degree <= 2) {
+            (Integrator::Euler, true) => 1.6,
+            (Integrator::Ssprk3, true) => 2.0,
+            (Integrator::Euler, false) => 0.37,
+            (Integrator::Ssprk3, false) => 0.47,
+            (Integrator::SemiImplicitEuler | Integrator::SemiImplicit, _) => 0.0,
+        }
+    }
+}
+
+/// Density bounds of `density="auto"` as multiples of the initial mean nearest-neighbour spacing.
+pub const AUTO_DENSITY: (f64, f64) = (0.7, 2.0);
+
+/// Relative residual at which the implicit steps' linear solves stop.
+pub const IMPLICIT_TOL: f64 = 1e-10;
 
 /// How a control net is pulled back to its data.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -100,6 +159,30 @@ pub struct EvolveOptions {
     /// Explicit stages are split into substeps of at most `stability * h^2` (h: current mean
     /// spacing), the measured stability limit of the stiff curvature operator; 0 disables.
     pub stability: f64,
+}
+
+impl Default for EvolveOptions {
+    /// The public defaults of `lbspline_rs.Evolver` (their one home; the bindings and the Python
+    /// signatures take them from here). `dt` has none: it is NaN here and must be set.
+    fn default() -> Self {
+        let patch = PatchOptions::flow();
+        let integrator = Integrator::Euler;
+        EvolveOptions {
+            dt: f64::NAN,
+            integrator,
+            stability: integrator.default_stability(patch.fit.degree),
+            patch,
+            interp_tol: 1e-6,
+            // Knot insertion off: the added control points are held only by the fit's weak
+            // far-field weights, which makes the flow unstable (BENCHMARKS.md, Evolver).
+            deviation_tol: f64::INFINITY,
+            gs_max_iter: 200,
+            solver: Solver::Direct,
+            density: Some(AUTO_DENSITY),
+            refit_always: false,
+            repatch_below: 1.2,
+        }
+    }
 }
 
 /// Counters and maxima of a run.

@@ -10,7 +10,10 @@ pub fn options(dt: f64, integrator: Integrator) -> EvolveOptions {
         dt,
         integrator,
         patch: {
-            let mut o = PatchOptions::default();
+            let mut o = PatchOptions {
+                coarse: None,
+                ..PatchOptions::default()
+            };
             let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());
             if let Some(c) = env("CORE") {
                 o.core_size = c as usize;

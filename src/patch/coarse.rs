@@ -13,7 +13,8 @@ use super::frame::Frame;
 use super::{bezier, gaussian, knn, lsq, Weighting};
 use crate::geometry::{dot, from_height, PointGeometry, Vec3};
 
-/// When and how to refit a patch point by point.
+/// When and how to refit a patch point by point (the defaults are `estimate_geometry`'s; their
+/// calibration is in BENCHMARKS.md).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CoarseRefit {
     /// Refit the patches whose [`thickness`] `t` exceeds this.
@@ -25,6 +26,17 @@ pub struct CoarseRefit {
     pub overlap: usize,
     /// Gaussian width relative to the radius of that patch.
     pub sigma: f64,
+}
+
+impl Default for CoarseRefit {
+    fn default() -> Self {
+        CoarseRefit {
+            above: 0.09,
+            residual: 75.0,
+            overlap: 40,
+            sigma: 0.2,
+        }
+    }
 }
 
 /// Dimensionless PCA thickness `sqrt(lambda_3 / (lambda_1 + lambda_2))` of a patch from its local

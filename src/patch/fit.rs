@@ -45,6 +45,15 @@ pub struct FitOptions {
 }
 
 impl FitOptions {
+    /// The default of `sweep_above` for a fit mode: least squares never sweeps (a rotation changes
+    /// little there), square and auto systems sweep above `kappa_2 = 1e3` (BENCHMARKS.md).
+    pub fn default_sweep_above(mode: FitMode) -> f64 {
+        match mode {
+            FitMode::LeastSquares => f64::INFINITY,
+            FitMode::Square | FitMode::Auto => 1e3,
+        }
+    }
+
     pub fn unknowns(&self) -> usize {
         self.n_ctrl * self.n_ctrl
     }

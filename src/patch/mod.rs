@@ -78,13 +78,14 @@ pub struct Options {
     pub refine_tol: f64,
     pub max_refine: usize,
     pub orientation: Orientation,
-    /// Point-by-point refit of the patches that span a large angle ([`coarse`]). Off here so that
-    /// the Evolver's and the operators' patches stay as they are; `estimate_geometry` in Python
-    /// turns it on by default.
+    /// Point-by-point refit of the patches that span a large angle ([`coarse`]); on for the static
+    /// estimate, off for the Evolver's and the operators' patches ([`Options::flow`]).
     pub coarse: Option<coarse::CoarseRefit>,
 }
 
 impl Default for Options {
+    /// The public defaults of `lbspline_rs.estimate_geometry` (their one home; the bindings and
+    /// the Python signature take them from here).
     fn default() -> Self {
         Options {
             core_size: 8,
@@ -93,7 +94,7 @@ impl Default for Options {
                 degree: 4,
                 n_ctrl: 5,
                 mode: FitMode::LeastSquares,
-                sweep_above: 1e8,
+                sweep_above: FitOptions::default_sweep_above(FitMode::LeastSquares),
                 sweep_steps: 12,
                 sigma_min_tol: 1e-8,
                 kappa_max: 1e4,
@@ -103,7 +104,24 @@ impl Default for Options {
             refine_tol: 0.05,
             max_refine: 2,
             orientation: Orientation::Outward,
+            coarse: Some(coarse::CoarseRefit::default()),
+        }
+    }
+}
+
+impl Options {
+    /// The patches of the evolution and of the surface operators (the public defaults of
+    /// `lbspline_rs.Evolver` and `lbspline_rs.surface_operators`): cores of 4 with 34 neighbours
+    /// and narrower weights (sigma 0.3), which keep the linearised curvature operator free of
+    /// spurious growing modes (docs/architecture.md, Conventions), and no coarse refit, so that
+    /// every point keeps the patch whose net moves with it.
+    pub fn flow() -> Self {
+        Options {
+            core_size: 4,
+            overlap: 34,
+            weights: Weighting::Gaussian { sigma: 0.3 },
             coarse: None,
+            ..Options::default()
         }
     }
 }

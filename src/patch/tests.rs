@@ -40,16 +40,24 @@ fn sphere_accuracy_and_orientation() {
     assert_eq!(res.n_components, 1);
 }
 
+/// Explicit pools of 1 and 3 threads (not the global pool, which has one thread on a one-core
+/// machine and would make the comparison vacuous).
 #[test]
 fn thread_count_does_not_change_results() {
     let pts = sphere(1500, 1.0, [0.0; 3]);
-    let a = estimate(&pts, &Options::default()).unwrap();
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(1)
-        .build()
-        .unwrap();
-    let b = pool.install(|| estimate(&pts, &Options::default()).unwrap());
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            assert_eq!(rayon::current_num_threads(), threads);
+            estimate(&pts, &Options::default()).unwrap()
+        })
+    };
+    let (a, b) = (run(1), run(3));
     assert_eq!(a.geometry, b.geometry);
+    assert_eq!(a.quality, b.quality);
 }
 
 #[test]
@@ -137,12 +145,13 @@ fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
         coarse: Some(refit),
         ..Options::default()
     };
+    let off = Options {
+        coarse: None,
+        ..Options::default()
+    };
     // 300 points: patches of radius ~0.7 (t ~ 0.14) are refitted.
     let pts = sphere(300, 1.0, [0.0; 3]);
-    let (a, b) = (
-        estimate(&pts, &Options::default()).unwrap(),
-        estimate(&pts, &on).unwrap(),
-    );
+    let (a, b) = (estimate(&pts, &off).unwrap(), estimate(&pts, &on).unwrap());
     let (_, _, h_off, _) = errors(&pts, &a, 1.0, [0.0; 3]);
     let (n_on, _, h_on, _) = errors(&pts, &b, 1.0, [0.0; 3]);
     eprintln!("sphere 300: H rms {h_off:.2e} -> {h_on:.2e}");
@@ -150,10 +159,7 @@ fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
     assert!(h_on < 0.5 * h_off && n_on < 1e-3);
     // 4890 points: t ~ 0.05, nothing changes.
     let pts = sphere(4890, 1.0, [0.0; 3]);
-    let (a, b) = (
-        estimate(&pts, &Options::default()).unwrap(),
-        estimate(&pts, &on).unwrap(),
-    );
+    let (a, b) = (estimate(&pts, &off).unwrap(), estimate(&pts, &on).unwrap());
     assert!(b.quality.iter().all(|q| !q.pointwise));
     assert_eq!(a.geometry, b.geometry);
 }

@@ -3,7 +3,7 @@
 
 use std::collections::HashMap;
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArrayDyn, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -12,8 +12,10 @@ use super::convert::{array, vec1, vec2};
 use super::errors::{to_py, IntoPyResult};
 use super::pool::{in_pool, make_pool};
 use crate::error::LbError;
-use crate::evolve::snapshot::Snapshot;
-use crate::evolve::{EvolveOptions, Evolver, Integrator, Law, Solver, StageGeometry, Velocities};
+use crate::evolve::snapshot::{Column, Snapshot};
+use crate::evolve::{
+    EvolveOptions, Evolver, Integrator, Law, Solver, StageGeometry, Stats, Velocities,
+};
 use crate::geometry::Vec3;
 use crate::patch::{Options as PatchOptions, Weighting};
 
@@ -63,17 +65,14 @@ fn options(
     solver: &str,
     density: Option<(f64, f64)>,
     refit_always: bool,
-    stability: f64,
+    stability: Option<f64>,
 ) -> PyResult<EvolveOptions> {
-    let integrator = match integrator {
-        "euler" => Integrator::Euler,
-        "ssprk3" => Integrator::Ssprk3,
-        other => {
-            return Err(PyValueError::new_err(format!(
-                "integrator: expected 'euler' or 'ssprk3', got {other:?}"
-            )))
-        }
-    };
+    let integrator = Integrator::from_name(integrator).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "integrator: expected one of {:?}, got {integrator:?}",
+            Integrator::NAMES
+        ))
+    })?;
     let solver = match solver {
         "direct" => Solver::Direct,
         "gauss-seidel" => Solver::GaussSeidel,
@@ -86,7 +85,7 @@ fn options(
     let mut patch = PatchOptions {
         core_size,
         overlap,
-        ..PatchOptions::default()
+        ..PatchOptions::flow()
     };
     patch.fit.degree = degree;
     patch.fit.n_ctrl = n_ctrl;
@@ -97,6 +96,7 @@ fn options(
     Ok(EvolveOptions {
         dt,
         integrator,
+        stability: stability.unwrap_or_else(|| integrator.default_stability(degree)),
         patch,
         interp_tol,
         deviation_tol,
@@ -104,8 +104,7 @@ fn options(
         solver,
         density,
         refit_always,
-        repatch_below: 1.2,
-        stability,
+        ..EvolveOptions::default()
     })
 }
 
@@ -204,73 +203,33 @@ fn velocities_of(obj: &Bound<'_, PyAny>, m: usize) -> Result<Velocities, LbError
 
 /// The exact state written by `get_state()` as a core snapshot.
 fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
-    let get = |k: &str| -> PyResult<Bound<'_, PyAny>> {
-        state
-            .get_item(k)?
-            .ok_or_else(|| PyValueError::new_err(format!("state: missing {k:?}")))
-    };
-    let f1 = |k: &str| -> PyResult<Vec<f64>> {
-        Ok(vec1(&get(k)?.extract::<PyReadonlyArray1<'_, f64>>()?))
-    };
-    let i1 = |k: &str| -> PyResult<Vec<usize>> {
-        let a: PyReadonlyArray1<'_, i64> = get(k)?.extract()?;
-        a.as_array()
-            .iter()
-            .map(|&x| {
-                usize::try_from(x)
-                    .map_err(|_| PyValueError::new_err(format!("state: negative entry in {k:?}")))
-            })
-            .collect()
-    };
-    let points: PyReadonlyArray2<'_, f64> = get("points")?.extract()?;
-    let uv: PyReadonlyArray2<'_, f64> = get("uv")?.extract()?;
-    let scalars = f1("scalars")?;
-    let st = f1("stats")?;
-    if scalars.len() != 5 || st.len() != 9 {
-        return Err(PyValueError::new_err("state: malformed scalars or stats"));
-    }
-    let snap = Snapshot {
-        points: points_of(&points, "state")?,
-        time: scalars[0],
-        step_count: scalars[1] as u64,
-        spacing: scalars[2],
-        degree: scalars[3] as usize,
-        current_spacing: scalars[4],
-        member_offsets: i1("member_offsets")?,
-        members: i1("members")?.into_iter().map(|m| m as u32).collect(),
-        uv: vec2(&uv).0.chunks(2).map(|c| [c[0], c[1]]).collect(),
-        weights: f1("weights")?,
-        n_core: i1("n_core")?,
-        knot_offsets_u: i1("knot_offsets_u")?,
-        knots_u: f1("knots_u")?,
-        knot_offsets_v: i1("knot_offsets_v")?,
-        knots_v: f1("knots_v")?,
-        ctrl_offsets: i1("ctrl_offsets")?,
-        ctrl: f1("ctrl")?,
-        sign: f1("sign")?,
-        radius: f1("radius")?,
-        fit_error: f1("fit_error")?,
-        frame: f1("frame")?,
-        map: f1("map")?,
-        stats: crate::evolve::Stats {
-            gauss_seidel_patches: st[0] as u64,
-            gauss_seidel_sweeps: st[1] as u64,
-            max_interp_error: st[2],
-            knot_insertions: st[3] as u64,
-            points_removed: st[4] as u64,
-            points_inserted: st[5] as u64,
-            repatches: st[6] as u64,
-            substeps: st[7] as u64,
-            reparameterizations: st[8] as u64,
-        },
-    };
-    Ok(snap)
+    Snapshot::from_columns(|k| {
+        let item = state
+            .get_item(k)
+            .ok()
+            .flatten()
+            .ok_or_else(|| LbError::invalid("state", format!("missing {k:?}")))?;
+        let wrong = || LbError::invalid("state", format!("{k:?} is not a numeric array"));
+        if let Ok(a) = item.extract::<PyReadonlyArrayDyn<'_, f64>>() {
+            let shape = a.shape().to_vec();
+            return Ok(Column::F64(a.as_array().iter().copied().collect(), shape));
+        }
+        if let Ok(a) = item.extract::<PyReadonlyArrayDyn<'_, i64>>() {
+            let shape = a.shape().to_vec();
+            return Ok(Column::I64(a.as_array().iter().copied().collect(), shape));
+        }
+        Err(wrong())
+    })
+    .py_err()
 }
 
 #[pymethods]
 impl PyEvolver {
     #[new]
-    #[pyo3(signature = (points, dt, velocity, velocity_params=None, integrator="euler", core_size=6, overlap=30, degree=4, n_ctrl=5, sigma=Some(0.5), interp_tol=1e-6, deviation_tol=0.25, gs_max_iter=200, solver="direct", density=None, refit_always=false, stability=0.0, n_threads=None, state=None))]
+    /// Every option is given by the public `lbspline_rs.Evolver`, whose defaults come from
+    /// `EvolveOptions::default()` through `_core.defaults()`; `stability=None` is the
+    /// integrator's default, `sigma=None` unweighted fits, `density=None` no density control.
+    #[pyo3(signature = (points, dt, velocity, velocity_params, integrator, core_size, overlap, degree, n_ctrl, sigma, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always, stability, n_threads=None, state=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -290,7 +249,7 @@ impl PyEvolver {
         solver: &str,
         density: Option<(f64, f64)>,
         refit_always: bool,
-        stability: f64,
+        stability: Option<f64>,
         n_threads: Option<usize>,
         state: Option<Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
@@ -510,104 +469,21 @@ impl PyEvolver {
 
     #[getter]
     fn stats(&self) -> HashMap<&'static str, f64> {
-        let s = &self.inner.stats;
-        HashMap::from([
-            ("gauss_seidel_patches", s.gauss_seidel_patches as f64),
-            ("gauss_seidel_sweeps", s.gauss_seidel_sweeps as f64),
-            ("max_interp_error", s.max_interp_error),
-            ("knot_insertions", s.knot_insertions as f64),
-            ("points_removed", s.points_removed as f64),
-            ("points_inserted", s.points_inserted as f64),
-            ("repatches", s.repatches as f64),
-            ("substeps", s.substeps as f64),
-            ("reparameterizations", s.reparameterizations as f64),
-        ])
+        Stats::NAMES
+            .into_iter()
+            .zip(self.inner.stats.values())
+            .collect()
     }
 
     /// Every array and scalar of the exact state (for checkpoints).
     fn get_state<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
-        let s = self.inner.snapshot();
         let d = PyDict::new(py);
-        let u = |v: &[usize]| v.iter().map(|&x| x as i64).collect::<Vec<i64>>();
-        d.set_item("points", array(py, flat(&s.points), &[s.points.len(), 3])?)?;
-        d.set_item(
-            "scalars",
-            array(
-                py,
-                vec![
-                    s.time,
-                    s.step_count as f64,
-                    s.spacing,
-                    s.degree as f64,
-                    s.current_spacing,
-                ],
-                &[5],
-            )?,
-        )?;
-        d.set_item(
-            "member_offsets",
-            array(py, u(&s.member_offsets), &[s.member_offsets.len()])?,
-        )?;
-        d.set_item(
-            "members",
-            array(
-                py,
-                s.members.iter().map(|&m| m as i64).collect::<Vec<_>>(),
-                &[s.members.len()],
-            )?,
-        )?;
-        d.set_item(
-            "uv",
-            array(
-                py,
-                s.uv.iter().flat_map(|q| *q).collect::<Vec<_>>(),
-                &[s.uv.len(), 2],
-            )?,
-        )?;
-        d.set_item("weights", array(py, s.weights.clone(), &[s.weights.len()])?)?;
-        d.set_item("n_core", array(py, u(&s.n_core), &[s.n_core.len()])?)?;
-        d.set_item(
-            "knot_offsets_u",
-            array(py, u(&s.knot_offsets_u), &[s.knot_offsets_u.len()])?,
-        )?;
-        d.set_item("knots_u", array(py, s.knots_u.clone(), &[s.knots_u.len()])?)?;
-        d.set_item(
-            "knot_offsets_v",
-            array(py, u(&s.knot_offsets_v), &[s.knot_offsets_v.len()])?,
-        )?;
-        d.set_item("knots_v", array(py, s.knots_v.clone(), &[s.knots_v.len()])?)?;
-        d.set_item(
-            "ctrl_offsets",
-            array(py, u(&s.ctrl_offsets), &[s.ctrl_offsets.len()])?,
-        )?;
-        d.set_item("ctrl", array(py, s.ctrl.clone(), &[s.ctrl.len()])?)?;
-        d.set_item("sign", array(py, s.sign.clone(), &[s.sign.len()])?)?;
-        d.set_item("radius", array(py, s.radius.clone(), &[s.radius.len()])?)?;
-        d.set_item(
-            "fit_error",
-            array(py, s.fit_error.clone(), &[s.fit_error.len()])?,
-        )?;
-        d.set_item("frame", array(py, s.frame.clone(), &[s.frame.len()])?)?;
-        d.set_item("map", array(py, s.map.clone(), &[s.map.len()])?)?;
-        let st = &s.stats;
-        d.set_item(
-            "stats",
-            array(
-                py,
-                vec![
-                    st.gauss_seidel_patches as f64,
-                    st.gauss_seidel_sweeps as f64,
-                    st.max_interp_error,
-                    st.knot_insertions as f64,
-                    st.points_removed as f64,
-                    st.points_inserted as f64,
-                    st.repatches as f64,
-                    st.substeps as f64,
-                    st.reparameterizations as f64,
-                ],
-                &[9],
-            )?,
-        )?;
+        for (name, column) in self.inner.snapshot().columns() {
+            match column {
+                Column::F64(v, shape) => d.set_item(name, array(py, v, &shape)?)?,
+                Column::I64(v, shape) => d.set_item(name, array(py, v, &shape)?)?,
+            }
+        }
         Ok(d)
     }
 }

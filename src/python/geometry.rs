@@ -79,7 +79,7 @@ impl Flat {
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint=None, reference=None, sweep_above=1e8, sweep_steps=12, sigma_min_tol=1e-8, kappa_max=1e4, refit_above=None, refit_residual=75.0, refit_overlap=40, refit_sigma=0.2, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint, reference, sweep_above, sweep_steps, sigma_min_tol, kappa_max, refit_above, refit_residual, refit_overlap, refit_sigma, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
@@ -97,7 +97,7 @@ fn estimate_geometry<'py>(
     orient: &str,
     viewpoint: Option<PyReadonlyArray1<'py, f64>>,
     reference: Option<PyReadonlyArray2<'py, f64>>,
-    sweep_above: f64,
+    sweep_above: Option<f64>,
     sweep_steps: usize,
     sigma_min_tol: f64,
     kappa_max: f64,
@@ -180,7 +180,7 @@ fn estimate_geometry<'py>(
             degree,
             n_ctrl,
             mode,
-            sweep_above,
+            sweep_above: sweep_above.unwrap_or_else(|| FitOptions::default_sweep_above(mode)),
             sweep_steps,
             sigma_min_tol,
             kappa_max,

@@ -4,6 +4,7 @@ use pyo3::prelude::*;
 
 mod bspline;
 mod convert;
+mod defaults;
 mod errors;
 mod evolver;
 mod geometry;
@@ -21,6 +22,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     numerical.setattr("__module__", "lbspline_rs")?;
     m.add("NumericalError", numerical)?;
     bspline::register(m)?;
+    defaults::register(m)?;
     evolver::register(m)?;
     geometry::register(m)?;
     operators::register(m)?;

@@ -60,7 +60,7 @@ fn operator_options(evaluate: &str, sigma: f64, area_cells: usize) -> PyResult<O
 
 /// Operators of an `(N, 3)` cloud; returns a dict (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate="patch", area_cells=4, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn surface_operators<'py>(
     py: Python<'py>,
@@ -85,7 +85,7 @@ fn surface_operators<'py>(
     let mut p = PatchOptions {
         core_size,
         overlap,
-        ..PatchOptions::default()
+        ..PatchOptions::flow()
     };
     p.fit.degree = degree;
     p.fit.n_ctrl = n_ctrl;
@@ -106,7 +106,7 @@ fn surface_operators<'py>(
 
 /// Operators of an Evolver's current state (its patches and nets as they are).
 #[pyfunction]
-#[pyo3(signature = (evolver, evaluate="patch", sigma=0.3, area_cells=4))]
+#[pyo3(signature = (evolver, evaluate, sigma, area_cells))]
 fn evolver_surface_operators<'py>(
     py: Python<'py>,
     evolver: PyRef<'py, PyEvolver>,
@@ -120,30 +120,6 @@ fn evolver_surface_operators<'py>(
         .detach(|| in_pool(pool, || ev.surface_operators(&o)))
         .py_err()?;
     to_dict(py, &ops)
-}
-
-/// One linearly implicit MCF step of the Evolver (`integrator="semi-implicit"`: order 2,
-/// `"semi-implicit-euler"`: order 1; Dziuk's scheme). Returns `(BiCGSTAB iterations, largest
-/// relative residual)`.
-#[pyfunction]
-#[pyo3(signature = (evolver, scale, order=2, tol=1e-10))]
-fn evolver_semi_implicit_step(
-    py: Python<'_>,
-    mut evolver: PyRefMut<'_, PyEvolver>,
-    scale: f64,
-    order: u8,
-    tol: f64,
-) -> PyResult<(usize, f64)> {
-    if !(tol > 0.0 && tol < 1.0) {
-        return Err(PyValueError::new_err(format!(
-            "tol: must be in (0, 1), got {tol}"
-        )));
-    }
-    let PyEvolver { inner, pool, .. } = &mut *evolver;
-    let rep = py
-        .detach(|| in_pool(pool, || inner.step_semi_implicit(scale, tol, order)))
-        .py_err()?;
-    Ok((rep.iterations, rep.max_relative_residual))
 }
 
 /// A square CSR matrix from scipy's `(data, indices, indptr)`, checked (no panics on bad input).
@@ -238,7 +214,6 @@ fn shifted_solve<'py>(
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(shifted_solve, m)?)?;
-    m.add_function(wrap_pyfunction!(evolver_semi_implicit_step, m)?)?;
     m.add_function(wrap_pyfunction!(surface_operators, m)?)?;
     m.add_function(wrap_pyfunction!(evolver_surface_operators, m)?)?;
     Ok(())
