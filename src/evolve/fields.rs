@@ -38,7 +38,7 @@ pub fn transfer_fields(
                     .map(|f| {
                         let values: Vec<f64> = p.members.iter().map(|&m| f[m as usize]).collect();
                         let mut c = weighted_transpose_apply(&p.design, &p.weights, &values);
-                        crate::patch::lsq::solve(l, p.normal.n, &mut c);
+                        crate::linalg::cholesky::solve(l, p.normal.n, &mut c);
                         c
                     })
                     .collect(),

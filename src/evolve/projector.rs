@@ -11,7 +11,6 @@ use crate::geometry::Vec3;
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
-use crate::patch::lsq;
 use crate::patch::Patch;
 use crate::simd::{start_of, Starts};
 
@@ -68,7 +67,7 @@ impl Projector {
         for j in 0..n {
             e.fill(0.0);
             e[j] = 1.0;
-            lsq::solve(l, n, &mut e);
+            crate::linalg::cholesky::solve(l, n, &mut e);
             inverse[j * cols..j * cols + n].copy_from_slice(&e);
         }
         Some(Projector {

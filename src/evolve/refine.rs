@@ -7,7 +7,7 @@ use rayon::prelude::*;
 use super::state::{Evolver, EvolvingPatch, Solver};
 use crate::geometry::Vec3;
 use crate::linalg::gauss_seidel;
-use crate::patch::{lsq, Patch};
+use crate::patch::Patch;
 use crate::simd::prefetch_starts;
 
 /// Outcome of [`restore`] over all patches.
@@ -46,7 +46,7 @@ fn direct_solve(p: &mut Patch) -> bool {
         for (i, xi) in x.iter_mut().enumerate() {
             *xi = p.normal.b[i * 3 + d] + eps * p.surface.c[i * 3 + d];
         }
-        lsq::solve(l, n, &mut x);
+        crate::linalg::cholesky::solve(l, n, &mut x);
         for (i, &xi) in x.iter().enumerate() {
             p.surface.c[i * 3 + d] = xi;
         }

@@ -5,6 +5,7 @@
 //! Every parallel reduction sums fixed-size chunks and then the chunk sums in order, so results are
 //! bit-for-bit identical whatever the number of rayon threads.
 
+pub mod cholesky;
 pub mod csr;
 pub mod gauss_seidel;
 pub mod krylov;

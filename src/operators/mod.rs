@@ -18,7 +18,6 @@ pub mod weights;
 
 use rayon::prelude::*;
 
-use crate::bspline::MAX_DEGREE;
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
 use crate::linalg::CsrMatrix;
@@ -272,66 +271,6 @@ fn build<P: AsRef<Patch> + Sync>(
     })
 }
 
-fn validate(points: &[Vec3], p: &PatchOptions) -> LbResult<()> {
-    if p.core_size < 1 {
-        return Err(LbError::invalid("core_size", "must be at least 1"));
-    }
-    if p.fit.degree < 1 || p.fit.degree > MAX_DEGREE {
-        return Err(LbError::invalid(
-            "degree",
-            format!("must be in 1..={MAX_DEGREE}, got {}", p.fit.degree),
-        ));
-    }
-    if p.fit.n_ctrl < p.fit.degree + 1 || p.fit.n_ctrl > 40 {
-        return Err(LbError::invalid(
-            "n_ctrl",
-            format!(
-                "must be in degree + 1 = {}..=40, got {}",
-                p.fit.degree + 1,
-                p.fit.n_ctrl
-            ),
-        ));
-    }
-    let unknowns = p.fit.unknowns();
-    if p.overlap + 1 < unknowns {
-        return Err(LbError::invalid(
-            "overlap",
-            format!(
-                "a patch must hold at least the n_ctrl^2 = {unknowns} unknowns; use overlap >= {}",
-                unknowns - 1
-            ),
-        ));
-    }
-    let need = (p.overlap + 1).max(unknowns).max(p.core_size);
-    if points.len() < need {
-        return Err(LbError::invalid(
-            "points",
-            format!(
-                "need at least {need} points for these patch options, got {}",
-                points.len()
-            ),
-        ));
-    }
-    if points.len() >= u32::MAX as usize {
-        return Err(LbError::invalid("points", "more than 2^32 - 1 points"));
-    }
-    if let Some(i) = points.iter().position(|q| !q.iter().all(|x| x.is_finite())) {
-        return Err(LbError::invalid(
-            "points",
-            format!("coordinates must be finite, row {i} is {:?}", points[i]),
-        ));
-    }
-    if let Weighting::Gaussian { sigma } = p.weights {
-        if !(sigma > 0.0 && sigma.is_finite()) {
-            return Err(LbError::invalid(
-                "sigma",
-                format!("must be a positive finite number, got {sigma}"),
-            ));
-        }
-    }
-    Ok(())
-}
-
 /// Operators of a point cloud: patches as the Evolver builds them (weighted least-squares
 /// height fits turned into 3-D nets), then [`from_patches`].
 pub fn for_cloud(
@@ -339,7 +278,7 @@ pub fn for_cloud(
     patch: &PatchOptions,
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
-    validate(points, patch)?;
+    crate::patch::validate(points, patch)?;
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         // Orientation does not enter the operators: no reference normals.
         let normals = vec![[f64::NAN; 3]; points.len()];

@@ -5,7 +5,7 @@
 //! `sum_m r_m f_m` of the member values with `r = W B G^{-1} l` — one small solve per functional.
 
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
-use crate::patch::lsq;
+use crate::linalg::cholesky::{ridge_factor, solve};
 use crate::patch::Patch;
 
 const W: usize = MAX_DEGREE + 1;
@@ -38,27 +38,14 @@ impl<'a> FieldFit<'a> {
                 (w, g)
             }
         };
-        let diag_max = (0..nc).map(|i| g[i * nc + i]).fold(0.0, f64::max);
-        if diag_max.is_nan() || diag_max <= 0.0 || !diag_max.is_finite() {
-            return None;
-        }
-        let keep = g.clone();
-        if !lsq::factor(&mut g, nc, 1e-14 * diag_max) {
-            // Control points without data in their support: a ridge keeps them at zero (the
-            // fitted field then reproduces constants only to about the ridge's size).
-            g = keep;
-            for i in 0..nc {
-                g[i * nc + i] += 1e-10 * diag_max;
-            }
-            if !lsq::factor(&mut g, nc, 0.0) {
-                return None;
-            }
-        }
+        // Control points without data in their support: a ridge keeps them at zero (the fitted
+        // field then reproduces constants only to about the ridge's size).
+        let (chol, _) = ridge_factor(std::mem::take(&mut g), nc, 1e-10, Some(1e-14))?;
         Some(FieldFit {
             patch,
             weights,
             dense,
-            chol: g,
+            chol,
             nc,
         })
     }
@@ -71,7 +58,7 @@ impl<'a> FieldFit<'a> {
     /// Member weights `r = W B G^{-1} l` of the functional `l` (dense over the control points).
     pub fn row(&self, ell: &[f64]) -> Vec<f64> {
         let mut s = ell.to_vec();
-        lsq::solve(&self.chol, self.nc, &mut s);
+        solve(&self.chol, self.nc, &mut s);
         self.dense
             .chunks_exact(self.nc)
             .zip(&self.weights)

@@ -6,6 +6,7 @@
 use crate::bspline::{
     basis_derivatives_at, basis_values_at, KnotVector, TensorSurface, MAX_DEGREE,
 };
+use crate::linalg::cholesky::{dot, factor, solve};
 
 const W: usize = MAX_DEGREE + 1;
 
@@ -278,56 +279,6 @@ macro_rules! kernels {
                 }
             }
         }
-
-        /// See [`super::factor`]: right-looking (outer-product) Cholesky `G = U^T U` on the upper
-        /// triangle, whose updates are contiguous row operations, then `L = U^T` mirrored below.
-        $(#[$attr])?
-        pub(super) $($unsafe_)? fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
-            for k in 0..nc {
-                let s = g[k * nc + k];
-                if !(s > tol) {
-                    return false;
-                }
-                let d = s.sqrt();
-                let (top, bottom) = g.split_at_mut((k + 1) * nc);
-                let rk = &mut top[k * nc..];
-                rk[k] = d;
-                for x in rk[k + 1..].iter_mut() {
-                    *x /= d;
-                }
-                for i in k + 1..nc {
-                    let f = rk[i];
-                    let ri = &mut bottom[(i - k - 1) * nc..(i - k) * nc];
-                    for (x, y) in ri[i..].iter_mut().zip(&rk[i..]) {
-                        *x -= f * y;
-                    }
-                }
-            }
-            for i in 0..nc {
-                for j in 0..i {
-                    g[i * nc + j] = g[j * nc + i];
-                }
-            }
-            true
-        }
-
-        /// See [`super::solve`].
-        $(#[$attr])?
-        pub(super) $($unsafe_)? fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
-            for i in 0..nc {
-                let s = x[i] - super::dot(&l[i * nc..i * nc + i], &x[..i]);
-                x[i] = s / l[i * nc + i];
-            }
-            // Back substitution with L^T by rows of L (contiguous): once x_i is final, remove
-            // its contribution from the equations above.
-            for i in (0..nc).rev() {
-                let xi = x[i] / l[i * nc + i];
-                x[i] = xi;
-                for (xk, lik) in x[..i].iter_mut().zip(&l[i * nc..i * nc + i]) {
-                    *xk -= lik * xi;
-                }
-            }
-        }
     };
 }
 
@@ -338,40 +289,6 @@ mod generic {
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     kernels!(target_feature(enable = "avx2"); unsafe);
-}
-
-/// Dot product with four accumulators (one vector register with AVX2; bounds checks hoisted).
-#[inline(always)]
-pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0f64; 4];
-    let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        let x: &[f64; 4] = x.try_into().unwrap();
-        let y: &[f64; 4] = y.try_into().unwrap();
-        for l in 0..4 {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ra.iter().zip(rb) {
-        s += x * y;
-    }
-    s
-}
-
-/// In-place Cholesky `G = L L^T` of a row-major SPD matrix whose upper triangle is filled; the
-/// lower triangle receives `L`. `false` when a pivot is not above `tol`.
-pub(crate) fn factor(g: &mut [f64], nc: usize, tol: f64) -> bool {
-    // Mirror the upper triangle into the lower one, then factor row by row.
-    simd!(factor(g, nc, tol))
-}
-
-/// Solve `L L^T x = b` in place.
-pub(crate) fn solve(l: &[f64], nc: usize, x: &mut [f64]) {
-    simd!(solve(l, nc, x))
 }
 
 /// Weighted least squares `min sum w_r (B_r c - z_r)^2`: coefficients, `kappa_2(W^1/2 B)`
@@ -555,7 +472,7 @@ mod tests {
     }
 
     #[test]
-    fn avx2_kernels_give_the_generic_bits() {
+    fn avx2_gram_kernels_give_the_generic_bits() {
         if !crate::simd::cpu_has_avx2_fma() {
             return;
         }
@@ -613,29 +530,13 @@ mod tests {
                         generic::gram_kron::<24>(&bu, &bv, m, wdt, &z, &w, &mut g, &mut rhs)
                     }
                 }
-                let diag_max = (0..nnz).map(|i| g[i * nnz + i]).fold(0.0, f64::max);
-                // SAFETY: as above.
-                let ok = if fast {
-                    unsafe { avx2::factor(&mut g, nnz, 1e-14 * diag_max) }
-                } else {
-                    generic::factor(&mut g, nnz, 1e-14 * diag_max)
-                };
-                let mut x = rhs.clone();
-                if ok {
-                    if fast {
-                        // SAFETY: as above.
-                        unsafe { avx2::solve(&g, nnz, &mut x) }
-                    } else {
-                        generic::solve(&g, nnz, &mut x)
-                    }
-                }
-                (g, rhs, ok, x)
+                (g, rhs)
             };
             for kron in [false, true] {
                 let (a, b) = (run(true, kron), run(false, kron));
                 assert!(
-                    a.2,
-                    "m={m} wdt={wdt} kron={kron}: the test system must factor"
+                    a.1.iter().any(|&x| x != 0.0),
+                    "m={m} wdt={wdt}: empty system"
                 );
                 assert_eq!(a, b, "m={m} wdt={wdt} kron={kron}");
             }

@@ -160,7 +160,9 @@ struct PatchOut {
     coarse_ratio: Option<f64>,
 }
 
-fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
+/// Check a cloud and patch options before any patch is built (every caller: the static estimate,
+/// the Evolver, the surface operators).
+pub fn validate(points: &[Vec3], o: &Options) -> LbResult<()> {
     if o.core_size < 1 {
         return Err(LbError::invalid("core_size", "must be at least 1"));
     }

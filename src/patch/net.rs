@@ -13,10 +13,11 @@ use rayon::prelude::*;
 
 use super::fit::{fit_height, FitMode, FitOptions};
 use super::frame::{Frame, ParamMap};
-use super::{lsq, patching, Options, Weighting};
+use super::{patching, Options, Weighting};
 use crate::bspline::{greville_abscissae, max_residual_3d, SurfaceDesign, TensorSurface};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{cross, distance, dot, Vec3};
+use crate::linalg::cholesky::ridge_factor;
 use crate::linalg::NormalEquations;
 
 /// One patch with its 3-D control net over fixed (Lagrangian) parameters.
@@ -147,13 +148,7 @@ impl Patch {
     /// Factor `M^T W M + eps I` (the matrix is constant while parameters are fixed), with the
     /// same in-place Cholesky as the static fit. Call after any change of members or knots.
     pub fn factorize(&mut self) {
-        let n = self.normal.n;
-        let eps = RIDGE * (0..n).map(|i| self.normal.a[i * n + i]).fold(0.0, f64::max);
-        let mut g = self.normal.a.clone();
-        for i in 0..n {
-            g[i * n + i] += eps;
-        }
-        self.factor = lsq::factor(&mut g, n, 0.0).then_some((g, eps));
+        self.factor = ridge_factor(self.normal.a.clone(), self.normal.n, RIDGE, None);
     }
 
     /// Recompute the weights (around the core point nearest the core centroid, as in section
