@@ -29,6 +29,12 @@ pub fn norm(a: &Vec3) -> f64 {
     dot(a, a).sqrt()
 }
 
+/// Squared distance `|a - b|^2` (the one helper for it: nearest-neighbour searches and weights).
+#[inline]
+pub fn distance2(a: &Vec3, b: &Vec3) -> f64 {
+    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
+}
+
 #[inline]
 pub fn distance(a: &Vec3, b: &Vec3) -> f64 {
     norm(&[a[0] - b[0], a[1] - b[1], a[2] - b[2]])

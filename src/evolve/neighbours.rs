@@ -43,7 +43,7 @@ pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f6
         let mut best = (f64::INFINITY, members[a]);
         for (b, &mb) in members.iter().enumerate() {
             let y = at(b);
-            let d2 = (x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2);
+            let d2 = crate::geometry::distance2(&x, &y);
             if b != a && d2 < best.0 {
                 best = (d2, mb);
             }

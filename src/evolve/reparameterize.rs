@@ -42,7 +42,7 @@ pub fn reparameterize_where_needed(ev: &mut Evolver) -> LbResult<u64> {
             );
             let dist = |m: &u32| {
                 let x = points[*m as usize];
-                (x[0] - mean[0]).powi(2) + (x[1] - mean[1]).powi(2) + (x[2] - mean[2]).powi(2)
+                crate::geometry::distance2(&x, &mean)
             };
             let center = *core
                 .iter()

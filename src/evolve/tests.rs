@@ -58,10 +58,7 @@ pub fn radius_stats(p: &[Vec3]) -> (f64, f64) {
             c[d] += q[d] / n;
         }
     }
-    let r: Vec<f64> = p
-        .iter()
-        .map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt())
-        .collect();
+    let r: Vec<f64> = p.iter().map(|q| crate::geometry::distance(q, &c)).collect();
     let mean = r.iter().sum::<f64>() / n;
     let var = r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt() / mean)

@@ -45,11 +45,6 @@ fn bump2(r2: f64) -> f64 {
     }
 }
 
-#[inline]
-fn dist2(a: &Vec3, b: &Vec3) -> f64 {
-    (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
-}
-
 /// The basis factors of one direction at one abscissa: the first non-zero function, the number
 /// of non-zero functions, and their values and first derivatives, laid out as
 /// [`super::weights::BasisJet::new`] computes them (`vals[order * w + i]`).
@@ -238,12 +233,14 @@ pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: 
                                 n_v: tv.n_coef(),
                             };
                             let [x, xu, xv] = jet.position(p);
-                            let own = bump2(dist2(&x, &ck) * inv_rk2);
+                            let own = bump2(crate::geometry::distance2(&x, &ck) * inv_rk2);
                             if own == 0.0 {
                                 continue;
                             }
-                            let total: f64 =
-                                nbrs.iter().map(|(c, inv)| bump2(dist2(&x, c) * inv)).sum();
+                            let total: f64 = nbrs
+                                .iter()
+                                .map(|(c, inv)| bump2(crate::geometry::distance2(&x, c) * inv))
+                                .sum();
                             let w = 0.25 * hu * hv * wa * wb * own / total * norm(&cross(&xu, &xv));
                             jet.add_values(w, &mut ell);
                         }

@@ -107,7 +107,7 @@ fn patch_rows(
     }
     let radius = pts
         .iter()
-        .map(|q| ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2)).sqrt())
+        .map(|q| crate::geometry::distance(q, &c))
         .fold(0.0, f64::max);
     // `Evaluation::Patch`: one fit serves every core point (the shared one when the caller built
     // it for the area weights).

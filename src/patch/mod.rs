@@ -295,7 +295,7 @@ pub fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho:
         Weighting::Gaussian { sigma } => {
             let s2 = 2.0 * (sigma * rho) * (sigma * rho);
             for (wi, p) in w.iter_mut().zip(pts) {
-                let d2 = (p[0] - at[0]).powi(2) + (p[1] - at[1]).powi(2) + (p[2] - at[2]).powi(2);
+                let d2 = crate::geometry::distance2(p, at);
                 *wi = (-d2 / s2).exp();
             }
         }
@@ -340,9 +340,7 @@ fn process_patch(
     // sqrt is monotone: the root of the largest squared distance is the largest distance.
     let rho = pts
         .iter()
-        .map(|p| {
-            (p[0] - center[0]).powi(2) + (p[1] - center[1]).powi(2) + (p[2] - center[2]).powi(2)
-        })
+        .map(|p| crate::geometry::distance2(p, &center))
         .fold(0.0, f64::max)
         .sqrt();
     let area = std::f64::consts::PI * rho * rho / pts.len() as f64;

@@ -163,9 +163,7 @@ impl Patch {
                 mean[d] += q[d] / core.len() as f64;
             }
         }
-        let dist = |q: &Vec3| {
-            (q[0] - mean[0]).powi(2) + (q[1] - mean[1]).powi(2) + (q[2] - mean[2]).powi(2)
-        };
+        let dist = |q: &Vec3| crate::geometry::distance2(q, &mean);
         let center = *core
             .iter()
             .min_by(|a, b| dist(a).total_cmp(&dist(b)))

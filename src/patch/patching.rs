@@ -272,8 +272,7 @@ fn seeds<T: Neighbours>(
 /// own ring radius); the other points (and any that no ring lists) query the seeds' kd-tree.
 fn nearest_seeds(points: &[Vec3], seed_idx: &[u32], rings: &[u32], ring_len: usize) -> Vec<u32> {
     let n = points.len();
-    let d2 =
-        |a: &Vec3, b: &Vec3| (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2);
+    let d2 = |a: &Vec3, b: &Vec3| crate::geometry::distance2(a, b);
     // Best (squared distance as f32 bits, seed) per point, packed so that an atomic minimum keeps
     // the nearest listing seed (ties: the lower seed index) in any order of the updates.
     let best: Vec<AtomicU64> = (0..n).map(|_| AtomicU64::new(u64::MAX)).collect();
@@ -389,7 +388,7 @@ pub fn build_with_rings<T: Neighbours>(
             }
             let d2 = |i: u32| {
                 let p = points[i as usize];
-                (p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - c[2]).powi(2)
+                crate::geometry::distance2(&p, &c)
             };
             // Ties (a two-point core is always one) go to the lowest index, with a tolerance
             // relative to the core's extent: rounding after a rotation, translation or scaling
@@ -497,8 +496,7 @@ mod tests {
                 let c = pts[p.center[k] as usize];
                 for &i in p.core(k) {
                     let q = pts[i as usize];
-                    let d = ((q[0] - c[0]).powi(2) + (q[1] - c[1]).powi(2) + (q[2] - c[2]).powi(2))
-                        .sqrt();
+                    let d = crate::geometry::distance(&q, &c);
                     assert!(
                         d < (1.5 + (core_size as f64).sqrt()) * h,
                         "core_size {core_size}: d = {d}"
