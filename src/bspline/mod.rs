@@ -5,6 +5,7 @@
 //! length `n + k + 1` carries `n` basis functions on the base interval `[t[k], t[n]]`.
 
 pub mod basis;
+pub mod bernstein;
 pub mod curve;
 pub mod derivative_design;
 pub mod design;

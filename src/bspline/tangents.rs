@@ -5,6 +5,7 @@
 //! `mul_add` without a compile-time FMA target is a libm call.
 
 use super::basis::basis_derivatives_at;
+use super::bernstein::values_and_slopes_bezier;
 use super::knots::{KnotVector, MAX_DEGREE};
 use super::surface::TensorSurface;
 use crate::geometry::Vec3;
@@ -19,12 +20,12 @@ fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
         let (a, b) = kv.domain();
         let t = (x - a) / (b - a);
         let (values, mut slopes) = match k {
-            0 => bernstein::<0>(t),
-            1 => bernstein::<1>(t),
-            2 => bernstein::<2>(t),
-            3 => bernstein::<3>(t),
-            4 => bernstein::<4>(t),
-            _ => bernstein::<5>(t),
+            0 => values_and_slopes_bezier::<0>(t),
+            1 => values_and_slopes_bezier::<1>(t),
+            2 => values_and_slopes_bezier::<2>(t),
+            3 => values_and_slopes_bezier::<3>(t),
+            4 => values_and_slopes_bezier::<4>(t),
+            _ => values_and_slopes_bezier::<5>(t),
         };
         for s in &mut slopes[..=k] {
             *s /= b - a;
@@ -38,29 +39,6 @@ fn values_and_slopes(kv: &KnotVector, x: f64) -> (usize, [f64; W], [f64; W]) {
     values[..=k].copy_from_slice(&out[..=k]);
     slopes[..=k].copy_from_slice(&out[k + 1..2 * k + 2]);
     (span - k, values, slopes)
-}
-
-/// Bernstein polynomials of degree `K` at `t` in [0, 1] and their derivatives in `t`: de
-/// Casteljau's triangle up to degree `K - 1` gives the slopes `K (B_{i-1}^{K-1} - B_i^{K-1})`,
-/// one more row the values (`K` fixed so that the loops unroll; degree 0 has value 1, slope 0).
-#[inline]
-fn bernstein<const K: usize>(t: f64) -> ([f64; W], [f64; W]) {
-    let mut values = [0.0; W];
-    let mut slopes = [0.0; W];
-    values[0] = 1.0;
-    for j in 1..=K {
-        if j == K {
-            for i in 0..=K {
-                let left = if i > 0 { values[i - 1] } else { 0.0 };
-                slopes[i] = K as f64 * (left - values[i]);
-            }
-        }
-        for i in (1..=j).rev() {
-            values[i] = (1.0 - t) * values[i] + t * values[i - 1];
-        }
-        values[0] *= 1.0 - t;
-    }
-    (values, slopes)
 }
 
 impl TensorSurface {

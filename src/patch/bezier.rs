@@ -15,7 +15,7 @@
 use std::cell::RefCell;
 
 use super::frame::ParamMap;
-use super::lsq::{bernstein, bernstein_ders2};
+use crate::bspline::bernstein::{bernstein, bernstein_ders2};
 use crate::linalg::cholesky::dot;
 
 /// Reused per-thread row buffers: the Bernstein values of every row in u and v, the tensor rows
