@@ -1,9 +1,9 @@
 """The ``lbspline`` command and its TOML experiment files.
 
-Config validation and the unavailable-feature path need nothing but the package. The run and geometry
-pipelines are exercised twice: against a stand-in library written here from the public contract in
-docs/architecture.md, Conventions (an exactly shrinking sphere), so the plumbing is tested in every
-build, and against the real ``estimate_geometry``/``Evolver`` once they exist (skipped until then).
+Config validation and the missing-optional-dependency path need nothing but the package. The run and
+geometry pipelines are exercised twice: against a stand-in library written here from the public contract
+in docs/architecture.md, Conventions (an exactly shrinking sphere), so the plumbing is tested on its own,
+and against the real ``estimate_geometry``/``Evolver``.
 """
 
 from __future__ import annotations
@@ -198,39 +198,7 @@ def test_module_entry_point() -> None:
     assert done.returncode == 0 and done.stdout.startswith("lbspline_rs ")
 
 
-# ---------------------------------------------------------------------------------- unavailable
-
-
-def test_run_without_evolver(tmp_path: Path, capsys, monkeypatch) -> None:
-    monkeypatch.delattr(lb, "Evolver", raising=False)
-    code, _, err = _run(["run", str(_write(tmp_path, GOOD))], capsys)
-    assert code == cli.EXIT_UNAVAILABLE == 3
-    assert err.strip() == "lbspline: surface evolution (lbspline_rs.Evolver) is not available in this build yet"
-    code, _, err = _run(["demo", "sphere", "-o", str(tmp_path / "demo")], capsys)
-    assert code == 3 and "not available in this build yet" in err and "Traceback" not in err
-
-
-def test_geometry_without_estimate_geometry(tmp_path: Path, capsys, monkeypatch) -> None:
-    monkeypatch.delattr(lb, "estimate_geometry", raising=False)
-    src = io.write_points(tmp_path / "in.npy", np.eye(3))
-    code, _, err = _run(["geometry", str(src), "-o", str(tmp_path / "out.ply")], capsys)
-    assert code == 3
-    assert (
-        err.strip()
-        == "lbspline: static geometry estimation (lbspline_rs.estimate_geometry) is not available in this build yet"
-    )
-
-
-def test_missing_shapes_and_flows(tmp_path: Path, capsys, monkeypatch) -> None:
-    fake = _FakeLibrary()
-    monkeypatch.setattr(lb, "Evolver", fake.Evolver, raising=False)
-    monkeypatch.delattr(lb, "shapes", raising=False)
-    code, _, err = _run(["run", str(_write(tmp_path, GOOD))], capsys)
-    assert code == 3 and "built-in shapes (lbspline_rs.shapes) is not available" in err
-    monkeypatch.setattr(lb, "shapes", fake.shapes, raising=False)
-    monkeypatch.delattr(lb, "flows", raising=False)
-    code, _, err = _run(["run", str(_write(tmp_path, _replace("flow", "scale = 0.5")))], capsys)
-    assert code == 3 and "flow objects" in err and "not available in this build yet" in err
+# ------------------------------------------------------------------------ optional dependencies
 
 
 def test_missing_optional_dependency(tmp_path: Path, capsys, monkeypatch) -> None:

@@ -7,7 +7,7 @@
     lbspline geometry in.ply -o out.ply
 
 Exit codes: 0 success, 1 a failure while running, 2 a usage, input-file or config error (one line on
-stderr naming the problem), 3 a feature this build does not provide yet, 130 interrupted (Ctrl-C).
+stderr naming the problem), 3 an optional dependency is not installed, 130 interrupted (Ctrl-C).
 
 The commands call the public API (``lbspline_rs.estimate_geometry``, ``lbspline_rs.Evolver``,
 ``lbspline_rs.shapes``, ``lbspline_rs.flows``) at call time, so this module imports without them.
@@ -28,7 +28,7 @@ import numpy as np
 
 from .config import Config, ConfigError, FieldConfig, load_config, parse_config
 
-__all__ = ["main", "build_parser", "DEMOS", "Unavailable", "EXIT_OK", "EXIT_FAILURE", "EXIT_USAGE", "EXIT_UNAVAILABLE"]
+__all__ = ["main", "build_parser", "DEMOS", "EXIT_OK", "EXIT_FAILURE", "EXIT_USAGE", "EXIT_UNAVAILABLE"]
 
 EXIT_OK, EXIT_FAILURE, EXIT_USAGE, EXIT_UNAVAILABLE, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
 
@@ -130,10 +130,6 @@ fields = ["normals", "mean_curvature", "u"]
 }
 
 
-class Unavailable(RuntimeError):
-    """A part of the public API this command needs is not in this build."""
-
-
 # ------------------------------------------------------------------------------------ the library
 
 
@@ -141,13 +137,6 @@ def _library() -> Any:
     import lbspline_rs
 
     return lbspline_rs
-
-
-def _require(lb: Any, name: str, what: str) -> Any:
-    obj = getattr(lb, name, None)
-    if obj is None:
-        raise Unavailable(f"{what} (lbspline_rs.{name}) is not available in this build yet")
-    return obj
 
 
 def field_values(spec: FieldConfig, points: np.ndarray, t: float) -> np.ndarray:
@@ -184,7 +173,7 @@ def _initial_points(cfg: Config, lb: Any) -> tuple[np.ndarray, dict[str, np.ndar
         from .io import read_points
 
         return read_points(cfg.input.file)
-    shapes = _require(lb, "shapes", "the built-in shapes")
+    shapes = lb.shapes
     p = dict(cfg.input.params)
     if cfg.input.shape == "sphere":
         return np.asarray(shapes.sphere(cfg.input.n).points, dtype=np.float64) * p["radius"], {}
@@ -198,10 +187,10 @@ def _velocity(cfg: Config, lb: Any) -> Any:
     flow = cfg.flow
     if flow.name == "mcf" and flow.scale == 1.0:
         return "mcf"
-    flows = _require(lb, "flows", f'flow "{flow.name}" with these parameters needs the flow objects, which')
+    flows = lb.flows
     if flow.name == "mcf":
-        return _require(flows, "MeanCurvatureFlow", "lbspline_rs.flows.MeanCurvatureFlow")(scale=flow.scale)
-    coupled = _require(flows, "CoupledFlow", "lbspline_rs.flows.CoupledFlow")
+        return flows.MeanCurvatureFlow(scale=flow.scale)
+    coupled = flows.CoupledFlow
     return coupled(epsilon=flow.epsilon, delta=flow.delta, u=lambda x, t: field_values(flow.u, x, t))
 
 
@@ -315,7 +304,7 @@ def run_config(cfg: Config, progress: bool = True, out: TextIO | None = None) ->
     """
     out = sys.stdout if out is None else out
     lb = _library()
-    evolver_cls = _require(lb, "Evolver", "surface evolution")
+    evolver_cls = lb.Evolver
     points, _ = _initial_points(cfg, lb)
     velocity = _velocity(cfg, lb)
     folder = cfg.output.folder
@@ -377,7 +366,7 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
     from .io import read_points, write_points
 
     lb = _library()
-    estimate = _require(lb, "estimate_geometry", "static geometry estimation")
+    estimate = lb.estimate_geometry
     points, _ = read_points(args.input)
     options = {
         k: v
@@ -466,9 +455,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"config error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    except Unavailable as exc:
-        print(f"lbspline: {exc}", file=sys.stderr)
-        return EXIT_UNAVAILABLE
     except ImportError as exc:  # an optional dependency (plyfile, matplotlib, ...) is not installed
         print(f"lbspline: {exc}", file=sys.stderr)
         return EXIT_UNAVAILABLE
