@@ -113,3 +113,31 @@ def test_semi_implicit_steps_go_through_the_core_integrator() -> None:
     # The explicit default substep factor of the implicit integrators is 0: no explicit stages.
     assert lb._core.default_stability("semi-implicit", 4) == 0.0
     assert lb._core.default_stability("euler", 4) > 0.0
+
+
+def test_every_heavy_call_runs_in_the_pool_it_was_given() -> None:
+    """Each call is made right after one in a pool of another size, so a call that ignored its
+    ``n_threads`` would leave the previous count behind."""
+    last = lb._core.last_pool_threads
+    pts = lb.shapes.sphere(900).points
+    ev1 = lb.Evolver(pts, dt=1e-2, integrator="semi-implicit", density=None, n_threads=1)
+    assert last() == 1
+    lb.estimate_geometry(pts, n_threads=3)
+    assert last() == 3
+    ev1.step()  # the semi-implicit step
+    assert last() == 1
+    lb.surface_operators(pts, n_threads=2)
+    assert last() == 2
+    ev1.surface_operators()
+    assert last() == 1
+    ev3 = lb.Evolver(pts, dt=1e-3, n_threads=3)
+    ev1.step()
+    assert last() == 1
+    ev3.step()
+    assert last() == 3
+    ev1.set_points(ev1.points)
+    assert last() == 1
+    ev3.redistribute()
+    assert last() == 3
+    _ = ev1.normals  # the geometry of the current state
+    assert last() == 1

@@ -8,6 +8,7 @@ from numpy.typing import NDArray
 __version__: str
 __all__ = [
     "defaults",
+    "last_pool_threads",
     "default_stability",
     "estimate_geometry",
     "shifted_solve",
@@ -216,3 +217,4 @@ def shifted_solve(
 # Public defaults (src/python/defaults.rs), from the Rust option structs' Default impls.
 def defaults() -> dict[str, dict[str, Any]]: ...
 def default_stability(integrator: str, degree: int) -> float: ...
+def last_pool_threads() -> int: ...

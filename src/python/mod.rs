@@ -26,5 +26,6 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     evolver::register(m)?;
     geometry::register(m)?;
     operators::register(m)?;
+    pool::register(m)?;
     Ok(())
 }

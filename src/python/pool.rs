@@ -1,6 +1,8 @@
 //! The private rayon pools of `n_threads` (results do not depend on the thread count:
 //! docs/architecture.md, "Determinism and threads").
 
+use std::sync::atomic::{AtomicUsize, Ordering};
+
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
@@ -19,10 +21,29 @@ pub fn make_pool(n_threads: Option<usize>) -> PyResult<Option<rayon::ThreadPool>
     }
 }
 
+/// Threads of the pool that the last heavy call ran in (for the tests that check that every
+/// heavy call honours `n_threads`).
+static LAST_THREADS: AtomicUsize = AtomicUsize::new(0);
+
 /// Run `f` inside `pool`: every rayon call it makes then uses that pool's threads.
 pub fn in_pool<T: Send>(pool: &Option<rayon::ThreadPool>, f: impl FnOnce() -> T + Send) -> T {
+    let run = || {
+        LAST_THREADS.store(rayon::current_num_threads(), Ordering::Relaxed);
+        f()
+    };
     match pool {
-        Some(p) => p.install(f),
-        None => f(),
+        Some(p) => p.install(run),
+        None => run(),
     }
+}
+
+/// Threads of the pool that the last heavy call (any that takes `n_threads`) ran in.
+#[pyfunction]
+fn last_pool_threads() -> usize {
+    LAST_THREADS.load(Ordering::Relaxed)
+}
+
+pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(last_pool_threads, m)?)?;
+    Ok(())
 }
