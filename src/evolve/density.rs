@@ -8,13 +8,14 @@ use rayon::prelude::*;
 
 use super::fields::transfer_fields;
 use super::init::build_patches;
-use super::neighbours::{mean_spacing, nearest_among};
+use super::neighbours::mean_spacing;
 use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
 use super::stage::patch_geometry;
 use super::state::Evolver;
 use crate::error::LbResult;
 use crate::geometry::Vec3;
 use crate::patch::closest_point_uv;
+use crate::patch::knn::nearest_among;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
 /// bound that spaces density events out (thinning to the midpoint of `d_min` and the initial

@@ -22,7 +22,6 @@ pub mod knots;
 pub mod law;
 pub mod neighbours;
 pub mod operators;
-pub mod projector;
 pub mod redistribute;
 pub mod refine;
 pub mod reparameterize;

@@ -1,4 +1,4 @@
-//! Nearest neighbours in the cloud and among a patch's members: the spacing that density control
+//! Nearest neighbours in the cloud (kd-tree) and within the patches: the spacing that density control
 //! (paper section 3.6) and the tolerances are measured in.
 
 use std::num::NonZero;
@@ -32,24 +32,6 @@ pub fn nearest(points: &[Vec3]) -> Vec<(f64, u32)> {
                 .unwrap_or((f64::INFINITY, i as u32))
         })
         .collect()
-}
-
-/// Nearest member (distance, global index) of each of a patch's first `out.len()` members (its
-/// core), with `at(b)` the position of member `b`: the first nearest in member order.
-#[inline]
-pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f64, u32)]) {
-    for (a, out) in out.iter_mut().enumerate() {
-        let x = at(a);
-        let mut best = (f64::INFINITY, members[a]);
-        for (b, &mb) in members.iter().enumerate() {
-            let y = at(b);
-            let d2 = crate::geometry::distance2(&x, &y);
-            if b != a && d2 < best.0 {
-                best = (d2, mb);
-            }
-        }
-        *out = (best.0.sqrt(), best.1);
-    }
 }
 
 fn nearest_distances(points: &[Vec3]) -> Vec<f64> {

@@ -56,7 +56,7 @@ fn direct_solve(p: &mut Patch) -> bool {
 
 /// Pull every patch whose interpolation error exceeds its post-fit error by more than `tol`
 /// (absolute length) back to its data. With the direct solver and `cache_projectors`, each patch
-/// keeps its least-squares projection for the next stages ([`super::projector`]). With `nearest`
+/// keeps its least-squares projection for the next stages (`crate::patch::projector`). With `nearest`
 /// (one slot per core point, patch by patch) the nearest member of every core point is measured
 /// on the way, as density control's `nearest_in_patches` would.
 pub fn restore(
@@ -88,7 +88,7 @@ pub fn restore(
                 prefetch_starts(next);
             }
             if solver == Solver::Direct && cache_projectors && p.projector.is_none() {
-                p.projector = super::projector::Projector::new(p);
+                p.projector = crate::patch::projector::Projector::new(p);
             }
             if let Some(projector) = &p.projector {
                 let threshold = p.fit_error + tol;
@@ -112,7 +112,7 @@ pub fn restore(
             let targets: Vec<f64> = p.members.iter().flat_map(|&m| points[m as usize]).collect();
             if let Some(out) = nearest {
                 let at = |b: usize| [targets[3 * b], targets[3 * b + 1], targets[3 * b + 2]];
-                super::neighbours::nearest_among(&p.members, at, out);
+                crate::patch::knn::nearest_among(&p.members, at, out);
             }
             let err = p.interpolation_error(&targets);
             if err <= p.fit_error + tol {

@@ -17,7 +17,7 @@ pub struct EvolvingPatch {
     /// The least-squares projection of the direct solver, built on the first restoration after
     /// `refine::prepare` (in-place evolution only; `refit="always"` rebuilds the patches
     /// every step and solves with the factor).
-    pub projector: Option<super::projector::Projector>,
+    pub projector: Option<crate::patch::projector::Projector>,
 }
 
 impl std::ops::Deref for EvolvingPatch {

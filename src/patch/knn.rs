@@ -30,8 +30,7 @@ pub struct KnnTree {
 
 #[inline(always)]
 fn d2(a: &Vec3, b: &Vec3) -> f64 {
-    let (x, y, z) = (a[0] - b[0], a[1] - b[1], a[2] - b[2]);
-    x * x + y * y + z * z
+    crate::geometry::distance2(a, b)
 }
 
 #[inline(always)]
@@ -262,6 +261,24 @@ impl KnnTree {
         let mut out = Vec::with_capacity(1);
         self.nearest_into(q, 1, &mut best, &mut out);
         out[0]
+    }
+}
+
+/// Nearest member (distance, global index) of each of a patch's first `out.len()` members (its
+/// core), with `at(b)` the position of member `b`: the first nearest in member order.
+#[inline]
+pub fn nearest_among(members: &[u32], at: impl Fn(usize) -> Vec3, out: &mut [(f64, u32)]) {
+    for (a, out) in out.iter_mut().enumerate() {
+        let x = at(a);
+        let mut best = (f64::INFINITY, members[a]);
+        for (b, &mb) in members.iter().enumerate() {
+            let y = at(b);
+            let d2 = crate::geometry::distance2(&x, &y);
+            if b != a && d2 < best.0 {
+                best = (d2, mb);
+            }
+        }
+        *out = (best.0.sqrt(), best.1);
     }
 }
 

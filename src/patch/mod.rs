@@ -21,6 +21,7 @@ pub mod lsq;
 pub mod net;
 pub mod orient;
 pub mod patching;
+pub mod projector;
 pub mod refine;
 
 pub use closest::closest_point_uv;

@@ -6,12 +6,12 @@
 //! matrix, so that a stage streams about `(p+q+2) m + n^2` values per patch through the kernels
 //! of [`crate::linalg::small_dense`].
 
+use super::Patch;
 use crate::bspline::basis_values_at;
 use crate::geometry::Vec3;
 use crate::linalg::small_dense::{
     max_norm3, padded, sub_mul3, sub_tensor_apply, tensor_transpose_apply,
 };
-use crate::patch::Patch;
 use crate::simd::{start_of, Starts};
 
 #[derive(Debug, Clone)]
@@ -95,7 +95,7 @@ impl Projector {
     /// Measure the interpolation error of `net` against the members' `points`; above `threshold`
     /// move the net to its least-squares fit and measure again. With `nearest`, also find the
     /// nearest member of each core point on the way (section 3.6's density measure, see
-    /// [`super::neighbours::nearest_among`]). `scratch` is reused storage.
+    /// [`super::knn::nearest_among`]). `scratch` is reused storage.
     pub fn restore(
         &self,
         net: &mut [f64],
@@ -118,7 +118,7 @@ impl Projector {
             (r0[i], r1[i], r2[i]) = (x[0], x[1], x[2]);
         }
         if let Some(out) = nearest {
-            super::neighbours::nearest_among(members, |b| [r0[b], r1[b], r2[b]], out);
+            super::knn::nearest_among(members, |b| [r0[b], r1[b], r2[b]], out);
         }
         sub_tensor_apply(bu, bv, rows, net, [&mut *r0, &mut *r1, &mut *r2]);
         let before = max_norm3([r0, r1, r2], self.m);
