@@ -100,7 +100,7 @@ pub fn start_of<T>(s: &[T]) -> usize {
 /// Ask the CPU to bring the first four cache lines of each array into cache: a hint that reads
 /// nothing and cannot fault. Passes over patches call it for a patch ahead, because each patch's
 /// arrays are separate small allocations and the first touch of each would otherwise wait for
-/// memory (the line count is measured in BENCHMARKS.md, "Prefetch").
+/// memory (the line count is measured in BENCHMARKS.md, "Evolver (issue 4)", the prefetch item).
 #[inline]
 pub fn prefetch_starts(starts: &[usize]) {
     #[cfg(target_arch = "x86_64")]

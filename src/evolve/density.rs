@@ -19,7 +19,8 @@ use crate::patch::knn::nearest_among;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
 /// bound that spaces density events out (thinning to the midpoint of `d_min` and the initial
-/// spacing left the shrinking sphere too coarse for its patches, torn at t = 0.235; BENCHMARKS.md).
+/// spacing left the shrinking sphere too coarse for its patches, which tore; figures:
+/// BENCHMARKS.md, "Rust core comments").
 const THINNING: f64 = 1.1;
 
 /// Nearest neighbour of every point among its core patch's members (section 3.6's per-core
@@ -96,8 +97,9 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     ev.stats.points_removed += n_removed as u64;
     // After a removal the relaxed cloud keeps the thinning radius too: relaxation evens the
     // spacing but lets some pairs drift back towards d_min, and a cloud left just above d_min
-    // triggers the next event within a few steps as the surface shrinks (measured on the unit
-    // sphere to t = 0.2: 15 events, against 6 with the margin kept).
+    // triggers the next event within a few steps as the surface shrinks (on the shrinking unit
+    // sphere the margin kept cuts the number of events; figures: BENCHMARKS.md, "Rust core
+    // comments").
     let spacing_after = if n_removed > 0 {
         THINNING * d_min
     } else {
@@ -303,7 +305,8 @@ mod tests {
     /// Removal keeps its margin through the relaxation: after each event of a sphere shrinking
     /// in stages (as under mean curvature flow) no pair is left near `d_min`, so the next event
     /// waits until the cloud has shrunk by the margin (the centroid shift after the last drop
-    /// moves points by ~1e-4 of the spacing).
+    /// still moves points, by a small fraction of the spacing; figures: BENCHMARKS.md, "Rust core
+    /// comments").
     #[test]
     fn removal_keeps_the_thinning_margin() {
         let mut o = default_patches(1e-3);

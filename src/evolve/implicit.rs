@@ -9,10 +9,10 @@
 //! basis of extrapolation codes such as LIMEX): `f = E_dt(x)`, `m = E_dt/2(E_dt/2(x))`, and
 //! `x+ = f + (I - dt s L(x))^-1 2 (m - f)`. The correction `2 (m - f) = O(dt^2)` is smoothed by the
 //! full step's own matrix: that changes the local error by `O(dt^3)` only, so the order stays 2,
-//! and damps the stiff modes as backward Euler does. (Measured on the sphere N = 4890, dt = 1e-2:
-//! plain extrapolation `2 m - f`, and BDF2 with `L` at the extrapolated `2 x - x-`, grow a
-//! non-uniform mode from t ~ 0.13 and tear the cloud by t = 0.2; the smoothed correction keeps the
-//! radial spread at 3e-6.) On a sphere of radius r, `L(x) x = -2 x / r^2`, so both orders map r by
+//! and damps the stiff modes as backward Euler does. (On the sphere, plain extrapolation
+//! `2 m - f`, and BDF2 with `L` at the extrapolated `2 x - x-`, grow a non-uniform mode and tear
+//! the cloud, while the smoothed correction keeps it round; figures: BENCHMARKS.md, "Rust core
+//! comments".) On a sphere of radius r, `L(x) x = -2 x / r^2`, so both orders map r by
 //! closed-form recursions ([`sphere_recursion`]), an exact reference for the spatial error.
 //!
 //! The patches and parameters are kept; the nets are re-solved to the moved points by

@@ -1,16 +1,16 @@
 //! Even sampling after density control. Removing one point of every pair closer than `d_min`
 //! (the literal reading of paper section 3.6) punches holes into a regular cloud as it shrinks:
-//! measured on a Fibonacci sphere shrunk to 0.69 of its spacing, the pairwise rule removed 2/3 of
-//! the points and left neighbourhoods whose centroid sits 0.24 spacings off the point (0.05 before),
-//! and the curvature operator of that cloud had growth rates up to 800 against the physical 2.
-//! Here removal is a Poisson-disk thinning (no two kept points closer than `d_min`, visited in
-//! index order), followed by a few sweeps of tangential repulsion that move points along the
-//! surface to even out the spacing (the same cloud relaxed this way: largest rate 2.8).
+//! on a shrunk Fibonacci sphere the pairwise rule removed most of the points at once and left
+//! one-sided neighbourhoods, whose curvature operator had spurious growing modes far above the
+//! physical rate. Here removal is a Poisson-disk thinning (no two kept points closer than
+//! `d_min`, visited in index order), followed by a few sweeps of tangential repulsion that move
+//! points along the surface to even out the spacing, which brings the same cloud's largest rate
+//! close to the physical one (figures: BENCHMARKS.md, "Rust core comments").
 //!
 //! A thinned cloud's sampling also fluctuates at long wavelengths, which moves the centroid of
-//! the points (measured: 6.7e-3 of the radius for a sphere thinned from 3000 to 1562 points) and
-//! with it every centroid-based measure of the shape; a last tangential shift of the sampling
-//! restores the centroid that the points had before the event ([`keep_centroid`]).
+//! the points (figures: BENCHMARKS.md, "Rust core comments") and with it every centroid-based
+//! measure of the shape; a last tangential shift of the sampling restores the centroid that the
+//! points had before the event ([`keep_centroid`]).
 //!
 //! Each sweep moves points in their tangent plane and puts them back on the surface with a
 //! projection supplied by the caller (the evolver projects onto the point's core patch), so the

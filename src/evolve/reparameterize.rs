@@ -1,11 +1,12 @@
 //! Re-parameterizing a patch when its fixed (Lagrangian) parameters no longer suit its points.
 //! The members keep the `(u, v)` of construction while the surface deforms; on an anisotropic
 //! flow (the ellipsoid rounding off) the points drift within the patch until its spline space no
-//! longer holds them: measured on the ellipsoid (2, 1, 1.5), N = 2842, the post-solve fit error of
-//! one patch grew from ~1e-6 to a quarter of the spacing by t = 0.036, while refitting every step
-//! ran on. The measured indicator is that fit error: above `REPARAMETERIZE_AT` times the spacing
-//! the patch is rebuilt from its members' current positions (new frame, parameters and net; same
-//! members, so the core/overlap bookkeeping is untouched), counted in `stats.reparameterizations`.
+//! longer holds them: on the ellipsoid (2, 1, 1.5) the post-solve fit error of one patch grew to
+//! a large fraction of the spacing, while refitting every step ran on (figures: BENCHMARKS.md,
+//! "Rust core comments"). The measured indicator is that fit error: above `REPARAMETERIZE_AT`
+//! times the spacing the patch is rebuilt from its members' current positions (new frame,
+//! parameters and net; same members, so the core/overlap bookkeeping is untouched), counted in
+//! `stats.reparameterizations`.
 
 use rayon::prelude::*;
 
@@ -16,8 +17,9 @@ use crate::error::LbResult;
 use crate::geometry::Vec3;
 use crate::patch::Patch;
 
-/// Fit error, relative to the point spacing, above which a patch is re-parameterized (the
-/// divergence bound is 0.25).
+/// Fit error, relative to the point spacing, above which a patch is re-parameterized (well below
+/// the fit error that the ellipsoid's degrading patch reached; figures: BENCHMARKS.md, "Rust core
+/// comments").
 pub const REPARAMETERIZE_AT: f64 = 0.02;
 
 /// Rebuild every patch whose fit error exceeds the indicator; returns how many.

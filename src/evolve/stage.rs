@@ -52,9 +52,9 @@ pub fn stage_bases(p: &EvolvingPatch) -> LbResult<(DerivativeDesign, GridDesign)
     Ok((core, grid))
 }
 
-/// Geometry at a patch's core points from the patch net and the cached basis. (Measured:
-/// refitting with weights recentred on each core point did not remove the spurious growing modes
-/// at N = 1500, largest rate 9.8 against 2, so the single fit per patch is kept.)
+/// Geometry at a patch's core points from the patch net and the cached basis. (Refitting with
+/// weights recentred on each core point did not remove the spurious growing modes, so the single
+/// fit per patch is kept; figures: BENCHMARKS.md, "Rust core comments".)
 pub fn core_geometry(p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
     let mut d = vec![0.0; p.stage_basis.rows() * 18];
     p.surface.derivatives_cached(&p.stage_basis, &mut d)?;

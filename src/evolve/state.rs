@@ -110,8 +110,9 @@ impl Integrator {
     /// patches of `degree` (docs/architecture.md, Stability): the most negative eigenvalue of the
     /// linearised curvature operator scales as `-a / h^2` with `a` larger for biquartic than for
     /// biquadratic patches, forward Euler is stable for `dt |lambda| <= 2` and SSP-RK3 for `<= 2.51`,
-    /// and the factors keep a 20% margin (the measurements are in BENCHMARKS.md). The implicit
-    /// steps have no explicit stages to split: 0.
+    /// and the factors keep a 20% margin (the measurements: BENCHMARKS.md, "Figures behind the
+    /// defaults and docstrings", "Evolver"). The implicit steps have no explicit stages to
+    /// split: 0.
     pub fn default_stability(self, degree: usize) -> f64 {
         match (self, degree <= 2) {
             (Integrator::Euler, true) => 1.6,
@@ -174,7 +175,8 @@ impl Default for EvolveOptions {
             patch,
             interp_tol: 1e-6,
             // Knot insertion off: the added control points are held only by the fit's weak
-            // far-field weights, which makes the flow unstable (BENCHMARKS.md, Evolver).
+            // far-field weights, which makes the flow unstable (BENCHMARKS.md, "Figures behind
+            // the defaults and docstrings", "Evolver").
             deviation_tol: f64::INFINITY,
             gs_max_iter: 200,
             solver: Solver::Direct,

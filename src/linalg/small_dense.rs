@@ -7,7 +7,8 @@
 //! results are identical on every machine and for every thread count). The factors take
 //! `(p+1) + (q+1)` values per point instead of `(p+1)(q+1)`. Each sum has only `p + 1` terms, so
 //! the vector builds interleave independent sums: measured, their latency (not the arithmetic or
-//! the memory traffic) was what bounded one-sum-at-a-time loops.
+//! the memory traffic) was what bounded one-sum-at-a-time loops (BENCHMARKS.md, "Evolver (issue
+//! 4)", "Latency, not arithmetic").
 
 /// Rows rounded up to whole blocks of four.
 pub fn padded(rows: usize) -> usize {

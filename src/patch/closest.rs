@@ -7,7 +7,8 @@ use crate::geometry::{dot, Vec3};
 /// The point of patch `p`'s surface nearest `x` and its parameters, by Gauss–Newton on `(u, v)`
 /// from `uv` (clamped to the parameter domain). The result is `S(u, v)`, on the surface whatever
 /// the iteration count; the iterations stop once the update is below 1e-10 of the parameter
-/// domain, where the tangential distance to the true foot point is ~1e-11 of the patch size.
+/// domain, where the tangential distance to the true foot point is far below the fit accuracy
+/// (figures: BENCHMARKS.md, "Rust core comments").
 pub fn closest_point_uv(p: &Patch, uv: [f64; 2], x: &Vec3) -> (Vec3, [f64; 2]) {
     let surface = &p.surface;
     let (u_domain, v_domain) = (surface.tu.domain(), surface.tv.domain());

@@ -1,12 +1,12 @@
 //! Point-by-point refit of the patches that span a large angle of the surface (coarse sampling,
 //! issue 7). A height patch of `core_size + overlap` points over its PCA plane (paper 3.2) is
-//! biased once it turns through a large angle: on the torus (1, 0.3) at N = 948 a 38-point patch
-//! reaches about 75 degrees round the tube on either side of its center, and the default quartic
-//! fit misses H by 10% RMS. Such patches are recognised by their PCA thickness and refitted with
-//! core size 1 (paper 3.1 with `m_c = 1`): every core point gets its own patch of its `overlap`
-//! nearest neighbours, its own PCA frame and a narrower Gaussian centred on it (measured on the
-//! torus at N = 948: H 1.05e-1 -> 1.7e-2 RMS). Narrow fits amplify noise, so a cloud whose fit
-//! residuals are larger than the bias of an exact sample explains keeps its wide fits.
+//! biased once it turns through a large angle: on a coarsely sampled thin torus a patch reaches
+//! far round the tube on either side of its center, and the default quartic fit misses H badly.
+//! Such patches are recognised by their PCA thickness and refitted with core size 1 (paper 3.1
+//! with `m_c = 1`): every core point gets its own patch of its `overlap` nearest neighbours, its
+//! own PCA frame and a narrower Gaussian centred on it, which cuts that torus' H error several
+//! times (figures: BENCHMARKS.md, "Rust core comments"). Narrow fits amplify noise, so a cloud
+//! whose fit residuals are larger than the bias of an exact sample explains keeps its wide fits.
 
 use super::fit::{fit_height, FitMode, FitOptions};
 use super::frame::Frame;
@@ -14,7 +14,8 @@ use super::{bezier, gaussian, knn, lsq, Weighting};
 use crate::geometry::{dot, from_height, PointGeometry, Vec3};
 
 /// When and how to refit a patch point by point (the defaults are `estimate_geometry`'s; their
-/// calibration is in BENCHMARKS.md).
+/// calibration: BENCHMARKS.md, "Figures behind the defaults and docstrings", "estimate_geometry",
+/// and "Rust core comments").
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CoarseRefit {
     /// Refit the patches whose [`thickness`] `t` exceeds this.
@@ -59,10 +60,10 @@ pub fn thickness(xy: &[[f64; 2]], z: &[f64]) -> f64 {
 
 /// `residual / (rho t^6)` of a patch with local coordinates `xy, z`, fit residual `residual` and
 /// radius `rho` when its thickness `t` exceeds `c.above` (else `None`). A quartic fit's residual
-/// on an exact sample grows like `rho t^6`. Medians over the thick patches, measured: 36..51 on
-/// the torus (1, 0.3) at N = 948..4890, 57..99 on the ellipsoid (2, 1, 1.5) at N = 948..2964, 19
-/// on the unit sphere at N = 300; noise of 1e-4 of the size lifts the torus' to 110 at N = 2964
-/// and 480 at N = 4890, noise of 1e-3 to 160 at N = 1806 (at N = 948 the bias still dominates).
+/// on an exact sample grows like `rho t^6`, so on exact samples the median of this ratio over the
+/// thick patches stays moderate, while noise lifts it well above (except where the bias still
+/// dominates the noise); the default `residual` is calibrated against these medians (figures:
+/// BENCHMARKS.md, "Rust core comments").
 pub fn bias_ratio(
     c: &CoarseRefit,
     xy: &[[f64; 2]],

@@ -46,7 +46,8 @@ pub struct FitOptions {
 
 impl FitOptions {
     /// The default of `sweep_above` for a fit mode: least squares never sweeps (a rotation changes
-    /// little there), square and auto systems sweep above `kappa_2 = 1e3` (BENCHMARKS.md).
+    /// little there), square and auto systems sweep above `kappa_2 = 1e3` (BENCHMARKS.md, "Figures
+    /// behind the defaults and docstrings", "estimate_geometry").
     pub fn default_sweep_above(mode: FitMode) -> f64 {
         match mode {
             FitMode::LeastSquares => f64::INFINITY,

@@ -265,9 +265,9 @@ pub fn weighted_lsq(rows: &Rows, z: &[f64], w: &[f64]) -> Option<(Vec<f64>, f64,
         return None;
     }
     // One step of refinement with the residual of the least-squares problem itself (corrected
-    // semi-normal equations): the normal equations square kappa, and on patches with kappa ~ 1e4
-    // rounding then reached 1e-9 of H; the correction brings the solution to what the residual of
-    // B c (not of G c) allows.
+    // semi-normal equations): the normal equations square kappa, and on ill-conditioned patches
+    // rounding then showed in H (figures: BENCHMARKS.md, "Rust core comments"); the correction
+    // brings the solution to what the residual of B c (not of G c) allows.
     let mut delta = vec![0.0; nc];
     let w1 = rows.p + 1;
     for r in 0..rows.len() {

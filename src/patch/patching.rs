@@ -24,12 +24,14 @@ use crate::geometry::Vec3;
 pub type Tree = ImmutableKdTree<f64, u32, 3, 32>;
 
 /// Seeds that cover their `cover` nearest points leave Voronoi cells of about
-/// `cover / COVER_PER_CORE + COVER_OFFSET` points (measured on spheres and tori, N = 5e3..1e5;
-/// hexagonal packing alone would give `pi / (sqrt(3)/2 * 1.15^2) ~ 2.75` per point).
+/// `cover / COVER_PER_CORE + COVER_OFFSET` points (fitted to cell sizes measured on spheres and
+/// tori, figures: BENCHMARKS.md, "Rust core comments"; hexagonal packing alone would give
+/// `pi / (sqrt(3)/2 * 1.15^2) ~ 2.75` per point).
 const COVER_PER_CORE: f64 = 2.41;
 const COVER_OFFSET: f64 = 0.5;
 /// Relative tolerance (of the squared core extent) under which two core points are equally near
-/// the centroid; well above rounding (~1e-13 after a translation by 100 patch radii).
+/// the centroid; well above the rounding of a translated cloud (figures: BENCHMARKS.md, "Rust core
+/// comments").
 const CENTER_TIE: f64 = 1e-9;
 
 #[derive(Debug, Clone)]
