@@ -446,11 +446,24 @@ def test_exact_duplicates_are_merged_by_estimate_geometry():
     assert (refn.mean_curvature < 0).all()
 
 
-def test_exact_duplicates_are_refused_by_the_evolver():
+def test_exact_duplicates_follow_one_rule_in_the_evolver_and_the_estimate():
+    """``duplicates="merge"`` (the default of both) uses each distinct point once; ``"error"`` refuses
+    the cloud in both, naming a repeated row."""
     cloud = np.vstack([SPHERE, SPHERE[:3]])
-    refused(lambda: lb.Evolver(cloud, dt=1e-4), "points", "3 exact duplicate", "row 600 repeats row 0")
+    ev = lb.Evolver(cloud, dt=1e-4)
+    assert ev.n_points == SPHERE.shape[0]
+    assert ev.points.tobytes() == lb.Evolver(SPHERE, dt=1e-4).points.tobytes()
+    ev.step()
+    for call in (
+        lambda: lb.Evolver(cloud, dt=1e-4, duplicates="error"),
+        lambda: lb.estimate_geometry(cloud, duplicates="error"),
+    ):
+        refused(call, "points", "3 exact duplicate", "row 600 repeats row 0")
+    refused(lambda: lb.Evolver(cloud, dt=1e-4, duplicates="drop"), "duplicates", "merge")
+    refused(lambda: lb.estimate_geometry(cloud, duplicates=None), "duplicates", "merge")
     # Nearly coincident points are distinct and accepted.
-    lb.Evolver(np.vstack([SPHERE, SPHERE[:3] * (1 + 1e-9)]), dt=1e-4)
+    near = lb.Evolver(np.vstack([SPHERE, SPHERE[:3] * (1 + 1e-9)]), dt=1e-4, duplicates="error")
+    assert near.n_points == SPHERE.shape[0] + 3
 
 
 def test_points_on_a_plane():

@@ -218,7 +218,7 @@ def test_bad_text_files(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="lacks columns named x, y and z"):
         io.read_points(tmp_path / "hdr.csv")
     (tmp_path / "ragged.txt").write_text("x y z\n1 2 3\n4 5\n")
-    with pytest.raises(ValueError, match="ragged.txt: could not parse"):
+    with pytest.raises(ValueError, match="ragged.txt: line 3 has 2 columns, the first data line has 3"):
         io.read_points(tmp_path / "ragged.txt")
     (tmp_path / "empty.txt").write_text("# nothing\n")
     with pytest.raises(ValueError, match="empty.txt: no data lines"):

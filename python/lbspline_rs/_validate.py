@@ -126,3 +126,31 @@ def integer_at_least(value: Any, name: str, low: int) -> int:
     if out < low:
         raise ValueError(f"{name}: must be >= {low}, got {out}")
     return int(out)
+
+
+#: What ``duplicates=`` may say (one rule for ``estimate_geometry`` and the ``Evolver``).
+DUPLICATES = ("merge", "error")
+
+
+def duplicate_rule(value: Any) -> str:
+    if value not in DUPLICATES:
+        raise ValueError(f"duplicates: expected one of {DUPLICATES}, got {value!r}")
+    return str(value)
+
+
+def far_offset(pts: NDArray[np.float64]) -> NDArray[np.float64] | None:
+    """The centre of the bounding box when it lies farther from the origin than the box's diagonal
+    (georeferenced scans: coordinates of 10^5–10^6 with details of 10^-2), else ``None``.
+
+    The fits work in coordinates relative to each patch, but the kd-tree, the frames and the cores'
+    centroids see the absolute ones, whose rounding at such offsets is a large part of a spacing.
+    Normals and curvatures do not depend on the origin, so a cloud far from it is moved to its own
+    centre first; clouds near the origin (every built-in shape) are used as they are.
+    """
+    if pts.shape[0] == 0:
+        return None
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    if np.linalg.norm(centre) > np.linalg.norm(hi - lo):
+        return centre
+    return None

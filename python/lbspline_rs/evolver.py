@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from . import _core
 from ._checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from ._validate import as_cloud, as_points
+from ._validate import as_cloud, as_points, duplicate_rule, first_occurrences
 from ._validate import positive_number as _positive
 from .fieldstore import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
@@ -58,8 +58,8 @@ class Evolver:
     Parameters
     ----------
     points : array_like, shape (N, 3)
-        Distinct points (exact duplicates and clouds on one line are refused); open surfaces work,
-        their rim moves with the law like any other point.
+        Samples of a surface (clouds on one line are refused; exact duplicates follow
+        ``duplicates``); open surfaces work, their rim moves with the law like any other point.
     dt : float
         Time step.
     velocity : str, flow object or callable
@@ -129,6 +129,11 @@ class Evolver:
         measured on spheres), 0 disables substepping. The count is in ``stats["substeps"]``.
     n_threads : int or None
         Threads of a private pool (results are identical for any value).
+    duplicates : {"merge", "error"}
+        Exact duplicate points (the same rule as :func:`~lbspline_rs.estimate_geometry`'s):
+        ``"merge"`` evolves each distinct point once, in the order of its first occurrence (so
+        ``n_points`` is the number of distinct points); ``"error"`` refuses the cloud, naming a
+        repeated row.
     """
 
     #: ``(step_count, core geometry)`` of the last :meth:`_geometry` call; reset by every state change.
@@ -154,8 +159,13 @@ class Evolver:
         refit: str = _D["refit"],
         stability: float | None = _D["stability"],
         n_threads: int | None = None,
+        duplicates: str = "merge",
     ) -> None:
-        pts = as_cloud(points, "points", min_points=4, distinct=True)
+        rule = duplicate_rule(duplicates)
+        pts = as_cloud(points, "points", min_points=4, distinct=rule == "error")
+        dup = first_occurrences(pts)
+        if dup is not None:  # "merge": each distinct point once, in the order of first occurrence
+            pts = np.ascontiguousarray(pts[dup[0]])
         self._options = self._validate(
             dt=dt,
             integrator=integrator,
@@ -560,7 +570,8 @@ class Evolver:
             }
             velocity = builtin[law["kind"]](law["params"])
         self = cls.__new__(cls)
-        known = set(inspect.signature(cls.__init__).parameters) - {"self", "points", "velocity"}
+        # `duplicates` concerns the input cloud only: a checkpoint's points are distinct.
+        known = set(inspect.signature(cls.__init__).parameters) - {"self", "points", "velocity", "duplicates"}
         try:
             if set(opts) != known:
                 raise KeyError

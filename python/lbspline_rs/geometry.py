@@ -15,7 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
-from ._validate import as_cloud, as_float_array, first_occurrences
+from ._validate import as_cloud, as_float_array, duplicate_rule, far_offset, first_occurrences
 from ._validate import integer_at_least as _int
 
 __all__ = ["estimate_geometry", "Geometry", "Quality"]
@@ -122,6 +122,7 @@ def estimate_geometry(
     refit_overlap: int = _D["refit_overlap"],
     refit_sigma: float = _D["refit_sigma"],
     n_threads: int | None = None,
+    duplicates: str = "merge",
 ) -> Geometry:
     """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
 
@@ -129,9 +130,10 @@ def estimate_geometry(
     ----------
     points : (N, 3) array_like
         Samples of a smooth surface, closed or open (patches at a boundary are one-sided); any
-        numeric dtype or layout; NaN/inf and clouds on one line are refused. Exact duplicate
-        points are merged before the fit (duplicates would shrink the patches below the fit's
-        unknowns) and every copy gets the geometry of the merged point.
+        numeric dtype or layout; NaN/inf and clouds on one line are refused. Exact duplicates
+        follow ``duplicates``. A cloud far from the origin (its bounding box's centre farther from it
+        than the box's diagonal: georeferenced scans) is moved to its own centre internally, which
+        changes no normal or curvature but keeps the rounding of the coordinates small.
     core_size : int
         Target number of points per core patch (paper ``m_c``). Cores are the Voronoi cells of seeds
         placed along an advancing front, so they are compact and their sizes vary around this.
@@ -194,6 +196,11 @@ def estimate_geometry(
     n_threads : int, optional
         Threads of a private pool (default: rayon's global pool, ``RAYON_NUM_THREADS`` or one per
         core); results are identical for any value.
+    duplicates : {"merge", "error"}
+        Exact duplicate points (the same rule as :class:`~lbspline_rs.Evolver`'s): ``"merge"`` fits
+        each distinct point once (duplicates would shrink the patches below the fit's unknowns) and
+        gives every copy the geometry of its point; ``"error"`` refuses the cloud, naming a repeated
+        row.
 
     Returns
     -------
@@ -220,10 +227,12 @@ def estimate_geometry(
         refit_overlap=refit_overlap,
         refit_sigma=refit_sigma,
         n_threads=n_threads,
+        duplicates=duplicates,
     )
+    duplicates = duplicate_rule(duplicates)
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
-    pts = as_cloud(points, "points")
+    pts = as_cloud(points, "points", distinct=duplicates == "error")
     degree = _int(degree, "degree", 1)
     if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
         raise ValueError(f"degree: must be in 1..5, got {degree}")
@@ -284,6 +293,11 @@ def estimate_geometry(
         keep, where = dup
         ref = None if reference is None else np.ascontiguousarray(reference[keep])
         return _expand(estimate_geometry(pts[keep], **{**options, "orient": orient if ref is None else ref}), where)
+    offset = far_offset(pts)
+    if offset is not None:
+        pts = pts - offset
+        if viewpoint is not None:
+            viewpoint = viewpoint - offset
     raw = _core.estimate_geometry(
         pts,
         core_size,

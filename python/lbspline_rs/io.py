@@ -11,8 +11,18 @@ Formats
     Read with ``plyfile`` (ASCII or binary); written as binary little-endian by :func:`write_ply`.
 ``.xyz``, ``.txt``, ``.csv``
     Columns separated by whitespace or commas; ``#`` starts a comment. An optional header line names
-    the columns (``x y z nx ny nz H``); without one the first three columns are the coordinates and
-    further columns come back as ``column_3``, ``column_4``, ...
+    the columns (``x y z nx ny nz H``); without one the first three columns are the coordinates,
+    columns 4–6 are the normals when every row of them is a unit vector (to 1%: the ``xyz + normal``
+    files of CGAL, Open3D and MeshLab), and further columns come back as ``column_3``, ``column_4``, ...
+``.pwn``
+    Points with normals: six columns ``x y z nx ny nz`` (CGAL's format), no header.
+``.las``, ``.laz``
+    ASPRS LAS (LAZ compressed), read with ``laspy`` (and ``lazrs`` for LAZ): the coordinates with
+    the file's scales and offsets applied, and every other point dimension (intensity, returns,
+    classification, GPS time, colours, extra bytes such as ``nx ny nz``) as a per-point field.
+``.e57``
+    ASTM E57 scans, read with ``pye57``: every scan in the file, moved by its pose into the file's
+    frame and concatenated, with intensity and colours when the scans carry them.
 ``.npy``
     One ``(N, 3)`` array.
 ``.npz``
@@ -41,7 +51,7 @@ from ._validate import as_float_array, as_points
 
 __all__ = ["read_points", "write_points", "write_ply", "TimeSeriesWriter", "READ_EXTENSIONS"]
 
-READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".npy", ".npz")
+READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".pwn", ".npy", ".npz", ".las", ".laz", ".e57")
 _TEXT_EXTENSIONS = (".xyz", ".txt", ".csv")
 _NORMAL_NAMES = ("nx", "ny", "nz")
 _COORD_NAMES = ("x", "y", "z")
@@ -146,9 +156,14 @@ def read_points(path: PathLike) -> tuple[NDArray[np.float64], Fields]:
     Raises
     ------
     ValueError
-        For an unknown extension, a file without coordinates, wrong shapes or non-finite coordinates.
+        For an unknown extension, a file without coordinates, wrong shapes or non-finite coordinates,
+        and for a truncated or malformed file: one line that names the file and, where the format
+        has them, the row or line.
     FileNotFoundError
         When ``path`` does not exist.
+    ImportError
+        When the optional reader of the format (``plyfile``, ``laspy``/``lazrs``, ``pye57``) is not
+        installed.
 
     Examples
     --------
@@ -162,11 +177,15 @@ def read_points(path: PathLike) -> tuple[NDArray[np.float64], Fields]:
     if ext == ".ply":
         points, fields = _read_ply(p)
     elif ext == ".npy":
-        points, fields = as_points(np.load(p, allow_pickle=False), f"{p.name}"), {}
+        points, fields = as_points(_load_numpy(p), f"{p.name}"), {}
     elif ext == ".npz":
         points, fields = _read_npz(p)
+    elif ext in (".las", ".laz"):
+        points, fields = _read_las(p)
+    elif ext == ".e57":
+        points, fields = _read_e57(p)
     else:
-        points, fields = _read_text(p)
+        points, fields = _read_text(p, pwn=ext == ".pwn")
     return points, _check_read_fields(fields, points.shape[0], p.name)
 
 
@@ -190,7 +209,10 @@ def _read_ply(path: Path) -> tuple[NDArray[np.float64], Fields]:
         from plyfile import PlyData
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("reading .ply files needs plyfile: pip install 'lbspline_rs[io]'") from exc
-    ply = PlyData.read(str(path))
+    try:
+        ply = PlyData.read(str(path))
+    except Exception as exc:  # plyfile raises its own parse errors, struct/EOF errors and others
+        raise ValueError(f"{path.name}: not a readable PLY file ({_one_line(exc)})") from None
     if "vertex" not in ply:
         raise ValueError(f"{path.name}: a PLY file with a 'vertex' element was expected")
     vertex = ply["vertex"].data
@@ -209,9 +231,33 @@ def _read_ply(path: Path) -> tuple[NDArray[np.float64], Fields]:
     return points, fields
 
 
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _load_numpy(path: Path) -> Any:
+    """``np.load`` with a corrupt or foreign file reported as one line naming it (numpy would call
+    random bytes "pickled (object) data")."""
+    import zipfile
+
+    what = "numpy .npz archive" if path.suffix.lower() == ".npz" else "numpy .npy array"
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    expected = b"PK\x03\x04" if what.endswith("archive") else b"\x93NUMPY"
+    if not magic.startswith(expected[: len(magic)]) or len(magic) < len(expected):
+        raise ValueError(f"{path.name}: not a {what} (the file is corrupt or in another format)")
+    try:
+        data = np.load(path, allow_pickle=False)
+        if isinstance(data, np.lib.npyio.NpzFile):
+            with data:
+                return {k: data[k] for k in data.files}
+        return data
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise ValueError(f"{path.name}: not a readable {what} ({_one_line(exc)})") from None
+
+
 def _read_npz(path: Path) -> tuple[NDArray[np.float64], Fields]:
-    with np.load(path, allow_pickle=False) as data:
-        arrays = {k: data[k] for k in data.files}
+    arrays = _load_numpy(path)
     if "points" in arrays:
         points = as_points(arrays.pop("points"), f"{path.name}: points")
     elif len(arrays) == 1:
@@ -253,8 +299,34 @@ def _text_layout(lines: list[str]) -> tuple[bool, list[str] | None, int]:
     return comma, None, first_i
 
 
-def _read_text(path: Path) -> tuple[NDArray[np.float64], Fields]:
-    lines = path.read_text().splitlines()
+def _bad_text_line(path: Path, lines: list[str], start: int, comma: bool) -> str:
+    """The first data line that is not a row of numbers like the first one (for the error)."""
+    width = None
+    for no in range(start, len(lines)):
+        ln = lines[no].strip()
+        if not ln or ln.startswith("#"):
+            continue
+        tokens = _split_tokens(ln, comma)
+        bad = next((t for t in tokens if not _is_number(t)), None)
+        if bad is not None:
+            return f"{path.name}: line {no + 1}: {bad!r} is not a number"
+        if width is None:
+            width = len(tokens)
+        elif len(tokens) != width:
+            return f"{path.name}: line {no + 1} has {len(tokens)} columns, the first data line has {width}"
+    return f"{path.name}: could not parse the numeric columns"
+
+
+def _unit_rows(a: NDArray[np.float64]) -> bool:
+    norms = np.linalg.norm(a, axis=1)
+    return bool(a.shape[0] > 0 and np.all(np.abs(norms - 1.0) <= 1e-2))
+
+
+def _read_text(path: Path, pwn: bool = False) -> tuple[NDArray[np.float64], Fields]:
+    try:
+        lines = path.read_text().splitlines()
+    except UnicodeDecodeError:
+        raise ValueError(f"{path.name}: not a text file of numeric columns (it holds binary data)") from None
     try:
         comma, header, start = _text_layout(lines)
     except ValueError as exc:
@@ -262,12 +334,16 @@ def _read_text(path: Path) -> tuple[NDArray[np.float64], Fields]:
     body = [ln for ln in lines[start:] if ln.strip() and not ln.lstrip().startswith("#")]
     try:
         table = np.loadtxt(body, delimiter="," if comma else None, ndmin=2, dtype=np.float64)
-    except ValueError as exc:
-        raise ValueError(f"{path.name}: could not parse the numeric columns ({exc})") from exc
+    except ValueError:
+        raise ValueError(_bad_text_line(path, lines, start, comma)) from None
     if header is None:
         if table.shape[1] < 3:
             raise ValueError(f"{path.name}: expected at least 3 columns (x y z), got {table.shape[1]}")
-        header = [*_COORD_NAMES, *(f"column_{j}" for j in range(3, table.shape[1]))]
+        if pwn and table.shape[1] < 6:
+            raise ValueError(f"{path.name}: a .pwn file has 6 columns (x y z nx ny nz), got {table.shape[1]}")
+        normals = table.shape[1] >= 6 and (pwn or _unit_rows(table[:, 3:6]))
+        named = [*_COORD_NAMES, *(_NORMAL_NAMES if normals else ())]
+        header = [*named, *(f"column_{j}" for j in range(len(named), table.shape[1]))]
     if len(header) != table.shape[1]:
         raise ValueError(f"{path.name}: header names {len(header)} columns but the data has {table.shape[1]}")
     return _columns_to_cloud(table, [h.strip().strip('"').strip("'") for h in header], path.name)
@@ -287,6 +363,58 @@ def _columns_to_cloud(table: NDArray[np.float64], header: list[str], source: str
         if j not in used:
             fields[name] = np.ascontiguousarray(table[:, j])
     return points, fields
+
+
+def _read_las(path: Path) -> tuple[NDArray[np.float64], Fields]:
+    try:
+        import laspy
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("reading .las/.laz files needs laspy and lazrs: pip install 'lbspline_rs[las]'") from exc
+    try:
+        las = laspy.read(str(path))
+        points = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
+        names = [n for n in las.point_format.dimension_names if n not in ("X", "Y", "Z")]
+        fields: Fields = {n: np.asarray(las[n], dtype=np.float64) for n in names}
+    except Exception as exc:  # laspy's own errors, LAZ decompression errors, truncated data
+        raise ValueError(f"{path.name}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
+    if all(c in fields for c in _NORMAL_NAMES):
+        fields = {"normals": np.column_stack([fields.pop(c) for c in _NORMAL_NAMES]), **fields}
+    return as_points(points, path.name), fields
+
+
+def _read_e57(path: Path) -> tuple[NDArray[np.float64], Fields]:
+    try:
+        import pye57
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("reading .e57 files needs pye57: pip install 'lbspline_rs[e57]'") from exc
+    names = {
+        "intensity": "intensity",
+        "colorRed": "red",
+        "colorGreen": "green",
+        "colorBlue": "blue",
+    }
+    try:
+        e57 = pye57.E57(str(path))
+        parts: list[dict[str, NDArray[np.float64]]] = []
+        for k in range(e57.scan_count):
+            header = e57.get_header(k)
+            scan = e57.read_scan(
+                k,
+                intensity="intensity" in header.point_fields,
+                colors="colorRed" in header.point_fields,
+                ignore_missing_fields=True,
+            )
+            parts.append({key: np.asarray(v, dtype=np.float64) for key, v in scan.items()})
+    except Exception as exc:  # libE57 errors on corrupt or truncated files
+        raise ValueError(f"{path.name}: not a readable E57 file ({_one_line(exc)})") from None
+    if not parts:
+        raise ValueError(f"{path.name}: the E57 file holds no scan")
+    points = np.concatenate([np.column_stack([q["cartesianX"], q["cartesianY"], q["cartesianZ"]]) for q in parts])
+    fields: Fields = {}
+    for key, name in names.items():
+        if all(key in q for q in parts):
+            fields[name] = np.concatenate([q[key] for q in parts])
+    return as_points(points, path.name), fields
 
 
 # --------------------------------------------------------------------------------------------------
