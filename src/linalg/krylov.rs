@@ -1,11 +1,11 @@
-//! Jacobi-preconditioned Krylov solvers: CG for symmetric positive definite systems, BiCGSTAB for
-//! general ones (the implicit diffusion and semi-implicit flow steps), and [`solve_shifted`] for
+//! Jacobi-preconditioned Krylov solvers: BiCGSTAB for the general systems of the implicit diffusion
+//! and semi-implicit flow steps (their matrices are not symmetric), and [`solve_shifted`] for
 //! the reaction–diffusion systems `(alpha I - coef L + u v^T) x = b`. Deterministic reductions.
 
 use rayon::prelude::*;
 
 use super::csr::CsrMatrix;
-use super::reduce::{axpy, dot, norm};
+use super::reduce::{dot, norm};
 use crate::error::{LbError, LbResult};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -52,56 +52,6 @@ fn failure(name: &str, it: usize, res: f64, tol: f64) -> LbError {
         "{name} did not converge: relative residual {res:.3e} after {it} iterations (tolerance \
          {tol:.1e}); the matrix may be indefinite or the time step too large"
     ))
-}
-
-/// Solve `A x = b` (A SPD) from the initial guess in `x` to relative residual `tol`.
-pub fn conjugate_gradient(
-    a: &CsrMatrix,
-    b: &[f64],
-    x: &mut [f64],
-    tol: f64,
-    max_iter: usize,
-) -> LbResult<SolveReport> {
-    check(a, b, x)?;
-    let minv = jacobi(a)?;
-    let bnorm = norm(b).max(f64::MIN_POSITIVE);
-    let mut r: Vec<f64> = b.iter().zip(a.matvec(x)).map(|(bi, ax)| bi - ax).collect();
-    let mut z: Vec<f64> = r.iter().zip(&minv).map(|(ri, mi)| ri * mi).collect();
-    let mut p = z.clone();
-    let mut rz = dot(&r, &z);
-    let mut ap = vec![0.0; b.len()];
-    for it in 0..=max_iter {
-        let res = norm(&r) / bnorm;
-        if res <= tol {
-            return Ok(SolveReport {
-                iterations: it,
-                relative_residual: res,
-            });
-        }
-        if it == max_iter || !res.is_finite() {
-            return Err(failure("CG", it, res, tol));
-        }
-        a.matvec_into(&p, &mut ap);
-        let pap = dot(&p, &ap);
-        if pap <= 0.0 {
-            return Err(LbError::Numerical(format!(
-                "CG found a direction of non-positive curvature (p^T A p = {pap:.3e}) at iteration {it}: the matrix is not positive definite"
-            )));
-        }
-        let alpha = rz / pap;
-        axpy(alpha, &p, x);
-        axpy(-alpha, &ap, &mut r);
-        for ((zi, ri), mi) in z.iter_mut().zip(&r).zip(&minv) {
-            *zi = ri * mi;
-        }
-        let rz_new = dot(&r, &z);
-        let beta = rz_new / rz;
-        rz = rz_new;
-        for (pi, zi) in p.iter_mut().zip(&z) {
-            *pi = zi + beta * *pi;
-        }
-    }
-    unreachable!()
 }
 
 /// Solve `A x = b` for a general square `A` (right Jacobi preconditioning).
@@ -344,18 +294,14 @@ mod tests {
     }
 
     #[test]
-    fn cg_and_bicgstab_solve() {
+    fn bicgstab_solves_symmetric_and_advective_systems() {
         let n = 5000;
         let xs: Vec<f64> = (0..n).map(|i| (i as f64 * 0.01).sin()).collect();
-        for (advect, use_cg) in [(0.0, true), (0.0, false), (0.3, false)] {
+        for advect in [0.0, 0.3] {
             let a = system(n, advect);
             let b = a.matvec(&xs);
             let mut x = vec![0.0; n];
-            let rep = if use_cg {
-                conjugate_gradient(&a, &b, &mut x, 1e-12, 500).unwrap()
-            } else {
-                bicgstab(&a, &b, &mut x, 1e-12, 500).unwrap()
-            };
+            let rep = bicgstab(&a, &b, &mut x, 1e-12, 500).unwrap();
             assert!(rep.relative_residual <= 1e-12);
             let err = x
                 .iter()
@@ -420,12 +366,5 @@ mod tests {
         assert!(bad(alpha, &[0.7], None, &[vec![1.0; n - 1]]));
         assert!(bad(alpha, &[0.7], None, &[vec![f64::NAN; n]]));
         assert!(bad(alpha, &[0.7], Some((&u[1..], &v)), b1));
-    }
-
-    #[test]
-    fn cg_reports_indefinite_matrices() {
-        let a = CsrMatrix::from_rows(2, vec![vec![(0, 1.0)], vec![(1, -1.0)]]).unwrap();
-        let mut x = vec![0.0; 2];
-        assert!(conjugate_gradient(&a, &[1.0, 1.0], &mut x, 1e-12, 10).is_err());
     }
 }

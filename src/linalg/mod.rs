@@ -1,5 +1,5 @@
 //! Linear algebra shared by the evolution and the surface operators: deterministic parallel
-//! reductions, a CSR matrix, Krylov solvers (CG, BiCGSTAB) and Gauss–Seidel on small normal
+//! reductions, a CSR matrix, a Krylov solver (BiCGSTAB), dense Cholesky and Gauss–Seidel on small normal
 //! equations (paper eqs. least_squares_min / gauss_seidel_update).
 //!
 //! Every parallel reduction sums fixed-size chunks and then the chunk sums in order, so results are
@@ -15,4 +15,4 @@ pub mod small_dense;
 pub use csr::CsrMatrix;
 
 pub use gauss_seidel::{gauss_seidel, NormalEquations, SweepReport};
-pub use krylov::{bicgstab, conjugate_gradient, solve_shifted, SolveReport};
+pub use krylov::{bicgstab, solve_shifted, SolveReport};

@@ -24,14 +24,6 @@ pub fn norm(a: &[f64]) -> f64 {
     dot(a, a).sqrt()
 }
 
-/// `y += alpha * x` in parallel (element-wise, hence deterministic).
-pub fn axpy(alpha: f64, x: &[f64], y: &mut [f64]) {
-    y.par_iter_mut()
-        .zip(x.par_iter())
-        .with_min_len(CHUNK)
-        .for_each(|(yi, xi)| *yi += alpha * xi);
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
