@@ -25,6 +25,11 @@ import lbspline_rs as lb
 import numpy as np
 
 
+_QUALITY_FIELDS = sorted(
+    ["patch_index", "condition_number", "residual", "least_squares", "swept", "refinements", "ok", "pointwise"]
+)
+
+
 def _h(*arrays: object) -> str:
     m = hashlib.sha256()
     for a in arrays:
@@ -76,7 +81,8 @@ def compute() -> dict[str, object]:
             "H": _h(g.mean_curvature),
             "K": _h(g.gaussian_curvature),
             "principal": _h(g.principal_curvatures, g.principal_directions),
-            "quality": _h(*[np.asarray(getattr(q, f)) for f in sorted(vars(q)) if not f.startswith("_")]),
+            # The quality fields of the reference (issue 18 added noise and support after it).
+            "quality": _h(*[np.asarray(getattr(q, f)) for f in _QUALITY_FIELDS]),
         }
     sphere = lb.shapes.sphere(1200).points
     for integrator, dt in (("euler", 1e-3), ("ssprk3", 1e-3), ("semi-implicit", 5e-3)):

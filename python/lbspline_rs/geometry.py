@@ -8,6 +8,7 @@ patches, with the GIL released; results do not depend on the number of threads.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -51,6 +52,13 @@ class Quality:
     pointwise: NDArray[np.bool_]
     """The patch spanned a large angle (PCA thickness above ``refit_above``) and its core points
     were refitted one by one, each on its own patch."""
+    noise: Array
+    """Estimated noise (standard deviation, length units) around the point: the residual of the
+    widest fit whose residual stayed at the level of the small one (``scale="auto"``; see
+    :func:`estimate_geometry`), else the residual of the point's fit."""
+    support: NDArray[np.int64]
+    """Points in the support of the fit that gave the point's geometry (core + overlap): the chosen
+    scale."""
 
 
 @dataclass(frozen=True)
@@ -123,6 +131,7 @@ def estimate_geometry(
     refit_sigma: float = _D["refit_sigma"],
     n_threads: int | None = None,
     duplicates: str = "merge",
+    scale: str = "auto",
 ) -> Geometry:
     """Normals, mean/Gaussian/principal curvatures and principal directions of a point cloud.
 
@@ -201,6 +210,19 @@ def estimate_geometry(
         each distinct point once (duplicates would shrink the patches below the fit's unknowns) and
         gives every copy the geometry of its point; ``"error"`` refuses the cloud, naming a repeated
         row.
+    scale : {"auto", "fixed"}
+        ``"fixed"``: every point's geometry comes from the patches described by the options above.
+        ``"auto"`` (default): those patches are the finest scale, used wherever the cloud is clean.
+        Where their residual is noise rather than the shape (measured noise above a hundredth of
+        the spacing), the points are also fitted by quadratic patches of about 330 and 660 points
+        (Mitra & Nguyen's adaptive scale: wider supports average the noise out, low degrees keep
+        the bias of the wider support small). A point takes a wider scale when the residual of the
+        wider fit stays within 3 times that of the finer one, which is what noise does (a residual
+        of noise does not grow with the support), whereas the residual of a fit that cannot follow
+        the shape grows as a power of the support's radius; the widest scale is taken where the
+        noise exceeds half the spacing. The decision is made per patch of the wider fit, so
+        neighbours share it. ``Quality.noise`` and ``Quality.support`` report the
+        estimate and the chosen scale per point. Clean clouds cost nothing extra.
 
     Returns
     -------
@@ -228,8 +250,11 @@ def estimate_geometry(
         refit_sigma=refit_sigma,
         n_threads=n_threads,
         duplicates=duplicates,
+        scale=scale,
     )
     duplicates = duplicate_rule(duplicates)
+    if scale not in ("auto", "fixed"):
+        raise ValueError(f"scale: expected 'auto' or 'fixed', got {scale!r}")
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
     pts = as_cloud(points, "points", distinct=duplicates == "error")
@@ -298,50 +323,181 @@ def estimate_geometry(
         pts = pts - offset
         if viewpoint is not None:
             viewpoint = viewpoint - offset
-    raw = _core.estimate_geometry(
-        pts,
-        core_size,
-        overlap,
-        degree,
-        n_ctrl,
-        mode,
-        weights,
-        sigma,
-        evaluate,
-        refine_tol,
-        max_refine,
-        orient_kind,
-        viewpoint=viewpoint,
-        reference=reference,
-        sweep_above=sweep_above,
-        sweep_steps=sweep_steps,
-        sigma_min_tol=sigma_min_tol,
-        kappa_max=kappa_max,
-        refit_above=refit_above,
-        refit_residual=refit_residual,
-        refit_overlap=refit_overlap,
-        refit_sigma=refit_sigma,
-        n_threads=n_threads,
+
+    def fit(core: int, over: int, deg: int, nc: int, sig: float, refit: float | None, mode_: str) -> Geometry:
+        raw = _core.estimate_geometry(
+            pts,
+            core,
+            over,
+            deg,
+            nc,
+            mode_,
+            weights,
+            sig,
+            evaluate,
+            refine_tol,
+            max_refine,
+            orient_kind,
+            viewpoint=viewpoint,
+            reference=reference,
+            sweep_above=sweep_above,
+            sweep_steps=sweep_steps,
+            sigma_min_tol=sigma_min_tol,
+            kappa_max=kappa_max,
+            refit_above=refit,
+            refit_residual=refit_residual,
+            refit_overlap=refit_overlap,
+            refit_sigma=refit_sigma,
+            n_threads=n_threads,
+        )
+        n = pts.shape[0]
+        quality = Quality(
+            patch_index=raw["patch_index"],
+            condition_number=raw["condition_number"],
+            residual=raw["residual"],
+            least_squares=raw["least_squares"],
+            swept=raw["swept"],
+            refinements=raw["refinements"],
+            ok=raw["ok"],
+            pointwise=raw["pointwise"],
+            noise=np.array(raw["residual"], dtype=np.float64),
+            support=np.full(n, core + over, dtype=np.int64),
+        )
+        return Geometry(
+            normals=raw["normals"],
+            mean_curvature=raw["mean_curvature"],
+            gaussian_curvature=raw["gaussian_curvature"],
+            principal_curvatures=raw["principal_curvatures"],
+            principal_directions=raw["principal_directions"],
+            quality=quality,
+            n_patches=int(raw["n_patches"]),
+            n_components=int(raw["n_components"]),
+        )
+
+    fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
+    if scale == "fixed":
+        return fine
+    return _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), n_threads)
+
+
+#: The wider scales of ``scale="auto"``: (core_size, overlap) of quadratic, Gaussian-weighted
+#: least-squares patches (noise of a quarter of the spacing needs about 300 points per fit, noise of
+#: the spacing about 600: BENCHMARKS.md, "Real clouds").
+_WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
+#: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
+_CLEAN_BELOW = 0.01
+#: A wider fit whose residual is within this factor of the finer one's sees noise, not shape.
+_NOISE_RATIO = 3.0
+#: The widest scale is for noise above this fraction of the spacing, where its residual also stays
+#: within ``_WIDEST_RATIO`` of the middle one's.
+_WIDEST_ABOVE, _WIDEST_RATIO = 0.5, 1.5
+
+
+def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:
+    """The same geometry with the normals of the points ``where`` reversed (their H and principal
+    curvatures change sign, and the principal curvatures and directions swap places)."""
+    n, h, k, d = (
+        np.array(a, copy=True) for a in (g.normals, g.mean_curvature, g.principal_curvatures, g.principal_directions)
     )
-    quality = Quality(
-        patch_index=raw["patch_index"],
-        condition_number=raw["condition_number"],
-        residual=raw["residual"],
-        least_squares=raw["least_squares"],
-        swept=raw["swept"],
-        refinements=raw["refinements"],
-        ok=raw["ok"],
-        pointwise=raw["pointwise"],
+    n[where], h[where] = -n[where], -h[where]
+    k[where] = -k[where][:, ::-1]
+    d[where] = d[where][:, ::-1]
+    return Geometry(
+        normals=n,
+        mean_curvature=h,
+        gaussian_curvature=g.gaussian_curvature,
+        principal_curvatures=k,
+        principal_directions=d,
+        quality=g.quality,
+        n_patches=g.n_patches,
+        n_components=g.n_components,
+    )
+
+
+def _patch_mean(values: NDArray[np.float64], patch: NDArray[np.int64]) -> NDArray[np.float64]:
+    """Mean of ``values`` over the points of each point's patch (its core), per point."""
+    ok = np.isfinite(values)
+    total = np.bincount(patch[ok], weights=values[ok], minlength=patch.max() + 1)
+    count = np.bincount(patch[ok], minlength=patch.max() + 1)
+    mean = np.full(total.shape, np.nan)
+    np.divide(total, count, out=mean, where=count > 0)
+    return mean[patch]
+
+
+def _adaptive_scale(
+    pts: NDArray[np.float64],
+    fine: Geometry,
+    wider: Callable[[int, int], Geometry],
+    n_threads: int | None,
+) -> Geometry:
+    """``scale="auto"``: each point's geometry from the widest scale whose residual is still noise."""
+    h = np.asarray(_core.nearest_spacing(pts, n_threads=n_threads))
+    r_fine = fine.quality.residual
+    ratio = r_fine / h
+    if not np.nanmax(ratio, initial=0.0) > _CLEAN_BELOW:
+        return fine
+    tiny = 1e-12 * max(float(np.abs(pts).max()), 1.0)
+    passes = [fine]
+    chosen = np.zeros(pts.shape[0], dtype=np.int64)
+    previous = fine
+    for level, (core, over, above) in enumerate(_WIDER_SCALES, start=1):
+        candidates = chosen == level - 1  # a scale only where the one below it was taken
+        if not candidates.any():
+            break
+        g = wider(core, over)
+        patch = g.quality.patch_index
+        growth = _patch_mean(np.log(g.quality.residual / np.maximum(previous.quality.residual, tiny)), patch)
+        take = candidates & g.quality.ok & (growth < np.log(_NOISE_RATIO if level == 1 else _WIDEST_RATIO))
+        if level > 1:
+            take &= _patch_mean(g.quality.residual / h, patch) > above
+        if not take.any():
+            break
+        passes.append(g)
+        chosen[take] = level
+        previous = g
+    if len(passes) == 1:
+        return fine
+    # Each pass is oriented on its own, and the propagation of signs over large cores can fail on
+    # thin parts (the torus' tube). The signs come from one pass, point by point (every pass's
+    # normal at a point lies within a few tens of degrees of the others'): the fine pass where most
+    # points keep it (clean and real clouds, whose orientation it has always given), else the first
+    # wider scale, whose patches are the smallest that average the noise.
+    authority = 0 if (chosen == 0).mean() >= 0.5 else 1
+    ref = passes[authority].normals
+    for k in range(len(passes)):
+        if k != authority:
+            passes[k] = _flipped(passes[k], np.einsum("ij,ij->i", passes[k].normals, ref) < 0)
+    offsets = np.cumsum([0] + [g.n_patches for g in passes[:-1]])
+
+    def pick(get: Callable[[Geometry], NDArray[Any]], shift: bool = False) -> NDArray[Any]:
+        out = np.array(get(passes[0]), copy=True)
+        for k in range(1, len(passes)):
+            m = chosen == k
+            out[m] = get(passes[k])[m] + (offsets[k] if shift else 0)
+        return np.ascontiguousarray(out)
+
+    noise = pick(lambda g: g.quality.residual)
+    q = Quality(
+        patch_index=pick(lambda g: g.quality.patch_index, shift=True),
+        condition_number=pick(lambda g: g.quality.condition_number),
+        residual=noise,
+        least_squares=pick(lambda g: g.quality.least_squares),
+        swept=pick(lambda g: g.quality.swept),
+        refinements=pick(lambda g: g.quality.refinements),
+        ok=pick(lambda g: g.quality.ok),
+        pointwise=pick(lambda g: g.quality.pointwise),
+        noise=noise,
+        support=pick(lambda g: g.quality.support),
     )
     return Geometry(
-        normals=raw["normals"],
-        mean_curvature=raw["mean_curvature"],
-        gaussian_curvature=raw["gaussian_curvature"],
-        principal_curvatures=raw["principal_curvatures"],
-        principal_directions=raw["principal_directions"],
-        quality=quality,
-        n_patches=int(raw["n_patches"]),
-        n_components=int(raw["n_components"]),
+        normals=pick(lambda g: g.normals),
+        mean_curvature=pick(lambda g: g.mean_curvature),
+        gaussian_curvature=pick(lambda g: g.gaussian_curvature),
+        principal_curvatures=pick(lambda g: g.principal_curvatures),
+        principal_directions=pick(lambda g: g.principal_directions),
+        quality=q,
+        n_patches=int(sum(g.n_patches for g in passes)),
+        n_components=fine.n_components,
     )
 
 
