@@ -214,15 +214,16 @@ def estimate_geometry(
         ``"fixed"``: every point's geometry comes from the patches described by the options above.
         ``"auto"`` (default): those patches are the finest scale, used wherever the cloud is clean.
         Where their residual is noise rather than the shape (measured noise above a hundredth of
-        the spacing), the points are also fitted by quadratic patches of about 330 and 660 points
+        the spacing), the points are also fitted by quadratic patches of about 166, 332 and 664 points
         (Mitra & Nguyen's adaptive scale: wider supports average the noise out, low degrees keep
-        the bias of the wider support small). A point takes a wider scale when the residual of the
-        wider fit stays within 3 times that of the finer one, which is what noise does (a residual
-        of noise does not grow with the support), whereas the residual of a fit that cannot follow
-        the shape grows as a power of the support's radius; the widest scale is taken where the
-        noise exceeds half the spacing. The decision is made per patch of the wider fit, so
-        neighbours share it. ``Quality.noise`` and ``Quality.support`` report the
-        estimate and the chosen scale per point. Clean clouds cost nothing extra.
+        the bias of the wider support small). A point climbs to a wider scale while the residual
+        of the wider fit stays close to that of the finer one (within 3 times for the first, 1.5
+        for the next ones), which is what noise does (a residual of noise does not grow with the
+        support), whereas the residual of a fit that cannot follow the shape grows as a power of
+        the support's radius; the two widest scales are taken only where the noise exceeds 0.15
+        and 0.5 of the spacing. The decision is made per patch of the wider fit, so neighbours
+        share it. ``Quality.noise`` and ``Quality.support`` report the estimate and the chosen
+        scale per point. Clean clouds cost one nearest-neighbour query.
 
     Returns
     -------
@@ -381,16 +382,16 @@ def estimate_geometry(
 
 
 #: The wider scales of ``scale="auto"``: (core_size, overlap) of quadratic, Gaussian-weighted
-#: least-squares patches (noise of a quarter of the spacing needs about 300 points per fit, noise of
-#: the spacing about 600: BENCHMARKS.md, "Real clouds").
+#: least-squares patches, and the noise (a fraction of the spacing) above which each pays off (noise
+#: of a quarter of the spacing needs about 300 points per fit, noise of the spacing about 600:
+#: BENCHMARKS.md, "Real clouds").
 _WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
 #: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
 _CLEAN_BELOW = 0.01
-#: A wider fit whose residual is within this factor of the finer one's sees noise, not shape.
-_NOISE_RATIO = 3.0
-#: The widest scale is for noise above this fraction of the spacing, where its residual also stays
-#: within ``_WIDEST_RATIO`` of the middle one's.
-_WIDEST_ABOVE, _WIDEST_RATIO = 0.5, 1.5
+#: A wider fit sees noise, not shape, while its residual stays within these factors of the finer
+#: fit's: the first quadratic scale against the (nearly interpolating) fine fits, each next one
+#: against the scale below it.
+_NOISE_RATIO, _LEVEL_RATIO = 3.0, 1.5
 
 
 def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:
@@ -447,7 +448,7 @@ def _adaptive_scale(
         g = wider(core, over)
         patch = g.quality.patch_index
         growth = _patch_mean(np.log(g.quality.residual / np.maximum(previous.quality.residual, tiny)), patch)
-        take = candidates & g.quality.ok & (growth < np.log(_NOISE_RATIO if level == 1 else _WIDEST_RATIO))
+        take = candidates & g.quality.ok & (growth < np.log(_NOISE_RATIO if level == 1 else _LEVEL_RATIO))
         if level > 1:
             take &= _patch_mean(g.quality.residual / h, patch) > above
         if not take.any():
