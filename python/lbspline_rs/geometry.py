@@ -8,6 +8,7 @@ patches, with the GIL released; results do not depend on the number of threads.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -59,6 +60,16 @@ class Quality:
     support: NDArray[np.int64]
     """Points in the support of the fit that gave the point's geometry (core + overlap): the chosen
     scale."""
+    spacing: Array
+    """Distance to the point's nearest neighbour (the local sampling scale of the other fields)."""
+    curvature_outlier: NDArray[np.bool_]
+    """The curvature is beyond what the sampling resolves: a principal radius of curvature below
+    two spacings (``max |k| * spacing > 0.5``: creases, corners, spikes of noise), or not finite.
+    Treat such curvatures as flagged, not as large numbers."""
+    confidence: Array
+    """In ``[0, 1]``: ``exp(-2 (noise / spacing)^2)``, times ``1 / (1 + max(0, log10(kappa) - 6))``
+    for ill-conditioned fits, and 0 where the fit failed or the curvature is an outlier. 1 on clean
+    smooth samples; about 0.9 at noise of a quarter of the spacing, 0.1 at noise of the spacing."""
 
 
 @dataclass(frozen=True)
@@ -363,6 +374,10 @@ def estimate_geometry(
             pointwise=raw["pointwise"],
             noise=np.array(raw["residual"], dtype=np.float64),
             support=np.full(n, core + over, dtype=np.int64),
+            # Filled in by `_flagged` from the final geometry.
+            spacing=np.zeros(n),
+            curvature_outlier=np.zeros(n, dtype=bool),
+            confidence=np.zeros(n),
         )
         return Geometry(
             normals=raw["normals"],
@@ -376,9 +391,25 @@ def estimate_geometry(
         )
 
     fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
-    if scale == "fixed":
-        return fine
-    return _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), n_threads)
+    h = np.asarray(_core.nearest_spacing(pts, n_threads=n_threads))
+    if scale == "auto":
+        fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
+    return _flagged(fine, h)
+
+
+def _flagged(geo: Geometry, h: NDArray[np.float64]) -> Geometry:
+    """``geo`` with the quality fields that need the spacing: spacing, curvature outliers, confidence."""
+    q = geo.quality
+    with np.errstate(invalid="ignore", divide="ignore"):
+        kmax = np.abs(geo.principal_curvatures).max(axis=1)
+        outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
+        rel = q.noise / h
+        conf = np.exp(-2.0 * rel**2) / (1.0 + np.maximum(0.0, np.log10(np.maximum(q.condition_number, 1.0)) - 6.0))
+    conf = np.where(q.ok & ~outlier & np.isfinite(conf), conf, 0.0)
+    return dataclasses.replace(
+        geo,
+        quality=dataclasses.replace(q, spacing=h, curvature_outlier=outlier, confidence=np.clip(conf, 0.0, 1.0)),
+    )
 
 
 #: The wider scales of ``scale="auto"``: (core_size, overlap) of quadratic, Gaussian-weighted
@@ -429,10 +460,10 @@ def _adaptive_scale(
     pts: NDArray[np.float64],
     fine: Geometry,
     wider: Callable[[int, int], Geometry],
-    n_threads: int | None,
+    h: NDArray[np.float64],
 ) -> Geometry:
-    """``scale="auto"``: each point's geometry from the widest scale whose residual is still noise."""
-    h = np.asarray(_core.nearest_spacing(pts, n_threads=n_threads))
+    """``scale="auto"``: each point's geometry from the widest scale whose residual is still noise
+    (``h``: the distance of every point to its nearest neighbour)."""
     r_fine = fine.quality.residual
     ratio = r_fine / h
     if not np.nanmax(ratio, initial=0.0) > _CLEAN_BELOW:
@@ -447,7 +478,9 @@ def _adaptive_scale(
             break
         g = wider(core, over)
         patch = g.quality.patch_index
-        growth = _patch_mean(np.log(g.quality.residual / np.maximum(previous.quality.residual, tiny)), patch)
+        growth = _patch_mean(
+            np.log(np.maximum(g.quality.residual, tiny) / np.maximum(previous.quality.residual, tiny)), patch
+        )
         take = candidates & g.quality.ok & (growth < np.log(_NOISE_RATIO if level == 1 else _LEVEL_RATIO))
         if level > 1:
             take &= _patch_mean(g.quality.residual / h, patch) > above
@@ -489,6 +522,9 @@ def _adaptive_scale(
         pointwise=pick(lambda g: g.quality.pointwise),
         noise=noise,
         support=pick(lambda g: g.quality.support),
+        spacing=fine.quality.spacing,
+        curvature_outlier=fine.quality.curvature_outlier,
+        confidence=fine.quality.confidence,
     )
     return Geometry(
         normals=pick(lambda g: g.normals),
