@@ -61,7 +61,8 @@ class Quality:
     """Points in the support of the fit that gave the point's geometry (core + overlap): the chosen
     scale."""
     spacing: Array
-    """Distance to the point's nearest neighbour (the local sampling scale of the other fields)."""
+    """Distance to the point's nearest neighbour among its fine patch's points (the cloud's nearest
+    neighbour wherever that lies in the patch): the local sampling scale of the other fields."""
     curvature_outlier: NDArray[np.bool_]
     """The curvature is beyond what the sampling resolves: a principal radius of curvature below
     two spacings (``max |k| * spacing > 0.5``: creases, corners, spikes of noise), or not finite.
@@ -374,8 +375,8 @@ def estimate_geometry(
             pointwise=raw["pointwise"],
             noise=np.array(raw["residual"], dtype=np.float64),
             support=np.full(n, core + over, dtype=np.int64),
+            spacing=np.asarray(raw["spacing"]),
             # Filled in by `_flagged` from the final geometry.
-            spacing=np.zeros(n),
             curvature_outlier=np.zeros(n, dtype=bool),
             confidence=np.zeros(n),
         )
@@ -391,7 +392,7 @@ def estimate_geometry(
         )
 
     fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
-    h = np.asarray(_core.nearest_spacing(pts, n_threads=n_threads))
+    h = fine.quality.spacing
     if scale == "auto":
         fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
     return _flagged(fine, h)
@@ -408,7 +409,7 @@ def _flagged(geo: Geometry, h: NDArray[np.float64]) -> Geometry:
     conf = np.where(q.ok & ~outlier & np.isfinite(conf), conf, 0.0)
     return dataclasses.replace(
         geo,
-        quality=dataclasses.replace(q, spacing=h, curvature_outlier=outlier, confidence=np.clip(conf, 0.0, 1.0)),
+        quality=dataclasses.replace(q, curvature_outlier=outlier, confidence=np.clip(conf, 0.0, 1.0)),
     )
 
 

@@ -147,12 +147,17 @@ pub struct Quality {
 pub struct GeometryResult {
     pub geometry: Vec<PointGeometry>,
     pub quality: Vec<Quality>,
+    /// Distance of every point to its nearest neighbour among its patch's points (the cloud's
+    /// nearest neighbour wherever that lies in the patch: the local sampling scale).
+    pub spacing: Vec<f64>,
     pub n_patches: usize,
     pub n_components: usize,
 }
 
 struct PatchOut {
     geos: Vec<PointGeometry>,
+    /// Nearest-neighbour distance of every core point among the patch's points.
+    spacing: Vec<f64>,
     quality: Quality,
     axis: Vec3,
     neighbours: Vec<u32>,
@@ -345,8 +350,21 @@ fn process_patch(
         .fold(0.0, f64::max)
         .sqrt();
     let area = std::f64::consts::PI * rho * rho / pts.len() as f64;
+    let spacing: Vec<f64> = pts[..n_core]
+        .iter()
+        .enumerate()
+        .map(|(a, p)| {
+            pts.iter()
+                .enumerate()
+                .filter(|&(b, _)| b != a)
+                .map(|(_, q)| crate::geometry::distance2(p, q))
+                .fold(f64::INFINITY, f64::min)
+                .sqrt()
+        })
+        .collect();
     let fail = |axis: Vec3| PatchOut {
         geos: vec![PointGeometry::NAN; n_core],
+        spacing: spacing.clone(),
         quality: Quality {
             patch: k as u32,
             kappa: f64::NAN,
@@ -437,6 +455,7 @@ fn process_patch(
     let ok = geos.iter().all(|g| g.mean.is_finite());
     PatchOut {
         geos,
+        spacing,
         quality: Quality {
             patch: k as u32,
             kappa: fit.kappa,
@@ -681,9 +700,15 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             }
         }
     }
+    let spacing: Vec<f64> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| outs[patches.core_of[i] as usize].spacing[slot[i] as usize])
+        .collect();
     Ok(GeometryResult {
         geometry,
         quality,
+        spacing,
         n_patches: patches.len(),
         n_components,
     })

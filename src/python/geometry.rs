@@ -222,41 +222,13 @@ fn estimate_geometry<'py>(
     out.set_item("refinements", array(py, flat.refinements, &[n])?)?;
     out.set_item("ok", array(py, flat.ok, &[n])?)?;
     out.set_item("pointwise", array(py, flat.pointwise, &[n])?)?;
+    out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
     Ok(out)
 }
 
-/// Distance of every point to its nearest other point (kd-tree; infinite for a single point).
-#[pyfunction]
-#[pyo3(signature = (points, n_threads=None))]
-fn nearest_spacing<'py>(
-    py: Python<'py>,
-    points: PyReadonlyArray2<'py, f64>,
-    n_threads: Option<usize>,
-) -> PyResult<Bound<'py, PyAny>> {
-    let pool = make_pool(n_threads)?;
-    let (data, cols) = vec2(&points);
-    if cols != 3 {
-        return Err(PyValueError::new_err(format!(
-            "points: expected an (N, 3) array, got {cols} columns"
-        )));
-    }
-    let pts = rows3(data);
-    let n = pts.len();
-    let d: Vec<f64> = py.detach(|| {
-        in_pool(&pool, || {
-            crate::evolve::neighbours::nearest(&pts)
-                .into_iter()
-                .map(|(d, _)| d)
-                .collect()
-        })
-    });
-    array(py, d, &[n])
-}
-
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
-    m.add_function(wrap_pyfunction!(nearest_spacing, m)?)?;
     Ok(())
 }
