@@ -25,33 +25,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).parent))
 import lbspline_rs as lb  # noqa: E402
 from _common import machine, record  # noqa: E402
+from lbspline_rs.analysis import osculating_jet  # noqa: E402
 
 LEVELS = (0.00125, 0.006, 0.012)
 JET_K = (16, 32, 64, 112, 256)
 MESHES = ("bear", "diplodocus", "camel", "hand", "elephant", "man", "cow", "elk", "dino")
-
-
-def jet(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Normals and mean curvature of the quadratic osculating jet on the k nearest neighbours."""
-    _, idx = cKDTree(points).query(points, k=k)
-    nb = points[idx]
-    d = nb - nb.mean(axis=1, keepdims=True)
-    _, v = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
-    e1, e2, e3 = v[:, :, 2], v[:, :, 1], v[:, :, 0]
-    rel = nb - points[:, None, :]
-    x, y, z = (np.einsum("nki,ni->nk", rel, e) for e in (e1, e2, e3))
-    a = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
-    c = np.linalg.solve(np.einsum("nki,nkj->nij", a, a), np.einsum("nki,nk->ni", a, z)[..., None])[..., 0]
-    zx, zy, zxx, zxy, zyy = c[:, 1], c[:, 2], 2 * c[:, 3], c[:, 4], 2 * c[:, 5]
-    n = e3 - zx[:, None] * e1 - zy[:, None] * e2
-    g = 1 + zx**2 + zy**2
-    h = ((1 + zy**2) * zxx - 2 * zx * zy * zxy + (1 + zx**2) * zyy) / (2 * g**1.5)
-    return n / np.linalg.norm(n, axis=1, keepdims=True), h
 
 
 def angles(n: np.ndarray, ref: np.ndarray) -> np.ndarray:
@@ -106,7 +88,7 @@ def noise_table(n: int) -> list[dict]:
                     "inward": float(np.mean(np.einsum("ij,ij->i", g.normals, s.normals) < 0)),
                 }
             for k in JET_K:
-                nj, hj = jet(pts, k)
+                nj, hj = osculating_jet(pts, k)
                 row[f"jet{k}"] = {
                     "normal_rms_deg": float(np.sqrt(np.mean(angles(nj, s.normals) ** 2))),
                     "h_rel": h_rel(hj, s.mean_curvature),

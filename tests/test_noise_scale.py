@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.spatial import cKDTree
+from lbspline_rs.analysis import osculating_jet
 from scipy.spatial.transform import Rotation
 
 LEVELS = (0.00125, 0.006, 0.012)
@@ -22,24 +22,6 @@ SHAPES = {
     "ellipsoid": lambda: lb.shapes.ellipsoid(12000, 2.0, 1.0, 1.5),
     "torus": lambda: lb.shapes.torus(12000, 1.0, 0.3),
 }
-
-
-def jet(points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Normals and mean curvature of the quadratic osculating jet on the k nearest neighbours."""
-    _, idx = cKDTree(points).query(points, k=k)
-    nb = points[idx]
-    d = nb - nb.mean(axis=1, keepdims=True)
-    _, v = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
-    e1, e2, e3 = v[:, :, 2], v[:, :, 1], v[:, :, 0]
-    rel = nb - points[:, None, :]
-    x, y, z = (np.einsum("nki,ni->nk", rel, e) for e in (e1, e2, e3))
-    a = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
-    c = np.linalg.solve(np.einsum("nki,nkj->nij", a, a), np.einsum("nki,nk->ni", a, z)[..., None])[..., 0]
-    zx, zy, zxx, zxy, zyy = c[:, 1], c[:, 2], 2 * c[:, 3], c[:, 4], 2 * c[:, 5]
-    n = e3 - zx[:, None] * e1 - zy[:, None] * e2
-    g = 1 + zx**2 + zy**2
-    h = ((1 + zy**2) * zxx - 2 * zx * zy * zxy + (1 + zx**2) * zyy) / (2 * g**1.5)
-    return n / np.linalg.norm(n, axis=1, keepdims=True), h
 
 
 def normal_rms_deg(n: np.ndarray, exact: np.ndarray) -> float:
@@ -92,7 +74,7 @@ def test_noisy_clouds_take_a_wider_scale_with_outward_normals(name: str, level: 
 def test_noisy_clouds_match_the_best_fixed_k_jet(name: str, level: float) -> None:
     s, pts, _ = noisy(name, level)
     auto = lb.estimate_geometry(pts)
-    jets = [jet(pts, k) for k in (32, 64, 112, 256)]
+    jets = [osculating_jet(pts, k) for k in (32, 64, 112, 256)]
     best_n = min(normal_rms_deg(n, s.normals) for n, _ in jets)
     best_h = min(h_rel(h, s.mean_curvature) for _, h in jets)
     assert normal_rms_deg(auto.normals, s.normals) <= 1.1 * best_n

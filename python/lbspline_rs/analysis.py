@@ -9,6 +9,10 @@ Patterns of a field (Turing patterns of :class:`lbspline_rs.fields.ReactionDiffu
 4.4): :func:`harmonic_power` (power per spherical-harmonic degree, needs scipy),
 :func:`pattern_degree` (the energy-weighted degree from the surface operators) and
 :func:`energy_degree_at` (that degree on a sphere of another radius).
+
+A baseline for static geometry: :func:`osculating_jet` (the quadratic jet on the k nearest
+neighbours that CGAL's ``jet_estimate_normals`` fits, needs scipy), against which the real-cloud
+tests and benchmarks measure ``estimate_geometry``.
 """
 
 from __future__ import annotations
@@ -18,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["extents", "extinction_time", "harmonic_power", "pattern_degree", "energy_degree_at"]
+__all__ = ["extents", "extinction_time", "harmonic_power", "pattern_degree", "energy_degree_at", "osculating_jet"]
 
 Array = NDArray[np.float64]
 
@@ -97,3 +101,25 @@ def energy_degree_at(l_unit: float, radius: float) -> float:
     """The degree l with ``l (l + 1) = q R²``, from :func:`pattern_degree`'s l (which solves ``l (l + 1) = q``)."""
     q = l_unit * (l_unit + 1) * radius**2
     return float((-1 + np.sqrt(1 + 4 * q)) / 2)
+
+
+def osculating_jet(points: Array, k: int) -> tuple[Array, Array]:
+    """Unit normals (unoriented) and mean curvature of the quadratic osculating jet of every point:
+    the PCA frame of its ``k`` nearest neighbours and the least-squares height quadric over it, as
+    CGAL's ``jet_estimate_normals`` (degree 2) computes them. Needs scipy."""
+    from scipy.spatial import cKDTree
+
+    _, idx = cKDTree(points).query(points, k=k)
+    nb = points[idx]
+    d = nb - nb.mean(axis=1, keepdims=True)
+    _, v = np.linalg.eigh(np.einsum("nki,nkj->nij", d, d))
+    e1, e2, e3 = v[:, :, 2], v[:, :, 1], v[:, :, 0]
+    rel = nb - points[:, None, :]
+    x, y, z = (np.einsum("nki,ni->nk", rel, e) for e in (e1, e2, e3))
+    a = np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+    c = np.linalg.solve(np.einsum("nki,nkj->nij", a, a), np.einsum("nki,nk->ni", a, z)[..., None])[..., 0]
+    zx, zy, zxx, zxy, zyy = c[:, 1], c[:, 2], 2 * c[:, 3], c[:, 4], 2 * c[:, 5]
+    n = e3 - zx[:, None] * e1 - zy[:, None] * e2
+    g = 1 + zx**2 + zy**2
+    h = ((1 + zy**2) * zxx - 2 * zx * zy * zxy + (1 + zx**2) * zyy) / (2 * g**1.5)
+    return n / np.linalg.norm(n, axis=1, keepdims=True), h

@@ -3,13 +3,7 @@ use super::*;
 use crate::geometry::fibonacci_sphere;
 
 fn opts() -> PatchOptions {
-    let mut p = PatchOptions {
-        core_size: 4,
-        overlap: 34,
-        ..PatchOptions::default()
-    };
-    p.weights = Weighting::Gaussian { sigma: 0.3 };
-    p
+    PatchOptions::flow()
 }
 
 fn rel(a: &[f64], b: &[f64]) -> f64 {
