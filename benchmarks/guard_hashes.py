@@ -24,7 +24,6 @@ from pathlib import Path
 import lbspline_rs as lb
 import numpy as np
 
-
 _QUALITY_FIELDS = sorted(
     ["patch_index", "condition_number", "residual", "least_squares", "swept", "refinements", "ok", "pointwise"]
 )
