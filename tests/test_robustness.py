@@ -180,10 +180,14 @@ def test_run_with_a_checkpoint_saves_the_last_good_state_on_divergence(tmp_path)
 # --- noise (the study is benchmarks/bench_noise.py) --------------------------------------------------
 
 
-@pytest.mark.parametrize("kw", [dict(), dict(degree=2, overlap=150)], ids=["defaults", "degree2-overlap150"])
+@pytest.mark.parametrize(
+    "kw", [dict(scale="fixed"), dict(degree=2, overlap=150, scale="fixed")], ids=["fine-fits", "degree2-overlap150"]
+)
 def test_least_squares_errors_grow_linearly_with_noise_without_flips(kw):
-    """Least squares degrades gracefully: normal and H errors grow in proportion to the noise (a
-    decade per decade, once above the noise-free error) and no normal flips, up to 1% of the radius."""
+    """Least squares at one scale degrades gracefully: normal and H errors grow in proportion to the
+    noise (a decade per decade, once above the noise-free error) and no normal flips, up to 1% of the
+    radius. (The default ``scale="auto"`` widens the fits as the noise grows, so its errors grow
+    less: tests/test_noise_scale.py.)"""
     base = shapes.sphere(2500).points
     rms = {}
     for sigma in (1e-4, 1e-3, 1e-2):
@@ -199,5 +203,5 @@ def test_least_squares_errors_grow_linearly_with_noise_without_flips(kw):
     for lo, hi in ((1e-4, 1e-3), (1e-3, 1e-2)):
         assert rms[hi] <= 12 * rms[lo], rms  # at most linear growth
         assert rms[hi] >= rms[lo], rms
-    if not kw:  # the defaults are noise-dominated from 1e-4 on: close to linear
+    if "degree" not in kw:  # the fine fits are noise-dominated from 1e-4 on: close to linear
         assert rms[1e-2] >= 5 * rms[1e-3], rms

@@ -475,9 +475,12 @@ def _adaptive_scale(
     previous = fine
     for level, (core, over, above) in enumerate(_WIDER_SCALES, start=1):
         candidates = chosen == level - 1  # a scale only where the one below it was taken
-        if not candidates.any():
-            break
-        g = wider(core, over)
+        if not candidates.any() or core + over + 1 > pts.shape[0]:
+            break  # (a cloud smaller than the wider patch keeps the scales it can fill)
+        try:
+            g = wider(core, over)
+        except (ValueError, _core.NumericalError):
+            break  # a cloud the wider patches cannot fit (degenerate at that scale)
         patch = g.quality.patch_index
         growth = _patch_mean(
             np.log(np.maximum(g.quality.residual, tiny) / np.maximum(previous.quality.residual, tiny)), patch
