@@ -475,11 +475,6 @@ fn process_patch(
 
 /// Refit the core points of the thick patches one by one ([`coarse`]) when the median of their
 /// bias ratios shows a smooth cloud (at most `c.residual`); a noisy cloud keeps its wide fits.
-/// Median residual of the patches, as a fraction of their spacing, above which the coarse refit
-/// does not run (noise, not coarse sampling: the clean torus of 948 points has 0.018, noise
-/// of a tenth of the spacing about 0.1; BENCHMARKS.md, "Real clouds").
-const COARSE_NOISE_ABOVE: f64 = 0.05;
-
 fn coarse_pass(
     points: &[Vec3],
     tree: &knn::KnnTree,
@@ -495,26 +490,6 @@ fn coarse_pass(
     let mid = ratios.len() / 2;
     let median = *ratios.select_nth_unstable_by(mid, f64::total_cmp).1;
     if !(median <= c.residual) {
-        return;
-    }
-    // Noise also makes patches thick (and their bias ratio small): where the residual of the
-    // patches is typically a sizeable part of the spacing it is noise, which narrow point-by-point
-    // fits would amplify, so it is left to the wider scales of the adaptive estimate. The median is
-    // over all patches, so that a few creases (thick, with large residuals, on otherwise smooth
-    // faces) still get the refit; the coarse but clean samples it is for have residuals of a few
-    // hundredths of the spacing at most.
-    let mut noise: Vec<f64> = outs
-        .iter()
-        .filter(|p| p.quality.ok)
-        .map(|p| {
-            let h = p.spacing.iter().sum::<f64>() / p.spacing.len().max(1) as f64;
-            p.quality.residual / h
-        })
-        .collect();
-    let mid = noise.len() / 2;
-    if noise.is_empty()
-        || !(*noise.select_nth_unstable_by(mid, f64::total_cmp).1 <= COARSE_NOISE_ABOVE)
-    {
         return;
     }
     outs.par_iter_mut()
