@@ -12,7 +12,10 @@ Usage: ``python benchmarks/real_clouds.py [--n 20000] [--data DIR]``
    ``apt-get download libcgal-demo``, ``dpkg -x``, untar ``usr/share/doc/libcgal-dev/data.tar.gz``):
    the vertices of the development set's closed meshes (duplicates removed), against the mesh's
    area-weighted vertex normals: median and 95th-percentile angle (sign ignored) and the fraction of
-   normals pointing against the reference, for ``scale="auto"`` and ``"fixed"``.
+   normals pointing against the reference, for ``scale="auto"`` and ``"fixed"``, and in the same run
+   (when installed) Open3D (PCA, k = 16, ``orient_normals_consistent_tangent_plane(16)``) and CGAL
+   (``jet_estimate_normals(18)`` + ``mst_orient_normals(18)``). Their propagation leaves the global
+   sign open, so theirs is counted with the better global sign; ours is outward by construction.
 
 Writes ``benchmarks/results/real_clouds.json`` with the date and machine.
 """
@@ -20,7 +23,9 @@ Writes ``benchmarks/results/real_clouds.json`` with the date and machine.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -108,6 +113,42 @@ def noise_table(n: int) -> list[dict]:
     return rows
 
 
+def open3d_oriented(points: np.ndarray) -> np.ndarray:
+    import open3d as o3d
+
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points)))
+    pcd.estimate_normals(search_param=o3d.geometry.KDTreeSearchParamKNN(knn=16))
+    pcd.orient_normals_consistent_tangent_plane(16)
+    return np.asarray(pcd.normals, dtype=np.float64)
+
+
+def cgal_oriented(points: np.ndarray) -> np.ndarray:
+    from CGAL import CGAL_Point_set_processing_3 as psp
+    from CGAL.CGAL_Point_set_3 import Point_set_3
+
+    ps = Point_set_3()
+    ps.insert_range(np.ascontiguousarray(points, dtype=np.float64).ravel())
+    ps.add_normal_map()
+    psp.jet_estimate_normals(ps, 18)
+    psp.mst_orient_normals(ps, 18)
+    fd, tmp = tempfile.mkstemp(suffix=".ply")
+    os.close(fd)
+    try:
+        ps.write(tmp)
+        raw = Path(tmp).read_bytes()
+    finally:
+        os.unlink(tmp)
+    end = raw.index(b"end_header\n") + len(b"end_header\n")
+    header = raw[:end].decode("ascii").splitlines()
+    n = next(int(h.split()[2]) for h in header if h.startswith("element vertex"))
+    props = [h for h in header if h.startswith("property")]
+    data = np.frombuffer(raw, "<f8", n * len(props), end).reshape(n, len(props))
+    return np.ascontiguousarray(data[:, 3:6])
+
+
+PEERS = {"open3d": open3d_oriented, "cgal": cgal_oriented}
+
+
 def mesh_table(data: Path) -> list[dict]:
     rows = []
     for name in MESHES:
@@ -131,12 +172,32 @@ def mesh_table(data: Path) -> list[dict]:
                 "wider_scale": float(np.mean(g.quality.support > g.quality.support.min())),
                 "seconds": time.perf_counter() - t,
             }
+        for peer, fn in PEERS.items():
+            try:
+                t = time.perf_counter()
+                n = fn(v)
+                dt = time.perf_counter() - t
+            except ImportError:
+                continue
+            a = angles(n, vn)
+            against = float(np.mean(np.einsum("ij,ij->i", n, vn) < 0))
+            row[peer] = {
+                "median_deg": float(np.median(a)),
+                "p95_deg": float(np.quantile(a, 0.95)),
+                "against_reference": min(against, 1 - against),
+                "seconds": dt,
+            }
         rows.append(row)
+        peers = " ".join(
+            f"{p} {row[p]['median_deg']:.2f} / {row[p]['p95_deg']:.1f} / {row[p]['against_reference']:.3f};"
+            for p in PEERS
+            if p in row
+        )
         a, f = row["auto"], row["fixed"]
         print(
             f"{name} ({row['points']}): auto {a['median_deg']:.2f} / {a['p95_deg']:.1f} / {a['against_reference']:.3f} "
             f"(wider {a['wider_scale']:.3f}); fixed {f['median_deg']:.2f} / {f['p95_deg']:.1f} / "
-            f"{f['against_reference']:.3f}",
+            f"{f['against_reference']:.3f}; {peers}",
             flush=True,
         )
     return rows
