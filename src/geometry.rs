@@ -237,6 +237,20 @@ pub fn from_height(zx: f64, zy: f64, zxx: f64, zxy: f64, zyy: f64) -> Option<Poi
     )
 }
 
+/// Relative L2 distance `|a - b| / |b|` (the Rust tests' error measure).
+#[cfg(test)]
+pub fn relative_l2(a: &[f64], b: &[f64]) -> f64 {
+    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+    let den: f64 = b.iter().map(|y| y * y).sum();
+    (num / den).sqrt()
+}
+
+/// Mean distance of the points to the origin (the radius of a centred sphere, for the tests).
+#[cfg(test)]
+pub fn mean_radius(points: &[Vec3]) -> f64 {
+    points.iter().map(norm).sum::<f64>() / points.len() as f64
+}
+
 /// `n` points of the Fibonacci lattice on the sphere of radius `r` (the Rust tests' cloud).
 #[cfg(test)]
 pub fn fibonacci_sphere(n: usize, r: f64) -> Vec<Vec3> {

@@ -24,25 +24,15 @@ impl Evolver {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geometry::fibonacci_sphere;
+    use crate::geometry::{fibonacci_sphere, mean_radius, relative_l2};
     use crate::operators::for_cloud;
     use crate::patch::Options as PatchOptions;
-
-    fn opts() -> PatchOptions {
-        PatchOptions::flow()
-    }
-
-    fn rel(a: &[f64], b: &[f64]) -> f64 {
-        let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
-        let den: f64 = b.iter().map(|y| y * y).sum();
-        (num / den).sqrt()
-    }
 
     fn evolver(n: usize, dt: f64) -> Evolver {
         let o = super::super::EvolveOptions {
             dt,
             integrator: super::super::Integrator::Euler,
-            patch: opts(),
+            patch: PatchOptions::flow(),
             interp_tol: 1e-6,
             deviation_tol: 0.05,
             gs_max_iter: 200,
@@ -59,11 +49,16 @@ mod tests {
     fn evolver_state_operators_match_the_cloud_operators() {
         let ev = evolver(1200, 1e-3);
         let a = ev.surface_operators(&OperatorOptions::default()).unwrap();
-        let b = for_cloud(&ev.points, &opts(), &OperatorOptions::default()).unwrap();
+        let b = for_cloud(
+            &ev.points,
+            &PatchOptions::flow(),
+            &OperatorOptions::default(),
+        )
+        .unwrap();
         let f: Vec<f64> = ev.points.iter().map(|p| p[0] * p[1]).collect();
         let (la, lb) = (a.laplacian.matvec(&f), b.laplacian.matvec(&f));
         // Same patches, same fits: identical up to rounding.
-        assert!(rel(&la, &lb) < 1e-9, "{}", rel(&la, &lb));
+        assert!(relative_l2(&la, &lb) < 1e-9, "{}", relative_l2(&la, &lb));
     }
 
     #[test]
@@ -75,12 +70,7 @@ mod tests {
             assert!(rep.max_relative_residual <= 1e-10);
             r_be /= 1.0 + 2.0 * 1e-2 / (r_be * r_be);
         }
-        let r: f64 = ev
-            .points
-            .iter()
-            .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
-            .sum::<f64>()
-            / ev.points.len() as f64;
+        let r = mean_radius(&ev.points);
         assert!((r / r_be - 1.0).abs() < 1e-4, "r {r} vs {r_be}");
         assert!((ev.time - 0.1).abs() < 1e-12 && ev.step_count == 10);
         assert!(ev.step_semi_implicit(-1.0, 1e-10, 1).is_err());
@@ -98,12 +88,7 @@ mod tests {
             assert!(rep.max_relative_residual <= 1e-10);
             r_rec = sphere_recursion(r_rec, 1e-2, 1.0, 2);
         }
-        let r: f64 = ev
-            .points
-            .iter()
-            .map(|p| (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt())
-            .sum::<f64>()
-            / ev.points.len() as f64;
+        let r = mean_radius(&ev.points);
         assert!((r / r_rec - 1.0).abs() < 1e-4, "r {r} vs {r_rec}");
         // Against the exact sqrt(1 - 4t): second order is far closer than backward Euler.
         let (exact, be) = ((0.6f64).sqrt(), {

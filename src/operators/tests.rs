@@ -1,28 +1,18 @@
 use super::*;
 
-use crate::geometry::fibonacci_sphere;
-
-fn opts() -> PatchOptions {
-    PatchOptions::flow()
-}
-
-fn rel(a: &[f64], b: &[f64]) -> f64 {
-    let num: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
-    let den: f64 = b.iter().map(|y| y * y).sum();
-    (num / den).sqrt()
-}
+use crate::geometry::{fibonacci_sphere, relative_l2};
 
 #[test]
 fn laplacian_of_spherical_harmonics_and_area() {
     let pts = fibonacci_sphere(2000, 1.0);
-    let ops = for_cloud(&pts, &opts(), &OperatorOptions::default()).unwrap();
+    let ops = for_cloud(&pts, &PatchOptions::flow(), &OperatorOptions::default()).unwrap();
     // Re (x + i y)^2 = x^2 - y^2 has Delta = -6 f on the unit sphere; z has -2 z.
     let f: Vec<f64> = pts.iter().map(|p| p[0] * p[0] - p[1] * p[1]).collect();
     let lf = ops.laplacian.matvec(&f);
     let want: Vec<f64> = f.iter().map(|v| -6.0 * v).collect();
-    let e2 = rel(&lf, &want);
+    let e2 = relative_l2(&lf, &want);
     let z: Vec<f64> = pts.iter().map(|p| p[2]).collect();
-    let e1 = rel(
+    let e1 = relative_l2(
         &ops.laplacian.matvec(&z),
         &z.iter().map(|v| -2.0 * v).collect::<Vec<_>>(),
     );
@@ -43,7 +33,7 @@ fn laplacian_of_spherical_harmonics_and_area() {
 fn laplacian_alone_equals_the_full_build() {
     let pts = fibonacci_sphere(600, 1.0);
     let normals = vec![[f64::NAN; 3]; pts.len()];
-    let (patches, _) = build_patches(&pts, &normals, &opts()).unwrap();
+    let (patches, _) = build_patches(&pts, &normals, &PatchOptions::flow()).unwrap();
     for evaluation in [Evaluation::Point, Evaluation::Patch] {
         let o = OperatorOptions {
             evaluation,
