@@ -34,6 +34,13 @@ Items (``--items``, any subset, in this order):
 ``laplacian``
     Laplace–Beltrami of ``Re (x + i y)^l`` (l = 1, 2, 6) on the unit sphere against robust-laplacian and
     libigl (``peer_baselines.harmonics``), with ``lb.surface_operators`` when the installed build has it.
+``real``
+    Issue 18's real-cloud comparison, by ``benchmarks/real_clouds.py`` (its functions, same run): noisy
+    ellipsoid and torus against Open3D, CGAL jets and quadratic jets at k = 16 … 256, the development
+    meshes and point sets of Debian's ``libcgal-demo`` data against Open3D and CGAL oriented normals,
+    CAD flat faces, dense resamplings, 10⁶-point speed; every target pass/fail. ``--real-parts`` picks
+    the parts, ``--real-data`` the data folder; without the data the parts that need it are skipped
+    with a note.
 
 Writes ``benchmarks/results_peers.md`` (tables with ratios ours / peer, date, machine, versions) and
 ``benchmarks/results/compare_peers.json``.
@@ -497,6 +504,28 @@ def laplacian(n: int, degrees: tuple[int, ...]) -> tuple[list[dict], list[str]]:
     return rows, notes
 
 
+# ---------------------------------------------------------------------------------------- 5. real clouds
+
+
+def real(parts: str, data: Path | None, quick: bool = False) -> dict:
+    """Issue 18's real-cloud rows, computed by ``real_clouds.py``'s functions in this run."""
+    import real_clouds as rc
+
+    data = data or rc.default_data()
+    if data is not None and not (data / "meshes").is_dir():
+        print(f"  real: {data} holds no meshes/ folder")
+        data = None
+    if data is None:
+        print("  real: no libcgal-demo data folder (see benchmarks/real_clouds.py); only its synthetic parts run")
+    names = [p.strip() for p in parts.split(",") if p.strip()]
+    sizes = dict(n=4000, resample_n=10000, speed_n=100_000) if quick else {}
+    out = rc.run(names, data, **sizes)
+    out.update(machine=machine(), commit=rc.git_state(), versions=rc.versions(), command="compare_peers.py, item real")
+    out["targets"] = rc.targets(out)
+    rc.print_summary(out["targets"])
+    return out
+
+
 # --------------------------------------------------------------------------------------------- report
 
 
@@ -815,6 +844,30 @@ def report(res: dict) -> tuple[str, str]:
             for p in dict.fromkeys(r["peer"] for r in lp)
         ]
         out += [_t(["tool", *(f"l = {l}" for l in ls)], body), ""]
+    rl = res.get("real")
+    if rl:
+        import real_clouds as rc
+
+        out += [
+            "## 5. Real clouds (issue 18, `benchmarks/real_clouds.py`'s parts in this run)",
+            "",
+            rc.markdown(rl, "`real` in `benchmarks/results/compare_peers.json`"),
+        ]
+        by: dict[str, list[int]] = {}
+        for t in rl.get("targets", []):
+            by.setdefault(t["part"], [0, 0])
+            by[t["part"]][0] += t["pass"]
+            by[t["part"]][1] += 1
+        for part, (met, total) in by.items():
+            hl.append(
+                [
+                    f"issue 18 {part}",
+                    f"{met} of {total} targets met",
+                    "Open3D / CGAL / jets, same run",
+                    "–",
+                    "yes" if met == total else "no",
+                ]
+            )
     if res["notes"]:
         out += ["## Notes and skipped tools", "", *(f"- {n}" for n in res["notes"]), ""]
     headline = [
@@ -836,9 +889,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--items",
         nargs="+",
-        default=["accuracy", "speed", "mcf", "extinction", "laplacian"],
-        choices=["accuracy", "speed", "mcf", "extinction", "laplacian"],
+        default=["accuracy", "speed", "mcf", "extinction", "laplacian", "real"],
+        choices=["accuracy", "speed", "mcf", "extinction", "laplacian", "real"],
     )
+    ap.add_argument(
+        "--real-parts",
+        default="noise,clean,meshes,cad,points,resampled,speed",
+        help="comma-separated parts of benchmarks/real_clouds.py for the 'real' item",
+    )
+    ap.add_argument("--real-data", type=Path, default=None, help="the data folder of libcgal-demo (item 'real')")
     ap.add_argument("--extinction-integrators", nargs="+", default=["euler", "ssprk3"])
     ap.add_argument(
         "--merge",
@@ -914,6 +973,11 @@ def main(argv: list[str] | None = None) -> int:
     if "laplacian" in args.items:
         res["laplacian"], more = laplacian(4890, (1, 2, 6))
         res["notes"] = [n for n in res["notes"] if "surface_operators" not in n] + more
+    if "real" in args.items:
+        res["real"] = real(args.real_parts, args.real_data, quick=args.quick)
+        res["notes"] = [n for n in res["notes"] if not n.startswith("real:")] + [
+            f"real: {n}" for n in res["real"].get("notes", [])
+        ]
     res["load_after"] = os.getloadavg()[0]
     full, headline = report(res)
     # A smoke run (--quick) must not replace the recorded tables.
