@@ -90,7 +90,7 @@ from lbspline_rs.analysis import osculating_jet  # noqa: E402
 
 LEVELS = (0.00125, 0.006, 0.012)
 JET_K = (16, 32, 64, 112, 256)
-PARTS = ("noise", "clean", "meshes", "cad", "points", "resampled", "speed")
+PARTS = ("noise", "clean", "hard", "badinput", "meshes", "cad", "points", "resampled", "speed")
 CLOSED_MESHES = (
     "bear",
     "man",
@@ -745,6 +745,214 @@ def part_speed(n: int) -> dict:
     return {"rows": rows}
 
 
+# ------------------------------------------------------------------------------ synthetic hard cases
+
+
+def thin_torus() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Torus (1, 0.03), 8000 points: a tube of 2-3 spacings' radius (as tests/test_hard_cases.py)."""
+    s = lb.shapes.torus(8000, 1.0, 0.03)
+    return s.points, s.normals, np.full(len(s.points), np.inf)
+
+
+def capped_cylinder() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Radius 1, height 2: a grid on the side and sunflower discs on the caps (as
+    tests/test_hard_cases.py); exact normals and each point's distance to the nearest sharp edge."""
+    t = np.arange(80) / 80 * 2 * np.pi
+    z = (np.arange(40) + 0.5) / 40 * 2 - 1
+    tt, zz = (a.ravel() for a in np.meshgrid(t, z))
+    m = 1200
+    i = np.arange(m) + 0.5
+    r, a = np.sqrt(i / m) * 0.98, i * np.pi * (3 - np.sqrt(5))
+    disc = np.c_[r * np.cos(a), r * np.sin(a)]
+    points = np.vstack([np.c_[np.cos(tt), np.sin(tt), zz], np.c_[disc, np.ones(m)], np.c_[disc, -np.ones(m)]])
+    normals = np.vstack(
+        [np.c_[np.cos(tt), np.sin(tt), 0 * zz], np.tile([0, 0, 1.0], (m, 1)), np.tile([0, 0, -1.0], (m, 1))]
+    )
+    return points, normals, np.concatenate([1 - np.abs(zz), 1 - r, 1 - r])
+
+
+def cube(m: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cube [-1, 1]^3, an m x m cell-centred grid per face; exact normals, distance to the edges."""
+    t = (np.arange(m) + 0.5) / m * 2 - 1
+    u, v = (a.ravel() for a in np.meshgrid(t, t))
+    pts, nrm = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            p = np.empty((u.size, 3))
+            p[:, axis] = sign
+            p[:, (axis + 1) % 3], p[:, (axis + 2) % 3] = u, v
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            pts.append(p)
+            nrm.append(n)
+    edge = np.tile(1 - np.maximum(np.abs(u), np.abs(v)), 6)
+    return np.vstack(pts), np.vstack(nrm), edge
+
+
+def graded_sphere(n: int = 20000, ratio: float = 10.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A Fibonacci sphere ``ratio`` times denser at the north pole than at the south pole, evenly
+    graded (as tests/test_hard_cases.py)."""
+    c = (ratio - 1) / 2
+    s = (np.arange(n) + 0.5) / n
+    z = 1 - 2 * (s + c * s * s) / (1 + c)
+    r = np.sqrt(1 - z * z)
+    a = np.pi * (1 + 5**0.5) * np.arange(n)
+    p = np.c_[r * np.cos(a), r * np.sin(a), z]
+    return p, p.copy(), np.full(n, np.inf)
+
+
+def thin_plate(n: int = 50) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two parallel sheets 1.5 spacings apart joined by a rim (a plate; as tests/test_hard_cases.py).
+    The rim's points have no exact normal (NaN: left out of the angles, counted by the inward test as
+    nothing)."""
+    h = 2.0 / n
+    t = (np.arange(n) + 0.5) / n * 2 - 1
+    u, v = (a.ravel() for a in np.meshgrid(t, t))
+    faces = np.vstack([np.c_[u, v, np.full_like(u, 0.75 * h)], np.c_[u, v, np.full_like(u, -0.75 * h)]])
+    s = (np.arange(4 * n) + 0.5) / (4 * n) * 8
+    side, f = (s // 2).astype(int), s % 2 - 1
+    rim_xy = np.select(
+        [side[:, None] == 0, side[:, None] == 1, side[:, None] == 2],
+        [np.c_[np.ones_like(f), f], np.c_[-f, np.ones_like(f)], np.c_[-np.ones_like(f), -f]],
+        np.c_[f, -np.ones_like(f)],
+    )
+    points = np.vstack([faces, np.c_[rim_xy, np.zeros_like(f)]])
+    exact = np.vstack(
+        [np.tile([0, 0, 1.0], (u.size, 1)), np.tile([0, 0, -1.0], (u.size, 1)), np.full((f.size, 3), np.nan)]
+    )
+    return points, exact, np.r_[np.full(2 * u.size, np.inf), np.zeros(f.size)]
+
+
+HARD = {
+    "thin torus (1, 0.03)": thin_torus,
+    "two sheets 1.5 spacings apart": thin_plate,
+    "cube": cube,
+    "capped cylinder": capped_cylinder,
+    "10:1 density gradient": graded_sphere,
+}
+
+
+def part_hard() -> dict:
+    """Issue 18's synthetic hard cases: inward fraction (target 0), and the angles (sign ignored) on
+    the points at least 2 spacings from a sharp edge; peers beside ours."""
+    rows = []
+    for name, gen in HARD.items():
+        pts, exact, edge = gen()
+        known = np.all(np.isfinite(exact), axis=1)
+        row, normals = run_all(pts, np.where(known[:, None], exact, 0.0))
+        g = lb.estimate_geometry(pts)
+        h = float(np.median(g.quality.spacing))
+        far = known & (edge > 2 * h)
+        for tool, n in normals.items():
+            d = np.einsum("ij,ij->i", n[known], exact[known])
+            w = float(np.mean(~(d > 0)))
+            row[tool]["against_reference"] = w if tool == "ours" else min(w, float(np.mean(~(d < 0))))
+            a = angles(n[far], exact[far])
+            row[tool].update(median_deg=float(np.median(a)), p95_deg=float(np.quantile(a, 0.95)))
+            row[tool].pop("against_as_is", None)
+        row.update(case=name, points=int(len(pts)), away_from_edges=int(far.sum()))
+        rows.append(row)
+        _print_row(name, row)
+    return {"rows": rows}
+
+
+BAD_CASE = r"""
+import json, sys
+import numpy as np
+import lbspline_rs as lb
+case = sys.argv[1]
+s = lb.shapes.sphere(4000)
+p = s.points.copy()
+extra = {}
+if case == "nan":
+    p[17, 1] = np.nan
+elif case == "inf":
+    p[3, 2] = np.inf
+elif case == "fewer points than one patch":
+    p = p[:12]
+elif case == "collinear":
+    p = np.c_[np.linspace(0, 1, 500), 2 * np.linspace(0, 1, 500), -np.linspace(0, 1, 500)]
+elif case == "flat plane":
+    t = np.linspace(-1, 1, 60)
+    u, v = (a.ravel() for a in np.meshgrid(t, t))
+    p = np.c_[u, v, np.zeros_like(u)]
+elif case == "offset 1e6":
+    p = p + 1e6
+elif case == "more than half outliers":
+    rng = np.random.default_rng(0)
+    p = np.vstack([p, rng.uniform(-1.5, 1.5, size=(5000, 3))])
+try:
+    g = lb.estimate_geometry(p)
+except BaseException as exc:
+    if isinstance(exc, KeyboardInterrupt):
+        raise
+    print(json.dumps({"outcome": "error", "type": type(exc).__name__, "message": str(exc)}))
+    sys.exit(0)
+out = {"outcome": "ok", "finite_normals": float(np.mean(np.isfinite(g.normals).all(1)))}
+q = g.quality
+flag = ~np.asarray(q.ok, bool)
+for f in ("curvature_outlier",):
+    flag = flag | np.asarray(getattr(q, f, np.zeros(len(p), bool)), bool)
+flag = flag | (np.asarray(getattr(q, "confidence", np.ones(len(p))), float) < 0.5)
+if case == "flat plane":
+    out["max_normal_z_deviation"] = float(np.max(1 - np.abs(g.normals[:, 2])))
+    out["max_abs_h"] = float(np.nanmax(np.abs(g.mean_curvature)))
+elif case == "offset 1e6":
+    g0 = lb.estimate_geometry(s.points)
+    c = np.clip(np.einsum("ij,ij->i", g.normals, g0.normals), -1, 1)
+    out["max_normal_change_deg"] = float(np.degrees(np.arccos(c)).max())
+    out["max_h_change"] = float(np.max(np.abs(g.mean_curvature - g0.mean_curvature)))
+elif case == "more than half outliers":
+    out["outliers_flagged"] = float(np.mean(flag[4000:]))
+    out["inliers_flagged"] = float(np.mean(flag[:4000]))
+print(json.dumps(out))
+"""
+
+BAD_CASES = (
+    "nan",
+    "inf",
+    "fewer points than one patch",
+    "collinear",
+    "flat plane",
+    "offset 1e6",
+    "more than half outliers",
+)
+
+
+def part_badinput() -> dict:
+    """Issue 18's bad inputs, each in its own process (a Rust panic or an abort is then a result): a
+    clear error (one line, not a panic), or a result that meets the case's rule (plane: normals +-z
+    to 1e-9 and |H| < 1e-6; offset 1e6: normals within 1e-3 degrees and H within 1e-3 of the cloud at
+    the origin; outliers: at least 90 % of the outliers flagged by ``quality``: not ``ok``,
+    ``curvature_outlier`` or ``confidence`` < 0.5)."""
+    rows = []
+    for case in BAD_CASES:
+        r = subprocess.run([sys.executable, "-c", BAD_CASE, case], capture_output=True, text=True, timeout=600)
+        last = r.stdout.strip().splitlines()[-1] if r.stdout.strip() else ""
+        try:
+            out = json.loads(last)
+        except json.JSONDecodeError:
+            out = {"outcome": "crash", "returncode": r.returncode, "stderr": r.stderr.strip()[-300:]}
+        if out["outcome"] == "error":
+            ok = out["type"] != "PanicException" and "\n" not in out["message"].strip() and bool(out["message"])
+        elif out["outcome"] == "ok":
+            if case == "flat plane":
+                ok = out["max_normal_z_deviation"] < 1e-9 and out["max_abs_h"] < 1e-6
+            elif case == "offset 1e6":
+                ok = out["max_normal_change_deg"] < 1e-3 and out["max_h_change"] < 1e-3
+            elif case == "more than half outliers":
+                ok = out["outliers_flagged"] >= 0.9
+            else:
+                ok = False  # NaN, inf, too few and collinear clouds must be refused
+        else:
+            ok = False
+        out.update(case=case, pass_=bool(ok))
+        rows.append(out)
+        detail = {k: v for k, v in out.items() if k not in ("case", "pass_")}
+        print(f"  {case}: {'pass' if ok else 'FAIL'} {detail}", flush=True)
+    return {"rows": rows}
+
+
 # -------------------------------------------------------------------------------------------- targets
 
 
@@ -788,6 +996,30 @@ def targets(res: dict) -> list[dict]:
         b = row["baseline"]
         out.append(_t(f"clean normals {row['shape']} N={row['n']}", "clean", row["normal_rms_rad"], b[0], 1.5 * b[0]))
         out.append(_t(f"clean H {row['shape']} N={row['n']}", "clean", row["h_rel_rms"], b[1], 1.5 * b[1]))
+    for row in res.get("hard", {}).get("rows", []):
+        bi, bip = _best(row, "against_reference")
+        out.append(
+            _t(
+                f"inward {row['case']}",
+                "hard",
+                row["ours"]["against_reference"],
+                bi,
+                0.0,
+                note=PEER_LABEL.get(bip, bip),
+            )
+        )
+    for row in res.get("badinput", {}).get("rows", []):
+        out.append(
+            {
+                "target": f"bad input: {row['case']}",
+                "part": "badinput",
+                "ours": float(row["pass_"]),
+                "peer": float("nan"),
+                "limit": 1.0,
+                "pass": row["pass_"],
+                "note": row["outcome"],
+            }
+        )
     for row in res.get("meshes", {}).get("rows", []):
         name, o = row["mesh"], row["ours"]
         closed = row["closed"] and row["consistent"]
@@ -918,12 +1150,12 @@ def targets(res: dict) -> list[dict]:
         lab = "clean" if row["noise"] == 0 else f"{row['noise'] * 100:.1f} % noise"
         out.append(
             _t(
-                f"speed 10^6 {lab} (ours / Open3D normals)",
+                f"speed {row['n']} points {lab} (seconds)",
                 "speed",
-                row["ratio"],
+                row["ours_s"],
                 row["open3d_normals_s"],
-                lim,
-                note="ratio",
+                lim * row["open3d_normals_s"],
+                note=f"Open3D normals only; ratio {row['ratio']:.2f}, target {lim:.0f}x",
             )
         )
     return out
@@ -1050,6 +1282,43 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
             "recorded figures, target ≤ 1.5×):",
             "",
             *_table(["shape", "normals", "H", "met"], body),
+            "",
+        ]
+    if "hard" in res:
+        body = [
+            [
+                f"{r['case']} ({r['points']}; {r['away_from_edges']} away from edges)",
+                _cell(r["ours"]),
+                _cell(r.get("open3d")),
+                _cell(r.get("cgal")),
+                _yes(passes.get(f"inward {r['case']}", False)),
+            ]
+            for r in res["hard"]["rows"]
+        ]
+        out += [
+            "**Synthetic hard cases** (exact normals): median / p95 angle (degrees, sign ignored) on the points at "
+            "least 2 spacings from a sharp edge / fraction inward on all points with an exact normal (the plate's "
+            "rim has none). Peers as in the meshes table, with their better global sign. Met: no inward normal.",
+            "",
+            *_table(["case (points)", "ours", "Open3D", "CGAL jet", "met"], body),
+            "",
+        ]
+    if "badinput" in res:
+        body = []
+        for r in res["badinput"]["rows"]:
+            if r["outcome"] == "error":
+                what = f"{r['type']}: {r['message'][:110]}"
+            elif r["outcome"] == "ok":
+                what = ", ".join(f"{k} {v:.3g}" for k, v in r.items() if isinstance(v, float))
+            else:
+                what = f"process ended with {r.get('returncode')}"
+            body.append([r["case"], r["outcome"], what.replace("|", "/"), _yes(r["pass_"])])
+        out += [
+            "**Bad input** (each in its own process): refused with a one-line error (not a panic), or a result that "
+            "meets the case's rule (plane: normals ±z to 1e-9, |H| < 1e-6; offset 10⁶: normals within 1e-3° and H "
+            "within 1e-3 of the cloud at the origin; outliers: ≥ 90 % of them flagged by `quality`).",
+            "",
+            *_table(["case", "outcome", "detail", "met"], body),
             "",
         ]
     if "meshes" in res:
@@ -1246,6 +1515,10 @@ def run(parts: list[str], data: Path | None, n: int = 20000, resample_n: int = 5
             out = part_noise(n)
         elif p == "clean":
             out = part_clean()
+        elif p == "hard":
+            out = part_hard()
+        elif p == "badinput":
+            out = part_badinput()
         elif p == "meshes":
             out = part_meshes(data)
         elif p == "cad":
