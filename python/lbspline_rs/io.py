@@ -36,6 +36,8 @@ Formats
 from __future__ import annotations
 
 import contextlib
+import copy
+import math
 import os
 import re
 import tempfile
@@ -49,7 +51,18 @@ from numpy.typing import NDArray
 
 from ._validate import as_float_array, as_points
 
-__all__ = ["read_points", "write_points", "write_ply", "TimeSeriesWriter", "READ_EXTENSIONS"]
+__all__ = [
+    "read_points",
+    "write_points",
+    "write_ply",
+    "write_las",
+    "las_info",
+    "read_las_chunk",
+    "las_fields",
+    "LasExtraWriter",
+    "TimeSeriesWriter",
+    "READ_EXTENSIONS",
+]
 
 READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".pwn", ".npy", ".npz", ".las", ".laz", ".e57")
 _TEXT_EXTENSIONS = (".xyz", ".txt", ".csv")
@@ -370,6 +383,7 @@ def _read_las(path: Path) -> tuple[NDArray[np.float64], Fields]:
         import laspy
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("reading .las/.laz files needs laspy and lazrs: pip install 'lbspline_rs[las]'") from exc
+    _check_las_header(path)
     try:
         las = laspy.read(str(path))
         points = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)]).astype(np.float64)
@@ -380,6 +394,243 @@ def _read_las(path: Path) -> tuple[NDArray[np.float64], Fields]:
     if all(c in fields for c in _NORMAL_NAMES):
         fields = {"normals": np.column_stack([fields.pop(c) for c in _NORMAL_NAMES]), **fields}
     return as_points(points, path.name), fields
+
+
+def _laspy() -> Any:
+    try:
+        import laspy
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("LAS/LAZ files need laspy and lazrs: pip install 'lbspline_rs[las]'") from exc
+    return laspy
+
+
+def las_info(path: PathLike) -> tuple[int, Any]:
+    """The point count and the header (a ``laspy.LasHeader``) of a LAS/LAZ file, without its points.
+
+    Raises
+    ------
+    ValueError
+        When ``path`` is not a readable LAS/LAZ file (one line naming it).
+    """
+    laspy = _laspy()
+    p = Path(path)
+    _extension(p, (".las", ".laz"))
+    if not p.is_file():
+        raise FileNotFoundError(f"path: no such file {str(p)!r}")
+    _check_las_header(p)
+    try:
+        with laspy.open(str(p)) as reader:
+            header = reader.header
+            n = int(header.point_count)
+    except Exception as exc:
+        raise ValueError(f"{p.name}: not a readable LAS/LAZ file ({_one_line(exc)})") from None
+    if not p.suffix.lower() == ".laz":
+        # An uncompressed file is a fixed-size record per point: a truncated file is caught here,
+        # before any chunk is read (a LAZ file's chunks say so when they are read).
+        need = int(header.offset_to_point_data) + n * int(header.point_format.size)
+        size = p.stat().st_size
+        if size < need:
+            raise ValueError(
+                f"{p.name}: truncated LAS file: the header announces {n} points ({need} bytes) but the file has {size} bytes"
+            )
+    return n, header
+
+
+def _check_las_header(path: Path) -> None:
+    """The fixed part of a LAS header, checked before laspy sees it: a corrupt header's counts can
+    make a reader allocate without bound (VLR counts of 1e9 in random bytes)."""
+    import struct
+
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        raw = f.read(227)
+    if len(raw) < 227 or raw[:4] != b"LASF":
+        raise ValueError(f"{path.name}: not a readable LAS/LAZ file (no LASF signature and 227-byte header)")
+    major, minor = raw[24], raw[25]
+    header_size, offset, n_vlrs = struct.unpack_from("<HII", raw, 94)
+    if major != 1 or minor > 4 or header_size < 227 or not header_size <= offset <= size or n_vlrs * 54 > offset:
+        raise ValueError(
+            f"{path.name}: not a readable LAS/LAZ file (corrupt header: version {major}.{minor}, header size "
+            f"{header_size}, point data at {offset} of {size} bytes, {n_vlrs} VLRs)"
+        )
+
+
+def read_las_chunk(
+    path: PathLike, start: int, count: int, *, offset: Any = None, chunk: int | None = None
+) -> tuple[NDArray[np.float64], Any]:
+    """Read ``count`` points from point ``start`` of a LAS/LAZ file, keeping every attribute.
+
+    Parameters
+    ----------
+    path : str or path-like
+        A ``.las`` or ``.laz`` file (LAZ needs ``lazrs``; its chunk table makes the seek cheap).
+    start, count : int
+        The points ``start .. start + count - 1`` in file order.
+    offset : (3,) array_like, optional
+        Subtracted from the coordinates after the file's scales and offsets are applied. Georeferenced
+        coordinates (1e5–1e7 m) keep only millimetres of a float64's digits once squared in a fit;
+        de-meaned coordinates keep them all (docs/architecture.md, "Scale-out").
+    chunk : int, optional
+        The chunk's number, named in the error of an unreadable chunk.
+
+    Returns
+    -------
+    points : (count, 3) ndarray of float64
+        Coordinates minus ``offset``.
+    record : laspy.ScaleAwarePointRecord
+        The chunk's points with all their dimensions (intensity, returns, classification, GPS time,
+        colours, extra bytes), as the file stores them.
+
+    Raises
+    ------
+    ValueError
+        A truncated or corrupt file: one line naming the file, the chunk and its points.
+    """
+    laspy = _laspy()
+    p = Path(path)
+    what = f"{p.name}: chunk {chunk if chunk is not None else start} (points {start}..{start + count - 1})"
+    _check_las_header(p)
+    try:
+        with laspy.open(str(p)) as reader:
+            if start:
+                reader.seek(int(start))
+            record = reader.read_points(int(count))
+    except Exception as exc:  # laspy's own errors, LAZ decompression errors, truncated data
+        raise ValueError(f"{what}: not readable ({_one_line(exc)})") from None
+    if len(record) != count:
+        raise ValueError(f"{what}: the file ends after {len(record)} of the chunk's {count} points (truncated)")
+    points = np.column_stack([np.asarray(record.x), np.asarray(record.y), np.asarray(record.z)]).astype(np.float64)
+    if offset is not None:
+        points -= np.asarray(offset, dtype=np.float64).reshape(1, 3)
+    if not np.all(np.isfinite(points)):
+        raise ValueError(f"{what}: non-finite coordinates")
+    return points, record
+
+
+def las_fields(record: Any) -> Fields:
+    """Every dimension of a laspy point record except X, Y, Z, as float64 arrays (normals grouped)."""
+    names = [n for n in record.point_format.dimension_names if n not in ("X", "Y", "Z")]
+    fields: Fields = {n: np.asarray(record[n], dtype=np.float64) for n in names}
+    if all(c in fields for c in _NORMAL_NAMES):
+        fields = {"normals": np.column_stack([fields.pop(c) for c in _NORMAL_NAMES]), **fields}
+    return fields
+
+
+def _las_header_for(points: NDArray[np.float64]) -> Any:
+    """A LAS 1.4 header (point format 6) whose scale keeps float64 coordinates to about 1e-9 of the extent."""
+    laspy = _laspy()
+    header = laspy.LasHeader(point_format=6, version="1.4")
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    extent = float(np.max(hi - lo)) if points.shape[0] else 1.0
+    # X = (x - offset) / scale must fit an int32: half the extent over 2e9 steps, rounded up to a power of ten.
+    scale = 10.0 ** math.ceil(math.log10(max(extent, 1e-300) / 2e9))
+    header.offsets = centre
+    header.scales = np.full(3, scale)
+    return header
+
+
+class LasExtraWriter:
+    """Stream points into a LAS/LAZ file with extra dimensions (float32), chunk by chunk, atomically.
+
+    Parameters
+    ----------
+    path : str or path-like
+        ``.las`` or ``.laz``; written to a temporary file beside it and renamed on :meth:`close`.
+    header : laspy.LasHeader
+        The template (an input file's header keeps its point format, scales, offsets and VLRs).
+    extra : sequence of str
+        Names of the float32 extra dimensions to add (those the template already has are reused).
+    """
+
+    def __init__(self, path: PathLike, header: Any, extra: tuple[str, ...] | list[str]) -> None:
+        laspy = _laspy()
+        self.path = Path(path)
+        _extension(self.path, (".las", ".laz"))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        header = copy.deepcopy(header)
+        have = set(header.point_format.dimension_names)
+        new = [laspy.ExtraBytesParams(name=n, type=np.float32) for n in extra if n not in have]
+        if new:
+            header.add_extra_dims(new)
+        header.point_count = 0
+        self.header = header
+        self.extra = tuple(extra)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=self.path.suffix, dir=self.path.parent)
+        os.close(fd)
+        self._tmp = Path(tmp)
+        self._writer = laspy.open(
+            str(self._tmp), mode="w", header=header, do_compress=self.path.suffix.lower() == ".laz"
+        )
+        self.count = 0
+
+    def write(self, record: Any, values: Mapping[str, Any], points: Any = None) -> None:
+        """Append points: ``record`` (a laspy record of the template's format or its raw structured
+        array, or None with ``points`` (n, 3) for a new cloud) and one ``(n,)`` array per extra
+        dimension."""
+        laspy = _laspy()
+        n = len(record) if record is not None else int(np.asarray(points).shape[0])
+        out = laspy.ScaleAwarePointRecord.zeros(n, header=self.header)
+        if isinstance(record, np.ndarray):  # the raw structured array of a record of the same format
+            for name in record.dtype.names or ():
+                out.array[name] = record[name]
+        elif record is not None:
+            for name in record.point_format.dimension_names:
+                out[name] = record[name]
+        else:
+            pts = np.asarray(points, dtype=np.float64)
+            out.x, out.y, out.z = pts[:, 0], pts[:, 1], pts[:, 2]
+        for name in self.extra:
+            v = np.asarray(values[name])
+            if v.shape != (n,):
+                raise ValueError(f"{name}: expected shape ({n},), got {v.shape}")
+            out[name] = v.astype(np.float32)
+        self._writer.write_points(out)
+        self.count += n
+
+    def close(self) -> Path:
+        """Finish the file and move it into place."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+            os.replace(self._tmp, self.path)
+        return self.path
+
+    def abort(self) -> None:
+        """Drop the partial file."""
+        if self._writer is not None:
+            with contextlib.suppress(Exception):
+                self._writer.close()
+            self._writer = None
+        with contextlib.suppress(OSError):
+            os.unlink(self._tmp)
+
+    def __enter__(self) -> LasExtraWriter:
+        return self
+
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+
+def write_las(path: PathLike, points: Any, normals: Any = None, **scalars: Any) -> Path:
+    """Write a LAS/LAZ file: the points (LAS 1.4, point format 6), normals as extra dimensions
+    ``nx ny nz`` and every scalar as a float32 extra dimension named by its keyword.
+
+    :func:`read_points` reads it back: normals as ``"normals"``, scalars under their names (to
+    float32 precision; coordinates to about 1e-9 of the extent).
+    """
+    pts = as_points(points, "points")
+    nrm = _check_normals(normals, pts.shape[0])
+    fields = _check_fields(scalars, pts.shape[0], reserved=_COORD_NAMES + _NORMAL_NAMES + ("points", "normals"))
+    values: dict[str, Any] = dict(fields)
+    if nrm is not None:
+        values = {**{c: nrm[:, j] for j, c in enumerate(_NORMAL_NAMES)}, **values}
+    with LasExtraWriter(path, _las_header_for(pts), list(values)) as w:
+        w.write(None, values, points=pts)
+    return Path(path)
 
 
 def _read_e57(path: Path) -> tuple[NDArray[np.float64], Fields]:
@@ -502,6 +753,8 @@ def write_points(path: PathLike, points: Any, normals: Any = None, **scalars: An
     ext = _extension(path, READ_EXTENSIONS)
     if ext == ".ply":
         return write_ply(path, points, normals, **scalars)
+    if ext in (".las", ".laz"):
+        return write_las(path, points, normals, **scalars)
     p = Path(path)
     pts = as_points(points, "points")
     nrm = _check_normals(normals, pts.shape[0])
