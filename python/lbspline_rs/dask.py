@@ -1,0 +1,1383 @@
+"""Static geometry of clouds beyond one machine: spatial tiles with halos on Dask (issue 20).
+
+The static geometry is local: a point's normal and curvatures come from patches of its few hundred
+nearest neighbours at most. So a cloud cut into spatial tiles, each fitted together with a halo of
+its neighbours' points, gives every tile's own points the geometry the whole cloud would give them.
+The only global steps are the orientation and the outward sign, which need a small second pass over
+the tile graph (docs/architecture.md, "Scale-out").
+
+::
+
+    import lbspline_rs.dask as lbd
+    geo = lbd.estimate_geometry(points, tile_points=500_000)            # numpy in, numpy out
+    lbd.estimate_geometry_file("big.laz", "out.laz", workers=8)         # disk to disk, bounded memory
+
+Pipeline (every stage a set of Dask tasks, retried when a worker dies; each writes its files
+atomically, so a retried task neither doubles nor loses output):
+
+1. *Survey*, per input chunk: bounds, count and a hash-selected sample of the points.
+2. *Plan*, on the client: a k-d tree of median splits of the sample cuts the bounds into tiles of at
+   most ``tile_points`` points; the halo width comes from the sample's spacing (:func:`halo_width`).
+3. *Scatter*, per chunk: every point goes to its own tile and to the halos of the tiles whose box,
+   grown by the halo, holds it; one scratch file per chunk, sorted by tile.
+4. *Fit*, per tile: :func:`lbspline_rs.estimate_geometry` on the tile and its halo with
+   ``orient='consistent'``; the tile keeps its own points' geometry.
+5. *Orient*: the normals that two tiles computed for the same points decide their relative sign;
+   the signs are propagated over the tile graph (a maximum spanning forest of the agreements), then
+   each connected component is turned outward by its signed volume, as the single-process call does.
+6. *Assemble*, per chunk: the results in input order, signs applied.
+
+Results do not depend on the number of workers or threads: the tiles depend only on the data, every
+tile's fit is deterministic, and the client reduces the tiles' sums in tile order.
+
+Requires the optional extra ``lbspline_rs[dask]`` (dask, distributed, scipy).
+"""
+
+from __future__ import annotations
+
+import atexit
+import contextlib
+import dataclasses
+import inspect
+import math
+import multiprocessing
+import os
+import shutil
+import tempfile
+import time
+import uuid
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._validate import as_float_array, as_points
+
+__all__ = [
+    "estimate_geometry",
+    "estimate_geometry_file",
+    "plan_tiles",
+    "halo_width",
+    "Tiling",
+    "DEFAULT_TILE_POINTS",
+    "DEFAULT_CHUNK_POINTS",
+]
+
+#: Own points per tile (before the halo). A tile of 5e5 points holds ~250 MB while it is fitted, and
+#: its halo adds about 10 % on surfaces (BENCHMARKS.md, "Scale-out (issue 20)").
+DEFAULT_TILE_POINTS = 500_000
+#: Points per input chunk (survey, scatter and assembly work chunk by chunk).
+DEFAULT_CHUNK_POINTS = 1_000_000
+#: Sample size of the survey: enough for the median splits and for the spacing of ~1000 tiles.
+SAMPLE_POINTS = 200_000
+#: A tile needs at least this many own points: well above the widest patch of the adaptive scale
+#: (664 points), so that its fit is not all boundary.
+MIN_TILE_POINTS = 2_000
+#: Points in the widest support a point's geometry can come from: the adaptive scale's widest
+#: quadratic patch (664 points, ``scale='auto'``, lbspline_rs.geometry) or the fixed patches.
+WIDEST_SUPPORT = 664
+#: The halo is this many times the radius of the widest support. Measured on a torus of 2e5 points
+#: in 8 tiles (BENCHMARKS.md, "Scale-out (issue 20)"): clean, the seam points' H error equals the
+#: single-process call's from 0.15 (2.3 spacings); with noise of 0.7 spacing, where the adaptive
+#: scale takes its widest patches, it is 1.33x at 0.15, 1.08x at 0.5 and 1.00x at 1.0. 1.5 leaves a
+#: margin of half the widest support for density changes the sample does not resolve.
+HALO_FACTOR = 1.5
+
+_SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
+
+
+# --------------------------------------------------------------------------------------------------
+# the plan: tiles as leaves of a k-d tree of median splits
+# --------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Tiling:
+    """Spatial tiles: the leaves of a k-d tree of median splits over the cloud's (de-meaned) bounds.
+
+    Coordinates here are relative to ``centre`` (the bounds' centre): every stage works in them.
+    """
+
+    centre: NDArray[np.float64]
+    lo: NDArray[np.float64]
+    hi: NDArray[np.float64]
+    axis: NDArray[np.int64]
+    """Per node: the split axis (-1 at a leaf)."""
+    split: NDArray[np.float64]
+    left: NDArray[np.int64]
+    right: NDArray[np.int64]
+    leaf: NDArray[np.int64]
+    """Per node: the tile number at a leaf, -1 elsewhere."""
+    boxes: NDArray[np.float64]
+    """(T, 2, 3): each tile's lower and upper corner."""
+    halo: float
+    spacing: float
+    n_points: int
+
+    @property
+    def n_tiles(self) -> int:
+        """Number of tiles."""
+        return int(self.boxes.shape[0])
+
+    @property
+    def depth(self) -> int:
+        """Levels of the tree (the routing makes this many steps)."""
+        return _depth(self.left, self.right, self.leaf)
+
+    def tile_of(self, points: Any) -> NDArray[np.int64]:
+        """The tile owning each of ``points`` (de-meaned coordinates, like :attr:`boxes`)."""
+        pts = np.asarray(points, dtype=np.float64)
+        node = np.zeros(pts.shape[0], dtype=np.int64)
+        rows = np.arange(pts.shape[0])
+        for _ in range(self.depth):
+            inner = self.leaf[node] < 0
+            if not inner.any():
+                break
+            ax = np.maximum(self.axis[node], 0)
+            right = pts[rows, ax] >= self.split[node]
+            node = np.where(inner, np.where(right, self.right[node], self.left[node]), node)
+        return self.leaf[node]
+
+    def seam_distance(self, points: Any) -> NDArray[np.float64]:
+        """Distance of each point to the nearest face its tile shares with another tile (inf for a
+        single tile): small values are the seam points of the tests and benchmarks."""
+        pts = np.asarray(points, dtype=np.float64)
+        box = self.boxes[self.tile_of(pts)]
+        inner_lo = box[:, 0] > self.lo + 1e-12 * (self.hi - self.lo).max()
+        inner_hi = box[:, 1] < self.hi - 1e-12 * (self.hi - self.lo).max()
+        d_lo = np.where(inner_lo, pts - box[:, 0], np.inf)
+        d_hi = np.where(inner_hi, box[:, 1] - pts, np.inf)
+        return np.asarray(np.minimum(d_lo, d_hi).min(axis=1), dtype=np.float64)
+
+
+def _depth(left: NDArray[np.int64], right: NDArray[np.int64], leaf: NDArray[np.int64]) -> int:
+    depth = np.zeros(len(leaf), dtype=np.int64)
+    for k in range(len(leaf)):  # children come after their parent
+        if leaf[k] < 0:
+            depth[left[k]] = depth[right[k]] = depth[k] + 1
+    return int(depth.max()) + 1
+
+
+def _splitmix(x: NDArray[np.int64]) -> NDArray[np.uint64]:
+    """A 64-bit hash of the global point numbers (splitmix64): the survey's sample is the same
+    whatever the chunking, and unlike every k-th point it does not alias with index-ordered lattices
+    (the Fibonacci samples of ``lbspline_rs.shapes``)."""
+    with np.errstate(over="ignore"):
+        z = x.astype(np.uint64) + np.uint64(0x9E3779B97F4A7C15)
+        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return np.asarray(z ^ (z >> np.uint64(31)), dtype=np.uint64)
+
+
+def _sample_mask(start: int, n: int, stride: int) -> NDArray[np.bool_]:
+    if stride <= 1:
+        return np.ones(n, dtype=bool)
+    return np.asarray(_splitmix(np.arange(start, start + n, dtype=np.int64)) % np.uint64(stride) == 0)
+
+
+def halo_width(sample: Any, n_points: int, support: int = WIDEST_SUPPORT, factor: float = HALO_FACTOR) -> float:
+    """The halo width for a cloud of ``n_points`` from a uniform ``sample`` of it.
+
+    The radius that holds ``support`` points at full density is estimated from the sample's
+    ``j``-th neighbour distance (``j ~ support * rate``), scaled as the square root of the count (a
+    surface: points in a disc grow as its area); the 90th percentile over the sample keeps the
+    sparser regions inside the halo. The halo is ``factor`` times that radius.
+
+    Parameters
+    ----------
+    sample : (M, 3) array_like
+        Points drawn uniformly from the cloud (all of it when small).
+    n_points : int
+        Size of the whole cloud.
+    support, factor :
+        Points of the widest patch support, and the multiple of its radius.
+
+    Returns
+    -------
+    float
+        The halo width in the cloud's length units.
+    """
+    from scipy.spatial import cKDTree
+
+    pts = as_points(sample, "sample")
+    m = pts.shape[0]
+    if m < 8:
+        raise ValueError(f"sample: need at least 8 points to estimate the spacing, got {m}")
+    rate = min(1.0, m / max(n_points, 1))
+    j = int(min(max(4, math.ceil(support * rate)), m - 1, 256))
+    tree = cKDTree(pts)
+    query = pts[:: max(1, m // 4000)]
+    dist, _ = tree.query(query, k=j + 1)
+    rj = dist[:, j]
+    radius = float(np.percentile(rj, 90)) * math.sqrt(max(support * rate, 1.0) / j)
+    return factor * radius
+
+
+def _spacing(sample: NDArray[np.float64], n_points: int) -> float:
+    from scipy.spatial import cKDTree
+
+    m = sample.shape[0]
+    d, _ = cKDTree(sample).query(sample[:: max(1, m // 4000)], k=2)
+    return float(np.median(d[:, 1]) * math.sqrt(min(1.0, m / max(n_points, 1))))
+
+
+def plan_tiles(
+    sample: Any,
+    n_points: int,
+    lo: Any,
+    hi: Any,
+    *,
+    tile_points: int = DEFAULT_TILE_POINTS,
+    halo: float | None = None,
+    centre: Any = None,
+) -> Tiling:
+    """Cut the bounds into tiles of at most ``tile_points`` points by median splits of a sample.
+
+    Parameters
+    ----------
+    sample : (M, 3) array_like
+        A uniform sample of the cloud, in the same (de-meaned) coordinates as ``lo`` and ``hi``.
+    n_points : int
+        Size of the whole cloud: a node holding ``s`` sample points holds about
+        ``s * n_points / M`` points.
+    lo, hi : (3,) array_like
+        The cloud's bounds.
+    tile_points : int
+        Largest expected own-point count of a tile (a leaf holds between half and all of it).
+    halo : float, optional
+        Halo width (default :func:`halo_width` of the sample).
+    centre : (3,) array_like, optional
+        Stored with the tiling: the offset the coordinates were de-meaned by.
+
+    Returns
+    -------
+    Tiling
+    """
+    pts = as_points(sample, "sample")
+    tile_points = int(tile_points)
+    if tile_points < MIN_TILE_POINTS:
+        raise ValueError(
+            f"tile_points: must be at least {MIN_TILE_POINTS} (a tile is fitted on its own), got {tile_points}"
+        )
+    lo_a = as_float_array(lo, "lo", ndim=1)
+    hi_a = as_float_array(hi, "hi", ndim=1)
+    scale = n_points / max(pts.shape[0], 1)
+    axis: list[int] = []
+    split: list[float] = []
+    left: list[int] = []
+    right: list[int] = []
+    leaf: list[int] = []
+    boxes: list[NDArray[np.float64]] = []
+    # Breadth-first over (sample indices, box); children are appended after their parent.
+    queue: list[tuple[NDArray[np.int64], NDArray[np.float64]]] = [
+        (np.arange(pts.shape[0]), np.stack([lo_a, hi_a]).astype(np.float64))
+    ]
+    k = 0
+    while k < len(queue):
+        idx, box = queue[k]
+        axis.append(-1)
+        split.append(0.0)
+        left.append(-1)
+        right.append(-1)
+        leaf.append(-1)
+        sub = pts[idx]
+        cut = None
+        if len(idx) * scale > tile_points and len(idx) >= 4:
+            ext = sub.max(axis=0) - sub.min(axis=0)
+            for ax in np.argsort(-ext, kind="stable"):
+                s = float(np.median(sub[:, ax]))
+                lower = sub[:, ax] < s
+                if 0 < lower.sum() < len(idx):
+                    cut = (int(ax), s, lower)
+                    break
+        if cut is None:
+            leaf[k] = len(boxes)
+            boxes.append(box)
+        else:
+            ax, s, lower = cut
+            axis[k], split[k] = ax, s
+            bl, br = box.copy(), box.copy()
+            bl[1, ax] = s
+            br[0, ax] = s
+            left[k] = len(queue)
+            queue.append((idx[lower], bl))
+            right[k] = len(queue)
+            queue.append((idx[~lower], br))
+        k += 1
+    if halo is None:
+        halo = halo_width(pts, n_points)
+    return Tiling(
+        centre=np.zeros(3) if centre is None else as_float_array(centre, "centre", ndim=1),
+        lo=lo_a,
+        hi=hi_a,
+        axis=np.array(axis, dtype=np.int64),
+        split=np.array(split, dtype=np.float64),
+        left=np.array(left, dtype=np.int64),
+        right=np.array(right, dtype=np.int64),
+        leaf=np.array(leaf, dtype=np.int64),
+        boxes=np.array(boxes, dtype=np.float64).reshape(-1, 2, 3),
+        halo=float(halo),
+        spacing=_spacing(pts, n_points),
+        n_points=int(n_points),
+    )
+
+
+def _route(tiling: Tiling, pts: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+    """Every (point, tile) pair where the tile's box grown by the halo holds the point, and each
+    point's own tile. Descending the tree, a point goes left when it lies below the split plus the
+    halo and right when above the split minus the halo: the leaves it reaches are exactly those
+    whose grown boxes hold it."""
+    h = tiling.halo
+    n = pts.shape[0]
+    own = tiling.tile_of(pts)
+    pid = np.arange(n, dtype=np.int64)
+    node = np.zeros(n, dtype=np.int64)
+    for _ in range(tiling.depth):
+        inner = tiling.leaf[node] < 0
+        if not inner.any():
+            break
+        done_p, done_n = pid[~inner], node[~inner]
+        ip, inode = pid[inner], node[inner]
+        x = pts[ip, tiling.axis[inode]]
+        s = tiling.split[inode]
+        go_l = x < s + h
+        go_r = x >= s - h
+        pid = np.concatenate([done_p, ip[go_l], ip[go_r]])
+        node = np.concatenate([done_n, tiling.left[inode[go_l]], tiling.right[inode[go_r]]])
+    return pid, tiling.leaf[node], own
+
+
+# --------------------------------------------------------------------------------------------------
+# tasks (run on the workers; every file is written to a temporary name and renamed into place)
+# --------------------------------------------------------------------------------------------------
+
+_SCATTER_DTYPE = np.dtype([("xyz", "<f8", (3,)), ("gidx", "<i8"), ("owner", "<i4"), ("flags", "u1")])
+_OWN, _SHARED = 1, 2
+_HALO_DTYPE = np.dtype([("gidx", "<i8"), ("owner", "<i4"), ("unit", "<i4"), ("n", "<f4", (3,))])
+_SHARED_DTYPE = np.dtype([("gidx", "<i8"), ("unit", "<i4"), ("n", "<f4", (3,))])
+
+
+def _save_raw(path: Path, arr: NDArray[Any]) -> None:
+    """Raw bytes (the reader knows the dtype). Not ``np.save``: ``np.load`` parses the header with
+    ``ast``, and CPython 3.11's parser fails when worker threads run it concurrently ("AST
+    constructor recursion depth mismatch")."""
+    from .io import _atomic_open
+
+    with _atomic_open(path) as handle:
+        handle.write(np.ascontiguousarray(arr).tobytes())
+
+
+def _load_raw(path: Path, dtype: Any, start: int = 0, stop: int | None = None) -> NDArray[Any]:
+    dt = np.dtype(dtype)
+    count = -1 if stop is None else max(0, stop - start)
+    return np.fromfile(path, dtype=dt, count=count, offset=start * dt.itemsize)
+
+
+def _save_pickle(path: Path, obj: Any) -> None:
+    import pickle
+
+    from .io import _atomic_open
+
+    with _atomic_open(path) as handle:
+        pickle.dump(obj, handle, protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _load_pickle(path: Path) -> Any:
+    import pickle
+
+    with open(path, "rb") as handle:
+        return pickle.load(handle)
+
+
+def _load_chunk(ref: Any, centre: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+    """A chunk's coordinates: an array (scattered numpy, computed dask block) or a file range."""
+    if isinstance(ref, tuple) and ref and ref[0] == "las":
+        from .io import read_las_chunk
+
+        _, path, start, count, c = ref
+        pts, _ = read_las_chunk(path, start, count, offset=centre, chunk=c)
+        return pts
+    if isinstance(ref, tuple) and ref and ref[0] == "npy":
+        _, path, start, count, c = ref
+        try:
+            arr = np.load(path, mmap_mode="r")[start : start + count]
+            pts = np.array(arr, dtype=np.float64)
+        except (OSError, ValueError) as exc:
+            raise ValueError(
+                f"{Path(path).name}: chunk {c} (points {start}..{start + count - 1}): not readable ({exc})"
+            ) from None
+    else:
+        pts = np.array(ref, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3 or not np.all(np.isfinite(pts)):
+        raise ValueError("points: a chunk is not an (n, 3) array of finite coordinates")
+    if centre is not None:
+        pts -= centre
+    return pts
+
+
+def _survey_task(ref: Any, start: int, stride: int) -> dict[str, Any]:
+    pts = _load_chunk(ref)
+    mask = _sample_mask(start, pts.shape[0], stride)
+    return {"lo": pts.min(axis=0), "hi": pts.max(axis=0), "n": pts.shape[0], "sample": pts[mask]}
+
+
+def _scatter_task(ref: Any, start: int, c: int, tiling: Tiling, workdir: str) -> NDArray[np.int64]:
+    """Route one chunk and write it sorted by tile; returns the per-tile (own, all) counts."""
+    pts = _load_chunk(ref, tiling.centre)
+    pid, tile, own = _route(tiling, pts)
+    order = np.lexsort((pid, tile))
+    pid, tile = pid[order], tile[order]
+    rec = np.empty(len(pid), dtype=_SCATTER_DTYPE)
+    rec["xyz"] = pts[pid]
+    rec["gidx"] = start + pid
+    rec["owner"] = own[pid]
+    mult = np.bincount(pid, minlength=pts.shape[0])
+    is_own = own[pid] == tile
+    rec["flags"] = np.where(is_own, _OWN, 0) | np.where(is_own & (mult[pid] > 1), _SHARED, 0)
+    offsets = np.searchsorted(tile, np.arange(tiling.n_tiles + 1)).astype(np.int64)
+    folder = Path(workdir) / "scatter"
+    _save_raw(folder / f"c{c:06d}.bin", rec)
+    _save_raw(folder / f"c{c:06d}.off", offsets)
+    counts = np.stack([np.bincount(own, minlength=tiling.n_tiles), np.diff(offsets)])
+    return counts.astype(np.int64)
+
+
+def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
+    if full:
+        fields: list[tuple[Any, ...]] = [("gidx", "<i8"), ("unit", "<i4")]
+        for name in ("normals", "mean_curvature", "gaussian_curvature", "principal_curvatures", "principal_directions"):
+            a = np.asarray(getattr(geo, name))
+            fields.append((name, a.dtype.str, a.shape[1:]) if a.ndim > 1 else (name, a.dtype.str))
+        for f in dataclasses.fields(geo.quality):
+            a = np.asarray(getattr(geo.quality, f.name))
+            fields.append((f"q_{f.name}", a.dtype.str))
+        return np.dtype(fields)
+    return np.dtype(
+        [
+            ("gidx", "<i8"),
+            ("unit", "<i4"),
+            ("normals", "<f4", (3,)),
+            ("mean_curvature", "<f4"),
+            ("gaussian_curvature", "<f4"),
+            ("principal_curvatures", "<f4", (2,)),
+            ("q_confidence", "<f4"),
+        ]
+    )
+
+
+def _units(pts: NDArray[np.float64], normals: NDArray[np.float64], n_components: int) -> tuple[NDArray[np.int64], int]:
+    """Orientation units of a tile: its point sets that the core oriented as one.
+
+    One unit when the core's patch graph is connected; else the components of the 8-nearest-neighbour
+    graph among neighbours whose normals agree (a tile can cut a surface into pieces that the halo
+    does not join: two arcs of a torus, two sides of a thin plate)."""
+    n = pts.shape[0]
+    if n_components <= 1:
+        return np.zeros(n, dtype=np.int64), 1
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    k = min(9, n)
+    _, nb = cKDTree(pts).query(pts, k=k)
+    rows = np.repeat(np.arange(n), k - 1)
+    cols = nb[:, 1:].ravel()
+    nrm = np.nan_to_num(normals)
+    agree = np.einsum("ij,ij->i", nrm[rows], nrm[cols]) > 0
+    graph = coo_matrix((np.ones(int(agree.sum())), (rows[agree], cols[agree])), shape=(n, n))
+    count, labels = connected_components(graph, directed=False)
+    return labels.astype(np.int64), int(count)
+
+
+def _maybe_die(t: int) -> None:
+    marker = os.environ.get(_SEAM_FAULT_ENV)
+    if not marker or t != 0 or multiprocessing.current_process().name == "MainProcess":
+        return
+    try:
+        fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+    except FileExistsError:
+        return
+    os.close(fd)
+    os._exit(17)  # a worker dying mid-task: the nanny restarts it and the scheduler retries the task
+
+
+def _fit_task(
+    t: int,
+    chunks: Sequence[int],
+    tiling: Tiling,
+    workdir: str,
+    options: dict[str, Any],
+    full: bool,
+    starts: Sequence[int],
+) -> dict[str, Any]:
+    """Fit tile ``t`` with its halo; write its own points' records, its halo's and its shared
+    points' normals; return the orientation sums of its units."""
+    folder = Path(workdir)
+    done = folder / "fit" / f"t{t:06d}.summary"
+    if done.exists():  # a retry after the worker died between writing and reporting: the same result
+        return dict(_load_pickle(done))
+    _maybe_die(t)
+    parts = []
+    for c in chunks:
+        off = _load_raw(folder / "scatter" / f"c{c:06d}.off", np.int64)
+        if off[t + 1] > off[t]:
+            parts.append(_load_raw(folder / "scatter" / f"c{c:06d}.bin", _SCATTER_DTYPE, int(off[t]), int(off[t + 1])))
+    rec = np.concatenate(parts) if parts else np.empty(0, dtype=_SCATTER_DTYPE)
+    own = (rec["flags"] & _OWN) > 0
+    n_own = int(own.sum())
+    if n_own < MIN_TILE_POINTS:
+        box = tiling.boxes[t] + tiling.centre
+        raise ValueError(
+            f"tile {t} (box {np.round(box[0], 6).tolist()} .. {np.round(box[1], 6).tolist()}) holds {n_own} points, "
+            f"fewer than the {MIN_TILE_POINTS} a tile needs; use a larger tile_points"
+        )
+    from .geometry import estimate_geometry as _estimate
+
+    pts = np.ascontiguousarray(rec["xyz"])
+    geo = _estimate(pts, **{**options, "orient": "consistent"})
+    labels, n_units = _units(pts, geo.normals, geo.n_components)
+    dtype = _record_dtype(geo, full)
+    out = np.empty(n_own, dtype=dtype)
+    out["gidx"] = rec["gidx"][own]
+    out["unit"] = labels[own]
+    for name in dtype.names or ():
+        if name.startswith("q_"):
+            out[name] = getattr(geo.quality, name[2:])[own]
+        elif name not in ("gidx", "unit"):
+            out[name] = np.asarray(getattr(geo, name))[own]
+    order = np.argsort(out["gidx"], kind="stable")
+    out = out[order]
+    # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
+    # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
+    # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md).
+    x, nrm = pts[own], np.nan_to_num(geo.normals[own])
+    area = np.nan_to_num(geo.quality.spacing[own]) ** 2
+    lab = labels[own]
+    sums = np.zeros((n_units, 8))
+    sums[:, 0] = np.bincount(lab, minlength=n_units)
+    for d in range(3):
+        sums[:, 1 + d] = np.bincount(lab, weights=x[:, d], minlength=n_units)
+        sums[:, 5 + d] = np.bincount(lab, weights=area * nrm[:, d], minlength=n_units)
+    sums[:, 4] = np.bincount(lab, weights=area * np.einsum("ij,ij->i", x, nrm), minlength=n_units)
+    # Normals at the shared points, for the agreement of neighbouring tiles.
+    halo = ~own
+    hrec = np.empty(int(halo.sum()), dtype=_HALO_DTYPE)
+    hrec["gidx"], hrec["owner"], hrec["unit"], hrec["n"] = (
+        rec["gidx"][halo],
+        rec["owner"][halo],
+        labels[halo],
+        geo.normals[halo],
+    )
+    shared = (rec["flags"] & _SHARED) > 0
+    brec = np.empty(int(shared.sum()), dtype=_SHARED_DTYPE)
+    brec["gidx"], brec["unit"], brec["n"] = rec["gidx"][shared], labels[shared], geo.normals[shared]
+    brec = brec[np.argsort(brec["gidx"], kind="stable")]
+    chunk_of = np.searchsorted(np.asarray(starts, dtype=np.int64), out["gidx"], side="right") - 1
+    summary = {
+        "tile": t,
+        "n_own": n_own,
+        "n_fit": int(pts.shape[0]),
+        "n_units": n_units,
+        "n_patches": int(geo.n_patches),
+        "sums": sums,
+        "chunk_offsets": np.searchsorted(chunk_of, np.arange(len(starts) + 1)).astype(np.int64),
+        "dtype": dtype,
+    }
+    _save_raw(folder / "fit" / f"t{t:06d}.bin", out)
+    _save_raw(folder / "fit" / f"t{t:06d}.halo", hrec)
+    _save_raw(folder / "fit" / f"t{t:06d}.shared", brec)
+    _save_pickle(done, summary)  # last: its presence says the tile is complete
+    return summary
+
+
+def _edges_task(t: int, workdir: str) -> NDArray[np.float64]:
+    """Agreement of tile ``t``'s normals at its halo points with their owners' normals: rows
+    ``(t, unit, owner, owner's unit, sum of n_t . n_owner)``."""
+    folder = Path(workdir) / "fit"
+    hrec = _load_raw(folder / f"t{t:06d}.halo", _HALO_DTYPE)
+    rows = []
+    for b in np.unique(hrec["owner"]):
+        mine = hrec[hrec["owner"] == b]
+        theirs = _load_raw(folder / f"t{int(b):06d}.shared", _SHARED_DTYPE)
+        pos = np.searchsorted(theirs["gidx"], mine["gidx"])
+        pos = np.minimum(pos, max(len(theirs) - 1, 0))
+        hit = (len(theirs) > 0) & (theirs["gidx"][pos] == mine["gidx"]) if len(theirs) else np.zeros(len(mine), bool)
+        if not np.any(hit):
+            continue
+        m, th = mine[hit], theirs[pos[hit]]
+        dots = np.nan_to_num(np.einsum("ij,ij->i", m["n"].astype(np.float64), th["n"].astype(np.float64)))
+        key = m["unit"].astype(np.int64) * (1 << 31) + th["unit"].astype(np.int64)
+        uk, inv = np.unique(key, return_inverse=True)
+        w = np.bincount(inv, weights=dots)
+        for kk, ww in zip(uk, w):
+            rows.append((t, kk >> 31, int(b), kk & ((1 << 31) - 1), ww))
+    return np.array(rows, dtype=np.float64).reshape(-1, 5)
+
+
+def _flip_records(rec: NDArray[Any], flip: NDArray[np.bool_]) -> None:
+    """Reverse the normals where ``flip``: H and the principal curvatures change sign, and k1, k2
+    (and their directions) swap places; K is unchanged."""
+    if not flip.any():
+        return
+    rec["normals"][flip] *= -1
+    rec["mean_curvature"][flip] *= -1
+    k = rec["principal_curvatures"]
+    k[flip] = -k[flip][:, ::-1]
+    if "principal_directions" in (rec.dtype.names or ()):
+        d = rec["principal_directions"]
+        d[flip] = d[flip][:, ::-1]
+
+
+def _assemble_task(
+    c: int,
+    start: int,
+    count: int,
+    tiles: Sequence[int],
+    workdir: str,
+    unit_sign: dict[int, NDArray[np.int8]],
+    patch_offset: dict[int, int],
+) -> NDArray[Any]:
+    """Chunk ``c``'s records in input order, every tile's unit signs applied."""
+    folder = Path(workdir) / "fit"
+    parts = []
+    for t in tiles:
+        summ = dict(_load_pickle(folder / f"t{t:06d}.summary"))
+        a, b = int(summ["chunk_offsets"][c]), int(summ["chunk_offsets"][c + 1])
+        if b <= a:
+            continue
+        rec = _load_raw(folder / f"t{t:06d}.bin", summ["dtype"], a, b)
+        _flip_records(rec, unit_sign[t][rec["unit"]] < 0)
+        if "q_patch_index" in (rec.dtype.names or ()):
+            rec["q_patch_index"] += patch_offset[t]
+        parts.append(rec)
+    rec = np.concatenate(parts)
+    rec = rec[np.argsort(rec["gidx"], kind="stable")]
+    if len(rec) != count or (count and (rec["gidx"][0] != start or rec["gidx"][-1] != start + count - 1)):
+        raise RuntimeError(f"chunk {c}: assembled {len(rec)} of its {count} points (a tile's output is missing)")
+    return rec
+
+
+# --------------------------------------------------------------------------------------------------
+# the orientation over the tile graph (client side: small arrays)
+# --------------------------------------------------------------------------------------------------
+
+
+def _orient_units(
+    n_units: Sequence[int], sums: Sequence[NDArray[np.float64]], edges: NDArray[np.float64], mode: str
+) -> tuple[list[NDArray[np.int8]], int, int]:
+    """Signs per unit of every tile; the number of components and of conflicting edges."""
+    base = np.concatenate([[0], np.cumsum(n_units)]).astype(np.int64)
+    total = int(base[-1])
+    # Sum the agreement per unordered pair of units (both tiles' views of their shared points).
+    a = base[edges[:, 0].astype(np.int64)] + edges[:, 1].astype(np.int64)
+    b = base[edges[:, 2].astype(np.int64)] + edges[:, 3].astype(np.int64)
+    lo_, hi_ = np.minimum(a, b), np.maximum(a, b)
+    key = lo_ * total + hi_
+    uk, inv = np.unique(key, return_inverse=True)
+    w = np.bincount(inv, weights=edges[:, 4]) if len(edges) else np.zeros(0)
+    ea, eb = uk // max(total, 1), uk % max(total, 1)
+    # Maximum spanning forest by |agreement| (Kruskal, ties by unit numbers: deterministic), with a
+    # union-find that tracks each unit's sign relative to its root.
+    parent = np.arange(total)
+    parity = np.zeros(total, dtype=np.int8)
+
+    def find(x: int) -> tuple[int, int]:
+        p = 0
+        path = []
+        while parent[x] != x:
+            path.append(x)
+            p ^= int(parity[x])
+            x = int(parent[x])
+        # path compression with parities
+        acc = p
+        for y in path:
+            py = int(parity[y])
+            parent[y] = x
+            parity[y] = acc
+            acc ^= py
+        return x, p
+
+    conflicts = 0
+    for e in np.lexsort((eb, ea, -np.abs(w))):
+        if w[e] == 0:
+            continue
+        want = 0 if w[e] > 0 else 1
+        ra, pa = find(int(ea[e]))
+        rb, pb = find(int(eb[e]))
+        if ra == rb:
+            conflicts += int((pa ^ pb) != want)
+            continue
+        if ra < rb:
+            ra, rb, pa, pb = rb, ra, pb, pa
+        parent[ra] = rb
+        parity[ra] = pa ^ pb ^ want
+    roots = np.empty(total, dtype=np.int64)
+    sign = np.empty(total, dtype=np.int8)
+    for u in range(total):
+        r, p = find(u)
+        roots[u], sign[u] = r, -1 if p else 1
+    comp_ids, comp = np.unique(roots, return_inverse=True)
+    if mode in ("outward", "inward"):
+        s = np.concatenate(sums) if sums else np.zeros((0, 8))
+        k = len(comp_ids)
+        count = np.bincount(comp, weights=s[:, 0], minlength=k)
+        sx = np.stack([np.bincount(comp, weights=s[:, 1 + d], minlength=k) for d in range(3)], axis=1)
+        cen = sx / np.maximum(count, 1.0)[:, None]
+        # sum over units of s_u (sum a x.n - c . sum a n): the signed volume, 3 V > 0 when outward.
+        vol_u = sign * (s[:, 4] - np.einsum("ij,ij->i", cen[comp], s[:, 5:8]))
+        vol = np.bincount(comp, weights=vol_u, minlength=k)
+        turn = (vol < 0) != (mode == "inward")
+        sign = np.where(turn[comp], -sign, sign).astype(np.int8)
+    return [sign[base[t] : base[t + 1]] for t in range(len(n_units))], int(len(comp_ids)), conflicts
+
+
+# --------------------------------------------------------------------------------------------------
+# the driver
+# --------------------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _client_for(client: Any, workers: int | str | None, processes: bool) -> Iterator[Any]:
+    try:
+        import distributed
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("lbspline_rs.dask needs dask and distributed: pip install 'lbspline_rs[dask]'") from exc
+    if client is not None:
+        yield client
+        return
+    if isinstance(workers, str):  # a scheduler address
+        with distributed.Client(workers) as c:
+            yield c
+        return
+    n = workers or max(1, os.cpu_count() or 1)
+    with (
+        distributed.LocalCluster(
+            n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None, silence_logs=40
+        ) as cluster,
+        distributed.Client(cluster) as c,
+    ):
+        yield c
+
+
+def _support(options: dict[str, Any]) -> int:
+    """Points in the widest support the options can use (the halo must hold it)."""
+    from .geometry import _D
+
+    fixed = int(options.get("core_size", _D["core_size"])) + int(options.get("overlap", _D["overlap"]))
+    refit = int(options.get("refit_overlap", _D["refit_overlap"]))
+    wide = WIDEST_SUPPORT if options.get("scale", "auto") == "auto" else 0
+    return max(fixed, refit, wide)
+
+
+def _fit_options(options: dict[str, Any]) -> tuple[dict[str, Any], Any]:
+    from .geometry import estimate_geometry as _estimate
+
+    allowed = set(inspect.signature(_estimate).parameters) - {"points"}
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise TypeError(
+            f"estimate_geometry: unexpected option(s) {unknown}; the options are those of lbspline_rs.estimate_geometry"
+        )
+    opts = dict(options)
+    orient = opts.pop("orient", "outward")
+    # The workers run one task per thread: one thread per fit (results do not depend on it).
+    opts.setdefault("n_threads", 1)
+    return opts, orient
+
+
+def _orient_mode(orient: Any, n: int) -> tuple[str, NDArray[np.float64] | None]:
+    if orient is None:
+        return "consistent", None
+    if isinstance(orient, str):
+        if orient not in ("outward", "inward", "consistent"):
+            raise ValueError(
+                f"orient: expected 'outward', 'inward', 'consistent', a (3,) viewpoint or (N, 3) normals, got {orient!r}"
+            )
+        return orient, None
+    arr = as_float_array(orient, "orient")
+    if arr.shape == (3,):
+        return "viewpoint", arr
+    if arr.shape == (n, 3):
+        return "reference", arr
+    raise ValueError(
+        f"orient: expected 'outward', 'inward', 'consistent', a (3,) viewpoint or ({n}, 3) normals, got shape {arr.shape}"
+    )
+
+
+@dataclass
+class _Run:
+    """What the stages of one run share (client side)."""
+
+    client: Any
+    workdir: str
+    refs: list[Any]
+    starts: list[int]
+    counts: list[int]
+    tile_points: int
+    halo: float | None
+    options: dict[str, Any]
+    mode: str
+    full: bool
+    retries: int
+    progress: bool
+    log: Callable[[str], None]
+    tag: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:8])
+    timings: dict[str, float] = dataclasses.field(default_factory=dict)
+
+    def map(self, stage: str, fn: Callable[..., Any], *iterables: Sequence[Any], **kw: Any) -> list[Any]:
+        t0 = time.perf_counter()
+        items = list(zip(*iterables))
+        keys = [f"lbspline-{stage}-{self.tag}-{i}" for i in range(len(items))]
+        futs = [
+            self.client.submit(fn, *it, key=k, retries=self.retries, pure=False, **kw) for it, k in zip(items, keys)
+        ]
+        if self.progress:
+            from distributed import progress
+
+            print(f"lbspline dask: {stage} ({len(futs)} tasks)", flush=True)
+            progress(futs)
+            print(flush=True)
+        out = self.client.gather(futs)
+        self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - t0
+        return list(out)
+
+
+def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.int8]], dict[str, Any]]:
+    """Survey, plan, scatter, fit and orient; returns the tiling, tile summaries, unit signs, stats."""
+    n = int(sum(run.counts))
+    if n == 0:
+        raise ValueError("points: the cloud is empty")
+    stride = max(1, n // SAMPLE_POINTS)
+    surveys = run.map("survey", _survey_task, run.refs, run.starts, [stride] * len(run.refs))
+    lo = np.min([s["lo"] for s in surveys], axis=0)
+    hi = np.max([s["hi"] for s in surveys], axis=0)
+    centre = 0.5 * (lo + hi)
+    sample = np.concatenate([s["sample"] for s in surveys]) - centre
+    if sample.shape[0] < 8:
+        sample = np.concatenate([_load_chunk(r) for r in run.refs])[: 8 * stride : stride] - centre
+    t0 = time.perf_counter()
+    halo = run.halo if run.halo is not None else halo_width(sample, n, support=_support(run.options))
+    tiling = plan_tiles(sample, n, lo - centre, hi - centre, tile_points=run.tile_points, halo=halo, centre=centre)
+    run.timings["plan"] = time.perf_counter() - t0
+    run.log(
+        f"{n} points in {len(run.refs)} chunks -> {tiling.n_tiles} tiles; spacing {tiling.spacing:.4g}, halo {tiling.halo:.4g}"
+    )
+    tiling_f = run.client.scatter(tiling, broadcast=True, hash=False)
+    counts = run.map(
+        "scatter",
+        _scatter_task,
+        run.refs,
+        run.starts,
+        list(range(len(run.refs))),
+        [tiling_f] * len(run.refs),
+        [run.workdir] * len(run.refs),
+    )
+    per_tile = np.sum(counts, axis=0)  # (2, T): own and all
+    tiles = [t for t in range(tiling.n_tiles) if per_tile[1, t] > 0]
+    small = [t for t in tiles if per_tile[0, t] < MIN_TILE_POINTS]
+    if small and len(tiles) > 1:
+        t = small[0]
+        box = tiling.boxes[t] + centre
+        raise ValueError(
+            f"tile_points: tile {t} (box {np.round(box[0], 6).tolist()} .. {np.round(box[1], 6).tolist()}) holds "
+            f"{int(per_tile[0, t])} points, fewer than the {MIN_TILE_POINTS} a tile needs; use a larger tile_points"
+        )
+    chunk_lists = [[c for c in range(len(run.refs)) if counts[c][1, t] > 0] for t in tiles]
+    summaries = run.map(
+        "fit",
+        _fit_task,
+        tiles,
+        chunk_lists,
+        [tiling_f] * len(tiles),
+        [run.workdir] * len(tiles),
+        [run.options] * len(tiles),
+        [run.full] * len(tiles),
+        [run.starts] * len(tiles),
+    )
+    edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
+    # Tile numbers -> positions in `tiles` for the orientation.
+    pos = {t: i for i, t in enumerate(tiles)}
+    e = np.concatenate(edges) if edges else np.zeros((0, 5))
+    if len(e):
+        e[:, 0] = [pos[int(x)] for x in e[:, 0]]
+        e[:, 2] = [pos[int(x)] for x in e[:, 2]]
+    mode = run.mode
+    t0 = time.perf_counter()
+    signs, n_comp, conflicts = _orient_units(
+        [s["n_units"] for s in summaries],
+        [s["sums"] for s in summaries],
+        e,
+        "consistent" if mode in ("viewpoint", "reference") else mode,
+    )
+    run.timings["orient"] = time.perf_counter() - t0
+    n_fit = sum(s["n_fit"] for s in summaries)
+    stats = {
+        "n_points": n,
+        "n_chunks": len(run.refs),
+        "n_tiles": len(tiles),
+        "halo": tiling.halo,
+        "spacing": tiling.spacing,
+        "halo_fraction": n_fit / n - 1.0,
+        "n_components": n_comp,
+        "orientation_conflicts": conflicts,
+        "n_patches": sum(s["n_patches"] for s in summaries),
+        "tiles": tiles,
+    }
+    run.log(
+        f"fitted {len(tiles)} tiles, halo fraction {stats['halo_fraction']:.1%}; {n_comp} component(s), "
+        f"{conflicts} conflicting tile agreement(s)"
+    )
+    return tiling, summaries, signs, stats
+
+
+def _assemble_args(
+    run: _Run, summaries: list[dict[str, Any]], signs: list[NDArray[np.int8]]
+) -> tuple[list[list[int]], dict[int, NDArray[np.int8]], dict[int, int]]:
+    tiles = [s["tile"] for s in summaries]
+    per_chunk = [
+        [s["tile"] for s in summaries if s["chunk_offsets"][c + 1] > s["chunk_offsets"][c]]
+        for c in range(len(run.refs))
+    ]
+    unit_sign = {t: sg for t, sg in zip(tiles, signs)}
+    offs = np.concatenate([[0], np.cumsum([s["n_patches"] for s in summaries])]).astype(np.int64)
+    return per_chunk, unit_sign, {t: int(offs[i]) for i, t in enumerate(tiles)}
+
+
+def _apply_point_rule(rec: NDArray[Any], mode: str, ref: Any, pts: NDArray[np.float64] | None) -> None:
+    """Viewpoint and reference-normal orientation are per point: each normal is turned towards the
+    viewpoint, or to the side of its reference normal."""
+    if mode == "viewpoint" and pts is not None:
+        d = np.einsum("ij,ij->i", rec["normals"].astype(np.float64), np.asarray(ref)[None, :] - pts)
+        _flip_records(rec, d < 0)
+    elif mode == "reference":
+        d = np.einsum("ij,ij->i", rec["normals"].astype(np.float64), np.asarray(ref, dtype=np.float64))
+        _flip_records(rec, d < 0)
+
+
+def _geometry_from(rec: NDArray[Any], n_patches: int, n_components: int) -> Any:
+    from .geometry import Geometry, Quality
+
+    qf = [f.name for f in dataclasses.fields(Quality)]
+    return Geometry(
+        normals=np.ascontiguousarray(rec["normals"]),
+        mean_curvature=np.ascontiguousarray(rec["mean_curvature"]),
+        gaussian_curvature=np.ascontiguousarray(rec["gaussian_curvature"]),
+        principal_curvatures=np.ascontiguousarray(rec["principal_curvatures"]),
+        principal_directions=np.ascontiguousarray(rec["principal_directions"]),
+        quality=Quality(**{f: np.ascontiguousarray(rec[f"q_{f}"]) for f in qf}),
+        n_patches=n_patches,
+        n_components=n_components,
+    )
+
+
+_KEEP: list[str] = []
+
+
+@atexit.register
+def _cleanup() -> None:  # pragma: no cover - runs at exit
+    for d in _KEEP:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def _chunking(n: int, chunk_points: int) -> list[tuple[int, int]]:
+    step = max(1, int(chunk_points))
+    return [(a, min(step, n - a)) for a in range(0, n, step)]
+
+
+def estimate_geometry(
+    points: Any,
+    *,
+    client: Any = None,
+    workers: int | str | None = None,
+    processes: bool = True,
+    tile_points: int = DEFAULT_TILE_POINTS,
+    halo: float | None = None,
+    chunk_points: int = DEFAULT_CHUNK_POINTS,
+    workdir: str | os.PathLike[str] | None = None,
+    retries: int = 2,
+    progress: bool = False,
+    verbose: bool = False,
+    **options: Any,
+) -> Any:
+    """:func:`lbspline_rs.estimate_geometry` on spatial tiles with halos, run by Dask.
+
+    Parameters
+    ----------
+    points : (N, 3) numpy or dask array
+        The cloud. A dask array is chunked along its rows (any chunks) and never gathered on the
+        client; its blocks are computed once and held by the workers during the call.
+    client : distributed.Client, optional
+        The cluster to run on. Without one a ``LocalCluster`` of ``workers`` single-threaded workers
+        (default: one per core) is started for the call and closed after it.
+    workers : int or str, optional
+        Workers of the LocalCluster, or a scheduler address to connect to.
+    processes : bool
+        LocalCluster workers as processes (default) or threads.
+    tile_points : int
+        Largest own-point count of a tile (default 5e5; a tile holds between half and all of it).
+    halo : float, optional
+        Halo width in length units (default :func:`halo_width`: twice the radius of the widest
+        patch support, estimated from a sample's spacing).
+    chunk_points : int
+        Rows per chunk of a numpy input (a dask input keeps its own chunks).
+    workdir : path, optional
+        Scratch folder for the tiles (on storage every worker sees: a shared file system for
+        a multi-machine cluster). Default: a temporary folder, removed after the call for numpy
+        input and at interpreter exit for dask input (whose results are read from it lazily).
+    retries : int
+        Retries of a task whose worker died.
+    progress, verbose : bool
+        Dask's progress bar per stage; one line per stage on standard output.
+    **options :
+        Those of :func:`lbspline_rs.estimate_geometry` (``orient`` included: 'outward', 'inward',
+        'consistent', a viewpoint, or (N, 3) reference normals for numpy input). ``n_threads``
+        defaults to 1: the workers run one fit per thread.
+
+    Returns
+    -------
+    Geometry
+        The same fields as :func:`lbspline_rs.estimate_geometry`: numpy arrays for numpy input, dask
+        arrays (chunked like the input) for dask input. ``quality.patch_index`` numbers the patches
+        of all tiles; ``n_components`` counts the components of the tile graph.
+    """
+    try:
+        import dask.array as da
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("lbspline_rs.dask needs dask and distributed: pip install 'lbspline_rs[dask]'") from exc
+    lazy = isinstance(points, da.Array)
+    if lazy:
+        if points.ndim != 2 or points.shape[1] != 3:
+            raise ValueError(f"points: expected a dask array of shape (N, 3), got {points.shape}")
+        arr = points.rechunk({1: 3})
+        n = int(arr.shape[0])
+        sizes = [int(s) for s in arr.chunks[0]]
+        starts = [int(x) for x in np.concatenate([[0], np.cumsum(sizes)[:-1]])]
+    else:
+        pts = as_points(points, "points")
+        n = pts.shape[0]
+        spans = _chunking(n, chunk_points)
+        starts, sizes = [a for a, _ in spans], [b for _, b in spans]
+    fit_opts, orient = _fit_options(options)
+    mode, ref = _orient_mode(orient, n)
+    if mode == "reference" and lazy:
+        raise ValueError(
+            "orient: reference normals need numpy input (a dask input takes 'outward', 'inward', 'consistent' or a viewpoint)"
+        )
+    own_dir = workdir is None
+    wd = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix="lbspline-dask-"))
+    wd.mkdir(parents=True, exist_ok=True)
+    log = print if verbose else (lambda _s: None)
+    try:
+        with _client_for(client, workers, processes) as cl:
+            if lazy:
+                refs = cl.compute(list(arr.to_delayed().ravel()))
+            else:
+                # hash=False: a key of its own per call (equal data scattered by an earlier call may
+                # still be being released under the hashed key).
+                refs = [cl.scatter(np.ascontiguousarray(pts[a : a + b]), hash=False) for a, b in zip(starts, sizes)]
+            run = _Run(
+                cl, str(wd), refs, starts, sizes, tile_points, halo, fit_opts, mode, True, retries, progress, log
+            )
+            tiling, summaries, signs, stats = _prepare(run)
+            per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
+            records = run.map(
+                "assemble",
+                _assemble_task,
+                list(range(len(refs))),
+                starts,
+                sizes,
+                per_chunk,
+                [str(wd)] * len(refs),
+                [unit_sign] * len(refs),
+                [patch_offset] * len(refs),
+            )
+            if lazy:
+                out_dir = wd / "out"
+                for c, rec in enumerate(records):
+                    _apply_point_rule(
+                        rec,
+                        mode,
+                        None if ref is None else ref - tiling.centre,
+                        _load_chunk(refs[c].result(), tiling.centre) if mode == "viewpoint" else None,
+                    )
+                    _save_raw(out_dir / f"c{c:06d}.bin", rec)
+                geo = _lazy_geometry(out_dir, records, stats)
+                if own_dir:
+                    _KEEP.append(str(wd))
+                    own_dir = False
+                return geo
+            rec = np.concatenate(records)
+            _apply_point_rule(rec, mode, ref, pts)
+            return _geometry_from(rec, stats["n_patches"], stats["n_components"])
+    finally:
+        if own_dir:
+            shutil.rmtree(wd, ignore_errors=True)
+
+
+def _lazy_geometry(out_dir: Path, records: list[NDArray[Any]], stats: dict[str, Any]) -> Any:
+    import dask
+    import dask.array as da
+
+    from .geometry import Geometry, Quality
+
+    dtype = records[0].dtype
+    paths = [str(out_dir / f"c{c:06d}.bin") for c in range(len(records))]
+    sizes = [len(r) for r in records]
+
+    def column(name: str) -> Any:
+        sub = dtype[name]
+        shape_tail = sub.shape
+        base = sub.base if sub.shape else sub
+
+        def load(p: str) -> NDArray[Any]:
+            return np.ascontiguousarray(_load_raw(Path(p), dtype)[name])
+
+        blocks = [
+            da.from_delayed(dask.delayed(load)(p), shape=(m, *shape_tail), dtype=base) for p, m in zip(paths, sizes)
+        ]
+        return da.concatenate(blocks, axis=0)
+
+    qf = [f.name for f in dataclasses.fields(Quality)]
+    return Geometry(
+        normals=column("normals"),
+        mean_curvature=column("mean_curvature"),
+        gaussian_curvature=column("gaussian_curvature"),
+        principal_curvatures=column("principal_curvatures"),
+        principal_directions=column("principal_directions"),
+        quality=Quality(**{f: column(f"q_{f}") for f in qf}),
+        n_patches=stats["n_patches"],
+        n_components=stats["n_components"],
+    )
+
+
+#: Extra dimensions written to LAS/LAZ output (float32): the normal, H, K, principal curvatures and
+#: the fit's confidence (Quality.confidence).
+LAS_FIELDS = ("nx", "ny", "nz", "H", "K", "k1", "k2", "quality")
+
+
+def _las_values(rec: NDArray[Any]) -> dict[str, NDArray[Any]]:
+    n = rec["normals"]
+    k = rec["principal_curvatures"]
+    return {
+        "nx": n[:, 0],
+        "ny": n[:, 1],
+        "nz": n[:, 2],
+        "H": rec["mean_curvature"],
+        "K": rec["gaussian_curvature"],
+        "k1": k[:, 0],
+        "k2": k[:, 1],
+        "quality": rec["q_confidence"],
+    }
+
+
+def _las_out_task(rec: NDArray[Any], ref: Any, header_path: str | None, mode: str, ref_vec: Any, centre: Any) -> Any:
+    """The output chunk as a structured array of the output file's point format (the input's
+    record with the extra dimensions), or the plain values for a non-LAS input."""
+    from .io import read_las_chunk
+
+    pts = None
+    record = None
+    if isinstance(ref, tuple) and ref[0] == "las":
+        _, path, start, count, c = ref
+        pts, record = read_las_chunk(path, start, count, offset=centre, chunk=c)
+    elif mode == "viewpoint":
+        pts = _load_chunk(ref, centre)
+    _apply_point_rule(rec, mode, None if ref_vec is None else np.asarray(ref_vec) - centre, pts)
+    values = _las_values(rec)
+    if record is None:
+        return None, values, _load_chunk(ref)
+    # The raw structured array: laspy's record objects do not survive pickling between processes.
+    return np.asarray(record.array), values, None
+
+
+def estimate_geometry_file(
+    source: str | os.PathLike[str],
+    output: str | os.PathLike[str],
+    *,
+    client: Any = None,
+    workers: int | str | None = None,
+    processes: bool = True,
+    tile_points: int = DEFAULT_TILE_POINTS,
+    halo: float | None = None,
+    chunk_points: int = DEFAULT_CHUNK_POINTS,
+    workdir: str | os.PathLike[str] | None = None,
+    retries: int = 2,
+    progress: bool = False,
+    verbose: bool = False,
+    **options: Any,
+) -> dict[str, Any]:
+    """File to file: read ``source`` in chunks, fit its tiles on Dask, write the geometry to ``output``.
+
+    Parameters
+    ----------
+    source : path
+        ``.las``/``.laz`` (read chunk by chunk with every attribute kept), ``.npy`` (memory-mapped
+        chunks) or any format of :func:`lbspline_rs.io.read_points` (read whole on the client).
+    output : path
+        ``.las``/``.laz``: the input's points with all their attributes (or the bare points for other
+        inputs) plus float32 extra dimensions ``nx ny nz H K k1 k2 quality``, written chunk by chunk in
+        input order and renamed into place at the end. Any other extension of
+        :func:`lbspline_rs.io.write_points` gathers the results on the client (small clouds).
+    workdir : path, optional
+        Scratch folder (default: a temporary folder beside ``output``, removed at the end); a
+        multi-machine cluster needs one on a shared file system.
+    Other parameters as :func:`estimate_geometry`.
+
+    Returns
+    -------
+    dict
+        ``output``, point, chunk and tile counts, halo width and fraction, components, orientation
+        conflicts and the seconds of each stage.
+    """
+    from . import io as lio
+
+    src, dst = Path(source), Path(output)
+    ext = lio._extension(src, lio.READ_EXTENSIONS, "source")
+    out_ext = lio._extension(dst, lio.READ_EXTENSIONS, "output")
+    if not src.is_file():
+        raise FileNotFoundError(f"source: no such file {str(src)!r}")
+    header = None
+    if ext in (".las", ".laz"):
+        n, header = lio.las_info(src)
+        refs: list[Any] = [("las", str(src), a, b, c) for c, (a, b) in enumerate(_chunking(n, chunk_points))]
+    elif ext == ".npy":
+        arr = np.load(src, mmap_mode="r")
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise ValueError(f"{src.name}: expected an (N, 3) array, got shape {arr.shape}")
+        n = int(arr.shape[0])
+        refs = [("npy", str(src), a, b, c) for c, (a, b) in enumerate(_chunking(n, chunk_points))]
+    else:
+        pts_all, _ = lio.read_points(src)
+        n = pts_all.shape[0]
+        refs = [np.ascontiguousarray(pts_all[a : a + b]) for a, b in _chunking(n, chunk_points)]
+    spans = _chunking(n, chunk_points)
+    starts, sizes = [a for a, _ in spans], [b for _, b in spans]
+    fit_opts, orient = _fit_options(options)
+    mode, ref_vec = _orient_mode(orient, n)
+    if mode == "reference":
+        raise ValueError("orient: reference normals are not taken by the file form (use a viewpoint or a sign rule)")
+    own_dir = workdir is None
+    scratch_parent = dst.parent if dst.parent.exists() else None
+    wd = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=scratch_parent))
+    wd.mkdir(parents=True, exist_ok=True)
+    log = print if verbose else (lambda _s: None)
+    t_start = time.perf_counter()
+    try:
+        with _client_for(client, workers, processes) as cl:
+            refs_f = [cl.scatter(r, hash=False) if isinstance(r, np.ndarray) else r for r in refs]
+            run = _Run(
+                cl, str(wd), refs_f, starts, sizes, tile_points, halo, fit_opts, mode, False, retries, progress, log
+            )
+            tiling, summaries, signs, stats = _prepare(run)
+            per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
+            t0 = time.perf_counter()
+            if out_ext in (".las", ".laz"):
+                _write_las_stream(run, dst, header, per_chunk, unit_sign, patch_offset, mode, ref_vec, tiling)
+            else:
+                records = run.map(
+                    "assemble",
+                    _assemble_task,
+                    list(range(len(refs))),
+                    starts,
+                    sizes,
+                    per_chunk,
+                    [str(wd)] * len(refs),
+                    [unit_sign] * len(refs),
+                    [patch_offset] * len(refs),
+                )
+                rec = np.concatenate(records)
+                pts = np.concatenate([_load_chunk(cl.gather(r) if not isinstance(r, tuple) else r) for r in refs_f])
+                _apply_point_rule(rec, mode, ref_vec, pts)
+                v = _las_values(rec)
+                lio.write_points(dst, pts, rec["normals"], **{k: v[k] for k in ("H", "K", "k1", "k2", "quality")})
+            run.timings["write"] = time.perf_counter() - t0
+    finally:
+        if own_dir:
+            shutil.rmtree(wd, ignore_errors=True)
+    stats.pop("tiles", None)
+    return {"output": str(dst), **stats, "seconds": time.perf_counter() - t_start, "timings": dict(run.timings)}
+
+
+def _write_las_stream(
+    run: _Run,
+    dst: Path,
+    header: Any,
+    per_chunk: list[list[int]],
+    unit_sign: dict[int, NDArray[np.int8]],
+    patch_offset: dict[int, int],
+    mode: str,
+    ref_vec: Any,
+    tiling: Tiling,
+) -> None:
+    """Assemble the chunks on the workers, a few ahead of the writer, and append them in order:
+    the client holds at most ``window`` chunks (bounded memory whatever the cloud's size)."""
+    from distributed import as_completed  # noqa: F401  (imported to fail early without distributed)
+
+    from . import io as lio
+
+    cl = run.client
+    window = 2 * max(1, len(cl.scheduler_info().get("workers", {})) or 1)
+    n_chunks = len(run.refs)
+    lw = None
+    pending: dict[int, Any] = {}
+
+    def submit(c: int) -> Any:
+        rec = cl.submit(
+            _assemble_task,
+            c,
+            run.starts[c],
+            run.counts[c],
+            per_chunk[c],
+            run.workdir,
+            unit_sign,
+            patch_offset,
+            key=f"lbspline-assemble-{run.tag}-{c}",
+            retries=run.retries,
+            pure=False,
+        )
+        return cl.submit(
+            _las_out_task,
+            rec,
+            run.refs[c],
+            None,
+            mode,
+            ref_vec,
+            tiling.centre,
+            key=f"lbspline-lasout-{run.tag}-{c}",
+            retries=run.retries,
+            pure=False,
+        )
+
+    nxt = 0
+    try:
+        for c in range(n_chunks):
+            while nxt < n_chunks and nxt < c + window:
+                pending[nxt] = submit(nxt)
+                nxt += 1
+            record, values, pts = pending.pop(c).result()
+            if lw is None:
+                if header is None:
+                    first = pts if pts is not None else np.zeros((1, 3))
+                    template = lio._las_header_for(first + tiling.centre if pts is not None else first)
+                    lo, hi = tiling.lo + tiling.centre, tiling.hi + tiling.centre
+                    template.offsets = 0.5 * (lo + hi)
+                    ext_ = float(np.max(hi - lo))
+                    template.scales = np.full(3, 10.0 ** math.ceil(math.log10(max(ext_, 1e-300) / 2e9)))
+                else:
+                    template = header
+                lw = lio.LasExtraWriter(dst, template, list(LAS_FIELDS))
+            if record is not None:
+                lw.write(record, values)
+            else:
+                lw.write(None, values, points=pts)
+            if run.progress and (c + 1) % max(1, n_chunks // 20) == 0:
+                print(f"lbspline dask: wrote {c + 1}/{n_chunks} chunks", flush=True)
+    except BaseException:
+        if lw is not None:
+            lw.abort()
+        raise
+    assert lw is not None
+    lw.close()

@@ -1,0 +1,208 @@
+"""lbspline_rs.dask (issue 20): tiles with halos on a LocalCluster against the exact geometry of the
+built-in shapes and against the single-process call.
+
+Sizes are CI-sized (2 cores): 2e5 points in >= 8 tiles; the whole file runs in about a minute."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lbspline_rs as lb
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+da = pytest.importorskip("dask.array")
+pytest.importorskip("scipy")
+lbd = pytest.importorskip("lbspline_rs.dask")
+
+N = 200_000
+TILE = 25_000  # 8 tiles of the 2e5 points
+TORUS = lb.shapes.torus(N, 1.0, 0.4)
+
+
+@pytest.fixture(scope="module")
+def client():
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as c,
+    ):
+        yield c
+
+
+@pytest.fixture(scope="module")
+def single():
+    return lb.estimate_geometry(TORUS.points, n_threads=2)
+
+
+@pytest.fixture(scope="module")
+def tiled(client):
+    return lbd.estimate_geometry(TORUS.points, client=client, tile_points=TILE, chunk_points=60_000)
+
+
+def _tiling(points: np.ndarray) -> lbd.Tiling:
+    """The tiling the call used (it depends only on the data and tile_points)."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    return lbd.plan_tiles(points - centre, len(points), lo - centre, hi - centre, tile_points=TILE, halo=0.0)
+
+
+def _normal_error(geo, exact) -> np.ndarray:
+    dots = np.einsum("ij,ij->i", geo.normals, exact.normals)
+    return np.arccos(np.clip(np.abs(dots), 0.0, 1.0))
+
+
+def test_seams_are_as_accurate_as_the_interior(tiled, single) -> None:
+    tiling = _tiling(TORUS.points)
+    assert tiling.n_tiles >= 8
+    spacing = float(np.median(single.quality.spacing))
+    d = tiling.seam_distance(TORUS.points - 0.5 * (TORUS.points.min(axis=0) + TORUS.points.max(axis=0)))
+    seam, interior = d < 2 * spacing, d > 30 * spacing
+    assert seam.sum() > 5000 and interior.sum() > 50_000
+    h_err = np.abs(tiled.mean_curvature - TORUS.mean_curvature)
+    n_err = _normal_error(tiled, TORUS)
+    # Issue 20, point 2: the seam points' error at most 1.5 times the interior's ...
+    assert h_err[seam].mean() <= 1.5 * h_err[interior].mean()
+    assert n_err[seam].mean() <= 1.5 * n_err[interior].mean()
+    # ... and the overall accuracy within 5 % of the single-process call.
+    h1 = np.abs(single.mean_curvature - TORUS.mean_curvature)
+    assert h_err.mean() <= 1.05 * h1.mean()
+    assert n_err.mean() <= 1.05 * _normal_error(single, TORUS).mean()
+    k_err = np.abs(tiled.gaussian_curvature - TORUS.gaussian_curvature)
+    assert k_err.mean() <= 1.05 * np.abs(single.gaussian_curvature - TORUS.gaussian_curvature).mean()
+
+
+def test_no_flip_at_a_seam_and_the_inward_fraction_of_the_single_call(tiled, single) -> None:
+    inward = np.einsum("ij,ij->i", tiled.normals, TORUS.normals) < 0
+    inward1 = np.einsum("ij,ij->i", single.normals, TORUS.normals) < 0
+    assert inward.mean() == inward1.mean() == 0.0
+    assert np.all(tiled.mean_curvature[TORUS.mean_curvature > 0.5] > 0)  # outer equator: H > 0 outward
+    assert tiled.n_components == 1
+    # The fields are those of the single call, and every point has them.
+    assert len(tiled) == N and np.all(np.isfinite(tiled.normals)) and np.all(tiled.quality.ok)
+    # n_patches counts every patch fitted, those of the halos included; the indices never clash.
+    assert len(np.unique(tiled.quality.patch_index)) <= tiled.n_patches
+    assert tiled.quality.patch_index.max() < tiled.n_patches
+
+
+def test_two_shapes_cut_by_the_tiles_are_each_outward(client) -> None:
+    sphere = lb.shapes.sphere(60_000, 1.0, center=(-1.6, 0.0, 0.0))
+    ell = lb.shapes.ellipsoid(60_000, 1.2, 0.8, 0.6)
+    pts = np.concatenate([sphere.points, ell.points + [1.6, 0.0, 0.0]])
+    exact = np.concatenate([sphere.normals, ell.normals])
+    geo = lbd.estimate_geometry(pts, client=client, tile_points=12_000)
+    assert geo.n_components == 2
+    assert np.all(np.einsum("ij,ij->i", geo.normals, exact) > 0)
+    inward = lbd.estimate_geometry(pts, client=client, tile_points=12_000, orient="inward")
+    assert np.all(np.einsum("ij,ij->i", inward.normals, exact) < 0)
+    np.testing.assert_allclose(inward.mean_curvature, -geo.mean_curvature)
+    np.testing.assert_allclose(inward.principal_curvatures, -geo.principal_curvatures[:, ::-1])
+
+
+def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
+    s = lb.shapes.sphere(30_000)
+    view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))
+    assert np.all(np.einsum("ij,ij->i", view.normals, s.normals) < 0)
+    ref = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=s.normals)
+    assert np.all(np.einsum("ij,ij->i", ref.normals, s.normals) > 0)
+
+
+def test_results_do_not_depend_on_the_worker_count(tiled) -> None:
+    one = lbd.estimate_geometry(TORUS.points, workers=1, processes=False, tile_points=TILE, chunk_points=60_000)
+    for name in ("normals", "mean_curvature", "gaussian_curvature", "principal_curvatures", "principal_directions"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(tiled, name), err_msg=name)
+    np.testing.assert_array_equal(one.quality.patch_index, tiled.quality.patch_index)
+    # Nor on the chunking of the input.
+    other = lbd.estimate_geometry(TORUS.points, workers=1, processes=False, tile_points=TILE, chunk_points=33_333)
+    np.testing.assert_array_equal(other.normals, tiled.normals)
+
+
+def test_processes_dask_array_and_a_dying_worker(tiled, tmp_path: Path, monkeypatch) -> None:
+    marker = tmp_path / "died"
+    monkeypatch.setenv("LBSPLINE_DASK_FAULT_ONCE", str(marker))  # the first fit of tile 0 kills its worker
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as c,
+    ):
+        geo = lbd.estimate_geometry(
+            da.from_array(TORUS.points, chunks=(50_000, 3)), client=c, tile_points=TILE, workdir=tmp_path / "work"
+        )
+        assert isinstance(geo.normals, da.Array) and geo.normals.chunks[0] == (50_000,) * 4
+        normals = geo.normals.compute()
+        h = geo.mean_curvature.compute()
+    assert marker.exists()  # a worker died in the middle of a tile, and the task was retried
+    np.testing.assert_array_equal(normals, tiled.normals)
+    np.testing.assert_array_equal(h, tiled.mean_curvature)
+    # Each tile's output written once: one file per tile, no temporary files left.
+    fit = tmp_path / "work" / "fit"
+    assert len(list(fit.glob("t*.summary"))) == _tiling(TORUS.points).n_tiles
+    assert not list(fit.glob(".*"))
+
+
+def test_las_file_to_file_keeps_every_attribute(client, tiled, tmp_path: Path) -> None:
+    laspy = pytest.importorskip("laspy")
+    pytest.importorskip("lazrs")
+    offset = np.array([512_000.0, 5_300_000.0, 250.0])
+    las = laspy.create(point_format=3, file_version="1.2")
+    las.header.offsets, las.header.scales = offset, [1e-6] * 3
+    las.x, las.y, las.z = (TORUS.points * 10.0 + offset).T
+    las.intensity = np.arange(N) % 65535
+    las.classification = (np.arange(N) % 5).astype(np.uint8)
+    las.gps_time = np.linspace(0.0, 100.0, N)
+    las.red = (np.arange(N) % 65535).astype(np.uint16)
+    src = tmp_path / "scan.laz"
+    las.write(str(src))
+    out = tmp_path / "geo.laz"
+    info = lbd.estimate_geometry_file(src, out, client=client, tile_points=TILE, chunk_points=60_000)
+    assert info["n_tiles"] >= 8 and info["n_points"] == N and info["orientation_conflicts"] == 0
+    back = laspy.read(str(out))
+    for name in las.point_format.dimension_names:
+        np.testing.assert_array_equal(np.asarray(back[name]), np.asarray(las[name]), err_msg=name)
+    normals = np.column_stack([back.nx, back.ny, back.nz])
+    assert np.all(np.einsum("ij,ij->i", normals, TORUS.normals) > 0)
+    # The geometry of the 10x scaled torus is H / 10. The scan's micrometre grid is noise of the
+    # curvature; the single-process call on the same coordinates sets the accuracy to reach.
+    h = np.asarray(back["H"], dtype=np.float64) * 10.0
+    one = lb.estimate_geometry(lb.io.read_points(src)[0], n_threads=2)
+    h1 = np.asarray(one.mean_curvature) * 10.0
+    assert np.abs(h - TORUS.mean_curvature).mean() <= 1.05 * np.abs(h1 - TORUS.mean_curvature).mean()
+    assert {"K", "k1", "k2", "quality"} <= set(back.point_format.extra_dimension_names)
+    assert not list(tmp_path.glob(".geo.laz*"))  # the scratch folder and temporary file are gone
+
+
+def test_truncated_laz_names_the_file_and_the_chunk(client, tmp_path: Path) -> None:
+    pts = TORUS.points[:120_000]
+    src = lb.io.write_points(tmp_path / "cut.laz", pts)
+    raw = src.read_bytes()
+    src.write_bytes(raw[: int(len(raw) * 0.6)])
+    with pytest.raises(ValueError, match=r"cut\.laz: chunk \d+ \(points \d+\.\.\d+\): not readable"):
+        lbd.estimate_geometry_file(src, tmp_path / "o.laz", client=client, tile_points=TILE, chunk_points=20_000)
+    assert not (tmp_path / "o.laz").exists()
+
+
+def test_too_few_points_per_tile_is_a_clear_error(client) -> None:
+    with pytest.raises(ValueError, match="tile_points: must be at least 2000"):
+        lbd.estimate_geometry(TORUS.points[:5000], client=client, tile_points=100)
+    # 5000 points cut into tiles of at most 2000: leaves of ~1250 points.
+    with pytest.raises(ValueError, match=r"tile_points: tile \d+ \(box .*\) holds \d+ points, fewer than the 2000"):
+        lbd.estimate_geometry(lb.shapes.sphere(5000).points, client=client, tile_points=2000)
+
+
+def test_bad_options_name_the_argument(client) -> None:
+    with pytest.raises(TypeError, match="unexpected option"):
+        lbd.estimate_geometry(TORUS.points[:5000], client=client, no_such_option=1)
+    with pytest.raises(ValueError, match="orient: expected"):
+        lbd.estimate_geometry(TORUS.points[:5000], client=client, orient="sideways")
+    with pytest.raises(ValueError, match="points"):
+        lbd.estimate_geometry(np.zeros((10, 2)), client=client)
+
+
+def test_halo_width_is_the_widest_support_radius() -> None:
+    # Area per point on the unit sphere is 4 pi / n: a disc of k points has radius sqrt(4 k / n).
+    s = lb.shapes.sphere(100_000)
+    r = lbd.halo_width(s.points, len(s.points), support=664, factor=1.0)
+    assert 0.9 * np.sqrt(4 * 664 / 100_000) < r < 1.3 * np.sqrt(4 * 664 / 100_000)
+    # From a 1 % sample (the 7th neighbour stands for the 664th) the 90th percentile is wider, never
+    # narrower: the fluctuations of a few neighbours' distance err on the side of a wider halo.
+    sub = s.points[lbd._sample_mask(0, len(s.points), 100)]
+    assert 0.97 < lbd.halo_width(sub, len(s.points), support=664, factor=1.0) / r < 1.3
