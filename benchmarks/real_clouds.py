@@ -76,6 +76,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import traceback
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +89,17 @@ import peers  # noqa: E402
 from _common import RESULTS, machine  # noqa: E402
 from lbspline_rs.analysis import osculating_jet  # noqa: E402
 
+
+def core_built() -> str | None:
+    """When the core's shared library file was last written (UTC): it is rebuilt in place."""
+    core = getattr(getattr(lb, "_core", None), "__file__", None)
+    if not core or not os.path.exists(core):
+        return None
+    return dt.datetime.fromtimestamp(os.path.getmtime(core), dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+#: The build this process loaded (parts run in child processes load the file as it is then).
+CORE_LOADED = core_built()
 LEVELS = (0.00125, 0.006, 0.012)
 JET_K = (16, 32, 64, 112, 256)
 PARTS = ("noise", "clean", "hard", "badinput", "meshes", "cad", "points", "resampled", "speed")
@@ -1194,7 +1206,7 @@ def _cell(r: dict | None, against_: bool = True) -> str:
         return "failed"
     s = f"{r['median_deg']:.3g} / {r['p95_deg']:.3g}"
     if against_ and "against_reference" in r:
-        s += f" / {100 * r['against_reference']:.1f} %"
+        s += f" / {100 * r['against_reference']:.2g} %"
         if r.get("unoriented", 0) > 0:
             s += f" ({100 * r['unoriented']:.0f} % unoriented)"
     return s
@@ -1209,13 +1221,16 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
     passes = {t["target"]: t["pass"] for t in tg}
     out = [
         f"`{res['command']}` — {res['machine']}; lbspline_rs at {res.get('commit', '?')}, Open3D "
-        f"{res.get('versions', {}).get('open3d', '?')}, CGAL {res.get('versions', {}).get('cgal', '?')}. "
+        f"{res.get('versions', {}).get('open3d', '?')}, CGAL {res.get('versions', {}).get('cgal', '?')}; core "
+        f"built {res.get('versions', {}).get('core_built', '?')} (the build this run loaded). "
         "The parts and when they ran (UTC; 1-minute load average before–after, the 2 cores are shared):",
         "",
     ]
+    same = len({res[p].get("commit") for p in PARTS if p in res}) <= 1
     out += [
         "; ".join(
-            f"{p} {res[p]['utc']} at {res[p].get('commit', '?')} (load {res[p]['load'][0]:.1f}–{res[p]['load'][1]:.1f},"
+            f"{p} {res[p]['utc']}{'' if same else ' at ' + res[p].get('commit', '?')} (load "
+            f"{res[p]['load'][0]:.1f}–{res[p]['load'][1]:.1f},"
             f" {res[p]['seconds']:.0f} s)"
             for p in PARTS
             if p in res
@@ -1460,13 +1475,16 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
             *_table(["cloud", "ours", "Open3D normals", "Open3D orientation", "ratio", "met"], body),
             "",
         ]
+    if res.get("notes"):
+        out += ["Notes: " + "; ".join(res["notes"]) + ".", ""]
     return "\n".join(out).rstrip() + "\n"
 
 
 def write_markdown(res: dict, path: Path = BENCH_MD) -> None:
     """Replace the generated block of the "Real clouds (issue 18)" section (create it at its start)."""
     text = path.read_text()
-    block = f"{BEGIN}\n{markdown(res)}{END}"
+    title = "### Latest run (written by `benchmarks/real_clouds.py`: rerun it rather than edit this block)\n\n"
+    block = f"{BEGIN}\n{title}{markdown(res)}{END}"
     if BEGIN in text and END in text:
         a, b = text.index(BEGIN), text.index(END) + len(END)
         text = text[:a] + block + text[b:]
@@ -1485,6 +1503,8 @@ def write_markdown(res: dict, path: Path = BENCH_MD) -> None:
 
 def versions() -> dict:
     out = {"lbspline_rs": getattr(lb, "__version__", "?")}
+    if CORE_LOADED:
+        out["core_built"] = CORE_LOADED
     try:
         import open3d
 
@@ -1511,26 +1531,33 @@ def run(parts: list[str], data: Path | None, n: int = 20000, resample_n: int = 5
             continue
         print(f"# {p}", flush=True)
         load0, t0 = os.getloadavg()[0], time.perf_counter()
-        if p == "noise":
-            out = part_noise(n)
-        elif p == "clean":
-            out = part_clean()
-        elif p == "hard":
-            out = part_hard()
-        elif p == "badinput":
-            out = part_badinput()
-        elif p == "meshes":
-            out = part_meshes(data)
-        elif p == "cad":
-            out = part_cad(data, resample_n)
-        elif p == "points":
-            out = part_points(data)
-        elif p == "resampled":
-            out = part_resampled(data, resample_n)
-        elif p == "speed":
-            out = part_speed(speed_n)
-        else:
-            raise ValueError(p)
+        try:
+            if p == "noise":
+                out = part_noise(n)
+            elif p == "clean":
+                out = part_clean()
+            elif p == "hard":
+                out = part_hard()
+            elif p == "badinput":
+                out = part_badinput()
+            elif p == "meshes":
+                out = part_meshes(data)
+            elif p == "cad":
+                out = part_cad(data, resample_n)
+            elif p == "points":
+                out = part_points(data)
+            elif p == "resampled":
+                out = part_resampled(data, resample_n)
+            elif p == "speed":
+                out = part_speed(speed_n)
+            else:
+                raise ValueError(p)
+        except Exception as exc:  # a part that fails (the core changing under it) must not end the run
+            traceback.print_exc()
+            res["notes"].append(f"{p}: failed ({type(exc).__name__}: {exc}); the previous figures are kept")
+            continue
+        if p == "badinput" and core_built() != CORE_LOADED:
+            res["notes"].append(f"badinput ran on the core built {core_built()} (its own processes)")
         out.update(
             utc=dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M"),
             commit=commit,
