@@ -1,8 +1,7 @@
 """Hard cases of real clouds with exact answers (issue 18, item 8): a thin torus, a capped cylinder
 with sharp edges, a 10:1 density gradient and a plate 1.5 spacings thick. Each asserts outward
 normals (none inward) and accuracy against the exact normals; the plate is kept at its target as an
-expected failure (one-sheet neighbourhoods and orientation across thin parts, items 2 and 3, are
-not built yet)."""
+expected failure (one-sheet neighbourhoods, item 2, are not built yet)."""
 
 from __future__ import annotations
 
@@ -84,13 +83,9 @@ def test_a_ten_to_one_density_gradient() -> None:
     assert np.abs(geo.mean_curvature - 1.0).max() < 1e-2
 
 
-@pytest.mark.xfail(
-    reason="issue 18 items 2-3 not built: a patch of the plate takes points of both faces and the sign "
-    "propagation gives both faces the same orientation (measured: half the face normals inward, "
-    "while their directions are right to 0.015 degrees)",
-    strict=True,
-)
-def test_a_plate_one_and_a_half_spacings_thick() -> None:
+def plate() -> tuple[np.ndarray, np.ndarray]:
+    """A 2 x 2 plate of 50 x 50 points per face, its faces 1.5 spacings apart, closed by a rim: the
+    points (faces first) and the faces' exact outward normals."""
     n = 50
     h = 2.0 / n
     t = (np.arange(n) + 0.5) / n * 2 - 1
@@ -105,5 +100,19 @@ def test_a_plate_one_and_a_half_spacings_thick() -> None:
     )
     points = np.vstack([faces, np.c_[rim_xy, np.zeros_like(f)]])
     exact = np.vstack([np.tile([0, 0, 1.0], (u.size, 1)), np.tile([0, 0, -1.0], (u.size, 1))])
+    return points, exact
+
+
+@pytest.mark.xfail(
+    reason="issue 18 item 2 not built: the fits take points of both faces, so their residual reads "
+    "the faces 1.5 spacings apart as noise of 0.75 spacings, and the ray-parity vote of the point "
+    "signs (which starts rays beyond three noise depths) cannot see the other face (measured: half "
+    "the face normals inward, while their directions are right to 0.015 degrees; with the true noise "
+    "of 0 the point signs orient both faces outward, tests/test_orientation.py)",
+    strict=True,
+)
+def test_a_plate_one_and_a_half_spacings_thick() -> None:
+    points, exact = plate()
+    m = exact.shape[0]
     geo = lb.estimate_geometry(points)
-    assert inward(geo.normals[: 2 * u.size], exact) == 0.0
+    assert inward(geo.normals[:m], exact) == 0.0

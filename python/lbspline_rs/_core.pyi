@@ -11,6 +11,7 @@ __all__ = [
     "last_pool_threads",
     "default_stability",
     "estimate_geometry",
+    "reorient",
     "shifted_solve",
     "evolver_surface_operators",
     "surface_operators",
@@ -182,6 +183,14 @@ def estimate_geometry(
     refit_sigma: float,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
+
+def reorient(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    orient: str,
+    n_threads: int | None,
+) -> NDArray[np.bool_]: ...
 
 # Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.
 def surface_operators(

@@ -393,8 +393,14 @@ def estimate_geometry(
 
     fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
     h = fine.quality.spacing
+    clean = not np.nanmax(fine.quality.residual / h, initial=0.0) > _CLEAN_BELOW
     if scale == "auto":
         fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
+    if orient_kind in _ORIENT and not clean:
+        # The patch signs hold on clean, smooth clouds; elsewhere (noise, thin parts, coarse
+        # samplings) the signs are redone point by point: docs/architecture.md, "Orientation".
+        noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
+        fine = _flipped(fine, _core.reorient(pts, fine.normals, noise, orient_kind, n_threads))
     return _flagged(fine, h)
 
 

@@ -20,9 +20,11 @@ pub mod knn;
 pub mod lsq;
 pub mod net;
 pub mod orient;
+pub mod parity;
 pub mod patching;
 pub mod projector;
 pub mod refine;
+pub mod reorient;
 
 pub use closest::closest_point_uv;
 pub use net::{build_patches, Patch};

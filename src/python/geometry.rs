@@ -1,6 +1,6 @@
 //! Bindings of the static geometry (`lbspline_rs.geometry.estimate_geometry` wraps this).
 
-use numpy::{PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -12,6 +12,7 @@ use super::pool::{in_pool, make_pool};
 use crate::geometry::Vec3;
 use crate::patch::coarse::CoarseRefit;
 use crate::patch::fit::{FitMode, FitOptions};
+use crate::patch::reorient::Reorient;
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
 fn rows3(data: Vec<f64>) -> Vec<Vec3> {
@@ -228,7 +229,48 @@ fn estimate_geometry<'py>(
     Ok(out)
 }
 
+/// Point-level orientation (`crate::patch::reorient`): which points to flip. `orient` is
+/// 'outward', 'inward' or 'consistent'.
+#[pyfunction]
+#[pyo3(signature = (points, normals, noise, orient, n_threads))]
+fn reorient<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    noise: PyReadonlyArray1<'py, f64>,
+    orient: &str,
+    n_threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    let (nv, nc) = vec2(&normals);
+    let noise = vec1(&noise);
+    if pc != 3 || nc != 3 || nv.len() != p.len() || noise.len() * 3 != p.len() {
+        return Err(PyValueError::new_err(
+            "reorient: expected points and normals of shape (N, 3) and noise of shape (N,)",
+        ));
+    }
+    let outward = match orient {
+        "outward" => Some(true),
+        "inward" => Some(false),
+        "consistent" => None,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "orient: expected 'outward', 'inward' or 'consistent', got {other:?}"
+            )))
+        }
+    };
+    let (pts, nrm) = (rows3(p), rows3(nv));
+    let flip = py.detach(|| {
+        in_pool(&pool, || {
+            crate::patch::reorient::reorient(&pts, &nrm, &noise, outward, &Reorient::default())
+        })
+    });
+    Ok(flip.into_pyarray(py))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
+    m.add_function(wrap_pyfunction!(reorient, m)?)?;
     Ok(())
 }

@@ -1,0 +1,382 @@
+//! Point-level orientation (issue 18, items 2–3; docs/architecture.md, "Orientation"). The patch
+//! signs of `orient.rs` give every core point of a patch its frame's sign, which is wrong where a
+//! core reaches across a thin part, and one wrong patch sign carries over a whole region. Here:
+//!
+//! 1. signs are propagated point by point along a minimum spanning tree of the k-nearest-neighbour
+//!    graph, with the cost `1 - |n_i . n_j|` of Hoppe et al. (1992) plus the elevation
+//!    `max(|n_i . e|, |n_j . e|)` of the edge direction `e` out of the tangent planes: an edge
+//!    between two sheets of a thin part runs along the normals and costs about 1 more, so the tree
+//!    goes round the rim instead of through the gap;
+//! 2. the tree is cut at its costly edges (cost above [`Reorient::cut`]) into segments, each
+//!    consistent on its own;
+//! 3. each connected component is made outward by the ray parity of sampled points
+//!    (`parity.rs`), or by its signed volume where no ray pair is decisive (open surfaces); then
+//!    every segment whose own rays clearly disagree with it is flipped.
+//!
+//! Everything is computed in point order or in parallel and collected in order, so the result does
+//! not depend on the number of threads.
+
+use rayon::prelude::*;
+
+use super::knn::KnnTree;
+use super::parity::{self, Discs};
+use crate::geometry::{dot, Vec3};
+
+/// Parameters of the point-level orientation (one source: `Reorient::default()`).
+#[derive(Debug, Clone, Copy)]
+pub struct Reorient {
+    /// Neighbours per point in the graph.
+    pub k: usize,
+    /// Tree edges costlier than this separate segments (cost 1 - |cos| + elevation, in [0, 2]).
+    pub cut: f64,
+    /// Points per segment whose rays vote (evenly spread over the segment's points).
+    pub samples: usize,
+    /// A segment is flipped when its rays vote against it by at least this margin of their number
+    pub margin: f64,
+    /// ... and at least this many ray pairs voted.
+    pub min_votes: u64,
+    /// Points whose rays vote, at most, in all (or n / 64 when more).
+    pub budget: usize,
+}
+
+impl Default for Reorient {
+    /// Tuned on the development meshes of issue 18 (BENCHMARKS.md, "Orientation point by point"):
+    /// a cut at 0.3 (edges turning by more than about 45 degrees, or leaving the tangent plane by
+    /// more than 17) halves the inward normals of the elk against a cut at 0.6, and the margin of
+    /// 0.7 over at least 8 votes keeps the segments of clouds with noise of the spacing's order
+    /// (whose rays are less sure) from being flipped wrongly. 16 samples of 5 ray pairs decide a
+    /// segment within a few milliseconds; the budget of 4096 voting points bounds the rays of
+    /// noisy clouds, whose tiny segments would otherwise each cast them.
+    fn default() -> Self {
+        Reorient {
+            k: 8,
+            cut: 0.3,
+            samples: 16,
+            margin: 0.7,
+            min_votes: 8,
+            budget: 4096,
+        }
+    }
+}
+
+fn find(parent: &mut [u32], mut x: u32) -> u32 {
+    while parent[x as usize] != x {
+        let p = parent[x as usize];
+        parent[x as usize] = parent[p as usize];
+        x = p;
+    }
+    x
+}
+
+/// Which points to flip so that the normals are consistent and (for `outward = Some(true)`)
+/// outward, `Some(false)` inward; `None` keeps each component's majority of the given signs.
+/// `noise` is each point's noise estimate (0 where clean): rays start beyond three times it, and
+/// hits within that depth of each other are one crossing.
+pub fn reorient(
+    points: &[Vec3],
+    normals: &[Vec3],
+    noise: &[f64],
+    outward: Option<bool>,
+    o: &Reorient,
+) -> Vec<bool> {
+    let n = points.len();
+    if n < 2 {
+        return vec![false; n];
+    }
+    let k = o.k.min(n - 1);
+    let tree = KnnTree::new(points);
+    // Neighbours, the nearest-neighbour distance h and the disc radius (distance to the 6th).
+    let near: Vec<(Vec<u32>, f64, f64)> = (0..n)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(best, out), i| {
+                tree.nearest_into(&points[i], k + 1, best, out);
+                let nb: Vec<u32> = out
+                    .iter()
+                    .copied()
+                    .filter(|&j| j as usize != i)
+                    .take(k)
+                    .collect();
+                let d = |m: usize| best.get(m.min(best.len() - 1)).map_or(0.0, |b| b.0.sqrt());
+                (nb, d(1), d(6.min(k)))
+            },
+        )
+        .collect();
+    let unit = |v: &Vec3| {
+        let l = dot(v, v).sqrt();
+        if l > 0.0 && l.is_finite() {
+            [v[0] / l, v[1] / l, v[2] / l]
+        } else {
+            [0.0, 0.0, 0.0]
+        }
+    };
+    let nrm: Vec<Vec3> = normals.par_iter().with_min_len(4096).map(unit).collect();
+    // Edges (i < j) with their cost, sorted by (cost, i, j): Kruskal's order, a total order.
+    let mut edges: Vec<(u64, u32, u32)> = near
+        .par_iter()
+        .enumerate()
+        .with_min_len(1024)
+        .flat_map_iter(|(i, (nb, _, _))| {
+            let (points, nrm) = (&points, &nrm);
+            nb.iter().map(move |&j| {
+                let (a, b) = (i.min(j as usize), i.max(j as usize));
+                let e = unit(&[
+                    points[b][0] - points[a][0],
+                    points[b][1] - points[a][1],
+                    points[b][2] - points[a][2],
+                ]);
+                let c = 1.0 - dot(&nrm[a], &nrm[b]).abs()
+                    + dot(&nrm[a], &e).abs().max(dot(&nrm[b], &e).abs());
+                (c.clamp(0.0, 2.0).to_bits(), a as u32, b as u32)
+            })
+        })
+        .collect();
+    edges.par_sort_unstable();
+    edges.dedup();
+    let mut tree_parent: Vec<u32> = (0..n as u32).collect();
+    let mut seg_parent: Vec<u32> = (0..n as u32).collect();
+    let mut adj: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for &(c, a, b) in &edges {
+        let (ra, rb) = (find(&mut tree_parent, a), find(&mut tree_parent, b));
+        if ra == rb {
+            continue;
+        }
+        tree_parent[ra.max(rb) as usize] = ra.min(rb);
+        adj[a as usize].push(b);
+        adj[b as usize].push(a);
+        if f64::from_bits(c) <= o.cut {
+            let (sa, sb) = (find(&mut seg_parent, a), find(&mut seg_parent, b));
+            seg_parent[sa.max(sb) as usize] = sa.min(sb);
+        }
+    }
+    // Propagation from each component's lowest point, breadth first: `sign[i]` multiplies the
+    // given normal.
+    let mut sign = vec![0i8; n];
+    let mut queue = std::collections::VecDeque::new();
+    for root in 0..n {
+        if sign[root] != 0 {
+            continue;
+        }
+        sign[root] = 1;
+        queue.push_back(root as u32);
+        while let Some(p) = queue.pop_front() {
+            let p = p as usize;
+            for &c in &adj[p] {
+                let c = c as usize;
+                if sign[c] == 0 {
+                    sign[c] = if dot(&nrm[p], &nrm[c]) * sign[p] as f64 >= 0.0 {
+                        1
+                    } else {
+                        -1
+                    };
+                    queue.push_back(c as u32);
+                }
+            }
+        }
+    }
+    let comp: Vec<u32> = (0..n as u32).map(|i| find(&mut tree_parent, i)).collect();
+    let seg: Vec<u32> = (0..n as u32).map(|i| find(&mut seg_parent, i)).collect();
+    let oriented: Vec<Vec3> = (0..n)
+        .map(|i| {
+            let s = sign[i] as f64;
+            [s * nrm[i][0], s * nrm[i][1], s * nrm[i][2]]
+        })
+        .collect();
+    // Segment members in point order (segments keyed by their lowest point).
+    let mut members: Vec<Vec<u32>> = vec![Vec::new(); n];
+    for i in 0..n {
+        members[seg[i] as usize].push(i as u32);
+    }
+    let segments: Vec<u32> = (0..n as u32)
+        .filter(|&s| !members[s as usize].is_empty())
+        .collect();
+    // Component sign: +1 keeps the propagated normals.
+    let mut comp_sign = vec![1.0f64; n];
+    let mut seg_vote: Vec<(i64, u64)> = vec![(0, 0); n];
+    match outward {
+        None => {
+            let mut agree = vec![0i64; n];
+            for i in 0..n {
+                agree[comp[i] as usize] += sign[i] as i64;
+            }
+            for c in 0..n {
+                if agree[c] < 0 {
+                    comp_sign[c] = -1.0;
+                }
+            }
+        }
+        Some(out) => {
+            let gap: Vec<f64> = (0..n)
+                .map(|i| (0.5 * near[i].1).max(3.0 * noise[i]))
+                .collect();
+            let radius: Vec<f64> = near.iter().map(|x| x.2).collect();
+            let discs = Discs::new(points, &nrm, &radius);
+            // Samples per segment: up to `o.samples`, largest segments first, within a budget of
+            // `max(o.budget, n / 64)` points. A segment too small to reach `min_votes` follows its
+            // component and casts no rays (noise leaves many tiny segments between costly edges).
+            let mut by_size: Vec<u32> = segments.clone();
+            by_size.sort_by_key(|&s| (std::cmp::Reverse(members[s as usize].len()), s));
+            let mut take = vec![0usize; n];
+            let mut left = o.budget.max(n / 64);
+            for &s in &by_size {
+                let len = members[s as usize].len();
+                if ((len * parity::RAYS) as u64) < o.min_votes || left == 0 {
+                    continue;
+                }
+                let t = len.min(o.samples).min(left);
+                take[s as usize] = t;
+                left -= t;
+            }
+            let votes: Vec<(i64, u64)> = segments
+                .par_iter()
+                .map_init(Vec::new, |hits, &s| {
+                    let m = &members[s as usize];
+                    let take = take[s as usize];
+                    let (mut v, mut valid) = (0i64, 0u64);
+                    for q in 0..take {
+                        let i = m[q * m.len() / take] as usize;
+                        // Rays start beyond the point's noise depth, where its own sheet's
+                        // discs no longer meet them.
+                        let (a, b) = parity::votes(&discs, i, &oriented[i], gap[i], &gap, hits);
+                        v += a as i64 - b as i64;
+                        valid += (a + b) as u64;
+                    }
+                    (v, valid)
+                })
+                .collect();
+            // Each component: the segments' vote fractions weighted by their sizes.
+            let mut total = vec![0.0f64; n];
+            let mut decided = vec![0u64; n];
+            for (&s, &(v, valid)) in segments.iter().zip(&votes) {
+                seg_vote[s as usize] = (v, valid);
+                if valid > 0 {
+                    let c = comp[s as usize] as usize;
+                    total[c] += members[s as usize].len() as f64 * v as f64 / valid as f64;
+                    decided[c] += valid;
+                }
+            }
+            // Signed volume where no ray decides: sum (x - c) . n h^2 over the component.
+            let mut centroid = vec![[0.0f64; 4]; n];
+            for i in 0..n {
+                let c = &mut centroid[comp[i] as usize];
+                for d in 0..3 {
+                    c[d] += points[i][d];
+                }
+                c[3] += 1.0;
+            }
+            let mut volume = vec![0.0f64; n];
+            for i in 0..n {
+                let c = &centroid[comp[i] as usize];
+                let q = [
+                    points[i][0] - c[0] / c[3],
+                    points[i][1] - c[1] / c[3],
+                    points[i][2] - c[2] / c[3],
+                ];
+                volume[comp[i] as usize] += dot(&q, &oriented[i]) * near[i].1 * near[i].1;
+            }
+            for c in 0..n {
+                let outward_now = if decided[c] > 0 && total[c] != 0.0 {
+                    total[c] > 0.0
+                } else {
+                    volume[c] >= 0.0
+                };
+                comp_sign[c] = if outward_now == out { 1.0 } else { -1.0 };
+            }
+        }
+    }
+    // Segments whose own rays clearly disagree with their component's choice are flipped.
+    let mut seg_sign = vec![1.0f64; n];
+    if let Some(out) = outward {
+        for &s in &segments {
+            let (v, valid) = seg_vote[s as usize];
+            let c = comp_sign[comp[s as usize] as usize];
+            // `v > 0`: the propagated normals are outward; after the component sign `c` they are
+            // outward iff `c > 0`.
+            let v = v as f64 * c * if out { 1.0 } else { -1.0 };
+            if valid >= o.min_votes && -v >= o.margin * valid as f64 {
+                seg_sign[s as usize] = -1.0;
+            }
+        }
+    }
+    (0..n)
+        .map(|i| sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize] < 0.0)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::fibonacci_sphere;
+
+    #[test]
+    fn scrambled_sphere_normals_come_out_outward_and_inward() {
+        let pts = fibonacci_sphere(3000, 1.0);
+        let scrambled: Vec<Vec3> = pts
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                if i % 3 == 0 {
+                    [-p[0], -p[1], -p[2]]
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        let noise = vec![0.0; pts.len()];
+        let o = Reorient::default();
+        for (want, sign) in [(Some(true), 1.0), (Some(false), -1.0)] {
+            let flip = reorient(&pts, &scrambled, &noise, want, &o);
+            for i in 0..pts.len() {
+                let s = if flip[i] { -1.0 } else { 1.0 };
+                assert!(s * dot(&scrambled[i], &pts[i]) * sign > 0.0, "point {i}");
+            }
+        }
+        // Consistent: the majority of the given signs wins.
+        let flip = reorient(&pts, &scrambled, &noise, None, &o);
+        assert!((0..pts.len()).all(|i| (i % 3 == 0) == flip[i]));
+    }
+
+    #[test]
+    fn the_two_faces_of_a_thin_plate_point_away_from_each_other() {
+        // A 40 x 40 plate whose faces are 1.5 spacings apart, closed by a rim: both faces point
+        // outward although every face point's nearest neighbours include the other face.
+        let (m, h) = (40usize, 1.0 / 40.0);
+        let mut pts = Vec::new();
+        let mut up = Vec::new();
+        for s in [1.0, -1.0] {
+            for a in 0..m {
+                for b in 0..m {
+                    pts.push([a as f64 * h, b as f64 * h, s * 0.75 * h]);
+                    up.push([0.0, 0.0, 1.0]);
+                }
+            }
+        }
+        let faces = pts.len();
+        for a in 0..m {
+            let t = a as f64 * h;
+            let e = (m - 1) as f64 * h;
+            for (p, nn) in [
+                ([t, -0.5 * h, 0.0], [0.0, -1.0, 0.0]),
+                ([t, e + 0.5 * h, 0.0], [0.0, 1.0, 0.0]),
+                ([-0.5 * h, t, 0.0], [-1.0, 0.0, 0.0]),
+                ([e + 0.5 * h, t, 0.0], [1.0, 0.0, 0.0]),
+            ] {
+                pts.push(p);
+                up.push(nn);
+            }
+        }
+        let flip = reorient(
+            &pts,
+            &up,
+            &vec![0.0; pts.len()],
+            Some(true),
+            &Reorient::default(),
+        );
+        let inward = (0..faces)
+            .filter(|&i| (pts[i][2] > 0.0) == flip[i]) // top keeps +z, bottom flips to -z
+            .count();
+        assert_eq!(inward, 0);
+    }
+}

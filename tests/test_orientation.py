@@ -1,0 +1,110 @@
+"""Orientation point by point (issue 18, item 3; docs/architecture.md, "Orientation"): the kNN
+spanning tree, its segments and the ray-parity outward vote. Exact normals of generated shapes are
+the reference: coarse thin tori (tubes of about two spacings, where one patch reaches across the
+tube and the patch signs used to put half the normals inward), scrambled signs of exact normals,
+open surfaces and thread counts."""
+
+from __future__ import annotations
+
+import lbspline_rs as lb
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from lbspline_rs import _core
+
+
+def inward(n: np.ndarray, exact: np.ndarray) -> float:
+    return float(np.mean(np.einsum("ij,ij->i", n, exact) < 0))
+
+
+def rotation(rng: np.random.Generator) -> np.ndarray:
+    q, r = np.linalg.qr(rng.normal(size=(3, 3)))
+    q *= np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+# (points, R, r): tubes of 2.1 spacings; with the patch signs alone 50 %, 64 % and 53 % of these
+# normals pointed inward (measured 2026-12-18).
+COARSE_TORI = [(1500, 1.0, 0.1), (3000, 1.0, 0.05), (2000, 1.0, 0.08)]
+
+
+@pytest.mark.parametrize("n,big,small", COARSE_TORI)
+def test_coarse_thin_tori_point_outward(n: int, big: float, small: float) -> None:
+    s = lb.shapes.torus(n, big, small)
+    geo = lb.estimate_geometry(s.points)
+    assert 1.8 < small / np.mean(geo.quality.spacing) < 2.4  # the tube's radius in spacings
+    assert inward(geo.normals, s.normals) == 0.0
+    assert inward(lb.estimate_geometry(s.points, orient="inward").normals, -s.normals) == 0.0
+
+
+@settings(max_examples=8, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), log_scale=st.floats(-3.0, 3.0))
+def test_a_coarse_thin_torus_points_outward_under_rigid_motions_and_scales(seed: int, log_scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    s = lb.shapes.torus(2000, 1.0, 0.08)
+    rot = rotation(rng)
+    scale = 10.0**log_scale
+    pts = scale * s.points @ rot.T + scale * rng.uniform(-5, 5, 3)
+    geo = lb.estimate_geometry(pts)
+    assert inward(geo.normals, s.normals @ rot.T) == 0.0
+
+
+def scrambled(normals: np.ndarray, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    flip = np.random.default_rng(seed).random(normals.shape[0]) < 0.4
+    return np.where(flip[:, None], -normals, normals), flip
+
+
+def test_reorient_restores_the_exact_signs_of_scrambled_normals() -> None:
+    s = lb.shapes.ellipsoid(3000, 2.0, 1.0, 1.5)
+    given_normals, flip = scrambled(s.normals, 1)
+    noise = np.zeros(s.points.shape[0])
+    out = _core.reorient(s.points, given_normals, noise, "outward", None)
+    assert out.dtype == np.bool_ and np.array_equal(out, flip)
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, "inward", None), ~flip)
+    # Consistent: each component keeps the majority of the given signs (60 % were right).
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, "consistent", None), flip)
+
+
+def test_reorient_does_not_depend_on_the_thread_count() -> None:
+    s = lb.shapes.torus(4000, 1.0, 0.1)
+    rng = np.random.default_rng(3)
+    pts = s.points + rng.normal(0, 0.01, s.points.shape)
+    given_normals, _ = scrambled(s.normals, 2)
+    noise = np.full(pts.shape[0], 0.01)
+    one = _core.reorient(pts, given_normals, noise, "outward", 1)
+    two = _core.reorient(pts, given_normals, noise, "outward", 2)
+    assert np.array_equal(one, two)
+
+
+def test_an_open_cap_comes_out_consistent_and_outward_by_its_volume() -> None:
+    # No ray pair of an open cap crosses it an odd number of times, so the rays cast no vote and
+    # the component's signed volume about its centroid decides, as for the patch signs.
+    s = lb.shapes.sphere(4000)
+    cap = s.points[:, 2] > 0.2
+    pts, exact = s.points[cap], s.normals[cap]
+    given_normals, flip = scrambled(exact, 4)
+    out = _core.reorient(pts, given_normals, np.zeros(pts.shape[0]), "outward", None)
+    assert np.array_equal(out, flip)
+
+
+def test_reorient_refuses_mismatched_shapes() -> None:
+    pts = lb.shapes.sphere(200).points
+    with pytest.raises(ValueError, match="reorient"):
+        _core.reorient(pts, pts[:-1], np.zeros(200), "outward", None)
+    with pytest.raises(ValueError, match="orient"):
+        _core.reorient(pts, pts, np.zeros(200), "sideways", None)
+
+
+def test_the_faces_of_a_thin_plate_point_apart_when_the_noise_is_known() -> None:
+    # The estimate gets the faces' directions right but one sign for both (the fits read the gap
+    # as noise: tests/test_hard_cases.py). With the true noise, 0, the rays see the other face 1.5
+    # spacings away and the point signs orient both faces outward.
+    from test_hard_cases import plate
+
+    points, exact = plate()
+    m = exact.shape[0]
+    geo = lb.estimate_geometry(points)
+    flip = _core.reorient(points, geo.normals, np.zeros(points.shape[0]), "outward", None)
+    normals = np.where(flip[:, None], -geo.normals, geo.normals)
+    assert inward(normals[:m], exact) == 0.0
