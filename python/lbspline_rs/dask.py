@@ -66,9 +66,10 @@ __all__ = [
     "DEFAULT_CHUNK_POINTS",
 ]
 
-#: Own points per tile (before the halo). A tile of 5e5 points holds ~250 MB while it is fitted, and
-#: its halo adds about 10 % on surfaces (BENCHMARKS.md, "Scale-out (issue 20)").
-DEFAULT_TILE_POINTS = 500_000
+#: Own points per tile (before the halo; a tile holds between half and all of it). A worker fitting
+#: tiles of 1e6 peaked at 0.5 GB, and their halo added 18 % on the benchmark's scene (BENCHMARKS.md,
+#: "Scale-out (issue 20)")
+DEFAULT_TILE_POINTS = 1_000_000
 #: Points per input chunk (survey, scatter and assembly work chunk by chunk).
 DEFAULT_CHUNK_POINTS = 1_000_000
 #: Sample size of the survey: enough for the median splits and for the spacing of ~1000 tiles.
@@ -364,10 +365,26 @@ def _save_raw(path: Path, arr: NDArray[Any]) -> None:
     """Raw bytes (the reader knows the dtype). Not ``np.save``: ``np.load`` parses the header with
     ``ast``, and CPython 3.11's parser fails when worker threads run it concurrently ("AST
     constructor recursion depth mismatch")."""
-    from .io import _atomic_open
-
-    with _atomic_open(path) as handle:
+    with _scratch_open(path) as handle:
         handle.write(np.ascontiguousarray(arr).tobytes())
+
+
+@contextlib.contextmanager
+def _scratch_open(path: Path) -> Iterator[Any]:
+    """A temporary file renamed onto ``path`` when the block succeeds: a reader never sees half a
+    file, and a task that dies leaves only a temporary. Without the fsync of io's writers: scratch
+    files need to outlive a worker process, not the machine, and the fsyncs took a tenth of the
+    fits' time."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            yield handle
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
 
 
 def _load_raw(path: Path, dtype: Any, start: int = 0, stop: int | None = None) -> NDArray[Any]:
@@ -379,9 +396,7 @@ def _load_raw(path: Path, dtype: Any, start: int = 0, stop: int | None = None) -
 def _save_pickle(path: Path, obj: Any) -> None:
     import pickle
 
-    from .io import _atomic_open
-
-    with _atomic_open(path) as handle:
+    with _scratch_open(path) as handle:
         pickle.dump(obj, handle, protocol=pickle.HIGHEST_PROTOCOL)
 
 
@@ -418,15 +433,24 @@ def _load_chunk(ref: Any, centre: NDArray[np.float64] | None = None) -> NDArray[
     return pts
 
 
-def _survey_task(ref: Any, start: int, stride: int) -> dict[str, Any]:
+def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dict[str, Any]:
     pts = _load_chunk(ref)
+    if isinstance(ref, tuple):
+        # Keep the decoded coordinates for the scatter: one LAZ decode of the chunk instead of two.
+        _save_raw(Path(workdir) / "xyz" / f"c{c:06d}.bin", pts)
     mask = _sample_mask(start, pts.shape[0], stride)
     return {"lo": pts.min(axis=0), "hi": pts.max(axis=0), "n": pts.shape[0], "sample": pts[mask]}
 
 
 def _scatter_task(ref: Any, start: int, c: int, tiling: Tiling, workdir: str) -> NDArray[np.int64]:
     """Route one chunk and write it sorted by tile; returns the per-tile (own, all) counts."""
-    pts = _load_chunk(ref, tiling.centre)
+    cached = Path(workdir) / "xyz" / f"c{c:06d}.bin"
+    if isinstance(ref, tuple) and cached.exists():
+        pts = _load_raw(cached, np.float64).reshape(-1, 3)
+        pts -= tiling.centre
+        cached.unlink()
+    else:
+        pts = _load_chunk(ref, tiling.centre)
     pid, tile, own = _route(tiling, pts)
     order = np.lexsort((pid, tile))
     pid, tile = pid[order], tile[order]
@@ -468,12 +492,17 @@ def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
     )
 
 
-def _units(pts: NDArray[np.float64], normals: NDArray[np.float64], n_components: int) -> tuple[NDArray[np.int64], int]:
+def _units(
+    pts: NDArray[np.float64], normals: NDArray[np.float64], patch: NDArray[np.int64], n_components: int
+) -> tuple[NDArray[np.int64], int]:
     """Orientation units of a tile: its point sets that the core oriented as one.
 
-    One unit when the core's patch graph is connected; else the components of the 8-nearest-neighbour
-    graph among neighbours whose normals agree (a tile can cut a surface into pieces that the halo
-    does not join: two arcs of a torus, two sides of a thin plate)."""
+    One unit when the core's patch graph is connected. Else (a tile can cut a surface into pieces
+    that its halo does not join: two arcs of a torus, a shape and the ground) the components of a
+    graph of the core's patches: each patch's 6 nearest patches by centroid, joined where their
+    normals agree and they are no farther apart than 4 times either's nearest-patch distance (so that
+    distant objects stay apart). Patches, not points: a point graph cost 0.8x the fit's time on tiles
+    of 8e5 points, the patch graph (about 7 points a patch) a tenth of that."""
     n = pts.shape[0]
     if n_components <= 1:
         return np.zeros(n, dtype=np.int64), 1
@@ -481,15 +510,22 @@ def _units(pts: NDArray[np.float64], normals: NDArray[np.float64], n_components:
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    k = min(9, n)
-    _, nb = cKDTree(pts).query(pts, k=k)
-    rows = np.repeat(np.arange(n), k - 1)
-    cols = nb[:, 1:].ravel()
+    ids, inv = np.unique(patch, return_inverse=True)
+    m = len(ids)
+    count = np.bincount(inv, minlength=m).astype(np.float64)
+    cen = np.stack([np.bincount(inv, weights=pts[:, d], minlength=m) for d in range(3)], axis=1) / count[:, None]
     nrm = np.nan_to_num(normals)
-    agree = np.einsum("ij,ij->i", nrm[rows], nrm[cols]) > 0
-    graph = coo_matrix((np.ones(int(agree.sum())), (rows[agree], cols[agree])), shape=(n, n))
-    count, labels = connected_components(graph, directed=False)
-    return labels.astype(np.int64), int(count)
+    nsum = np.stack([np.bincount(inv, weights=nrm[:, d], minlength=m) for d in range(3)], axis=1)
+    k = min(7, m)
+    dist, nb = cKDTree(cen).query(cen, k=k)
+    near = dist[:, 1] if k > 1 else np.zeros(m)
+    rows = np.repeat(np.arange(m), k - 1)
+    cols = nb[:, 1:].ravel()
+    d = dist[:, 1:].ravel()
+    keep = (np.einsum("ij,ij->i", nsum[rows], nsum[cols]) > 0) & (d <= 4.0 * np.maximum(near[rows], near[cols]))
+    graph = coo_matrix((np.ones(int(keep.sum())), (rows[keep], cols[keep])), shape=(m, m))
+    n_units, labels = connected_components(graph, directed=False)
+    return labels[inv].astype(np.int64), int(n_units)
 
 
 def _maybe_die(t: int) -> None:
@@ -520,6 +556,7 @@ def _fit_task(
     if done.exists():  # a retry after the worker died between writing and reporting: the same result
         return dict(_load_pickle(done))
     _maybe_die(t)
+    t_start = time.process_time()
     parts = []
     for c in chunks:
         off = _load_raw(folder / "scatter" / f"c{c:06d}.off", np.int64)
@@ -537,8 +574,11 @@ def _fit_task(
     from .geometry import estimate_geometry as _estimate
 
     pts = np.ascontiguousarray(rec["xyz"])
+    t_read = time.process_time()
     geo = _estimate(pts, **{**options, "orient": "consistent"})
-    labels, n_units = _units(pts, geo.normals, geo.n_components)
+    t_fit = time.process_time()
+    labels, n_units = _units(pts, geo.normals, geo.quality.patch_index, geo.n_components)
+    t_units = time.process_time()
     dtype = _record_dtype(geo, full)
     out = np.empty(n_own, dtype=dtype)
     out["gidx"] = rec["gidx"][own]
@@ -576,7 +616,7 @@ def _fit_task(
     brec["gidx"], brec["unit"], brec["n"] = rec["gidx"][shared], labels[shared], geo.normals[shared]
     brec = brec[np.argsort(brec["gidx"], kind="stable")]
     chunk_of = np.searchsorted(np.asarray(starts, dtype=np.int64), out["gidx"], side="right") - 1
-    summary = {
+    summary: dict[str, Any] = {
         "tile": t,
         "n_own": n_own,
         "n_fit": int(pts.shape[0]),
@@ -585,10 +625,13 @@ def _fit_task(
         "sums": sums,
         "chunk_offsets": np.searchsorted(chunk_of, np.arange(len(starts) + 1)).astype(np.int64),
         "dtype": dtype,
+        # CPU seconds of the worker (one thread): robust to other load on the machine.
+        "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
     }
     _save_raw(folder / "fit" / f"t{t:06d}.bin", out)
     _save_raw(folder / "fit" / f"t{t:06d}.halo", hrec)
     _save_raw(folder / "fit" / f"t{t:06d}.shared", brec)
+    summary["cpu"]["write"] = time.process_time() - t_units
     _save_pickle(done, summary)  # last: its presence says the tile is complete
     return summary
 
@@ -851,7 +894,15 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     if n == 0:
         raise ValueError("points: the cloud is empty")
     stride = max(1, n // SAMPLE_POINTS)
-    surveys = run.map("survey", _survey_task, run.refs, run.starts, [stride] * len(run.refs))
+    surveys = run.map(
+        "survey",
+        _survey_task,
+        run.refs,
+        run.starts,
+        [stride] * len(run.refs),
+        [run.workdir] * len(run.refs),
+        list(range(len(run.refs))),
+    )
     lo = np.min([s["lo"] for s in surveys], axis=0)
     hi = np.max([s["hi"] for s in surveys], axis=0)
     centre = 0.5 * (lo + hi)
@@ -925,6 +976,7 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         "orientation_conflicts": conflicts,
         "n_patches": sum(s["n_patches"] for s in summaries),
         "tiles": tiles,
+        "fit_cpu_seconds": {k: float(sum(s["cpu"][k] for s in summaries)) for k in ("read", "fit", "units", "write")},
     }
     run.log(
         f"fitted {len(tiles)} tiles, halo fraction {stats['halo_fraction']:.1%}; {n_comp} component(s), "
@@ -1017,7 +1069,7 @@ def estimate_geometry(
     processes : bool
         LocalCluster workers as processes (default) or threads.
     tile_points : int
-        Largest own-point count of a tile (default 5e5; a tile holds between half and all of it).
+        Largest own-point count of a tile (default 1e6; a tile holds between half and all of it).
     halo : float, optional
         Halo width in length units (default :func:`halo_width`: twice the radius of the widest
         patch support, estimated from a sample's spacing).
