@@ -206,3 +206,34 @@ def test_halo_width_is_the_widest_support_radius() -> None:
     # narrower: the fluctuations of a few neighbours' distance err on the side of a wider halo.
     sub = s.points[lbd._sample_mask(0, len(s.points), 100)]
     assert 0.97 < lbd.halo_width(sub, len(s.points), support=664, factor=1.0) / r < 1.3
+
+
+def test_cli_streams_a_laz_on_local_workers(tmp_path: Path, capsys) -> None:
+    pytest.importorskip("lazrs")
+    from lbspline_rs.cli import main
+
+    s = lb.shapes.sphere(30_000)
+    src = lb.io.write_points(tmp_path / "in.laz", s.points, intensity=np.arange(30_000) % 100)
+    code = main(
+        [
+            "geometry",
+            str(src),
+            "-o",
+            str(tmp_path / "out.laz"),
+            "--workers",
+            "2",
+            "--tile-points",
+            "5000",
+            "--chunk-points",
+            "10000",
+            "--no-progress",
+        ]
+    )
+    assert code == 0
+    assert "30000 points in" in capsys.readouterr().out
+    pts, fields = lb.io.read_points(tmp_path / "out.laz")
+    np.testing.assert_array_equal(fields["intensity"], np.arange(30_000) % 100)
+    assert np.all(np.einsum("ij,ij->i", fields["normals"], s.normals) > 0.99)
+    np.testing.assert_allclose(fields["H"], 1.0, atol=1e-3)
+    # --workers and --scheduler are one choice.
+    assert main(["geometry", str(src), "-o", str(tmp_path / "o.laz"), "--workers", "2", "--scheduler", "x"]) == 2

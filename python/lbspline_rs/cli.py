@@ -5,6 +5,7 @@
     lbspline demo sphere|ellipsoid|torus|tumor [-o OUT] [--print-config]
     lbspline run experiment.toml
     lbspline geometry in.ply -o out.ply
+    lbspline geometry big.laz -o out.laz --workers N   (or --scheduler ADDRESS: tiles on Dask)
 
 Exit codes: 0 success, 1 a failure while running, 2 a usage, input-file or config error (one line on
 stderr naming the problem), 3 an optional dependency is not installed, 130 interrupted (Ctrl-C).
@@ -362,9 +363,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return run_config(load_config(args.config), progress=not args.no_progress)
 
 
+def _cmd_geometry_dask(args: argparse.Namespace, options: dict[str, Any]) -> int:
+    """Disk to disk on Dask: chunks in, tiles fitted by the workers, chunks out (bounded memory)."""
+    from .dask import DEFAULT_CHUNK_POINTS, DEFAULT_TILE_POINTS, estimate_geometry_file
+
+    info = estimate_geometry_file(
+        args.input,
+        args.output,
+        workers=args.scheduler if args.scheduler else args.workers,
+        tile_points=args.tile_points or DEFAULT_TILE_POINTS,
+        chunk_points=args.chunk_points or DEFAULT_CHUNK_POINTS,
+        workdir=args.workdir,
+        progress=not args.no_progress,
+        verbose=not args.no_progress,
+        **options,
+    )
+    print(
+        f"{info['n_points']} points in {info['n_tiles']} tiles (halo {info['halo_fraction']:.1%}) in "
+        f"{info['seconds']:.2f} s; {info['n_components']} component(s); wrote {info['output']}"
+    )
+    return EXIT_OK
+
+
 def _cmd_geometry(args: argparse.Namespace) -> int:
     from .io import read_points, write_points
 
+    if args.workers is not None or args.scheduler is not None:
+        opts = {
+            k: v
+            for k, v in (("degree", args.degree), ("core_size", args.core_size), ("overlap", args.overlap))
+            if v is not None
+        }
+        return _cmd_geometry_dask(args, opts)
     lb = _library()
     estimate = lb.estimate_geometry
     points, _ = read_points(args.input)
@@ -421,13 +451,23 @@ def build_parser() -> argparse.ArgumentParser:
     geo = sub.add_parser(
         "geometry",
         help="write normals and curvatures of a point cloud",
-        description="Estimate normals and curvatures of a cloud (.ply/.xyz/.csv/.txt/.npy/.npz).",
+        description="Estimate normals and curvatures of a cloud (.ply/.xyz/.csv/.txt/.npy/.npz/.las/.laz). "
+        "With --workers or --scheduler the cloud is cut into tiles with halos and fitted on Dask, streaming "
+        "chunk by chunk from disk to disk; a .las/.laz output keeps every attribute of a .las/.laz input and "
+        "adds the extra dimensions nx ny nz H K k1 k2 quality.",
     )
     geo.add_argument("input", help="input cloud")
-    geo.add_argument("-o", "--output", required=True, help="output file (.ply, .xyz, .csv, .txt or .npz)")
+    geo.add_argument("-o", "--output", required=True, help="output file (.ply, .xyz, .csv, .txt, .npz, .las or .laz)")
     geo.add_argument("--degree", type=int, help="B-spline degree")
     geo.add_argument("--core-size", type=int, help="points per core patch")
     geo.add_argument("--overlap", type=float, help="overlap factor of the patches")
+    scale = geo.add_mutually_exclusive_group()
+    scale.add_argument("--workers", type=int, help="run on a local Dask cluster of N single-threaded workers")
+    scale.add_argument("--scheduler", metavar="ADDRESS", help="run on the Dask cluster at ADDRESS (tcp://host:8786)")
+    geo.add_argument("--tile-points", type=int, help="own points per tile on Dask (default 1000000)")
+    geo.add_argument("--chunk-points", type=int, help="points per chunk read and written on Dask (default 1000000)")
+    geo.add_argument("--workdir", help="scratch folder on Dask (shared by all workers; default beside the output)")
+    geo.add_argument("--no-progress", action="store_true", help="no Dask progress bar")
     geo.set_defaults(func=_cmd_geometry)
     return parser
 
