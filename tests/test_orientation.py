@@ -14,6 +14,11 @@ from hypothesis import strategies as st
 from lbspline_rs import _core
 
 
+def nosub(points: np.ndarray) -> np.ndarray:
+    """No point's sign is carried by its PCA normal (the given normals are exact)."""
+    return np.zeros(points.shape[0], dtype=bool)
+
+
 def inward(n: np.ndarray, exact: np.ndarray) -> float:
     return float(np.mean(np.einsum("ij,ij->i", n, exact) < 0))
 
@@ -59,11 +64,11 @@ def test_reorient_restores_the_exact_signs_of_scrambled_normals() -> None:
     s = lb.shapes.ellipsoid(3000, 2.0, 1.0, 1.5)
     given_normals, flip = scrambled(s.normals, 1)
     noise = np.zeros(s.points.shape[0])
-    out = _core.reorient(s.points, given_normals, noise, "outward", None)
+    out = _core.reorient(s.points, given_normals, noise, nosub(s.points), "outward", None)
     assert out.dtype == np.bool_ and np.array_equal(out, flip)
-    assert np.array_equal(_core.reorient(s.points, given_normals, noise, "inward", None), ~flip)
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "inward", None), ~flip)
     # Consistent: each component keeps the majority of the given signs (60 % were right).
-    assert np.array_equal(_core.reorient(s.points, given_normals, noise, "consistent", None), flip)
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "consistent", None), flip)
 
 
 def test_reorient_does_not_depend_on_the_thread_count() -> None:
@@ -72,8 +77,8 @@ def test_reorient_does_not_depend_on_the_thread_count() -> None:
     pts = s.points + rng.normal(0, 0.01, s.points.shape)
     given_normals, _ = scrambled(s.normals, 2)
     noise = np.full(pts.shape[0], 0.01)
-    one = _core.reorient(pts, given_normals, noise, "outward", 1)
-    two = _core.reorient(pts, given_normals, noise, "outward", 2)
+    one = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 1)
+    two = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 2)
     assert np.array_equal(one, two)
 
 
@@ -84,16 +89,18 @@ def test_an_open_cap_comes_out_consistent_and_outward_by_its_volume() -> None:
     cap = s.points[:, 2] > 0.2
     pts, exact = s.points[cap], s.normals[cap]
     given_normals, flip = scrambled(exact, 4)
-    out = _core.reorient(pts, given_normals, np.zeros(pts.shape[0]), "outward", None)
+    out = _core.reorient(pts, given_normals, np.zeros(pts.shape[0]), nosub(pts), "outward", None)
     assert np.array_equal(out, flip)
 
 
 def test_reorient_refuses_mismatched_shapes() -> None:
     pts = lb.shapes.sphere(200).points
     with pytest.raises(ValueError, match="reorient"):
-        _core.reorient(pts, pts[:-1], np.zeros(200), "outward", None)
+        _core.reorient(pts, pts[:-1], np.zeros(200), nosub(pts), "outward", None)
+    with pytest.raises(ValueError, match="substitute"):
+        _core.reorient(pts, pts, np.zeros(200), nosub(pts)[:-1], "outward", None)
     with pytest.raises(ValueError, match="orient"):
-        _core.reorient(pts, pts, np.zeros(200), "sideways", None)
+        _core.reorient(pts, pts, np.zeros(200), nosub(pts), "sideways", None)
 
 
 def test_the_faces_of_a_thin_plate_point_apart_when_the_noise_is_known() -> None:
@@ -105,6 +112,6 @@ def test_the_faces_of_a_thin_plate_point_apart_when_the_noise_is_known() -> None
     points, exact = plate()
     m = exact.shape[0]
     geo = lb.estimate_geometry(points)
-    flip = _core.reorient(points, geo.normals, np.zeros(points.shape[0]), "outward", None)
+    flip = _core.reorient(points, geo.normals, np.zeros(points.shape[0]), nosub(points), "outward", None)
     normals = np.where(flip[:, None], -geo.normals, geo.normals)
     assert inward(normals[:m], exact) == 0.0

@@ -188,6 +188,7 @@ def reorient(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],
     noise: NDArray[np.float64],
+    substitute: NDArray[np.bool_],
     orient: str,
     n_threads: int | None,
 ) -> NDArray[np.bool_]: ...

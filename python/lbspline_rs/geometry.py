@@ -400,7 +400,9 @@ def estimate_geometry(
         # The patch signs hold on clean, smooth clouds; elsewhere (noise, thin parts, coarse
         # samplings) the signs are redone point by point: docs/architecture.md, "Orientation".
         noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
-        fine = _flipped(fine, _core.reorient(pts, fine.normals, noise, orient_kind, n_threads))
+        at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
+        flip = _core.reorient(pts, fine.normals, noise, at_fine_scale, orient_kind, n_threads)
+        fine = _flipped(fine, flip)
     return _flagged(fine, h)
 
 

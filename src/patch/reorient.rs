@@ -18,6 +18,7 @@
 
 use rayon::prelude::*;
 
+use super::frame::Frame;
 use super::knn::KnnTree;
 use super::parity::{self, Discs};
 use crate::geometry::{dot, Vec3};
@@ -37,6 +38,10 @@ pub struct Reorient {
     pub min_votes: u64,
     /// Points whose rays vote, at most, in all (or n / 64 when more).
     pub budget: usize,
+    /// Neighbours of the PCA normal that may carry a point's sign ...
+    pub pca_k: usize,
+    /// ... where it differs from the given normal by more than this many degrees.
+    pub pca_angle: f64,
 }
 
 impl Default for Reorient {
@@ -55,6 +60,8 @@ impl Default for Reorient {
             margin: 0.7,
             min_votes: 8,
             budget: 4096,
+            pca_k: 16,
+            pca_angle: 30.0,
         }
     }
 }
@@ -70,12 +77,14 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 
 /// Which points to flip so that the normals are consistent and (for `outward = Some(true)`)
 /// outward, `Some(false)` inward; `None` keeps each component's majority of the given signs.
-/// `noise` is each point's noise estimate (0 where clean): rays start beyond three times it, and
+/// `substitute` marks the points whose sign may be carried by their PCA normal (the caller's
+/// fine-scale points: under noise a PCA of 16 points is no guide). `noise` is each point's noise estimate (0 where clean): rays start beyond three times it, and
 /// hits within that depth of each other are one crossing.
 pub fn reorient(
     points: &[Vec3],
     normals: &[Vec3],
     noise: &[f64],
+    substitute: &[bool],
     outward: Option<bool>,
     o: &Reorient,
 ) -> Vec<bool> {
@@ -84,26 +93,8 @@ pub fn reorient(
         return vec![false; n];
     }
     let k = o.k.min(n - 1);
+    let k_query = k.max(o.pca_k.min(n - 1));
     let tree = KnnTree::new(points);
-    // Neighbours, the nearest-neighbour distance h and the disc radius (distance to the 6th).
-    let near: Vec<(Vec<u32>, f64, f64)> = (0..n)
-        .into_par_iter()
-        .with_min_len(1024)
-        .map_init(
-            || (Vec::new(), Vec::new()),
-            |(best, out), i| {
-                tree.nearest_into(&points[i], k + 1, best, out);
-                let nb: Vec<u32> = out
-                    .iter()
-                    .copied()
-                    .filter(|&j| j as usize != i)
-                    .take(k)
-                    .collect();
-                let d = |m: usize| best.get(m.min(best.len() - 1)).map_or(0.0, |b| b.0.sqrt());
-                (nb, d(1), d(6.min(k)))
-            },
-        )
-        .collect();
     let unit = |v: &Vec3| {
         let l = dot(v, v).sqrt();
         if l > 0.0 && l.is_finite() {
@@ -112,13 +103,47 @@ pub fn reorient(
             [0.0, 0.0, 0.0]
         }
     };
-    let nrm: Vec<Vec3> = normals.par_iter().with_min_len(4096).map(unit).collect();
+    // Neighbours, the nearest-neighbour distance h, the disc radius (distance to the 6th) and the
+    // normal that carries the sign: the given one, or the PCA normal of the `pca_k` nearest where
+    // the point may be substituted and the two differ by more than `pca_angle` (a high-order fit
+    // that went wild on a coarse, thin part; PCA's plane is rough but not wild).
+    let cos_sub = o.pca_angle.to_radians().cos();
+    let near: Vec<(Vec<u32>, f64, f64, Vec3)> = (0..n)
+        .into_par_iter()
+        .with_min_len(1024)
+        .map_init(
+            || (Vec::new(), Vec::new(), Vec::new()),
+            |(best, out, nbh), i| {
+                tree.nearest_into(&points[i], k_query + 1, best, out);
+                let nb: Vec<u32> = out
+                    .iter()
+                    .copied()
+                    .filter(|&j| j as usize != i)
+                    .take(k)
+                    .collect();
+                let d = |m: usize| best.get(m.min(best.len() - 1)).map_or(0.0, |b| b.0.sqrt());
+                let given = unit(&normals[i]);
+                let mut carry = given;
+                if substitute.get(i).copied().unwrap_or(false) {
+                    nbh.clear();
+                    nbh.extend(out.iter().take(o.pca_k + 1).map(|&j| points[j as usize]));
+                    if let Some(f) = Frame::pca(nbh) {
+                        if dot(&f.axes[2], &given).abs() < cos_sub {
+                            carry = f.axes[2];
+                        }
+                    }
+                }
+                (nb, d(1), d(6.min(k)), carry)
+            },
+        )
+        .collect();
+    let nrm: Vec<Vec3> = near.iter().map(|x| x.3).collect();
     // Edges (i < j) with their cost, sorted by (cost, i, j): Kruskal's order, a total order.
     let mut edges: Vec<(u64, u32, u32)> = near
         .par_iter()
         .enumerate()
         .with_min_len(1024)
-        .flat_map_iter(|(i, (nb, _, _))| {
+        .flat_map_iter(|(i, (nb, _, _, _))| {
             let (points, nrm) = (&points, &nrm);
             nb.iter().map(move |&j| {
                 let (a, b) = (i.min(j as usize), i.max(j as usize));
@@ -300,8 +325,12 @@ pub fn reorient(
             }
         }
     }
+    // The given normal's flip: against the oriented carrier of its sign.
     (0..n)
-        .map(|i| sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize] < 0.0)
+        .map(|i| {
+            let s = sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize];
+            s * dot(&nrm[i], &unit(&normals[i])) < 0.0
+        })
         .collect()
 }
 
@@ -327,14 +356,14 @@ mod tests {
         let noise = vec![0.0; pts.len()];
         let o = Reorient::default();
         for (want, sign) in [(Some(true), 1.0), (Some(false), -1.0)] {
-            let flip = reorient(&pts, &scrambled, &noise, want, &o);
+            let flip = reorient(&pts, &scrambled, &noise, &[], want, &o);
             for i in 0..pts.len() {
                 let s = if flip[i] { -1.0 } else { 1.0 };
                 assert!(s * dot(&scrambled[i], &pts[i]) * sign > 0.0, "point {i}");
             }
         }
         // Consistent: the majority of the given signs wins.
-        let flip = reorient(&pts, &scrambled, &noise, None, &o);
+        let flip = reorient(&pts, &scrambled, &noise, &[], None, &o);
         assert!((0..pts.len()).all(|i| (i % 3 == 0) == flip[i]));
     }
 
@@ -371,6 +400,7 @@ mod tests {
             &pts,
             &up,
             &vec![0.0; pts.len()],
+            &[],
             Some(true),
             &Reorient::default(),
         );

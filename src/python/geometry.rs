@@ -232,12 +232,13 @@ fn estimate_geometry<'py>(
 /// Point-level orientation (`crate::patch::reorient`): which points to flip. `orient` is
 /// 'outward', 'inward' or 'consistent'.
 #[pyfunction]
-#[pyo3(signature = (points, normals, noise, orient, n_threads))]
+#[pyo3(signature = (points, normals, noise, substitute, orient, n_threads))]
 fn reorient<'py>(
     py: Python<'py>,
     points: PyReadonlyArray2<'py, f64>,
     normals: PyReadonlyArray2<'py, f64>,
     noise: PyReadonlyArray1<'py, f64>,
+    substitute: PyReadonlyArray1<'py, bool>,
     orient: &str,
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray1<bool>>> {
@@ -245,9 +246,15 @@ fn reorient<'py>(
     let (p, pc) = vec2(&points);
     let (nv, nc) = vec2(&normals);
     let noise = vec1(&noise);
-    if pc != 3 || nc != 3 || nv.len() != p.len() || noise.len() * 3 != p.len() {
+    let substitute: Vec<bool> = substitute.as_array().iter().copied().collect();
+    if pc != 3
+        || nc != 3
+        || nv.len() != p.len()
+        || noise.len() * 3 != p.len()
+        || substitute.len() * 3 != p.len()
+    {
         return Err(PyValueError::new_err(
-            "reorient: expected points and normals of shape (N, 3) and noise of shape (N,)",
+            "reorient: expected points and normals of shape (N, 3), noise and substitute of shape (N,)",
         ));
     }
     let outward = match orient {
@@ -263,7 +270,14 @@ fn reorient<'py>(
     let (pts, nrm) = (rows3(p), rows3(nv));
     let flip = py.detach(|| {
         in_pool(&pool, || {
-            crate::patch::reorient::reorient(&pts, &nrm, &noise, outward, &Reorient::default())
+            crate::patch::reorient::reorient(
+                &pts,
+                &nrm,
+                &noise,
+                &substitute,
+                outward,
+                &Reorient::default(),
+            )
         })
     });
     Ok(flip.into_pyarray(py))
