@@ -4,7 +4,7 @@ The static geometry is local: a point's normal and curvatures come from patches 
 nearest neighbours at most. So a cloud cut into spatial tiles, each fitted together with a halo of
 its neighbours' points, gives every tile's own points the geometry the whole cloud would give them.
 The only global steps are the orientation and the outward sign, which need a small second pass over
-the tile graph (docs/architecture.md, "Scale-out").
+the tile graph (docs/architecture.md, Scale-out).
 
 ::
 
@@ -366,7 +366,7 @@ def _save_raw(path: Path, arr: NDArray[Any]) -> None:
     ``ast``, and CPython 3.11's parser fails when worker threads run it concurrently ("AST
     constructor recursion depth mismatch")."""
     with _scratch_open(path) as handle:
-        handle.write(np.ascontiguousarray(arr).tobytes())
+        np.ascontiguousarray(arr).tofile(handle)
 
 
 @contextlib.contextmanager
@@ -434,12 +434,28 @@ def _load_chunk(ref: Any, centre: NDArray[np.float64] | None = None) -> NDArray[
 
 
 def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dict[str, Any]:
-    pts = _load_chunk(ref)
+    rec_dtype = None
+    if isinstance(ref, tuple) and ref[0] == "las":
+        from .io import read_las_chunk
+
+        _, path, a, count, cc = ref
+        pts, record = read_las_chunk(path, a, count, chunk=cc)
+        # Keep the decoded records for the output: one LAZ decode of the chunk instead of three.
+        raw = np.asarray(record.array)
+        rec_dtype = raw.dtype
+        _save_raw(Path(workdir) / "xyz" / f"c{c:06d}.rec", raw)
+    else:
+        pts = _load_chunk(ref)
     if isinstance(ref, tuple):
-        # Keep the decoded coordinates for the scatter: one LAZ decode of the chunk instead of two.
         _save_raw(Path(workdir) / "xyz" / f"c{c:06d}.bin", pts)
     mask = _sample_mask(start, pts.shape[0], stride)
-    return {"lo": pts.min(axis=0), "hi": pts.max(axis=0), "n": pts.shape[0], "sample": pts[mask]}
+    return {
+        "lo": pts.min(axis=0),
+        "hi": pts.max(axis=0),
+        "n": pts.shape[0],
+        "sample": pts[mask],
+        "rec_dtype": rec_dtype,
+    }
 
 
 def _scatter_task(ref: Any, start: int, c: int, tiling: Tiling, workdir: str) -> NDArray[np.int64]:
@@ -499,7 +515,7 @@ def _units(
 
     One unit when the core's patch graph is connected. Else (a tile can cut a surface into pieces
     that its halo does not join: two arcs of a torus, a shape and the ground) the components of a
-    graph of the core's patches: each patch's 6 nearest patches by centroid, joined where their
+    graph of the core's patches: each patch's 4 nearest patches by centroid, joined where their
     normals agree and they are no farther apart than 4 times either's nearest-patch distance (so that
     distant objects stay apart). Patches, not points: a point graph cost 0.8x the fit's time on tiles
     of 8e5 points, the patch graph (about 7 points a patch) a tenth of that."""
@@ -510,13 +526,18 @@ def _units(
     from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
-    ids, inv = np.unique(patch, return_inverse=True)
-    m = len(ids)
-    count = np.bincount(inv, minlength=m).astype(np.float64)
+    # Patch numbers run from 0 to n_patches - 1 (no sort needed); patches without points drop out.
+    raw_count = np.bincount(patch)
+    used = np.flatnonzero(raw_count)
+    remap = np.full(len(raw_count), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    inv = remap[patch]
+    m = len(used)
+    count = raw_count[used].astype(np.float64)
     cen = np.stack([np.bincount(inv, weights=pts[:, d], minlength=m) for d in range(3)], axis=1) / count[:, None]
     nrm = np.nan_to_num(normals)
     nsum = np.stack([np.bincount(inv, weights=nrm[:, d], minlength=m) for d in range(3)], axis=1)
-    k = min(7, m)
+    k = min(5, m)
     dist, nb = cKDTree(cen).query(cen, k=k)
     near = dist[:, 1] if k > 1 else np.zeros(m)
     rows = np.repeat(np.arange(m), k - 1)
@@ -592,7 +613,7 @@ def _fit_task(
     out = out[order]
     # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
     # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
-    # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md).
+    # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md, Orientation).
     x, nrm = pts[own], np.nan_to_num(geo.normals[own])
     area = np.nan_to_num(geo.quality.spacing[own]) ** 2
     lab = labels[own]
@@ -868,6 +889,7 @@ class _Run:
     progress: bool
     log: Callable[[str], None]
     tag: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:8])
+    rec_dtype: Any = None
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
 
     def map(self, stage: str, fn: Callable[..., Any], *iterables: Sequence[Any], **kw: Any) -> list[Any]:
@@ -903,6 +925,7 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         [run.workdir] * len(run.refs),
         list(range(len(run.refs))),
     )
+    run.rec_dtype = surveys[0]["rec_dtype"]
     lo = np.min([s["lo"] for s in surveys], axis=0)
     hi = np.max([s["hi"] for s in surveys], axis=0)
     centre = 0.5 * (lo + hi)
@@ -1225,13 +1248,18 @@ def _las_values(rec: NDArray[Any]) -> dict[str, NDArray[Any]]:
     }
 
 
-def _las_out_task(rec: NDArray[Any], ref: Any, header_path: str | None, mode: str, ref_vec: Any, centre: Any) -> Any:
+def _las_out_task(
+    rec: NDArray[Any], ref: Any, cached: tuple[str, Any] | None, mode: str, ref_vec: Any, centre: Any
+) -> Any:
     """The output chunk as a structured array of the output file's point format (the input's
     record with the extra dimensions), or the plain values for a non-LAS input."""
     from .io import read_las_chunk
 
     pts = None
     record = None
+    if cached is not None and mode != "viewpoint" and Path(cached[0]).exists():
+        values = _las_values(rec)
+        return _load_raw(Path(cached[0]), cached[1]), values, None
     if isinstance(ref, tuple) and ref[0] == "las":
         _, path, start, count, c = ref
         pts, record = read_las_chunk(path, start, count, offset=centre, chunk=c)
@@ -1390,11 +1418,14 @@ def _write_las_stream(
             retries=run.retries,
             pure=False,
         )
+        cached = (
+            (str(Path(run.workdir) / "xyz" / f"c{c:06d}.rec"), run.rec_dtype) if run.rec_dtype is not None else None
+        )
         return cl.submit(
             _las_out_task,
             rec,
             run.refs[c],
-            None,
+            cached,
             mode,
             ref_vec,
             tiling.centre,
