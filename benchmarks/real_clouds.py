@@ -1219,8 +1219,10 @@ def _yes(ok: bool) -> str:
 def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") -> str:
     tg = res.get("targets", [])
     passes = {t["target"]: t["pass"] for t in tg}
+    commits = {res[p].get("commit") for p in PARTS if p in res}
+    commit = commits.pop() if len(commits) == 1 else res.get("commit", "?")
     out = [
-        f"`{res['command']}` — {res['machine']}; lbspline_rs at {res.get('commit', '?')}, Open3D "
+        f"`{res['command']}` — {res['machine']}; lbspline_rs at {commit}, Open3D "
         f"{res.get('versions', {}).get('open3d', '?')}, CGAL {res.get('versions', {}).get('cgal', '?')}; core "
         f"built {res.get('versions', {}).get('core_built', '?')} (the build this run loaded). "
         "The parts and when they ran (UTC; 1-minute load average before–after, the 2 cores are shared):",
