@@ -40,7 +40,8 @@ Items (``--items``, any subset, in this order):
     meshes and point sets of Debian's ``libcgal-demo`` data against Open3D and CGAL oriented normals,
     CAD flat faces, dense resamplings, 10⁶-point speed; every target pass/fail. ``--real-parts`` picks
     the parts, ``--real-data`` the data folder; without the data the parts that need it are skipped
-    with a note.
+    with a note. ``--real-json benchmarks/results/real_clouds.json`` takes the figures of a
+    ``real_clouds.py`` run instead (with ``--merge``, to add them to the recorded tables).
 
 Writes ``benchmarks/results_peers.md`` (tables with ratios ours / peer, date, machine, versions) and
 ``benchmarks/results/compare_peers.json``.
@@ -898,6 +899,14 @@ def main(argv: list[str] | None = None) -> int:
         help="comma-separated parts of benchmarks/real_clouds.py for the 'real' item",
     )
     ap.add_argument("--real-data", type=Path, default=None, help="the data folder of libcgal-demo (item 'real')")
+    ap.add_argument(
+        "--real-json",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="item 'real': take the figures of a real_clouds.py run (benchmarks/results/real_clouds.json) "
+        "instead of running its parts again",
+    )
     ap.add_argument("--extinction-integrators", nargs="+", default=["euler", "ssprk3"])
     ap.add_argument(
         "--merge",
@@ -974,7 +983,11 @@ def main(argv: list[str] | None = None) -> int:
         res["laplacian"], more = laplacian(4890, (1, 2, 6))
         res["notes"] = [n for n in res["notes"] if "surface_operators" not in n] + more
     if "real" in args.items:
-        res["real"] = real(args.real_parts, args.real_data, quick=args.quick)
+        if args.real_json:
+            res["real"] = json.loads(args.real_json.read_text())
+            res["real"]["command"] = res["real"].get("command", "?") + f" (read from {args.real_json.name})"
+        else:
+            res["real"] = real(args.real_parts, args.real_data, quick=args.quick)
         res["notes"] = [n for n in res["notes"] if not n.startswith("real:")] + [
             f"real: {n}" for n in res["real"].get("notes", [])
         ]
