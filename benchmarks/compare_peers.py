@@ -850,7 +850,7 @@ def report(res: dict) -> tuple[str, str]:
         import real_clouds as rc
 
         out += [
-            "## 5. Real clouds (issue 18, `benchmarks/real_clouds.py`'s parts in this run)",
+            "## 5. Real clouds (issue 18, by `benchmarks/real_clouds.py`)",
             "",
             rc.markdown(rl, "`real` in `benchmarks/results/compare_peers.json`"),
         ]
