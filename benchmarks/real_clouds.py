@@ -56,7 +56,8 @@ Parts (``--only``, comma separated; default all):
     ``meshes``. Targets: median <= best peer, p95 <= 1.2x best peer, inward 0 or <= the better peer.
 ``speed``
     10^6 points of ``lb.shapes.ellipsoid(n, 2, 1, 1.5)``, clean and with 0.6 % noise: our full geometry
-    (defaults, one run each) against Open3D ``estimate_normals`` (KNN 16, best of 2) and, separately,
+    (defaults, one run each) against Open3D ``estimate_normals`` (KNN 16, the better of a run just before
+    and one just after ours) and, separately,
     ``orient_normals_consistent_tangent_plane(16)`` (one run), in the same run. Targets: ours <= 1.0x
     (clean) and <= 2.0x (noisy) of Open3D's normals-only time.
 
@@ -735,18 +736,26 @@ def part_speed(n: int) -> dict:
     for level in (0.0, 0.006):
         pts = s.points + np.random.default_rng(2).normal(scale=level * diag, size=s.points.shape) if level else s.points
         pts = np.ascontiguousarray(pts)
-        _, ours = timed(lb.estimate_geometry, pts)
-        est = []
-        for _ in range(2):
+
+        def o3d_normals(pts: np.ndarray = pts) -> tuple[object, float]:
             pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
             _, t = timed(pcd.estimate_normals, search_param=o3d.geometry.KDTreeSearchParamKNN(knn=16))
-            est.append(t)
+            return pcd, t
+
+        # Open3D just before and just after ours, so that both see the load of the shared cores alike
+        load = [os.getloadavg()[0]]
+        _, before = o3d_normals()
+        _, ours = timed(lb.estimate_geometry, pts)
+        pcd, after = o3d_normals()
+        load.append(os.getloadavg()[0])
+        est = [before, after]
         try:
             _, orient = timed(pcd.orient_normals_consistent_tangent_plane, 16)
-        except Exception as exc:  # pragma: no cover - Open3D failing is a result
+        except Exception as exc:  # Open3D failing is a result
             orient = None
             print(f"  Open3D orientation failed: {exc}")
         row = {"noise": level, "n": n, "ours_s": ours, "open3d_normals_s": min(est), "open3d_orient_s": orient}
+        row.update(open3d_normals_runs=est, load=load)
         row["ratio"] = ours / row["open3d_normals_s"]
         rows.append(row)
         print(
@@ -1467,14 +1476,16 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
                 "–" if r["open3d_orient_s"] is None else f"{r['open3d_orient_s']:.1f} s",
                 f"{r['ratio']:.2f} (≤ {1.0 if not r['noise'] else 2.0:.0f})",
                 _yes(r["ratio"] <= (1.0 if not r["noise"] else 2.0)),
+                "–" if "load" not in r else f"{r['load'][0]:.1f}–{r['load'][1]:.1f}",
             ]
             for r in res["speed"]["rows"]
         ]
         out += [
             "**Speed** (ellipsoid (2, 1, 1.5); ours: full geometry, defaults, one run; Open3D: `estimate_normals` "
-            "KNN 16, best of 2, and its orientation separately, one run):",
+            "KNN 16, the better of one run just before and one just after ours, and its orientation separately, "
+            "one run; 1-minute load around each cloud):",
             "",
-            *_table(["cloud", "ours", "Open3D normals", "Open3D orientation", "ratio", "met"], body),
+            *_table(["cloud", "ours", "Open3D normals", "Open3D orientation", "ratio", "met", "load"], body),
             "",
         ]
     if res.get("notes"):
