@@ -25,6 +25,15 @@ Parts (``--only``, comma separated; default all):
     Exact samples, N = 4890, of the sphere, ellipsoid and torus (compare_peers.py's accuracy metric:
     normal angle RMS in radians, |H - H_exact| / |H_exact| RMS) against the figures issue 18 records
     (target: no worse than 1.5x).
+``hard``
+    The synthetic hard cases of issue 18 (generators as in tests/test_hard_cases.py, plus a cube): a thin
+    torus (tube of 2-3 spacings), a plate 1.5 spacings thick, a cube, a capped cylinder and a 10:1 density
+    gradient. Fraction inward (target 0) and median / p95 angle at least 2 spacings from sharp edges;
+    peers beside ours.
+``badinput``
+    NaN, inf, fewer points than one patch, a collinear cloud, a flat plane, coordinates offset by 10^6 and
+    more than half outliers, each in its own process: a one-line error (not a panic) or a result that
+    meets the case's rule (see ``part_badinput``).
 ``meshes``
     The development set's meshes: the vertices (duplicates merged) against the mesh's area-weighted vertex
     normals, made outward per connected component by the signed volume where the mesh is closed and
