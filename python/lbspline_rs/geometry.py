@@ -396,11 +396,12 @@ def estimate_geometry(
     clean = not np.nanmax(fine.quality.residual / h, initial=0.0) > _CLEAN_BELOW
     if scale == "auto":
         fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
-    if orient_kind in _ORIENT and not clean:
-        # The patch signs hold on clean, smooth clouds; elsewhere (noise, thin parts, coarse
-        # samplings) the signs are redone point by point: docs/architecture.md, "Orientation".
+    at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
+    if orient_kind in _ORIENT and not clean and at_fine_scale.mean() >= _POINT_SIGNS_ABOVE:
+        # The patch signs hold on clean, smooth clouds and on clouds whose noise took most points
+        # to wider fits; elsewhere (thin parts, coarse samplings) the signs are redone point by
+        # point: docs/architecture.md, "Orientation".
         noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
-        at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
         flip = _core.reorient(pts, fine.normals, noise, at_fine_scale, orient_kind, n_threads)
         fine = _flipped(fine, flip)
     return _flagged(fine, h)
@@ -428,6 +429,10 @@ def _flagged(geo: Geometry, h: NDArray[np.float64]) -> Geometry:
 _WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
 #: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
 _CLEAN_BELOW = 0.01
+#: The point signs run where at least this fraction of the points kept the fine scale: the coarse
+#: development meshes keep 68-100 %, noisy clouds (0.125 % of the diagonal and more) none, and there
+#: the wide fits' patch signs are right (BENCHMARKS.md, "Orientation point by point").
+_POINT_SIGNS_ABOVE = 0.25
 #: A wider fit sees noise, not shape, while its residual stays within these factors of the finer
 #: fit's: the first quadratic scale against the (nearly interpolating) fine fits, each next one
 #: against the scale below it.

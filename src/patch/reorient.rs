@@ -78,8 +78,9 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 /// Which points to flip so that the normals are consistent and (for `outward = Some(true)`)
 /// outward, `Some(false)` inward; `None` keeps each component's majority of the given signs.
 /// `substitute` marks the points whose sign may be carried by their PCA normal (the caller's
-/// fine-scale points: under noise a PCA of 16 points is no guide). `noise` is each point's noise estimate (0 where clean): rays start beyond three times it, and
-/// hits within that depth of each other are one crossing.
+/// fine-scale points: under noise a PCA of 16 points is no guide). `noise` is each point's noise
+/// estimate (0 where clean): rays start beyond three times it, and hits within that depth of each
+/// other are one crossing.
 pub fn reorient(
     points: &[Vec3],
     normals: &[Vec3],
@@ -114,7 +115,8 @@ pub fn reorient(
         .map_init(
             || (Vec::new(), Vec::new(), Vec::new()),
             |(best, out, nbh), i| {
-                tree.nearest_into(&points[i], k_query + 1, best, out);
+                let sub = substitute.get(i).copied().unwrap_or(false);
+                tree.nearest_into(&points[i], if sub { k_query } else { k } + 1, best, out);
                 let nb: Vec<u32> = out
                     .iter()
                     .copied()
@@ -124,7 +126,7 @@ pub fn reorient(
                 let d = |m: usize| best.get(m.min(best.len() - 1)).map_or(0.0, |b| b.0.sqrt());
                 let given = unit(&normals[i]);
                 let mut carry = given;
-                if substitute.get(i).copied().unwrap_or(false) {
+                if sub {
                     nbh.clear();
                     nbh.extend(out.iter().take(o.pca_k + 1).map(|&j| points[j as usize]));
                     if let Some(f) = Frame::pca(nbh) {
