@@ -57,7 +57,7 @@ def test_noisy_clouds_take_a_wider_scale_with_outward_normals(name: str, level: 
     fixed = lb.estimate_geometry(pts, scale="fixed")
     a, f = normal_rms_deg(auto.normals, s.normals), normal_rms_deg(fixed.normals, s.normals)
     assert a < 0.2 * f, (a, f)  # the fine fits amplify noise (10-60 degrees); the wider ones average it
-    assert (np.einsum("ij,ij->i", auto.normals, s.normals) > 0).mean() > 0.999
+    assert (np.einsum("ij,ij->i", auto.normals, s.normals) < 0).sum() == 0  # none inward
     assert (auto.quality.support > 38).mean() > 0.99
     # The noise estimate tracks the noise that was added.
     assert 0.7 < np.median(auto.quality.noise) / sigma < 1.7
