@@ -237,3 +237,19 @@ def test_cli_streams_a_laz_on_local_workers(tmp_path: Path, capsys) -> None:
     np.testing.assert_allclose(fields["H"], 1.0, atol=1e-3)
     # --workers and --scheduler are one choice.
     assert main(["geometry", str(src), "-o", str(tmp_path / "o.laz"), "--workers", "2", "--scheduler", "x"]) == 2
+
+
+def test_npy_to_laz_and_npz_outputs(client, tmp_path: Path) -> None:
+    pytest.importorskip("lazrs")
+    s = lb.shapes.sphere(30_000, 2.0)
+    np.save(tmp_path / "in.npy", s.points)
+    info = lbd.estimate_geometry_file(tmp_path / "in.npy", tmp_path / "o.laz", client=client, tile_points=5000)
+    assert info["n_tiles"] >= 4
+    pts, fields = lb.io.read_points(tmp_path / "o.laz")
+    np.testing.assert_allclose(pts, s.points, atol=1e-8)  # the header's scale keeps 1e-9 of the extent
+    assert np.all(np.einsum("ij,ij->i", fields["normals"], s.normals) > 0.99)
+    np.testing.assert_allclose(fields["H"], 0.5, atol=1e-3)
+    lbd.estimate_geometry_file(tmp_path / "in.npy", tmp_path / "o.npz", client=client, tile_points=5000)
+    pts2, fields2 = lb.io.read_points(tmp_path / "o.npz")
+    np.testing.assert_array_equal(pts2, s.points)
+    np.testing.assert_allclose(fields2["normals"], fields["normals"], atol=1e-6)
