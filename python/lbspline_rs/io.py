@@ -469,7 +469,7 @@ def read_las_chunk(
     offset : (3,) array_like, optional
         Subtracted from the coordinates after the file's scales and offsets are applied. Georeferenced
         coordinates (1e5–1e7 m) keep only millimetres of a float64's digits once squared in a fit;
-        de-meaned coordinates keep them all (docs/architecture.md, "Scale-out").
+        de-meaned coordinates keep them all (docs/architecture.md, Scale-out).
     chunk : int, optional
         The chunk's number, named in the error of an unreadable chunk.
 
