@@ -168,6 +168,13 @@ def test_las_file_to_file_keeps_every_attribute(client, tiled, tmp_path: Path) -
     assert np.abs(h - TORUS.mean_curvature).mean() <= 1.05 * np.abs(h1 - TORUS.mean_curvature).mean()
     assert {"K", "k1", "k2", "quality"} <= set(back.point_format.extra_dimension_names)
     assert not list(tmp_path.glob(".geo.laz*"))  # the scratch folder and temporary file are gone
+    # A folder: one LAZ per chunk, written by the workers; together they are the single file.
+    lbd.estimate_geometry_file(src, tmp_path / "tiles", client=client, tile_points=TILE, chunk_points=60_000)
+    parts = sorted((tmp_path / "tiles").glob("scan_*.laz"))
+    assert [p.name for p in parts] == [f"scan_{c:06d}.laz" for c in range(4)]
+    joined = [laspy.read(str(p)) for p in parts]
+    for name in back.point_format.dimension_names:
+        np.testing.assert_array_equal(np.concatenate([np.asarray(j[name]) for j in joined]), np.asarray(back[name]))
 
 
 def test_truncated_laz_names_the_file_and_the_chunk(client, tmp_path: Path) -> None:

@@ -43,6 +43,7 @@ import math
 import multiprocessing
 import os
 import shutil
+import signal
 import tempfile
 import time
 import uuid
@@ -558,7 +559,8 @@ def _maybe_die(t: int) -> None:
     except FileExistsError:
         return
     os.close(fd)
-    os._exit(17)  # a worker dying mid-task: the nanny restarts it and the scheduler retries the task
+    # A worker dying mid-task as the OOM killer ends it: the nanny restarts it, the scheduler retries.
+    os.kill(os.getpid(), signal.SIGKILL)
 
 
 def _fit_task(
@@ -828,8 +830,9 @@ def _client_for(client: Any, workers: int | str | None, processes: bool) -> Iter
 
 def _support(options: dict[str, Any]) -> int:
     """Points in the widest support the options can use (the halo must hold it)."""
-    from .geometry import _D
+    from . import _core
 
+    _D = _core.defaults()["estimate_geometry"]
     fixed = int(options.get("core_size", _D["core_size"])) + int(options.get("overlap", _D["overlap"]))
     refit = int(options.get("refit_overlap", _D["refit_overlap"]))
     wide = WIDEST_SUPPORT if options.get("scale", "auto") == "auto" else 0
@@ -1273,6 +1276,17 @@ def _las_out_task(
     return np.asarray(record.array), values, None
 
 
+def _known_extension(path: Path, name: str) -> str:
+    from .io import READ_EXTENSIONS
+
+    ext = path.suffix.lower()
+    if ext not in READ_EXTENSIONS:
+        raise ValueError(
+            f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(READ_EXTENSIONS)}"
+        )
+    return ext
+
+
 def estimate_geometry_file(
     source: str | os.PathLike[str],
     output: str | os.PathLike[str],
@@ -1299,7 +1313,9 @@ def estimate_geometry_file(
     output : path
         ``.las``/``.laz``: the input's points with all their attributes (or the bare points for other
         inputs) plus float32 extra dimensions ``nx ny nz H K k1 k2 quality``, written chunk by chunk in
-        input order and renamed into place at the end. Any other extension of
+        input order and renamed into place at the end. A folder (a path without an extension, or an
+        existing folder): one LAZ file per chunk, ``<stem>_<chunk:06d>.laz``, written by the workers
+        in parallel (no single writer bounds the throughput). Any other extension of
         :func:`lbspline_rs.io.write_points` gathers the results on the client (small clouds).
     workdir : path, optional
         Scratch folder (default: a temporary folder beside ``output``, removed at the end); a
@@ -1315,8 +1331,9 @@ def estimate_geometry_file(
     from . import io as lio
 
     src, dst = Path(source), Path(output)
-    ext = lio._extension(src, lio.READ_EXTENSIONS, "source")
-    out_ext = lio._extension(dst, lio.READ_EXTENSIONS, "output")
+    folder = dst if dst.suffix == "" or dst.is_dir() else None
+    ext = _known_extension(src, "source")
+    out_ext = ".laz" if folder is not None else _known_extension(dst, "output")
     if not src.is_file():
         raise FileNotFoundError(f"source: no such file {str(src)!r}")
     header = None
@@ -1355,7 +1372,7 @@ def estimate_geometry_file(
             per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
             t0 = time.perf_counter()
             if out_ext in (".las", ".laz"):
-                _write_las_stream(run, dst, header, per_chunk, unit_sign, patch_offset, mode, ref_vec, tiling)
+                _write_las_stream(run, dst, header, per_chunk, unit_sign, patch_offset, mode, ref_vec, tiling, folder)
             else:
                 records = run.map(
                     "assemble",
@@ -1381,6 +1398,26 @@ def estimate_geometry_file(
     return {"output": str(dst), **stats, "seconds": time.perf_counter() - t_start, "timings": dict(run.timings)}
 
 
+def _bounds(tiling: Tiling) -> NDArray[np.float64]:
+    """The cloud's bounding corners in its own coordinates (a header's offsets and scales)."""
+    return np.stack([tiling.lo, tiling.hi]) + tiling.centre
+
+
+def _chunk_file_task(out: Any, path: str, source: str | None, bounds: NDArray[np.float64]) -> str:
+    """Write one output chunk as its own LAZ file (the input's header and records when the input
+    is LAS/LAZ), atomically: the workers write the output in parallel, no client in the way."""
+    from . import io as lio
+
+    record, values, pts = out
+    header = lio.las_info(source)[1] if source is not None else lio.las_header_for(bounds)
+    with lio.LasExtraWriter(path, header, list(LAS_FIELDS)) as w:
+        if record is not None:
+            w.write(record, values)
+        else:
+            w.write(None, values, points=pts)
+    return path
+
+
 def _write_las_stream(
     run: _Run,
     dst: Path,
@@ -1391,11 +1428,11 @@ def _write_las_stream(
     mode: str,
     ref_vec: Any,
     tiling: Tiling,
+    folder: Path | None = None,
 ) -> None:
     """Assemble the chunks on the workers, a few ahead of the writer, and append them in order:
-    the client holds at most ``window`` chunks (bounded memory whatever the cloud's size)."""
-    from distributed import as_completed  # noqa: F401  (imported to fail early without distributed)
-
+    the client holds at most ``window`` chunks (bounded memory whatever the cloud's size). With a
+    ``folder``, every chunk goes to its own LAZ file there, written by the workers."""
     from . import io as lio
 
     cl = run.client
@@ -1434,6 +1471,31 @@ def _write_las_stream(
             pure=False,
         )
 
+    if folder is not None:
+        # One file per chunk, written by the workers (docs/architecture.md, Scale-out).
+        source = run.refs[0][1] if isinstance(run.refs[0], tuple) and run.refs[0][0] == "las" else None
+        stem = Path(source).stem if source is not None else "cloud"
+        futs = [
+            cl.submit(
+                _chunk_file_task,
+                submit(c),
+                str(folder / f"{stem}_{c:06d}.laz"),
+                source,
+                _bounds(tiling),
+                key=f"lbspline-chunkfile-{run.tag}-{c}",
+                retries=run.retries,
+                pure=False,
+            )
+            for c in range(n_chunks)
+        ]
+        if run.progress:
+            from distributed import progress
+
+            print(f"lbspline dask: write ({n_chunks} files)", flush=True)
+            progress(futs)
+            print(flush=True)
+        cl.gather(futs)
+        return
     nxt = 0
     try:
         for c in range(n_chunks):
@@ -1442,15 +1504,7 @@ def _write_las_stream(
                 nxt += 1
             record, values, pts = pending.pop(c).result()
             if lw is None:
-                if header is None:
-                    first = pts if pts is not None else np.zeros((1, 3))
-                    template = lio._las_header_for(first + tiling.centre if pts is not None else first)
-                    lo, hi = tiling.lo + tiling.centre, tiling.hi + tiling.centre
-                    template.offsets = 0.5 * (lo + hi)
-                    ext_ = float(np.max(hi - lo))
-                    template.scales = np.full(3, 10.0 ** math.ceil(math.log10(max(ext_, 1e-300) / 2e9)))
-                else:
-                    template = header
+                template = header if header is not None else lio.las_header_for(_bounds(tiling))
                 lw = lio.LasExtraWriter(dst, template, list(LAS_FIELDS))
             if record is not None:
                 lw.write(record, values)

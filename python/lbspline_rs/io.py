@@ -59,6 +59,7 @@ __all__ = [
     "las_info",
     "read_las_chunk",
     "las_fields",
+    "las_header_for",
     "LasExtraWriter",
     "TimeSeriesWriter",
     "READ_EXTENSIONS",
@@ -516,7 +517,7 @@ def las_fields(record: Any) -> Fields:
     return fields
 
 
-def _las_header_for(points: NDArray[np.float64]) -> Any:
+def las_header_for(points: NDArray[np.float64]) -> Any:
     """A LAS 1.4 header (point format 6) whose scale keeps float64 coordinates to about 1e-9 of the extent."""
     laspy = _laspy()
     header = laspy.LasHeader(point_format=6, version="1.4")
@@ -628,7 +629,7 @@ def write_las(path: PathLike, points: Any, normals: Any = None, **scalars: Any) 
     values: dict[str, Any] = dict(fields)
     if nrm is not None:
         values = {**{c: nrm[:, j] for j, c in enumerate(_NORMAL_NAMES)}, **values}
-    with LasExtraWriter(path, _las_header_for(pts), list(values)) as w:
+    with LasExtraWriter(path, las_header_for(pts), list(values)) as w:
         w.write(None, values, points=pts)
     return Path(path)
 
