@@ -29,6 +29,7 @@ import math
 import os
 import platform
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -196,10 +197,24 @@ def run_dask(src: str, dst: str, workers: int, tile_points: int) -> dict[str, ob
     with (
         distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
         distributed.Client(cl) as client,
+        distributed.get_task_stream(client) as stream,
     ):
         info = lbd.estimate_geometry_file(src, dst, client=client, tile_points=tile_points, verbose=True)
         rss = client.run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20)
         cpu = client.run(_cpu)
+    # Compute seconds per kind of task (the key's stage name), and the transfers between workers
+    # (the task stream is collected when its block ends).
+    compute: dict[str, float] = {}
+    transfer = 0.0
+    for task in stream.data:
+        stage = str(task["key"]).split("-")[1] if str(task["key"]).startswith("lbspline-") else "other"
+        for ss in task["startstops"]:
+            if ss["action"] == "compute":
+                compute[stage] = compute.get(stage, 0.0) + ss["stop"] - ss["start"]
+            elif ss["action"] == "transfer":
+                transfer += ss["stop"] - ss["start"]
+    info["task_compute_seconds"] = compute
+    info["task_transfer_seconds"] = transfer
     info["worker_peak_rss_gb"] = sorted(float(v) for v in rss.values())
     info["worker_cpu_seconds"] = sorted(float(v) for v in cpu.values())
     info["client_peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
@@ -244,6 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stream", type=float, default=0, help="also stream a scene of this many points (1e8)")
     p.add_argument("--skip-compare", action="store_true", help="only the stream")
     p.add_argument("--scratch", default=None, help="folder for the LAZ files (default: a temporary one)")
+    p.add_argument("--folder", action="store_true", help="Dask writes one LAZ per chunk (a folder) instead of one file")
     p.add_argument("--run", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.run:  # a subprocess of one run
@@ -266,8 +282,10 @@ def main(argv: list[str] | None = None) -> int:
         single.update(shape_accuracy(scratch / "single.laz", layout))
         print(f"  {single}", flush=True)
         print(f"dask: {args.workers} workers x 1 thread", flush=True)
-        dsk = _in_subprocess("dask", str(src), str(scratch / "dask.laz"), str(args.workers), str(args.tile_points))
-        dsk.update(shape_accuracy(scratch / "dask.laz", layout))
+        out = scratch / ("dask_chunks" if args.folder else "dask.laz")
+        dsk = _in_subprocess("dask", str(src), str(out), str(args.workers), str(args.tile_points))
+        if not args.folder:
+            dsk.update(shape_accuracy(out, layout))
         print(f"  {dsk}", flush=True)
         ratio = float(single["seconds"]) / float(dsk["seconds"])  # type: ignore[arg-type]
         timings = dict(dsk["timings"])  # type: ignore[call-overload]
@@ -279,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             "points": n,
             "layout": layout,
             "tile_points": args.tile_points,
+            "output": "one LAZ per chunk (a folder)" if args.folder else "one LAZ file",
             "single": single,
             "dask": dsk,
             "throughput_ratio": ratio,
@@ -290,9 +309,10 @@ def main(argv: list[str] | None = None) -> int:
             - 1.0,
         }
         print(f"throughput ratio (dask / single) = {ratio:.2f}", flush=True)
-        _save(f"compare_{n:.0e}", summary)
+        _save(f"compare_{n:.0e}" + ("_folder" if args.folder else ""), summary)
         for f in (src, scratch / "single.laz", scratch / "dask.laz"):
             f.unlink(missing_ok=True)
+        shutil.rmtree(scratch / "dask_chunks", ignore_errors=True)
     if args.stream:
         n = int(args.stream)
         src = scratch / f"scene_{n}.laz"
