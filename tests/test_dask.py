@@ -260,3 +260,22 @@ def test_npy_to_laz_and_npz_outputs(client, tmp_path: Path) -> None:
     pts2, fields2 = lb.io.read_points(tmp_path / "o.npz")
     np.testing.assert_array_equal(pts2, s.points)
     np.testing.assert_allclose(fields2["normals"], fields["normals"], atol=1e-6)
+
+
+def test_a_cloud_smaller_than_a_tile_is_one_fit(client) -> None:
+    s = lb.shapes.sphere(1500)
+    geo = lbd.estimate_geometry(s.points, client=client)
+    # One tile is the single call on the cloud moved to its bounds' centre: equal to the rounding.
+    one = lb.estimate_geometry(s.points - 0.5 * (s.points.min(axis=0) + s.points.max(axis=0)), n_threads=1)
+    np.testing.assert_array_equal(geo.normals, one.normals)
+    np.testing.assert_array_equal(geo.mean_curvature, one.mean_curvature)
+    # A dask array with an empty block.
+    arr = da.concatenate(
+        [
+            da.from_array(s.points[:700], chunks=(700, 3)),
+            da.zeros((0, 3)),
+            da.from_array(s.points[700:], chunks=(800, 3)),
+        ]
+    )
+    lazy = lbd.estimate_geometry(arr, client=client)
+    np.testing.assert_array_equal(lazy.normals.compute(), one.normals)

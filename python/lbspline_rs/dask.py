@@ -449,6 +449,9 @@ def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dic
         pts = _load_chunk(ref)
     if isinstance(ref, tuple):
         _save_raw(Path(workdir) / "xyz" / f"c{c:06d}.bin", pts)
+    if pts.shape[0] == 0:  # an empty block of a dask array
+        empty = np.empty((0, 3))
+        return {"lo": np.full(3, np.inf), "hi": np.full(3, -np.inf), "n": 0, "sample": empty, "rec_dtype": rec_dtype}
     mask = _sample_mask(start, pts.shape[0], stride)
     return {
         "lo": pts.min(axis=0),
@@ -588,7 +591,7 @@ def _fit_task(
     rec = np.concatenate(parts) if parts else np.empty(0, dtype=_SCATTER_DTYPE)
     own = (rec["flags"] & _OWN) > 0
     n_own = int(own.sum())
-    if n_own < MIN_TILE_POINTS:
+    if n_own < MIN_TILE_POINTS and tiling.n_tiles > 1:
         box = tiling.boxes[t] + tiling.centre
         raise ValueError(
             f"tile {t} (box {np.round(box[0], 6).tolist()} .. {np.round(box[1], 6).tolist()}) holds {n_own} points, "
