@@ -1,4 +1,4 @@
-"""Orientation point by point (issue 18, item 3; docs/architecture.md, "Orientation"): the kNN
+"""Orientation point by point (issue 18, item 3; docs/architecture.md, Orientation): the kNN
 spanning tree, its segments and the ray-parity outward vote. Exact normals of generated shapes are
 the reference: coarse thin tori (tubes of about two spacings, where one patch reaches across the
 tube and the patch signs used to put half the normals inward), scrambled signs of exact normals,
@@ -64,11 +64,11 @@ def test_reorient_restores_the_exact_signs_of_scrambled_normals() -> None:
     s = lb.shapes.ellipsoid(3000, 2.0, 1.0, 1.5)
     given_normals, flip = scrambled(s.normals, 1)
     noise = np.zeros(s.points.shape[0])
-    out = _core.reorient(s.points, given_normals, noise, nosub(s.points), "outward", None)
+    out, _, _ = _core.reorient(s.points, given_normals, noise, nosub(s.points), "outward", None)
     assert out.dtype == np.bool_ and np.array_equal(out, flip)
-    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "inward", None), ~flip)
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "inward", None)[0], ~flip)
     # Consistent: each component keeps the majority of the given signs (60 % were right).
-    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "consistent", None), flip)
+    assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "consistent", None)[0], flip)
 
 
 def test_reorient_does_not_depend_on_the_thread_count() -> None:
@@ -77,8 +77,8 @@ def test_reorient_does_not_depend_on_the_thread_count() -> None:
     pts = s.points + rng.normal(0, 0.01, s.points.shape)
     given_normals, _ = scrambled(s.normals, 2)
     noise = np.full(pts.shape[0], 0.01)
-    one = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 1)
-    two = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 2)
+    one = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 1)[0]
+    two = _core.reorient(pts, given_normals, noise, nosub(pts), "outward", 2)[0]
     assert np.array_equal(one, two)
 
 
@@ -89,7 +89,7 @@ def test_an_open_cap_comes_out_consistent_and_outward_by_its_volume() -> None:
     cap = s.points[:, 2] > 0.2
     pts, exact = s.points[cap], s.normals[cap]
     given_normals, flip = scrambled(exact, 4)
-    out = _core.reorient(pts, given_normals, np.zeros(pts.shape[0]), nosub(pts), "outward", None)
+    out = _core.reorient(pts, given_normals, np.zeros(pts.shape[0]), nosub(pts), "outward", None)[0]
     assert np.array_equal(out, flip)
 
 
@@ -112,6 +112,83 @@ def test_the_faces_of_a_thin_plate_point_apart_when_the_noise_is_known() -> None
     points, exact = plate()
     m = exact.shape[0]
     geo = lb.estimate_geometry(points)
-    flip = _core.reorient(points, geo.normals, np.zeros(points.shape[0]), nosub(points), "outward", None)
+    flip = _core.reorient(points, geo.normals, np.zeros(points.shape[0]), nosub(points), "outward", None)[0]
     normals = np.where(flip[:, None], -geo.normals, geo.normals)
     assert inward(normals[:m], exact) == 0.0
+
+
+def test_a_normal_replaced_by_its_pca_plane_keeps_an_orthonormal_frame_of_the_same_hand() -> None:
+    # `_planar` swaps the normals of wild fits for their PCA planes' (see docs/architecture.md, Orientation):
+    # the principal directions are projected onto the new tangent plane and keep their handedness.
+    from lbspline_rs.geometry import _planar
+
+    s = lb.shapes.ellipsoid(2000, 2.0, 1.0, 1.5)
+    geo = lb.estimate_geometry(s.points)
+    rng = np.random.default_rng(5)
+    wild = rng.random(2000) < 0.3
+    tilt = geo.normals + rng.normal(scale=0.4, size=geo.normals.shape)
+    plane = tilt / np.linalg.norm(tilt, axis=1, keepdims=True)
+    out = _planar(geo, wild, np.where(wild[:, None], plane, np.nan))
+    frame = np.stack([out.principal_directions[:, 0], out.principal_directions[:, 1], out.normals], axis=1)
+    assert np.allclose(np.einsum("nij,nkj->nik", frame, frame), np.eye(3), atol=1e-12)
+    assert np.array_equal(out.normals[wild], plane[wild])
+    assert np.array_equal(out.normals[~wild], geo.normals[~wild])
+    before = np.linalg.det(
+        np.stack([geo.principal_directions[:, 0], geo.principal_directions[:, 1], geo.normals], axis=1)
+    )
+    assert np.array_equal(np.sign(np.linalg.det(frame)), np.sign(before))
+
+
+def grid_torus(n_ring: int, n_tube: int, big: float, small: float) -> tuple[np.ndarray, np.ndarray]:
+    """A torus sampled on a regular (ring, tube) grid with few points around the tube, like the
+    thin parts of a coarse mesh: the points and their exact outward normals."""
+    u, v = np.meshgrid(np.arange(n_ring) / n_ring * 2 * np.pi, (np.arange(n_tube) + 0.5) / n_tube * 2 * np.pi)
+    u, v = u.ravel(), v.ravel()
+    ring = big + small * np.cos(v)
+    points = np.c_[ring * np.cos(u), ring * np.sin(u), small * np.sin(v)]
+    return points, np.c_[np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.sin(v)]
+
+
+# Clean fits (residuals under 1 % of the spacing) whose patch signs were wrong on 59 %, 52 % and
+# 50 % of the points before the clean clouds' sign check (measured 2026-12-18).
+GRID_TORI = [(200, 8, 1.0, 0.1), (400, 8, 1.0, 0.05), (200, 6, 1.0, 0.1)]
+
+
+@pytest.mark.parametrize("n_ring,n_tube,big,small", GRID_TORI)
+def test_a_torus_with_eight_points_round_its_tube_points_outward(
+    n_ring: int, n_tube: int, big: float, small: float
+) -> None:
+    points, exact = grid_torus(n_ring, n_tube, big, small)
+    geo = lb.estimate_geometry(points)
+    assert inward(geo.normals, exact) == 0.0
+
+
+@pytest.mark.xfail(
+    reason="issue 18 item 2: six points round a tube of 1.1 spacings' radius (measured 15.7 % inward "
+    "on 2026-12-18); the fine fits reach round the tube, so their residual reads the tube as noise",
+    strict=True,
+)
+def test_a_torus_with_six_points_round_a_very_thin_tube_points_outward() -> None:
+    points, exact = grid_torus(300, 6, 1.0, 0.05)
+    assert inward(lb.estimate_geometry(points).normals, exact) == 0.0
+
+
+def test_the_sign_check_of_clean_clouds_sees_the_side_and_disagreements() -> None:
+    s = lb.shapes.ellipsoid(6000, 2.0, 1.0, 1.5)
+    h = lb.estimate_geometry(s.points).quality.spacing
+    disagree, side, rays, voted = _core.check_signs(s.points, s.normals, h, 4096, None)
+    # (The areas per point are hexagonal cells of the nearest-neighbour distance: the winding
+    # number inside comes out at about 0.7, not 1.)
+    assert not disagree and side > 0.5 and voted > 0.9 * 5 * 4096 and rays == voted
+    disagree, side, rays, voted = _core.check_signs(s.points, -s.normals, h, 4096, None)
+    assert not disagree and side < -0.5 and rays == -voted
+    side = -side
+    # An open cap: most ray pairs leak through its opening and cast no vote, and the winding
+    # number under it is the solid angle it subtends, well short of a closed surface's.
+    cap = s.points[:, 2] > 0.5
+    _, side_cap, _, voted = _core.check_signs(s.points[cap], s.normals[cap], h[cap], 4096, None)
+    assert voted < 0.2 * 5 * cap.sum() and side_cap < 0.6 * side
+    # Signs flipped on a band: neighbours on one sheet disagree.
+    band = np.abs(s.points[:, 2]) < 0.2
+    mixed = np.where(band[:, None], -s.normals, s.normals)
+    assert _core.check_signs(s.points, mixed, h, 4096, None)[0]

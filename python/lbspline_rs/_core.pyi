@@ -12,6 +12,7 @@ __all__ = [
     "default_stability",
     "estimate_geometry",
     "reorient",
+    "check_signs",
     "shifted_solve",
     "evolver_surface_operators",
     "surface_operators",
@@ -191,7 +192,15 @@ def reorient(
     substitute: NDArray[np.bool_],
     orient: str,
     n_threads: int | None,
-) -> NDArray[np.bool_]: ...
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64]]: ...
+
+def check_signs(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    spacing: NDArray[np.float64],
+    sample: int,
+    n_threads: int | None,
+) -> tuple[bool, float, int, int]: ...
 
 # Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.
 def surface_operators(

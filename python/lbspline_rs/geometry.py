@@ -397,22 +397,47 @@ def estimate_geometry(
     if scale == "auto":
         fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
     at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
-    if orient_kind in _ORIENT and not clean and at_fine_scale.mean() >= _POINT_SIGNS_ABOVE:
-        # The patch signs hold on clean, smooth clouds and on clouds whose noise took most points
-        # to wider fits; elsewhere (thin parts, coarse samplings) the signs are redone point by
-        # point: docs/architecture.md, "Orientation".
+    redo = orient_kind in _ORIENT and at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
+    if orient_kind in _ORIENT and clean:
+        # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
+        # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
+        # word on the side.
+        spacing = np.ascontiguousarray(np.nan_to_num(h, nan=0.0))
+        disagree, side, rays, voted = _core.check_signs(pts, fine.normals, spacing, _SIGN_CHECK_POINTS, n_threads)
+        redo = disagree
+        # +1 / -1: the test says outward / inward; 0: unclear. Either may flip the cloud if the
+        # other does not say the opposite (a CAD mesh's uneven vertices leave the winding number
+        # weak; a holey scan misleads the rays).
+        wind = np.sign(side) if abs(side) >= _CLEAR_SIDE else 0.0
+        ray = np.sign(rays) if voted >= _SIGN_CHECK_VOTES and abs(rays) >= 0.5 * voted else 0.0
+        verdict = wind if ray == 0 else (ray if wind in (0.0, ray) else 0.0)
+        want = {"outward": 1.0, "inward": -1.0}.get(orient_kind, 0.0)
+        if not disagree and verdict * want < 0:
+            fine = _flipped(fine, np.ones(pts.shape[0], dtype=bool))
+    if redo:
+        # The patch signs hold on clean, smooth clouds whose signs agree on every sheet, and on
+        # clouds whose noise took most points to wider fits; elsewhere (thin parts, coarse
+        # samplings) the signs are redone point by point: docs/architecture.md, Orientation.
         noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
-        flip = _core.reorient(pts, fine.normals, noise, at_fine_scale, orient_kind, n_threads)
+        # Wild fits give way to their PCA planes only where the scale test kept the fine scale
+        # (with scale="fixed" nothing tells a wild fit from a noisy one).
+        substitute = at_fine_scale if scale == "auto" else np.zeros_like(at_fine_scale)
+        flip, wild, plane = _core.reorient(pts, fine.normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
+        if wild.any():
+            return _flagged(_planar(fine, wild, plane), h, wild)
     return _flagged(fine, h)
 
 
-def _flagged(geo: Geometry, h: NDArray[np.float64]) -> Geometry:
-    """``geo`` with the quality fields that need the spacing: spacing, curvature outliers, confidence."""
+def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | None = None) -> Geometry:
+    """``geo`` with the quality fields that need the spacing: spacing, curvature outliers, confidence
+    (``wild``: points whose normal is their PCA plane's, whose fit's curvatures are outliers)."""
     q = geo.quality
     with np.errstate(invalid="ignore", divide="ignore"):
         kmax = np.abs(geo.principal_curvatures).max(axis=1)
         outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
+        if wild is not None:
+            outlier |= wild
         rel = q.noise / h
         conf = np.exp(-2.0 * rel**2) / (1.0 + np.maximum(0.0, np.log10(np.maximum(q.condition_number, 1.0)) - 6.0))
     conf = np.where(q.ok & ~outlier & np.isfinite(conf), conf, 0.0)
@@ -433,10 +458,34 @@ _CLEAN_BELOW = 0.01
 #: development meshes keep 68-100 %, noisy clouds (0.125 % of the diagonal and more) none, and there
 #: the wide fits' patch signs are right (BENCHMARKS.md, "Orientation point by point").
 _POINT_SIGNS_ABOVE = 0.25
+#: Points of a clean cloud at which the patch signs are checked against their neighbours' (one in
+#: every N / 4096), and the mean winding-number outwardness (1 for outward normals of a closed
+#: surface, -1 for inward ones) beyond which it decides the side of the whole cloud.
+_SIGN_CHECK_POINTS, _CLEAR_SIDE = 4096, 0.3
+#: Ray pairs needed before the rays' verdict counts (half of them net one way).
+_SIGN_CHECK_VOTES = 32
 #: A wider fit sees noise, not shape, while its residual stays within these factors of the finer
 #: fit's: the first quadratic scale against the (nearly interpolating) fine fits, each next one
 #: against the scale below it.
 _NOISE_RATIO, _LEVEL_RATIO = 3.0, 1.5
+
+
+def _planar(g: Geometry, wild: NDArray[np.bool_], plane: NDArray[np.float64]) -> Geometry:
+    """``g`` with the normals of the ``wild`` points replaced by their PCA planes' (oriented), and
+    their principal directions projected onto the new tangent planes (same handedness). A fine fit
+    whose normal is more than 30 degrees from the plane of its 16 nearest points went wild on a
+    coarse, thin part (docs/architecture.md, Orientation): the plane is rough but not wild."""
+    n, d = np.array(g.normals, copy=True), np.array(g.principal_directions, copy=True)
+    new = plane[wild]
+    d1 = d[wild, 0]
+    hand = np.sign(np.einsum("ij,ij->i", np.cross(d1, d[wild, 1]), n[wild]))
+    d1 = d1 - np.einsum("ij,ij->i", d1, new)[:, None] * new
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d1 /= np.linalg.norm(d1, axis=1, keepdims=True)
+    d[wild, 0] = d1
+    d[wild, 1] = np.where(hand[:, None] < 0, -1.0, 1.0) * np.cross(new, d1)
+    n[wild] = new
+    return dataclasses.replace(g, normals=n, principal_directions=d)
 
 
 def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:

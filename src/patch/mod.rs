@@ -25,6 +25,7 @@ pub mod patching;
 pub mod projector;
 pub mod refine;
 pub mod reorient;
+pub mod winding;
 
 pub use closest::closest_point_uv;
 pub use net::{build_patches, Patch};

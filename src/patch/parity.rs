@@ -1,4 +1,4 @@
-//! The ray-parity outward test (issue 18, item 3; docs/architecture.md, "Orientation"). A line
+//! The ray-parity outward test (issue 18, item 3; docs/architecture.md, Orientation). A line
 //! through a point of a closed surface crosses the surface an odd number of times besides at the
 //! point itself, and the side of the point whose ray crosses it an even number of times is the
 //! outside (Mullen et al. 2010 sign unsigned distances the same way). The surface is the points'

@@ -1,4 +1,4 @@
-//! Point-level orientation (issue 18, items 2–3; docs/architecture.md, "Orientation"). The patch
+//! Point-level orientation (issue 18, items 2–3; docs/architecture.md, Orientation). The patch
 //! signs of `orient.rs` give every core point of a patch its frame's sign, which is wrong where a
 //! core reaches across a thin part, and one wrong patch sign carries over a whole region. Here:
 //!
@@ -21,6 +21,7 @@ use rayon::prelude::*;
 use super::frame::Frame;
 use super::knn::KnnTree;
 use super::parity::{self, Discs};
+use super::winding;
 use crate::geometry::{dot, Vec3};
 
 /// Parameters of the point-level orientation (one source: `Reorient::default()`).
@@ -42,6 +43,15 @@ pub struct Reorient {
     pub pca_k: usize,
     /// ... where it differs from the given normal by more than this many degrees.
     pub pca_angle: f64,
+    /// The winding-number check of each component uses at most `winding_samples` points, and
+    /// fewer where `samples * n` would exceed `winding_terms` terms (16 at least) ...
+    pub winding_terms: f64,
+    pub winding_samples: usize,
+    /// ... and decides its side where their mean outwardness reaches this margin (else the signed
+    /// volume decides).
+    pub winding_margin: f64,
+    /// `check_signs` casts rays only for clouds of at most this many points.
+    pub rays_below: usize,
 }
 
 impl Default for Reorient {
@@ -51,7 +61,9 @@ impl Default for Reorient {
     /// 0.7 over at least 8 votes keeps the segments of clouds with noise of the spacing's order
     /// (whose rays are less sure) from being flipped wrongly. 16 samples of 5 ray pairs decide a
     /// segment within a few milliseconds; the budget of 4096 voting points bounds the rays of
-    /// noisy clouds, whose tiny segments would otherwise each cast them.
+    /// noisy clouds, whose tiny segments would otherwise each cast them. The winding number's 2e7
+    /// terms (16 samples at 10^6 points) and the rays' limit of 2*10^5 points keep the check of a
+    /// clean 10^6-point cloud to about the cost of one kd-tree.
     fn default() -> Self {
         Reorient {
             k: 8,
@@ -62,8 +74,19 @@ impl Default for Reorient {
             budget: 4096,
             pca_k: 16,
             pca_angle: 30.0,
+            winding_terms: 2e7,
+            winding_samples: 256,
+            winding_margin: 0.3,
+            rays_below: 200_000,
         }
     }
+}
+
+/// The result: which given normals to flip, and the points whose fine fit went wild (more than
+/// `pca_angle` from the PCA plane of their `pca_k` nearest), with that plane's normal, oriented.
+pub struct Signs {
+    pub flip: Vec<bool>,
+    pub replaced: Vec<Option<Vec3>>,
 }
 
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
@@ -88,10 +111,13 @@ pub fn reorient(
     substitute: &[bool],
     outward: Option<bool>,
     o: &Reorient,
-) -> Vec<bool> {
+) -> Signs {
     let n = points.len();
     if n < 2 {
-        return vec![false; n];
+        return Signs {
+            flip: vec![false; n],
+            replaced: vec![None; n],
+        };
     }
     let k = o.k.min(n - 1);
     let k_query = k.max(o.pca_k.min(n - 1));
@@ -327,13 +353,185 @@ pub fn reorient(
             }
         }
     }
+    // Last, each component's sign against the winding number of its oriented normals (rays
+    // miscount where the discs leave holes: sparse or folded scans). Mostly outward normals give
+    // an outwardness near 1, mostly inward ones near -1; the mean over evenly spread samples
+    // flips the component only where it clearly says the other side.
+    if let Some(out) = outward {
+        let area: Vec<f64> = near
+            .iter()
+            .map(|x| std::f64::consts::PI * x.2 * x.2 / 7.0)
+            .collect();
+        let now: Vec<Vec3> = (0..n)
+            .map(|i| {
+                let s = sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize];
+                nrm[i].map(|x| x * s)
+            })
+            .collect();
+        let per_comp = ((o.winding_terms / n as f64) as usize).clamp(16, o.winding_samples);
+        let mut by_comp: Vec<Vec<u32>> = vec![Vec::new(); n];
+        for i in 0..n {
+            by_comp[comp[i] as usize].push(i as u32);
+        }
+        let sides: Vec<(usize, f64, f64)> = by_comp
+            .par_iter()
+            .enumerate()
+            .filter(|(_, m)| m.len() >= 8)
+            .map(|(c, m)| {
+                let take = m.len().min(per_comp);
+                let mut sum = 0.0;
+                for q in 0..take {
+                    let i = m[q * m.len() / take] as usize;
+                    let e = (2.0 * near[i].1).max(3.0 * noise[i]);
+                    sum += winding::outwardness(points, &now, &area, i, &now[i], e);
+                }
+                // The signed volume about the centroid, sum (x - c) . n a.
+                let mut centre = [0.0; 3];
+                for &i in m {
+                    for d in 0..3 {
+                        centre[d] += points[i as usize][d] / m.len() as f64;
+                    }
+                }
+                let volume: f64 = m
+                    .iter()
+                    .map(|&i| {
+                        let i = i as usize;
+                        let q = [
+                            points[i][0] - centre[0],
+                            points[i][1] - centre[1],
+                            points[i][2] - centre[2],
+                        ];
+                        dot(&q, &now[i]) * area[i]
+                    })
+                    .sum();
+                (c, sum / take as f64, volume)
+            })
+            .collect();
+        // A clear winding number decides; a weak one means a surface too open or holey for any
+        // inside test, rays included, and the signed volume decides as for the patch signs.
+        for (c, j, volume) in sides {
+            let outward_now = if j.abs() >= o.winding_margin {
+                j > 0.0
+            } else {
+                volume >= 0.0
+            };
+            if outward_now != out {
+                comp_sign[c] = -comp_sign[c];
+            }
+        }
+    }
     // The given normal's flip: against the oriented carrier of its sign.
-    (0..n)
+    let s = |i: usize| sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize];
+    let flip = (0..n)
+        .map(|i| s(i) * dot(&nrm[i], &unit(&normals[i])) < 0.0)
+        .collect();
+    let replaced = (0..n)
         .map(|i| {
-            let s = sign[i] as f64 * comp_sign[comp[i] as usize] * seg_sign[seg[i] as usize];
-            s * dot(&nrm[i], &unit(&normals[i])) < 0.0
+            let given = unit(&normals[i]);
+            (nrm[i] != given).then(|| nrm[i].map(|x| x * s(i)))
         })
-        .collect()
+        .collect();
+    Signs { flip, replaced }
+}
+
+/// A check of given signs that needs no spanning tree: whether they disagree anywhere on one
+/// sheet, and their mean outwardness by the winding number (`winding.rs`).
+pub struct SignCheck {
+    /// At some point of the subsample, a neighbour among its 8 nearest lies near its tangent plane
+    /// (elevation under 30 degrees) with a normal turned by more than 120 degrees. A thin part's
+    /// other face lies along the normal, not in the tangent plane, and does not count.
+    pub disagree: bool,
+    /// Mean outwardness at evenly spread points: about 1 for outward normals of a closed surface,
+    /// -1 for inward ones, near 0 for open surfaces (and weak where the sampling is so uneven
+    /// that the areas per point are poor: CAD meshes' vertices) ...
+    pub outwardness: f64,
+    /// ... and the ray pairs through the subsample (`parity::votes`, discs through the 6th
+    /// nearest neighbour) that say outward, minus inward, of `votes` that voted.
+    pub outward: i64,
+    pub votes: u64,
+}
+
+/// [`SignCheck`] at a regular subsample of about `sample` points (the winding number at fewer
+/// of them: `Reorient::default()`'s budget), with `spacing` each point's nearest-neighbour distance.
+/// Cheap where the signs hold: clean smooth clouds, where [`reorient`] is skipped, but whose
+/// signed volume can still mislead (a gear's bore and teeth).
+pub fn check_signs(points: &[Vec3], normals: &[Vec3], spacing: &[f64], sample: usize) -> SignCheck {
+    let n = points.len();
+    if n < 2 {
+        return SignCheck {
+            disagree: false,
+            outwardness: 0.0,
+            outward: 0,
+            votes: 0,
+        };
+    }
+    let step = (n / sample.max(1)).max(1);
+    let tree = KnnTree::new(points);
+    let disagree_and_radius = (0..n.div_ceil(step))
+        .into_par_iter()
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(best, out), s| {
+                let i = s * step;
+                tree.nearest_into(&points[i], 9.min(n), best, out);
+                let r6 = best.get(6.min(best.len() - 1)).map_or(0.0, |b| b.0.sqrt());
+                let bad = out.iter().any(|&j| {
+                    let j = j as usize;
+                    let d = [
+                        points[j][0] - points[i][0],
+                        points[j][1] - points[i][1],
+                        points[j][2] - points[i][2],
+                    ];
+                    let len = dot(&d, &d).sqrt();
+                    j != i
+                        && dot(&normals[i], &normals[j]) < -0.5
+                        && dot(&normals[i], &d).abs() < 0.5 * len
+                });
+                (bad, r6)
+            },
+        )
+        .collect::<Vec<(bool, f64)>>();
+    let disagree = disagree_and_radius.iter().any(|x| x.0);
+    // Rays through the subsample, against discs through each point's 6th nearest neighbour (the
+    // subsample's radii spread to every point of its stretch of indices).
+    // Above `rays_below` points the disc grid costs more than the rest of the check, and a
+    // cloud that large is sampled finely enough for the winding number's areas.
+    let o = Reorient::default();
+    let (outward, votes) = if n <= o.rays_below {
+        let radius: Vec<f64> = (0..n).map(|i| disagree_and_radius[i / step].1).collect();
+        let discs = Discs::new(points, normals, &radius);
+        let gap: Vec<f64> = radius.iter().map(|r| 0.2 * r).collect();
+        (0..n.div_ceil(step))
+            .into_par_iter()
+            .map_init(Vec::new, |hits, s| {
+                let i = s * step;
+                let (a, b) = parity::votes(&discs, i, &normals[i], gap[i], &gap, hits);
+                (a as i64 - b as i64, (a + b) as u64)
+            })
+            .reduce(|| (0, 0), |x, y| (x.0 + y.0, x.1 + y.1))
+    } else {
+        (0, 0)
+    };
+    // Area per point: a hexagonal packing at the nearest-neighbour distance.
+    let area: Vec<f64> = spacing.iter().map(|h| 0.866 * h * h).collect();
+    let take = ((o.winding_terms / n as f64) as usize)
+        .clamp(16, o.winding_samples)
+        .min(n);
+    let total: f64 = (0..take)
+        .into_par_iter()
+        .map(|q| {
+            let i = q * n / take;
+            winding::outwardness(points, normals, &area, i, &normals[i], 2.0 * spacing[i])
+        })
+        .collect::<Vec<f64>>()
+        .iter()
+        .sum();
+    SignCheck {
+        disagree,
+        outwardness: total / take as f64,
+        outward,
+        votes,
+    }
 }
 
 #[cfg(test)]
@@ -358,14 +556,14 @@ mod tests {
         let noise = vec![0.0; pts.len()];
         let o = Reorient::default();
         for (want, sign) in [(Some(true), 1.0), (Some(false), -1.0)] {
-            let flip = reorient(&pts, &scrambled, &noise, &[], want, &o);
+            let flip = reorient(&pts, &scrambled, &noise, &[], want, &o).flip;
             for i in 0..pts.len() {
                 let s = if flip[i] { -1.0 } else { 1.0 };
                 assert!(s * dot(&scrambled[i], &pts[i]) * sign > 0.0, "point {i}");
             }
         }
         // Consistent: the majority of the given signs wins.
-        let flip = reorient(&pts, &scrambled, &noise, &[], None, &o);
+        let flip = reorient(&pts, &scrambled, &noise, &[], None, &o).flip;
         assert!((0..pts.len()).all(|i| (i % 3 == 0) == flip[i]));
     }
 
@@ -405,7 +603,8 @@ mod tests {
             &[],
             Some(true),
             &Reorient::default(),
-        );
+        )
+        .flip;
         let inward = (0..faces)
             .filter(|&i| (pts[i][2] > 0.0) == flip[i]) // top keeps +z, bottom flips to -z
             .count();

@@ -229,8 +229,16 @@ fn estimate_geometry<'py>(
     Ok(out)
 }
 
-/// Point-level orientation (`crate::patch::reorient`): which points to flip. `orient` is
-/// 'outward', 'inward' or 'consistent'.
+/// `reorient`'s result: flips, replaced normals' mask, replacement normals.
+type Signs<'py> = (
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyAny>,
+);
+
+/// Point-level orientation (`crate::patch::reorient`): which points to flip, which normals were
+/// replaced by their PCA plane's (a fine fit gone wild), and those normals, oriented (NaN rows
+/// elsewhere). `orient` is 'outward', 'inward' or 'consistent'.
 #[pyfunction]
 #[pyo3(signature = (points, normals, noise, substitute, orient, n_threads))]
 fn reorient<'py>(
@@ -241,7 +249,7 @@ fn reorient<'py>(
     substitute: PyReadonlyArray1<'py, bool>,
     orient: &str,
     n_threads: Option<usize>,
-) -> PyResult<Bound<'py, PyArray1<bool>>> {
+) -> PyResult<Signs<'py>> {
     let pool = make_pool(n_threads)?;
     let (p, pc) = vec2(&points);
     let (nv, nc) = vec2(&normals);
@@ -268,7 +276,7 @@ fn reorient<'py>(
         }
     };
     let (pts, nrm) = (rows3(p), rows3(nv));
-    let flip = py.detach(|| {
+    let signs = py.detach(|| {
         in_pool(&pool, || {
             crate::patch::reorient::reorient(
                 &pts,
@@ -280,10 +288,53 @@ fn reorient<'py>(
             )
         })
     });
-    Ok(flip.into_pyarray(py))
+    let replaced: Vec<bool> = signs.replaced.iter().map(|r| r.is_some()).collect();
+    let normals: Vec<f64> = signs
+        .replaced
+        .iter()
+        .flat_map(|r| r.unwrap_or([f64::NAN; 3]))
+        .collect();
+    let n = pts.len();
+    Ok((
+        signs.flip.into_pyarray(py),
+        replaced.into_pyarray(py),
+        array(py, normals, &[n, 3])?,
+    ))
+}
+
+/// `crate::patch::reorient::check_signs`: (disagree, mean outwardness, ray votes outward minus
+/// inward, ray votes) at about `sample` points,
+/// with `spacing` each point's nearest-neighbour distance.
+#[pyfunction]
+#[pyo3(signature = (points, normals, spacing, sample, n_threads))]
+fn check_signs<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    spacing: PyReadonlyArray1<'py, f64>,
+    sample: usize,
+    n_threads: Option<usize>,
+) -> PyResult<(bool, f64, i64, u64)> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    let (nv, nc) = vec2(&normals);
+    let spacing = vec1(&spacing);
+    if pc != 3 || nc != 3 || nv.len() != p.len() || spacing.len() * 3 != p.len() {
+        return Err(PyValueError::new_err(
+            "check_signs: expected points and normals of shape (N, 3) and spacing of shape (N,)",
+        ));
+    }
+    let (pts, nrm) = (rows3(p), rows3(nv));
+    let c = py.detach(|| {
+        in_pool(&pool, || {
+            crate::patch::reorient::check_signs(&pts, &nrm, &spacing, sample)
+        })
+    });
+    Ok((c.disagree, c.outwardness, c.outward, c.votes))
 }
 
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(check_signs, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
     Ok(())
