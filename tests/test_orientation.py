@@ -163,12 +163,9 @@ def test_a_torus_with_eight_points_round_its_tube_points_outward(
     assert inward(geo.normals, exact) == 0.0
 
 
-@pytest.mark.xfail(
-    reason="issue 18 item 2: six points round a tube of 1.1 spacings' radius (measured 15.7 % inward "
-    "on 2026-12-18); the fine fits reach round the tube, so their residual reads the tube as noise",
-    strict=True,
-)
 def test_a_torus_with_six_points_round_a_very_thin_tube_points_outward() -> None:
+    # A tube of 1.1 spacings' radius: the scale test takes half its points for noise, and their
+    # signs are carried by their PCA planes (15.7 % inward before that, measured 2026-12-18).
     points, exact = grid_torus(300, 6, 1.0, 0.05)
     assert inward(lb.estimate_geometry(points).normals, exact) == 0.0
 

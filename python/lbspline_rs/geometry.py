@@ -419,9 +419,11 @@ def estimate_geometry(
         # clouds whose noise took most points to wider fits; elsewhere (thin parts, coarse
         # samplings) the signs are redone point by point: docs/architecture.md, Orientation.
         noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
-        # Wild fits give way to their PCA planes only where the scale test kept the fine scale
-        # (with scale="fixed" nothing tells a wild fit from a noisy one).
-        substitute = at_fine_scale if scale == "auto" else np.zeros_like(at_fine_scale)
+        # Wild fits give way to their PCA planes with scale="auto" (with scale="fixed" nothing
+        # tells a wild fit from a noisy one). Wide-scale points count too: on the coarse meshes
+        # they are coarse parts the scale test took for noise (dino: 25 % inward without them,
+        # 2.5 % with), and clouds that noise dominates do not get here.
+        substitute = np.full_like(at_fine_scale, scale == "auto")
         flip, wild, plane = _core.reorient(pts, fine.normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
         if wild.any():
