@@ -100,8 +100,9 @@ fn find(parent: &mut [u32], mut x: u32) -> u32 {
 
 /// Which points to flip so that the normals are consistent and (for `outward = Some(true)`)
 /// outward, `Some(false)` inward; `None` keeps each component's majority of the given signs.
-/// `substitute` marks the points whose sign may be carried by their PCA normal (the caller's
-/// fine-scale points: under noise a PCA of 16 points is no guide). `noise` is each point's noise
+/// `substitute` marks the points whose sign may be carried by their PCA normal (the caller's choice:
+/// every point of an adaptive-scale estimate, none of a fixed-scale one, whose noisy fits a PCA of
+/// 16 points cannot tell from wild ones). `noise` is each point's noise
 /// estimate (0 where clean): rays start beyond three times it, and hits within that depth of each
 /// other are one crossing.
 pub fn reorient(
