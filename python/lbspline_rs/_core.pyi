@@ -184,7 +184,6 @@ def estimate_geometry(
     refit_sigma: float,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
-
 def reorient(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],
@@ -193,7 +192,6 @@ def reorient(
     orient: str,
     n_threads: int | None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64]]: ...
-
 def check_signs(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

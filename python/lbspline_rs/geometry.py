@@ -397,7 +397,10 @@ def estimate_geometry(
     if scale == "auto":
         fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
     at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
-    redo = orient_kind in _ORIENT and at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
+    with np.errstate(invalid="ignore", divide="ignore"):
+        depth = float(np.nanmedian(fine.quality.noise / h)) if pts.shape[0] else 0.0
+    mostly_fine = at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
+    redo = orient_kind in _ORIENT and (mostly_fine or not depth > _POINT_SIGNS_NOISE)
     if orient_kind in _ORIENT and clean:
         # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
         # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
@@ -420,10 +423,11 @@ def estimate_geometry(
         # samplings) the signs are redone point by point: docs/architecture.md, Orientation.
         noise = np.nan_to_num(fine.quality.noise, nan=0.0, posinf=0.0)
         # Wild fits give way to their PCA planes with scale="auto" (with scale="fixed" nothing
-        # tells a wild fit from a noisy one). Wide-scale points count too: on the coarse meshes
-        # they are coarse parts the scale test took for noise (dino: 25 % inward without them,
-        # 2.5 % with), and clouds that noise dominates do not get here.
-        substitute = np.full_like(at_fine_scale, scale == "auto")
+        # tells a wild fit from a noisy one). Where most points kept the fine scale the wide ones
+        # count too: on the coarse meshes they are coarse parts the scale test took for noise
+        # (dino: 25 % inward without them, 2.5 % with). In a noisy cloud a 16-point PCA is no
+        # guide at the wide points (the 1.2 %-noise torus: 5 % inward with them, 0 without).
+        substitute = (np.ones_like(at_fine_scale) if mostly_fine else at_fine_scale) & (scale == "auto")
         flip, wild, plane = _core.reorient(pts, fine.normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
         if wild.any():
@@ -456,10 +460,12 @@ def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | No
 _WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
 #: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
 _CLEAN_BELOW = 0.01
-#: The point signs run where at least this fraction of the points kept the fine scale: the coarse
-#: development meshes keep 68-100 %, noisy clouds (0.125 % of the diagonal and more) none, and there
-#: the wide fits' patch signs are right (BENCHMARKS.md, "Orientation point by point").
-_POINT_SIGNS_ABOVE = 0.25
+#: The point signs run where at least this fraction of the points kept the fine scale (the coarse
+#: development meshes keep 44-100 %), or where the median noise is at most this many spacings:
+#: beyond, the rays start inside the point's own noisy shell (10^6 points at 6.5 spacings of noise
+#: came out 99.7 % inward) and the wide fits' patch signs are right (BENCHMARKS.md, "Orientation
+#: point by point").
+_POINT_SIGNS_ABOVE, _POINT_SIGNS_NOISE = 0.25, 3.0
 #: Points of a clean cloud at which the patch signs are checked against their neighbours' (one in
 #: every N / 4096), and the mean winding-number outwardness (1 for outward normals of a closed
 #: surface, -1 for inward ones) beyond which it decides the side of the whole cloud.
