@@ -2,6 +2,9 @@
 //! signs of `orient.rs` give every core point of a patch its frame's sign, which is wrong where a
 //! core reaches across a thin part, and one wrong patch sign carries over a whole region. Here:
 //!
+//! 0. a point whose normal is more than [`Reorient::pca_angle`] from the PCA plane of its
+//!    [`Reorient::pca_k`] nearest points (a fit gone wild on a coarse, thin part) has its sign
+//!    carried by that plane, where the caller allows it;
 //! 1. signs are propagated point by point along a minimum spanning tree of the k-nearest-neighbour
 //!    graph, with the cost `1 - |n_i . n_j|` of Hoppe et al. (1992) plus the elevation
 //!    `max(|n_i . e|, |n_j . e|)` of the edge direction `e` out of the tangent planes: an edge
@@ -11,7 +14,13 @@
 //!    consistent on its own;
 //! 3. each connected component is made outward by the ray parity of sampled points
 //!    (`parity.rs`), or by its signed volume where no ray pair is decisive (open surfaces); then
-//!    every segment whose own rays clearly disagree with it is flipped.
+//!    every segment whose own rays clearly disagree with it is flipped;
+//! 4. last, each component's side is checked by the winding number of its oriented normals
+//!    (`winding.rs`), which holes and folds mislead less than rays; a weak winding number (an
+//!    open surface) leaves the side to the signed volume.
+//!
+//! [`check_signs`] is the cheap check of a clean cloud, which skips all this: same-sheet sign
+//! disagreements, and the winding number's and the rays' verdict on the side.
 //!
 //! Everything is computed in point order or in parallel and collected in order, so the result does
 //! not depend on the number of threads.
