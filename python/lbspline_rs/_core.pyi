@@ -38,20 +38,20 @@ __all__ = [
 class NumericalError(RuntimeError): ...
 
 # --- B-spline layer (src/python/bspline.rs) ---
-def open_uniform_knots(n: int, k: int, a: float = 0.0, b: float = 1.0) -> NDArray[np.float64]: ...
-def periodic_knots(n: int, k: int, a: float = 0.0, b: float = 1.0) -> NDArray[np.float64]: ...
+def open_uniform_knots(n: int, k: int, a: float, b: float) -> NDArray[np.float64]: ...
+def periodic_knots(n: int, k: int, a: float, b: float) -> NDArray[np.float64]: ...
 def validate_knots(t: NDArray[np.float64], k: int) -> None: ...
 def find_span(t: NDArray[np.float64], k: int, x: NDArray[np.float64]) -> NDArray[np.int64]: ...
 def basis(
-    t: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int = 0
+    t: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
-def design_matrix(x: NDArray[np.float64], t: NDArray[np.float64], k: int, nu: int = 0) -> NDArray[np.float64]: ...
+def design_matrix(x: NDArray[np.float64], t: NDArray[np.float64], k: int, nu: int) -> NDArray[np.float64]: ...
 def greville(t: NDArray[np.float64], k: int) -> NDArray[np.float64]: ...
 def curve_evaluate(
-    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int = 0
+    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: NDArray[np.float64], nu: int
 ) -> NDArray[np.float64]: ...
 def insert_knot(
-    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: float, m: int = 1
+    t: NDArray[np.float64], c: NDArray[np.float64], k: int, x: float, m: int
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]: ...
 def surface_evaluate(
     tu: NDArray[np.float64],
@@ -61,8 +61,8 @@ def surface_evaluate(
     q: int,
     u: NDArray[np.float64],
     v: NDArray[np.float64],
-    du: int = 0,
-    dv: int = 0,
+    du: int,
+    dv: int,
 ) -> NDArray[np.float64]: ...
 def surface_derivatives(
     tu: NDArray[np.float64],
@@ -72,7 +72,7 @@ def surface_derivatives(
     q: int,
     u: NDArray[np.float64],
     v: NDArray[np.float64],
-    order: int = 2,
+    order: int,
 ) -> NDArray[np.float64]: ...
 def surface_design_matrix(
     u: NDArray[np.float64],
@@ -81,8 +81,8 @@ def surface_design_matrix(
     tv: NDArray[np.float64],
     p: int,
     q: int,
-    du: int = 0,
-    dv: int = 0,
+    du: int,
+    dv: int,
 ) -> NDArray[np.float64]: ...
 def surface_design_compact(
     u: NDArray[np.float64],
@@ -91,8 +91,8 @@ def surface_design_compact(
     tv: NDArray[np.float64],
     p: int,
     q: int,
-    du: int = 0,
-    dv: int = 0,
+    du: int,
+    dv: int,
 ) -> tuple[NDArray[np.int64], NDArray[np.float64]]: ...
 def surface_insert_knot(
     tu: NDArray[np.float64],
@@ -129,7 +129,7 @@ class Evolver:
         n_threads: int | None = None,
         state: dict[str, NDArray[Any]] | None = None,
     ) -> Evolver: ...
-    def step(self, n: int = 1, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
+    def step(self, n: int, law: Callable[[dict[str, Any]], Any] | None = None) -> None: ...
     def set_points(self, points: NDArray[np.float64]) -> None: ...
     def redistribute(self) -> None: ...
     def set_fields(self, fields: list[NDArray[np.float64]]) -> None: ...
@@ -227,8 +227,8 @@ def shifted_solve(
     rhs: NDArray[np.float64],
     rank_one: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     x0: NDArray[np.float64] | None = None,
-    tol: float = 1e-13,
-    max_iter: int = 5000,
+    tol: float | None = None,
+    max_iter: int | None = None,
 ) -> tuple[NDArray[np.float64], int, float]: ...
 
 # Public defaults (src/python/defaults.rs), from the Rust option structs' Default impls.

@@ -194,8 +194,6 @@ class ReactionDiffusion:
                     list(coefs),
                     np.ascontiguousarray(y, dtype=np.float64),
                     rank_one=rank_one,
-                    tol=1e-13,
-                    max_iter=5000,
                 )
             except _core.NumericalError as e:
                 raise _core.NumericalError(f"the implicit diffusion solve failed at t = {self.time:.6g}: {e}") from None

@@ -54,6 +54,11 @@ fn failure(name: &str, it: usize, res: f64, tol: f64) -> LbError {
     ))
 }
 
+/// Default stopping rule of the shifted solves that the fields' implicit steps run: a relative
+/// residual of 1e-13 (near the rounding floor of the sparse products) within 5000 iterations.
+pub const SHIFTED_TOL: f64 = 1e-13;
+pub const SHIFTED_MAX_ITER: usize = 5000;
+
 /// Solve `A x = b` for a general square `A` (right Jacobi preconditioning).
 pub fn bicgstab(
     a: &CsrMatrix,

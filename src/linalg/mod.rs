@@ -15,4 +15,4 @@ pub mod small_dense;
 pub use csr::CsrMatrix;
 
 pub use gauss_seidel::{gauss_seidel, NormalEquations, SweepReport};
-pub use krylov::{bicgstab, solve_shifted, SolveReport};
+pub use krylov::{bicgstab, solve_shifted, SolveReport, SHIFTED_MAX_ITER, SHIFTED_TOL};

@@ -16,7 +16,7 @@ fn knots(t: &PyReadonlyArray1<'_, f64>, k: usize) -> PyResult<KnotVector> {
 
 /// Open uniform (clamped) knot vector for `n` coefficients of degree `k` on `[a, b]`.
 #[pyfunction]
-#[pyo3(signature = (n, k, a=0.0, b=1.0))]
+#[pyo3(signature = (n, k, a, b))]
 fn open_uniform_knots<'py>(
     py: Python<'py>,
     n: usize,
@@ -32,7 +32,7 @@ fn open_uniform_knots<'py>(
 
 /// Uniform periodic knot vector for `n` coefficients of degree `k` with base interval `[a, b]`.
 #[pyfunction]
-#[pyo3(signature = (n, k, a=0.0, b=1.0))]
+#[pyo3(signature = (n, k, a, b))]
 fn periodic_knots<'py>(
     py: Python<'py>,
     n: usize,
@@ -75,7 +75,7 @@ fn find_span<'py>(
 
 /// Non-zero basis functions and derivatives `0..=nu` at every `x`: `(spans (M,), values (M, nu+1, k+1))`.
 #[pyfunction]
-#[pyo3(signature = (t, k, x, nu=0))]
+#[pyo3(signature = (t, k, x, nu))]
 fn basis<'py>(
     py: Python<'py>,
     t: PyReadonlyArray1<'py, f64>,
@@ -98,7 +98,7 @@ fn basis<'py>(
 
 /// Dense design matrix `(M, n)` of derivative order `nu` (scipy's `BSpline.design_matrix`).
 #[pyfunction]
-#[pyo3(signature = (x, t, k, nu=0))]
+#[pyo3(signature = (x, t, k, nu))]
 fn design_matrix<'py>(
     py: Python<'py>,
     x: PyReadonlyArray1<'py, f64>,
@@ -130,7 +130,7 @@ fn greville<'py>(
 
 /// Derivative `nu` of the curve with coefficients `c (n, d)` at every `x`: `(M, d)`.
 #[pyfunction]
-#[pyo3(signature = (t, c, k, x, nu=0))]
+#[pyo3(signature = (t, c, k, x, nu))]
 fn curve_evaluate<'py>(
     py: Python<'py>,
     t: PyReadonlyArray1<'py, f64>,
@@ -148,7 +148,7 @@ fn curve_evaluate<'py>(
 
 /// Insert knot `x` `m` times into a curve: returns `(t_new, c_new)`.
 #[pyfunction]
-#[pyo3(signature = (t, c, k, x, m=1))]
+#[pyo3(signature = (t, c, k, x, m))]
 fn insert_knot<'py>(
     py: Python<'py>,
     t: PyReadonlyArray1<'py, f64>,
@@ -201,7 +201,7 @@ fn rename(err: crate::LbError, from_t: &str, to_t: &str, from_k: &str, to_k: &st
 
 /// Derivative `(du, dv)` of a tensor-product surface at every `(u, v)`: `(M, d)`.
 #[pyfunction]
-#[pyo3(signature = (tu, tv, c, p, q, u, v, du=0, dv=0))]
+#[pyo3(signature = (tu, tv, c, p, q, u, v, du, dv))]
 #[allow(clippy::too_many_arguments)]
 fn surface_evaluate<'py>(
     py: Python<'py>,
@@ -224,7 +224,7 @@ fn surface_evaluate<'py>(
 /// All partial derivatives of total order `<= order` at every `(u, v)`: `(M, n_terms, d)`, terms
 /// ordered S, S_u, S_v, S_uu, S_uv, S_vv, ...
 #[pyfunction]
-#[pyo3(signature = (tu, tv, c, p, q, u, v, order=2))]
+#[pyo3(signature = (tu, tv, c, p, q, u, v, order))]
 #[allow(clippy::too_many_arguments)]
 fn surface_derivatives<'py>(
     py: Python<'py>,
@@ -257,7 +257,7 @@ fn design(
 
 /// Dense tensor-product design matrix `(M, n_u * n_v)`, column `i * n_v + j`.
 #[pyfunction]
-#[pyo3(signature = (u, v, tu, tv, p, q, du=0, dv=0))]
+#[pyo3(signature = (u, v, tu, tv, p, q, du, dv))]
 #[allow(clippy::too_many_arguments)]
 fn surface_design_matrix<'py>(
     py: Python<'py>,
@@ -281,7 +281,7 @@ fn surface_design_matrix<'py>(
 
 /// Compact tensor-product design matrix: `(spans (M, 2), values (M, (p+1)*(q+1)))`.
 #[pyfunction]
-#[pyo3(signature = (u, v, tu, tv, p, q, du=0, dv=0))]
+#[pyo3(signature = (u, v, tu, tv, p, q, du, dv))]
 #[allow(clippy::too_many_arguments)]
 fn surface_design_compact<'py>(
     py: Python<'py>,

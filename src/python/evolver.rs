@@ -292,7 +292,7 @@ impl PyEvolver {
     }
 
     /// Advance `n` steps; `law` is called for external velocity laws as `law(stage) -> speeds`.
-    #[pyo3(signature = (n=1, law=None))]
+    #[pyo3(signature = (n, law=None))]
     fn step(&mut self, py: Python<'_>, n: usize, law: Option<Py<PyAny>>) -> PyResult<()> {
         let rule = self.law.clone();
         if matches!(rule, Law::External) && law.is_none() {

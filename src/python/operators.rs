@@ -158,9 +158,10 @@ fn csr_from_parts(data: Vec<f64>, indices: &[i64], indptr: &[i64]) -> PyResult<C
 /// Solve `(alpha I - coefs[k] (L + u v^T)) x_k = b_k` for each row `b_k` of `rhs` (`L` square CSR
 /// given as scipy's `(data, indices, indptr)` with int64 indices; `rank_one = (u, v)` optional).
 /// BiCGSTAB with Jacobi preconditioning, the rows in parallel with the GIL released; identical
-/// for any thread count. Returns `(solutions (m, N), largest iteration count, largest residual)`.
+/// for any thread count. Returns `(solutions (m, N), largest iteration count, largest residual)`;
+/// `tol` and `max_iter` default to `linalg::SHIFTED_TOL` and `SHIFTED_MAX_ITER`.
 #[pyfunction]
-#[pyo3(signature = (data, indices, indptr, alpha, coefs, rhs, rank_one=None, x0=None, tol=1e-13, max_iter=5000))]
+#[pyo3(signature = (data, indices, indptr, alpha, coefs, rhs, rank_one=None, x0=None, tol=None, max_iter=None))]
 #[allow(clippy::too_many_arguments)]
 fn shifted_solve<'py>(
     py: Python<'py>,
@@ -172,9 +173,11 @@ fn shifted_solve<'py>(
     rhs: PyReadonlyArray2<'py, f64>,
     rank_one: Option<(PyReadonlyArray1<'py, f64>, PyReadonlyArray1<'py, f64>)>,
     x0: Option<PyReadonlyArray2<'py, f64>>,
-    tol: f64,
-    max_iter: usize,
+    tol: Option<f64>,
+    max_iter: Option<usize>,
 ) -> PyResult<(Bound<'py, PyAny>, usize, f64)> {
+    let tol = tol.unwrap_or(crate::linalg::SHIFTED_TOL);
+    let max_iter = max_iter.unwrap_or(crate::linalg::SHIFTED_MAX_ITER);
     let l = csr_from_parts(vec1(&data), indices.as_slice()?, indptr.as_slice()?)?;
     let n = l.n_rows;
     let rows = |a: &PyReadonlyArray2<'py, f64>, name: &str| -> PyResult<Vec<Vec<f64>>> {
