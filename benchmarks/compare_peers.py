@@ -42,6 +42,15 @@ Items (``--items``, any subset, in this order):
     the parts, ``--real-data`` the data folder; without the data the parts that need it are skipped
     with a note. ``--real-json benchmarks/results/real_clouds.json`` takes the figures of a
     ``real_clouds.py`` run instead (with ``--merge``, to add them to the recorded tables).
+``shapes``
+    Issue 19's real shapes in motion, by ``benchmarks/real_shapes.py`` (its functions, same run): the
+    Laplace–Beltrami spectrum of ``surface_operators`` on the development shapes (and a jittered sphere and
+    the ellipsoid) beside libigl's cotangent ``-M⁻¹L``, mean curvature flow to t = 0.01 against libigl's
+    implicit MCF (volume and area histories), the bear's Turing pattern against the same kinetics on
+    libigl's cotangent Laplacian, and the issue's quick checks; every target pass/fail.
+    ``--shapes-parts`` picks the parts, ``--shapes-data`` the data folder (the parts that need it are
+    skipped with a note without it); ``--shapes-json benchmarks/results/real_shapes.json`` takes the
+    figures of a ``real_shapes.py`` run instead. ``--quick`` runs them on the hand only.
 
 Writes ``benchmarks/results_peers.md`` (tables with ratios ours / peer, date, machine, versions) and
 ``benchmarks/results/compare_peers.json``.
@@ -527,6 +536,35 @@ def real(parts: str, data: Path | None, quick: bool = False) -> dict:
     return out
 
 
+# ---------------------------------------------------------------------------------------- 6. real shapes
+
+
+def shapes(parts: str, data: Path | None, quick: bool = False) -> dict:
+    """Issue 19's real-shape rows, computed by ``real_shapes.py``'s functions in this run."""
+    import real_clouds as rc
+    import real_shapes as rs
+
+    data = data or rc.default_data()
+    if data is not None and not (data / "meshes").is_dir():
+        print(f"  shapes: {data} holds no meshes/ folder")
+        data = None
+    if data is None:
+        print("  shapes: no libcgal-demo data folder (see benchmarks/real_clouds.py); only its synthetic parts run")
+    names = [p.strip() for p in parts.split(",") if p.strip()]
+    kw = dict(shapes=["hand"], rd_shape="hand") if quick else dict(shapes=list(rs.SHAPES))
+    out = rs.run(names, data, **kw)
+    out.update(
+        machine=rs.machine_line(),
+        commit=rc.git_state(),
+        versions=rs.versions(),
+        command="compare_peers.py, item shapes",
+        date=dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+    )
+    out["targets"] = rs.targets(out)
+    rs.print_summary(out["targets"])
+    return out
+
+
 # --------------------------------------------------------------------------------------------- report
 
 
@@ -869,6 +907,25 @@ def report(res: dict) -> tuple[str, str]:
                     "yes" if met == total else "no",
                 ]
             )
+    sh = res.get("shapes")
+    if sh:
+        import real_shapes as rs
+
+        out += [
+            "## 6. Real shapes in motion (issue 19, by `benchmarks/real_shapes.py`)",
+            "",
+            rs.markdown(sh, "`shapes` in `benchmarks/results/compare_peers.json`"),
+        ]
+        for part, (met, total) in rs.tally(sh.get("targets", [])).items():
+            hl.append(
+                [
+                    f"issue 19 {part}",
+                    f"{met} of {total} targets met",
+                    "libigl cotangent Laplacian / implicit MCF, same run",
+                    "–",
+                    "yes" if met == total else "no",
+                ]
+            )
     if res["notes"]:
         out += ["## Notes and skipped tools", "", *(f"- {n}" for n in res["notes"]), ""]
     headline = [
@@ -890,8 +947,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--items",
         nargs="+",
-        default=["accuracy", "speed", "mcf", "extinction", "laplacian", "real"],
-        choices=["accuracy", "speed", "mcf", "extinction", "laplacian", "real"],
+        default=["accuracy", "speed", "mcf", "extinction", "laplacian", "real", "shapes"],
+        choices=["accuracy", "speed", "mcf", "extinction", "laplacian", "real", "shapes"],
     )
     ap.add_argument(
         "--real-parts",
@@ -905,6 +962,20 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         metavar="JSON",
         help="item 'real': take the figures of a real_clouds.py run (benchmarks/results/real_clouds.json) "
+        "instead of running its parts again",
+    )
+    ap.add_argument(
+        "--shapes-parts",
+        default="spectrum,mcf,rd,checks",
+        help="comma-separated parts of benchmarks/real_shapes.py for the 'shapes' item",
+    )
+    ap.add_argument("--shapes-data", type=Path, default=None, help="the data folder of libcgal-demo (item 'shapes')")
+    ap.add_argument(
+        "--shapes-json",
+        type=Path,
+        default=None,
+        metavar="JSON",
+        help="item 'shapes': take the figures of a real_shapes.py run (benchmarks/results/real_shapes.json) "
         "instead of running its parts again",
     )
     ap.add_argument("--extinction-integrators", nargs="+", default=["euler", "ssprk3"])
@@ -990,6 +1061,15 @@ def main(argv: list[str] | None = None) -> int:
             res["real"] = real(args.real_parts, args.real_data, quick=args.quick)
         res["notes"] = [n for n in res["notes"] if not n.startswith("real:")] + [
             f"real: {n}" for n in res["real"].get("notes", [])
+        ]
+    if "shapes" in args.items:
+        if args.shapes_json:
+            res["shapes"] = json.loads(args.shapes_json.read_text())
+            res["shapes"]["command"] = res["shapes"].get("command", "?") + f" (read from {args.shapes_json.name})"
+        else:
+            res["shapes"] = shapes(args.shapes_parts, args.shapes_data, quick=args.quick)
+        res["notes"] = [n for n in res["notes"] if not n.startswith("shapes:")] + [
+            f"shapes: {n}" for n in res["shapes"].get("notes", [])
         ]
     res["load_after"] = os.getloadavg()[0]
     full, headline = report(res)
