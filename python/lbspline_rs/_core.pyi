@@ -210,6 +210,7 @@ def surface_operators(
     sigma: float | None,
     evaluate: str,
     area_cells: int,
+    limit: bool,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 def evolver_surface_operators(
@@ -217,6 +218,7 @@ def evolver_surface_operators(
     evaluate: str,
     sigma: float,
     area_cells: int,
+    limit: bool,
 ) -> dict[str, Any]: ...
 def shifted_solve(
     data: NDArray[np.float64],

@@ -97,16 +97,23 @@ class SurfaceOperators:
         return f
 
 
-def evolver_options(evaluate: str, sigma: float | None, area_cells: int) -> dict[str, Any]:
+def evolver_options(evaluate: str, sigma: float | None, area_cells: int, limit: bool) -> dict[str, Any]:
     """The checked keywords of ``_core.evolver_surface_operators`` (for :meth:`Evolver.surface_operators`).
 
     ``sigma=None`` means no recentred weights, as for a cloud: every point's rows come from its core
     patch's own fit (``evaluate="patch"``)."""
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
+    limit = _flag(limit, "limit")
     if sigma is None:
-        return {"evaluate": "patch", "sigma": DEFAULTS["sigma"], "area_cells": area_cells}
-    return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells}
+        return {"evaluate": "patch", "sigma": DEFAULTS["sigma"], "area_cells": area_cells, "limit": limit}
+    return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells, "limit": limit}
+
+
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise TypeError(f"{name}: expected True or False, got {value!r}")
+    return bool(value)
 
 
 def _check_evaluate(evaluate: str) -> None:
@@ -144,6 +151,7 @@ def surface_operators(
     sigma: float | None = DEFAULTS["sigma"],
     evaluate: str = DEFAULTS["evaluate"],
     area_cells: int = DEFAULTS["area_cells"],
+    limit: bool = DEFAULTS["limit"],
     n_threads: int | None = None,
 ) -> SurfaceOperators:
     """Laplace–Beltrami, gradient, divergence and area weights of a cloud or an Evolver's state.
@@ -172,6 +180,12 @@ def surface_operators(
     area_cells : int
         Quadrature cells per parameter direction of a patch for the area weights (6 × 6 Gauss
         points each).
+    limit : bool
+        Blend the Laplacian rows of poor fits towards positive-weight stencils (default). A row
+        whose negative off-diagonal weights outweigh its diagonal (a patch across a thin part, an
+        uneven or coarse sampling) carries the growing modes of ``Δ_Γ``; rows of even samplings
+        are left as fitted, so the operator keeps its order there. ``False``: every row as fitted.
+        Figures: BENCHMARKS.md, "Stable operators (issue 19)".
     n_threads : int, optional
         Threads of a private pool for a cloud (an Evolver uses its own ``n_threads``); results are
         identical for any value.
@@ -182,9 +196,10 @@ def surface_operators(
     """
     # An Evolver (anything with this method; this module does not import the Evolver's) builds its own.
     if callable(getattr(points_or_evolver, "surface_operators", None)):
-        return points_or_evolver.surface_operators(evaluate=evaluate, sigma=sigma, area_cells=area_cells)
+        return points_or_evolver.surface_operators(evaluate=evaluate, sigma=sigma, area_cells=area_cells, limit=limit)
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
+    limit = _flag(limit, "limit")
     pts = as_points(points_or_evolver, "points_or_evolver", min_points=4)
     core_size = _int(core_size, "core_size", 1)
     overlap = _int(overlap, "overlap", 0)
@@ -194,6 +209,15 @@ def surface_operators(
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
     raw = _core.surface_operators(
-        pts, core_size, overlap, degree, n_ctrl, sig, evaluate=evaluate, area_cells=area_cells, n_threads=n_threads
+        pts,
+        core_size,
+        overlap,
+        degree,
+        n_ctrl,
+        sig,
+        evaluate=evaluate,
+        area_cells=area_cells,
+        limit=limit,
+        n_threads=n_threads,
     )
     return from_core(raw, pts.shape[0])

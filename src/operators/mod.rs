@@ -13,6 +13,7 @@
 //! "Conventions").
 
 pub mod area;
+pub mod limiter;
 pub mod metric;
 pub mod weights;
 
@@ -36,6 +37,10 @@ pub struct OperatorOptions {
     /// Quadrature cells per parameter direction for the area weights (6 x 6 Gauss points each);
     /// 0 skips the area weights (`area` is then empty).
     pub area_cells: usize,
+    /// Blend unsafe Laplacian rows towards positive stencils ([`limiter`]): what keeps the
+    /// spectrum free of growing modes on uneven and real samplings. `false`: the fitted rows as
+    /// they are (the gradient rows are never limited).
+    pub limit: bool,
 }
 
 impl Default for OperatorOptions {
@@ -44,6 +49,7 @@ impl Default for OperatorOptions {
             evaluation: Evaluation::Point,
             sigma: 0.3,
             area_cells: 4,
+            limit: true,
         }
     }
 }
@@ -139,7 +145,8 @@ fn patch_rows(
                 &own
             }
         };
-        let metric = Metric::new(&jet_at(p, p.uv[i])?).ok_or_else(|| singular(me))?;
+        let jet = jet_at(p, p.uv[i])?;
+        let metric = Metric::new(&jet).ok_or_else(|| singular(me))?;
         let basis = BasisJet::new(tu, tv, p.uv[i][0], p.uv[i][1], 2);
         let mut ell = vec![0.0; nc];
         basis.add_derivatives(&metric.laplacian(), 1.0, &mut ell);
@@ -148,6 +155,19 @@ fn patch_rows(
         };
         let mut lap = global(fit.row(&ell));
         zero_sum(&mut lap, me as usize);
+        if o.limit {
+            let theta = limiter::blend(limiter::negative_ratio(&lap, me as usize));
+            if theta > 0.0 {
+                let others: Vec<(usize, Vec3)> = (0..pts.len())
+                    .filter(|&b| b != i)
+                    .map(|b| (p.members[b] as usize, pts[b]))
+                    .collect();
+                let pos = limiter::positive_stencil(&pts[i], &jet[0], &jet[1], &others);
+                if !pos.is_empty() {
+                    limiter::limit(&mut lap, me as usize, &pos, theta);
+                }
+            }
+        }
         if !gradient {
             out.push((me, lap, Default::default()));
             continue;

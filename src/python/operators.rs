@@ -41,7 +41,12 @@ fn to_dict<'py>(py: Python<'py>, ops: &SurfaceOperators) -> PyResult<Bound<'py, 
     Ok(out)
 }
 
-fn operator_options(evaluate: &str, sigma: f64, area_cells: usize) -> PyResult<OperatorOptions> {
+fn operator_options(
+    evaluate: &str,
+    sigma: f64,
+    area_cells: usize,
+    limit: bool,
+) -> PyResult<OperatorOptions> {
     let evaluation = match evaluate {
         "patch" => Evaluation::Patch,
         "point" => Evaluation::Point,
@@ -55,12 +60,13 @@ fn operator_options(evaluate: &str, sigma: f64, area_cells: usize) -> PyResult<O
         evaluation,
         sigma,
         area_cells,
+        limit,
     })
 }
 
 /// Operators of an `(N, 3)` cloud; returns a dict (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, limit, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn surface_operators<'py>(
     py: Python<'py>,
@@ -72,6 +78,7 @@ fn surface_operators<'py>(
     sigma: Option<f64>,
     evaluate: &str,
     area_cells: usize,
+    limit: bool,
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
@@ -93,7 +100,7 @@ fn surface_operators<'py>(
         Some(s) => Weighting::Gaussian { sigma: s },
         None => Weighting::Uniform,
     };
-    let mut o = operator_options(evaluate, sigma.unwrap_or(0.3), area_cells)?;
+    let mut o = operator_options(evaluate, sigma.unwrap_or(0.3), area_cells, limit)?;
     if sigma.is_none() {
         // Unweighted fits: recentring uniform weights changes nothing.
         o.evaluation = Evaluation::Patch;
@@ -106,15 +113,16 @@ fn surface_operators<'py>(
 
 /// Operators of an Evolver's current state (its patches and nets as they are).
 #[pyfunction]
-#[pyo3(signature = (evolver, evaluate, sigma, area_cells))]
+#[pyo3(signature = (evolver, evaluate, sigma, area_cells, limit))]
 fn evolver_surface_operators<'py>(
     py: Python<'py>,
     evolver: PyRef<'py, PyEvolver>,
     evaluate: &str,
     sigma: f64,
     area_cells: usize,
+    limit: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let o = operator_options(evaluate, sigma, area_cells)?;
+    let o = operator_options(evaluate, sigma, area_cells, limit)?;
     let (ev, pool) = (&evolver.inner, &evolver.pool);
     let ops = py
         .detach(|| in_pool(pool, || ev.surface_operators(&o)))

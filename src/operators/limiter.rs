@@ -1,0 +1,218 @@
+//! The row limiter of the Laplace–Beltrami matrix (issue 19): where a point's fitted row is unsafe,
+//! it is blended towards a positive-weight stencil.
+//!
+//! A fitted row `L_i` is high order but has negative off-diagonal weights. On even samplings their
+//! mass stays below the diagonal's (`q_i = sum_{j != i} max(-L_ij, 0) / |L_ii|` is at most 1.05 on
+//! the Fibonacci sphere of 4890 points, 1.6 on the built-in torus of 3000), and the spectrum is clean.
+//! Where a fit is poor (a patch across a thin part, an uneven or coarse sampling) the row's diagonal
+//! turns positive or its negative weights outgrow it (`q_i` of 5–20 on the ellipsoid's bad points,
+//! unbounded on real meshes), and the growing modes of the matrix live on those rows (their
+//! eigenvectors have an inverse participation ratio of 1–3 there). A row with non-negative
+//! off-diagonal weights summing to `-L_ii` cannot carry a growing mode (Gershgorin), so the limiter
+//! replaces `L_i` by `(1 - theta_i) L_i + theta_i P_i`, with `theta_i` rising smoothly from 0 at
+//! `q_i = LIMIT_FROM` to 1 at `LIMIT_TO`, and `P_i` the positive stencil that is exact for the
+//! Laplacian of linear and quadratic functions in the tangent plane as far as non-negative weights
+//! allow (a non-negative least-squares fit). Rows of even samplings are untouched, so the operator
+//! keeps its order there (docs/architecture.md, Stability).
+
+use crate::geometry::{cross, dot, norm, Vec3};
+
+/// `q_i` up to which a row is kept as fitted: above the largest value on the Fibonacci sphere
+/// (1.05 at 4890 points) and the 99th percentile on the built-in torus (1.25 at 3000). With the
+/// ramp at 1.75..3.5, jittered and 10:1 uneven spheres kept one growing mode in 5 of 18 draws, on
+/// small clusters of rows with `q` of 1.0–2.7 (figures: BENCHMARKS.md, "Stable operators (issue 19)").
+pub const LIMIT_FROM: f64 = 1.25;
+/// `q_i` from which the row is the positive stencil alone.
+pub const LIMIT_TO: f64 = 2.0;
+/// Neighbours of the positive stencil: the nearest members on the point's side of the patch.
+const STENCIL: usize = 12;
+/// Members farther out of the tangent plane than this (sine of the elevation angle) are on another
+/// sheet (across a thin part) and are left out of the positive stencil.
+const MAX_ELEVATION: f64 = 0.7;
+/// Ridge of the non-negative fit, growing with the distance, so that the nearest members carry the
+/// stencil when several fits are equally exact.
+const RIDGE: f64 = 1e-2;
+/// Coordinate-descent sweeps of the non-negative fit (12 unknowns; converged to ~1e-10 long before).
+const SWEEPS: usize = 400;
+
+/// Negative-weight ratio `q_i` of a row (`f64::INFINITY` when the diagonal is not negative).
+pub fn negative_ratio(row: &[(usize, f64)], diag: usize) -> f64 {
+    let mut d = 0.0;
+    let mut neg = 0.0;
+    for &(j, w) in row {
+        if j == diag {
+            d += w;
+        } else if w < 0.0 {
+            neg -= w;
+        }
+    }
+    if d < 0.0 {
+        neg / -d
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// Blend weight `theta` of a row with ratio `q` (smoothstep from `LIMIT_FROM` to `LIMIT_TO`).
+pub fn blend(q: f64) -> f64 {
+    if q <= LIMIT_FROM {
+        return 0.0;
+    }
+    if q >= LIMIT_TO {
+        return 1.0;
+    }
+    let t = (q - LIMIT_FROM) / (LIMIT_TO - LIMIT_FROM);
+    t * t * (3.0 - 2.0 * t)
+}
+
+/// Positive stencil at `x` with tangent vectors `su`, `sv`: `(index, weight)` over the candidate
+/// neighbours `(index, position)` (the point itself excluded), off-diagonal weights only. Empty when
+/// fewer than three candidates lie near the tangent plane.
+pub fn positive_stencil(
+    x: &Vec3,
+    su: &Vec3,
+    sv: &Vec3,
+    candidates: &[(usize, Vec3)],
+) -> Vec<(usize, f64)> {
+    // Orthonormal tangent frame from the surface derivatives.
+    let n = cross(su, sv);
+    let nn = norm(&n);
+    let nu = norm(su);
+    if !(nn > 0.0 && nu > 0.0) {
+        return Vec::new();
+    }
+    let n = [n[0] / nn, n[1] / nn, n[2] / nn];
+    let e1 = [su[0] / nu, su[1] / nu, su[2] / nu];
+    let e2 = cross(&n, &e1);
+    let mut near: Vec<(f64, usize, f64, f64)> = candidates
+        .iter()
+        .filter_map(|&(j, q)| {
+            let d = [q[0] - x[0], q[1] - x[1], q[2] - x[2]];
+            let r = norm(&d);
+            if !(r > 0.0) || dot(&d, &n).abs() > MAX_ELEVATION * r {
+                return None;
+            }
+            Some((r, j, dot(&d, &e1), dot(&d, &e2)))
+        })
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    near.truncate(STENCIL);
+    if near.len() < 3 {
+        return Vec::new();
+    }
+    let h = near.iter().map(|e| e.0).sum::<f64>() / near.len() as f64;
+    let k = near.len();
+    // Constraints sum_j w_j m(u_j, v_j) = (Delta m)(0) for m = u, v, u^2, v^2, uv, in units of h.
+    let rows: Vec<[f64; 5]> = near
+        .iter()
+        .map(|&(_, _, u, v)| {
+            let (u, v) = (u / h, v / h);
+            [u, v, u * u, v * v, u * v]
+        })
+        .collect();
+    let target = [0.0, 0.0, 2.0, 2.0, 0.0];
+    // Gram matrix Q = C^T C + ridge and right side C^T b of the non-negative least squares.
+    let mut q = vec![0.0; k * k];
+    let mut rhs = vec![0.0; k];
+    for a in 0..k {
+        for b in 0..k {
+            q[a * k + b] = (0..5).map(|c| rows[a][c] * rows[b][c]).sum();
+        }
+        let ra = near[a].0 / h;
+        q[a * k + a] += RIDGE * (1.0 + ra * ra);
+        rhs[a] = (0..5).map(|c| rows[a][c] * target[c]).sum();
+    }
+    let mut w = vec![0.0; k];
+    let mut grad = vec![0.0; k];
+    for _ in 0..SWEEPS {
+        for a in 0..k {
+            let g: f64 = (0..k).map(|b| q[a * k + b] * w[b]).sum::<f64>() - rhs[a];
+            grad[a] = g;
+            w[a] = (w[a] - g / q[a * k + a]).max(0.0);
+        }
+    }
+    let scale = 1.0 / (h * h);
+    near.iter()
+        .zip(w)
+        .filter(|(_, w)| *w > 0.0)
+        .map(|(e, w)| (e.1, w * scale))
+        .collect()
+}
+
+/// Blend `row` (global indices, diagonal `diag`) with the positive stencil `pos` by `theta`, and
+/// put the row sum back to zero on the diagonal.
+pub fn limit(row: &mut Vec<(usize, f64)>, diag: usize, pos: &[(usize, f64)], theta: f64) {
+    for e in row.iter_mut() {
+        e.1 *= 1.0 - theta;
+    }
+    for &(j, w) in pos {
+        match row.iter_mut().find(|e| e.0 == j) {
+            Some(e) => e.1 += theta * w,
+            None => row.push((j, theta * w)),
+        }
+    }
+    let s: f64 = row.iter().filter(|e| e.0 != diag).map(|e| e.1).sum();
+    match row.iter_mut().find(|e| e.0 == diag) {
+        Some(e) => e.1 = -s,
+        None => row.push((diag, -s)),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_positive_stencil_is_exact_on_a_square_grid() {
+        // The 8 neighbours of a unit grid point: the five-point stencil (weights 1) is exact for
+        // the quadratics and non-negative, so the fit must find an exact non-negative stencil.
+        let mut c = Vec::new();
+        for (j, (a, b)) in [
+            (-1, -1),
+            (-1, 0),
+            (-1, 1),
+            (0, -1),
+            (0, 1),
+            (1, -1),
+            (1, 0),
+            (1, 1),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            c.push((j, [a as f64 * 0.1, b as f64 * 0.1, 0.0]));
+        }
+        let s = positive_stencil(&[0.0; 3], &[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &c);
+        assert!(s.iter().all(|e| e.1 > 0.0));
+        // Laplacian of u^2 + 3 v^2 + uv + u is 8 at the origin.
+        let f = |p: &Vec3| p[0] * p[0] + 3.0 * p[1] * p[1] + p[0] * p[1] + p[0];
+        let lap: f64 = s.iter().map(|&(j, w)| w * (f(&c[j].1) - 0.0)).sum();
+        assert!((lap - 8.0).abs() < 8.0 * 1e-2, "{lap}");
+    }
+
+    #[test]
+    fn members_across_a_thin_part_are_left_out() {
+        let mut c: Vec<(usize, Vec3)> = (0..8)
+            .map(|j| {
+                let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                (j, [0.1 * a.cos(), 0.1 * a.sin(), 0.0])
+            })
+            .collect();
+        c.push((8, [0.0, 0.0, 0.05]));
+        let s = positive_stencil(&[0.0; 3], &[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &c);
+        assert!(s.iter().all(|e| e.0 != 8));
+    }
+
+    #[test]
+    fn limiting_keeps_zero_row_sums_and_leaves_good_rows() {
+        assert_eq!(blend(1.0), 0.0);
+        assert_eq!(blend(LIMIT_TO), 1.0);
+        let mut row = vec![(0, -4.0), (1, 3.0), (2, -2.0), (3, 3.0)];
+        let q = negative_ratio(&row, 0);
+        assert!((q - 0.5).abs() < 1e-15);
+        limit(&mut row, 0, &[(1, 1.0), (4, 2.0)], 0.5);
+        let s: f64 = row.iter().map(|e| e.1).sum();
+        assert!(s.abs() < 1e-15);
+        assert_eq!(negative_ratio(&[(0, 1.0), (1, -1.0)], 0), f64::INFINITY);
+    }
+}
