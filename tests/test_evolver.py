@@ -313,3 +313,33 @@ def test_ellipsoid_rounds_off_and_vanishes_on_time():
     t, ratio, r2 = (np.array(c) for c in zip(*rows))
     assert ratio[-1] < 1.25 and np.all(np.diff(ratio) <= 1e-12)
     assert abs(extinction_time(t, r2, ratio) / 0.504 - 1) <= 0.02
+
+
+# ---------------------------------------------------------------- run(until) ends at until
+def test_run_ends_at_until_with_a_shortened_last_step():
+    """Issue 19: ``run(until=0.0105)`` at dt = 1e-3 used to stop at 0.010, so that
+    ``while ev.time < T: ev.run(until=T)`` never ended."""
+    p = lb.shapes.sphere(600).points
+    ev = lb.Evolver(p, dt=1e-3)
+    ev.run(until=0.0105)
+    assert ev.step_count == 11
+    assert abs(ev.time - 0.0105) <= 1e-15
+    calls = 0
+    while ev.time < 0.0207 and calls < 3:
+        ev.run(until=0.0207)
+        calls += 1
+    assert calls == 1 and abs(ev.time - 0.0207) <= 1e-15
+    assert ev.dt == 1e-3  # the short step did not change the Evolver's step
+    ev.run(until=0.0)  # already past: no step
+    assert ev.step_count == 22
+
+
+def test_a_step_of_given_length_is_the_step_of_an_evolver_with_that_dt():
+    p = lb.shapes.sphere(600).points
+    a = lb.Evolver(p, dt=1e-3)
+    a.step(dt=4e-4)
+    b = lb.Evolver(p, dt=4e-4)
+    b.step()
+    assert np.array_equal(a.points, b.points) and a.time == b.time
+    with pytest.raises(ValueError, match="dt"):
+        a.step(dt=-1.0)

@@ -48,6 +48,11 @@ def _count(value: Any, name: str, low: int) -> int:
     return int(value)
 
 
+#: Relative slack (in steps) of :meth:`Evolver.run`'s end time: a remainder below it is rounding,
+#: not a step to take.
+_END_SLACK = 1e-9
+
+
 class Evolver:
     """Evolve an ``(N, 3)`` cloud sampled from a closed surface under a velocity law.
 
@@ -293,12 +298,15 @@ class Evolver:
             )
 
     # ----------------------------------------------------------------- stepping
-    def step(self, n: int = 1, *, defer_density: bool = False) -> None:
+    def step(self, n: int = 1, *, defer_density: bool = False, dt: float | None = None) -> None:
         """Advance ``n`` time steps.
 
         Parameters
         ----------
         n : int
+        dt : float, optional
+            Step length of these ``n`` steps only (default: the Evolver's :attr:`dt`, which stays
+            as it is); :meth:`run` uses it for a shortened last step.
         defer_density : bool
             Leave density control of these steps to a later :meth:`control_density` call (with
             ``density=None`` there is none to defer). :class:`lbspline_rs.fields.ReactionDiffusion`
@@ -311,6 +319,8 @@ class Evolver:
             state stays at the last good step (readable and saveable).
         """
         n = _count(n, "n", 0)
+        if dt is not None:
+            dt = _positive(dt, "dt")
         names = list(self._fields)
         # Density control maps the fields (removed points drop theirs, moved and inserted points
         # get the patch fit of the field at their new parameters), so the core holds them meanwhile.
@@ -320,7 +330,7 @@ class Evolver:
         if defer_density:
             self._core.defer_density = True
         try:
-            self._core.step(n, self._callback)
+            self._core.step(n, self._callback, dt)
         finally:
             if defer_density:
                 self._core.defer_density = False
@@ -394,12 +404,13 @@ class Evolver:
         checkpoint: str | os.PathLike[str] | None = None,
         checkpoint_every: int | None = None,
     ) -> Evolver:
-        """Step until ``time >= until`` (within half a step).
+        """Step until ``time == until``: whole steps of :attr:`dt`, then one shortened last step
+        where ``until - time`` is not a multiple of it.
 
         Parameters
         ----------
         until : float
-            End time.
+            End time (a run whose ``time`` is already at or past it takes no step).
         callback : callable, optional
             ``callback(evolver)`` after every ``every`` steps (default every step); returning
             ``False`` stops the run.
@@ -418,13 +429,18 @@ class Evolver:
         if checkpoint_every is None:
             checkpoint_every = every
         checkpoint_every = _count(checkpoint_every, "checkpoint_every", 0)
+        if not np.isfinite(until):
+            raise ValueError(f"until: must be a finite time, got {until}")
         dt = self._options["dt"]
-        total = max(0, int(round((until - self.time) / dt)))
+        total = max(0, int(np.ceil((until - self.time) / dt - _END_SLACK)))
         bar = _Progress(total, until, enabled=progress)
         try:
             done = 0
-            while self.time < until - 0.5 * dt:
-                self.step()
+            while until - self.time > _END_SLACK * dt:
+                remaining = until - self.time
+                # The last step is shortened to land on `until` (a step within rounding of dt
+                # is taken whole).
+                self.step(dt=None if remaining >= dt * (1.0 - _END_SLACK) else remaining)
                 done += 1
                 bar.update(self.time)
                 if checkpoint is not None and checkpoint_every and done % checkpoint_every == 0:

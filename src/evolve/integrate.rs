@@ -46,6 +46,16 @@ impl Moving {
     }
 }
 
+/// What to change after an explicit step failed: a smaller step, or the next safer integrator.
+fn advice(integrator: Integrator, dt: f64) -> String {
+    match integrator {
+        Integrator::Euler => format!("try a smaller dt (now {dt}) or the 'ssprk3' integrator"),
+        _ => format!(
+            "try a smaller dt (now {dt}) or, for mean curvature flow, the 'semi-implicit' integrator"
+        ),
+    }
+}
+
 impl Integrator {
     /// Shu–Osher stages `u <- a u0 + b (u + dt L(u))`.
     fn stages(self) -> &'static [(f64, f64)] {
@@ -59,6 +69,26 @@ impl Integrator {
 }
 
 impl Evolver {
+    /// One step of length `dt` instead of `options.dt` (the shortened last step of a run that must
+    /// end at a given time); `options.dt` is kept for the steps after it.
+    pub fn step_by(
+        &mut self,
+        dt: f64,
+        law: &Law,
+        external: Option<&mut ExternalLaw<'_>>,
+    ) -> LbResult<()> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(LbError::invalid(
+                "dt",
+                format!("must be a positive finite number, got {dt}"),
+            ));
+        }
+        let full = std::mem::replace(&mut self.options.dt, dt);
+        let out = self.step(law, external);
+        self.options.dt = full;
+        out
+    }
+
     /// Advance one time step; on error the state is left as it was before the step.
     pub fn step(&mut self, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
         if let Some(order) = self.options.integrator.implicit_order() {
@@ -85,9 +115,8 @@ impl Evolver {
                 saved.restore(self);
                 Err(match e {
                     LbError::Numerical(msg) => LbError::Numerical(format!(
-                        "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; try a smaller dt \
-                         (now {}) or the 'ssprk3' integrator",
-                        self.options.dt
+                        "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; {}",
+                        advice(self.options.integrator, self.options.dt)
                     )),
                     other => other,
                 })

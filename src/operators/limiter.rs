@@ -16,6 +16,7 @@
 //! keeps its order there (docs/architecture.md, Stability).
 
 use crate::geometry::{cross, dot, norm, Vec3};
+use crate::patch::frame::Frame;
 
 /// `q_i` up to which a row is kept as fitted: above the largest value on the Fibonacci sphere
 /// (1.05 at 4890 points) and the 99th percentile on the built-in torus (1.25 at 3000). With the
@@ -66,38 +67,44 @@ pub fn blend(q: f64) -> f64 {
 }
 
 /// Positive stencil at `x` with tangent vectors `su`, `sv`: `(index, weight)` over the candidate
-/// neighbours `(index, position)` (the point itself excluded), off-diagonal weights only. Empty when
-/// fewer than three candidates lie near the tangent plane.
+/// neighbours `(index, position)` (the point itself excluded), off-diagonal weights only; empty only
+/// without candidates.
+///
+/// A poor fit can have a poor tangent plane too: when fewer than three candidates lie near it, the
+/// PCA plane of the nearest candidates takes its place, and then every candidate is taken. Where
+/// the non-negative fit finds no weights at all, the stencil is the umbrella `w_j = 4 / (k r_j^2)`,
+/// exact for `|x|^2`.
 pub fn positive_stencil(
     x: &Vec3,
     su: &Vec3,
     sv: &Vec3,
     candidates: &[(usize, Vec3)],
 ) -> Vec<(usize, f64)> {
-    // Orthonormal tangent frame from the surface derivatives.
-    let n = cross(su, sv);
-    let nn = norm(&n);
-    let nu = norm(su);
-    if !(nn > 0.0 && nu > 0.0) {
-        return Vec::new();
+    let mut near = Vec::new();
+    if let Some(frame) = tangent_frame(su, sv) {
+        near = in_plane(x, &frame, candidates, MAX_ELEVATION);
     }
-    let n = [n[0] / nn, n[1] / nn, n[2] / nn];
-    let e1 = [su[0] / nu, su[1] / nu, su[2] / nu];
-    let e2 = cross(&n, &e1);
-    let mut near: Vec<(f64, usize, f64, f64)> = candidates
-        .iter()
-        .filter_map(|&(j, q)| {
-            let d = [q[0] - x[0], q[1] - x[1], q[2] - x[2]];
-            let r = norm(&d);
-            if !(r > 0.0) || dot(&d, &n).abs() > MAX_ELEVATION * r {
-                return None;
-            }
-            Some((r, j, dot(&d, &e1), dot(&d, &e2)))
-        })
-        .collect();
-    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    near.truncate(STENCIL);
     if near.len() < 3 {
+        let mut by_distance: Vec<(f64, usize)> = candidates
+            .iter()
+            .enumerate()
+            .map(|(a, &(_, q))| (crate::geometry::distance2(&q, x), a))
+            .collect();
+        by_distance.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+        let mut local: Vec<Vec3> = by_distance
+            .iter()
+            .take(STENCIL)
+            .map(|&(_, a)| candidates[a].1)
+            .collect();
+        local.push(*x);
+        if let Some(f) = Frame::pca(&local) {
+            near = in_plane(x, &f.axes, candidates, MAX_ELEVATION);
+            if near.len() < 3 {
+                near = in_plane(x, &f.axes, candidates, f64::INFINITY);
+            }
+        }
+    }
+    if near.is_empty() {
         return Vec::new();
     }
     let h = near.iter().map(|e| e.0).sum::<f64>() / near.len() as f64;
@@ -123,12 +130,16 @@ pub fn positive_stencil(
         rhs[a] = (0..5).map(|c| rows[a][c] * target[c]).sum();
     }
     let mut w = vec![0.0; k];
-    let mut grad = vec![0.0; k];
     for _ in 0..SWEEPS {
         for a in 0..k {
             let g: f64 = (0..k).map(|b| q[a * k + b] * w[b]).sum::<f64>() - rhs[a];
-            grad[a] = g;
             w[a] = (w[a] - g / q[a * k + a]).max(0.0);
+        }
+    }
+    if w.iter().all(|&x| x <= 0.0) {
+        // The umbrella: sum_j w_j r_j^2 = 4 = Delta |x|^2.
+        for (a, e) in near.iter().enumerate() {
+            w[a] = 4.0 * h * h / (k as f64 * e.0 * e.0);
         }
     }
     let scale = 1.0 / (h * h);
@@ -137,6 +148,43 @@ pub fn positive_stencil(
         .filter(|(_, w)| *w > 0.0)
         .map(|(e, w)| (e.1, w * scale))
         .collect()
+}
+
+/// Orthonormal `[e1, e2, n]` from the surface derivatives (`None` when they are degenerate).
+fn tangent_frame(su: &Vec3, sv: &Vec3) -> Option<[Vec3; 3]> {
+    let n = cross(su, sv);
+    let nn = norm(&n);
+    let nu = norm(su);
+    if !(nn > 0.0 && nu > 0.0 && nn.is_finite() && nu.is_finite()) {
+        return None;
+    }
+    let n = [n[0] / nn, n[1] / nn, n[2] / nn];
+    let e1 = [su[0] / nu, su[1] / nu, su[2] / nu];
+    Some([e1, cross(&n, &e1), n])
+}
+
+/// The nearest `STENCIL` candidates whose offset from `x` rises at most `max_elevation` (sine) out
+/// of the plane `axes[0..2]`: `(distance, index, u, v)`, nearest first.
+fn in_plane(
+    x: &Vec3,
+    axes: &[Vec3; 3],
+    candidates: &[(usize, Vec3)],
+    max_elevation: f64,
+) -> Vec<(f64, usize, f64, f64)> {
+    let mut near: Vec<(f64, usize, f64, f64)> = candidates
+        .iter()
+        .filter_map(|&(j, q)| {
+            let d = [q[0] - x[0], q[1] - x[1], q[2] - x[2]];
+            let r = norm(&d);
+            if !(r > 0.0) || dot(&d, &axes[2]).abs() > max_elevation * r {
+                return None;
+            }
+            Some((r, j, dot(&d, &axes[0]), dot(&d, &axes[1])))
+        })
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    near.truncate(STENCIL);
+    near
 }
 
 /// Blend `row` (global indices, diagonal `diag`) with the positive stencil `pos` by `theta`, and
@@ -201,6 +249,22 @@ mod tests {
         c.push((8, [0.0, 0.0, 0.05]));
         let s = positive_stencil(&[0.0; 3], &[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &c);
         assert!(s.iter().all(|e| e.0 != 8));
+    }
+
+    #[test]
+    fn a_wrong_tangent_plane_falls_back_to_the_pca_plane() {
+        // Neighbours in the z = 0 plane, the fit's plane given as x = 0: the PCA plane is used.
+        let c: Vec<(usize, Vec3)> = (0..8)
+            .map(|j| {
+                let a = j as f64 * std::f64::consts::FRAC_PI_4;
+                (j, [0.1 * a.cos(), 0.1 * a.sin(), 0.0])
+            })
+            .collect();
+        let s = positive_stencil(&[0.0; 3], &[0.0, 1.0, 0.0], &[0.0, 0.0, 1.0], &c);
+        assert_eq!(s.len(), 8);
+        let f = |p: &Vec3| p[0] * p[0] + p[1] * p[1];
+        let lap: f64 = s.iter().map(|&(j, w)| w * f(&c[j].1)).sum();
+        assert!((lap - 4.0).abs() < 4.0 * 1e-2, "{lap}");
     }
 
     #[test]

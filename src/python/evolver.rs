@@ -292,8 +292,15 @@ impl PyEvolver {
     }
 
     /// Advance `n` steps; `law` is called for external velocity laws as `law(stage) -> speeds`.
-    #[pyo3(signature = (n, law=None))]
-    fn step(&mut self, py: Python<'_>, n: usize, law: Option<Py<PyAny>>) -> PyResult<()> {
+    /// `dt` replaces the Evolver's step for these steps only.
+    #[pyo3(signature = (n, law=None, dt=None))]
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        n: usize,
+        law: Option<Py<PyAny>>,
+        dt: Option<f64>,
+    ) -> PyResult<()> {
         let rule = self.law.clone();
         if matches!(rule, Law::External) && law.is_none() {
             return Err(PyValueError::new_err(
@@ -324,9 +331,15 @@ impl PyEvolver {
                                         velocities_of(&out, sg.positions.len())
                                     })
                                 };
-                            inner.step(&rule, Some(&mut cb))?;
+                            match dt {
+                                Some(dt) => inner.step_by(dt, &rule, Some(&mut cb))?,
+                                None => inner.step(&rule, Some(&mut cb))?,
+                            }
                         }
-                        None => inner.step(&rule, None)?,
+                        None => match dt {
+                            Some(dt) => inner.step_by(dt, &rule, None)?,
+                            None => inner.step(&rule, None)?,
+                        },
                     }
                 }
                 Ok::<(), LbError>(())
