@@ -231,10 +231,10 @@ def test_sparse_eigensolver_finds_no_growing_mode():
 
 def test_the_spectrum_guard_can_fail():
     """Unweighted fits and the static estimator's wider weights give growing modes when every row is
-    kept as fitted; the row limiter removes them (docs/architecture.md, Stability)."""
+    kept as fitted; stabilising removes them (docs/architecture.md, Stability)."""
     p = lb.shapes.sphere(400).points
     for kw in (dict(sigma=None), dict(core_size=8, overlap=30, sigma=0.35, evaluate="patch")):
-        lam = np.linalg.eigvals(lb.surface_operators(p, limit=False, **kw).laplacian.toarray())
+        lam = np.linalg.eigvals(lb.surface_operators(p, stabilize=False, **kw).laplacian.toarray())
         assert lam.real.max() > 0.1, kw
         lam = np.linalg.eigvals(lb.surface_operators(p, **kw).laplacian.toarray())
         assert lam.real.max() <= 1e-6 * np.abs(lam).max(), kw

@@ -2,11 +2,11 @@
 
 Target: the largest real part of the spectrum is at most 1e-6 × the spectral radius on every sampling
 (dense eigenvalues; constants give the exact zero). Hypothesis draws tangentially jittered spheres,
-spheres sampled with a density that varies up to 10:1, and ellipsoids. The row limiter
-(docs/architecture.md, Stability) is what makes these clean: with ``limit=False`` the same samplings
-have tens of growing modes, which the last test checks so that the property cannot hold vacuously.
-Even samplings are left as fitted, so the operator's order is kept there (the Y_l errors of
-tests/test_operators.py are unchanged).
+spheres sampled with a density that varies up to 10:1, and ellipsoids. The hourglass penalty and
+the row limiter (docs/architecture.md, Stability) are what make these clean: with ``stabilize=False``
+the same samplings have growing modes, which a test checks so that the property cannot hold
+vacuously. On even samplings the stabilised operator keeps the fitted one's order (the sphere's
+Y_l errors within the issue's 2x of the fitted operator's).
 """
 
 from __future__ import annotations
@@ -82,48 +82,48 @@ def test_ellipsoids_have_no_growing_mode(n, b, c):
     assert_clean(spectrum(lb.shapes.ellipsoid(n, 1.0, b, c).points))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="two spurious smooth modes (eigenvalues +1.49 and +0.23, radius 459) spread over ~100 and "
-    "~1500 points near the (0, -1, 0) flank; their rows are ordinary (negative-weight ratio ~0.6), so "
-    "the row limiter does not see them. Measured 2026-12-18; BENCHMARKS.md, Stable operators (issue 19)",
-)
 def test_the_paper_ellipsoid_has_no_growing_mode():
+    """Before the hourglass penalty it kept two collective modes (+1.49, +0.23; radius 459) on
+    ordinary rows, which the row limiter alone does not see."""
     assert_clean(spectrum(lb.shapes.ellipsoid(2964, 2.0, 1.0, 1.5).points))
 
 
-def test_even_samplings_are_left_as_fitted():
-    p = lb.shapes.sphere(1806).points
-    a = lb.surface_operators(p).laplacian
-    b = lb.surface_operators(p, limit=False).laplacian
-    assert (a != b).nnz == 0
+def test_even_samplings_keep_their_order():
+    """Issue 19: the sphere's Y_l errors at 4890 points stay within 2x of the fitted operator's
+    (1.4e-5 ... 2.1e-3 for l = 1 ... 6); measured 0.91-0.93x on 2026-12-18."""
+    p = lb.shapes.sphere(4890).points
+    ops = {s: lb.surface_operators(p, stabilize=s) for s in (True, False)}
+    for l in range(1, 7):
+        f = np.real((p[:, 0] + 1j * p[:, 1]) ** l)
+        err = {s: np.linalg.norm(o.lap(f) + l * (l + 1) * f) / np.linalg.norm(l * (l + 1) * f) for s, o in ops.items()}
+        assert err[True] <= 2.0 * err[False], (l, err)
 
 
-def test_the_limiter_keeps_constants_in_the_kernel():
+def test_stabilising_keeps_constants_in_the_kernel():
     lap = lb.surface_operators(uneven_sphere(900, 10.0, 3)).laplacian
     assert np.abs(lap @ np.ones(900)).max() <= 1e-9 * np.abs(lap.diagonal()).max()
 
 
-def test_without_the_limiter_the_same_samplings_grow():
+def test_without_stabilising_the_same_samplings_grow():
     for p in (jittered_sphere(700, 0.25, 0), uneven_sphere(900, 10.0, 0)):
-        lam = spectrum(p, limit=False)
+        lam = spectrum(p, stabilize=False)
         assert lam.real.max() > 1.0, lam.real.max()
 
 
-def test_the_limited_operator_stays_accurate_on_a_jittered_sphere():
-    """Limited rows are second order in the tangent plane, so a jittered sphere's Δ_Γ Y_2 loses
-    accuracy where rows are limited: 2.3e-3 against 4.0e-4 unlimited (with its growing modes) at
-    2000 points, 25 % jitter (measured 2026-12-18). The bound is the issue-5 target for l <= 2 on
-    even spheres, 2e-3, with the jitter's margin."""
+def test_the_stabilised_operator_stays_accurate_on_a_jittered_sphere():
+    """On a jittered sphere (2000 points, 25 % jitter) Δ_Γ Y_2 = -6 Y_2 to 4.1e-4 stabilised against
+    4.0e-4 fitted, with its growing modes (measured 2026-12-18); the bound is the issue-5 target
+    for l <= 2, and at most a quarter worse than the fitted operator."""
     p = jittered_sphere(2000, 0.25, 1)
     f = np.real((p[:, 0] + 1j * p[:, 1]) ** 2)
     err = {
-        lim: np.linalg.norm(lb.surface_operators(p, limit=lim).lap(f) + 6 * f) / np.linalg.norm(6 * f)
-        for lim in (True, False)
+        s: np.linalg.norm(lb.surface_operators(p, stabilize=s).lap(f) + 6 * f) / np.linalg.norm(6 * f)
+        for s in (True, False)
     }
-    assert err[True] <= 3e-3, err
+    assert err[True] <= 2e-3, err
+    assert err[True] <= 1.25 * err[False], err
 
 
-def test_limit_must_be_a_flag():
-    with pytest.raises(TypeError, match="limit"):
-        lb.surface_operators(lb.shapes.sphere(200).points, limit="yes")
+def test_stabilize_must_be_a_flag():
+    with pytest.raises(TypeError, match="stabilize"):
+        lb.surface_operators(lb.shapes.sphere(200).points, stabilize="yes")

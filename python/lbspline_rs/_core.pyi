@@ -210,7 +210,7 @@ def surface_operators(
     sigma: float | None,
     evaluate: str,
     area_cells: int,
-    limit: bool,
+    stabilize: bool,
     n_threads: int | None = None,
 ) -> dict[str, Any]: ...
 def evolver_surface_operators(
@@ -218,7 +218,7 @@ def evolver_surface_operators(
     evaluate: str,
     sigma: float,
     area_cells: int,
-    limit: bool,
+    stabilize: bool,
 ) -> dict[str, Any]: ...
 def shifted_solve(
     data: NDArray[np.float64],

@@ -357,16 +357,16 @@ class Evolver:
         evaluate: str = OPERATOR_DEFAULTS["evaluate"],
         sigma: float | None = OPERATOR_DEFAULTS["sigma"],
         area_cells: int = OPERATOR_DEFAULTS["area_cells"],
-        limit: bool = OPERATOR_DEFAULTS["limit"],
+        stabilize: bool = OPERATOR_DEFAULTS["stabilize"],
     ) -> SurfaceOperators:
         """Laplace–Beltrami, gradient, divergence and area weights of the current state.
 
         The Evolver's current patches and control nets are used as they are; ``evaluate``, ``sigma``
         (for ``evaluate="point"``; ``None``: no recentred weights, as ``evaluate="patch"``) and
-        ``area_cells`` and ``limit`` are those of :func:`lbspline_rs.surface_operators`, which calls this method
+        ``area_cells`` and ``stabilize`` are those of :func:`lbspline_rs.surface_operators`, which calls this method
         for an Evolver. It runs on the Evolver's ``n_threads``.
         """
-        raw = _core.evolver_surface_operators(self._core, **evolver_options(evaluate, sigma, area_cells, limit))
+        raw = _core.evolver_surface_operators(self._core, **evolver_options(evaluate, sigma, area_cells, stabilize))
         return from_core(raw, self.n_points)
 
     def set_points(self, points: Any) -> None:

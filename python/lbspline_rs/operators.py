@@ -97,17 +97,17 @@ class SurfaceOperators:
         return f
 
 
-def evolver_options(evaluate: str, sigma: float | None, area_cells: int, limit: bool) -> dict[str, Any]:
+def evolver_options(evaluate: str, sigma: float | None, area_cells: int, stabilize: bool) -> dict[str, Any]:
     """The checked keywords of ``_core.evolver_surface_operators`` (for :meth:`Evolver.surface_operators`).
 
     ``sigma=None`` means no recentred weights, as for a cloud: every point's rows come from its core
     patch's own fit (``evaluate="patch"``)."""
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
-    limit = _flag(limit, "limit")
+    stabilize = _flag(stabilize, "stabilize")
     if sigma is None:
-        return {"evaluate": "patch", "sigma": DEFAULTS["sigma"], "area_cells": area_cells, "limit": limit}
-    return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells, "limit": limit}
+        return {"evaluate": "patch", "sigma": DEFAULTS["sigma"], "area_cells": area_cells, "stabilize": stabilize}
+    return {"evaluate": evaluate, "sigma": _positive(sigma, "sigma"), "area_cells": area_cells, "stabilize": stabilize}
 
 
 def _flag(value: Any, name: str) -> bool:
@@ -151,7 +151,7 @@ def surface_operators(
     sigma: float | None = DEFAULTS["sigma"],
     evaluate: str = DEFAULTS["evaluate"],
     area_cells: int = DEFAULTS["area_cells"],
-    limit: bool = DEFAULTS["limit"],
+    stabilize: bool = DEFAULTS["stabilize"],
     n_threads: int | None = None,
 ) -> SurfaceOperators:
     """Laplace–Beltrami, gradient, divergence and area weights of a cloud or an Evolver's state.
@@ -180,12 +180,13 @@ def surface_operators(
     area_cells : int
         Quadrature cells per parameter direction of a patch for the area weights (6 × 6 Gauss
         points each).
-    limit : bool
-        Blend the Laplacian rows of poor fits towards positive-weight stencils (default). A row
-        whose negative off-diagonal weights outweigh its diagonal (a patch across a thin part, an
-        uneven or coarse sampling) carries the growing modes of ``Δ_Γ``; rows of even samplings
-        are left as fitted, so the operator keeps its order there. ``False``: every row as fitted.
-        Figures: BENCHMARKS.md, "Stable operators (issue 19)".
+    stabilize : bool
+        Stabilise the Laplacian (default): an hourglass penalty on what a point's own fit cannot
+        follow (``O(h^{p+1})`` for smooth fields, so the order is kept), then the rows of poor fits
+        (negative off-diagonal weights outweighing the diagonal: a patch across a thin part, an
+        uneven or coarse sampling) blended towards positive-weight stencils. Together they keep
+        the spectrum free of growing modes on uneven and real samplings. ``False``: every row as
+        fitted. Figures: BENCHMARKS.md, "Stable operators (issue 19)".
     n_threads : int, optional
         Threads of a private pool for a cloud (an Evolver uses its own ``n_threads``); results are
         identical for any value.
@@ -196,10 +197,12 @@ def surface_operators(
     """
     # An Evolver (anything with this method; this module does not import the Evolver's) builds its own.
     if callable(getattr(points_or_evolver, "surface_operators", None)):
-        return points_or_evolver.surface_operators(evaluate=evaluate, sigma=sigma, area_cells=area_cells, limit=limit)
+        return points_or_evolver.surface_operators(
+            evaluate=evaluate, sigma=sigma, area_cells=area_cells, stabilize=stabilize
+        )
     _check_evaluate(evaluate)
     area_cells = _int(area_cells, "area_cells", 1)
-    limit = _flag(limit, "limit")
+    stabilize = _flag(stabilize, "stabilize")
     pts = as_points(points_or_evolver, "points_or_evolver", min_points=4)
     core_size = _int(core_size, "core_size", 1)
     overlap = _int(overlap, "overlap", 0)
@@ -217,7 +220,7 @@ def surface_operators(
         sig,
         evaluate=evaluate,
         area_cells=area_cells,
-        limit=limit,
+        stabilize=stabilize,
         n_threads=n_threads,
     )
     return from_core(raw, pts.shape[0])

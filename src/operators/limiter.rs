@@ -1,5 +1,5 @@
-//! The row limiter of the Laplace–Beltrami matrix (issue 19): where a point's fitted row is unsafe,
-//! it is blended towards a positive-weight stencil.
+//! The row limiter of the Laplace–Beltrami matrix (issue 19): where a point's row is unsafe after
+//! the hourglass penalty (hourglass.rs), it is blended towards a positive-weight stencil.
 //!
 //! A fitted row `L_i` is high order but has negative off-diagonal weights. On even samplings their
 //! mass stays below the diagonal's (`q_i = sum_{j != i} max(-L_ij, 0) / |L_ii|` is at most 1.05 on

@@ -13,6 +13,7 @@
 //! "Conventions").
 
 pub mod area;
+pub mod hourglass;
 pub mod limiter;
 pub mod metric;
 pub mod weights;
@@ -37,10 +38,11 @@ pub struct OperatorOptions {
     /// Quadrature cells per parameter direction for the area weights (6 x 6 Gauss points each);
     /// 0 skips the area weights (`area` is then empty).
     pub area_cells: usize,
-    /// Blend unsafe Laplacian rows towards positive stencils ([`limiter`]): what keeps the
-    /// spectrum free of growing modes on uneven and real samplings. `false`: the fitted rows as
-    /// they are (the gradient rows are never limited).
-    pub limit: bool,
+    /// Stabilise the Laplacian rows: the hourglass penalty ([`hourglass`]), then unsafe rows
+    /// blended towards positive stencils ([`limiter`]); what keeps the spectrum free of growing
+    /// modes on uneven and real samplings. `false`: the fitted rows as they are (the gradient rows
+    /// are never changed).
+    pub stabilize: bool,
 }
 
 impl Default for OperatorOptions {
@@ -49,7 +51,7 @@ impl Default for OperatorOptions {
             evaluation: Evaluation::Point,
             sigma: 0.3,
             area_cells: 4,
-            limit: true,
+            stabilize: true,
         }
     }
 }
@@ -155,7 +157,24 @@ fn patch_rows(
         };
         let mut lap = global(fit.row(&ell));
         zero_sum(&mut lap, me as usize);
-        if o.limit {
+        if o.stabilize {
+            // The value of the point's own fit at the point, for the hourglass penalty.
+            let mut val = vec![0.0; nc];
+            for a in 0..basis.wu {
+                for b in 0..basis.wv {
+                    val[basis.column(a, b)] += basis.values[0][a * basis.wv + b];
+                }
+            }
+            let h2 = pts
+                .iter()
+                .enumerate()
+                .filter(|&(b, _)| b != i)
+                .map(|(_, q)| crate::geometry::distance2(q, &pts[i]))
+                .fold(f64::INFINITY, f64::min);
+            hourglass::stabilize(&mut lap, me as usize, &fit.row(&val), h2);
+            zero_sum(&mut lap, me as usize);
+        }
+        if o.stabilize {
             let theta = limiter::blend(limiter::negative_ratio(&lap, me as usize));
             if theta > 0.0 {
                 let others: Vec<(usize, Vec3)> = (0..pts.len())

@@ -107,7 +107,7 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("sigma", o.sigma)?;
     d.set_item("evaluate", evaluation_name(o.evaluation))?;
     d.set_item("area_cells", o.area_cells)?;
-    d.set_item("limit", o.limit)?;
+    d.set_item("stabilize", o.stabilize)?;
     out.set_item("surface_operators", d)?;
     Ok(out)
 }

@@ -45,7 +45,7 @@ fn operator_options(
     evaluate: &str,
     sigma: f64,
     area_cells: usize,
-    limit: bool,
+    stabilize: bool,
 ) -> PyResult<OperatorOptions> {
     let evaluation = match evaluate {
         "patch" => Evaluation::Patch,
@@ -60,13 +60,13 @@ fn operator_options(
         evaluation,
         sigma,
         area_cells,
-        limit,
+        stabilize,
     })
 }
 
 /// Operators of an `(N, 3)` cloud; returns a dict (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, limit, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, stabilize, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn surface_operators<'py>(
     py: Python<'py>,
@@ -78,7 +78,7 @@ fn surface_operators<'py>(
     sigma: Option<f64>,
     evaluate: &str,
     area_cells: usize,
-    limit: bool,
+    stabilize: bool,
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
@@ -100,7 +100,7 @@ fn surface_operators<'py>(
         Some(s) => Weighting::Gaussian { sigma: s },
         None => Weighting::Uniform,
     };
-    let mut o = operator_options(evaluate, sigma.unwrap_or(0.3), area_cells, limit)?;
+    let mut o = operator_options(evaluate, sigma.unwrap_or(0.3), area_cells, stabilize)?;
     if sigma.is_none() {
         // Unweighted fits: recentring uniform weights changes nothing.
         o.evaluation = Evaluation::Patch;
@@ -113,16 +113,16 @@ fn surface_operators<'py>(
 
 /// Operators of an Evolver's current state (its patches and nets as they are).
 #[pyfunction]
-#[pyo3(signature = (evolver, evaluate, sigma, area_cells, limit))]
+#[pyo3(signature = (evolver, evaluate, sigma, area_cells, stabilize))]
 fn evolver_surface_operators<'py>(
     py: Python<'py>,
     evolver: PyRef<'py, PyEvolver>,
     evaluate: &str,
     sigma: f64,
     area_cells: usize,
-    limit: bool,
+    stabilize: bool,
 ) -> PyResult<Bound<'py, PyDict>> {
-    let o = operator_options(evaluate, sigma, area_cells, limit)?;
+    let o = operator_options(evaluate, sigma, area_cells, stabilize)?;
     let (ev, pool) = (&evolver.inner, &evolver.pool);
     let ops = py
         .detach(|| in_pool(pool, || ev.surface_operators(&o)))
