@@ -111,7 +111,7 @@ def test_without_stabilising_the_same_samplings_grow():
 
 
 def test_the_stabilised_operator_stays_accurate_on_a_jittered_sphere():
-    """On a jittered sphere (2000 points, 25 % jitter) Δ_Γ Y_2 = -6 Y_2 to 4.1e-4 stabilised against
+    """On a jittered sphere (2000 points, 25 % jitter) Δ_Γ Y_2 = -6 Y_2 to 4.4e-4 stabilised against
     4.0e-4 fitted, with its growing modes (measured 2026-12-18); the bound is the issue-5 target
     for l <= 2, and at most a quarter worse than the fitted operator."""
     p = jittered_sphere(2000, 0.25, 1)

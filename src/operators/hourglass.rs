@@ -11,8 +11,12 @@
 //! `O(h^{p+1})`, so the high order is kept (the sphere's Y_l errors at 4890 points move by under
 //! 10 %, downwards); for an oscillation it is of the oscillation's size, and the penalty moves its
 //! eigenvalue to the left by about `c_i`. Constants stay in the kernel (the fit reproduces them).
-//! `c_i = HOURGLASS * max(|L_ii|, 1 / h_i^2)`, `h_i` the distance to the nearest member, so the
-//! penalty scales with the row. Figures: BENCHMARKS.md, "Stable operators (issue 19)".
+//! `c_i = HOURGLASS * max(s_i, min(1 / n_i^2, CLOSE_CAP s_i))` with `s_i = max(|L_ii|, 1 / m_i^2)`,
+//! `n_i` and `m_i` the nearest and the mean distance to the members: the penalty scales with the
+//! row, and is stronger where a neighbour is close (a jittered sphere's near pairs, whose fitted
+//! rows are the worst), but at most `CLOSE_CAP` times. Uncapped, the close floor raised the
+//! spectral radius of a Gaussian-jittered sphere (2000 points, 25 %) from 1487 to 12430; without
+//! it, Delta Y_2 there was 1.14e-3 instead of 4.4e-4; capped at 8 the radius is 736. Figures: BENCHMARKS.md, "Stable operators (issue 19)".
 
 /// Weight of the penalty relative to the row's diagonal. 0.01 already cleaned the ellipsoid, 0.03
 /// left the bear one mode (+18), 0.1 and 0.3 cleaned every sampling tried; 0.3 is also the more
@@ -20,12 +24,16 @@
 /// spectral radius 2.6 % larger on the ellipsoid.
 pub const HOURGLASS: f64 = 0.3;
 
+/// Cap of the close-neighbour floor `1 / nearest^2`, relative to the row's own scale.
+pub const CLOSE_CAP: f64 = 8.0;
+
 /// Add the penalty to `row` (global indices, point `me`): `value` is the row of the fit's value at
-/// the point over the same members (in `row`'s order), `h2` the squared distance to the nearest
-/// member.
-pub fn stabilize(row: &mut [(usize, f64)], me: usize, value: &[f64], h2: f64) {
+/// the point over the same members (in `row`'s order); `nearest` and `mean` are the distances
+/// from the point to its nearest member and, on average, to all of them.
+pub fn stabilize(row: &mut [(usize, f64)], me: usize, value: &[f64], nearest: f64, mean: f64) {
     let diag = row.iter().find(|e| e.0 == me).map_or(0.0, |e| e.1);
-    let c = HOURGLASS * diag.abs().max(1.0 / h2);
+    let scale = diag.abs().max(1.0 / (mean * mean));
+    let c = HOURGLASS * scale.max((1.0 / (nearest * nearest)).min(CLOSE_CAP * scale));
     for (e, w) in row.iter_mut().zip(value) {
         e.1 += c * w;
         if e.0 == me {
@@ -42,10 +50,10 @@ mod tests {
     fn an_exact_fit_adds_nothing_and_an_oscillation_is_damped() {
         // Members 0 (the point), 1, 2; a fit that interpolates at the point adds nothing.
         let mut row = vec![(7, -2.0), (8, 1.0), (9, 1.0)];
-        stabilize(&mut row, 7, &[1.0, 0.0, 0.0], 0.25);
+        stabilize(&mut row, 7, &[1.0, 0.0, 0.0], 0.5, 1.0);
         assert_eq!(row, vec![(7, -2.0), (8, 1.0), (9, 1.0)]);
         // A fit that averages the three: the row gains c (-1, 1/3 + .., ..) with c = 0.3 * 4.
-        stabilize(&mut row, 7, &[1.0 / 3.0; 3], 0.25);
+        stabilize(&mut row, 7, &[1.0 / 3.0; 3], 0.5, 1.0);
         let c = HOURGLASS * 4.0;
         assert!((row[0].1 - (-2.0 - c * 2.0 / 3.0)).abs() < 1e-15);
         assert!((row[1].1 - (1.0 + c / 3.0)).abs() < 1e-15);

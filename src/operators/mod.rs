@@ -165,13 +165,16 @@ fn patch_rows(
                     val[basis.column(a, b)] += basis.values[0][a * basis.wv + b];
                 }
             }
-            let h2 = pts
-                .iter()
-                .enumerate()
-                .filter(|&(b, _)| b != i)
-                .map(|(_, q)| crate::geometry::distance2(q, &pts[i]))
-                .fold(f64::INFINITY, f64::min);
-            hourglass::stabilize(&mut lap, me as usize, &fit.row(&val), h2);
+            let (mut nearest, mut sum) = (f64::INFINITY, 0.0);
+            for (b, q) in pts.iter().enumerate() {
+                if b != i {
+                    let d = crate::geometry::distance(q, &pts[i]);
+                    nearest = nearest.min(d);
+                    sum += d;
+                }
+            }
+            let mean = sum / pts.len().saturating_sub(1).max(1) as f64;
+            hourglass::stabilize(&mut lap, me as usize, &fit.row(&val), nearest, mean);
             zero_sum(&mut lap, me as usize);
         }
         if o.stabilize {
