@@ -16,7 +16,8 @@
 //! row, and is stronger where a neighbour is close (a jittered sphere's near pairs, whose fitted
 //! rows are the worst), but at most `CLOSE_CAP` times. Uncapped, the close floor raised the
 //! spectral radius of a Gaussian-jittered sphere (2000 points, 25 %) from 1487 to 12430; without
-//! it, Delta Y_2 there was 1.14e-3 instead of 4.4e-4; capped at 8 the radius is 736. Figures: BENCHMARKS.md, "Stable operators (issue 19)".
+//! it, Delta Y_2 there was 1.14e-3 instead of 4.4e-4; capped at 8 the radius is 736.
+//! Figures: BENCHMARKS.md, "Stable operators (issue 19)".
 
 /// Weight of the penalty relative to the row's diagonal. 0.01 already cleaned the ellipsoid, 0.03
 /// left the bear one mode (+18), 0.1 and 0.3 cleaned every sampling tried; 0.3 is also the more
