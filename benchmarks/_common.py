@@ -44,3 +44,30 @@ def record(name: str, payload: dict) -> Path:
     path = RESULTS / f"{name}.json"
     path.write_text(json.dumps(payload, indent=2) + "\n")
     return path
+
+
+def write_generated_block(
+    path: Path, script: str, body: str, section: str, new_section: str, before: str | None = None
+) -> None:
+    """Put ``body`` into the generated block of ``script`` (``real_clouds.py``, ...) in ``path``.
+
+    The block (between ``<!-- script: begin generated block -->`` and its end marker, under a "Latest
+    run" title) replaces the old one; without one it goes at the start of ``section``; without that
+    section, ``new_section`` (the section's head and intro) and the block go before the line ``before``
+    when there is one, else at the end."""
+    begin, end = f"<!-- {script}: begin generated block -->", f"<!-- {script}: end generated block -->"
+    title = f"### Latest run (written by `benchmarks/{script}`: rerun it rather than edit this block)\n\n"
+    block = f"{begin}\n{title}{body}{end}"
+    text = path.read_text()
+    if begin in text and end in text:
+        a, b = text.index(begin), text.index(end) + len(end)
+        text = text[:a] + block + text[b:]
+    elif section in text:
+        a = text.index(section) + len(section)
+        text = text[:a] + "\n" + block + "\n" + text[a:]
+    elif before is not None and before in text:
+        a = text.index(before)
+        text = text[:a] + new_section + block + "\n\n" + text[a:]
+    else:
+        text = text.rstrip() + "\n\n" + new_section + block + "\n"
+    path.write_text(text)

@@ -96,7 +96,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 import lbspline_rs as lb  # noqa: E402
 import peers  # noqa: E402
-from _common import RESULTS, machine  # noqa: E402
+from _common import RESULTS, machine, write_generated_block  # noqa: E402
 from lbspline_rs.analysis import osculating_jet  # noqa: E402
 
 
@@ -140,7 +140,6 @@ CLEAN_BASELINE = {
 }
 PEER_LABEL = {"open3d": "Open3D", "cgal": "CGAL jet"}
 BENCH_MD = HERE.parent / "BENCHMARKS.md"
-BEGIN, END = "<!-- real_clouds.py: begin generated block -->", "<!-- real_clouds.py: end generated block -->"
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -1504,20 +1503,8 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
 
 def write_markdown(res: dict, path: Path = BENCH_MD) -> None:
     """Replace the generated block of the "Real clouds (issue 18)" section (create it at its start)."""
-    text = path.read_text()
-    title = "### Latest run (written by `benchmarks/real_clouds.py`: rerun it rather than edit this block)\n\n"
-    block = f"{BEGIN}\n{title}{markdown(res)}{END}"
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        text = text[:a] + block + text[b:]
-    else:
-        head = "## Real clouds (issue 18)\n"
-        if head not in text:
-            text = text.rstrip() + "\n\n" + head + "\n" + block + "\n"
-        else:
-            a = text.index(head) + len(head)
-            text = text[:a] + "\n" + block + "\n" + text[a:]
-    path.write_text(text)
+    head = "## Real clouds (issue 18)\n"
+    write_generated_block(path, "real_clouds.py", markdown(res), head, head + "\n")
 
 
 # ------------------------------------------------------------------------------------------------ run

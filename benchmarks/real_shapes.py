@@ -84,7 +84,6 @@ import argparse
 import datetime as dt
 import json
 import os
-import subprocess
 import sys
 import time
 import traceback
@@ -97,12 +96,11 @@ sys.path.insert(0, str(HERE))
 import lbspline_rs as lb  # noqa: E402
 import peers  # noqa: E402
 import real_clouds as rc  # noqa: E402
-from _common import RESULTS  # noqa: E402
+from _common import RESULTS, machine, write_generated_block  # noqa: E402
 
 PARTS = ("spectrum", "mcf", "rd", "checks")
 SHAPES = ("bear", "cow", "dino", "hand", "diplodocus", "camel")
 BENCH_MD = HERE.parent / "BENCHMARKS.md"
-BEGIN, END = "<!-- real_shapes.py: begin generated block -->", "<!-- real_shapes.py: end generated block -->"
 SECTION = "## Real shapes (issue 19)\n"
 #: Issue 19's spectrum table (2026-12-17): max Re λ, positive, radius (None: not given).
 ISSUE_SPECTRUM = {
@@ -120,23 +118,6 @@ RD = {"gamma": 30.0, "a": 0.1, "b": 0.9, "d": 10.0, "wavelength": 0.2, "dt": 5e-
 
 
 # ------------------------------------------------------------------------------------------ helpers
-
-
-def machine_line() -> str:
-    """``nproc`` cores and the CPU model from ``lscpu``."""
-    try:
-        nproc = subprocess.run(["nproc"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        nproc = str(os.cpu_count())
-    model = "unknown CPU"
-    try:
-        for line in subprocess.run(["lscpu"], capture_output=True, text=True).stdout.splitlines():
-            if line.strip().startswith("Model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{nproc} cores (nproc), {model} (lscpu)"
 
 
 def versions() -> dict:
@@ -1300,29 +1281,13 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
 def write_markdown(res: dict, path: Path = BENCH_MD) -> None:
     """Replace the generated block of the "Real shapes (issue 19)" section; create the section (before
     "## Scale-out (issue 20)", else at the end) when it is missing."""
-    text = path.read_text()
-    title = "### Latest run (written by `benchmarks/real_shapes.py`: rerun it rather than edit this block)\n\n"
-    block = f"{BEGIN}\n{title}{markdown(res)}{END}"
-    if BEGIN in text and END in text:
-        a, b = text.index(BEGIN), text.index(END) + len(END)
-        text = text[:a] + block + text[b:]
-    elif SECTION in text:
-        a = text.index(SECTION) + len(SECTION)
-        text = text[:a] + "\n" + block + "\n" + text[a:]
-    else:
-        intro = (
-            f"{SECTION}\n`benchmarks/real_shapes.py` (JSON: `benchmarks/results/real_shapes.json`; `--only` for some "
-            "parts, `--report-only` to rewrite this block): the operators' spectrum, mean curvature flow and a "
-            "Turing pattern on the closed development shapes of Debian's `libcgal-demo` data, against libigl on "
-            "the meshes, and the issue's other quick targets.\n\n"
-        )
-        nxt = "## Scale-out (issue 20)\n"
-        if nxt in text:
-            a = text.index(nxt)
-            text = text[:a] + intro + block + "\n\n" + text[a:]
-        else:
-            text = text.rstrip() + "\n\n" + intro + block + "\n"
-    path.write_text(text)
+    intro = (
+        f"{SECTION}\n`benchmarks/real_shapes.py` (JSON: `benchmarks/results/real_shapes.json`; `--only` for some "
+        "parts, `--report-only` to rewrite this block): the operators' spectrum, mean curvature flow and a "
+        "Turing pattern on the closed development shapes of Debian's `libcgal-demo` data, against libigl on "
+        "the meshes, and the issue's other quick targets.\n\n"
+    )
+    write_generated_block(path, "real_shapes.py", markdown(res), SECTION, intro, before="## Scale-out (issue 20)\n")
 
 
 # ------------------------------------------------------------------------------------------------ run
@@ -1397,7 +1362,7 @@ def main(argv: list[str] | None = None) -> int:
             ap.error(f"unknown parts {bad}; choose from {PARTS}")
         shapes = [s.strip() for s in args.shapes.split(",") if s.strip()]
         data = args.data or rc.default_data()
-        print(f"# real_shapes — {machine_line()}, data {data}, lbspline_rs {rc.git_state()}\n", flush=True)
+        print(f"# real_shapes — {machine()}, data {data}, lbspline_rs {rc.git_state()}\n", flush=True)
         dts = tuple(float(x) for x in args.dt.split(","))
         new = run(parts, data, shapes, args.dense_max, dts, args.until, args.rd_shape)
         cmd = "python benchmarks/real_shapes.py " + " ".join(argv if argv is not None else sys.argv[1:])
@@ -1407,7 +1372,7 @@ def main(argv: list[str] | None = None) -> int:
             **{p: new[p] for p in PARTS if p in new},
             "notes": new["notes"],
             "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-            "machine": machine_line(),
+            "machine": machine(),
             "commit": rc.git_state(),
             "versions": versions(),
             "command": cmd.strip(),

@@ -85,6 +85,45 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
     }
 }
 
+/// Stabilise core point `i`'s Laplacian row `lap` (docs/architecture.md, Stability): the hourglass
+/// penalty with the value of the point's own `fit`, then the row limiter. `pts` are the patch's
+/// member positions, `basis` and `jet` the basis and surface derivatives at the point.
+fn stabilize_row(
+    lap: &mut Vec<(usize, f64)>,
+    p: &Patch,
+    pts: &[Vec3],
+    i: usize,
+    fit: &FieldFit<'_>,
+    basis: &BasisJet,
+    jet: &Jet,
+) {
+    let me = p.members[i] as usize;
+    let mut value = vec![0.0; p.normal.n];
+    basis.add_value(1.0, &mut value);
+    let (mut nearest, mut sum) = (f64::INFINITY, 0.0);
+    for (b, q) in pts.iter().enumerate() {
+        if b != i {
+            let d = crate::geometry::distance(q, &pts[i]);
+            nearest = nearest.min(d);
+            sum += d;
+        }
+    }
+    let mean = sum / pts.len().saturating_sub(1).max(1) as f64;
+    hourglass::stabilize(lap, me, &fit.row(&value), nearest, mean);
+    zero_sum(lap, me);
+    let theta = limiter::blend(limiter::negative_ratio(lap, me));
+    if theta > 0.0 {
+        let others: Vec<(usize, Vec3)> = (0..pts.len())
+            .filter(|&b| b != i)
+            .map(|b| (p.members[b] as usize, pts[b]))
+            .collect();
+        let pos = limiter::positive_stencil(&pts[i], &jet[0], &jet[1], &others);
+        if !pos.is_empty() {
+            limiter::limit(lap, me, &pos, theta);
+        }
+    }
+}
+
 /// Rows of a patch's core points. `dense` is the patch's design (`p.design.dense()`), `shared` its
 /// own fit if the caller has it (built here for `Evaluation::Patch` otherwise); with
 /// `gradient = false` the gradient rows are left empty (the implicit MCF step needs the Laplacian
@@ -158,37 +197,7 @@ fn patch_rows(
         let mut lap = global(fit.row(&ell));
         zero_sum(&mut lap, me as usize);
         if o.stabilize {
-            // The value of the point's own fit at the point, for the hourglass penalty.
-            let mut val = vec![0.0; nc];
-            for a in 0..basis.wu {
-                for b in 0..basis.wv {
-                    val[basis.column(a, b)] += basis.values[0][a * basis.wv + b];
-                }
-            }
-            let (mut nearest, mut sum) = (f64::INFINITY, 0.0);
-            for (b, q) in pts.iter().enumerate() {
-                if b != i {
-                    let d = crate::geometry::distance(q, &pts[i]);
-                    nearest = nearest.min(d);
-                    sum += d;
-                }
-            }
-            let mean = sum / pts.len().saturating_sub(1).max(1) as f64;
-            hourglass::stabilize(&mut lap, me as usize, &fit.row(&val), nearest, mean);
-            zero_sum(&mut lap, me as usize);
-        }
-        if o.stabilize {
-            let theta = limiter::blend(limiter::negative_ratio(&lap, me as usize));
-            if theta > 0.0 {
-                let others: Vec<(usize, Vec3)> = (0..pts.len())
-                    .filter(|&b| b != i)
-                    .map(|b| (p.members[b] as usize, pts[b]))
-                    .collect();
-                let pos = limiter::positive_stencil(&pts[i], &jet[0], &jet[1], &others);
-                if !pos.is_empty() {
-                    limiter::limit(&mut lap, me as usize, &pos, theta);
-                }
-            }
+            stabilize_row(&mut lap, p, &pts, i, fit, &basis, &jet);
         }
         if !gradient {
             out.push((me, lap, Default::default()));

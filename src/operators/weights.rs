@@ -224,6 +224,15 @@ impl BasisJet {
         (self.first_u + i) * self.n_v + self.first_v + j
     }
 
+    /// Add `scale * B_j` (the basis values) to the dense functional `ell`: the value of the fit.
+    pub fn add_value(&self, scale: f64, ell: &mut [f64]) {
+        for i in 0..self.wu {
+            for j in 0..self.wv {
+                ell[self.column(i, j)] += scale * self.values[0][i * self.wv + j];
+            }
+        }
+    }
+
     /// Add `scale * sum_t coef[t] * D_t B_j` to the dense functional `ell` (terms `t = 1..6` of
     /// the derivative list: `d_u, d_v, d_uu, d_uv, d_vv`).
     pub fn add_derivatives(&self, coef: &[f64; 5], scale: f64, ell: &mut [f64]) {
