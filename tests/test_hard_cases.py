@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import lbspline_rs as lb
 import numpy as np
-import pytest
 
 
 def angles_deg(n: np.ndarray, exact: np.ndarray) -> np.ndarray:
@@ -103,16 +102,15 @@ def plate() -> tuple[np.ndarray, np.ndarray]:
     return points, exact
 
 
-@pytest.mark.xfail(
-    reason="issue 18 item 2 not built: the fits take points of both faces, so their residual reads "
-    "the faces 1.5 spacings apart as noise of 0.75 spacings, and the ray-parity vote of the point "
-    "signs (which starts rays beyond three noise depths) cannot see the other face (measured: half "
-    "the face normals inward, while their directions are right to 0.015 degrees; with the true noise "
-    "of 0 the point signs orient both faces outward, tests/test_orientation.py)",
-    strict=True,
-)
 def test_a_plate_one_and_a_half_spacings_thick() -> None:
+    # Issue 18 item 2: the fits across both faces are split into one per face (src/patch/layers.rs),
+    # so their residuals no longer read the plate's thickness as noise and the point signs see the
+    # other face. (Before: half the face normals inward, the residual 0.75 spacings.)
     points, exact = plate()
     m = exact.shape[0]
     geo = lb.estimate_geometry(points)
     assert inward(geo.normals[:m], exact) == 0.0
+    cos = np.abs(np.einsum("ij,ij->i", geo.normals[:m], exact))
+    interior = np.max(np.abs(points[:m, :2]), axis=1) < 0.7  # beyond the reach of the rim (a sharp edge)
+    assert np.degrees(np.arccos(np.clip(cos[interior], 0, 1))).max() < 0.1
+    assert np.median(geo.quality.noise[:m] / geo.quality.spacing[:m]) < 1e-3

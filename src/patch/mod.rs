@@ -17,6 +17,7 @@ pub mod coarse;
 pub mod fit;
 pub mod frame;
 pub mod knn;
+pub mod layers;
 pub mod lsq;
 pub mod net;
 pub mod orient;
@@ -25,6 +26,7 @@ pub mod patching;
 pub mod projector;
 pub mod refine;
 pub mod reorient;
+pub mod sheet;
 pub mod winding;
 
 pub use closest::closest_point_uv;
@@ -426,12 +428,17 @@ fn process_patch(
             .map(|g| g.rotated(&rot))
             .unwrap_or(PointGeometry::NAN)
     };
+    // Two sheets in one patch (layers.rs): each core point takes the fit of its own face.
+    let layered = two_sheets(points, tree, &frame, &center, xy, z, &fit, &spacing, o);
     let per_point = o.evaluation == Evaluation::Point
         && fit.least_squares
         && matches!(o.weights, Weighting::Gaussian { .. });
     let geos: Vec<PointGeometry> = (0..n_core)
         .map(|i| {
-            if per_point && idx[i] != patches.center[k] {
+            if let Some((sp, res, fits)) = &layered {
+                let f = &fits[(res[i] > sp.threshold) as usize];
+                geometry_at(&f.surface, &f.map, i)
+            } else if per_point && idx[i] != patches.center[k] {
                 let mut wi = vec![1.0; pts.len()];
                 gaussian(&mut wi, pts, &pts[i], o.weights, rho);
                 let lsq = FitOptions {
@@ -451,10 +458,16 @@ fn process_patch(
         .collect();
     // Coarse sampling ([`coarse`]): the bias indicator of a thick patch; the refit itself runs
     // after all fits, once the cloud is known to be smooth (`coarse_pass`).
+    // (A layered patch is no thick patch of one sheet: the coarse refit would take both faces.)
     let coarse_ratio = o
         .coarse
         .as_ref()
+        .filter(|_| layered.is_none())
         .and_then(|c| coarse::bias_ratio(c, xy, z, fit.residual, rho));
+    let residual = match &layered {
+        Some((_, _, fits)) => fits[0].residual.max(fits[1].residual),
+        None => fit.residual,
+    };
     let ok = geos.iter().all(|g| g.mean.is_finite());
     PatchOut {
         geos,
@@ -462,7 +475,7 @@ fn process_patch(
         quality: Quality {
             patch: k as u32,
             kappa: fit.kappa,
-            residual: fit.residual,
+            residual,
             least_squares: fit.least_squares,
             swept: fit.swept,
             refinements: refinements as u32,
@@ -474,6 +487,62 @@ fn process_patch(
         area,
         coarse_ratio,
     }
+}
+
+/// The two layers of a patch that spans both faces of a thin part ([`layers`]): the split of
+/// the first fit's residuals, those residuals, and one least-squares fit per layer (in the
+/// patch's frame, over each face's nearest points). `None` for a patch on one sheet.
+#[allow(clippy::too_many_arguments)]
+fn two_sheets(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    frame: &Frame,
+    center: &Vec3,
+    xy: &[[f64; 2]],
+    z: &[f64],
+    fit: &fit::HeightFit,
+    spacing: &[f64],
+    o: &Options,
+) -> Option<(layers::Split, Vec<f64>, [fit::HeightFit; 2])> {
+    let finite: Vec<f64> = spacing.iter().copied().filter(|d| d.is_finite()).collect();
+    if finite.is_empty() {
+        return None;
+    }
+    let h = finite.iter().sum::<f64>() / finite.len() as f64;
+    let res: Vec<f64> = xy
+        .iter()
+        .zip(z)
+        .map(|(p, &zi)| {
+            let uv = fit.map.apply(p);
+            zi - lsq::height_at(&fit.surface, uv[0], uv[1])[0]
+        })
+        .collect();
+    let sp = layers::split(&res, h)?;
+    let sides = layers::members(points, tree, frame, center, xy, z, &res, sp, xy.len())?;
+    let lsq = FitOptions {
+        mode: FitMode::LeastSquares,
+        ..o.fit
+    };
+    let fit_side = |m: &[u32]| -> Option<fit::HeightFit> {
+        if m.len() < lsq.unknowns() + 1 {
+            return None;
+        }
+        let pts: Vec<Vec3> = m.iter().map(|&i| points[i as usize]).collect();
+        let local: Vec<Vec3> = pts.iter().map(|p| frame.to_local(p)).collect();
+        let lxy: Vec<[f64; 2]> = local.iter().map(|l| [l[0], l[1]]).collect();
+        let lz: Vec<f64> = local.iter().map(|l| l[2]).collect();
+        let rho = pts
+            .iter()
+            .map(|p| crate::geometry::distance2(p, center))
+            .fold(0.0, f64::max)
+            .sqrt();
+        let mut lw = vec![1.0; pts.len()];
+        gaussian(&mut lw, &pts, center, o.weights, rho);
+        fit_height(&lxy, &lz, &lw, None, &lsq)
+    };
+    let below = fit_side(&sides[0])?;
+    let above = fit_side(&sides[1])?;
+    Some((sp, res, [below, above]))
 }
 
 /// Refit the core points of the thick patches one by one ([`coarse`]) when the median of their
