@@ -96,7 +96,7 @@ def test_the_core_states_no_option_defaults() -> None:
         sig = fn.__text_signature__ or ""
         assert [p for p in sig.strip("()").split(", ") if "=" in p and not p.startswith("n_threads")] == []
     sig = lb._core.Evolver.__text_signature__ or ""
-    assert {p for p in sig.strip("()").split(", ") if "=" in p} == {"n_threads=None", "state=None"}
+    assert {p for p in sig.strip("()").split(", ") if "=" in p} == {"n_threads=None", "state=None", "normals=None"}
 
 
 def test_semi_implicit_steps_go_through_the_core_integrator() -> None:

@@ -41,6 +41,18 @@ pub fn build_patches(
 impl super::state::Evolver {
     /// Build the patches of `points` and prepare an evolution with `options`.
     pub fn new(points: Vec<Vec3>, options: super::state::EvolveOptions) -> LbResult<Self> {
+        Self::with_normals(points, None, options)
+    }
+
+    /// [`Self::new`] with the points' outward normals given (the public `Evolver` passes
+    /// `estimate_geometry`'s, whose orientation holds on thin parts): they orient the patches
+    /// and keep them on one sheet (`crate::patch::sheet`). Without them the static estimate
+    /// of the flow's own patches gives them.
+    pub fn with_normals(
+        points: Vec<Vec3>,
+        normals: Option<Vec<Vec3>>,
+        options: super::state::EvolveOptions,
+    ) -> LbResult<Self> {
         let o = &options;
         if !(o.dt > 0.0 && o.dt.is_finite()) {
             return Err(LbError::invalid(
@@ -82,8 +94,32 @@ impl super::state::Evolver {
                 ));
             }
         }
-        let statics = crate::patch::estimate(&points, &o.patch)?;
-        let normals: Vec<Vec3> = statics.geometry.iter().map(|g| g.normal).collect();
+        crate::patch::validate(&points, &o.patch)?;
+        let normals: Vec<Vec3> = match normals {
+            Some(n) => {
+                if n.len() != points.len() {
+                    return Err(LbError::invalid(
+                        "normals",
+                        format!(
+                            "expected {} rows (one per point), got {}",
+                            points.len(),
+                            n.len()
+                        ),
+                    ));
+                }
+                if let Some(i) = n.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
+                    return Err(LbError::invalid(
+                        "normals",
+                        format!("must be finite, row {i} is {:?}", n[i]),
+                    ));
+                }
+                n
+            }
+            None => {
+                let statics = crate::patch::estimate(&points, &o.patch)?;
+                statics.geometry.iter().map(|g| g.normal).collect()
+            }
+        };
         let (patches, core_of) = build_patches(&points, &normals, &o.patch)?;
         let spacing = super::neighbours::mean_spacing(&points);
         let mut ev = super::state::Evolver {

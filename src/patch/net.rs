@@ -13,7 +13,7 @@ use rayon::prelude::*;
 
 use super::fit::{fit_height, FitMode, FitOptions};
 use super::frame::{Frame, ParamMap};
-use super::{patching, Options, Weighting};
+use super::{patching, sheet, Options, Weighting};
 use crate::bspline::{greville_abscissae, max_residual_3d, SurfaceDesign, TensorSurface};
 use crate::error::{LbError, LbResult};
 use crate::geometry::{cross, distance, dot, Vec3};
@@ -228,12 +228,22 @@ pub fn build_patches(
     opts: &Options,
 ) -> LbResult<(Vec<Patch>, Vec<u32>)> {
     let tree: patching::Tree = ImmutableKdTree::new_from_slice(points);
-    let cores = patching::build(points, &tree, opts.core_size);
+    let mut cores = patching::build(points, &tree, opts.core_size);
+    // Oriented normals keep cores and overlaps on one sheet (thin parts); NaN normals (an
+    // unoriented cloud's operators) leave the ball patches.
+    let one_sheet = sheet::usable(normals);
+    if one_sheet {
+        sheet::split_cores(points, &tree, normals, &mut cores);
+    }
     let patches: Vec<LbResult<Patch>> = (0..cores.len())
         .into_par_iter()
         .with_min_len(8)
         .map(|k| {
-            let members = patching::patch_points(points, &tree, &cores, k, opts.overlap);
+            let members = if one_sheet {
+                sheet::patch_points(points, &tree, normals, &cores, k, opts.overlap)
+            } else {
+                patching::patch_points(points, &tree, &cores, k, opts.overlap)
+            };
             let mut p = Patch::build(points, members, cores.core(k).len(), cores.center[k], opts)?;
             p.sign = p.orientation_sign(normals);
             Ok(p)

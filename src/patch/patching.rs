@@ -64,6 +64,25 @@ impl Patches {
         &self.core_points[self.core_start[k]..self.core_start[k + 1]]
     }
 
+    /// Rebuild `core_start` and `core_points` from `core_of` (cores numbered `0..n_cores`,
+    /// points ascending within each core).
+    pub fn regroup(&mut self, n_cores: usize) {
+        let mut count = vec![0usize; n_cores + 1];
+        for &c in &self.core_of {
+            count[c as usize + 1] += 1;
+        }
+        for k in 0..n_cores {
+            count[k + 1] += count[k];
+        }
+        self.core_start = count.clone();
+        let mut fill = count;
+        self.core_points = vec![0u32; self.core_of.len()];
+        for (i, &c) in self.core_of.iter().enumerate() {
+            self.core_points[fill[c as usize]] = i as u32;
+            fill[c as usize] += 1;
+        }
+    }
+
     fn ring(&self, k: usize) -> &[u32] {
         &self.rings[k * self.ring_len..(k + 1) * self.ring_len]
     }
@@ -378,7 +397,13 @@ pub fn build_with_rings<T: Neighbours>(
         patches.core_points = pts;
         patches.rings = rings;
     }
-    let centers: Vec<u32> = (0..patches.core_start.len() - 1)
+    patches.center = centers(points, &patches);
+    patches
+}
+
+/// Every core's center: its point nearest the core's centroid (section 3.1).
+pub fn centers(points: &[Vec3], patches: &Patches) -> Vec<u32> {
+    (0..patches.core_start.len() - 1)
         .into_par_iter()
         .map(|k| {
             let core = patches.core(k);
@@ -402,9 +427,7 @@ pub fn build_with_rings<T: Neighbours>(
                 .find(|&&i| d2(i) <= near + CENTER_TIE * far)
                 .unwrap()
         })
-        .collect();
-    patches.center = centers;
-    patches
+        .collect()
 }
 
 /// The patch of core `k`: its core points followed by the `overlap` nearest other points to the

@@ -229,7 +229,7 @@ impl PyEvolver {
     /// Every option is given by the public `lbspline_rs.Evolver`, whose defaults come from
     /// `EvolveOptions::default()` through `_core.defaults()`; `stability=None` is the
     /// integrator's default, `sigma=None` unweighted fits, `density=None` no density control.
-    #[pyo3(signature = (points, dt, velocity, velocity_params, integrator, core_size, overlap, degree, n_ctrl, sigma, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always, stability, n_threads=None, state=None))]
+    #[pyo3(signature = (points, dt, velocity, velocity_params, integrator, core_size, overlap, degree, n_ctrl, sigma, interp_tol, deviation_tol, gs_max_iter, solver, density, refit_always, stability, n_threads=None, state=None, normals=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -252,9 +252,11 @@ impl PyEvolver {
         stability: Option<f64>,
         n_threads: Option<usize>,
         state: Option<Bound<'_, PyDict>>,
+        normals: Option<PyReadonlyArray2<'_, f64>>,
     ) -> PyResult<Self> {
         let pool = make_pool(n_threads)?;
         let pts = points_of(&points, "points")?;
+        let normals = normals.map(|n| points_of(&n, "normals")).transpose()?;
         let law = law_of(velocity, velocity_params)?;
         let o = options(
             dt,
@@ -285,7 +287,7 @@ impl PyEvolver {
                 Evolver::from_snapshot(snap, o).py_err()?
             }
             None => py
-                .detach(|| in_pool(&pool, || Evolver::new(pts, o)))
+                .detach(|| in_pool(&pool, || Evolver::with_normals(pts, normals, o)))
                 .py_err()?,
         };
         Ok(PyEvolver { inner, law, pool })
