@@ -84,9 +84,11 @@ def compute() -> dict[str, object]:
             "quality": _h(*[np.asarray(getattr(q, f)) for f in _QUALITY_FIELDS]),
         }
     sphere = lb.shapes.sphere(1200).points
-    for integrator, dt in (("euler", 1e-3), ("ssprk3", 1e-3), ("semi-implicit", 5e-3)):
+    # 40 semi-implicit steps of 5e-3 end at t = 0.2, before the sphere's extinction at 0.25 (where
+    # 50 steps ended with 11 points flung off the surface until the Evolver refused so few points).
+    for integrator, dt, steps in (("euler", 1e-3, 50), ("ssprk3", 1e-3, 50), ("semi-implicit", 5e-3, 40)):
         ev = lb.Evolver(sphere, dt=dt, integrator=integrator)
-        ev.step(50)
+        ev.step(steps)
         out[f"evolver/{integrator}"] = _evolver_state(ev)
     ell = clouds["ellipsoid"]
     for evaluate in ("point", "patch"):

@@ -349,7 +349,7 @@ def ours_geometry(ev) -> tuple[float, float]:
     return float(a.sum()), float(np.sum(a * np.einsum("ij,ij->i", ev.points, ev.normals)) / 3.0)
 
 
-def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float) -> dict:
+def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: str | None = None) -> dict:
     out: dict = {
         "tool": "ours",
         "integrator": integrator,
@@ -373,7 +373,7 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float) -> dict:
 
     try:
         t0 = time.perf_counter()
-        ev = lb.Evolver(p, dt=dt_, integrator=integrator, density=None)
+        ev = lb.Evolver(p, dt=dt_, integrator=integrator, density=density)
         out["setup_seconds"] = time.perf_counter() - t0
     except Exception as exc:
         out.update(error=err_text(exc), t_stop=0.0, reached=False, wall_seconds=0.0, steps=0)

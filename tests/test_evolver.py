@@ -233,8 +233,13 @@ def test_interrupted_run_leaves_a_resumable_checkpoint(tmp_path):
     assert back.points.tobytes() == straight.points.tobytes()
 
 
+def _mcf_law(stage):
+    # Mean curvature flow as a user law: no semi-implicit step replaces its unsafe explicit one.
+    return -2.0 * stage.mean_curvature[:, None] * stage.normals
+
+
 def test_divergence_names_the_step_and_keeps_the_last_good_state(tmp_path):
-    ev = small(dt=0.05)  # far beyond the explicit limit ~0.3 h^2
+    ev = small(dt=0.05, velocity=_mcf_law, stability=0)  # far beyond the explicit limit ~0.3 h^2
     last = None
     with pytest.raises(lb.NumericalError) as info:
         for _ in range(50):
@@ -245,7 +250,7 @@ def test_divergence_names_the_step_and_keeps_the_last_good_state(tmp_path):
     assert ev.step_count == last[0] and ev.time == last[1]
     assert ev.points.tobytes() == last[2].tobytes()
     ev.save(tmp_path / "last.npz")
-    assert lb.Evolver.load(tmp_path / "last.npz").step_count == last[0]
+    assert lb.Evolver.load(tmp_path / "last.npz", velocity=_mcf_law).step_count == last[0]
 
 
 @pytest.mark.parametrize(

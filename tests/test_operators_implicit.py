@@ -93,9 +93,23 @@ def test_time_error_is_second_order():
 
 
 def test_explicit_euler_cannot_take_that_step():
-    ev = lb.Evolver(lb.shapes.sphere(1806).points, dt=1e-2, integrator="euler", stability=0)
+    # As a user law (no semi-implicit replacement) the explicit step diverges ...
+    p = lb.shapes.sphere(1806).points
+
+    def law(stage):
+        return -2.0 * stage.mean_curvature[:, None] * stage.normals
+
+    ev = lb.Evolver(p, dt=1e-2, integrator="euler", stability=0, velocity=law)
     with pytest.raises(lb.NumericalError):
         ev.run(until=0.2)
+    # ... while mean curvature flow's explicit steps, once the divergence indicator shows them
+    # unsafe (after 6 growing steps here), are taken semi-implicitly, reported in stats, and the
+    # radius ends within the semi-implicit integrator's own error at this dt (1.0e-2).
+    ev = lb.Evolver(p, dt=1e-2, integrator="euler", stability=0)
+    ev.run(until=0.2)
+    assert 0 < ev.stats["implicit_steps"] < 20
+    r = np.linalg.norm(ev.points, axis=1)
+    assert abs(r.mean() - np.sqrt(1 - 0.8)) < 2e-2 and r.std() < 1e-3
 
 
 def test_semi_implicit_needs_mean_curvature_flow_and_checkpoints_continue(tmp_path):

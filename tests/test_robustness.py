@@ -135,13 +135,15 @@ INDICATORS = (
 @pytest.mark.parametrize(
     "kw",
     [
-        dict(dt=0.05),  # far beyond the explicit limit: the fit error trips
-        dict(dt=0.05, integrator="ssprk3"),
+        # Far beyond the explicit limit, the fit error trips. Mean curvature flow as a user law: the
+        # built-in "mcf" takes such steps semi-implicitly instead (tests/test_evolver_hard_starts.py).
+        dict(dt=0.05, velocity=lambda s: -2.0 * s.mean_curvature),
+        dict(dt=0.05, velocity=lambda s: -2.0 * s.mean_curvature, integrator="ssprk3"),
         dict(dt=1e-3, velocity=lambda s: np.full(s.positions.shape[0], 1e300)),  # overflow
         dict(dt=1e-3, velocity=lambda s: np.where(s.positions[:, 2] > 0.9, np.inf, 0.0)),  # non-finite speeds
         dict(dt=1e-3, velocity=lambda s: -2e3 * s.mean_curvature),  # blows up after a few steps
     ],
-    ids=["mcf-euler", "mcf-ssprk3", "overflow", "inf-speeds", "stiff-law"],
+    ids=["mcf-law-euler", "mcf-law-ssprk3", "overflow", "inf-speeds", "stiff-law"],
 )
 def test_divergence_names_step_time_indicator_and_keeps_the_last_good_state(tmp_path, kw):
     ev = lb.Evolver(SPHERE, **{"stability": 0, **kw})

@@ -24,6 +24,7 @@ from ._validate import as_cloud, as_points, duplicate_rule, first_occurrences
 from ._validate import positive_number as _positive
 from .fieldstore import Fields
 from .flows import MeanCurvatureFlow, RigidRotation, RigidTranslation, Stage, VelocityLaw
+from .geometry import estimate_geometry
 from .operators import DEFAULTS as OPERATOR_DEFAULTS
 from .operators import SurfaceOperators, evolver_options, from_core
 
@@ -80,6 +81,10 @@ class Evolver:
         smoothed by ``(I - Δt L)⁻¹``), second order: costlier per step than ``"semi-implicit-euler"``,
         but with a much smaller time error at large ``Δt`` (``src/evolve/implicit.rs``; figures:
         BENCHMARKS.md, "Figures behind the defaults and docstrings", "Evolver").
+        Mean curvature flow with ``"euler"`` or ``"ssprk3"`` whose explicit step fails (a start whose
+        patches fit too badly for any explicit step: a real mesh's vertices, noise) takes that step and
+        every later one semi-implicitly (second order) instead, counted in ``stats["implicit_steps"]``;
+        clean starts keep the explicit step. User laws have no implicit form and keep its error.
     core_size, overlap, degree, n_ctrl : int
         Patches: points per core, extra neighbours per patch, spline degree and control points per
         direction (``n_ctrl >= degree + 1``). The defaults are Gaussian-weighted biquartic patches like
@@ -139,6 +144,16 @@ class Evolver:
         ``"merge"`` evolves each distinct point once, in the order of its first occurrence (so
         ``n_points`` is the number of distinct points); ``"error"`` refuses the cloud, naming a
         repeated row.
+
+    Notes
+    -----
+    The patches start from :func:`estimate_geometry`'s outward normals and keep to one sheet where
+    a thin part is thinner than their reach (docs/architecture.md, One-sheet patches). A step in
+    which the two faces of a thin part cross (a neck pinching, a tube or plate vanishing: a
+    singularity of the flow, past which the surface would change topology) raises
+    :class:`NumericalError` beginning "a thin part collapsed", with the time and the points; so does
+    a step of a cloud shrunk to fewer than twice a patch's points. In both cases, as for every failed
+    step, the state before the step is kept and can be saved.
     """
 
     #: ``(step_count, core geometry)`` of the last :meth:`_geometry` call; reset by every state change.
@@ -191,7 +206,10 @@ class Evolver:
         self._law_name, self._law_params, self._callback = self._law(velocity)
         self._check_integrator()
         self._velocity = velocity
-        self._core = _core.Evolver(pts, **self._core_kwargs())
+        # The orientation of the full static estimate (point signs that hold across thin parts)
+        # orients the patches and keeps each on one sheet (docs/architecture.md, One-sheet patches).
+        normals = estimate_geometry(pts, n_threads=self._options["n_threads"]).normals
+        self._core = _core.Evolver(pts, normals=normals, **self._core_kwargs())
         self._fields = Fields(lambda: self.n_points)
 
     # ----------------------------------------------------------------- options and laws

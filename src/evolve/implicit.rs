@@ -152,6 +152,8 @@ impl Evolver {
         }
         let (dt, t) = (self.options.dt, self.time);
         let mut report = ImplicitReport::default();
+        let normals: Vec<Vec3> = self.geometry()?.iter().map(|g| g.normal).collect();
+        let facing = super::collapse::facing_pairs(&self.points, &normals);
         let lap = laplacian(self)?;
         let full_matrix = lap.shifted(1.0, -dt * scale)?;
         let full = solve3(&full_matrix, &self.points, tol, t, &mut report)?;
@@ -198,6 +200,8 @@ impl Evolver {
                 "point {i} is no longer finite after the implicit step at t = {t:.6}"
             )));
         }
+        let crossings = super::collapse::crossed(&facing, &normals, &next);
+        super::collapse::check(&crossings, t, dt, self.current_spacing)?;
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
         self.set_positions(next)?;

@@ -50,7 +50,7 @@ pub enum Column {
 impl Stats {
     /// The counters' names, in the order of [`Stats::values`] (the checkpoint's `stats` array and
     /// the Python `stats` dict).
-    pub const NAMES: [&'static str; 9] = [
+    pub const NAMES: [&'static str; 10] = [
         "gauss_seidel_patches",
         "gauss_seidel_sweeps",
         "max_interp_error",
@@ -60,9 +60,10 @@ impl Stats {
         "repatches",
         "substeps",
         "reparameterizations",
+        "implicit_steps",
     ];
 
-    pub fn values(&self) -> [f64; 9] {
+    pub fn values(&self) -> [f64; 10] {
         [
             self.gauss_seidel_patches as f64,
             self.gauss_seidel_sweeps as f64,
@@ -73,11 +74,17 @@ impl Stats {
             self.repatches as f64,
             self.substeps as f64,
             self.reparameterizations as f64,
+            self.implicit_steps as f64,
         ]
     }
 
+    /// From [`Stats::values`]; a checkpoint written before `implicit_steps` existed has the
+    /// first nine counters (and took no such step).
     pub fn from_values(v: &[f64]) -> Option<Stats> {
-        let v: &[f64; 9] = v.try_into().ok()?;
+        let v: [f64; 10] = match v.len() {
+            9 => std::array::from_fn(|i| if i < 9 { v[i] } else { 0.0 }),
+            _ => v.try_into().ok()?,
+        };
         Some(Stats {
             gauss_seidel_patches: v[0] as u64,
             gauss_seidel_sweeps: v[1] as u64,
@@ -88,6 +95,7 @@ impl Stats {
             repatches: v[6] as u64,
             substeps: v[7] as u64,
             reparameterizations: v[8] as u64,
+            implicit_steps: v[9] as u64,
         })
     }
 }

@@ -200,6 +200,9 @@ pub struct Stats {
     pub substeps: u64,
     /// Single patches rebuilt because their fit error grew (reparameterize.rs).
     pub reparameterizations: u64,
+    /// Mean curvature flow steps of an explicit integrator taken by the semi-implicit scheme
+    /// instead, where the explicit step was unsafe (integrate.rs).
+    pub implicit_steps: u64,
 }
 
 /// The evolving cloud.

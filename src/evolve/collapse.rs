@@ -1,0 +1,171 @@
+//! Thin parts collapsing (docs/architecture.md, Singularities of the flow): mean curvature flow
+//! makes a thin part thinner until its faces meet (a neck pinching, a plate or tube vanishing),
+//! a singularity past which the surface changes topology. The Evolver keeps its patches and
+//! cannot follow that change, so it stops there with the place and the time.
+//!
+//! The event is seen on pairs of *facing* points: `j` among the nearest points of `i`, with a
+//! normal turned away from `i`'s (`n_i . n_j < FACING_COS`) and clearly behind `i`'s tangent
+//! plane (`(x_j - x_i) . n_i < -FACING_ELEVATION |x_j - x_i|`): the two faces of a thin part seen
+//! across its inside. Where a step carries `j` in front of `i`'s plane, the faces crossed: the part
+//! collapsed within the step. Same-sheet neighbours lie near the tangent plane and never pair,
+//! even where a wrong normal sign makes them look opposite.
+
+use std::num::NonZero;
+
+use kiddo::immutable::float::kdtree::ImmutableKdTree;
+use kiddo::SquaredEuclidean;
+use rayon::prelude::*;
+
+use crate::error::{LbError, LbResult};
+use crate::geometry::{dot, Vec3};
+use crate::patch::patching::Tree;
+
+/// Nearest points searched for a facing partner.
+const FACING_NEIGHBOURS: usize = 12;
+/// Normals of facing points are more than 120° apart.
+const FACING_COS: f64 = -0.5;
+/// A facing partner lies at least this sine of elevation behind the point's tangent plane (15°).
+const FACING_ELEVATION: f64 = 0.26;
+
+/// A facing pair `(i, j)` and its gap `-(x_j - x_i) . n_i` at the step's start.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Facing {
+    pub i: u32,
+    pub j: u32,
+    pub gap: f64,
+}
+
+/// The facing pairs of a state (`normals` outward, one per point), in point order.
+pub fn facing_pairs(points: &[Vec3], normals: &[Vec3]) -> Vec<Facing> {
+    if points.len() < 2 {
+        return Vec::new();
+    }
+    let tree: Tree = ImmutableKdTree::new_from_slice(points);
+    let k = NonZero::new(FACING_NEIGHBOURS.min(points.len())).unwrap();
+    points
+        .par_iter()
+        .enumerate()
+        .with_min_len(1024)
+        .flat_map_iter(|(i, x)| {
+            let n = normals[i];
+            tree.nearest_n::<SquaredEuclidean>(x, k)
+                .into_iter()
+                .filter_map(move |nb| {
+                    let j = nb.item as usize;
+                    if j == i || !(dot(&n, &normals[j]) < FACING_COS) {
+                        return None;
+                    }
+                    let d = [
+                        points[j][0] - x[0],
+                        points[j][1] - x[1],
+                        points[j][2] - x[2],
+                    ];
+                    let along = dot(&d, &n);
+                    (along < -FACING_ELEVATION * nb.distance.sqrt()).then_some(Facing {
+                        i: i as u32,
+                        j: j as u32,
+                        gap: -along,
+                    })
+                })
+                .collect::<Vec<_>>()
+        })
+        .collect()
+}
+
+/// The pairs of `pairs` whose faces crossed between `before` (with its `normals`) and `after`:
+/// `j` now lies in front of `i`'s tangent plane of the step's start.
+pub fn crossed(pairs: &[Facing], normals: &[Vec3], after: &[Vec3]) -> Vec<Facing> {
+    pairs
+        .par_iter()
+        .with_min_len(1024)
+        .filter(|f| {
+            let (i, j) = (f.i as usize, f.j as usize);
+            let d = [
+                after[j][0] - after[i][0],
+                after[j][1] - after[i][1],
+                after[j][2] - after[i][2],
+            ];
+            dot(&d, &normals[i]) > 0.0
+        })
+        .copied()
+        .collect()
+}
+
+/// How the error of [`check`] begins (the step's wrapper gives it no time-step advice: no step
+/// length avoids a singularity of the flow).
+pub const COLLAPSED: &str = "a thin part collapsed";
+
+/// The error of a step whose facing pairs crossed (none: `Ok`).
+pub fn check(crossings: &[Facing], time: f64, dt: f64, spacing: f64) -> LbResult<()> {
+    if crossings.is_empty() {
+        return Ok(());
+    }
+    let mut points: Vec<u32> = crossings.iter().flat_map(|f| [f.i, f.j]).collect();
+    points.sort_unstable();
+    points.dedup();
+    let names: Vec<String> = points.iter().take(8).map(|i| i.to_string()).collect();
+    let thin = crossings
+        .iter()
+        .map(|f| f.gap)
+        .fold(f64::INFINITY, f64::min);
+    Err(LbError::Numerical(format!(
+        "{COLLAPSED} between t = {time:.6} and t = {:.6}: its opposite faces crossed at {} \
+         point(s) (points {}{}; {:.2} spacings apart at the step's start). Mean curvature flow has \
+         reached a singularity there (a neck pinching or a thin part vanishing), past which the \
+         surface changes topology, which the Evolver does not do. The last good state is kept \
+         and can be saved; to go on, remove the collapsing part or start from that state with \
+         its points thinned there",
+        time + dt,
+        points.len(),
+        names.join(", "),
+        if points.len() > 8 { ", ..." } else { "" },
+        thin / spacing
+    )))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Two parallel sheets `gap` apart (z = 0 facing down, z = gap facing up), a plate.
+    fn plate(gap: f64) -> (Vec<Vec3>, Vec<Vec3>) {
+        let (mut p, mut n) = (Vec::new(), Vec::new());
+        for i in 0..10 {
+            for j in 0..10 {
+                let (x, y) = (i as f64 * 0.1, j as f64 * 0.1);
+                p.push([x, y, 0.0]);
+                n.push([0.0, 0.0, -1.0]);
+                p.push([x, y, gap]);
+                n.push([0.0, 0.0, 1.0]);
+            }
+        }
+        (p, n)
+    }
+
+    #[test]
+    fn the_faces_of_a_thin_plate_pair_and_their_crossing_is_reported() {
+        let (p, n) = plate(0.1);
+        let pairs = facing_pairs(&p, &n);
+        assert!(pairs.len() >= p.len(), "{} pairs", pairs.len());
+        assert!(pairs.iter().all(|f| f.gap > 0.0 && (f.i % 2) != (f.j % 2)));
+        // The plate thins: no crossing.
+        let thinner: Vec<Vec3> = p
+            .iter()
+            .map(|x| [x[0], x[1], 0.05 + 0.5 * (x[2] - 0.05)])
+            .collect();
+        assert!(crossed(&pairs, &n, &thinner).is_empty());
+        // The faces pass through each other: every pair crosses, the message names the time.
+        let through: Vec<Vec3> = p.iter().map(|x| [x[0], x[1], 0.1 - x[2]]).collect();
+        let c = crossed(&pairs, &n, &through);
+        assert_eq!(c.len(), pairs.len());
+        let e = check(&c, 0.25, 0.01, 0.1).unwrap_err().to_string();
+        assert!(e.contains("collapsed") && e.contains("t = 0.25"), "{e}");
+    }
+
+    #[test]
+    fn one_sheet_never_pairs_even_with_a_wrong_normal_sign() {
+        let (p, mut n) = plate(10.0); // faces far apart: each is alone among its neighbours
+        n[0] = [0.0, 0.0, 1.0]; // a flipped sign on the lower face
+        assert!(facing_pairs(&p, &n).is_empty());
+    }
+}

@@ -1,0 +1,103 @@
+"""The Evolver from hard starts (issue 19, items 2 and 3).
+
+- Thin parts: the patches keep to one sheet (``src/patch/sheet.rs``), checked on a torus whose tube
+  is narrower than a ball patch's reach, against its exact normals.
+- Unsafe explicit steps: mean curvature flow from a noisy start, which no explicit step survives
+  (its fit error is above the divergence bound at once), is stepped semi-implicitly instead and
+  smooths the noise, with every integrator; a clean start keeps the explicit step.
+- Singularities: a thin torus pinches at about ``t = r^2 / 2`` (its tube, of radius ``r`` much below
+  the torus' ``R``, shrinks as ``r(t)^2 = r^2 - 2 t``); the collapse is reported as a
+  ``NumericalError`` with the time and the points, and the last good state is kept.
+"""
+
+from __future__ import annotations
+
+import lbspline_rs as lb
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+
+def _noisy_sphere(sigma: float = 5e-3, n: int = 4890) -> np.ndarray:
+    rng = np.random.default_rng(7)
+    p = lb.shapes.sphere(n).points
+    return p + rng.normal(0.0, sigma, p.shape)
+
+
+@pytest.mark.parametrize("integrator", ["euler", "ssprk3", "semi-implicit", "semi-implicit-euler"])
+def test_a_noisy_start_smooths_with_every_integrator(integrator: str) -> None:
+    # The issue's noisy start: 10 % of the spacing (sigma = 5e-3) on the 4890-point unit sphere.
+    p = _noisy_sphere()
+    r0 = np.linalg.norm(p, axis=1)
+    ev = lb.Evolver(p, dt=1e-3, integrator=integrator)
+    ev.run(until=0.02)
+    assert ev.time == pytest.approx(0.02, abs=1e-12)
+    r = np.linalg.norm(ev.points, axis=1)
+    assert r.std() < 0.1 * r0.std()  # the noise decays (5.0e-3 -> 3.9e-4 measured)
+    exact = np.sqrt(r0.mean() ** 2 - 4 * 0.02)
+    assert abs(r.mean() - exact) < 1e-3
+    explicit = integrator in ("euler", "ssprk3")
+    # Every explicit step was unsafe here and was taken semi-implicitly, reported in stats.
+    assert ev.stats["implicit_steps"] == (20 if explicit else 0)
+
+
+def test_a_clean_start_keeps_the_explicit_step() -> None:
+    ev = lb.Evolver(lb.shapes.sphere(1200).points, dt=1e-3, integrator="euler")
+    ev.step(5)
+    assert ev.stats["implicit_steps"] == 0
+    assert ev.stats["substeps"] >= 5
+
+
+def test_the_semi_implicit_replacement_is_for_mcf_only() -> None:
+    # A user law has no implicit form: its unsafe explicit step still fails, the state kept.
+    p = _noisy_sphere()
+
+    def law(stage: lb.flows.Stage) -> np.ndarray:
+        return -2.0 * stage.mean_curvature[:, None] * stage.normals
+
+    ev = lb.Evolver(p, dt=1e-3, velocity=law)
+    with pytest.raises(lb.NumericalError, match="fit error"):
+        ev.step()
+    assert ev.time == 0.0 and ev.stats["implicit_steps"] == 0
+    np.testing.assert_array_equal(ev.points, p)
+
+
+def test_patches_keep_to_one_sheet_of_a_thin_tube() -> None:
+    # A torus whose tube (radius 0.05, 1.35 spacings at 1500 points, about 8 points round it) is
+    # narrower than the reach of a ball patch of 38 points: every ball takes points of the far side.
+    s = lb.shapes.torus(1500, 1.0, 0.05)
+    _, ball = cKDTree(s.points).query(s.points, 38)
+    ball_worst = np.min(np.einsum("ikd,id->ik", s.normals[ball], s.normals), axis=1)
+    assert np.all(ball_worst < -0.97)  # the far side: normals at more than 166 degrees
+    ev = lb.Evolver(s.points, dt=1e-6)
+    st = ev._core.get_state()
+    off, members, n_core = st["member_offsets"], st["members"], st["n_core"]
+    worst = 1.0
+    for k in range(len(n_core)):
+        m = members[off[k] : off[k + 1]]
+        core = s.points[m[: n_core[k]]]
+        center = m[np.argmin(np.linalg.norm(core - core.mean(axis=0), axis=1))]
+        worst = min(worst, float(np.min(s.normals[m] @ s.normals[center])))
+    # Members lie within 90 degrees of their patch centre's normal as the estimate sees it, whose
+    # normals are off by up to 31 degrees on a tube this coarse, so exactly within about 127
+    # (measured worst: 123 degrees, against the core point nearest the core's centroid).
+    assert worst > -0.6, f"a patch takes points of the tube's far side (normal dot {worst:.3f})"
+
+
+def test_a_thin_torus_pinch_is_reported_with_its_time_and_points(tmp_path) -> None:
+    r = 0.3
+    ev = lb.Evolver(lb.shapes.torus(3000, 1.0, r).points, dt=1e-3, integrator="semi-implicit")
+    with pytest.raises(lb.NumericalError, match="thin part collapsed") as info:
+        ev.run(until=1.0)
+    msg = str(info.value)
+    assert "points " in msg and "singularity" in msg
+    # The thin-tube pinch time r^2 / 2 = 0.045; the torus' own curvature (r / R = 0.3) delays it
+    # a little (measured 0.048).
+    assert 0.9 * r * r / 2 < ev.time < 1.15 * r * r / 2
+    # The last good state is kept and can be saved.
+    assert np.all(np.isfinite(ev.points))
+    t, n = ev.time, ev.n_points
+    ev.save(tmp_path / "last.npz")
+    back = lb.Evolver.load(tmp_path / "last.npz")
+    assert back.time == t and back.n_points == n
+    np.testing.assert_array_equal(back.points, ev.points)
