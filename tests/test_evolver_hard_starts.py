@@ -101,3 +101,39 @@ def test_a_thin_torus_pinch_is_reported_with_its_time_and_points(tmp_path) -> No
     back = lb.Evolver.load(tmp_path / "last.npz")
     assert back.time == t and back.n_points == n
     np.testing.assert_array_equal(back.points, ev.points)
+
+
+def test_growth_to_three_times_the_area_holds_the_resolution() -> None:
+    # Issue 19 item 3: a sphere growing at unit normal speed, r = 1 + t, to area x3. Before, the
+    # 1806 points stayed 1806 until r = 2 (insertion only past twice the initial spacing).
+    p = lb.shapes.sphere(1806).points
+    h0 = cKDTree(p).query(p, 2)[0][:, 1].mean()
+    ev = lb.Evolver(p, dt=1e-2, velocity=lambda s: np.ones(s.positions.shape[0]))
+    end = np.sqrt(3.0) - 1.0
+    worst = 0.0
+    while ev.time < end - 1e-12:
+        ev.run(until=min(ev.time + 0.05, end))
+        x = ev.points
+        h = cKDTree(x).query(x, 2)[0][:, 1].mean()
+        worst = max(worst, abs(h / h0 - 1.0))
+        assert ev.stats["spacing_ratio"] == pytest.approx(h / h0, rel=0.05)
+        r = np.linalg.norm(x, axis=1)
+        assert np.abs(r - (1.0 + ev.time)).max() < 1e-5  # still the exact sphere
+    assert worst <= 0.25  # the issue's bound (measured: 0.10)
+    assert ev.n_points > 2.5 * 1806 and ev.stats["points_inserted"] > 0
+
+
+def test_shrinking_holds_the_resolution_until_the_patches_run_out() -> None:
+    # The paper's sphere (N = 4890, SSP-RK3, dt = 1e-3) to t = 0.24 (radius 0.2): removals keep the
+    # mean spacing within 25 % of the initial one (measured: at least 0.775 of it); then the cloud
+    # is refused a step once fewer than twice a patch's points are left.
+    ev = lb.Evolver(lb.shapes.sphere(4890).points, dt=1e-3, integrator="ssprk3")
+    low = 1.0
+    while ev.time < 0.24 - 1e-12:
+        ev.run(until=min(ev.time + 0.01, 0.24))
+        low = min(low, ev.stats["spacing_ratio"])
+    assert 0.75 <= low < 1.0
+    r = np.linalg.norm(ev.points, axis=1)
+    assert abs(r.mean() - np.sqrt(1 - 4 * 0.24)) < 5e-4
+    with pytest.raises(lb.NumericalError, match="fewer than its patches need"):
+        ev.run(until=0.2499)

@@ -90,6 +90,9 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
             ));
         }
     }
+    if n_removed == 0 {
+        grow(ev, &near, &mut inserted);
+    }
     if n_removed == 0 && inserted.is_empty() {
         return Ok(());
     }
@@ -106,6 +109,52 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
         d_min
     };
     resample(ev, &removed, &inserted, d_min, spacing_after)
+}
+
+/// Mean spacing, relative to the initial one, above which a growing cloud gets points: without
+/// it only pairs farther apart than `d_max` did, so a sphere growing at unit speed kept its 1806
+/// points until its area had grown fourfold, and the long tumour run's resolution halved while its
+/// pattern formed. At 1.1 the mean spacing stays within about 10 % of the initial one.
+pub const GROWTH_INSERT_AT: f64 = 1.1;
+
+/// Growth (no removal due): when the mean spacing exceeds `GROWTH_INSERT_AT` times the initial
+/// one, add to `inserted` the parameter midpoints of the widest pairs (a point and its nearest
+/// member of its core patch, widest first, each point in one pair at most) until the count would
+/// bring the spacing back to the initial one (the density goes as `1 / h^2`).
+fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<(usize, [f64; 2])>) {
+    let ratio = ev.current_spacing / ev.spacing;
+    if !(ratio > GROWTH_INSERT_AT) {
+        return;
+    }
+    let n = ev.points.len();
+    let want = ((n as f64) * (ratio * ratio - 1.0)).round() as usize;
+    let mut order: Vec<usize> = (0..n).filter(|&i| near[i].0.is_finite()).collect();
+    order.sort_by(|&a, &b| near[b].0.total_cmp(&near[a].0).then(a.cmp(&b)));
+    let mut used = vec![false; n];
+    for &i in &order {
+        if inserted.len() >= want {
+            break;
+        }
+        let j = near[i].1 as usize;
+        if used[i] || used[j] || j == i {
+            continue;
+        }
+        let k = ev.core_of[i] as usize;
+        let p = &ev.patches[k];
+        let Some(b) = p.members.iter().position(|&m| m as usize == j) else {
+            continue;
+        };
+        let a = ev.core_slot[i] as usize;
+        inserted.push((
+            k,
+            [
+                (p.uv[a][0] + p.uv[b][0]) / 2.0,
+                (p.uv[a][1] + p.uv[b][1]) / 2.0,
+            ],
+        ));
+        used[i] = true;
+        used[j] = true;
+    }
 }
 
 /// Replace the cloud by its kept points plus the points at `inserted` (patch, parameters), spread

@@ -484,10 +484,17 @@ impl PyEvolver {
 
     #[getter]
     fn stats(&self) -> HashMap<&'static str, f64> {
-        Stats::NAMES
+        let mut out: HashMap<&'static str, f64> = Stats::NAMES
             .into_iter()
             .zip(self.inner.stats.values())
-            .collect()
+            .collect();
+        // The mean nearest-neighbour spacing against the initial one (refreshed by every step's
+        // density control): the resolution that density control holds.
+        out.insert(
+            "spacing_ratio",
+            self.inner.current_spacing / self.inner.spacing,
+        );
+        out
     }
 
     /// Every array and scalar of the exact state (for checkpoints).
