@@ -137,3 +137,25 @@ def test_shrinking_holds_the_resolution_until_the_patches_run_out() -> None:
     assert abs(r.mean() - np.sqrt(1 - 4 * 0.24)) < 5e-4
     with pytest.raises(lb.NumericalError, match="fewer than its patches need"):
         ev.run(until=0.2499)
+
+
+@pytest.mark.parametrize("gaussian", [False, True], ids=["uniform-jitter", "gaussian-jitter"])
+@pytest.mark.parametrize("density", [None, "auto"])
+def test_a_quarter_spacing_jittered_sphere_flows_explicitly(gaussian: bool, density: str | None) -> None:
+    # Issue 19 item 2: 2000 points jittered tangentially by 25 % of the spacing (the sampling on which
+    # the linearised curvature operator grows at 9.66 against the physical 2 / r^2). Explicit Euler
+    # with its substeps runs to t = 0.1 on the exact radius, with density control and without; a
+    # shrinking, jittered start does not gain points (it was measured gaining 33 % when growth
+    # insertion compared with the start's nearest-neighbour spacing, which jitter shortens).
+    rng = np.random.default_rng(0)
+    p = lb.shapes.sphere(2000).points
+    h = cKDTree(p).query(p, 2)[0][:, 1].mean()
+    step = rng.normal(0, 0.25 * h, p.shape) if gaussian else rng.uniform(-0.25 * h, 0.25 * h, p.shape)
+    step -= np.einsum("ij,ij->i", step, p)[:, None] * p
+    q = p + step
+    q /= np.linalg.norm(q, axis=1)[:, None]
+    ev = lb.Evolver(q, dt=1e-3, integrator="euler", density=density)
+    ev.run(until=0.1)
+    r = np.linalg.norm(ev.points, axis=1)
+    assert abs(r.mean() - np.sqrt(1 - 0.4)) < 1e-3 and r.std() < 1e-4
+    assert ev.n_points <= 2000

@@ -111,18 +111,21 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     resample(ev, &removed, &inserted, d_min, spacing_after)
 }
 
-/// Mean spacing, relative to the initial one, above which a growing cloud gets points: without
-/// it only pairs farther apart than `d_max` did, so a sphere growing at unit speed kept its 1806
-/// points until its area had grown fourfold, and the long tumour run's resolution halved while its
-/// pattern formed. At 1.1 the mean spacing stays within about 10 % of the initial one.
+/// Mean spacing, relative to the spacing after the last resampling (the initial one before any),
+/// above which a growing cloud gets points: without it only pairs farther apart than `d_max` did,
+/// so a sphere growing at unit speed kept its 1806 points until its area had grown fourfold, and
+/// the long tumour run's resolution halved while its pattern formed. At 1.1 the mean spacing
+/// stays within about 10 % of the initial one. (Against the initial spacing alone, a jittered
+/// start, whose nearest neighbours are closer than an even sampling's, gained points while it
+/// shrank: its first relaxation made it even.)
 pub const GROWTH_INSERT_AT: f64 = 1.1;
 
-/// Growth (no removal due): when the mean spacing exceeds `GROWTH_INSERT_AT` times the initial
-/// one, add to `inserted` the parameter midpoints of the widest pairs (a point and its nearest
+/// Growth (no removal due): when the mean spacing exceeds `GROWTH_INSERT_AT` times the
+/// resampled one, add to `inserted` the parameter midpoints of the widest pairs (a point and its nearest
 /// member of its core patch, widest first, each point in one pair at most) until the count would
-/// bring the spacing back to the initial one (the density goes as `1 / h^2`).
+/// bring the spacing back (the density goes as `1 / h^2`).
 fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<(usize, [f64; 2])>) {
-    let ratio = ev.current_spacing / ev.spacing;
+    let ratio = ev.current_spacing / ev.resampled_spacing;
     if !(ratio > GROWTH_INSERT_AT) {
         return;
     }
@@ -220,6 +223,7 @@ fn resample(
     ev.patches = patches;
     ev.reindex();
     ev.current_spacing = mean_spacing(&ev.points);
+    ev.resampled_spacing = ev.current_spacing;
     Ok(())
 }
 

@@ -132,6 +132,7 @@ impl super::state::Evolver {
             options,
             spacing,
             current_spacing: spacing,
+            resampled_spacing: spacing,
             stats: Default::default(),
             fields: Vec::new(),
             defer_density: false,

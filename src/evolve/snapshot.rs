@@ -17,6 +17,7 @@ pub struct Snapshot {
     pub step_count: u64,
     pub spacing: f64,
     pub current_spacing: f64,
+    pub resampled_spacing: f64,
     pub degree: usize,
     /// Per patch `k`: members `members[member_offsets[k]..member_offsets[k+1]]` (core first).
     pub member_offsets: Vec<usize>,
@@ -101,7 +102,15 @@ impl Stats {
 }
 
 /// Names of the checkpoint's `scalars` array, in order.
-pub const SCALARS: [&str; 5] = ["time", "step_count", "spacing", "degree", "current_spacing"];
+/// (Checkpoints written before `resampled_spacing` have the first five; it was the spacing then.)
+pub const SCALARS: [&str; 6] = [
+    "time",
+    "step_count",
+    "spacing",
+    "degree",
+    "current_spacing",
+    "resampled_spacing",
+];
 
 impl Snapshot {
     /// The checkpoint's named arrays (the one codec of the format; `from_columns` reads it).
@@ -127,6 +136,7 @@ impl Snapshot {
                     self.spacing,
                     self.degree as f64,
                     self.current_spacing,
+                    self.resampled_spacing,
                 ]),
             ),
             ("member_offsets", i(&self.member_offsets)),
@@ -185,7 +195,8 @@ impl Snapshot {
                 .collect::<LbResult<Vec<usize>>>(),
             Column::F64(..) => Err(bad(format!("{k:?} must hold integers"))),
         };
-        if scalars.len() != SCALARS.len() || points.len() % 3 != 0 || uv.len() % 2 != 0 {
+        let old = scalars.len() == SCALARS.len() - 1;
+        if !(scalars.len() == SCALARS.len() || old) || points.len() % 3 != 0 || uv.len() % 2 != 0 {
             return Err(bad("the scalars, points or uv have the wrong size".into()));
         }
         if let Some(i) = points.iter().position(|x| !x.is_finite()) {
@@ -202,6 +213,7 @@ impl Snapshot {
             spacing: scalars[2],
             degree: scalars[3] as usize,
             current_spacing: scalars[4],
+            resampled_spacing: if old { scalars[2] } else { scalars[5] },
             member_offsets: idx("member_offsets")?,
             members: members.into_iter().map(|m| m as u32).collect(),
             uv: uv.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
@@ -232,6 +244,7 @@ impl Evolver {
             step_count: self.step_count,
             spacing: self.spacing,
             current_spacing: self.current_spacing,
+            resampled_spacing: self.resampled_spacing,
             degree: self.options.patch.fit.degree,
             stats: self.stats.clone(),
             member_offsets: vec![0],
@@ -366,6 +379,7 @@ impl Evolver {
             options,
             spacing: s.spacing,
             current_spacing: s.current_spacing,
+            resampled_spacing: s.resampled_spacing,
             stats: s.stats,
             fields: Vec::new(),
             defer_density: false,

@@ -221,6 +221,10 @@ pub struct Evolver {
     pub spacing: f64,
     /// Mean nearest-neighbour spacing now (refreshed by density control).
     pub current_spacing: f64,
+    /// Mean nearest-neighbour spacing after the last resampling of density control (the initial
+    /// spacing before any): what growth insertion restores (density.rs). A relaxed cloud is more
+    /// even than most starts, so its spacing, not the start's, is the resolution to hold.
+    pub resampled_spacing: f64,
     pub stats: Stats,
     /// Scalar fields carried by the points (one value per point each): density control drops the
     /// values of removed points and gives moved and inserted points the value of the patch fit of
