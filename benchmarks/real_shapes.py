@@ -34,8 +34,9 @@ Parts (``--only``, comma separated; default all):
     inertia (the negative pivots of a symmetric-mode LU).
 ``mcf``
     Mean curvature flow of every shape to t = ``--until`` (default 0.01, diagonal 2). Ours:
-    ``lb.Evolver(P, dt=dt, integrator=X, density=None)`` for X = the default integrator (``euler``,
-    automatic substeps) and ``"semi-implicit"``, at every ``--dt`` (default 1e-4 and 1e-3), run by
+    ``lb.Evolver(P, dt=dt, integrator=X)`` (the defaults: density control on) for X = the default
+    integrator (``euler``, automatic substeps, stepped semi-implicitly where its explicit step is
+    unsafe: ``stats["implicit_steps"]``) and ``"semi-implicit"``, at every ``--dt`` (default 1e-4 and 1e-3), run by
     ``ev.run(until=t_k)`` through 10 sample times; a ``NumericalError`` (or any error) is recorded with
     its message and the time reached. Area = ``lb.surface_operators(ev).area.sum()``, volume by the
     divergence theorem ``Σ area (x · n) / 3`` with ``ev.normals``, at every sample and at the last good
@@ -520,7 +521,7 @@ def part_mcf(data: Path, shapes: list[str], dts: list[float], until: float) -> d
                 print(_mcf_line(name, r), flush=True)
         for integ in integrators:
             for d in dts:
-                r = run_ours(p, d, integ, until)
+                r = run_ours(p, d, integ, until, density="auto")
                 r["vs_reference"] = compare(r, ref, ref_vols, REF_DT)
                 row["runs"].append(r)
                 print(_mcf_line(name, r), flush=True)

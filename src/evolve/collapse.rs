@@ -114,7 +114,9 @@ pub fn check(crossings: &[Facing], time: f64, dt: f64, spacing: f64) -> LbResult
          reached a singularity there (a neck pinching or a thin part vanishing), past which the \
          surface changes topology, which the Evolver does not do. The last good state is kept \
          and can be saved; to go on, remove the collapsing part or start from that state with \
-         its points thinned there",
+         its points thinned there. Where the part thins within one step, a smaller dt lets \
+         density control thin it away instead (the bear's arm: reported at dt = 1e-3, thinned \
+         smoothly at 5e-4)",
         time + dt,
         points.len(),
         names.join(", "),

@@ -125,6 +125,20 @@ pub fn refit_point(
         ..*fit
     };
     let f = fit_height(&b.xy, &b.z, &b.w, None, &lsq_opts)?;
+    // A neighbourhood across both faces of a thin part (layers.rs) keeps its patch's geometry:
+    // refitted from both faces, the point's normal turned by up to 34 degrees on a plate.
+    let spacing = b.best.get(1)?.0.sqrt();
+    let res: Vec<f64> =
+        b.xy.iter()
+            .zip(&b.z)
+            .map(|(q, &z)| {
+                let uv = f.map.apply(q);
+                z - lsq::height_at(&f.surface, uv[0], uv[1])[0]
+            })
+            .collect();
+    if super::layers::split(&res, spacing).is_some() {
+        return None;
+    }
     let l = frame.to_local(&p);
     let uv = f.map.apply(&[l[0], l[1]]);
     let d = if fit.n_ctrl == fit.degree + 1 && bezier::supported(fit.degree) {
