@@ -91,10 +91,12 @@ def test_public_defaults_are_the_rust_defaults(name: str) -> None:
 
 
 def test_the_core_states_no_option_defaults() -> None:
-    # Only n_threads (the global pool) and the Evolver's checkpoint `state` may default in `_core`.
+    # Only n_threads (the global pool), the Evolver's checkpoint `state` and the optional oriented
+    # `normals` (one-sheet patches; none: ball patches) may default in `_core`.
     for fn in (lb._core.estimate_geometry, lb._core.surface_operators, lb._core.evolver_surface_operators):
         sig = fn.__text_signature__ or ""
-        assert [p for p in sig.strip("()").split(", ") if "=" in p and not p.startswith("n_threads")] == []
+        options = [p for p in sig.strip("()").split(", ") if "=" in p and not p.startswith("n_threads")]
+        assert options in ([], ["normals=None"]) and (options == [] or fn is lb._core.surface_operators)
     sig = lb._core.Evolver.__text_signature__ or ""
     assert {p for p in sig.strip("()").split(", ") if "=" in p} == {"n_threads=None", "state=None", "normals=None"}
 

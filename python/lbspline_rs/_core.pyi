@@ -213,6 +213,7 @@ def surface_operators(
     area_cells: int,
     stabilize: bool,
     n_threads: int | None = None,
+    normals: NDArray[np.float64] | None = None,
 ) -> dict[str, Any]: ...
 def evolver_surface_operators(
     evolver: Evolver,

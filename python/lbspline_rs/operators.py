@@ -20,6 +20,7 @@ from . import _core
 from ._validate import as_float_array, as_points
 from ._validate import integer_at_least as _int
 from ._validate import positive_number as _positive
+from .geometry import estimate_geometry
 
 __all__ = ["SurfaceOperators", "surface_operators"]
 
@@ -211,6 +212,9 @@ def surface_operators(
     sig = None if sigma is None else _positive(sigma, "sigma")
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
+    # Oriented normals keep the patches on one sheet across thin parts (docs/architecture.md,
+    # One-sheet patches); on smooth, well-sampled clouds the patches are the same.
+    normals = estimate_geometry(pts, n_threads=n_threads).normals
     raw = _core.surface_operators(
         pts,
         core_size,
@@ -222,5 +226,6 @@ def surface_operators(
         area_cells=area_cells,
         stabilize=stabilize,
         n_threads=n_threads,
+        normals=normals,
     )
     return from_core(raw, pts.shape[0])

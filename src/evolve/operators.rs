@@ -51,6 +51,7 @@ mod tests {
         let a = ev.surface_operators(&OperatorOptions::default()).unwrap();
         let b = for_cloud(
             &ev.points,
+            None,
             &PatchOptions::flow(),
             &OperatorOptions::default(),
         )

@@ -324,15 +324,34 @@ fn build<P: AsRef<Patch> + Sync>(
 
 /// Operators of a point cloud: patches as the Evolver builds them (weighted least-squares
 /// height fits turned into 3-D nets), then [`from_patches`].
+/// With the points' oriented `normals` the patches keep to one sheet where a thin part is thinner
+/// than their reach (`crate::patch::sheet`); without them they are ball patches.
 pub fn for_cloud(
     points: &[Vec3],
+    normals: Option<&[Vec3]>,
     patch: &PatchOptions,
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
     crate::patch::validate(points, patch)?;
+    if let Some(n) = normals {
+        if n.len() != points.len() {
+            return Err(LbError::invalid(
+                "normals",
+                format!(
+                    "expected {} rows (one per point), got {}",
+                    points.len(),
+                    n.len()
+                ),
+            ));
+        }
+    }
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        // Orientation does not enter the operators: no reference normals.
-        let normals = vec![[f64::NAN; 3]; points.len()];
+        // Orientation does not enter the operators, only the sheets: NaN normals give ball
+        // patches.
+        let normals = match normals {
+            Some(n) => n.to_vec(),
+            None => vec![[f64::NAN; 3]; points.len()],
+        };
         let (patches, _) = build_patches(points, &normals, patch)?;
         from_patches(points, &patches, o)
     }))

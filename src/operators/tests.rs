@@ -5,7 +5,13 @@ use crate::geometry::{fibonacci_sphere, relative_l2};
 #[test]
 fn laplacian_of_spherical_harmonics_and_area() {
     let pts = fibonacci_sphere(2000, 1.0);
-    let ops = for_cloud(&pts, &PatchOptions::flow(), &OperatorOptions::default()).unwrap();
+    let ops = for_cloud(
+        &pts,
+        None,
+        &PatchOptions::flow(),
+        &OperatorOptions::default(),
+    )
+    .unwrap();
     // Re (x + i y)^2 = x^2 - y^2 has Delta = -6 f on the unit sphere; z has -2 z.
     let f: Vec<f64> = pts.iter().map(|p| p[0] * p[0] - p[1] * p[1]).collect();
     let lf = ops.laplacian.matvec(&f);

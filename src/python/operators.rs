@@ -66,7 +66,7 @@ fn operator_options(
 
 /// Operators of an `(N, 3)` cloud; returns a dict (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, stabilize, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, sigma, evaluate, area_cells, stabilize, n_threads=None, normals=None))]
 #[allow(clippy::too_many_arguments)]
 fn surface_operators<'py>(
     py: Python<'py>,
@@ -80,8 +80,21 @@ fn surface_operators<'py>(
     area_cells: usize,
     stabilize: bool,
     n_threads: Option<usize>,
+    normals: Option<PyReadonlyArray2<'py, f64>>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
+    let normals: Option<Vec<Vec3>> = match normals {
+        Some(a) => {
+            let (data, cols) = vec2(&a);
+            if cols != 3 {
+                return Err(PyValueError::new_err(format!(
+                    "normals: expected an (N, 3) array, got {cols} columns"
+                )));
+            }
+            Some(data.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
+        }
+        None => None,
+    };
     let (data, cols) = vec2(&points);
     if cols != 3 {
         return Err(PyValueError::new_err(format!(
@@ -106,7 +119,7 @@ fn surface_operators<'py>(
         o.evaluation = Evaluation::Patch;
     }
     let ops = py
-        .detach(|| in_pool(&pool, || for_cloud(&pts, &p, &o)))
+        .detach(|| in_pool(&pool, || for_cloud(&pts, normals.as_deref(), &p, &o)))
         .py_err()?;
     to_dict(py, &ops)
 }
