@@ -557,7 +557,10 @@ class Evolver:
 
     @property
     def stats(self) -> dict[str, float]:
-        """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches."""
+        """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches,
+        substeps, re-parameterisations, ``implicit_steps`` (explicit MCF steps taken semi-implicitly), and
+        ``spacing_ratio``: the mean nearest-neighbour spacing now over the initial one (the resolution that
+        density control holds)."""
         return dict(self._core.stats)
 
     def save(self, path: str | os.PathLike[str]) -> None:

@@ -212,8 +212,8 @@ def surface_operators(
     sig = None if sigma is None else _positive(sigma, "sigma")
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
-    # Oriented normals keep the patches on one sheet across thin parts (docs/architecture.md,
-    # One-sheet patches); on smooth, well-sampled clouds the patches are the same.
+    # Oriented normals keep the patches on one sheet across thin parts; on smooth, well-sampled
+    # clouds the patches are the same (docs/architecture.md, One-sheet patches).
     normals = estimate_geometry(pts, n_threads=n_threads).normals
     raw = _core.surface_operators(
         pts,

@@ -8,7 +8,6 @@ use rayon::prelude::*;
 
 use super::fields::transfer_fields;
 use super::init::build_patches;
-use super::neighbours::mean_spacing;
 use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
 use super::stage::patch_geometry;
 use super::state::Evolver;
@@ -96,8 +95,6 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     if n_removed == 0 && inserted.is_empty() {
         return Ok(());
     }
-    ev.stats.points_inserted += inserted.len() as u64;
-    ev.stats.points_removed += n_removed as u64;
     // After a removal the relaxed cloud keeps the thinning radius too: relaxation evens the
     // spacing but lets some pairs drift back towards d_min, and a cloud left just above d_min
     // triggers the next event within a few steps as the surface shrinks (on the shrinking unit
@@ -108,7 +105,10 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     } else {
         d_min
     };
-    resample(ev, &removed, &inserted, d_min, spacing_after)
+    resample(ev, &removed, &inserted, d_min, spacing_after)?;
+    ev.stats.points_inserted += inserted.len() as u64;
+    ev.stats.points_removed += n_removed as u64;
+    Ok(())
 }
 
 /// Mean spacing, relative to the spacing after the last resampling (the initial one before any),
@@ -212,6 +212,14 @@ fn resample(
             break;
         }
     }
+    // A resampled point far outside shows a patch that no longer holds the surface; going on
+    // without the resampling let the hand's cloud drift out of its box with no error.
+    stays_in_box(
+        &ev.points,
+        &points,
+        ev.current_spacing.min(ev.spacing),
+        ev.time,
+    )?;
     if !ev.fields.is_empty() {
         // `home` holds every point's parameters on its patch from its last projection.
         ev.fields = transfer_fields(&ev.patches, &ev.fields, &home)?;
@@ -222,9 +230,47 @@ fn resample(
     ev.points = points;
     ev.patches = patches;
     ev.reindex();
-    ev.current_spacing = mean_spacing(&ev.points);
+    // Measured as every step measures it (nearest members of the core patch: with one-sheet
+    // patches a thin part's nearest point across it is no member), or the next step would read
+    // the difference of the two measures as growth (the hand gained points while it shrank).
+    let near = nearest_in_patches(ev);
+    ev.current_spacing = near.iter().map(|&(d, _)| d).sum::<f64>() / near.len().max(1) as f64;
     ev.resampled_spacing = ev.current_spacing;
     Ok(())
+}
+
+/// Spacings outside the bounding box of the cloud before resampling from which a resampled point
+/// is refused: inserted and relaxed points lie on the patches, so one far outside shows a patch
+/// that no longer holds the surface (the coarse hand's fingers sent points 1.6 diagonals out).
+const RESAMPLE_ESCAPE_SPACINGS: f64 = 3.0;
+
+fn stays_in_box(before: &[Vec3], after: &[Vec3], spacing: f64, t: f64) -> LbResult<()> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    for p in before {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    let slack = RESAMPLE_ESCAPE_SPACINGS * spacing;
+    let out: Vec<usize> = after
+        .iter()
+        .enumerate()
+        .filter(|(_, p)| (0..3).any(|d| !(p[d] >= lo[d] - slack && p[d] <= hi[d] + slack)))
+        .map(|(i, _)| i)
+        .collect();
+    if out.is_empty() {
+        return Ok(());
+    }
+    Err(crate::error::LbError::Numerical(format!(
+        "density control at t = {t:.6} put {} point(s) of the resampled cloud more than {} \
+         spacings outside the cloud's bounding box: the patches there no longer hold the surface \
+         (a coarse part, or a thin part near its collapse). The state before the step is kept; \
+         try density=None, a smaller dt or a denser cloud",
+        out.len(),
+        RESAMPLE_ESCAPE_SPACINGS
+    )))
 }
 
 impl Evolver {
@@ -439,5 +485,14 @@ mod tests {
                 "point {i}: {a:?} vs {b:?}"
             );
         }
+    }
+
+    #[test]
+    fn a_resampled_point_far_outside_the_box_is_refused_with_the_time() {
+        let before: Vec<Vec3> = vec![[0.0; 3], [1.0, 1.0, 1.0]];
+        assert!(stays_in_box(&before, &[[1.25, 0.5, 0.5]], 0.1, 0.0).is_ok());
+        let e = stays_in_box(&before, &[[0.5, 0.5, 1.45]], 0.1, 0.25).unwrap_err();
+        assert!(e.to_string().contains("t = 0.25"), "{e}");
+        assert!(stays_in_box(&before, &[[f64::NAN, 0.5, 0.5]], 0.1, 0.0).is_err());
     }
 }

@@ -45,8 +45,19 @@ pub fn sphere_recursion(r: f64, dt: f64, scale: f64, order: u8) -> f64 {
     full + 2.0 * (mid - full) / (1.0 + 2.0 * dt * scale / (r * r))
 }
 
+/// The Laplace–Beltrami matrix of `ev`'s surface; a failure names the time and what it means
+/// for the flow (on the hand, fingers thinned until a patch's points lay on a line).
 fn laplacian(ev: &Evolver) -> LbResult<CsrMatrix> {
     ev.laplacian(&OperatorOptions::default())
+        .map_err(|e| match e {
+            LbError::Numerical(msg) => LbError::Numerical(format!(
+                "the implicit step at t = {:.6} could not build the Laplace-Beltrami matrix: {msg}. \
+                 A patch whose points no longer span a surface is a thin part thinned to a line \
+                 (a singularity of the flow is near there) or a torn cloud. The last good state is kept",
+                ev.time
+            )),
+            other => other,
+        })
 }
 
 /// Solve `a y = b` per coordinate, starting from `b` (the solution moves by O(dt)); the three
@@ -204,11 +215,17 @@ impl Evolver {
         super::collapse::check(&crossings, t, dt, self.current_spacing)?;
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
+        let density = self.options.density.is_some() && !self.defer_density;
+        // Density control can fail after the motion: the state before the step is then restored.
+        let before = density.then(|| self.clone());
         self.set_positions(next)?;
         self.time += dt;
         self.step_count += 1;
-        if self.options.density.is_some() && !self.defer_density {
-            super::density::control(self)?;
+        if let Some(before) = before {
+            if let Err(e) = super::density::control(self) {
+                *self = before;
+                return Err(e);
+            }
         }
         Ok(report)
     }
