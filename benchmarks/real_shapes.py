@@ -148,6 +148,24 @@ def normalized(v: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray((v - 0.5 * (lo + hi)) * (2.0 / np.linalg.norm(hi - lo)))
 
 
+#: How to get the development data (Debian's libcgal-demo package), for the error of `data_folder`.
+GET_DATA = (
+    "apt-get download libcgal-demo && dpkg -x libcgal-demo_*.deb /tmp/cgal && mkdir -p /tmp/cgal/data && "
+    "tar -xzf /tmp/cgal/usr/share/doc/libcgal-dev/data.tar.gz -C /tmp/cgal/data"
+)
+
+
+def data_folder(arg: Path | None) -> Path:
+    """The CGAL data folder ``arg`` (or the default), or exit with how to get it (the examples' start)."""
+    data = arg or rc.default_data()
+    if data is None or not (data / "meshes").is_dir():
+        sys.exit(
+            f"no CGAL data folder ({arg or '$LBSPLINE_CGAL_DATA, /tmp/cgal/data/data'} has no meshes/). "
+            f"Get Debian's libcgal-demo data:\n    {GET_DATA}\nthen pass --data /tmp/cgal/data/data."
+        )
+    return data
+
+
 def load_shape(data: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
     """(points, faces) of a development mesh, normalized."""
     m = rc.read_mesh(data / "meshes" / f"{name}.off")

@@ -51,20 +51,6 @@ import real_shapes as rs  # noqa: E402
 SAMPLES = 10
 SNAPSHOTS = (0, 3, 6, 10)  # sample indices drawn: t = 0, 0.3, 0.6 and 1 × until
 REF_DT = 1e-4
-GET_DATA = (
-    "apt-get download libcgal-demo && dpkg -x libcgal-demo_*.deb /tmp/cgal && mkdir -p /tmp/cgal/data && "
-    "tar -xzf /tmp/cgal/usr/share/doc/libcgal-dev/data.tar.gz -C /tmp/cgal/data"
-)
-
-
-def data_folder(arg: Path | None) -> Path:
-    data = arg or rs.rc.default_data()
-    if data is None or not (data / "meshes").is_dir():
-        sys.exit(
-            f"no CGAL data folder ({arg or '$LBSPLINE_CGAL_DATA, /tmp/cgal/data/data'} has no meshes/). "
-            f"Get Debian's libcgal-demo data:\n    {GET_DATA}\nthen pass --data /tmp/cgal/data/data."
-        )
-    return data
 
 
 def run_ours(p: np.ndarray, dt: float, until: float) -> dict:
@@ -220,7 +206,7 @@ def main() -> None:
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    p, f = rs.load_shape(data_folder(args.data), args.shape)
+    p, f = rs.load_shape(rs.data_folder(args.data), args.shape)
     print(f"{args.shape}: {len(p)} vertices, {len(f)} triangles, diagonal 2")
 
     ours = run_ours(p, args.dt, args.until)

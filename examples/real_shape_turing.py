@@ -46,20 +46,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 import real_shapes as rs  # noqa: E402
 
 SAMPLES = 10
-GET_DATA = (
-    "apt-get download libcgal-demo && dpkg -x libcgal-demo_*.deb /tmp/cgal && mkdir -p /tmp/cgal/data && "
-    "tar -xzf /tmp/cgal/usr/share/doc/libcgal-dev/data.tar.gz -C /tmp/cgal/data"
-)
-
-
-def data_folder(arg: Path | None) -> Path:
-    data = arg or rs.rc.default_data()
-    if data is None or not (data / "meshes").is_dir():
-        sys.exit(
-            f"no CGAL data folder ({arg or '$LBSPLINE_CGAL_DATA, /tmp/cgal/data/data'} has no meshes/). "
-            f"Get Debian's libcgal-demo data:\n    {GET_DATA}\nthen pass --data /tmp/cgal/data/data."
-        )
-    return data
 
 
 def run_ours(p: np.ndarray, prm: dict, noise: np.ndarray, measure) -> dict:
@@ -131,7 +117,7 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rs.RD["until"] = args.until  # rd_libigl reads its run from the benchmark's RD
-    p, f = rs.load_shape(data_folder(args.data), args.shape)
+    p, f = rs.load_shape(rs.data_folder(args.data), args.shape)
     prm = rs.rd_parameters()
     noise = rs.RD["noise"] * np.random.default_rng(args.seed).standard_normal(len(p))
     print(

@@ -245,21 +245,7 @@ fn resample(
 const RESAMPLE_ESCAPE_SPACINGS: f64 = 3.0;
 
 fn stays_in_box(before: &[Vec3], after: &[Vec3], spacing: f64, t: f64) -> LbResult<()> {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in before {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
-    let slack = RESAMPLE_ESCAPE_SPACINGS * spacing;
-    let out: Vec<usize> = after
-        .iter()
-        .enumerate()
-        .filter(|(_, p)| (0..3).any(|d| !(p[d] >= lo[d] - slack && p[d] <= hi[d] + slack)))
-        .map(|(i, _)| i)
-        .collect();
+    let out = super::bounds::outside(before, after, RESAMPLE_ESCAPE_SPACINGS * spacing);
     if out.is_empty() {
         return Ok(());
     }

@@ -99,25 +99,8 @@ fn solve3(
 /// Laplacian, or a cloud that is not a closed surface), and the step is refused with the points
 /// named, before anything changes.
 fn escaped(before: &[Vec3], next: &[Vec3], spacing: f64, t: f64) -> LbResult<()> {
-    let mut lo = [f64::INFINITY; 3];
-    let mut hi = [f64::NEG_INFINITY; 3];
-    for p in before {
-        for d in 0..3 {
-            lo[d] = lo[d].min(p[d]);
-            hi[d] = hi[d].max(p[d]);
-        }
-    }
     let slack = ESCAPE_SPACINGS * spacing;
-    let out: Vec<(usize, f64)> = next
-        .iter()
-        .enumerate()
-        .filter_map(|(i, p)| {
-            let by = (0..3)
-                .map(|d| (lo[d] - p[d]).max(p[d] - hi[d]))
-                .fold(f64::NEG_INFINITY, f64::max);
-            (by > slack).then_some((i, by))
-        })
-        .collect();
+    let out = super::bounds::outside(before, next, slack);
     if out.is_empty() || !(slack.is_finite()) {
         return Ok(());
     }

@@ -97,22 +97,7 @@ impl super::state::Evolver {
         crate::patch::validate(&points, &o.patch)?;
         let normals: Vec<Vec3> = match normals {
             Some(n) => {
-                if n.len() != points.len() {
-                    return Err(LbError::invalid(
-                        "normals",
-                        format!(
-                            "expected {} rows (one per point), got {}",
-                            points.len(),
-                            n.len()
-                        ),
-                    ));
-                }
-                if let Some(i) = n.iter().position(|v| !v.iter().all(|x| x.is_finite())) {
-                    return Err(LbError::invalid(
-                        "normals",
-                        format!("must be finite, row {i} is {:?}", n[i]),
-                    ));
-                }
+                crate::patch::sheet::check_normals(points.len(), &n)?;
                 n
             }
             None => {

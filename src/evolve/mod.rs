@@ -13,6 +13,7 @@
 // `!(x <= bound)` is deliberate throughout: it is also true for NaN (a NaN error must act).
 #![allow(clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod bounds;
 pub mod collapse;
 pub mod density;
 pub mod fields;

@@ -334,16 +334,7 @@ pub fn for_cloud(
 ) -> LbResult<SurfaceOperators> {
     crate::patch::validate(points, patch)?;
     if let Some(n) = normals {
-        if n.len() != points.len() {
-            return Err(LbError::invalid(
-                "normals",
-                format!(
-                    "expected {} rows (one per point), got {}",
-                    points.len(),
-                    n.len()
-                ),
-            ));
-        }
+        crate::patch::sheet::check_normals(points.len(), n)?;
     }
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
         // Orientation does not enter the operators, only the sheets: NaN normals give ball

@@ -20,6 +20,28 @@ fn same_sheet(a: &Vec3, b: &Vec3) -> bool {
     dot(a, b) > 0.0
 }
 
+/// Oriented normals given for `n` points: one finite row per point, else an error naming the
+/// argument `normals`.
+pub fn check_normals(n: usize, normals: &[Vec3]) -> crate::error::LbResult<()> {
+    use crate::error::LbError;
+    if normals.len() != n {
+        return Err(LbError::invalid(
+            "normals",
+            format!("expected {n} rows (one per point), got {}", normals.len()),
+        ));
+    }
+    if let Some(i) = normals
+        .iter()
+        .position(|v| !v.iter().all(|x| x.is_finite()))
+    {
+        return Err(LbError::invalid(
+            "normals",
+            format!("must be finite, row {i} is {:?}", normals[i]),
+        ));
+    }
+    Ok(())
+}
+
 /// Whether the normals can tell sheets apart (finite everywhere: the operators of an unoriented
 /// cloud pass NaN).
 pub fn usable(normals: &[Vec3]) -> bool {
