@@ -220,11 +220,15 @@ fn resample(
         ev.current_spacing.min(ev.spacing),
         ev.time,
     )?;
-    if !ev.fields.is_empty() {
-        // `home` holds every point's parameters on its patch from its last projection.
-        ev.fields = transfer_fields(&ev.patches, &ev.fields, &home)?;
-    }
+    // `home` holds every point's parameters on its patch from its last projection. Nothing of
+    // `ev` changes before the new patches stand, so a failure leaves the state whole.
+    let fields = if ev.fields.is_empty() {
+        Vec::new()
+    } else {
+        transfer_fields(&ev.patches, &ev.fields, &home)?
+    };
     let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
+    ev.fields = fields;
     ev.stats.points_removed += n_close as u64;
     ev.stats.repatches += 1;
     ev.points = points;

@@ -125,7 +125,8 @@ const ESCAPE_SPACINGS: f64 = 1.0;
 impl Evolver {
     /// One linearly implicit MCF step of length `options.dt` with speed scale `scale`
     /// (`V = -scale (k1 + k2) n`), of time order `order` (1: linearly implicit Euler, 2: its
-    /// smoothed Richardson extrapolation, see the module notes). On error the state is unchanged.
+    /// smoothed Richardson extrapolation, see the module notes). An error before the motion
+    /// leaves the state unchanged; through `Evolver::step` any error does.
     pub fn step_semi_implicit(
         &mut self,
         scale: f64,
@@ -198,17 +199,12 @@ impl Evolver {
         super::collapse::check(&crossings, t, dt, self.current_spacing)?;
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
-        let density = self.options.density.is_some() && !self.defer_density;
-        // Density control can fail after the motion: the state before the step is then restored.
-        let before = density.then(|| self.clone());
         self.set_positions(next)?;
         self.time += dt;
         self.step_count += 1;
-        if let Some(before) = before {
-            if let Err(e) = super::density::control(self) {
-                *self = before;
-                return Err(e);
-            }
+        // (A failure here leaves the moved state; `Evolver::step` restores the one before.)
+        if self.options.density.is_some() && !self.defer_density {
+            super::density::control(self)?;
         }
         Ok(report)
     }

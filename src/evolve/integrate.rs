@@ -20,6 +20,7 @@ struct Moving {
     stats: super::state::Stats,
     time: f64,
     step_count: u64,
+    spacings: (f64, f64),
 }
 
 impl Moving {
@@ -31,6 +32,7 @@ impl Moving {
             stats: ev.stats.clone(),
             time: ev.time,
             step_count: ev.step_count,
+            spacings: (ev.current_spacing, ev.resampled_spacing),
         }
     }
 
@@ -43,6 +45,7 @@ impl Moving {
         ev.stats = self.stats;
         ev.time = self.time;
         ev.step_count = self.step_count;
+        (ev.current_spacing, ev.resampled_spacing) = self.spacings;
     }
 }
 
@@ -50,6 +53,11 @@ impl Moving {
 /// half the surface and no fit or flow of it means anything (the paper's ellipsoid ended so with
 /// 66 points of 38-point patches, the 1200-point sphere with 11 points flung off the surface).
 pub const MIN_PATCH_MULTIPLE: usize = 2;
+
+/// A collapse (collapse.rs) as the error of step `step` from `time`: no time-step advice.
+fn collapsed_at(step: u64, time: f64, msg: &str) -> LbError {
+    LbError::Numerical(format!("step {step} (t = {time:.6}): {msg}"))
+}
 
 /// What to change after an explicit step failed: a smaller step, or the next safer integrator.
 fn advice(integrator: Integrator, dt: f64) -> String {
@@ -119,9 +127,7 @@ impl Evolver {
                     ),
                 ));
             };
-            return self
-                .step_semi_implicit(scale, super::state::IMPLICIT_TOL, order)
-                .map(|_| ());
+            return self.semi_implicit_kept(scale, order);
         }
         // Mean curvature flow whose explicit step proved unsafe stays semi-implicit.
         if let (true, Law::MeanCurvature { scale }) = (self.stats.implicit_steps > 0, law) {
@@ -142,7 +148,7 @@ impl Evolver {
                     if !msg.starts_with(super::collapse::COLLAPSED) {
                         return self.implicit_instead(*scale).map_err(|e2| match e2 {
                             LbError::Numerical(m) if m.starts_with(super::collapse::COLLAPSED) => {
-                                LbError::Numerical(format!("step {step} (t = {time:.6}): {m}"))
+                                collapsed_at(step, time, &m)
                             }
                             e2 => LbError::Numerical(format!(
                                 "step {step} (t = {time:.6}) failed: {msg}; the semi-implicit step \
@@ -153,7 +159,7 @@ impl Evolver {
                 }
                 Err(match e {
                     LbError::Numerical(msg) if msg.starts_with(super::collapse::COLLAPSED) => {
-                        LbError::Numerical(format!("step {step} (t = {time:.6}): {msg}"))
+                        collapsed_at(step, time, &msg)
                     }
                     LbError::Numerical(msg) => LbError::Numerical(format!(
                         "step {step} (t = {time:.6}) failed: {msg}. The last good state is kept; {}",
@@ -168,9 +174,22 @@ impl Evolver {
     /// One semi-implicit MCF step (order 2) in place of the explicit integrator's, counted in
     /// `stats.implicit_steps` (from the first, every later MCF step is taken so).
     fn implicit_instead(&mut self, scale: f64) -> LbResult<()> {
-        self.step_semi_implicit(scale, super::state::IMPLICIT_TOL, 2)?;
+        self.semi_implicit_kept(scale, 2)?;
         self.stats.implicit_steps += 1;
         Ok(())
+    }
+
+    /// A semi-implicit step of `order`; on error (its density control included) the state is
+    /// left as it was before the step.
+    fn semi_implicit_kept(&mut self, scale: f64, order: u8) -> LbResult<()> {
+        let saved = Moving::save(self);
+        match self.step_semi_implicit(scale, super::state::IMPLICIT_TOL, order) {
+            Ok(_) => Ok(()),
+            Err(e) => {
+                saved.restore(self);
+                Err(e)
+            }
+        }
     }
 
     fn step_inner(
@@ -333,11 +352,7 @@ impl Evolver {
             // Divergence indicator: after the solve every patch's data must still lie on a surface
             // of its spline space to within a fraction of the spacing (a torn or folded cloud
             // does not). Non-finite errors count as divergence too.
-            let bound = if std::env::var("LB_NOBOUND").is_ok() {
-                f64::INFINITY
-            } else {
-                0.25 * self.current_spacing.min(self.spacing)
-            };
+            let bound = 0.25 * self.current_spacing.min(self.spacing);
             // (written so that a NaN error also counts as divergence)
             if rep.max_error_after.is_nan() || rep.max_error_after > bound {
                 return Err(LbError::Numerical(format!(
