@@ -279,3 +279,80 @@ def test_a_cloud_smaller_than_a_tile_is_one_fit(client) -> None:
     )
     lazy = lbd.estimate_geometry(arr, client=client)
     np.testing.assert_array_equal(lazy.normals.compute(), one.normals)
+
+
+@pytest.mark.parametrize("ext", [".zarr", ".parquet"])
+def test_file_form_writes_zarr_and_parquet_stores(client, tmp_path: Path, ext: str) -> None:
+    """Issue 20, item 4: a column store instead of LAS, written chunk by chunk by the workers; read
+    back with zarr / pyarrow, it holds the file's coordinates, every attribute and the geometry of
+    the in-memory call, exactly."""
+    laspy = pytest.importorskip("laspy")
+    pytest.importorskip("lazrs")
+    zarr = pytest.importorskip("zarr")
+    pq = pytest.importorskip("pyarrow.parquet")
+    n, tile = 80_000, 10_000  # 8 tiles
+    torus = lb.shapes.torus(n, 1.0, 0.4)
+    offset = np.array([512_000.0, 5_300_000.0, 250.0])
+    las = laspy.create(point_format=3, file_version="1.2")
+    las.header.offsets, las.header.scales = offset, [1e-6] * 3
+    las.x, las.y, las.z = (torus.points * 10.0 + offset).T
+    las.intensity = np.arange(n) % 65535
+    las.classification = (np.arange(n) % 5).astype(np.uint8)
+    las.return_number = (np.arange(n) % 3 + 1).astype(np.uint8)
+    las.gps_time = np.linspace(0.0, 100.0, n)
+    las.red = (np.arange(n) % 65535).astype(np.uint16)
+    src = tmp_path / "scan.laz"
+    las.write(str(src))
+    out = tmp_path / f"geo{ext}"
+    info = lbd.estimate_geometry_file(src, out, client=client, tile_points=tile, chunk_points=25_000)
+    assert info["n_tiles"] >= 8 and info["n_chunks"] == 4 and info["output"] == str(out)
+    if ext == ".zarr":
+        group = zarr.open_group(str(out), mode="r")
+        back = {k: group[k][:] for k in group.array_keys()}
+        assert group["x"].chunks == (25_000,)
+    else:
+        assert sorted(p.name for p in out.iterdir()) == [f"part-{c:06d}.parquet" for c in range(4)]
+        table = pq.read_table(str(out))
+        back = {k: table.column(k).to_numpy() for k in table.column_names}
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no staging or scratch left
+    whole = laspy.read(str(src))
+    # The coordinates as the file gives them (scales and offsets applied, not de-meaned), float64.
+    assert back["x"].dtype == np.float64
+    np.testing.assert_array_equal(
+        np.column_stack([back["x"], back["y"], back["z"]]), np.column_stack([whole.x, whole.y, whole.z])
+    )
+    for name in whole.point_format.dimension_names:
+        if name not in ("X", "Y", "Z"):
+            np.testing.assert_array_equal(back[name], np.asarray(whole[name]), err_msg=name)
+    # The geometry: the in-memory Dask call on the same coordinates (independent of the chunking),
+    # to float32 as in the LAS output.
+    ref = lbd.estimate_geometry(lb.io.read_points(src)[0], client=client, tile_points=tile)
+    expect = lb.io.geometry_values(
+        ref.normals, ref.mean_curvature, ref.gaussian_curvature, ref.principal_curvatures, ref.quality.confidence
+    )
+    for name in lbd.LAS_FIELDS:
+        assert back[name].dtype == np.float32, name
+        np.testing.assert_array_equal(back[name], expect[name], err_msg=name)
+    assert np.all(np.einsum("ij,ij->i", np.column_stack([back["nx"], back["ny"], back["nz"]]), torus.normals) > 0)
+
+
+def test_file_form_bad_store_outputs_fail_before_the_fit(client, tmp_path: Path) -> None:
+    s = lb.shapes.sphere(5000)
+    np.save(tmp_path / "in.npy", s.points)
+    with pytest.raises(
+        ValueError,
+        match=r"output: unknown file extension '\.arrow' for .*o\.arrow'; expected one of .*\.zarr, \.parquet",
+    ):
+        lbd.estimate_geometry_file(tmp_path / "in.npy", tmp_path / "o.arrow", client=client)
+    (tmp_path / "keep.zarr").mkdir()
+    (tmp_path / "keep.zarr" / "data.csv").write_text("1,2,3")
+    with pytest.raises(FileExistsError, match=r"output: .*keep\.zarr' is a folder that is not a Zarr store"):
+        lbd.estimate_geometry_file(tmp_path / "in.npy", tmp_path / "keep.zarr", client=client)
+    assert (tmp_path / "keep.zarr" / "data.csv").read_text() == "1,2,3"
+    # A .npy input has no attributes: the coordinates and the geometry.
+    info = lbd.estimate_geometry_file(tmp_path / "in.npy", tmp_path / "o.parquet", client=client, chunk_points=2000)
+    assert info["n_chunks"] == 3
+    pq = pytest.importorskip("pyarrow.parquet")
+    table = pq.read_table(str(tmp_path / "o.parquet"))
+    assert table.column_names == ["x", "y", "z", *lbd.LAS_FIELDS]
+    np.testing.assert_array_equal(np.column_stack([table.column(c).to_numpy() for c in "xyz"]), s.points)

@@ -6,6 +6,7 @@
     lbspline run experiment.toml
     lbspline geometry in.ply -o out.ply
     lbspline geometry big.laz -o out.laz --workers N   (or --scheduler ADDRESS: tiles on Dask)
+    lbspline geometry big.laz -o out.zarr --workers N  (or out.parquet: a column store)
 
 Exit codes: 0 success, 1 a failure while running, 2 a usage, input-file or config error (one line on
 stderr naming the problem), 3 an optional dependency is not installed, 130 interrupted (Ctrl-C).
@@ -385,8 +386,34 @@ def _cmd_geometry_dask(args: argparse.Namespace, options: dict[str, Any]) -> int
     return EXIT_OK
 
 
+def _write_geometry_table(args: argparse.Namespace, estimate: Callable[..., Any], options: dict[str, Any]) -> int:
+    """One process to a Zarr store or Parquet dataset: the columns of the Dask file form (the
+    coordinates, a LAS/LAZ input's every dimension, the float32 geometry of io.GEOMETRY_FIELDS)."""
+    from . import io as lio
+
+    lio.check_table_path(args.output, "output")  # before the fit: a bad output fails at once
+    src = Path(args.input)
+    attrs = None
+    if src.suffix.lower() in (".las", ".laz"):
+        n, _ = lio.las_info(src)
+        points, record = lio.read_las_chunk(src, 0, n)
+        attrs = lio.las_attributes(record)
+    else:
+        points, _ = lio.read_points(src)
+    start = _time.perf_counter()
+    geo = estimate(points, **options)
+    seconds = _time.perf_counter() - start
+    values = lio.geometry_values(
+        geo.normals, geo.mean_curvature, geo.gaussian_curvature, geo.principal_curvatures, geo.quality.confidence
+    )
+    path = lio.write_table(args.output, lio.table_columns(points, attrs, values), attrs={"source": src.name})
+    h = np.asarray(geo.mean_curvature)
+    print(f"{len(points)} points in {seconds:.2f} s; mean curvature in [{h.min():.4g}, {h.max():.4g}]; wrote {path}")
+    return EXIT_OK
+
+
 def _cmd_geometry(args: argparse.Namespace) -> int:
-    from .io import read_points, write_points
+    from .io import TABLE_EXTENSIONS, read_points, write_points
 
     if args.workers is not None or args.scheduler is not None:
         opts = {
@@ -397,12 +424,14 @@ def _cmd_geometry(args: argparse.Namespace) -> int:
         return _cmd_geometry_dask(args, opts)
     lb = _library()
     estimate = lb.estimate_geometry
-    points, _ = read_points(args.input)
     options = {
         k: v
         for k, v in (("degree", args.degree), ("core_size", args.core_size), ("overlap", args.overlap))
         if v is not None
     }
+    if Path(args.output).suffix.lower() in TABLE_EXTENSIONS:
+        return _write_geometry_table(args, estimate, options)
+    points, _ = read_points(args.input)
     start = _time.perf_counter()
     geo = estimate(points, **options)
     seconds = _time.perf_counter() - start
@@ -454,10 +483,20 @@ def build_parser() -> argparse.ArgumentParser:
         description="Estimate normals and curvatures of a cloud (.ply/.xyz/.csv/.txt/.npy/.npz/.las/.laz). "
         "With --workers or --scheduler the cloud is cut into tiles with halos and fitted on Dask, streaming "
         "chunk by chunk from disk to disk; a .las/.laz output keeps every attribute of a .las/.laz input and "
-        "adds the extra dimensions nx ny nz H K k1 k2 quality.",
+        "adds the extra dimensions nx ny nz H K k1 k2 quality. An output ending in .zarr (a Zarr store) or "
+        ".parquet (a Parquet dataset: a folder of one part-NNNNNN.parquet per chunk) gets one column per "
+        "coordinate (x y z, float64, as in the input), per attribute of a .las/.laz input and per geometry "
+        "field (nx ny nz H K k1 k2 quality, float32), with or without Dask; it needs zarr or pyarrow. Every "
+        "output appears only when complete.",
     )
     geo.add_argument("input", help="input cloud")
-    geo.add_argument("-o", "--output", required=True, help="output file (.ply, .xyz, .csv, .txt, .npz, .las or .laz)")
+    geo.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output file (.ply, .xyz, .csv, .txt, .npz, .las, .laz), column store (.zarr, .parquet), "
+        "or with --workers/--scheduler a folder (one .laz per chunk)",
+    )
     geo.add_argument("--degree", type=int, help="B-spline degree")
     geo.add_argument("--core-size", type=int, help="points per core patch")
     geo.add_argument("--overlap", type=float, help="overlap factor of the patches")
@@ -498,7 +537,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ImportError as exc:  # an optional dependency (plyfile, matplotlib, ...) is not installed
         print(f"lbspline: {exc}", file=sys.stderr)
         return EXIT_UNAVAILABLE
-    except (ValueError, FileNotFoundError) as exc:
+    except (ValueError, FileNotFoundError, FileExistsError) as exc:
         print(f"lbspline: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:

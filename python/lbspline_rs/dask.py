@@ -56,6 +56,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ._validate import as_float_array, as_points
+from .io import GEOMETRY_FIELDS, TABLE_EXTENSIONS
 
 __all__ = [
     "estimate_geometry",
@@ -1234,24 +1235,24 @@ def _lazy_geometry(out_dir: Path, records: list[NDArray[Any]], stats: dict[str, 
     )
 
 
-#: Extra dimensions written to LAS/LAZ output (float32): the normal, H, K, principal curvatures and
-#: the fit's confidence (Quality.confidence).
-LAS_FIELDS = ("nx", "ny", "nz", "H", "K", "k1", "k2", "quality")
+#: Extra dimensions written to LAS/LAZ output and columns of Zarr/Parquet output (float32): the
+#: normal, H, K, principal curvatures and the fit's confidence (Quality.confidence). The one list
+#: is :data:`lbspline_rs.io.GEOMETRY_FIELDS`.
+LAS_FIELDS = GEOMETRY_FIELDS
 
 
 def _las_values(rec: NDArray[Any]) -> dict[str, NDArray[Any]]:
-    n = rec["normals"]
-    k = rec["principal_curvatures"]
-    return {
-        "nx": n[:, 0],
-        "ny": n[:, 1],
-        "nz": n[:, 2],
-        "H": rec["mean_curvature"],
-        "K": rec["gaussian_curvature"],
-        "k1": k[:, 0],
-        "k2": k[:, 1],
-        "quality": rec["q_confidence"],
-    }
+    from .io import geometry_values
+
+    return dict(
+        geometry_values(
+            rec["normals"],
+            rec["mean_curvature"],
+            rec["gaussian_curvature"],
+            rec["principal_curvatures"],
+            rec["q_confidence"],
+        )
+    )
 
 
 def _las_out_task(
@@ -1279,15 +1280,42 @@ def _las_out_task(
     return np.asarray(record.array), values, None
 
 
-def _known_extension(path: Path, name: str) -> str:
+def _known_extension(path: Path, name: str, extra: tuple[str, ...] = ()) -> str:
     from .io import READ_EXTENSIONS
 
+    allowed = READ_EXTENSIONS + extra
     ext = path.suffix.lower()
-    if ext not in READ_EXTENSIONS:
+    if ext not in allowed:
         raise ValueError(
-            f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(READ_EXTENSIONS)}"
+            f"{name}: unknown file extension {ext or '(none)'!r} for {str(path)!r}; expected one of {', '.join(allowed)}"
         )
     return ext
+
+
+def _table_schema(header: Any) -> dict[str, Any]:
+    """Column dtypes of a Zarr/Parquet output: those :func:`lbspline_rs.io.table_columns` gives
+    the chunks, from an empty record of the input's point format (no points read)."""
+    from . import io as lio
+
+    attrs = None if header is None else lio.las_attributes(lio.las_record(None, header))
+    values = {k: np.zeros(1, dtype=np.float32) for k in GEOMETRY_FIELDS}
+    return {k: v.dtype for k, v in lio.table_columns(np.zeros((1, 3)), attrs, values).items()}
+
+
+def _table_chunk_task(out: Any, writer: Any, c: int, source: str | None) -> int:
+    """Write output chunk ``c`` into the Zarr/Parquet store: the file's coordinates, every LAS
+    dimension of a LAS/LAZ input, the geometry (io.TableWriter: atomic per chunk)."""
+    from . import io as lio
+
+    record, values, pts = out
+    attrs = None
+    if record is not None:
+        assert source is not None  # a record comes from a LAS/LAZ input only
+        rec = lio.las_record(record, lio.las_info(source)[1])
+        pts = np.column_stack([np.asarray(rec.x), np.asarray(rec.y), np.asarray(rec.z)])
+        attrs = lio.las_attributes(rec)
+    writer.write_chunk(c, lio.table_columns(pts, attrs, values))
+    return c
 
 
 def estimate_geometry_file(
@@ -1320,6 +1348,13 @@ def estimate_geometry_file(
         existing folder): one LAZ file per chunk, ``<stem>_<chunk:06d>.laz``, written by the workers
         in parallel (no single writer bounds the throughput). Any other extension of
         :func:`lbspline_rs.io.write_points` gathers the results on the client (small clouds).
+        ``.zarr`` / ``.parquet``: a Zarr store or a Parquet dataset (a folder of one
+        ``part-<chunk:06d>.parquet`` per chunk), written chunk by chunk by the workers
+        (:class:`lbspline_rs.io.TableWriter`: each chunk atomic, the store moved into place when
+        complete). Its columns: ``x y z`` (float64, the file's coordinates as given, not de-meaned),
+        every point dimension of a LAS/LAZ input (in laspy's dtypes, bit fields unpacked), and the
+        float32 geometry ``nx ny nz H K k1 k2 quality`` (:data:`LAS_FIELDS`). Needs ``zarr`` or
+        ``pyarrow`` (extras ``lbspline_rs[zarr]``, ``lbspline_rs[parquet]``).
     workdir : path, optional
         Scratch folder (default: a temporary folder beside ``output``, removed at the end); a
         multi-machine cluster needs one on a shared file system.
@@ -1334,9 +1369,13 @@ def estimate_geometry_file(
     from . import io as lio
 
     src, dst = Path(source), Path(output)
-    folder = dst if dst.suffix == "" or dst.is_dir() else None
+    table = dst.suffix.lower() in TABLE_EXTENSIONS
+    folder = dst if not table and (dst.suffix == "" or dst.is_dir()) else None
     ext = _known_extension(src, "source")
-    out_ext = ".laz" if folder is not None else _known_extension(dst, "output")
+    if table:
+        out_ext = lio.check_table_path(dst, "output").suffix.lower()
+    else:
+        out_ext = ".laz" if folder is not None else _known_extension(dst, "output", TABLE_EXTENSIONS)
     if not src.is_file():
         raise FileNotFoundError(f"source: no such file {str(src)!r}")
     header = None
@@ -1359,6 +1398,12 @@ def estimate_geometry_file(
     mode, ref_vec = _orient_mode(orient, n)
     if mode == "reference":
         raise ValueError("orient: reference normals are not taken by the file form (use a viewpoint or a sign rule)")
+    # A store is started (and its libraries imported) before any work: a bad output fails at once.
+    writer = (
+        lio.TableWriter.create(dst, _table_schema(header), n, chunk_points, attrs={"source": src.name})
+        if table
+        else None
+    )
     own_dir = workdir is None
     scratch_parent = dst.parent if dst.parent.exists() else None
     wd = Path(workdir) if workdir is not None else Path(tempfile.mkdtemp(prefix=f".{dst.name}.", dir=scratch_parent))
@@ -1374,8 +1419,10 @@ def estimate_geometry_file(
             tiling, summaries, signs, stats = _prepare(run)
             per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
             t0 = time.perf_counter()
-            if out_ext in (".las", ".laz"):
-                _write_las_stream(run, dst, header, per_chunk, unit_sign, patch_offset, mode, ref_vec, tiling, folder)
+            if out_ext in (".las", ".laz") or writer is not None:
+                _write_las_stream(
+                    run, dst, header, per_chunk, unit_sign, patch_offset, mode, ref_vec, tiling, folder, writer
+                )
             else:
                 records = run.map(
                     "assemble",
@@ -1395,6 +1442,8 @@ def estimate_geometry_file(
                 lio.write_points(dst, pts, rec["normals"], **{k: v[k] for k in ("H", "K", "k1", "k2", "quality")})
             run.timings["write"] = time.perf_counter() - t0
     finally:
+        if writer is not None:
+            writer.abort()  # nothing left to remove after a commit
         if own_dir:
             shutil.rmtree(wd, ignore_errors=True)
     stats.pop("tiles", None)
@@ -1432,10 +1481,13 @@ def _write_las_stream(
     ref_vec: Any,
     tiling: Tiling,
     folder: Path | None = None,
+    writer: Any = None,
 ) -> None:
     """Assemble the chunks on the workers, a few ahead of the writer, and append them in order:
     the client holds at most ``window`` chunks (bounded memory whatever the cloud's size). With a
-    ``folder``, every chunk goes to its own LAZ file there, written by the workers."""
+    ``folder``, every chunk goes to its own LAZ file there, written by the workers; with a
+    ``writer`` (io.TableWriter), every chunk goes into the Zarr/Parquet store, written by the
+    workers, and the store is committed when all are written."""
     from . import io as lio
 
     cl = run.client
@@ -1474,30 +1526,49 @@ def _write_las_stream(
             pure=False,
         )
 
-    if folder is not None:
-        # One file per chunk, written by the workers (docs/architecture.md, Scale-out).
+    if folder is not None or writer is not None:
+        # One file (or store chunk) per chunk, written by the workers (docs/architecture.md, Scale-out).
         source = run.refs[0][1] if isinstance(run.refs[0], tuple) and run.refs[0][0] == "las" else None
         stem = Path(source).stem if source is not None else "cloud"
-        futs = [
-            cl.submit(
-                _chunk_file_task,
-                submit(c),
-                str(folder / f"{stem}_{c:06d}.laz"),
-                source,
-                _bounds(tiling),
-                key=f"lbspline-chunkfile-{run.tag}-{c}",
-                retries=run.retries,
-                pure=False,
-            )
-            for c in range(n_chunks)
-        ]
+        if writer is not None:
+            writer_f = cl.scatter(writer, broadcast=True, hash=False)
+            futs = [
+                cl.submit(
+                    _table_chunk_task,
+                    submit(c),
+                    writer_f,
+                    c,
+                    source,
+                    key=f"lbspline-tablechunk-{run.tag}-{c}",
+                    retries=run.retries,
+                    pure=False,
+                )
+                for c in range(n_chunks)
+            ]
+        else:
+            assert folder is not None
+            futs = [
+                cl.submit(
+                    _chunk_file_task,
+                    submit(c),
+                    str(folder / f"{stem}_{c:06d}.laz"),
+                    source,
+                    _bounds(tiling),
+                    key=f"lbspline-chunkfile-{run.tag}-{c}",
+                    retries=run.retries,
+                    pure=False,
+                )
+                for c in range(n_chunks)
+            ]
         if run.progress:
             from distributed import progress
 
-            print(f"lbspline dask: write ({n_chunks} files)", flush=True)
+            print(f"lbspline dask: write ({n_chunks} {'chunks' if writer is not None else 'files'})", flush=True)
             progress(futs)
             print(flush=True)
         cl.gather(futs)
+        if writer is not None:
+            writer.commit()
         return
     nxt = 0
     try:

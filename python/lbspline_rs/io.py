@@ -28,6 +28,13 @@ Formats
 ``.npz``
     Arrays ``points`` (required when there is more than one array), optionally ``normals`` and
     per-point scalars.
+``.zarr``, ``.parquet`` (written only)
+    Column stores for large results (:class:`TableWriter`, :func:`write_table`): one 1-D column per
+    coordinate, attribute and geometry field. ``.zarr`` is a Zarr (format 3) group with one array per
+    column, chunked like the writer's chunks; ``.parquet`` is a Parquet dataset, a folder of
+    ``part-<chunk:06d>.parquet`` files (one row group each) that ``pyarrow.parquet.read_table``,
+    pandas, Dask and DuckDB read as one table in chunk order. Both are assembled in a staging folder
+    beside the target and renamed into place when complete.
 ``.vtp`` + ``.pvd``
     A ParaView time series written by :class:`TimeSeriesWriter` (VTK XML PolyData, one vertex cell per
     point, raw appended binary data); every step carries its own coordinates and fields.
@@ -40,8 +47,10 @@ import copy
 import math
 import os
 import re
+import shutil
 import tempfile
 from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 from xml.sax.saxutils import quoteattr
@@ -61,11 +70,25 @@ __all__ = [
     "las_fields",
     "las_header_for",
     "LasExtraWriter",
+    "TableWriter",
+    "write_table",
+    "table_columns",
+    "las_attributes",
+    "las_record",
+    "geometry_values",
+    "GEOMETRY_FIELDS",
     "TimeSeriesWriter",
     "READ_EXTENSIONS",
+    "TABLE_EXTENSIONS",
+    "check_table_path",
 ]
 
 READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".pwn", ".npy", ".npz", ".las", ".laz", ".e57")
+#: Column stores (written only): a Zarr group or a Parquet dataset folder (:class:`TableWriter`).
+TABLE_EXTENSIONS = (".zarr", ".parquet")
+#: The geometry written beside the points, float32: LAS/LAZ extra dimensions and Zarr/Parquet
+#: columns alike (:func:`geometry_values`). ``quality`` is ``Quality.confidence``.
+GEOMETRY_FIELDS = ("nx", "ny", "nz", "H", "K", "k1", "k2", "quality")
 _TEXT_EXTENSIONS = (".xyz", ".txt", ".csv")
 _NORMAL_NAMES = ("nx", "ny", "nz")
 _COORD_NAMES = ("x", "y", "z")
@@ -776,6 +799,286 @@ def write_points(path: PathLike, points: Any, normals: Any = None, **scalars: An
         with _atomic_open(p, "w") as handle:
             np.savetxt(handle, table, fmt="%.17g", delimiter=sep, header=sep.join(names), comments="")
     return p
+
+
+# --------------------------------------------------------------------------------------------------
+# column stores: Zarr and Parquet
+# --------------------------------------------------------------------------------------------------
+
+
+def geometry_values(
+    normals: Any, mean_curvature: Any, gaussian_curvature: Any, principal_curvatures: Any, confidence: Any
+) -> dict[str, NDArray[np.float32]]:
+    """The :data:`GEOMETRY_FIELDS` columns (float32) of a geometry: what the LAS/LAZ writers add as
+    extra dimensions and the Zarr/Parquet writers as columns."""
+    n = np.asarray(normals)
+    k = np.asarray(principal_curvatures)
+    cols = (n[:, 0], n[:, 1], n[:, 2], mean_curvature, gaussian_curvature, k[:, 0], k[:, 1], confidence)
+    return {name: np.asarray(v, dtype=np.float32) for name, v in zip(GEOMETRY_FIELDS, cols)}
+
+
+def las_record(array: Any, header: Any) -> Any:
+    """The laspy record (``ScaleAwarePointRecord``) of ``header``'s point format, scales and offsets
+    over ``array``, its raw structured array (``record.array``: what pickles between processes,
+    where laspy's record objects do not). ``array=None`` gives one zero point (for the dtypes)."""
+    laspy = _laspy()
+    raw = np.zeros(1, dtype=header.point_format.dtype()) if array is None else np.asarray(array)
+    return laspy.ScaleAwarePointRecord(raw, header.point_format, header.scales, header.offsets)
+
+
+def las_attributes(record: Any) -> dict[str, NDArray[Any]]:
+    """Every dimension of a laspy point record except X, Y, Z, in the dtype laspy gives it (bit
+    fields unpacked, scaled extra bytes as floats): the attributes a column store keeps."""
+    return {
+        name: np.asarray(record[name]) for name in record.point_format.dimension_names if name not in ("X", "Y", "Z")
+    }
+
+
+def table_columns(
+    points: Any, attributes: Mapping[str, Any] | None, values: Mapping[str, Any]
+) -> dict[str, NDArray[Any]]:
+    """The columns of a Zarr/Parquet output, in order: ``x y z`` (float64, the file's own
+    coordinates), the input's attributes, then the geometry ``values`` (an attribute of the same
+    name as a geometry field, e.g. the normals of an earlier run, is replaced by the new value)."""
+    pts = np.asarray(points, dtype=np.float64)
+    cols: dict[str, NDArray[Any]] = {c: np.ascontiguousarray(pts[:, j]) for j, c in enumerate(_COORD_NAMES)}
+    for name, v in (attributes or {}).items():
+        if name not in values and name not in cols:
+            cols[name] = np.ascontiguousarray(v)
+    cols.update({name: np.ascontiguousarray(v) for name, v in values.items()})
+    return cols
+
+
+def _table_format(path: Path, name: str) -> str:
+    return _extension(path, TABLE_EXTENSIONS, name)[1:]
+
+
+def _is_table_store(path: Path, fmt: str) -> bool:
+    """Whether ``path`` is a store this module wrote (so that writing over it is safe)."""
+    if not path.is_dir():
+        return False
+    if fmt == "zarr":
+        return (path / "zarr.json").is_file() or (path / ".zgroup").is_file()
+    return all(p.suffix == ".parquet" and p.is_file() for p in path.iterdir())
+
+
+def check_table_path(path: PathLike, name: str = "output") -> Path:
+    """Check that a Zarr/Parquet output can be written at ``path`` before any work is done.
+
+    Raises
+    ------
+    ValueError
+        An extension other than :data:`TABLE_EXTENSIONS`, or a parent that is not a folder.
+    FileExistsError
+        ``path`` is a folder that is not a Zarr store or Parquet dataset (it is never replaced).
+    """
+    p = Path(path)
+    fmt = _table_format(p, name)
+    parent = p.parent
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise ValueError(f"{name}: cannot write {str(p)!r}: {str(parent)!r} is not a folder")
+    if p.is_dir() and not _is_table_store(p, fmt):
+        raise FileExistsError(
+            f"{name}: {str(p)!r} is a folder that is not a {'Zarr store' if fmt == 'zarr' else 'Parquet dataset'}; "
+            "remove it or choose another path"
+        )
+    return p
+
+
+def _zarr() -> Any:
+    try:
+        import zarr
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("writing .zarr stores needs zarr: pip install 'lbspline_rs[zarr]'") from exc
+    return zarr
+
+
+def _pyarrow() -> tuple[Any, Any]:
+    try:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+    except ImportError as exc:  # pragma: no cover - depends on the environment
+        raise ImportError("writing .parquet datasets needs pyarrow: pip install 'lbspline_rs[parquet]'") from exc
+    return pa, pq
+
+
+@dataclass(frozen=True)
+class TableWriter:
+    """A Zarr store or Parquet dataset of ``n_rows`` rows written chunk by chunk, atomically.
+
+    Chunk ``c`` holds rows ``c * chunk_rows`` to ``min(n_rows, (c + 1) * chunk_rows) - 1``. The
+    chunks may be written in any order and by any process: the writer is a small picklable value
+    (paths and the schema), so Dask tasks can each write their own chunk. Every chunk's files are
+    written to temporary names and renamed, so a chunk is never half written and a retried task
+    replaces its own chunk instead of adding rows; the store is built in a staging folder beside
+    ``path`` and appears at ``path`` only at :meth:`commit`.
+
+    Use :meth:`create` (on the client), :meth:`write_chunk` (anywhere), then :meth:`commit` or
+    :meth:`abort` (on the client).
+
+    Attributes
+    ----------
+    path : str
+        The target, ``.zarr`` or ``.parquet``.
+    staging : str
+        The folder the chunks are written to.
+    schema : tuple of (name, dtype string)
+        The columns, in order.
+    n_rows, chunk_rows : int
+    """
+
+    path: str
+    staging: str
+    schema: tuple[tuple[str, str], ...]
+    n_rows: int
+    chunk_rows: int
+
+    @property
+    def format(self) -> str:
+        """``"zarr"`` or ``"parquet"``."""
+        return Path(self.path).suffix.lower()[1:]
+
+    @property
+    def n_chunks(self) -> int:
+        """Number of chunks."""
+        return max(1, math.ceil(self.n_rows / self.chunk_rows))
+
+    @classmethod
+    def create(
+        cls,
+        path: PathLike,
+        schema: Mapping[str, Any],
+        n_rows: int,
+        chunk_rows: int,
+        attrs: Mapping[str, Any] | None = None,
+    ) -> TableWriter:
+        """Start a store at ``path`` (checked by :func:`check_table_path`) for columns ``schema``
+        (name to dtype), ``n_rows`` rows in chunks of ``chunk_rows``; ``attrs`` (JSON values) go to
+        the Zarr group's attributes or the Parquet schema's metadata."""
+        p = check_table_path(path)
+        if int(n_rows) < 1 or int(chunk_rows) < 1:
+            raise ValueError(f"{p.name}: need at least one row and one row per chunk, got {n_rows} and {chunk_rows}")
+        p.parent.mkdir(parents=True, exist_ok=True)
+        staging = Path(tempfile.mkdtemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent))
+        cols = tuple((str(k), np.dtype(v).str) for k, v in schema.items())
+        for k, _ in cols:
+            if not _NAME_RE.match(k):
+                raise ValueError(f"{p.name}: malformed column name {k!r}")
+        writer = cls(str(p), str(staging), cols, int(n_rows), int(chunk_rows))
+        meta = {"columns": [k for k, _ in cols], **dict(attrs or {})}
+        try:
+            if writer.format == "zarr":
+                zarr = _zarr()
+                group = zarr.open_group(str(staging), mode="w", zarr_format=3, attributes={"lbspline_rs": meta})
+                for k, dt in cols:
+                    group.create_array(k, shape=(writer.n_rows,), chunks=(writer.chunk_rows,), dtype=dt, fill_value=0)
+            else:
+                _pyarrow()
+                import json
+
+                (staging / "_lbspline_meta.json").write_text(json.dumps(meta))
+        except BaseException:
+            writer.abort()
+            raise
+        return writer
+
+    def rows(self, c: int) -> tuple[int, int]:
+        """The first row and the row count of chunk ``c``."""
+        a = int(c) * self.chunk_rows
+        return a, min(self.chunk_rows, self.n_rows - a)
+
+    def write_chunk(self, c: int, columns: Mapping[str, Any]) -> None:
+        """Write chunk ``c``: every column of the schema, each of the chunk's row count."""
+        a, m = self.rows(c)
+        if not 0 <= c < self.n_chunks:
+            raise ValueError(f"{Path(self.path).name}: chunk {c} out of range (the store has {self.n_chunks})")
+        names = [k for k, _ in self.schema]
+        if set(columns) != set(names):
+            raise ValueError(
+                f"{Path(self.path).name}: chunk {c} has columns {sorted(columns)}, the store {sorted(names)}"
+            )
+        arrays = {}
+        for k, dt in self.schema:
+            v = np.asarray(columns[k])
+            if v.shape != (m,):
+                raise ValueError(
+                    f"{Path(self.path).name}: chunk {c} column {k!r}: expected shape ({m},), got {v.shape}"
+                )
+            arrays[k] = np.ascontiguousarray(v, dtype=np.dtype(dt))
+        if self.format == "zarr":
+            zarr = _zarr()
+            group = zarr.open_group(self.staging, mode="r+")
+            # One whole chunk per array: zarr's local store writes each chunk file to a temporary
+            # name and renames it, so a retried chunk replaces its own files.
+            for k, v in arrays.items():
+                group[k][a : a + m] = v
+            return
+        pa, pq = _pyarrow()
+        schema = pa.schema(
+            [pa.field(k, pa.from_numpy_dtype(np.dtype(dt))) for k, dt in self.schema],
+            metadata={b"lbspline_rs": (Path(self.staging) / "_lbspline_meta.json").read_bytes()},
+        )
+        table = pa.Table.from_arrays([pa.array(arrays[k]) for k in names], schema=schema)
+        with _atomic_open(Path(self.staging) / f"part-{c:06d}.parquet") as handle:
+            pq.write_table(table, handle, row_group_size=max(m, 1))
+
+    def commit(self) -> Path:
+        """Check that every chunk was written, then move the store into place (an earlier store at
+        ``path`` is replaced).
+
+        Raises
+        ------
+        RuntimeError
+            A chunk is missing (the staging folder is kept for inspection until :meth:`abort`).
+        """
+        staging, target = Path(self.staging), Path(self.path)
+        if self.format == "parquet":
+            have = {p.name for p in staging.glob("part-*.parquet")}
+            missing = [c for c in range(self.n_chunks) if f"part-{c:06d}.parquet" not in have]
+            if missing:
+                raise RuntimeError(f"{target.name}: chunk(s) {missing[:5]} were never written")
+            (staging / "_lbspline_meta.json").unlink()
+        check_table_path(target)
+        old = None
+        if target.exists() or target.is_symlink():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+            os.replace(target, old / target.name)
+        os.replace(staging, target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+        return target
+
+    def abort(self) -> None:
+        """Remove the staging folder (nothing appears at ``path``)."""
+        shutil.rmtree(self.staging, ignore_errors=True)
+
+
+def write_table(
+    path: PathLike, columns: Mapping[str, Any], *, chunk_rows: int = 1_000_000, attrs: Mapping[str, Any] | None = None
+) -> Path:
+    """Write equal-length 1-D ``columns`` as a Zarr store or Parquet dataset (by the extension of
+    ``path``), in chunks of ``chunk_rows`` rows, atomically (see :class:`TableWriter`).
+
+    Returns
+    -------
+    pathlib.Path
+        The written store.
+    """
+    cols = {k: np.asarray(v) for k, v in columns.items()}
+    lengths = {v.shape for v in cols.values()}
+    if len(lengths) != 1 or len(next(iter(lengths))) != 1:
+        raise ValueError(f"columns: expected equal-length 1-D arrays, got shapes {sorted(lengths)}")
+    n = int(next(iter(lengths))[0])
+    writer = TableWriter.create(path, {k: v.dtype for k, v in cols.items()}, n, chunk_rows, attrs)
+    try:
+        for c in range(writer.n_chunks):
+            a, m = writer.rows(c)
+            writer.write_chunk(c, {k: v[a : a + m] for k, v in cols.items()})
+        return writer.commit()
+    finally:
+        writer.abort()
 
 
 # --------------------------------------------------------------------------------------------------
