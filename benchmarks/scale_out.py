@@ -251,6 +251,21 @@ def _save(stage: str, data: dict[str, object]) -> None:
     RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
 
 
+def _scene(src: Path, n: int, keep: bool) -> dict[str, float | int]:
+    """The scene's LAZ: written now, or the one a previous ``--keep-scene`` run left (its layout
+    beside it)."""
+    meta = src.with_suffix(".json")
+    if keep and src.exists() and meta.exists():
+        print(f"reusing the {n}-point scene {src}", flush=True)
+        return dict(json.loads(meta.read_text()))
+    print(f"writing the {n}-point scene to {src}", flush=True)
+    layout = write_scene(src, n)
+    print(f"  {layout}", flush=True)
+    if keep:
+        meta.write_text(json.dumps(layout))
+    return layout
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--points", type=float, default=1e7, help="points of the compared scene (default 1e7)")
@@ -260,6 +275,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--skip-compare", action="store_true", help="only the stream")
     p.add_argument("--scratch", default=None, help="folder for the LAZ files (default: a temporary one)")
     p.add_argument("--folder", action="store_true", help="Dask writes one LAZ per chunk (a folder) instead of one file")
+    p.add_argument(
+        "--keep-scene",
+        action="store_true",
+        help="keep the scene's LAZ in --scratch and reuse it on the next run (the scene is deterministic)",
+    )
     p.add_argument("--run", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.run:  # a subprocess of one run
@@ -273,9 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     if not args.skip_compare:
         n = int(args.points)
         src = scratch / f"scene_{n}.laz"
-        print(f"writing the {n}-point scene to {src}", flush=True)
-        layout = write_scene(src, n)
-        print(f"  {layout}", flush=True)
+        layout = _scene(src, n, args.keep_scene)
         machine = _machine()
         print("single process", flush=True)
         single = _in_subprocess("single", str(src), str(scratch / "single.laz"))
@@ -310,7 +328,7 @@ def main(argv: list[str] | None = None) -> int:
         }
         print(f"throughput ratio (dask / single) = {ratio:.2f}", flush=True)
         _save(f"compare_{n:.0e}" + ("_folder" if args.folder else ""), summary)
-        for f in (src, scratch / "single.laz", scratch / "dask.laz"):
+        for f in ((src,) if not args.keep_scene else ()) + (scratch / "single.laz", scratch / "dask.laz"):
             f.unlink(missing_ok=True)
         shutil.rmtree(scratch / "dask_chunks", ignore_errors=True)
     if args.stream:

@@ -356,3 +356,21 @@ def test_file_form_bad_store_outputs_fail_before_the_fit(client, tmp_path: Path)
     table = pq.read_table(str(tmp_path / "o.parquet"))
     assert table.column_names == ["x", "y", "z", *lbd.LAS_FIELDS]
     np.testing.assert_array_equal(np.column_stack([table.column(c).to_numpy() for c in "xyz"]), s.points)
+
+
+def test_routing_reaches_exactly_the_grown_boxes() -> None:
+    """The scatter's routing against brute force: a point goes to every tile whose box grown by the
+    halo holds it (lo - h <= x < hi + h on every axis), sorted by tile and then point, and its own
+    tile is the one the splits alone give (Tiling.tile_of)."""
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(-1.0, 1.0, (20_000, 3)) * [3.0, 2.0, 1.0]
+    tiling = lbd.plan_tiles(pts, 400_000, pts.min(axis=0), pts.max(axis=0), tile_points=25_000, halo=0.15)
+    assert tiling.n_tiles == 16
+    pid, tile, own = lbd._route(tiling, pts)
+    lo, hi = tiling.boxes[:, 0] - tiling.halo, tiling.boxes[:, 1] + tiling.halo
+    inside = np.all((pts[:, None, :] >= lo[None]) & (pts[:, None, :] < hi[None]), axis=2)  # (N, T)
+    t_ref, p_ref = np.nonzero(inside.T)  # sorted by tile, then point
+    np.testing.assert_array_equal(tile, t_ref)
+    np.testing.assert_array_equal(pid, p_ref)
+    np.testing.assert_array_equal(own, tiling.tile_of(pts))
+    assert 0.1 < len(pid) / len(pts) - 1.0 < 1.0  # the halo holds a real share of the points

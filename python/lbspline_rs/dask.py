@@ -329,28 +329,40 @@ def plan_tiles(
 
 
 def _route(tiling: Tiling, pts: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
-    """Every (point, tile) pair where the tile's box grown by the halo holds the point, and each
-    point's own tile. Descending the tree, a point goes left when it lies below the split plus the
-    halo and right when above the split minus the halo: the leaves it reaches are exactly those
-    whose grown boxes hold it."""
+    """Every (point, tile) pair where the tile's box grown by the halo holds the point, sorted by
+    tile and then point, and each point's own tile.
+
+    Descending the tree, a point goes left when it lies below the split plus the halo and right
+    when above the split minus the halo: the leaves it reaches are exactly those whose grown boxes
+    hold it; its own tile is the leaf it reaches by the splits alone. The descent is depth first
+    over index sets that stay in ascending order, so each leaf's points come out sorted and the
+    leaves are put in tile order without a sort."""
     h = tiling.halo
     n = pts.shape[0]
-    own = tiling.tile_of(pts)
-    pid = np.arange(n, dtype=np.int64)
-    node = np.zeros(n, dtype=np.int64)
-    for _ in range(tiling.depth):
-        inner = tiling.leaf[node] < 0
-        if not inner.any():
-            break
-        done_p, done_n = pid[~inner], node[~inner]
-        ip, inode = pid[inner], node[inner]
-        x = pts[ip, tiling.axis[inode]]
-        s = tiling.split[inode]
+    cols = [np.ascontiguousarray(pts[:, d]) for d in range(3)]
+    own = np.full(n, -1, dtype=np.int64)
+    at_leaf: dict[int, NDArray[np.int64]] = {}
+    stack: list[tuple[int, NDArray[np.int64], NDArray[np.bool_]]] = [
+        (0, np.arange(n, dtype=np.int64), np.ones(n, dtype=bool))
+    ]
+    while stack:
+        k, idx, on_path = stack.pop()
+        t = int(tiling.leaf[k])
+        if t >= 0:
+            at_leaf[t] = idx
+            own[idx[on_path]] = t
+            continue
+        x = cols[int(tiling.axis[k])][idx]
+        s = float(tiling.split[k])
+        below = x < s
         go_l = x < s + h
         go_r = x >= s - h
-        pid = np.concatenate([done_p, ip[go_l], ip[go_r]])
-        node = np.concatenate([done_n, tiling.left[inode[go_l]], tiling.right[inode[go_r]]])
-    return pid, tiling.leaf[node], own
+        stack.append((int(tiling.right[k]), idx[go_r], (on_path & ~below)[go_r]))
+        stack.append((int(tiling.left[k]), idx[go_l], (on_path & below)[go_l]))
+    tiles = sorted(at_leaf)
+    pid = np.concatenate([at_leaf[t] for t in tiles]) if tiles else np.zeros(0, dtype=np.int64)
+    tile = np.repeat(np.array(tiles, dtype=np.int64), [len(at_leaf[t]) for t in tiles])
+    return pid, tile, own
 
 
 # --------------------------------------------------------------------------------------------------
@@ -472,9 +484,7 @@ def _scatter_task(ref: Any, start: int, c: int, tiling: Tiling, workdir: str) ->
         cached.unlink()
     else:
         pts = _load_chunk(ref, tiling.centre)
-    pid, tile, own = _route(tiling, pts)
-    order = np.lexsort((pid, tile))
-    pid, tile = pid[order], tile[order]
+    pid, tile, own = _route(tiling, pts)  # sorted by tile, then point
     rec = np.empty(len(pid), dtype=_SCATTER_DTYPE)
     rec["xyz"] = pts[pid]
     rec["gidx"] = start + pid
@@ -567,6 +577,63 @@ def _maybe_die(t: int) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def _tile_outputs(
+    rec: NDArray[Any],
+    own: NDArray[np.bool_],
+    pts: NDArray[np.float64],
+    geo: Any,
+    labels: NDArray[np.int64],
+    n_units: int,
+    full: bool,
+    starts: Sequence[int],
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[np.float64], NDArray[np.int64]]:
+    """A fitted tile's records: its own points' geometry, the normals at its halo points and at its
+    own points that other tiles' halos hold, the orientation sums of its units, and where each
+    input chunk's points start in the own records.
+
+    The scatter files are sorted by tile and then by global point number, and a tile reads them in
+    chunk order, so ``rec`` is in ascending global order already; every record below keeps it
+    (the assembly and the edges rely on it)."""
+    gidx = rec["gidx"]
+    if len(gidx) > 1 and not bool((gidx[1:] > gidx[:-1]).all()):
+        raise RuntimeError("a tile's points are not in ascending global order (a scatter file is corrupt)")
+    dtype = _record_dtype(geo, full)
+    out = np.empty(int(own.sum()), dtype=dtype)
+    out["gidx"] = gidx[own]
+    out["unit"] = labels[own]
+    for name in dtype.names or ():
+        if name.startswith("q_"):
+            out[name] = getattr(geo.quality, name[2:])[own]
+        elif name not in ("gidx", "unit"):
+            out[name] = np.asarray(getattr(geo, name))[own]
+    # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
+    # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
+    # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md, Orientation).
+    x, nrm = pts[own], np.nan_to_num(geo.normals[own])
+    area = np.nan_to_num(geo.quality.spacing[own]) ** 2
+    lab = out["unit"]
+    sums = np.zeros((n_units, 8))
+    sums[:, 0] = np.bincount(lab, minlength=n_units)
+    for d in range(3):
+        sums[:, 1 + d] = np.bincount(lab, weights=x[:, d], minlength=n_units)
+        sums[:, 5 + d] = np.bincount(lab, weights=area * nrm[:, d], minlength=n_units)
+    sums[:, 4] = np.bincount(lab, weights=area * np.einsum("ij,ij->i", x, nrm), minlength=n_units)
+    # Normals at the shared points, for the agreement of neighbouring tiles.
+    halo = ~own
+    hrec = np.empty(int(halo.sum()), dtype=_HALO_DTYPE)
+    hrec["gidx"], hrec["owner"], hrec["unit"], hrec["n"] = (
+        gidx[halo],
+        rec["owner"][halo],
+        labels[halo],
+        geo.normals[halo],
+    )
+    shared = (rec["flags"] & _SHARED) > 0
+    brec = np.empty(int(shared.sum()), dtype=_SHARED_DTYPE)
+    brec["gidx"], brec["unit"], brec["n"] = gidx[shared], labels[shared], geo.normals[shared]
+    chunk_offsets = np.append(np.searchsorted(out["gidx"], np.asarray(starts, dtype=np.int64)), len(out))
+    return out, hrec, brec, sums, chunk_offsets.astype(np.int64)
+
+
 def _fit_task(
     t: int,
     chunks: Sequence[int],
@@ -606,43 +673,7 @@ def _fit_task(
     t_fit = time.process_time()
     labels, n_units = _units(pts, geo.normals, geo.quality.patch_index, geo.n_components)
     t_units = time.process_time()
-    dtype = _record_dtype(geo, full)
-    out = np.empty(n_own, dtype=dtype)
-    out["gidx"] = rec["gidx"][own]
-    out["unit"] = labels[own]
-    for name in dtype.names or ():
-        if name.startswith("q_"):
-            out[name] = getattr(geo.quality, name[2:])[own]
-        elif name not in ("gidx", "unit"):
-            out[name] = np.asarray(getattr(geo, name))[own]
-    order = np.argsort(out["gidx"], kind="stable")
-    out = out[order]
-    # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
-    # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
-    # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md, Orientation).
-    x, nrm = pts[own], np.nan_to_num(geo.normals[own])
-    area = np.nan_to_num(geo.quality.spacing[own]) ** 2
-    lab = labels[own]
-    sums = np.zeros((n_units, 8))
-    sums[:, 0] = np.bincount(lab, minlength=n_units)
-    for d in range(3):
-        sums[:, 1 + d] = np.bincount(lab, weights=x[:, d], minlength=n_units)
-        sums[:, 5 + d] = np.bincount(lab, weights=area * nrm[:, d], minlength=n_units)
-    sums[:, 4] = np.bincount(lab, weights=area * np.einsum("ij,ij->i", x, nrm), minlength=n_units)
-    # Normals at the shared points, for the agreement of neighbouring tiles.
-    halo = ~own
-    hrec = np.empty(int(halo.sum()), dtype=_HALO_DTYPE)
-    hrec["gidx"], hrec["owner"], hrec["unit"], hrec["n"] = (
-        rec["gidx"][halo],
-        rec["owner"][halo],
-        labels[halo],
-        geo.normals[halo],
-    )
-    shared = (rec["flags"] & _SHARED) > 0
-    brec = np.empty(int(shared.sum()), dtype=_SHARED_DTYPE)
-    brec["gidx"], brec["unit"], brec["n"] = rec["gidx"][shared], labels[shared], geo.normals[shared]
-    brec = brec[np.argsort(brec["gidx"], kind="stable")]
-    chunk_of = np.searchsorted(np.asarray(starts, dtype=np.int64), out["gidx"], side="right") - 1
+    out, hrec, brec, sums, chunk_offsets = _tile_outputs(rec, own, pts, geo, labels, n_units, full, starts)
     summary: dict[str, Any] = {
         "tile": t,
         "n_own": n_own,
@@ -650,8 +681,8 @@ def _fit_task(
         "n_units": n_units,
         "n_patches": int(geo.n_patches),
         "sums": sums,
-        "chunk_offsets": np.searchsorted(chunk_of, np.arange(len(starts) + 1)).astype(np.int64),
-        "dtype": dtype,
+        "chunk_offsets": chunk_offsets,
+        "dtype": out.dtype,
         # CPU seconds of the worker (one thread): robust to other load on the machine.
         "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
     }
@@ -710,9 +741,13 @@ def _assemble_task(
     unit_sign: dict[int, NDArray[np.int8]],
     patch_offset: dict[int, int],
 ) -> NDArray[Any]:
-    """Chunk ``c``'s records in input order, every tile's unit signs applied."""
+    """Chunk ``c``'s records in input order, every tile's unit signs applied.
+
+    Each tile's records are in ascending point order, so they go straight to their rows (no sort);
+    a point that no tile or two tiles delivered is an error."""
     folder = Path(workdir) / "fit"
-    parts = []
+    out: NDArray[Any] | None = None
+    filled = np.zeros(count, dtype=bool)
     for t in tiles:
         summ = dict(_load_pickle(folder / f"t{t:06d}.summary"))
         a, b = int(summ["chunk_offsets"][c]), int(summ["chunk_offsets"][c + 1])
@@ -722,12 +757,20 @@ def _assemble_task(
         _flip_records(rec, unit_sign[t][rec["unit"]] < 0)
         if "q_patch_index" in (rec.dtype.names or ()):
             rec["q_patch_index"] += patch_offset[t]
-        parts.append(rec)
-    rec = np.concatenate(parts)
-    rec = rec[np.argsort(rec["gidx"], kind="stable")]
-    if len(rec) != count or (count and (rec["gidx"][0] != start or rec["gidx"][-1] != start + count - 1)):
-        raise RuntimeError(f"chunk {c}: assembled {len(rec)} of its {count} points (a tile's output is missing)")
-    return rec
+        rows = rec["gidx"] - start
+        if rows[0] < 0 or rows[-1] >= count or filled[rows].any():
+            raise RuntimeError(
+                f"chunk {c}: tile {t} delivers points outside the chunk or twice (a corrupt tile output)"
+            )
+        if out is None:
+            out = np.empty(count, dtype=rec.dtype)
+        out[rows] = rec
+        filled[rows] = True
+    if out is None or not filled.all():
+        raise RuntimeError(
+            f"chunk {c}: assembled {int(filled.sum())} of its {count} points (a tile's output is missing)"
+        )
+    return out
 
 
 # --------------------------------------------------------------------------------------------------
