@@ -16,14 +16,14 @@
 //! closed-form recursions ([`sphere_recursion`]), an exact reference for the spatial error.
 //!
 //! The patches and parameters are kept; the nets are re-solved to the moved points by
-//! [`Evolver::set_positions`] (the half step on a copy of the state, so a failed step leaves the
-//! state unchanged).
+//! [`Evolver::set_positions`] (for the half step's matrix, and then put back, so a failed step
+//! leaves the state unchanged).
 
 use super::state::Evolver;
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
 use crate::linalg::{bicgstab, CsrMatrix, SolveReport};
-use crate::operators::OperatorOptions;
+use crate::operators::{FitCache, OperatorOptions};
 use rayon::prelude::*;
 
 /// Work of one implicit step.
@@ -47,8 +47,8 @@ pub fn sphere_recursion(r: f64, dt: f64, scale: f64, order: u8) -> f64 {
 
 /// The Laplace–Beltrami matrix of `ev`'s surface; a failure names the time and what it means
 /// for the flow (on the hand, fingers thinned until a patch's points lay on a line).
-fn laplacian(ev: &Evolver) -> LbResult<CsrMatrix> {
-    ev.laplacian(&OperatorOptions::default())
+fn laplacian(ev: &Evolver, cache: Option<&mut Option<FitCache>>) -> LbResult<CsrMatrix> {
+    ev.laplacian_reusing(&OperatorOptions::default(), cache)
         .map_err(|e| match e {
             LbError::Numerical(msg) => LbError::Numerical(format!(
                 "the implicit step at t = {:.6} could not build the Laplace-Beltrami matrix: {msg}. \
@@ -60,38 +60,68 @@ fn laplacian(ev: &Evolver) -> LbResult<CsrMatrix> {
         })
 }
 
-/// Solve `a y = b` per coordinate, starting from `b` (the solution moves by O(dt)); the three
-/// solves run in parallel, each exactly as it would alone.
+/// Solve `a y = b` per coordinate, starting from `guess` or else from `b` (the solution moves by
+/// O(dt)); the three solves run in parallel, each exactly as it would alone. The residual is
+/// brought to `tol` relative to `reference` (the positions; `b` itself if `None`): a small
+/// correction added to positions needs the positions' absolute accuracy, not its own relative one.
+/// The report's residuals are relative to the same reference.
 fn solve3(
     a: &CsrMatrix,
     b: &[Vec3],
+    guess: Option<&[Vec3]>,
+    reference: Option<&[Vec3]>,
     tol: f64,
     time: f64,
     rep: &mut ImplicitReport,
 ) -> LbResult<Vec<Vec3>> {
-    let solved: Vec<(Vec<f64>, SolveReport)> = (0..3)
+    let norm = |v: &[Vec3], d: usize| v.iter().map(|x| x[d] * x[d]).sum::<f64>().sqrt();
+    let solved: Vec<(Vec<f64>, f64, SolveReport)> = (0..3)
         .into_par_iter()
         .map(|d| {
             let rhs: Vec<f64> = b.iter().map(|x| x[d]).collect();
-            let mut x = rhs.clone();
-            let r = bicgstab(a, &rhs, &mut x, tol, 2000).map_err(|e| {
+            let mut x = match guess {
+                Some(g) => g.iter().map(|x| x[d]).collect(),
+                None => rhs.clone(),
+            };
+            // `ratio` = |b| / |reference|: the solver's own tolerance is relative to |b|.
+            let ratio = match reference {
+                Some(r) => {
+                    let (nb, nr) = (norm(b, d), norm(r, d));
+                    if nb > 0.0 && nr > 0.0 {
+                        nb / nr
+                    } else {
+                        1.0
+                    }
+                }
+                None => 1.0,
+            };
+            let own_tol = if ratio == 1.0 {
+                tol
+            } else {
+                (tol / ratio).min(RELATIVE_TOL_CAP)
+            };
+            let r = bicgstab(a, &rhs, &mut x, own_tol, 2000).map_err(|e| {
                 LbError::Numerical(format!(
                     "the implicit step's linear solve failed at t = {time:.6}: {e}"
                 ))
             })?;
-            Ok((x, r))
+            Ok((x, ratio, r))
         })
         .collect::<LbResult<_>>()?;
     let mut out = vec![[0.0; 3]; b.len()];
-    for (d, (x, r)) in solved.into_iter().enumerate() {
+    for (d, (x, ratio, r)) in solved.into_iter().enumerate() {
         rep.iterations += r.iterations;
-        rep.max_relative_residual = rep.max_relative_residual.max(r.relative_residual);
+        rep.max_relative_residual = rep.max_relative_residual.max(r.relative_residual * ratio);
         for (p, v) in out.iter_mut().zip(x) {
             p[d] = v;
         }
     }
     Ok(out)
 }
+
+/// The loosest relative tolerance [`solve3`] gives a solve whose right side is small against its
+/// reference: the correction is still solved to three digits of its own.
+const RELATIVE_TOL_CAP: f64 = 1e-3;
 
 /// Mean curvature flow keeps a closed surface inside its convex hull (the avoidance principle), so
 /// inside the bounding box of the state before the step: points of `next` farther than
@@ -123,6 +153,29 @@ fn escaped(before: &[Vec3], next: &[Vec3], spacing: f64, t: f64) -> LbResult<()>
 const ESCAPE_SPACINGS: f64 = 1.0;
 
 impl Evolver {
+    /// The Laplace–Beltrami matrix of the surface through `points` on the current patches and
+    /// parameters: the nets are re-solved to `points` and then put back, with the points and fit
+    /// errors, so that the state is as before (bit for bit: a net's re-solve starts from the
+    /// current one, paper eq. gauss_seidel_update). Cheaper than re-solving a copy of the whole state.
+    fn laplacian_at(
+        &mut self,
+        points: Vec<Vec3>,
+        cache: &mut Option<FitCache>,
+    ) -> LbResult<CsrMatrix> {
+        let nets = super::stage::Nets::save(&self.patches);
+        let errors: Vec<f64> = self.patches.iter().map(|p| p.fit_error).collect();
+        let before = self.points.clone();
+        let lap = self
+            .set_positions(points)
+            .and_then(|()| laplacian(self, Some(cache)));
+        self.points = before;
+        nets.restore(&mut self.patches);
+        for (p, e) in self.patches.iter_mut().zip(errors) {
+            p.fit_error = e;
+        }
+        lap
+    }
+
     /// One linearly implicit MCF step of length `options.dt` with speed scale `scale`
     /// (`V = -scale (k1 + k2) n`), of time order `order` (1: linearly implicit Euler, 2: its
     /// smoothed Richardson extrapolation, see the module notes). An error before the motion
@@ -149,26 +202,45 @@ impl Evolver {
         let mut report = ImplicitReport::default();
         let normals: Vec<Vec3> = self.geometry()?.iter().map(|g| g.normal).collect();
         let facing = super::collapse::facing_pairs(&self.points, &normals);
-        let lap = laplacian(self)?;
+        // Order 2 builds a second matrix at the half step, on the same patches: it takes this
+        // one's per-point fits over (`FitCache`), which saves a third of its cost.
+        let mut cache = None;
+        let lap = laplacian(self, (order == 2).then_some(&mut cache))?;
         let full_matrix = lap.shifted(1.0, -dt * scale)?;
-        let full = solve3(&full_matrix, &self.points, tol, t, &mut report)?;
         let next = if order == 1 {
-            full
+            solve3(&full_matrix, &self.points, None, None, tol, t, &mut report)?
         } else {
             let half = solve3(
                 &lap.shifted(1.0, -0.5 * dt * scale)?,
                 &self.points,
+                None,
+                None,
                 tol,
                 t,
                 &mut report,
             )?;
-            let mut mid_state = self.clone();
-            mid_state.set_positions(half.clone())?;
-            let lap_mid = laplacian(&mid_state)?;
-            drop(mid_state);
+            // The full step and the second half step both end near `2 half - x` (each is
+            // `x + dt L x + O(dt^2)`): a start that saves the solves a third of their iterations.
+            let guess: Vec<Vec3> = half
+                .iter()
+                .zip(&self.points)
+                .map(|(h, x)| [2.0 * h[0] - x[0], 2.0 * h[1] - x[1], 2.0 * h[2] - x[2]])
+                .collect();
+            let full = solve3(
+                &full_matrix,
+                &self.points,
+                Some(&guess),
+                None,
+                tol,
+                t,
+                &mut report,
+            )?;
+            let lap_mid = self.laplacian_at(half.clone(), &mut cache)?;
             let mid = solve3(
                 &lap_mid.shifted(1.0, -0.5 * dt * scale)?,
                 &half,
+                Some(&guess),
+                None,
                 tol,
                 t,
                 &mut report,
@@ -184,7 +256,15 @@ impl Evolver {
                     ]
                 })
                 .collect();
-            let smooth = solve3(&full_matrix, &corr, tol, t, &mut report)?;
+            let smooth = solve3(
+                &full_matrix,
+                &corr,
+                None,
+                Some(&self.points),
+                tol,
+                t,
+                &mut report,
+            )?;
             full.iter()
                 .zip(&smooth)
                 .map(|(f, c)| [f[0] + c[0], f[1] + c[1], f[2] + c[2]])

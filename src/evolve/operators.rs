@@ -5,7 +5,7 @@ use super::state::Evolver;
 use crate::error::LbResult;
 use crate::linalg::CsrMatrix;
 use crate::operators::{
-    from_patches, guarded, laplacian_from_patches, OperatorOptions, SurfaceOperators,
+    from_patches, guarded, laplacian_reusing, FitCache, OperatorOptions, SurfaceOperators,
 };
 
 impl Evolver {
@@ -17,7 +17,17 @@ impl Evolver {
     /// The Laplace–Beltrami matrix of the current state (the rows of `from_patches`, without the
     /// gradient and area weights).
     pub fn laplacian(&self, o: &OperatorOptions) -> LbResult<CsrMatrix> {
-        guarded(|| laplacian_from_patches(&self.points, &self.patches, o))
+        self.laplacian_reusing(o, None)
+    }
+
+    /// [`Evolver::laplacian`] with a cache of the per-point fits (`crate::operators::FitCache`),
+    /// if given: filled when empty, used when full (the same patches, the nets moved).
+    pub fn laplacian_reusing(
+        &self,
+        o: &OperatorOptions,
+        cache: Option<&mut Option<FitCache>>,
+    ) -> LbResult<CsrMatrix> {
+        guarded(|| laplacian_reusing(&self.points, &self.patches, o, cache))
     }
 }
 
@@ -100,5 +110,50 @@ mod tests {
             r
         });
         assert!((r / exact - 1.0).abs() < 0.1 * (be / exact - 1.0).abs());
+    }
+
+    /// The half-step matrix takes the start's per-point fits (`FitCache`): at the same state that
+    /// is the fresh build bit for bit; where the cloud only scaled, the weights are the same (they
+    /// are relative to the patch radius) and so is the matrix up to rounding; a stretch changes
+    /// the weights by O(stretch) and the matrix by less; a cache of other patches is refilled.
+    #[test]
+    fn a_laplacian_reusing_the_fits_matches_the_fresh_build() {
+        let o = OperatorOptions::default();
+        let mut ev = evolver(1200, 1e-3);
+        let mut cache = None;
+        let fresh = ev.laplacian(&o).unwrap();
+        assert_eq!(ev.laplacian_reusing(&o, Some(&mut cache)).unwrap(), fresh);
+        assert!(cache.is_some());
+        assert_eq!(ev.laplacian_reusing(&o, Some(&mut cache)).unwrap(), fresh);
+        let start = ev.points.clone();
+        let f: Vec<f64> = start.iter().map(|p| p[0] * p[1] + p[2]).collect();
+        let moved = |ev: &mut Evolver, s: [f64; 3]| {
+            let pts = start
+                .iter()
+                .map(|p| [s[0] * p[0], s[1] * p[1], s[2] * p[2]])
+                .collect();
+            ev.set_positions(pts).unwrap();
+        };
+        moved(&mut ev, [0.9; 3]);
+        let (a, b) = (
+            ev.laplacian_reusing(&o, Some(&mut cache)).unwrap(),
+            ev.laplacian(&o).unwrap(),
+        );
+        let scaled = relative_l2(&a.matvec(&f), &b.matvec(&f));
+        assert!(scaled < 1e-9, "{scaled}");
+        moved(&mut ev, [1.03, 1.0, 0.98]);
+        let (a, b) = (
+            ev.laplacian_reusing(&o, Some(&mut cache)).unwrap(),
+            ev.laplacian(&o).unwrap(),
+        );
+        let stretched = relative_l2(&a.matvec(&f), &b.matvec(&f));
+        assert!(stretched > scaled && stretched < 1e-3, "{stretched}");
+        let row_sums = a.matvec(&vec![1.0; start.len()]);
+        assert!(row_sums.iter().all(|v| v.abs() < 1e-8));
+        let other = evolver(900, 1e-3);
+        assert_eq!(
+            other.laplacian_reusing(&o, Some(&mut cache)).unwrap(),
+            other.laplacian(&o).unwrap()
+        );
     }
 }

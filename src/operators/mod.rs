@@ -25,7 +25,7 @@ use crate::geometry::Vec3;
 use crate::linalg::CsrMatrix;
 use crate::patch::{build_patches, Evaluation, Options as PatchOptions, Patch, Weighting};
 use metric::{Jet, Metric};
-use weights::{BasisJet, FieldFit};
+use weights::{BasisJet, FieldFit, FitParts};
 
 /// How the operator rows are built.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -133,9 +133,10 @@ fn patch_rows(
     p: &Patch,
     dense: &[f64],
     shared: Option<&FieldFit<'_>>,
+    fits: Fits<'_>,
     o: &OperatorOptions,
     gradient: bool,
-) -> LbResult<Vec<PointRows>> {
+) -> LbResult<(Vec<PointRows>, Vec<FitParts>)> {
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
     let nc = p.normal.n;
     let singular = |m: u32| {
@@ -168,12 +169,14 @@ fn patch_rows(
         }
     };
     let mut out = Vec::with_capacity(p.n_core);
+    let mut kept = Vec::new();
     for i in 0..p.n_core {
         let me = p.members[i];
-        let own;
-        let fit = match whole_patch {
-            Some(fit) => fit,
-            None => {
+        let mut own = None;
+        let fit: &FieldFit<'_> = match (whole_patch, fits) {
+            (Some(fit), _) => fit,
+            (None, Fits::Reuse(parts)) => own.insert(FieldFit::with_parts(p, dense, &parts[i])),
+            (None, _) => {
                 let mut w = vec![1.0; pts.len()];
                 crate::patch::gaussian(
                     &mut w,
@@ -182,8 +185,7 @@ fn patch_rows(
                     Weighting::Gaussian { sigma: o.sigma },
                     radius,
                 );
-                own = FieldFit::new(p, Some(w), dense).ok_or_else(|| singular(me))?;
-                &own
+                own.insert(FieldFit::new(p, Some(w), dense).ok_or_else(|| singular(me))?)
             }
         };
         let jet = jet_at(p, p.uv[i])?;
@@ -201,19 +203,43 @@ fn patch_rows(
         }
         if !gradient {
             out.push((me, lap, Default::default()));
-            continue;
+        } else {
+            let (a, b) = metric.gradient();
+            let grad = [0, 1, 2].map(|d| {
+                let mut ell = vec![0.0; nc];
+                basis.add_derivatives(&[a[d], b[d], 0.0, 0.0, 0.0], 1.0, &mut ell);
+                let mut row = global(fit.row(&ell));
+                zero_sum(&mut row, me as usize);
+                row
+            });
+            out.push((me, lap, grad));
         }
-        let (a, b) = metric.gradient();
-        let grad = [0, 1, 2].map(|d| {
-            let mut ell = vec![0.0; nc];
-            basis.add_derivatives(&[a[d], b[d], 0.0, 0.0, 0.0], 1.0, &mut ell);
-            let mut row = global(fit.row(&ell));
-            zero_sum(&mut row, me as usize);
-            row
-        });
-        out.push((me, lap, grad));
+        if let (Fits::Keep, Some(own)) = (fits, own) {
+            kept.push(own.into_parts());
+        }
     }
-    Ok(out)
+    Ok((out, kept))
+}
+
+/// What a build does with its per-point fits (`Evaluation::Point`).
+#[derive(Clone, Copy)]
+enum Fits<'c> {
+    /// Assemble and factor them, then drop them.
+    Fresh,
+    /// Assemble and factor them, and keep them in a [`FitCache`].
+    Keep,
+    /// Take them over from a cache of the same patch (one per core point).
+    Reuse(&'c [FitParts]),
+}
+
+/// The designs and per-point fits (weights and factors) of one Laplacian build, for another
+/// build of the same patches with moved nets: the implicit step's half-step state takes the fits
+/// of the step's start (docs/architecture.md, Data flow of a time step). The weights are then those
+/// of the start's positions, which differ from the moved ones by `O(dt)` and weigh a
+/// least-squares fit that is consistent with any positive weights.
+pub struct FitCache {
+    designs: Vec<Vec<f64>>,
+    fits: Vec<Vec<FitParts>>,
 }
 
 /// Operators of a cloud whose patches (core first in each member list) are given.
@@ -222,7 +248,7 @@ pub fn from_patches<P: AsRef<Patch> + Sync>(
     patches: &[P],
     o: &OperatorOptions,
 ) -> LbResult<SurfaceOperators> {
-    build(points, patches, o, true)
+    build(points, patches, o, true, None)
 }
 
 /// The Laplace–Beltrami matrix alone (the rows of [`from_patches`], without the gradient and
@@ -232,11 +258,23 @@ pub fn laplacian_from_patches<P: AsRef<Patch> + Sync>(
     patches: &[P],
     o: &OperatorOptions,
 ) -> LbResult<CsrMatrix> {
+    laplacian_reusing(points, patches, o, None)
+}
+
+/// [`laplacian_from_patches`], with a cache: an empty one is filled with this build's designs and
+/// per-point fits, a full one (from the same patches, whatever their nets) is used instead of
+/// assembling them again. A cache that does not match the patches is refilled.
+pub fn laplacian_reusing<P: AsRef<Patch> + Sync>(
+    points: &[Vec3],
+    patches: &[P],
+    o: &OperatorOptions,
+    cache: Option<&mut Option<FitCache>>,
+) -> LbResult<CsrMatrix> {
     let o = OperatorOptions {
         area_cells: 0,
         ..*o
     };
-    Ok(build(points, patches, &o, false)?.laplacian)
+    Ok(build(points, patches, &o, false, cache)?.laplacian)
 }
 
 fn build<P: AsRef<Patch> + Sync>(
@@ -244,6 +282,7 @@ fn build<P: AsRef<Patch> + Sync>(
     patches: &[P],
     o: &OperatorOptions,
     gradient: bool,
+    mut cache: Option<&mut Option<FitCache>>,
 ) -> LbResult<SurfaceOperators> {
     let n = points.len();
     if o.area_cells > 64 {
@@ -259,7 +298,32 @@ fn build<P: AsRef<Patch> + Sync>(
         ));
     }
     let patches: Vec<&Patch> = patches.iter().map(|p| p.as_ref()).collect();
-    let designs: Vec<Vec<f64>> = patches.par_iter().map(|p| p.design.dense()).collect();
+    // A cache made on these patches: one design of the same size and one fit per core point each.
+    let point_fits = o.evaluation == Evaluation::Point;
+    let matches = |c: &FitCache| {
+        c.designs.len() == patches.len()
+            && patches
+                .iter()
+                .zip(&c.designs)
+                .zip(&c.fits)
+                .all(|((p, d), f)| {
+                    d.len() == p.members.len() * p.normal.n && (!point_fits || f.len() == p.n_core)
+                })
+    };
+    if let Some(slot) = cache.as_mut() {
+        if slot.as_ref().is_some_and(|c| !matches(c)) {
+            **slot = None;
+        }
+    }
+    let reuse: Option<&FitCache> = cache.as_ref().and_then(|slot| slot.as_ref());
+    let designs_now: Option<Vec<Vec<f64>>> = match reuse {
+        Some(_) => None,
+        None => Some(patches.par_iter().map(|p| p.design.dense()).collect()),
+    };
+    let designs: &[Vec<f64>] = designs_now
+        .as_deref()
+        .or(reuse.map(|c| c.designs.as_slice()))
+        .unwrap_or(&[]);
     // Each patch's own fit, for the area weights (and then shared with the rows of
     // `Evaluation::Patch`, which otherwise build it themselves).
     let fits: Vec<FieldFit<'_>> = if o.area_cells > 0 {
@@ -278,13 +342,29 @@ fn build<P: AsRef<Patch> + Sync>(
     } else {
         Vec::new()
     };
-    let per_patch: Vec<Vec<PointRows>> = patches
+    let keep = cache.is_some() && reuse.is_none() && point_fits;
+    let per_patch: Vec<(Vec<PointRows>, Vec<FitParts>)> = patches
         .par_iter()
         .zip(designs.par_iter())
         .enumerate()
         .with_min_len(4)
-        .map(|(k, (p, dense))| patch_rows(points, p, dense, fits.get(k), o, gradient))
+        .map(|(k, (p, dense))| {
+            let mode = match reuse {
+                Some(c) if point_fits => Fits::Reuse(&c.fits[k]),
+                _ if keep => Fits::Keep,
+                _ => Fits::Fresh,
+            };
+            patch_rows(points, p, dense, fits.get(k), mode, o, gradient)
+        })
         .collect::<LbResult<_>>()?;
+    let mut kept = Vec::new();
+    let per_patch: Vec<Vec<PointRows>> = per_patch
+        .into_iter()
+        .map(|(rows, parts)| {
+            kept.push(parts);
+            rows
+        })
+        .collect();
     let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     let mut grad: [Vec<Vec<(usize, f64)>>; 3] = Default::default();
     for g in grad.iter_mut() {
@@ -309,6 +389,12 @@ fn build<P: AsRef<Patch> + Sync>(
     } else {
         area::area_weights(n, &patches, &fits, o.area_cells)
     };
+    if let (true, Some(slot), Some(designs)) = (keep, cache, designs_now) {
+        *slot = Some(FitCache {
+            designs,
+            fits: kept,
+        });
+    }
     let [gx, gy, gz] = grad;
     Ok(SurfaceOperators {
         laplacian: CsrMatrix::from_rows(n, lap)?,

@@ -4,6 +4,8 @@
 //! derivative combination at a core point, an integral) is therefore the fixed combination
 //! `sum_m r_m f_m` of the member values with `r = W B G^{-1} l` — one small solve per functional.
 
+use std::borrow::Cow;
+
 use crate::bspline::{basis_derivatives_at, KnotVector, MAX_DEGREE};
 use crate::linalg::cholesky::{ridge_factor, solve};
 use crate::patch::Patch;
@@ -13,12 +15,20 @@ const W: usize = MAX_DEGREE + 1;
 /// Factored normal matrix of one patch's field fit with the weights it was assembled with.
 pub struct FieldFit<'a> {
     pub patch: &'a Patch,
-    pub weights: Vec<f64>,
+    pub weights: Cow<'a, [f64]>,
     /// Dense design matrix `B` of the patch's members, row-major `(members, nc)`.
     dense: &'a [f64],
     /// Cholesky factor of `G` (row-major, `L` in the lower triangle).
-    chol: Vec<f64>,
+    chol: Cow<'a, [f64]>,
     nc: usize,
+}
+
+/// The weights and factor of a [`FieldFit`], owned: what a later fit on the same patch (the same
+/// parameters and design, the net moved) takes over instead of assembling and factoring again.
+#[derive(Debug, Clone)]
+pub struct FitParts {
+    weights: Vec<f64>,
+    chol: Vec<f64>,
 }
 
 impl<'a> FieldFit<'a> {
@@ -43,11 +53,30 @@ impl<'a> FieldFit<'a> {
         let (chol, _) = ridge_factor(std::mem::take(&mut g), nc, 1e-10, Some(1e-14))?;
         Some(FieldFit {
             patch,
-            weights,
+            weights: Cow::Owned(weights),
             dense,
-            chol,
+            chol: Cow::Owned(chol),
             nc,
         })
+    }
+
+    /// The fit of `parts` (taken from a fit on the same patch and design) on `patch`.
+    pub fn with_parts(patch: &'a Patch, dense: &'a [f64], parts: &'a FitParts) -> FieldFit<'a> {
+        FieldFit {
+            patch,
+            weights: Cow::Borrowed(&parts.weights),
+            dense,
+            chol: Cow::Borrowed(&parts.chol),
+            nc: patch.normal.n,
+        }
+    }
+
+    /// The weights and factor, owned.
+    pub fn into_parts(self) -> FitParts {
+        FitParts {
+            weights: self.weights.into_owned(),
+            chol: self.chol.into_owned(),
+        }
     }
 
     /// The dense design matrix the fit was built from.
@@ -61,7 +90,7 @@ impl<'a> FieldFit<'a> {
         solve(&self.chol, self.nc, &mut s);
         self.dense
             .chunks_exact(self.nc)
-            .zip(&self.weights)
+            .zip(self.weights.iter())
             .map(|(b, &w)| w * b.iter().zip(&s).map(|(x, y)| x * y).sum::<f64>())
             .collect()
     }
