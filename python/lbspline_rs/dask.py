@@ -609,8 +609,9 @@ def _tile_outputs(
     # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
     # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
     # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md, Orientation).
-    x, nrm = pts[own], np.nan_to_num(geo.normals[own])
-    area = np.nan_to_num(geo.quality.spacing[own]) ** 2
+    x = np.compress(own, pts, axis=0)
+    nrm = np.nan_to_num(np.compress(own, geo.normals, axis=0), copy=False)
+    area = np.nan_to_num(np.compress(own, geo.quality.spacing), copy=False) ** 2
     lab = out["unit"]
     sums = np.zeros((n_units, 8))
     sums[:, 0] = np.bincount(lab, minlength=n_units)
