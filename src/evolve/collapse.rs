@@ -35,39 +35,128 @@ pub struct Facing {
     pub gap: f64,
 }
 
-/// The facing pairs of a state (`normals` outward, one per point), in point order.
-pub fn facing_pairs(points: &[Vec3], normals: &[Vec3]) -> Vec<Facing> {
+/// Nearest points kept per point by [`Neighbours`]: more than [`FACING_NEIGHBOURS`], so that the
+/// nearest ones stay among them while the points move a little (a Verlet list).
+const CANDIDATES: usize = 20;
+
+/// The [`CANDIDATES`] nearest points of every point of a state, kept between steps: building the
+/// kd-tree and searching it was 4 ms of a 7.5 ms explicit step on the 4890-point sphere, and the
+/// lists stay right for many steps. A list still holds its point's [`FACING_NEIGHBOURS`] nearest
+/// when `2 (d_i + d_max) < margin_i`, with `d_i` the point's displacement since the lists were
+/// made, `d_max` the largest one and `margin_i` the distance of its farthest candidate less that
+/// of its `FACING_NEIGHBOURS`-th: then no other point can have come nearer than those. Else (or
+/// when the number of points changed) the lists are searched again.
+#[derive(Debug, Clone, Default)]
+pub struct Neighbours {
+    reference: Vec<Vec3>,
+    /// `k` candidates per point, nearest first, flat.
+    lists: Vec<u32>,
+    k: usize,
+    margins: Vec<f64>,
+}
+
+impl Neighbours {
+    fn new(points: &[Vec3]) -> Self {
+        let k = CANDIDATES.min(points.len());
+        let tree: Tree = ImmutableKdTree::new_from_slice(points);
+        let kk = NonZero::new(k).unwrap();
+        let found: Vec<(Vec<u32>, f64)> = points
+            .par_iter()
+            .with_min_len(1024)
+            .map(|x| {
+                let nb = tree.nearest_n::<SquaredEuclidean>(x, kk);
+                let margin = if k < points.len() && k > FACING_NEIGHBOURS {
+                    nb[k - 1].distance.sqrt() - nb[FACING_NEIGHBOURS - 1].distance.sqrt()
+                } else if k == points.len() {
+                    f64::INFINITY // every point is a candidate
+                } else {
+                    0.0
+                };
+                (nb.iter().map(|e| e.item).collect(), margin)
+            })
+            .collect();
+        let mut lists = Vec::with_capacity(k * points.len());
+        let mut margins = Vec::with_capacity(points.len());
+        for (l, m) in found {
+            lists.extend(l);
+            margins.push(m);
+        }
+        Neighbours {
+            reference: points.to_vec(),
+            lists,
+            k,
+            margins,
+        }
+    }
+
+    /// Whether the lists still hold every point's [`FACING_NEIGHBOURS`] nearest in `points`.
+    fn holds(&self, points: &[Vec3]) -> bool {
+        if points.len() != self.reference.len() || self.lists.len() != self.k * points.len() {
+            return false;
+        }
+        let moved: Vec<f64> = points
+            .par_iter()
+            .zip(&self.reference)
+            .with_min_len(1024)
+            .map(|(x, r)| crate::geometry::distance(x, r))
+            .collect();
+        let far = moved.iter().copied().fold(0.0, f64::max);
+        moved
+            .iter()
+            .zip(&self.margins)
+            .all(|(d, m)| 2.0 * (d + far) < *m)
+    }
+}
+
+/// The facing pairs of a state (`normals` outward, one per point), in point order; `cache` keeps
+/// the neighbour lists between calls ([`Neighbours`]: the same pairs as a fresh search).
+pub fn facing_pairs(
+    points: &[Vec3],
+    normals: &[Vec3],
+    cache: &mut Option<Neighbours>,
+) -> Vec<Facing> {
     if points.len() < 2 {
         return Vec::new();
     }
-    let tree: Tree = ImmutableKdTree::new_from_slice(points);
-    let k = NonZero::new(FACING_NEIGHBOURS.min(points.len())).unwrap();
+    if !cache.as_ref().is_some_and(|c| c.holds(points)) {
+        *cache = Some(Neighbours::new(points));
+    }
+    let nb = cache.as_ref().unwrap();
+    let k = FACING_NEIGHBOURS.min(points.len());
     points
         .par_iter()
         .enumerate()
         .with_min_len(1024)
         .flat_map_iter(|(i, x)| {
             let n = normals[i];
-            tree.nearest_n::<SquaredEuclidean>(x, k)
-                .into_iter()
-                .filter_map(move |nb| {
-                    let j = nb.item as usize;
-                    if j == i || !(dot(&n, &normals[j]) < FACING_COS) {
-                        return None;
-                    }
-                    let d = [
-                        points[j][0] - x[0],
-                        points[j][1] - x[1],
-                        points[j][2] - x[2],
-                    ];
-                    let along = dot(&d, &n);
-                    (along < -FACING_ELEVATION * nb.distance.sqrt()).then_some(Facing {
-                        i: i as u32,
-                        j: j as u32,
-                        gap: -along,
-                    })
+            // The nearest `k` of the candidates, by their distance now.
+            let mut near: Vec<(f64, usize)> = nb.lists[i * nb.k..(i + 1) * nb.k]
+                .iter()
+                .map(|&j| {
+                    (
+                        crate::geometry::distance2(&points[j as usize], x),
+                        j as usize,
+                    )
                 })
-                .collect::<Vec<_>>()
+                .collect();
+            near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+            near.truncate(k);
+            near.into_iter().filter_map(move |(d2, j)| {
+                if j == i || !(dot(&n, &normals[j]) < FACING_COS) {
+                    return None;
+                }
+                let d = [
+                    points[j][0] - x[0],
+                    points[j][1] - x[1],
+                    points[j][2] - x[2],
+                ];
+                let along = dot(&d, &n);
+                (along < -FACING_ELEVATION * d2.sqrt()).then_some(Facing {
+                    i: i as u32,
+                    j: j as u32,
+                    gap: -along,
+                })
+            })
         })
         .collect()
 }
@@ -147,7 +236,7 @@ mod tests {
     #[test]
     fn the_faces_of_a_thin_plate_pair_and_their_crossing_is_reported() {
         let (p, n) = plate(0.1);
-        let pairs = facing_pairs(&p, &n);
+        let pairs = facing_pairs(&p, &n, &mut None);
         assert!(pairs.len() >= p.len(), "{} pairs", pairs.len());
         assert!(pairs.iter().all(|f| f.gap > 0.0 && (f.i % 2) != (f.j % 2)));
         // The plate thins: no crossing.
@@ -168,6 +257,48 @@ mod tests {
     fn one_sheet_never_pairs_even_with_a_wrong_normal_sign() {
         let (p, mut n) = plate(10.0); // faces far apart: each is alone among its neighbours
         n[0] = [0.0, 0.0, 1.0]; // a flipped sign on the lower face
-        assert!(facing_pairs(&p, &n).is_empty());
+        assert!(facing_pairs(&p, &n, &mut None).is_empty());
+    }
+
+    /// The kept lists give the pairs of a fresh search, step after step, on a cloud that moves a
+    /// little each step (kept for a while, then searched again) and after a jump.
+    #[test]
+    fn kept_neighbour_lists_give_the_fresh_pairs() {
+        let (p0, n) = plate(0.12);
+        let mut cache = None;
+        let (mut kept, mut refreshed) = (0, 0);
+        for s in 0..40 {
+            // Each face breathes and drifts sideways a little, differently per point.
+            let t = s as f64 * 0.002;
+            let p: Vec<Vec3> = p0
+                .iter()
+                .enumerate()
+                .map(|(k, x)| {
+                    let w = (k as f64 * 0.7).sin();
+                    [x[0] + t * w, x[1] - 0.5 * t * w, x[2] * (1.0 - 2.0 * t)]
+                })
+                .collect();
+            let before = cache.as_ref().map(|c: &Neighbours| c.reference.clone());
+            let pairs = facing_pairs(&p, &n, &mut cache);
+            if before.as_ref() == cache.as_ref().map(|c| &c.reference) {
+                kept += 1;
+            } else {
+                refreshed += 1;
+            }
+            assert_eq!(pairs, facing_pairs(&p, &n, &mut None), "step {s}");
+        }
+        assert!(
+            kept > 10 && refreshed > 1,
+            "kept {kept}, refreshed {refreshed}"
+        );
+        // A jump (a resampled cloud) or another count is searched afresh.
+        let far: Vec<Vec3> = p0.iter().map(|x| [x[1], x[0], x[2]]).collect();
+        assert_eq!(
+            facing_pairs(&far, &n, &mut cache),
+            facing_pairs(&far, &n, &mut None)
+        );
+        assert_eq!(cache.as_ref().unwrap().reference, far);
+        let fewer = facing_pairs(&far[..100], &n[..100], &mut cache);
+        assert_eq!(fewer, facing_pairs(&far[..100], &n[..100], &mut None));
     }
 }

@@ -121,6 +121,7 @@ impl super::state::Evolver {
             stats: Default::default(),
             fields: Vec::new(),
             defer_density: false,
+            neighbours: None,
         };
         ev.reindex();
         Ok(ev)

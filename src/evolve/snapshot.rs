@@ -383,6 +383,7 @@ impl Evolver {
             stats: s.stats,
             fields: Vec::new(),
             defer_density: false,
+            neighbours: None,
         };
         ev.reindex();
         if ev.core_of.contains(&u32::MAX) {

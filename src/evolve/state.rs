@@ -233,4 +233,7 @@ pub struct Evolver {
     /// Leave density control to an explicit [`Evolver::control_density`] call after the step (a
     /// field solver updates its fields on the moved points first).
     pub defer_density: bool,
+    /// Nearest-point lists of the collapse check, kept between steps (collapse.rs; rebuilt
+    /// whenever they may have gone stale, not checkpointed).
+    pub neighbours: Option<super::collapse::Neighbours>,
 }
