@@ -15,7 +15,9 @@ Stages:
 2. ``--stream 1e8``: the same scene at 1e8 points streamed disk to disk by the cluster only.
 
     python benchmarks/scale_out.py                        # 1e7: single vs 2 workers
+    python benchmarks/scale_out.py --output zarr          # ... Dask writing a Zarr store (or parquet, folder)
     nice python benchmarks/scale_out.py --stream 1e8 --skip-compare
+    python benchmarks/scale_out.py --scratch S --keep-scene   # reuse the scene's LAZ in S between runs
 
 Writes ``benchmarks/results/scale_out.json`` (merged by stage); figures in BENCHMARKS.md,
 "Scale-out (issue 20)".
@@ -125,16 +127,33 @@ def write_scene(path: Path, n_points: int) -> dict[str, float | int]:
     return layout
 
 
-def shape_accuracy(out: Path, layout: dict[str, float | int]) -> dict[str, float]:
-    """Mean |H - H_exact| and normal angle, and the inward fraction, over the shapes' points."""
+def _geometry_rows(out: Path, start: int, count: int) -> dict[str, np.ndarray]:
+    """Columns nx ny nz H of rows start .. start + count - 1 of a LAZ file or a Zarr/Parquet store."""
+    names = ("nx", "ny", "nz", "H")
+    if out.suffix == ".zarr":
+        import zarr
+
+        group = zarr.open_group(str(out), mode="r")
+        return {k: group[k][start : start + count] for k in names}
+    if out.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        table = pq.read_table(str(out), columns=list(names)).slice(start, count)
+        return {k: table.column(k).to_numpy() for k in names}
     from lbspline_rs.io import read_las_chunk
 
+    _, rec = read_las_chunk(out, start, count)
+    return {k: np.asarray(rec[k]) for k in names}
+
+
+def shape_accuracy(out: Path, layout: dict[str, float | int]) -> dict[str, float]:
+    """Mean |H - H_exact| and normal angle, and the inward fraction, over the shapes' points."""
     start = int(layout["n_terrain"])
     h_err, n_err, inward, count = 0.0, 0.0, 0, 0
     for j in range(int(layout["n_shapes"])):
-        _, rec = read_las_chunk(out, start + j * SHAPE_POINTS, SHAPE_POINTS)
+        rec = _geometry_rows(out, start + j * SHAPE_POINTS, SHAPE_POINTS)
         _, normals, h = shape_chunk(j, int(layout["n_shapes"]))
-        got = np.column_stack([np.asarray(rec["nx"]), np.asarray(rec["ny"]), np.asarray(rec["nz"])]).astype(np.float64)
+        got = np.column_stack([rec["nx"], rec["ny"], rec["nz"]]).astype(np.float64)
         dots = np.einsum("ij,ij->i", got, normals)
         h_err += float(np.nansum(np.abs(np.asarray(rec["H"], dtype=np.float64) - h)))
         n_err += float(np.nansum(np.arccos(np.clip(np.abs(dots), 0, 1))))
@@ -274,7 +293,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--stream", type=float, default=0, help="also stream a scene of this many points (1e8)")
     p.add_argument("--skip-compare", action="store_true", help="only the stream")
     p.add_argument("--scratch", default=None, help="folder for the LAZ files (default: a temporary one)")
-    p.add_argument("--folder", action="store_true", help="Dask writes one LAZ per chunk (a folder) instead of one file")
+    p.add_argument(
+        "--output",
+        choices=("laz", "folder", "zarr", "parquet"),
+        default="laz",
+        help="what Dask writes: one LAZ file (default, by the client), or by the workers one LAZ per chunk "
+        "(a folder), a Zarr store or a Parquet dataset",
+    )
+    p.add_argument("--folder", action="store_true", help="the same as --output folder")
     p.add_argument(
         "--keep-scene",
         action="store_true",
@@ -282,6 +308,8 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--run", nargs="+", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.folder:
+        args.output = "folder"
     if args.run:  # a subprocess of one run
         kind, rest = args.run[0], args.run[1:]
         res = run_single(*rest) if kind == "single" else run_dask(rest[0], rest[1], int(rest[2]), int(rest[3]))
@@ -300,9 +328,12 @@ def main(argv: list[str] | None = None) -> int:
         single.update(shape_accuracy(scratch / "single.laz", layout))
         print(f"  {single}", flush=True)
         print(f"dask: {args.workers} workers x 1 thread", flush=True)
-        out = scratch / ("dask_chunks" if args.folder else "dask.laz")
+        out = (
+            scratch
+            / {"laz": "dask.laz", "folder": "dask_chunks", "zarr": "dask.zarr", "parquet": "dask.parquet"}[args.output]
+        )
         dsk = _in_subprocess("dask", str(src), str(out), str(args.workers), str(args.tile_points))
-        if not args.folder:
+        if args.output != "folder":
             dsk.update(shape_accuracy(out, layout))
         print(f"  {dsk}", flush=True)
         ratio = float(single["seconds"]) / float(dsk["seconds"])  # type: ignore[arg-type]
@@ -315,7 +346,12 @@ def main(argv: list[str] | None = None) -> int:
             "points": n,
             "layout": layout,
             "tile_points": args.tile_points,
-            "output": "one LAZ per chunk (a folder)" if args.folder else "one LAZ file",
+            "output": {
+                "laz": "one LAZ file",
+                "folder": "one LAZ per chunk (a folder)",
+                "zarr": "a Zarr store",
+                "parquet": "a Parquet dataset",
+            }[args.output],
             "single": single,
             "dask": dsk,
             "throughput_ratio": ratio,
@@ -327,10 +363,11 @@ def main(argv: list[str] | None = None) -> int:
             - 1.0,
         }
         print(f"throughput ratio (dask / single) = {ratio:.2f}", flush=True)
-        _save(f"compare_{n:.0e}" + ("_folder" if args.folder else ""), summary)
+        _save(f"compare_{n:.0e}" + ("" if args.output == "laz" else f"_{args.output}"), summary)
         for f in ((src,) if not args.keep_scene else ()) + (scratch / "single.laz", scratch / "dask.laz"):
             f.unlink(missing_ok=True)
-        shutil.rmtree(scratch / "dask_chunks", ignore_errors=True)
+        for d in ("dask_chunks", "dask.zarr", "dask.parquet"):
+            shutil.rmtree(scratch / d, ignore_errors=True)
     if args.stream:
         n = int(args.stream)
         src = scratch / f"scene_{n}.laz"
