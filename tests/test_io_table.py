@@ -128,6 +128,10 @@ def test_cli_single_process_writes_the_columns_of_the_dask_form(tmp_path: Path, 
         np.testing.assert_array_equal(back[name], v.astype(np.float32), err_msg=name)
     assert list(back)[-8:] == list(io.GEOMETRY_FIELDS)
     # A bad output: one line naming it, exit code 2, before any fit.
+    capsys.readouterr()
+    assert cli.main(["geometry", str(src), "-o", str(tmp_path / "out.arrow")]) == 2
+    err = capsys.readouterr().err
+    assert "output: unknown file extension '.arrow'" in err and ".zarr, .parquet" in err
     (tmp_path / "busy.parquet").mkdir()
     (tmp_path / "busy.parquet" / "notes.txt").write_text("x")
     capsys.readouterr()
