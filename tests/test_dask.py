@@ -374,3 +374,23 @@ def test_routing_reaches_exactly_the_grown_boxes() -> None:
     np.testing.assert_array_equal(pid, p_ref)
     np.testing.assert_array_equal(own, tiling.tile_of(pts))
     assert 0.1 < len(pid) / len(pts) - 1.0 < 1.0  # the halo holds a real share of the points
+
+
+def test_store_chunks_written_by_worker_processes(client, tmp_path: Path) -> None:
+    """The store's writer travels to worker processes (pickled) and their chunks make the store
+    the threads cluster writes."""
+    pytest.importorskip("lazrs")
+    zarr = pytest.importorskip("zarr")
+    s = lb.shapes.ellipsoid(24_000, 1.5, 1.0, 0.7)
+    src = lb.io.write_points(
+        tmp_path / "e.laz", s.points + [512_000.0, 5_300_000.0, 0.0], intensity=np.arange(24_000) % 9
+    )
+    opts = {"tile_points": 6_000, "chunk_points": 7_000}
+    lbd.estimate_geometry_file(src, tmp_path / "threads.zarr", client=client, **opts)
+    lbd.estimate_geometry_file(src, tmp_path / "procs.zarr", workers=2, processes=True, **opts)
+    a = zarr.open_group(str(tmp_path / "threads.zarr"), mode="r")
+    b = zarr.open_group(str(tmp_path / "procs.zarr"), mode="r")
+    assert sorted(a.array_keys()) == sorted(b.array_keys())
+    for k in a.array_keys():
+        np.testing.assert_array_equal(a[k][:], b[k][:], err_msg=k)
+    np.testing.assert_array_equal(b["intensity"][:], np.arange(24_000) % 9)
