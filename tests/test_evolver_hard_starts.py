@@ -2,9 +2,10 @@
 
 - Thin parts: the patches keep to one sheet (``src/patch/sheet.rs``), checked on a torus whose tube
   is narrower than a ball patch's reach, against its exact normals.
-- Unsafe explicit steps: mean curvature flow from a noisy start, which no explicit step survives
-  (its fit error is above the divergence bound at once), is stepped semi-implicitly instead and
-  smooths the noise, with every integrator; a clean start keeps the explicit step.
+- Hard starts: the divergence indicator counts a patch's fit error growth over its first fit (up
+  to a spacing of it), so a noisy start steps explicitly and smooths; mean curvature flow from a
+  start too noisy for any explicit step is stepped semi-implicitly instead, with every
+  integrator; a clean start keeps the explicit step; a torn cloud is still stopped.
 - Singularities: a thin torus pinches at about ``t = r^2 / 2`` (its tube, of radius ``r`` much below
   the torus' ``R``, shrinks as ``r(t)^2 = r^2 - 2 t``); the collapse is reported as a
   ``NumericalError`` with the time and the points, and the last good state is kept.
@@ -27,18 +28,32 @@ def _noisy_sphere(sigma: float = 5e-3, n: int = 4890) -> np.ndarray:
 @pytest.mark.parametrize("integrator", ["euler", "ssprk3", "semi-implicit", "semi-implicit-euler"])
 def test_a_noisy_start_smooths_with_every_integrator(integrator: str) -> None:
     # The issue's noisy start: 10 % of the spacing (sigma = 5e-3) on the 4890-point unit sphere.
+    # Its first fits miss their points by up to 1.2 spacings; the divergence indicator allows for
+    # that (up to one spacing of it) and counts growth over it, so explicit steps go on.
     p = _noisy_sphere()
     r0 = np.linalg.norm(p, axis=1)
     ev = lb.Evolver(p, dt=1e-3, integrator=integrator)
     ev.run(until=0.02)
     assert ev.time == pytest.approx(0.02, abs=1e-12)
     r = np.linalg.norm(ev.points, axis=1)
-    assert r.std() < 0.1 * r0.std()  # the noise decays (5.0e-3 -> 3.9e-4 measured)
+    assert r.std() < 0.1 * r0.std()  # the noise decays (5.0e-3 -> 4.1e-4 measured)
     exact = np.sqrt(r0.mean() ** 2 - 4 * 0.02)
     assert abs(r.mean() - exact) < 1e-3
-    explicit = integrator in ("euler", "ssprk3")
-    # Every explicit step was unsafe here and was taken semi-implicitly, reported in stats.
-    assert ev.stats["implicit_steps"] == (20 if explicit else 0)
+    assert ev.stats["implicit_steps"] == 0
+
+
+@pytest.mark.parametrize("integrator", ["euler", "ssprk3"])
+def test_a_start_too_noisy_for_explicit_steps_is_stepped_semi_implicitly(integrator: str) -> None:
+    # Noise of a third of the spacing: the first fits miss by up to 5 spacings, no explicit step
+    # is safe, and every MCF step is taken semi-implicitly instead, reported in stats.
+    p = _noisy_sphere(sigma=1.5e-2)
+    r0 = np.linalg.norm(p, axis=1)
+    ev = lb.Evolver(p, dt=1e-3, integrator=integrator)
+    ev.run(until=0.02)
+    r = np.linalg.norm(ev.points, axis=1)
+    assert r.std() < 0.1 * r0.std()  # 1.5e-2 -> 1.2e-3 measured
+    assert abs(r.mean() - np.sqrt(r0.mean() ** 2 - 4 * 0.02)) < 1e-3
+    assert ev.stats["implicit_steps"] == 20
 
 
 def test_a_clean_start_keeps_the_explicit_step() -> None:
@@ -48,17 +63,38 @@ def test_a_clean_start_keeps_the_explicit_step() -> None:
     assert ev.stats["substeps"] >= 5
 
 
+def _mcf_law(stage: lb.flows.Stage) -> np.ndarray:
+    return -2.0 * stage.mean_curvature[:, None] * stage.normals
+
+
 def test_the_semi_implicit_replacement_is_for_mcf_only() -> None:
-    # A user law has no implicit form: its unsafe explicit step still fails, the state kept.
-    p = _noisy_sphere()
-
-    def law(stage: lb.flows.Stage) -> np.ndarray:
-        return -2.0 * stage.mean_curvature[:, None] * stage.normals
-
-    ev = lb.Evolver(p, dt=1e-3, velocity=law)
-    with pytest.raises(lb.NumericalError, match="fit error"):
+    # A user law has no implicit form: its unsafe explicit step still fails, the state kept, and
+    # the error says that the start was too poor a fit.
+    p = _noisy_sphere(sigma=1.5e-2)
+    ev = lb.Evolver(p, dt=1e-3, velocity=_mcf_law)
+    with pytest.raises(lb.NumericalError, match="its first fit already missed its points"):
         ev.step()
     assert ev.time == 0.0 and ev.stats["implicit_steps"] == 0
+    np.testing.assert_array_equal(ev.points, p)
+    # From the milder noisy start the same law steps, and it smooths too.
+    q = _noisy_sphere()
+    ev = lb.Evolver(q, dt=1e-3, velocity=_mcf_law)
+    ev.step(10)
+    assert np.linalg.norm(ev.points, axis=1).std() < 0.5 * np.linalg.norm(q, axis=1).std()
+
+
+def test_a_torn_cloud_is_still_stopped_from_a_hard_start() -> None:
+    # The indicator counts growth over the first fit: a law that scatters the points by half a
+    # spacing per step tears the noisy start's patches, and the step is refused with its growth.
+    p = _noisy_sphere()
+    rng = np.random.default_rng(3)
+
+    def tear(stage: lb.flows.Stage) -> np.ndarray:
+        return rng.normal(0.0, 25.0, stage.positions.shape)  # 2.5e-2 per step of 1e-3
+
+    ev = lb.Evolver(p, dt=1e-3, velocity=tear)
+    with pytest.raises(lb.NumericalError, match="grew by more than a quarter"):
+        ev.step()
     np.testing.assert_array_equal(ev.points, p)
 
 

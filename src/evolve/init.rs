@@ -12,11 +12,13 @@ impl EvolvingPatch {
     /// Wrap a patch with the caches of the stages ([`super::refine::prepare`] without a new
     /// factor: [`Patch::build`] and [`Patch::refresh`] leave it current).
     pub fn new(patch: Patch) -> LbResult<EvolvingPatch> {
+        let start_error = patch.fit_error;
         let mut p = EvolvingPatch {
             patch,
             stage_basis: Default::default(),
             greville_basis: Default::default(),
             projector: None,
+            start_error,
         };
         super::refine::rebase(&mut p)?;
         Ok(p)

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use super::density;
 use super::law::{ExternalLaw, Law};
-use super::refine::restore;
+use super::refine::{restore, worst_growth};
 use super::stage::{move_nets, velocities, Nets};
 use super::state::{Evolver, Integrator};
 use crate::error::{LbError, LbResult};
@@ -48,6 +48,16 @@ impl Moving {
         (ev.current_spacing, ev.resampled_spacing) = self.spacings;
     }
 }
+
+/// The divergence indicator's bound (integrate.rs `advance`): a patch's fit error may grow by
+/// this many spacings over its first fit's within a step's stages.
+pub const DIVERGENCE_SPACINGS: f64 = 0.25;
+
+/// The part of a patch's first fit error that the divergence indicator allows for, in spacings:
+/// the bear's vertices start with 43 of 3374 patches above a quarter spacing (up to 0.50), which
+/// evolve; the cow's and the dino's start with most of them up to 7 spacings off, which are no
+/// fit of the surface to step from.
+pub const START_ERROR_CAP: f64 = 1.0;
 
 /// A closed cloud needs at least this many times a patch's points: with fewer, one patch spans
 /// half the surface and no fit or flow of it means anything (the paper's ellipsoid ended so with
@@ -334,6 +344,7 @@ impl Evolver {
                 let total = self.patches.iter().map(|p| p.n_core).sum();
                 vec![(f64::INFINITY, 0u32); total]
             });
+            let spacing = self.current_spacing.min(self.spacing);
             let rep = restore(
                 &self.points,
                 &mut self.patches,
@@ -351,15 +362,29 @@ impl Evolver {
             self.stats.max_interp_error = self.stats.max_interp_error.max(rep.max_error_before);
             // Divergence indicator: after the solve every patch's data must still lie on a surface
             // of its spline space to within a fraction of the spacing (a torn or folded cloud
-            // does not). Non-finite errors count as divergence too.
-            let bound = 0.25 * self.current_spacing.min(self.spacing);
+            // does not), beyond what its first fit already missed by (a hard start: uneven mesh
+            // vertices, noise), up to `START_ERROR_CAP` spacings of that. Non-finite errors
+            // count as divergence too.
+            let bound = DIVERGENCE_SPACINGS * spacing;
+            let (growth, after, start) = worst_growth(&self.patches, START_ERROR_CAP * spacing);
             // (written so that a NaN error also counts as divergence)
-            if rep.max_error_after.is_nan() || rep.max_error_after > bound {
-                return Err(LbError::Numerical(format!(
-                    "the fit error {:.3e} of a patch exceeds a quarter of the point spacing ({bound:.3e}): \
-                     the cloud no longer resembles a smooth surface",
-                    rep.max_error_after
-                )));
+            if rep.max_error_after.is_nan() || growth.is_nan() || growth > bound {
+                let msg = if start > START_ERROR_CAP * spacing {
+                    format!(
+                        "the fit error {after:.3e} of a patch is more than a quarter of the point \
+                         spacing ({bound:.3e}) above {START_ERROR_CAP} spacing(s): its first fit \
+                         already missed its points by {start:.3e}, so the cloud is too coarse or too \
+                         noisy there for the patches to follow (noise, a part thinner than the \
+                         spacing, or a sharp edge)"
+                    )
+                } else {
+                    format!(
+                        "the fit error {after:.3e} of a patch grew by more than a quarter of the \
+                         point spacing ({bound:.3e}) over the {start:.3e} of its first fit: the cloud \
+                         no longer resembles a smooth surface"
+                    )
+                };
+                return Err(LbError::Numerical(msg));
             }
         }
         Ok(measured)

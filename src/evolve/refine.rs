@@ -139,6 +139,19 @@ pub fn restore(
     out
 }
 
+/// The patch whose fit error grew most over its first fit's, that counted up to `cap`:
+/// `(fit_error - min(start_error, cap), fit_error, start_error)`; a NaN error is the worst.
+pub fn worst_growth(patches: &[EvolvingPatch], cap: f64) -> (f64, f64, f64) {
+    let mut worst = (f64::NEG_INFINITY, 0.0, 0.0);
+    for p in patches {
+        let growth = p.fit_error - p.start_error.min(cap);
+        if growth.is_nan() || (!worst.0.is_nan() && growth > worst.0) {
+            worst = (growth, p.fit_error, p.start_error);
+        }
+    }
+    worst
+}
+
 impl Evolver {
     /// Move the data points to `points` (same count) and re-solve every net, keeping the patches
     /// and the Lagrangian parameters (used for linearisations of the flow operator).

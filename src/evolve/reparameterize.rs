@@ -52,7 +52,9 @@ pub fn reparameterize_where_needed(ev: &mut Evolver) -> LbResult<u64> {
                 .unwrap_or(&p.members[0]);
             let mut q = Patch::build(points, p.members.clone(), p.n_core, center, &opts)?;
             q.sign = q.sign_against(&normals);
-            Ok(Some(EvolvingPatch::new(q)?))
+            let mut q = EvolvingPatch::new(q)?;
+            q.start_error = p.start_error;
+            Ok(Some(q))
         })
         .collect();
     let mut count = 0;

@@ -18,6 +18,10 @@ pub struct EvolvingPatch {
     /// `refine::prepare` (in-place evolution only; `refit="always"` rebuilds the patches
     /// every step and solves with the factor).
     pub projector: Option<crate::patch::projector::Projector>,
+    /// Fit error of the patch's first fit (at its construction; a reparameterized patch keeps its
+    /// predecessor's, a loaded one takes its saved fit error): the divergence indicator allows
+    /// growth over it, not over zero (integrate.rs, `START_ERROR_CAP`).
+    pub start_error: f64,
 }
 
 impl std::ops::Deref for EvolvingPatch {
