@@ -77,6 +77,31 @@ def test_reaction_only_matches_the_ode():
     assert np.abs(rd.fields["u"] - np.exp(-0.2)).max() <= 1e-5
 
 
+@pytest.mark.parametrize("moving", [False, True])
+def test_a_blow_up_stops_with_the_last_good_state(moving: bool):
+    # u' = u^3 from u = 1 + 0.1 z blows up at t = 1 / (2 u^2) (0.41 where u = 1.1); the explicit
+    # reaction overflows a few steps later. The run stops with the time and the field named,
+    # before the step that would overflow, so the fields (and the surface) are the last finite ones.
+    p = lb.shapes.sphere(948).points
+    u0 = 1.0 + 0.1 * p[:, 2]
+    kinetics = lambda t, f: {"u": f["u"] ** 3}  # noqa: E731
+    if moving:
+        ev = lb.Evolver(p, dt=0.02, integrator="semi-implicit", density=None)
+        rd = ReactionDiffusion(ev, {"u": 0.1}, kinetics, initial={"u": u0})
+    else:
+        rd = ReactionDiffusion(p, {"u": 0.1}, kinetics, dt=0.02, initial={"u": u0})
+    seen: list[tuple[float, np.ndarray]] = []
+    with pytest.raises(lb.NumericalError, match=r"blew up at t = .*field 'u'.*smaller dt") as err:
+        rd.run(until=2.0, callback=lambda r: seen.append((r.time, r.fields["u"].copy())))
+    t_last, u_last = seen[-1]
+    assert 0.2 < t_last < 1.0
+    assert rd.time == t_last and f"t = {t_last:.6g}" in str(err.value)
+    np.testing.assert_array_equal(rd.fields["u"], u_last)
+    assert np.isfinite(u_last).all() and u_last.max() > 10.0  # it had grown, finitely
+    if moving:
+        assert rd.evolver is not None and rd.evolver.time == pytest.approx(t_last)
+
+
 def test_fields_are_saved_and_loaded_with_the_state(tmp_path):
     p = lb.shapes.sphere(948).points
     ev = lb.Evolver(p, dt=1e-3, density=None)

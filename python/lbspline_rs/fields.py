@@ -37,6 +37,10 @@ from .operators import SurfaceOperators, surface_operators
 __all__ = ["Fields", "ReactionDiffusion", "Schnakenberg"]
 
 Array = NDArray[np.float64]
+
+#: Field values (and reaction increments) beyond this are a blow-up: the solvers' residual norms
+#: square them, which overflows from about 1e154.
+BLOW_UP = 1e100
 Reaction = Callable[[float, Mapping[str, Array]], Mapping[str, Any]]
 
 
@@ -227,13 +231,45 @@ class ReactionDiffusion:
         return out
 
     def step(self, n: int = 1) -> None:
-        """Advance geometry (for an Evolver) and fields by ``n`` steps."""
+        """Advance geometry (for an Evolver) and fields by ``n`` steps.
+
+        Raises
+        ------
+        NumericalError
+            When the fields blow up (a value or reaction increment beyond ``BLOW_UP`` or not
+            finite; the time, field and points are named): raised before the step moves
+            anything, so fields, surface and time are the last good ones.
+        """
         for _ in range(int(n)):
             self._step()
 
+    def _blown_up(self, what: str, values: Mapping[str, Array]) -> None:
+        """Raise :class:`NumericalError` if any of ``values`` is not finite or beyond ``BLOW_UP``,
+        naming the field, the points and the time; the state is still the last good one (checked
+        before anything moves)."""
+        for name, v in values.items():
+            bad = np.flatnonzero(~(np.abs(v) <= BLOW_UP))
+            if bad.size:
+                field = np.asarray(self.fields[name])
+                good = np.abs(field[np.abs(field) <= BLOW_UP])
+                largest = float(good.max()) if good.size else float("nan")
+                raise _core.NumericalError(
+                    f"reaction-diffusion blew up at t = {self.time:.6g} (step {self.steps + 1}): the "
+                    f"{what} of field {name!r} is beyond {BLOW_UP:.0e} or not finite at {bad.size} point(s) (points "
+                    f"{', '.join(map(str, bad[:8]))}{', ...' if bad.size > 8 else ''}; the field reaches "
+                    f"{largest:.3g} elsewhere). The reaction grows faster than the step can follow: "
+                    f"try a smaller dt (now {self.dt:g}) or check the kinetics. The fields and the surface "
+                    f"are kept at t = {self.time:.6g}"
+                )
+
     def _step(self) -> None:
         dt = self.dt
+        self._blown_up("value", self.fields)
         rates = self._rates(self.time)
+        # A rate that overflowed is a blow-up of the kinetics (explicit in the step): stop before
+        # the surface or the fields move, so that the last good state is the current one.
+        # (scaled as the two-step scheme uses it, `2 dt (2 r - r_old)`, so that it cannot overflow there)
+        self._blown_up("reaction rate", {k: 4.0 * dt * r for k, r in rates.items()})
         old_ops = self._ops
         a0 = old_ops.area
         density = self.evolver is not None and self.evolver.density is not None
