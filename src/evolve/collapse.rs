@@ -36,8 +36,10 @@ pub struct Facing {
 }
 
 /// Nearest points kept per point by [`Neighbours`]: more than [`FACING_NEIGHBOURS`], so that the
-/// nearest ones stay among them while the points move a little (a Verlet list).
-const CANDIDATES: usize = 20;
+/// nearest ones stay among them while the points move a little (a Verlet list). On the 4890-point
+/// sphere under MCF at dt = 1e-3 (one thread) 20 were searched again every second step (14.4 ms
+/// per step), 28 every sixth (10.7), 32 every sixth (9.3), 48 every tenth (9.9).
+const CANDIDATES: usize = 32;
 
 /// The [`CANDIDATES`] nearest points of every point of a state, kept between steps: building the
 /// kd-tree and searching it was 4 ms of a 7.5 ms explicit step on the 4890-point sphere, and the
