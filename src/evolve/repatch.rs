@@ -30,6 +30,25 @@ impl Evolver {
         }
     }
 
+    /// Outward unit normal of every point from its core patch (the normals of
+    /// [`Evolver::geometry`], computed without the rest of it).
+    pub fn normals(&self) -> LbResult<Vec<Vec3>> {
+        let mut out = vec![[f64::NAN; 3]; self.points.len()];
+        let per: Vec<LbResult<Vec<Vec3>>> = {
+            use rayon::prelude::*;
+            self.patches
+                .par_iter()
+                .map(super::stage::core_normals)
+                .collect()
+        };
+        for (p, g) in self.patches.iter().zip(per) {
+            for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {
+                out[m as usize] = gi;
+            }
+        }
+        Ok(out)
+    }
+
     /// Geometry of every point from its core patch.
     pub fn geometry(&self) -> LbResult<Vec<PointGeometry>> {
         let mut out = vec![PointGeometry::NAN; self.points.len()];

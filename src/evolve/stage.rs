@@ -61,6 +61,16 @@ pub fn core_geometry(p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
     Ok(geometry_of_rows(p, &d))
 }
 
+/// Outward unit normals of a patch's core points: [`core_geometry`]'s normals, without the
+/// principal directions (the collapse check needs the normals alone at every step's start).
+pub fn core_normals(p: &EvolvingPatch) -> LbResult<Vec<Vec3>> {
+    let mut d = vec![0.0; p.stage_basis.rows() * 18];
+    p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
+    Ok(d.chunks_exact(18)
+        .map(|row| oriented(p, row, curvatures_from_derivatives).normal)
+        .collect())
+}
+
 /// Rows of `S, S_u, S_v, S_uu, S_uv, S_vv` on the Greville grid (row-major over the net).
 fn greville_derivatives(p: &EvolvingPatch) -> LbResult<Vec<f64>> {
     let mut d = vec![0.0; p.greville_basis.rows() * 18];

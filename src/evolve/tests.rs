@@ -63,3 +63,20 @@ pub fn radius_stats(p: &[Vec3]) -> (f64, f64) {
     let var = r.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
     (mean, var.sqrt() / mean)
 }
+
+#[test]
+fn the_normals_alone_are_the_geometrys_normals() {
+    let mut ev = Evolver::new(
+        fibonacci_sphere(1200, 1.0),
+        options(1e-3, Integrator::Euler),
+    )
+    .unwrap();
+    let law = Law::MeanCurvature { scale: 1.0 };
+    ev.step(&law, None).unwrap();
+    let (n, g) = (ev.normals().unwrap(), ev.geometry().unwrap());
+    assert_eq!(n.len(), g.len());
+    for (a, b) in n.iter().zip(&g) {
+        assert_eq!(a, &b.normal);
+        assert!((crate::geometry::dot(a, a) - 1.0).abs() < 1e-12);
+    }
+}
