@@ -139,19 +139,29 @@ def test_processes_dask_array_and_a_dying_worker(tiled, tmp_path: Path, monkeypa
     assert not list(fit.glob(".*"))
 
 
-def test_las_file_to_file_keeps_every_attribute(client, tiled, tmp_path: Path) -> None:
-    laspy = pytest.importorskip("laspy")
-    pytest.importorskip("lazrs")
+def _georeferenced_scan(laspy, points: np.ndarray, folder: Path, return_numbers: bool = False):
+    """``points`` x 10 as a georeferenced LAZ (offsets 512 km, 5300 km, micrometre grid) with
+    per-point attributes to keep; returns the laspy data and the file."""
+    n = len(points)
     offset = np.array([512_000.0, 5_300_000.0, 250.0])
     las = laspy.create(point_format=3, file_version="1.2")
     las.header.offsets, las.header.scales = offset, [1e-6] * 3
-    las.x, las.y, las.z = (TORUS.points * 10.0 + offset).T
-    las.intensity = np.arange(N) % 65535
-    las.classification = (np.arange(N) % 5).astype(np.uint8)
-    las.gps_time = np.linspace(0.0, 100.0, N)
-    las.red = (np.arange(N) % 65535).astype(np.uint16)
-    src = tmp_path / "scan.laz"
+    las.x, las.y, las.z = (points * 10.0 + offset).T
+    las.intensity = np.arange(n) % 65535
+    las.classification = (np.arange(n) % 5).astype(np.uint8)
+    if return_numbers:
+        las.return_number = (np.arange(n) % 3 + 1).astype(np.uint8)
+    las.gps_time = np.linspace(0.0, 100.0, n)
+    las.red = (np.arange(n) % 65535).astype(np.uint16)
+    src = folder / "scan.laz"
     las.write(str(src))
+    return las, src
+
+
+def test_las_file_to_file_keeps_every_attribute(client, tiled, tmp_path: Path) -> None:
+    laspy = pytest.importorskip("laspy")
+    pytest.importorskip("lazrs")
+    las, src = _georeferenced_scan(laspy, TORUS.points, tmp_path)
     out = tmp_path / "geo.laz"
     info = lbd.estimate_geometry_file(src, out, client=client, tile_points=TILE, chunk_points=60_000)
     assert info["n_tiles"] >= 8 and info["n_points"] == N and info["orientation_conflicts"] == 0
@@ -292,17 +302,7 @@ def test_file_form_writes_zarr_and_parquet_stores(client, tmp_path: Path, ext: s
     pq = pytest.importorskip("pyarrow.parquet")
     n, tile = 80_000, 10_000  # 8 tiles
     torus = lb.shapes.torus(n, 1.0, 0.4)
-    offset = np.array([512_000.0, 5_300_000.0, 250.0])
-    las = laspy.create(point_format=3, file_version="1.2")
-    las.header.offsets, las.header.scales = offset, [1e-6] * 3
-    las.x, las.y, las.z = (torus.points * 10.0 + offset).T
-    las.intensity = np.arange(n) % 65535
-    las.classification = (np.arange(n) % 5).astype(np.uint8)
-    las.return_number = (np.arange(n) % 3 + 1).astype(np.uint8)
-    las.gps_time = np.linspace(0.0, 100.0, n)
-    las.red = (np.arange(n) % 65535).astype(np.uint16)
-    src = tmp_path / "scan.laz"
-    las.write(str(src))
+    las, src = _georeferenced_scan(laspy, torus.points, tmp_path, return_numbers=True)
     out = tmp_path / f"geo{ext}"
     info = lbd.estimate_geometry_file(src, out, client=client, tile_points=tile, chunk_points=25_000)
     assert info["n_tiles"] >= 8 and info["n_chunks"] == 4 and info["output"] == str(out)

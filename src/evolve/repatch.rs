@@ -33,32 +33,24 @@ impl Evolver {
     /// Outward unit normal of every point from its core patch (the normals of
     /// [`Evolver::geometry`], computed without the rest of it).
     pub fn normals(&self) -> LbResult<Vec<Vec3>> {
-        let mut out = vec![[f64::NAN; 3]; self.points.len()];
-        let per: Vec<LbResult<Vec<Vec3>>> = {
-            use rayon::prelude::*;
-            self.patches
-                .par_iter()
-                .map(super::stage::core_normals)
-                .collect()
-        };
-        for (p, g) in self.patches.iter().zip(per) {
-            for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {
-                out[m as usize] = gi;
-            }
-        }
-        Ok(out)
+        self.per_core([f64::NAN; 3], super::stage::core_normals)
     }
 
     /// Geometry of every point from its core patch.
     pub fn geometry(&self) -> LbResult<Vec<PointGeometry>> {
-        let mut out = vec![PointGeometry::NAN; self.points.len()];
-        let per: Vec<LbResult<Vec<PointGeometry>>> = {
-            use rayon::prelude::*;
-            self.patches
-                .par_iter()
-                .map(super::stage::core_geometry)
-                .collect()
-        };
+        self.per_core(PointGeometry::NAN, super::stage::core_geometry)
+    }
+
+    /// `of(patch)` (one value per core point) gathered in point order; `none` where a point is in
+    /// no core.
+    fn per_core<T: Copy + Send>(
+        &self,
+        none: T,
+        of: fn(&super::state::EvolvingPatch) -> LbResult<Vec<T>>,
+    ) -> LbResult<Vec<T>> {
+        use rayon::prelude::*;
+        let mut out = vec![none; self.points.len()];
+        let per: Vec<LbResult<Vec<T>>> = self.patches.par_iter().map(of).collect();
         for (p, g) in self.patches.iter().zip(per) {
             for (&m, gi) in p.members[..p.n_core].iter().zip(g?) {
                 out[m as usize] = gi;
