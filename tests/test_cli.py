@@ -215,6 +215,15 @@ def test_geometry_bad_input_file(tmp_path: Path, capsys, monkeypatch) -> None:
     assert code == 2 and err.startswith("lbspline: error: path: unknown file extension '.stl'")
 
 
+def test_geometry_refuses_an_e57_output_before_the_fit(tmp_path: Path, capsys, monkeypatch) -> None:
+    # E57 is read only: the command says so at once instead of fitting and then failing to write.
+    _FakeLibrary().install(monkeypatch)
+    src = io.write_points(tmp_path / "in.xyz", np.eye(3))
+    code, _, err = _run(["geometry", str(src), "-o", str(tmp_path / "o.e57")], capsys)
+    assert code == 2 and err.startswith("lbspline: error: output: unknown file extension '.e57'")
+    assert not (tmp_path / "o.e57").exists()
+
+
 # ------------------------------------------------------------------- pipeline with a stand-in library
 
 

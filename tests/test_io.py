@@ -129,6 +129,14 @@ def test_text_round_trip_and_independent_reader(tmp_path: Path, cloud, ext: str,
     np.testing.assert_array_equal(fields["K"], k)
 
 
+def test_e57_is_refused_as_an_output(tmp_path: Path, cloud) -> None:
+    # E57 is read only: writing one must not produce a text file under an .e57 name.
+    x = cloud[0]
+    with pytest.raises(ValueError, match=r"path: E57 scans are read only.*out\.e57"):
+        io.write_points(tmp_path / "out.e57", x)
+    assert not (tmp_path / "out.e57").exists()
+
+
 def test_text_without_header_and_with_comments(tmp_path: Path, cloud) -> None:
     x, _, h, _ = cloud
     path = tmp_path / "plain.xyz"

@@ -413,16 +413,16 @@ def _write_geometry_table(args: argparse.Namespace, estimate: Callable[..., Any]
 
 
 def _cmd_geometry(args: argparse.Namespace) -> int:
-    from .io import READ_EXTENSIONS, TABLE_EXTENSIONS, read_points, write_points
+    from .io import TABLE_EXTENSIONS, WRITE_EXTENSIONS, read_points, write_points
 
     out_ext = Path(args.output).suffix.lower()
     # Checked before the input is read and fitted (a Dask folder output has no extension).
-    if out_ext not in READ_EXTENSIONS + TABLE_EXTENSIONS and not (
+    if out_ext not in WRITE_EXTENSIONS + TABLE_EXTENSIONS and not (
         (args.workers is not None or args.scheduler is not None) and out_ext == ""
     ):
         raise ValueError(
             f"output: unknown file extension {out_ext or '(none)'!r} for {args.output!r}; "
-            f"expected one of {', '.join(READ_EXTENSIONS + TABLE_EXTENSIONS)}"
+            f"expected one of {', '.join(WRITE_EXTENSIONS + TABLE_EXTENSIONS)}"
         )
 
     if args.workers is not None or args.scheduler is not None:

@@ -1324,10 +1324,10 @@ def _las_out_task(
     return np.asarray(record.array), values, None
 
 
-def _known_extension(path: Path, name: str, extra: tuple[str, ...] = ()) -> str:
-    from .io import READ_EXTENSIONS
+def _known_extension(path: Path, name: str, extra: tuple[str, ...] = (), *, write: bool = False) -> str:
+    from .io import READ_EXTENSIONS, WRITE_EXTENSIONS
 
-    allowed = READ_EXTENSIONS + extra
+    allowed = (WRITE_EXTENSIONS if write else READ_EXTENSIONS) + extra
     ext = path.suffix.lower()
     if ext not in allowed:
         raise ValueError(
@@ -1419,7 +1419,7 @@ def estimate_geometry_file(
     if table:
         out_ext = lio.check_table_path(dst, "output").suffix.lower()
     else:
-        out_ext = ".laz" if folder is not None else _known_extension(dst, "output", TABLE_EXTENSIONS)
+        out_ext = ".laz" if folder is not None else _known_extension(dst, "output", TABLE_EXTENSIONS, write=True)
     if not src.is_file():
         raise FileNotFoundError(f"source: no such file {str(src)!r}")
     header = None

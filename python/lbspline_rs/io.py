@@ -79,11 +79,14 @@ __all__ = [
     "GEOMETRY_FIELDS",
     "TimeSeriesWriter",
     "READ_EXTENSIONS",
+    "WRITE_EXTENSIONS",
     "TABLE_EXTENSIONS",
     "check_table_path",
 ]
 
 READ_EXTENSIONS = (".ply", ".xyz", ".txt", ".csv", ".pwn", ".npy", ".npz", ".las", ".laz", ".e57")
+#: What :func:`write_points` writes: E57 scans are read only.
+WRITE_EXTENSIONS = tuple(e for e in READ_EXTENSIONS if e != ".e57")
 #: Column stores (written only): a Zarr group or a Parquet dataset folder (:class:`TableWriter`).
 TABLE_EXTENSIONS = (".zarr", ".parquet")
 #: The geometry written beside the points, float32: LAS/LAZ extra dimensions and Zarr/Parquet
@@ -753,9 +756,10 @@ def write_points(path: PathLike, points: Any, normals: Any = None, **scalars: An
     Parameters
     ----------
     path : str or path-like
-        ``.ply`` (binary float64, see :func:`write_ply`), ``.xyz``/``.txt`` (space separated, header
-        line ``x y z [nx ny nz] names...``), ``.csv`` (comma separated, same header), ``.npy`` (points
-        only) or ``.npz`` (arrays ``points``, ``normals`` and one per scalar).
+        ``.ply`` (binary float64, see :func:`write_ply`), ``.xyz``/``.txt``/``.pwn`` (space separated,
+        header line ``x y z [nx ny nz] names...``), ``.csv`` (comma separated, same header), ``.npy``
+        (points only), ``.npz`` (arrays ``points``, ``normals`` and one per scalar) or ``.las``/``.laz``
+        (:func:`write_las`). E57 is read only.
     points : (N, 3) array_like
         Coordinates.
     normals : (N, 3) array_like, optional
@@ -772,9 +776,11 @@ def write_points(path: PathLike, points: Any, normals: Any = None, **scalars: An
     Raises
     ------
     ValueError
-        Unknown extension, wrong shapes, or normals/scalars for ``.npy``.
+        Unknown or read-only (``.e57``) extension, wrong shapes, or normals/scalars for ``.npy``.
     """
-    ext = _extension(path, READ_EXTENSIONS)
+    if Path(path).suffix.lower() == ".e57":
+        raise ValueError(f"path: E57 scans are read only, not written ({str(path)!r}); write .ply, .las or .npz")
+    ext = _extension(path, WRITE_EXTENSIONS)
     if ext == ".ply":
         return write_ply(path, points, normals, **scalars)
     if ext in (".las", ".laz"):
