@@ -113,6 +113,10 @@ ISSUE_SPECTRUM = {
 }
 CLEAN = 1e-6  # the target: max Re λ <= CLEAN * radius; "positive" means Re λ > CLEAN * radius
 REF_DT = 1e-4
+#: libigl's mesh pinches where a triangle's area falls below this fraction of the start's mean
+#: triangle area (a collapsed triangle: a neck or thin part meeting itself, which the mesh flow
+#: does not detect; it goes on until its factor is singular).
+PINCH_AREA = 1e-6
 SAMPLES = 10
 #: The reaction–diffusion run (see the module doc).
 RD = {"gamma": 30.0, "a": 0.1, "b": 0.9, "d": 10.0, "wavelength": 0.2, "dt": 5e-3, "until": 6.0, "noise": 0.01}
@@ -417,17 +421,22 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: 
             break
     if "error" in out and (not out["times"] or ev.time > out["times"][-1] + 0.5 * dt_):
         sample(ev)  # the last good state
-    msg = out.get("error", "").lower()
     out.update(
         t_stop=ev.time,
         reached=bool(ev.time >= until - 0.5 * dt_),
-        pinch=bool("error" in out and any(w in msg for w in ("pinch", "neck", "singularit", "collaps"))),
+        pinch=reported_pinch(out),
         wall_seconds=wall,
         steps=int(ev.step_count),
         stats={k: float(v) for k, v in ev.stats.items()},
     )
     out["silent_divergence"] = silent_divergence(out)
     return out
+
+
+def reported_pinch(r: dict) -> bool:
+    """Whether our run stopped at a reported collapse (the Evolver's "a thin part collapsed" error), not
+    at another error whose advice mentions one."""
+    return "a thin part collapsed" in r.get("error", "")
 
 
 def diagonal(x: np.ndarray) -> float:
@@ -455,6 +464,7 @@ def run_libigl(p: np.ndarray, f: np.ndarray, dt_: float, until: float) -> tuple[
     out: dict = {"tool": "libigl", "dt": dt_, "times": [0.0], "area": [a0], "volume": [v0], "diagonal": [diagonal(p)]}
     vols = [v0]
     x, wall, done = p, 0.0, 0
+    pinch_t: float | None = None
     for s in range(steps):
         try:
             r = peers.libigl_implicit_mcf(x, f, dt_, dt_)
@@ -467,7 +477,9 @@ def run_libigl(p: np.ndarray, f: np.ndarray, dt_: float, until: float) -> tuple[
             out["error"] = f"step {s + 1} (t = {s * dt_:.4g} to {(s + 1) * dt_:.4g}): non-finite positions"
             break
         x, done = xn, s + 1
-        a, v, _ = mesh_measures(x, f)
+        a, v, tri_now = mesh_measures(x, f)
+        if pinch_t is None and tri_now.min() < PINCH_AREA * tri0.mean():
+            pinch_t = done * dt_
         vols.append(v)
         if done % every == 0 or done == steps:
             out["times"].append(done * dt_)
@@ -489,6 +501,7 @@ def run_libigl(p: np.ndarray, f: np.ndarray, dt_: float, until: float) -> tuple[
         min_triangle_area=float(tri.min()),
         min_triangle_area_start=float(tri0.min()),
         degenerate_triangles=int(np.sum(tri < 1e-12 * tri0.mean())),
+        pinch_t=pinch_t,
         worst_triangle_vertices=[int(q) for q in f[worst]],
         worst_triangle_at=[float(c) for c in x[f[worst]].mean(0)],
     )
@@ -955,7 +968,7 @@ def targets(res: dict) -> list[dict]:
             if r["tool"] != "ours":
                 continue
             c = r.get("vs_reference", {})
-            ok_run = r["reached"] or r.get("pinch", False)
+            ok_run = r["reached"] or reported_pinch(r)
             rel = c.get("rel")
             ok = bool(
                 ok_run and not r.get("silent_divergence") and rel is not None and np.isfinite(rel) and abs(rel) <= 0.05
@@ -963,7 +976,7 @@ def targets(res: dict) -> list[dict]:
             note = (
                 "reached t = 0.01"
                 if r["reached"]
-                else f"stopped at t = {r['t_stop']:.4g}" + (" (reported pinch)" if r.get("pinch") else "")
+                else f"stopped at t = {r['t_stop']:.4g}" + (" (reported pinch)" if reported_pinch(r) else "")
             )
             if rel is not None:
                 note += f"; volume lost vs libigl {pct(rel)} at t = {c['t']:.4g}"
@@ -1156,6 +1169,8 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
                     stop = _short(r.get("error", "?")) + "; diverged before it " + r["silent_divergence"]
                 elif r["tool"] == "libigl":
                     stop = _short(r.get("error", "?"), 90) + f"; smallest triangle {r['min_triangle_area']:.1e}"
+                if r["tool"] == "libigl" and r.get("pinch_t") is not None:
+                    stop += f"; a triangle collapsed (area < {PINCH_AREA:g} of the mean) at t = {r['pinch_t']:.4g}"
                 else:
                     stop = _short(r.get("error", "?"))
                 body.append(
@@ -1179,8 +1194,8 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
                         cells.append(_g(r["volume"][hit[0]] / r["volume"][0], ".3g") if hit else "")
                     hist.append([row["shape"], who, f"{r['dt']:g}", *cells])
         out += [
-            f"**Mean curvature flow to t = {mc['until']:g}** (diagonal 2). Ours: `lb.Evolver(P, dt, integrator, "
-            "density=None)`, wall time of the stepping; area from `lb.surface_operators(ev).area`, volume "
+            f"**Mean curvature flow to t = {mc['until']:g}** (diagonal 2). Ours: `lb.Evolver(P, dt, integrator)` "
+            "(defaults, density control on), wall time of the stepping; area from `lb.surface_operators(ev).area`, volume "
             "Σ a (x·n)/3. libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
             "area and volume of the mesh. V and A at the last state against the start; volume lost against the "
             f"libigl reference at Δt = {mc['ref_dt']:g} at the last time both reached. Met: t = {mc['until']:g} (or "
@@ -1198,6 +1213,28 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
                 "Volume histories V(t)/V0 (the runs that took a step; blank: not reached; the areas are in the JSON):",
                 "",
                 *_table(["shape", "run", "Δt", *(f"{t:.3g}" for t in ts)], hist),
+                "",
+            ]
+        pinches = []
+        for row in mc["rows"]:
+            for r in row.get("runs", []):
+                if r["tool"] == "libigl":
+                    t = r.get("pinch_t")
+                    how = "first collapsed triangle" if t is not None else "none seen"
+                    end = "reached" if r["reached"] else f"singular or stopped at t = {r['t_stop']:.4g}"
+                    who = "libigl implicit"
+                else:
+                    t = r["t_stop"] if reported_pinch(r) else None
+                    how = "reported collapse (faces crossed)" if t is not None else "none reported"
+                    end = "reached" if r["reached"] else f"stopped at t = {r['t_stop']:.4g}"
+                    who = f"ours {r['integrator']}"
+                pinches.append([row["shape"], who, f"{r['dt']:g}", "–" if t is None else f"{t:.4g}", how, end])
+        if pinches:
+            out += [
+                "Pinch times (ours: the last good state before a reported collapse; libigl's mesh flow does not "
+                f"detect one: its first triangle below {PINCH_AREA:g} of the start's mean area):",
+                "",
+                *_table(["shape", "run", "Δt", "pinch at t", "seen as", "run ended"], pinches),
                 "",
             ]
     rd = res.get("rd")
