@@ -93,7 +93,7 @@ impl Neighbours {
 
     /// Whether the lists still hold every point's [`FACING_NEIGHBOURS`] nearest in `points`.
     fn holds(&self, points: &[Vec3]) -> bool {
-        if points.len() != self.reference.len() || self.lists.len() != self.k * points.len() {
+        if points.len() != self.reference.len() {
             return false;
         }
         let moved: Vec<f64> = points

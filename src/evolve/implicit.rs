@@ -84,21 +84,12 @@ fn solve3(
                 None => rhs.clone(),
             };
             // `ratio` = |b| / |reference|: the solver's own tolerance is relative to |b|.
-            let ratio = match reference {
-                Some(r) => {
-                    let (nb, nr) = (norm(b, d), norm(r, d));
-                    if nb > 0.0 && nr > 0.0 {
-                        nb / nr
-                    } else {
-                        1.0
-                    }
+            let (ratio, own_tol) = match reference.map(|r| (norm(b, d), norm(r, d))) {
+                Some((nb, nr)) if nb > 0.0 && nr > 0.0 => {
+                    let ratio = nb / nr;
+                    (ratio, (tol / ratio).min(RELATIVE_TOL_CAP))
                 }
-                None => 1.0,
-            };
-            let own_tol = if ratio == 1.0 {
-                tol
-            } else {
-                (tol / ratio).min(RELATIVE_TOL_CAP)
+                _ => (1.0, tol),
             };
             let r = bicgstab(a, &rhs, &mut x, own_tol, 2000).map_err(|e| {
                 LbError::Numerical(format!(
@@ -154,25 +145,19 @@ const ESCAPE_SPACINGS: f64 = 1.0;
 
 impl Evolver {
     /// The Laplace–Beltrami matrix of the surface through `points` on the current patches and
-    /// parameters: the nets are re-solved to `points` and then put back, with the points and fit
-    /// errors, so that the state is as before (bit for bit: a net's re-solve starts from the
-    /// current one, paper eq. gauss_seidel_update). Cheaper than re-solving a copy of the whole state.
+    /// parameters: the nets are re-solved to `points` and then the moving parts put back, so that
+    /// the state is as before (bit for bit: a net's re-solve starts from the current one, paper eq.
+    /// gauss_seidel_update). Cheaper than re-solving a copy of the whole state.
     fn laplacian_at(
         &mut self,
         points: Vec<Vec3>,
         cache: &mut Option<FitCache>,
     ) -> LbResult<CsrMatrix> {
-        let nets = super::stage::Nets::save(&self.patches);
-        let errors: Vec<f64> = self.patches.iter().map(|p| p.fit_error).collect();
-        let before = self.points.clone();
+        let saved = super::stage::Moving::save(self);
         let lap = self
             .set_positions(points)
             .and_then(|()| laplacian(self, Some(cache)));
-        self.points = before;
-        nets.restore(&mut self.patches);
-        for (p, e) in self.patches.iter_mut().zip(errors) {
-            p.fit_error = e;
-        }
+        saved.restore(self);
         lap
     }
 

@@ -7,47 +7,10 @@ use rayon::prelude::*;
 use super::density;
 use super::law::{ExternalLaw, Law};
 use super::refine::{restore, worst_growth};
-use super::stage::{move_nets, velocities, Nets};
+use super::stage::{move_nets, velocities, Moving, Nets};
 use super::state::{Evolver, Integrator};
 use crate::error::{LbError, LbResult};
 use crate::geometry::Vec3;
-
-/// The parts of the state that a step changes in place.
-struct Moving {
-    points: Vec<Vec3>,
-    nets: Nets,
-    fit_errors: Vec<f64>,
-    stats: super::state::Stats,
-    time: f64,
-    step_count: u64,
-    spacings: (f64, f64),
-}
-
-impl Moving {
-    fn save(ev: &Evolver) -> Self {
-        Moving {
-            points: ev.points.clone(),
-            nets: Nets::save(&ev.patches),
-            fit_errors: ev.patches.iter().map(|p| p.fit_error).collect(),
-            stats: ev.stats.clone(),
-            time: ev.time,
-            step_count: ev.step_count,
-            spacings: (ev.current_spacing, ev.resampled_spacing),
-        }
-    }
-
-    fn restore(self, ev: &mut Evolver) {
-        ev.points = self.points;
-        self.nets.restore(&mut ev.patches);
-        for (p, e) in ev.patches.iter_mut().zip(self.fit_errors) {
-            p.fit_error = e;
-        }
-        ev.stats = self.stats;
-        ev.time = self.time;
-        ev.step_count = self.step_count;
-        (ev.current_spacing, ev.resampled_spacing) = self.spacings;
-    }
-}
 
 /// The divergence indicator's bound (integrate.rs `advance`): a patch's fit error may grow by
 /// this many spacings over its first fit's within a step's stages.

@@ -104,6 +104,44 @@ pub fn evaluate(ev: &Evolver) -> LbResult<Vec<PatchStage>> {
         .collect()
 }
 
+/// The parts of the state that a step changes in place: saved before a step (or a trial motion,
+/// such as the implicit step's half-step matrix) and put back when it fails or is done with.
+pub struct Moving {
+    points: Vec<Vec3>,
+    nets: Nets,
+    fit_errors: Vec<f64>,
+    stats: super::state::Stats,
+    pub time: f64,
+    pub step_count: u64,
+    spacings: (f64, f64),
+}
+
+impl Moving {
+    pub fn save(ev: &Evolver) -> Self {
+        Moving {
+            points: ev.points.clone(),
+            nets: Nets::save(&ev.patches),
+            fit_errors: ev.patches.iter().map(|p| p.fit_error).collect(),
+            stats: ev.stats.clone(),
+            time: ev.time,
+            step_count: ev.step_count,
+            spacings: (ev.current_spacing, ev.resampled_spacing),
+        }
+    }
+
+    pub fn restore(self, ev: &mut Evolver) {
+        ev.points = self.points;
+        self.nets.restore(&mut ev.patches);
+        for (p, e) in ev.patches.iter_mut().zip(self.fit_errors) {
+            p.fit_error = e;
+        }
+        ev.stats = self.stats;
+        ev.time = self.time;
+        ev.step_count = self.step_count;
+        (ev.current_spacing, ev.resampled_spacing) = self.spacings;
+    }
+}
+
 /// Control nets of all patches in one buffer (the start of a multi-stage step, or the state to
 /// fall back to): one allocation instead of one per patch.
 #[derive(Debug, Clone, Default)]

@@ -343,7 +343,7 @@ fn build<P: AsRef<Patch> + Sync>(
         Vec::new()
     };
     let keep = cache.is_some() && reuse.is_none() && point_fits;
-    let per_patch: Vec<(Vec<PointRows>, Vec<FitParts>)> = patches
+    let (per_patch, kept): (Vec<Vec<PointRows>>, Vec<Vec<FitParts>>) = patches
         .par_iter()
         .zip(designs.par_iter())
         .enumerate()
@@ -356,15 +356,9 @@ fn build<P: AsRef<Patch> + Sync>(
             };
             patch_rows(points, p, dense, fits.get(k), mode, o, gradient)
         })
-        .collect::<LbResult<_>>()?;
-    let mut kept = Vec::new();
-    let per_patch: Vec<Vec<PointRows>> = per_patch
+        .collect::<LbResult<Vec<_>>>()?
         .into_iter()
-        .map(|(rows, parts)| {
-            kept.push(parts);
-            rows
-        })
-        .collect();
+        .unzip();
     let mut lap: Vec<Vec<(usize, f64)>> = vec![Vec::new(); n];
     let mut grad: [Vec<Vec<(usize, f64)>>; 3] = Default::default();
     for g in grad.iter_mut() {
