@@ -89,6 +89,26 @@ def test_noisy_clouds_keep_their_wide_fits(noise):
     np.testing.assert_array_equal(on.mean_curvature, off.mean_curvature)
 
 
+
+@pytest.mark.parametrize("n,level", [(20000, 0.012), (200000, 0.006)])
+def test_heavy_noise_keeps_its_wide_fits_too(n, level):
+    """Noise of 1.2 % of the diagonal on the torus at N = 2·10⁴ (4.6 spacings), and of 0.6 % at
+    N = 2·10⁵ (7 spacings), makes the patches thick by itself, and the bias ratio
+    ``residual / (rho t^6)`` falls below the gate as ``t^6`` grows (medians 22 and 14: both clouds
+    passed the gate and were refitted point by point). Their fits leave half the thickness
+    unexplained (median ``residual / (rho t)`` 0.50-0.51 against at most 0.03 on exact samples),
+    and the second gate keeps the wide fits. Measured (``benchmarks/real_clouds.py --only noise``,
+    2026-12-23): |H| error of the default (adaptive) estimate of the 1.2 % torus 1.1 -> 0.75 (the
+    best jet's 0.59); 10^6 points of the ellipsoid at 0.6 % 51 -> 14 s."""
+    s = shapes.torus(n, 1.0, 0.3)
+    diag = float(np.linalg.norm(s.points.max(0) - s.points.min(0)))
+    pts = s.points + level * diag * np.random.default_rng(2).normal(size=s.points.shape)
+    on = lb.estimate_geometry(pts, scale="fixed")
+    off = lb.estimate_geometry(pts, scale="fixed", refit_above=None)
+    assert not on.quality.pointwise.any()
+    np.testing.assert_array_equal(on.mean_curvature, off.mean_curvature)
+    np.testing.assert_array_equal(on.normals, off.normals)
+
 def test_refit_is_oriented_and_bitwise_identical_for_1_and_2_threads():
     s = shapes.torus(948, 1.0, 0.3)
     geo = lb.estimate_geometry(s.points)

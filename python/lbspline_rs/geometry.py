@@ -203,7 +203,9 @@ def estimate_geometry(
         of width ``refit_sigma`` whatever ``mode`` and ``weights`` say (core size 1; the Evolver
         does not use it). On coarse samplings of the torus (1, 0.3) this cuts the H error several
         times. Narrow fits amplify noise, so this runs only where the median over the thick patches
-        of ``residual / (rho t**6)`` (``rho``: patch radius) is at most ``refit_residual``: the
+        of ``residual / (rho t**6)`` (``rho``: patch radius) is at most ``refit_residual`` and the
+        median of ``residual / (rho t)`` at most 0.25 (a thickness that noise makes leaves about half
+        of it unexplained, whereas exact samples leave at most 0.03): the
         default lets exact samples of the torus and of the finer ellipsoids (2, 1, 1.5) through
         (the coarsest ellipsoids keep their wide fits) and stops clouds with noise of 1e-4 of the
         size from moderate N up; it is calibrated for degree 4 (a cubic's residual grows faster and

@@ -27,6 +27,15 @@ pub struct CoarseRefit {
     pub overlap: usize,
     /// Gaussian width relative to the radius of that patch.
     pub sigma: f64,
+    /// ... and provided the median of their [`Thick::unexplained`] is at most this: where noise
+    /// makes the thickness, the fit leaves about half of it unexplained, however the noise compares
+    /// with the bias (0.50–0.52 on the noisy ellipsoids and tori of BENCHMARKS.md, "Real clouds",
+    /// at 2·10⁴ and 2·10⁵ points), whereas exact samples from N = 948 up leave at most 0.03. The
+    /// bias ratio alone let heavy noise through once the patches are small against it: noise of
+    /// `s` lifts `t^6` like `(2 s^2 / rho^2)^3`, faster than the residual, and the point-by-point
+    /// refit then took most of the time and the worst |H| errors of the noisy clouds
+    /// (BENCHMARKS.md, "Real clouds (issue 18)", "Speed and the noise gate").
+    pub unexplained: f64,
 }
 
 impl Default for CoarseRefit {
@@ -36,6 +45,7 @@ impl Default for CoarseRefit {
             residual: 75.0,
             overlap: 40,
             sigma: 0.2,
+            unexplained: 0.25,
         }
     }
 }
@@ -58,8 +68,19 @@ pub fn thickness(xy: &[[f64; 2]], z: &[f64]) -> f64 {
     }
 }
 
-/// `residual / (rho t^6)` of a patch with local coordinates `xy, z`, fit residual `residual` and
-/// radius `rho` when its thickness `t` exceeds `c.above` (else `None`). A quartic fit's residual
+/// The noise gate's two measures of a thick patch (thickness `t` above [`CoarseRefit::above`], fit
+/// residual `r`, radius `rho`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Thick {
+    /// `r / (rho t^6)`, see [`bias_ratio`].
+    pub bias: f64,
+    /// `r / (rho t)`: the part of the patch's height spread that the fit leaves unexplained
+    /// (`rho t` is about `sqrt(2)` times the RMS height over the PCA plane).
+    pub unexplained: f64,
+}
+
+/// The gate's measures ([`Thick`]) of a patch with local coordinates `xy, z`, fit residual
+/// `residual` and radius `rho` when its thickness `t` exceeds `c.above` (else `None`). A quartic fit's residual
 /// on an exact sample grows like `rho t^6`, so on exact samples the median of this ratio over the
 /// thick patches stays moderate, while noise lifts it well above (except where the bias still
 /// dominates the noise); the default `residual` is calibrated against these medians (figures:
@@ -70,9 +91,12 @@ pub fn bias_ratio(
     z: &[f64],
     residual: f64,
     rho: f64,
-) -> Option<f64> {
+) -> Option<Thick> {
     let t = thickness(xy, z);
-    (t > c.above).then(|| residual / (rho * t.powi(6)))
+    (t > c.above).then(|| Thick {
+        bias: residual / (rho * t.powi(6)),
+        unexplained: residual / (rho * t),
+    })
 }
 
 /// Reusable buffers of [`refit_point`].

@@ -167,8 +167,8 @@ struct PatchOut {
     axis: Vec3,
     neighbours: Vec<u32>,
     area: f64,
-    /// `residual / (rho t^6)` of a patch thicker than `coarse.above` ([`coarse::bias_ratio`]).
-    coarse_ratio: Option<f64>,
+    /// The noise gate's measures of a patch thicker than `coarse.above` ([`coarse::bias_ratio`]).
+    coarse_ratio: Option<coarse::Thick>,
 }
 
 /// Check a cloud and patch options before any patch is built (every caller: the static estimate,
@@ -555,13 +555,16 @@ fn coarse_pass(
     c: &coarse::CoarseRefit,
     outs: &mut [PatchOut],
 ) {
-    let mut ratios: Vec<f64> = outs.iter().filter_map(|p| p.coarse_ratio).collect();
-    if ratios.is_empty() {
+    let thick: Vec<coarse::Thick> = outs.iter().filter_map(|p| p.coarse_ratio).collect();
+    if thick.is_empty() {
         return;
     }
-    let mid = ratios.len() / 2;
-    let median = *ratios.select_nth_unstable_by(mid, f64::total_cmp).1;
-    if !(median <= c.residual) {
+    let median = |get: fn(&coarse::Thick) -> f64| {
+        let mut v: Vec<f64> = thick.iter().map(get).collect();
+        let mid = v.len() / 2;
+        *v.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    if !(median(|t| t.bias) <= c.residual && median(|t| t.unexplained) <= c.unexplained) {
         return;
     }
     outs.par_iter_mut()

@@ -140,6 +140,7 @@ fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
         residual: 75.0,
         overlap: 40,
         sigma: 0.2,
+        ..coarse::CoarseRefit::default()
     };
     let on = Options {
         coarse: Some(refit),
@@ -163,3 +164,4 @@ fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
     assert!(b.quality.iter().all(|q| !q.pointwise));
     assert_eq!(a.geometry, b.geometry);
 }
+

@@ -196,6 +196,7 @@ fn estimate_geometry<'py>(
             residual: refit_residual,
             overlap: refit_overlap,
             sigma: refit_sigma,
+            ..CoarseRefit::default()
         }),
     };
     let (res, flat) = py
