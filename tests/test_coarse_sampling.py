@@ -99,7 +99,7 @@ def test_heavy_noise_keeps_its_wide_fits_too(n, level):
     unexplained (median ``residual / (rho t)`` 0.50-0.51 against at most 0.03 on exact samples),
     and the second gate keeps the wide fits. Measured (``benchmarks/real_clouds.py --only noise``,
     2026-12-23): |H| error of the default (adaptive) estimate of the 1.2 % torus 1.1 -> 0.75 (the
-    best jet's 0.59); 10^6 points of the ellipsoid at 0.6 % 51 -> 14 s."""
+    best jet's 0.59); the fine pass of the 0.6 % ellipsoid at 2·10⁵ points 3.3 -> 1.0 s."""
     s = shapes.torus(n, 1.0, 0.3)
     diag = float(np.linalg.norm(s.points.max(0) - s.points.min(0)))
     pts = s.points + level * diag * np.random.default_rng(2).normal(size=s.points.shape)
