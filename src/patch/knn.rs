@@ -28,6 +28,51 @@ pub struct KnnTree {
     depth: u32,
 }
 
+/// Above this many neighbours a query keeps its best keys in a heap (see [`KnnTree::nearest_into`]).
+const HEAP_ABOVE: usize = 48;
+
+/// `a` before `b` in the order of the queries: distance, then index.
+#[inline(always)]
+fn before(a: (f64, u32), b: (f64, u32)) -> bool {
+    a.0 < b.0 || (a.0 == b.0 && a.1 < b.1)
+}
+
+/// Push `key` onto the max-heap `h` (the last key in the query order at the root).
+fn heap_push(h: &mut Vec<(f64, u32)>, key: (f64, u32)) {
+    let mut i = h.len();
+    h.push(key);
+    while i > 0 {
+        let parent = (i - 1) / 2;
+        if !before(h[parent], h[i]) {
+            break;
+        }
+        h.swap(parent, i);
+        i = parent;
+    }
+}
+
+/// Replace the root of the max-heap `h` by `key` and restore the heap.
+fn heap_replace_top(h: &mut [(f64, u32)], key: (f64, u32)) {
+    h[0] = key;
+    let n = h.len();
+    let mut i = 0;
+    loop {
+        let (l, r) = (2 * i + 1, 2 * i + 2);
+        let mut m = i;
+        if l < n && before(h[m], h[l]) {
+            m = l;
+        }
+        if r < n && before(h[m], h[r]) {
+            m = r;
+        }
+        if m == i {
+            break;
+        }
+        h.swap(i, m);
+        i = m;
+    }
+}
+
 #[inline(always)]
 fn d2(a: &Vec3, b: &Vec3) -> f64 {
     crate::geometry::distance2(a, b)
@@ -147,6 +192,10 @@ impl KnnTree {
             return;
         }
         let first_leaf = (1usize << self.depth) - 1;
+        // Many neighbours (the wide patches of the adaptive scale: 166-664): a max-heap of the
+        // `k` best so far instead of a sorted list, whose insertions move `O(k)` entries each
+        // (a third of a wide pass went to them); the same `k` keys come out in the same order.
+        let heap = k > HEAP_ABOVE;
         // Explicit stack of (box distance, node); depth + 1 entries at most are pending.
         let mut stack: [(f64, usize); 64] = [(0.0, 0); 64];
         let mut top = 1;
@@ -177,6 +226,19 @@ impl KnnTree {
                 }
                 let id = self.idx[t];
                 let key = (d, id);
+                if heap {
+                    if best.len() < k {
+                        heap_push(best, key);
+                    } else if before(key, best[0]) {
+                        heap_replace_top(best, key);
+                    } else {
+                        continue;
+                    }
+                    if best.len() == k {
+                        worst = best[0].0;
+                    }
+                    continue;
+                }
                 if best.len() == k {
                     let last = best[k - 1];
                     if (key.0, key.1) >= (last.0, last.1) {
@@ -190,6 +252,10 @@ impl KnnTree {
                     worst = best[k - 1].0;
                 }
             }
+        }
+        if heap {
+            // Keys are distinct (one index each): any sort gives the one ascending order.
+            best.sort_unstable_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
         }
         out.extend(best.iter().map(|&(_, i)| i));
     }
@@ -305,7 +371,7 @@ mod tests {
         }
         let tree = KnnTree::new(&pts);
         for (qi, q) in pts.iter().enumerate().step_by(7) {
-            for k in [1usize, 5, 16, 46, 700] {
+            for k in [1usize, 5, 16, 46, 48, 49, 166, 700] {
                 let got = tree.nearest(q, k);
                 let mut all: Vec<(f64, u32)> = pts
                     .iter()

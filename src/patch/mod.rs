@@ -321,6 +321,77 @@ struct Scratch {
     xy: Vec<[f64; 2]>,
     z: Vec<f64>,
     w: Vec<f64>,
+    /// The patch's points in the order of `x` ([`core_spacing`]).
+    order: Vec<u32>,
+}
+
+/// Nearest-neighbour distance of each of the first `n_core` of `pts` among all of them. Wide
+/// patches (hundreds of points and tens of core points) scan outwards from each core point in
+/// the points' order along the patch's longest coordinate axis (not the one along its normal)
+/// and stop where that coordinate alone is farther than the best so far; the minimum of the same
+/// distances, so the same bits as the direct double loop of small patches.
+fn core_spacing(pts: &[Vec3], n_core: usize, order: &mut Vec<u32>) -> Vec<f64> {
+    let direct = |a: usize, p: &Vec3| {
+        pts.iter()
+            .enumerate()
+            .filter(|&(b, _)| b != a)
+            .map(|(_, q)| crate::geometry::distance2(p, q))
+            .fold(f64::INFINITY, f64::min)
+    };
+    if n_core * pts.len() <= 1024 {
+        return pts[..n_core]
+            .iter()
+            .enumerate()
+            .map(|(a, p)| direct(a, p).sqrt())
+            .collect();
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
+    for p in pts {
+        for d in 0..3 {
+            lo[d] = lo[d].min(p[d]);
+            hi[d] = hi[d].max(p[d]);
+        }
+    }
+    let x = (0..3)
+        .max_by(|&a, &b| (hi[a] - lo[a]).total_cmp(&(hi[b] - lo[b])))
+        .unwrap_or(0);
+    order.clear();
+    order.extend(0..pts.len() as u32);
+    order.sort_unstable_by(|&a, &b| {
+        pts[a as usize][x]
+            .total_cmp(&pts[b as usize][x])
+            .then(a.cmp(&b))
+    });
+    let mut rank = vec![0usize; n_core];
+    for (r, &b) in order.iter().enumerate() {
+        if (b as usize) < n_core {
+            rank[b as usize] = r;
+        }
+    }
+    (0..n_core)
+        .map(|a| {
+            let p = &pts[a];
+            let mut best = f64::INFINITY;
+            let r = rank[a];
+            for &b in order[r + 1..].iter() {
+                let q = &pts[b as usize];
+                let dx = q[x] - p[x];
+                if dx * dx > best {
+                    break;
+                }
+                best = best.min(crate::geometry::distance2(p, q));
+            }
+            for &b in order[..r].iter().rev() {
+                let q = &pts[b as usize];
+                let dx = p[x] - q[x];
+                if dx * dx > best {
+                    break;
+                }
+                best = best.min(crate::geometry::distance2(p, q));
+            }
+            best.sqrt()
+        })
+        .collect()
 }
 
 fn process_patch(
@@ -355,18 +426,7 @@ fn process_patch(
         .fold(0.0, f64::max)
         .sqrt();
     let area = std::f64::consts::PI * rho * rho / pts.len() as f64;
-    let spacing: Vec<f64> = pts[..n_core]
-        .iter()
-        .enumerate()
-        .map(|(a, p)| {
-            pts.iter()
-                .enumerate()
-                .filter(|&(b, _)| b != a)
-                .map(|(_, q)| crate::geometry::distance2(p, q))
-                .fold(f64::INFINITY, f64::min)
-                .sqrt()
-        })
-        .collect();
+    let spacing = core_spacing(pts, n_core, &mut sc.order);
     let fail = |axis: Vec3| PatchOut {
         geos: vec![PointGeometry::NAN; n_core],
         spacing: spacing.clone(),
@@ -509,6 +569,14 @@ fn two_sheets(
         return None;
     }
     let h = finite.iter().sum::<f64>() / finite.len() as f64;
+    // No split reaches `GAP h` when the residuals are all below half of it, and the fit's RMS
+    // residual bounds them (`|r_i| <= sqrt(n) RMS`, over all the points for least squares): a
+    // clean patch skips their recomputation and sort (a fifth of a clean cloud's fine pass),
+    // with the same outcome. The slack covers the two evaluations' rounding.
+    let bound = 2.0 * (xy.len() as f64).sqrt() * fit.residual + 1e-9 * h;
+    if fit.least_squares && bound < layers::GAP * h {
+        return None;
+    }
     let res: Vec<f64> = xy
         .iter()
         .zip(z)

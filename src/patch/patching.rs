@@ -476,7 +476,24 @@ pub fn patch_points_into<T: Neighbours>(
     } else {
         let mut near = Vec::new();
         let c = &points[patches.center[k] as usize];
-        tree.nearest(c, want, &mut Query::default(), &mut near);
+        // The seed's ring bounds the query's radius: its last point lies `r` from the seed, so
+        // the ball of `r + |c - seed|` round the center holds the whole ring (triangle
+        // inequality; with a margin for rounding). A ring shorter than the query scales `r` as
+        // the square root of the count (a surface: points grow as the radius squared), and a
+        // miss costs one unbounded query (the same list either way).
+        let mut query = Query::default();
+        if let Some(&last) = patches.ring(k).last() {
+            let s = &points[patches.seed[k] as usize];
+            let r = crate::geometry::distance2(&points[last as usize], s).sqrt();
+            let grow = if want <= patches.ring_len {
+                1.0
+            } else {
+                HINT_MARGIN * (want as f64 / patches.ring_len as f64).sqrt()
+            };
+            let reach = (r * grow + crate::geometry::distance2(c, s).sqrt()) * (1.0 + 1e-9);
+            query.hint = reach * reach;
+        }
+        tree.nearest(c, want, &mut query, &mut near);
         others(&near, out);
     }
 }

@@ -165,3 +165,31 @@ fn coarse_refit_improves_a_coarse_sphere_and_leaves_a_fine_one_alone() {
     assert_eq!(a.geometry, b.geometry);
 }
 
+#[test]
+fn core_spacing_scan_equals_the_double_loop() {
+    // Wide patches take the scan along x; it must give the direct minimum's bits, ties and
+    // duplicate points included.
+    let mut pts: Vec<Vec3> = (0..700)
+        .map(|i| {
+            let a = i as f64 * 2.399963;
+            let r = (i as f64 / 700.0).sqrt();
+            [r * a.cos(), r * a.sin(), 0.1 * (3.0 * a).sin()]
+        })
+        .collect();
+    pts[5] = pts[300]; // a duplicate of a core point
+    pts[40] = [pts[41][0], pts[41][1] + 1e-3, pts[41][2]]; // an equal x
+    for n_core in [1usize, 8, 64] {
+        let mut order = Vec::new();
+        let got = core_spacing(&pts, n_core, &mut order);
+        for (a, g) in got.iter().enumerate() {
+            let want = pts
+                .iter()
+                .enumerate()
+                .filter(|&(b, _)| b != a)
+                .map(|(_, q)| crate::geometry::distance2(&pts[a], q))
+                .fold(f64::INFINITY, f64::min)
+                .sqrt();
+            assert_eq!(g.to_bits(), want.to_bits(), "core point {a} of {n_core}");
+        }
+    }
+}
