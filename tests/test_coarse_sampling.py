@@ -89,7 +89,6 @@ def test_noisy_clouds_keep_their_wide_fits(noise):
     np.testing.assert_array_equal(on.mean_curvature, off.mean_curvature)
 
 
-
 @pytest.mark.parametrize("n,level", [(20000, 0.012), (200000, 0.006)])
 def test_heavy_noise_keeps_its_wide_fits_too(n, level):
     """Noise of 1.2 % of the diagonal on the torus at N = 2·10⁴ (4.6 spacings), and of 0.6 % at
@@ -108,6 +107,7 @@ def test_heavy_noise_keeps_its_wide_fits_too(n, level):
     assert not on.quality.pointwise.any()
     np.testing.assert_array_equal(on.mean_curvature, off.mean_curvature)
     np.testing.assert_array_equal(on.normals, off.normals)
+
 
 def test_refit_is_oriented_and_bitwise_identical_for_1_and_2_threads():
     s = shapes.torus(948, 1.0, 0.3)
