@@ -55,7 +55,11 @@ def test_capped_cylinder_is_exact_away_from_its_edges_and_flagged_on_them() -> N
     far = edge > 6 * h
     assert angles_deg(geo.normals[far], normals[far]).max() < 1e-3
     assert not q.curvature_outlier[far].any()
-    assert q.curvature_outlier[edge < 0.5 * h].mean() > 0.9
+    # On the rims (within half a spacing of the edge) a point has its own face's one-sided fit,
+    # with that face's exact normal, or its curvature flagged.
+    rim = edge < 0.5 * h
+    assert (q.curvature_outlier | q.one_sided)[rim].all()
+    assert angles_deg(geo.normals[rim & q.one_sided], normals[rim & q.one_sided]).max(initial=0.0) < 1e-3
 
 
 def graded_sphere(n: int, ratio: float) -> np.ndarray:

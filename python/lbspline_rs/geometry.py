@@ -71,6 +71,18 @@ class Quality:
     """In ``[0, 1]``: ``exp(-2 (noise / spacing)^2)``, times ``1 / (1 + max(0, log10(kappa) - 6))``
     for ill-conditioned fits, and 0 where the fit failed or the curvature is an outlier. 1 on clean
     smooth samples; about 0.9 at noise of a quarter of the spacing, 0.1 at noise of the spacing."""
+    crease: NDArray[np.bool_]
+    """The point's patch straddles a sharp edge (a crease or corner of a CAD part): its residual
+    exceeded a fiftieth of the spacing where its neighbours' fits were much better (see
+    ``one_sided``). Points at a crease with no one-sided fit have their curvatures flagged
+    (``curvature_outlier``): their normals average the two faces."""
+    one_sided: NDArray[np.bool_]
+    """The point's geometry comes from a neighbouring patch on its own face of a sharp edge, one
+    that fits at least 4 times better and passes through the point (docs/architecture.md, Sharp
+    edges), instead of the patch that straddles the edge."""
+    two_sheets: NDArray[np.bool_]
+    """The point's patch took both faces of a thin part (a plate or tube a few spacings across) and
+    was fitted once per face; the point has its own face's fit."""
 
 
 @dataclass(frozen=True)
@@ -239,6 +251,12 @@ def estimate_geometry(
         share it. ``Quality.noise`` and ``Quality.support`` report the estimate and the chosen
         scale per point. Clean clouds cost one nearest-neighbour query.
 
+    Sharp edges (CAD parts, a cube's edges) need no option: a patch whose fit leaves more than a
+    fiftieth of the spacing where a neighbouring patch on one face fits at least 4 times better
+    straddles an edge, and its points take the geometry of such a neighbour that passes through
+    them (``Quality.one_sided``); points on the edge itself keep the straddling fit, with
+    ``Quality.crease`` set and their curvatures flagged (docs/architecture.md, Sharp edges).
+
     Returns
     -------
     Geometry
@@ -339,6 +357,8 @@ def estimate_geometry(
         if viewpoint is not None:
             viewpoint = viewpoint - offset
 
+    smoothed: list[NDArray[np.float64]] = []  # the fine pass's own-patch normals (crease_pass)
+
     def fit(core: int, over: int, deg: int, nc: int, sig: float, refit: float | None, mode_: str) -> Geometry:
         raw = _core.estimate_geometry(
             pts,
@@ -366,6 +386,7 @@ def estimate_geometry(
             n_threads=n_threads,
         )
         n = pts.shape[0]
+        smoothed.append(np.asarray(raw["smoothed_normals"]))
         quality = Quality(
             patch_index=raw["patch_index"],
             condition_number=raw["condition_number"],
@@ -381,6 +402,9 @@ def estimate_geometry(
             # Filled in by `_flagged` from the final geometry.
             curvature_outlier=np.zeros(n, dtype=bool),
             confidence=np.zeros(n),
+            crease=np.asarray(raw["crease"]),
+            one_sided=np.asarray(raw["one_sided"]),
+            two_sheets=np.asarray(raw["two_sheets"]),
         )
         return Geometry(
             normals=raw["normals"],
@@ -430,7 +454,14 @@ def estimate_geometry(
         # (dino: 25 % inward without them, 2.5 % with). In a noisy cloud a 16-point PCA is no
         # guide at the wide points (the 1.2 %-noise torus: 5 % inward with them, 0 without).
         substitute = (np.ones_like(at_fine_scale) if mostly_fine else at_fine_scale) & (scale == "auto")
-        flip, wild, plane = _core.reorient(pts, fine.normals, noise, substitute, orient_kind, n_threads)
+        # The signs propagate over the straddling fits' normals where one-sided fits stand in at a
+        # sharp edge (the face normals turn by 90 degrees there and would cut the tree of signs:
+        # the couplingdown resampling came out 18 % inward), on the side of the point's normal.
+        sign_normals = np.array(fine.normals, copy=True)
+        m = at_fine_scale & fine.quality.one_sided
+        own = smoothed[0][m]
+        sign_normals[m] = own * np.where(np.einsum("ij,ij->i", own, sign_normals[m]) < 0, -1.0, 1.0)[:, None]
+        flip, wild, plane = _core.reorient(pts, sign_normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
         if wild.any():
             return _flagged(_planar(fine, wild, plane), h, wild)
@@ -446,6 +477,7 @@ def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | No
         outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
         if wild is not None:
             outlier |= wild
+        outlier |= q.crease & ~q.one_sided
         rel = q.noise / h
         conf = np.exp(-2.0 * rel**2) / (1.0 + np.maximum(0.0, np.log10(np.maximum(q.condition_number, 1.0)) - 6.0))
     conf = np.where(q.ok & ~outlier & np.isfinite(conf), conf, 0.0)
@@ -495,7 +527,10 @@ def _planar(g: Geometry, wild: NDArray[np.bool_], plane: NDArray[np.float64]) ->
     d[wild, 0] = d1
     d[wild, 1] = np.where(hand[:, None] < 0, -1.0, 1.0) * np.cross(new, d1)
     n[wild] = new
-    return dataclasses.replace(g, normals=n, principal_directions=d)
+    # (A one-sided fit that went this way sat on the edge itself, where the plane is a bevel across
+    # it: the point no longer has its face's geometry.)
+    q = dataclasses.replace(g.quality, one_sided=g.quality.one_sided & ~wild)
+    return dataclasses.replace(g, normals=n, principal_directions=d, quality=q)
 
 
 def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:
@@ -601,6 +636,9 @@ def _adaptive_scale(
         spacing=fine.quality.spacing,
         curvature_outlier=fine.quality.curvature_outlier,
         confidence=fine.quality.confidence,
+        crease=pick(lambda g: g.quality.crease),
+        one_sided=pick(lambda g: g.quality.one_sided),
+        two_sheets=pick(lambda g: g.quality.two_sheets),
     )
     return Geometry(
         normals=pick(lambda g: g.normals),

@@ -12,6 +12,7 @@ pub fn options(dt: f64, integrator: Integrator) -> EvolveOptions {
         patch: {
             let mut o = PatchOptions {
                 coarse: None,
+                crease: None,
                 ..PatchOptions::default()
             };
             let env = |k: &str| std::env::var(k).ok().and_then(|s| s.parse::<f64>().ok());

@@ -14,6 +14,7 @@
 pub mod bezier;
 pub mod closest;
 pub mod coarse;
+pub mod crease;
 pub mod fit;
 pub mod frame;
 pub mod knn;
@@ -87,6 +88,9 @@ pub struct Options {
     /// Point-by-point refit of the patches that span a large angle ([`coarse`]); on for the static
     /// estimate, off for the Evolver's and the operators' patches ([`Options::flow`]).
     pub coarse: Option<coarse::CoarseRefit>,
+    /// One-sided fits at sharp edges ([`crease`]); on for the static estimate, off for the
+    /// Evolver's and the operators' patches.
+    pub crease: Option<crease::Crease>,
 }
 
 impl Default for Options {
@@ -111,6 +115,7 @@ impl Default for Options {
             max_refine: 2,
             orientation: Orientation::Outward,
             coarse: Some(coarse::CoarseRefit::default()),
+            crease: Some(crease::Crease::default()),
         }
     }
 }
@@ -127,6 +132,7 @@ impl Options {
             overlap: 34,
             weights: Weighting::Gaussian { sigma: 0.3 },
             coarse: None,
+            crease: None,
             ..Options::default()
         }
     }
@@ -146,6 +152,10 @@ pub struct Quality {
     pub ok: bool,
     /// The patch spanned a large angle and its core points were refitted one by one ([`coarse`]).
     pub pointwise: bool,
+    /// The patch straddles a sharp edge ([`crease`]).
+    pub crease: bool,
+    /// The patch took both faces of a thin part and was fitted once per face ([`layers`]).
+    pub two_sheets: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -155,6 +165,13 @@ pub struct GeometryResult {
     /// Distance of every point to its nearest neighbour among its patch's points (the cloud's
     /// nearest neighbour wherever that lies in the patch: the local sampling scale).
     pub spacing: Vec<f64>,
+    /// The point's geometry comes from a neighbouring patch on its own face ([`crease`]).
+    pub one_sided: Vec<bool>,
+    /// The normal of every point's own patch fit, on the side of its final normal: the
+    /// straddling fit's at the one-sided points, the final normal elsewhere. Signs propagate
+    /// over these (a one-sided normal turns sharply at the edge, and a tree of neighbour signs
+    /// would be cut there).
+    pub smoothed: Vec<Vec3>,
     pub n_patches: usize,
     pub n_components: usize,
 }
@@ -169,6 +186,10 @@ struct PatchOut {
     area: f64,
     /// The noise gate's measures of a patch thicker than `coarse.above` ([`coarse::bias_ratio`]).
     coarse_ratio: Option<coarse::Thick>,
+    /// Per core point: its geometry was taken from a one-sided neighbouring patch ([`crease`]).
+    one_sided: Vec<bool>,
+    /// Per core point of a patch at a crease: the patch's own normal there (else empty).
+    smoothed: Vec<Vec3>,
 }
 
 /// Check a cloud and patch options before any patch is built (every caller: the static estimate,
@@ -313,14 +334,20 @@ pub fn gaussian(w: &mut [f64], pts: &[Vec3], at: &Vec3, weights: Weighting, rho:
     }
 }
 
+/// A patch's members in its frame: local `xy`, heights `z` and fit weights `w`.
+#[derive(Default)]
+struct Local {
+    xy: Vec<[f64; 2]>,
+    z: Vec<f64>,
+    w: Vec<f64>,
+}
+
 /// Per-thread buffers of `process_patch`, reused across patches.
 #[derive(Default)]
 struct Scratch {
     idx: Vec<u32>,
     pts: Vec<Vec3>,
-    xy: Vec<[f64; 2]>,
-    z: Vec<f64>,
-    w: Vec<f64>,
+    local: Local,
     /// The patch's points in the order of `x` ([`core_spacing`]).
     order: Vec<u32>,
 }
@@ -394,6 +421,51 @@ fn core_spacing(pts: &[Vec3], n_core: usize, order: &mut Vec<u32>) -> Vec<f64> {
         .collect()
 }
 
+/// The members of patch `k` into `sc.idx` (core first) and their points into `sc.pts`; returns
+/// the patch's center and radius.
+fn members_into(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    k: usize,
+    o: &Options,
+    sc: &mut Scratch,
+) -> (Vec3, f64) {
+    patching::patch_points_into(points, tree, patches, k, o.overlap, &mut sc.idx);
+    sc.pts.clear();
+    sc.pts.extend(sc.idx.iter().map(|&i| points[i as usize]));
+    let center = points[patches.center[k] as usize];
+    // sqrt is monotone: the root of the largest squared distance is the largest distance.
+    let rho = sc
+        .pts
+        .iter()
+        .map(|p| crate::geometry::distance2(p, &center))
+        .fold(0.0, f64::max)
+        .sqrt();
+    (center, rho)
+}
+
+/// The local coordinates of `pts` in `frame`, and their weights around `center`, into `l`.
+fn local_into(frame: &Frame, center: &Vec3, rho: f64, o: &Options, pts: &[Vec3], l: &mut Local) {
+    l.xy.clear();
+    l.z.clear();
+    for p in pts {
+        let q = frame.to_local(p);
+        l.xy.push([q[0], q[1]]);
+        l.z.push(q[2]);
+    }
+    l.w.clear();
+    l.w.resize(pts.len(), 1.0);
+    gaussian(&mut l.w, pts, center, o.weights, rho);
+}
+
+/// The points a square fit interpolates (the first `unknowns`), where the mode asks for one.
+fn square_set(o: &Options, n_core: usize, n_pts: usize) -> Option<Vec<usize>> {
+    let unknowns = o.fit.unknowns();
+    (o.fit.mode != FitMode::LeastSquares && n_core <= unknowns && n_pts >= unknowns)
+        .then(|| (0..unknowns).collect())
+}
+
 fn process_patch(
     points: &[Vec3],
     tree: &knn::KnnTree,
@@ -403,11 +475,9 @@ fn process_patch(
     grev: &refine::GrevilleRows,
     sc: &mut Scratch,
 ) -> PatchOut {
-    patching::patch_points_into(points, tree, patches, k, o.overlap, &mut sc.idx);
+    let (center, rho) = members_into(points, tree, patches, k, o, sc);
     let idx = &sc.idx;
     let n_core = patches.core(k).len();
-    sc.pts.clear();
-    sc.pts.extend(idx.iter().map(|&i| points[i as usize]));
     let pts = &sc.pts;
     // The distinct cores of the overlap points (a handful), ascending.
     let mut neighbours: Vec<u32> = Vec::with_capacity(16);
@@ -418,13 +488,6 @@ fn process_patch(
         }
     }
     neighbours.sort_unstable();
-    let center = points[patches.center[k] as usize];
-    // sqrt is monotone: the root of the largest squared distance is the largest distance.
-    let rho = pts
-        .iter()
-        .map(|p| crate::geometry::distance2(p, &center))
-        .fold(0.0, f64::max)
-        .sqrt();
     let area = std::f64::consts::PI * rho * rho / pts.len() as f64;
     let spacing = core_spacing(pts, n_core, &mut sc.order);
     let fail = |axis: Vec3| PatchOut {
@@ -439,54 +502,37 @@ fn process_patch(
             refinements: 0,
             ok: false,
             pointwise: false,
+            crease: false,
+            two_sheets: false,
         },
         axis,
         neighbours: neighbours.clone(),
         area,
         coarse_ratio: None,
+        one_sided: vec![false; n_core],
+        smoothed: Vec::new(),
     };
     let frame = match Frame::pca(pts) {
         Some(f) => f,
         None => return fail([0.0, 0.0, 1.0]),
     };
-    sc.xy.clear();
-    sc.z.clear();
-    for p in pts {
-        let l = frame.to_local(p);
-        sc.xy.push([l[0], l[1]]);
-        sc.z.push(l[2]);
-    }
-    let (xy, z) = (&sc.xy, &sc.z);
-    sc.w.clear();
-    sc.w.resize(pts.len(), 1.0);
-    gaussian(&mut sc.w, pts, &center, o.weights, rho);
-    let w = &sc.w;
-    let unknowns = o.fit.unknowns();
-    let square_set: Option<Vec<usize>> =
-        (o.fit.mode != FitMode::LeastSquares && n_core <= unknowns && pts.len() >= unknowns)
-            .then(|| (0..unknowns).collect());
-    let fit = match fit_height(xy, z, w, square_set.as_deref(), &o.fit) {
+    local_into(&frame, &center, rho, o, pts, &mut sc.local);
+    let (xy, z, w) = (&sc.local.xy, &sc.local.z, &sc.local.w);
+    let fit = match fit_height(
+        xy,
+        z,
+        w,
+        square_set(o, n_core, pts.len()).as_deref(),
+        &o.fit,
+    ) {
         Some(f) => f,
         None => return fail(frame.axes[2]),
     };
     let refinements =
         refine::insertions(&fit.surface, o.refine_tol * 2.0 * rho, o.max_refine, grev);
     let rot = frame.matrix();
-    let bezier = o.fit.n_ctrl == o.fit.degree + 1 && bezier::supported(o.fit.degree);
-    let geometry_at = |surface: &crate::bspline::TensorSurface,
-                       map: &frame::ParamMap,
-                       i: usize|
-     -> PointGeometry {
-        let uv = map.apply(&xy[i]);
-        let d = if bezier {
-            bezier::height_at_bezier(o.fit.degree, &surface.c, uv[0], uv[1])
-        } else {
-            lsq::height_at(surface, uv[0], uv[1])
-        };
-        let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
-        from_height(h[0], h[1], h[2], h[3], h[4])
-            .map(|g| g.rotated(&rot))
-            .unwrap_or(PointGeometry::NAN)
+    let geometry_at = |surface: &crate::bspline::TensorSurface, map: &frame::ParamMap, i: usize| {
+        geometry_of(o, surface, map, &rot, &xy[i])
     };
     // Two sheets in one patch (layers.rs): each core point takes the fit of its own face.
     let layered = two_sheets(points, tree, &frame, &center, xy, z, &fit, &spacing, o);
@@ -541,12 +587,41 @@ fn process_patch(
             refinements: refinements as u32,
             ok,
             pointwise: false,
+            crease: false,
+            two_sheets: layered.is_some(),
         },
         axis: frame.axes[2],
         neighbours,
         area,
         coarse_ratio,
+        one_sided: vec![false; n_core],
+        smoothed: Vec::new(),
     }
+}
+
+/// Height and its first and second parameter derivatives of a patch's fit at `uv`.
+fn heights_at(o: &Options, surface: &crate::bspline::TensorSurface, uv: [f64; 2]) -> [f64; 6] {
+    if o.fit.n_ctrl == o.fit.degree + 1 && bezier::supported(o.fit.degree) {
+        bezier::height_at_bezier(o.fit.degree, &surface.c, uv[0], uv[1])
+    } else {
+        lsq::height_at(surface, uv[0], uv[1])
+    }
+}
+
+/// The geometry of a patch's height fit (`surface` over `map`, frame rotation `rot`) at the
+/// local point `xy`, in world coordinates.
+fn geometry_of(
+    o: &Options,
+    surface: &crate::bspline::TensorSurface,
+    map: &frame::ParamMap,
+    rot: &[[f64; 3]; 3],
+    xy: &[f64; 2],
+) -> PointGeometry {
+    let d = heights_at(o, surface, map.apply(xy));
+    let h = map.height_derivatives(d[1], d[2], d[3], d[4], d[5]);
+    from_height(h[0], h[1], h[2], h[3], h[4])
+        .map(|g| g.rotated(rot))
+        .unwrap_or(PointGeometry::NAN)
 }
 
 /// The two layers of a patch that spans both faces of a thin part ([`layers`]): the split of
@@ -639,7 +714,7 @@ fn coarse_pass(
         .enumerate()
         .with_min_len(4)
         .for_each_init(coarse::Buffers::default, |b, (k, p)| {
-            if p.coarse_ratio.is_none() || !p.quality.ok {
+            if p.coarse_ratio.is_none() || !p.quality.ok || p.quality.crease {
                 return;
             }
             for (g, &i) in p.geos.iter_mut().zip(patches.core(k)) {
@@ -651,6 +726,128 @@ fn coarse_pass(
             }
             p.quality.pointwise = true;
         });
+}
+
+/// Mean of the finite core spacings of a patch (NaN if none).
+fn mean_spacing(p: &PatchOut) -> f64 {
+    let (mut sum, mut n) = (0.0, 0usize);
+    for &d in p.spacing.iter().filter(|d| d.is_finite()) {
+        sum += d;
+        n += 1;
+    }
+    sum / n as f64
+}
+
+/// One-sided geometry for the core points of the patches that straddle a sharp edge
+/// ([`crease`]): each takes the best-fitting neighbouring patch (`ratio` times better at least)
+/// whose surface passes through it, evaluated at the point, on its own patch's side.
+fn crease_pass(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    o: &Options,
+    c: &crease::Crease,
+    outs: &mut [PatchOut],
+) {
+    // Decided on the fits as they came (no patch's choice depends on another's outcome); thin
+    // parts' layered fits are no straddling patches and no stand-ins.
+    let usable: Vec<bool> = outs
+        .iter()
+        .map(|p| p.quality.ok && !p.quality.two_sheets)
+        .collect();
+    let residual: Vec<f64> = outs.iter().map(|p| p.quality.residual).collect();
+    let spacing: Vec<f64> = outs.iter().map(mean_spacing).collect();
+    // A patch straddles a crease where it fits badly and a neighbour fits much better: on a
+    // smooth coarse sampling (a thin torus' tube) the neighbours fit about as badly.
+    let straddle: Vec<usize> = (0..outs.len())
+        .filter(|&k| {
+            usable[k]
+                && c.straddles(residual[k], spacing[k])
+                && outs[k].neighbours.iter().any(|&b| {
+                    let b = b as usize;
+                    usable[b] && c.better(residual[b], spacing[b], residual[k])
+                })
+        })
+        .collect();
+    if straddle.is_empty() {
+        return;
+    }
+    let outs_ro: &[PatchOut] = outs;
+    let found: Vec<Vec<Option<PointGeometry>>> = straddle
+        .par_iter()
+        .map_init(Scratch::default, |sc, &k| {
+            let mut donors: Vec<u32> = outs_ro[k]
+                .neighbours
+                .iter()
+                .copied()
+                .filter(|&b| {
+                    let b = b as usize;
+                    usable[b] && c.better(residual[b], spacing[b], residual[k])
+                })
+                .collect();
+            donors.sort_by(|&a, &b| {
+                residual[a as usize]
+                    .total_cmp(&residual[b as usize])
+                    .then(a.cmp(&b))
+            });
+            let core = patches.core(k);
+            let mut got: Vec<Option<PointGeometry>> = vec![None; core.len()];
+            for &b in &donors {
+                if got.iter().all(Option::is_some) {
+                    break;
+                }
+                let b = b as usize;
+                let (center, rho) = members_into(points, tree, patches, b, o, sc);
+                let Some(frame) = Frame::pca(&sc.pts) else {
+                    continue;
+                };
+                local_into(&frame, &center, rho, o, &sc.pts, &mut sc.local);
+                let l = &sc.local;
+                let square = square_set(o, patches.core(b).len(), sc.pts.len());
+                let Some(fit) = fit_height(&l.xy, &l.z, &l.w, square.as_deref(), &o.fit) else {
+                    continue;
+                };
+                let rot = frame.matrix();
+                for (j, (slot, &i)) in got.iter_mut().zip(core).enumerate() {
+                    if slot.is_some() {
+                        continue;
+                    }
+                    let q = frame.to_local(&points[i as usize]);
+                    let xy = [q[0], q[1]];
+                    let uv = fit.map.apply(&xy);
+                    let inside = |t: f64| (-1e-9..=1.0 + 1e-9).contains(&t);
+                    if !(inside(uv[0]) && inside(uv[1])) {
+                        continue;
+                    }
+                    let dz = q[2] - heights_at(o, &fit.surface, uv)[0];
+                    if !c.on_surface(dz, fit.residual, spacing[k]) {
+                        continue;
+                    }
+                    let g = geometry_of(o, &fit.surface, &fit.map, &rot, &xy);
+                    // The face's normal lies within `turn` of the smoothed one (45° on a cube's
+                    // edge); a patch wrapped round a tube a spacing thick reads as a prism whose
+                    // strips pass this test nowhere near the point's own side.
+                    let own = &outs_ro[k].geos[j].normal;
+                    if g.mean.is_finite() && dot(&g.normal, own).abs() >= c.turn.cos() {
+                        let own_side = dot(&g.normal, own) >= 0.0;
+                        *slot = Some(if own_side { g } else { g.flipped() });
+                    }
+                }
+            }
+            got
+        })
+        .collect();
+    for (&k, got) in straddle.iter().zip(found) {
+        let p = &mut outs[k];
+        p.quality.crease = true;
+        p.smoothed = p.geos.iter().map(|g| g.normal).collect();
+        for (j, g) in got.into_iter().enumerate() {
+            if let Some(g) = g {
+                p.geos[j] = g;
+                p.one_sided[j] = true;
+            }
+        }
+    }
 }
 
 /// Per-point geometry of the cloud `points` (see the module doc).
@@ -680,6 +877,11 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         })
         .collect();
     let mut outs = outs;
+    // Creases first: a patch across one is thick too, but no narrower window on both faces
+    // fixes it, so the coarse refit leaves it to its one-sided neighbours.
+    if let Some(c) = &o.crease {
+        crease_pass(points, &tree, &patches, o, c, &mut outs);
+    }
     if let Some(c) = &o.coarse {
         coarse_pass(points, &tree, &patches, o, c, &mut outs);
     }
@@ -848,10 +1050,35 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .with_min_len(4096)
         .map(|i| outs[patches.core_of[i] as usize].spacing[slot[i] as usize])
         .collect();
+    let one_sided: Vec<bool> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| outs[patches.core_of[i] as usize].one_sided[slot[i] as usize])
+        .collect();
+    let smoothed: Vec<Vec3> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| {
+            let (k, j) = (patches.core_of[i] as usize, slot[i] as usize);
+            let fin = geometry[i].normal;
+            match outs[k].smoothed.get(j) {
+                Some(s) if one_sided[i] => {
+                    if dot(s, &fin) >= 0.0 {
+                        *s
+                    } else {
+                        [-s[0], -s[1], -s[2]]
+                    }
+                }
+                _ => fin,
+            }
+        })
+        .collect();
     Ok(GeometryResult {
         geometry,
         quality,
         spacing,
+        one_sided,
+        smoothed,
         n_patches: patches.len(),
         n_components,
     })

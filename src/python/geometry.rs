@@ -11,6 +11,7 @@ use super::errors::IntoPyResult;
 use super::pool::{in_pool, make_pool};
 use crate::geometry::Vec3;
 use crate::patch::coarse::CoarseRefit;
+use crate::patch::crease::Crease;
 use crate::patch::fit::{FitMode, FitOptions};
 use crate::patch::reorient::Reorient;
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
@@ -37,6 +38,8 @@ struct Flat {
     refinements: Vec<i64>,
     ok: Vec<bool>,
     pointwise: Vec<bool>,
+    crease: Vec<bool>,
+    two_sheets: Vec<bool>,
 }
 
 /// `out[i * W..(i + 1) * W] = f(&src[i])` in parallel.
@@ -74,6 +77,8 @@ impl Flat {
             refinements: fill(q, |x| [x.refinements as i64]),
             ok: fill(q, |x| [x.ok]),
             pointwise: fill(q, |x| [x.pointwise]),
+            crease: fill(q, |x| [x.crease]),
+            two_sheets: fill(q, |x| [x.two_sheets]),
         }
     }
 }
@@ -198,6 +203,7 @@ fn estimate_geometry<'py>(
             sigma: refit_sigma,
             ..CoarseRefit::default()
         }),
+        crease: Some(Crease::default()),
     };
     let (res, flat) = py
         .detach(|| {
@@ -224,6 +230,11 @@ fn estimate_geometry<'py>(
     out.set_item("refinements", array(py, flat.refinements, &[n])?)?;
     out.set_item("ok", array(py, flat.ok, &[n])?)?;
     out.set_item("pointwise", array(py, flat.pointwise, &[n])?)?;
+    out.set_item("crease", array(py, flat.crease, &[n])?)?;
+    out.set_item("two_sheets", array(py, flat.two_sheets, &[n])?)?;
+    out.set_item("one_sided", array(py, res.one_sided.clone(), &[n])?)?;
+    let smoothed: Vec<f64> = res.smoothed.iter().flatten().copied().collect();
+    out.set_item("smoothed_normals", array(py, smoothed, &[n, 3])?)?;
     out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;

@@ -1,0 +1,88 @@
+//! One-sided fits at sharp edges (issue 18, item 4; docs/architecture.md, Sharp edges). A patch
+//! whose members lie on both faces of a crease (a CAD part's edge, a cube's) fits one smooth
+//! height across it: the normals of its core points turn towards the other face by up to half the
+//! crease angle (5° at two spacings from a cube's edge, 2° on the flat caps of a cylinder), and
+//! its curvatures read the crease as a large number. Such a patch leaves a residual of a tenth of
+//! the spacing or more, while a patch on one face of an exact sample leaves almost none. Its core
+//! points look among the neighbouring patches for one that lies on one face (its residual is
+//! almost nothing), fits much better and passes through the point: that patch's geometry, evaluated at
+//! the point, is the point's one-sided geometry. A point on the crease itself, which no one-sided patch passes through,
+//! keeps its smoothed normal and has its curvatures flagged.
+//!
+//! On smooth clouds the rule does nothing: exact samples leave residuals of 1e-4 of the spacing
+//! and less, far below [`Crease::straddle`]; under noise the neighbouring patches' residuals are
+//! all the noise's, and none fits [`Crease::ratio`] times better. Under noise well above a
+//! fiftieth of the spacing no patch lies on one face by this rule, and the rule stays off.
+
+/// When a patch straddles a crease and which neighbouring patch may stand in for it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Crease {
+    /// A patch whose RMS residual exceeds this many spacings (the mean nearest-neighbour distance
+    /// of its core) may straddle a crease. Measured with the fine default patches: 0.04-0.29 on
+    /// the patches within 4 spacings of a cube's and a capped cylinder's edges, 0 on their faces,
+    /// 2e-4 on the torus (1, 0.3) at 4890 points (BENCHMARKS.md, "Real clouds (issue 18)",
+    /// "Sharp edges").
+    pub straddle: f64,
+    /// A neighbouring patch stands in where its residual is below the patch's over this ...
+    pub ratio: f64,
+    /// ... and it lies on one face: its residual is at most this many spacings (a patch that
+    /// still takes a few points of the other face with small weights leaves about a hundredth of
+    /// the spacing and bends at its border, 9° on a cube's edge).
+    pub face: f64,
+    /// ... and where the point lies on its surface: its height over that patch's fit is at most
+    /// this many times the patch's residual, or [`Crease::floor`] spacings.
+    pub height: f64,
+    /// See [`Crease::height`].
+    pub floor: f64,
+    /// ... and where its normal at the point lies within this angle (radians) of the straddling
+    /// fit's, which averages the two faces' (45° from each on a right-angled edge).
+    pub turn: f64,
+}
+
+impl Default for Crease {
+    fn default() -> Self {
+        Crease {
+            straddle: 0.02,
+            ratio: 4.0,
+            face: 0.002,
+            height: 3.0,
+            floor: 0.02,
+            turn: std::f64::consts::FRAC_PI_3,
+        }
+    }
+}
+
+impl Crease {
+    /// Does a patch with RMS residual `residual` and mean core spacing `spacing` straddle a crease?
+    pub fn straddles(&self, residual: f64, spacing: f64) -> bool {
+        spacing > 0.0 && residual > self.straddle * spacing
+    }
+
+    /// May a neighbouring patch of residual `donor` and mean core spacing `spacing` stand in for a
+    /// patch of residual `own`?
+    pub fn better(&self, donor: f64, spacing: f64, own: f64) -> bool {
+        donor.is_finite() && donor * self.ratio < own && donor <= self.face * spacing
+    }
+
+    /// Does a point at height `dz` over a neighbouring patch's fit (of residual `donor`) lie on
+    /// that patch's surface?
+    pub fn on_surface(&self, dz: f64, donor: f64, spacing: f64) -> bool {
+        dz.abs() <= (self.height * donor).max(self.floor * spacing)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_rule_reads_as_documented() {
+        let c = Crease::default();
+        let h = 0.1;
+        assert!(c.straddles(0.05 * h, h) && !c.straddles(0.01 * h, h) && !c.straddles(1.0, 0.0));
+        assert!(c.better(0.0, h, 0.05) && !c.better(0.02, h, 0.05));
+        assert!(!c.better(f64::NAN, h, 1.0) && !c.better(0.005 * h, h, 1.0));
+        assert!(c.on_surface(0.015 * h, 0.0, h) && !c.on_surface(0.03 * h, 0.0, h));
+        assert!(c.on_surface(0.25, 0.1, h) && !c.on_surface(0.35, 0.1, h));
+    }
+}

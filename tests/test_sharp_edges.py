@@ -1,0 +1,132 @@
+"""Sharp edges (issue 18, item 4): a patch that straddles a crease gives its core points the geometry
+of a neighbouring patch on their own face (``Quality.one_sided``); points on the crease itself are
+flagged (``Quality.crease``, curvatures in ``curvature_outlier``). Exact answers: a cube's and a capped
+cylinder's face normals and zero curvature on the flat faces, under random rigid motions and scales;
+and smooth or noisy clouds, which must flag nothing."""
+
+from __future__ import annotations
+
+import lbspline_rs as lb
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+
+def angles_deg(n: np.ndarray, exact: np.ndarray) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.abs(np.einsum("ij,ij->i", n, exact)), 0.0, 1.0)))
+
+
+def cube(m: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cube [-1, 1]^3, an m x m cell-centred grid per face; exact normals and each point's
+    distance to the nearest edge."""
+    t = (np.arange(m) + 0.5) / m * 2 - 1
+    u, v = (a.ravel() for a in np.meshgrid(t, t))
+    pts, nrm = [], []
+    for axis in range(3):
+        for sign in (-1.0, 1.0):
+            p = np.empty((u.size, 3))
+            p[:, axis] = sign
+            p[:, (axis + 1) % 3], p[:, (axis + 2) % 3] = u, v
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            pts.append(p)
+            nrm.append(n)
+    edge = np.tile(1 - np.maximum(np.abs(u), np.abs(v)), 6)
+    return np.vstack(pts), np.vstack(nrm), edge
+
+
+def capped_cylinder() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Radius 1, height 2: a grid on the side and sunflower discs on the caps."""
+    t = np.arange(80) / 80 * 2 * np.pi
+    z = (np.arange(40) + 0.5) / 40 * 2 - 1
+    tt, zz = (a.ravel() for a in np.meshgrid(t, z))
+    m = 1200
+    i = np.arange(m) + 0.5
+    r, a = np.sqrt(i / m) * 0.98, i * np.pi * (3 - np.sqrt(5))
+    disc = np.c_[r * np.cos(a), r * np.sin(a)]
+    points = np.vstack([np.c_[np.cos(tt), np.sin(tt), zz], np.c_[disc, np.ones(m)], np.c_[disc, -np.ones(m)]])
+    normals = np.vstack(
+        [np.c_[np.cos(tt), np.sin(tt), 0 * zz], np.tile([0, 0, 1.0], (m, 1)), np.tile([0, 0, -1.0], (m, 1))]
+    )
+    return points, normals, np.concatenate([1 - np.abs(zz), 1 - r, 1 - r])
+
+
+def rotation(q: tuple[float, float, float, float]) -> np.ndarray:
+    w, x, y, z = np.asarray(q) / np.linalg.norm(q)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+quaternions = st.tuples(*[st.floats(-1, 1) for _ in range(4)]).filter(lambda q: np.linalg.norm(q) > 0.3)
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(quaternions, st.floats(0.01, 100.0), st.tuples(*[st.floats(-50, 50) for _ in range(3)]))
+def test_cube_faces_are_exact_two_spacings_from_the_edges(q, scale, shift) -> None:
+    """Before the one-sided fits the normals two to three spacings from an edge were 0.2° off (p95)
+    and one to two spacings off by 5° (``benchmarks/real_clouds.py``, hard cases, 2026-12-22)."""
+    pts, normals, edge = cube()
+    rot = rotation(q)
+    geo = lb.estimate_geometry(scale * pts @ rot.T + np.asarray(shift))
+    exact = normals @ rot.T
+    qual = geo.quality
+    h = 2.0 / 40
+    far = edge >= 2 * h
+    a = angles_deg(geo.normals[far], exact[far])
+    # The peers (a 16-point PCA plane, CGAL's jet) are exact there on this grid. A few points near
+    # the corners, whose neighbours all straddle an edge, keep a smoothed normal (up to 24° under
+    # a half turn about an axis, where the grid's ties shape the patches).
+    assert np.percentile(a, 95) < 1e-4, np.percentile(a, [50, 95, 99, 100])
+    assert np.einsum("ij,ij->i", geo.normals, exact).min() > 0  # none inward
+    # Flat faces have no curvature where a one-sided fit stood in (a few near the corners, where
+    # the best neighbour still bends round an edge, excepted).
+    flat = np.abs(geo.mean_curvature[far & qual.one_sided]) * scale * h
+    assert flat.size > 100 and np.mean(flat < 1e-6) > 0.99
+    # On the edges a point has its own face's one-sided fit and exact normal, or its curvatures
+    # flagged (all of them under random motions; a few rim points of a patch that fits no worse
+    # than its neighbours under special ones, such as a half turn); a crease point without a one-sided fit has them flagged; the faces away from the
+    # edges are not flagged.
+    rim = edge < 0.5 * h
+    assert (qual.curvature_outlier | qual.one_sided)[rim].mean() > 0.95
+    assert angles_deg(geo.normals[rim & qual.one_sided], exact[rim & qual.one_sided]).max(initial=0.0) < 1e-3
+    assert qual.curvature_outlier[qual.crease & ~qual.one_sided].all()
+    assert qual.crease[edge >= 5 * h].mean() < 0.01
+
+
+def test_capped_cylinder_two_spacings_from_its_edges() -> None:
+    """Before: 3.2° at the 95th percentile of the points two or more spacings from the rims."""
+    pts, normals, edge = capped_cylinder()
+    geo = lb.estimate_geometry(pts)
+    h = float(np.median(geo.quality.spacing))
+    a = angles_deg(geo.normals[edge >= 2 * h], normals[edge >= 2 * h])
+    # (One point of the 4904 has its PCA plane's normal, 4.2° off: its straddling fit was more than
+    # 30° from that plane, the rule for a wild fit.)
+    assert np.percentile(a, 99) < 1e-2 and np.mean(a > 1.0) < 1e-3, np.percentile(a, [50, 99, 100])
+    assert geo.quality.one_sided[(edge >= 2 * h) & (edge < 4 * h)].mean() > 0.5
+
+
+def test_one_sided_fits_do_not_depend_on_the_thread_count() -> None:
+    pts = cube()[0]
+    one, two = lb.estimate_geometry(pts, n_threads=1), lb.estimate_geometry(pts, n_threads=2)
+    for f in ("normals", "mean_curvature", "principal_curvatures"):
+        np.testing.assert_array_equal(getattr(one, f), getattr(two, f))
+    np.testing.assert_array_equal(one.quality.one_sided, two.quality.one_sided)
+
+
+def test_smooth_and_noisy_clouds_flag_no_crease() -> None:
+    s = lb.shapes.ellipsoid(20000, 2, 1, 1.5)
+    diag = float(np.linalg.norm(s.points.max(0) - s.points.min(0)))
+    clouds = [
+        lb.shapes.sphere(4890).points,
+        lb.shapes.torus(948, 1.0, 0.3).points,  # coarse: the fits are thick and biased, not creased
+        lb.shapes.torus(8000, 1.0, 0.03).points,  # a tube of 2-3 spacings
+        lb.shapes.ellipsoid(2964, 2, 1, 1.5).points,
+    ] + [s.points + np.random.default_rng(0).normal(scale=lev * diag, size=s.points.shape) for lev in (0.00125, 0.006)]
+    for pts in clouds:
+        q = lb.estimate_geometry(pts).quality
+        assert not q.crease.any() and not q.one_sided.any()
