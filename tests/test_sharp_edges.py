@@ -10,6 +10,7 @@ import lbspline_rs as lb
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from test_hard_cases import capped_cylinder
 
 
 def angles_deg(n: np.ndarray, exact: np.ndarray) -> np.ndarray:
@@ -33,22 +34,6 @@ def cube(m: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
             nrm.append(n)
     edge = np.tile(1 - np.maximum(np.abs(u), np.abs(v)), 6)
     return np.vstack(pts), np.vstack(nrm), edge
-
-
-def capped_cylinder() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Radius 1, height 2: a grid on the side and sunflower discs on the caps."""
-    t = np.arange(80) / 80 * 2 * np.pi
-    z = (np.arange(40) + 0.5) / 40 * 2 - 1
-    tt, zz = (a.ravel() for a in np.meshgrid(t, z))
-    m = 1200
-    i = np.arange(m) + 0.5
-    r, a = np.sqrt(i / m) * 0.98, i * np.pi * (3 - np.sqrt(5))
-    disc = np.c_[r * np.cos(a), r * np.sin(a)]
-    points = np.vstack([np.c_[np.cos(tt), np.sin(tt), zz], np.c_[disc, np.ones(m)], np.c_[disc, -np.ones(m)]])
-    normals = np.vstack(
-        [np.c_[np.cos(tt), np.sin(tt), 0 * zz], np.tile([0, 0, 1.0], (m, 1)), np.tile([0, 0, -1.0], (m, 1))]
-    )
-    return points, normals, np.concatenate([1 - np.abs(zz), 1 - r, 1 - r])
 
 
 def rotation(q: tuple[float, float, float, float]) -> np.ndarray:
