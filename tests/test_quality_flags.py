@@ -37,10 +37,15 @@ def test_cube_faces_are_exact_away_from_the_edges_and_the_edges_are_flagged() ->
     far = edge > 6 * h
     assert np.degrees(np.arccos(np.clip(cos[far], -1, 1))).max() < 1e-4
     assert np.abs(geo.mean_curvature[far]).max() < 1e-4 and not q.curvature_outlier[far].any()
-    # Within one spacing of an edge the fit straddles the crease: its curvature is flagged, not used.
+    # Within one spacing of an edge a point has its own face's one-sided fit (exact normal, zero
+    # curvature: 454 of the 936 here), or the fit straddles the crease and its curvature is
+    # flagged, not used (docs/architecture.md, Sharp edges).
     near = edge < h
-    assert q.curvature_outlier[near].all()
-    assert (q.confidence[near] == 0).all() and (q.confidence[far] > 0.99).all()
+    assert (q.curvature_outlier | q.one_sided)[near].all()
+    exact = near & ~q.curvature_outlier
+    assert np.degrees(np.arccos(np.clip(cos[exact], -1, 1))).max() < 1e-4
+    assert np.abs(geo.mean_curvature[exact]).max() < 1e-4
+    assert (q.confidence[near & q.curvature_outlier] == 0).all() and (q.confidence[far] > 0.99).all()
 
 
 def test_a_spike_is_smoothed_or_flagged_never_reported_as_a_large_curvature() -> None:
