@@ -776,15 +776,18 @@ fn crease_pass(
     let found: Vec<Vec<Option<PointGeometry>>> = straddle
         .par_iter()
         .map_init(Scratch::default, |sc, &k| {
-            let mut donors: Vec<u32> = outs_ro[k]
-                .neighbours
-                .iter()
-                .copied()
-                .filter(|&b| {
-                    let b = b as usize;
-                    usable[b] && c.better(residual[b], spacing[b], residual[k])
-                })
-                .collect();
+            // The neighbours and theirs: near a corner, or a spacing from an edge, the nearest
+            // patches on one face are often a ring out.
+            let mut donors: Vec<u32> = outs_ro[k].neighbours.clone();
+            for &b in &outs_ro[k].neighbours {
+                donors.extend_from_slice(&outs_ro[b as usize].neighbours);
+            }
+            donors.sort_unstable();
+            donors.dedup();
+            donors.retain(|&b| {
+                let b = b as usize;
+                b != k && usable[b] && c.better(residual[b], spacing[b], residual[k])
+            });
             donors.sort_by(|&a, &b| {
                 residual[a as usize]
                     .total_cmp(&residual[b as usize])
