@@ -357,7 +357,8 @@ def estimate_geometry(
         if viewpoint is not None:
             viewpoint = viewpoint - offset
 
-    smoothed: list[NDArray[np.float64]] = []  # the fine pass's own-patch normals (crease_pass)
+    # The fine pass's straddling normals at its one-sided points (crease_pass), for the signs.
+    smoothed: list[tuple[NDArray[np.bool_], NDArray[np.float64]]] = []
 
     def fit(core: int, over: int, deg: int, nc: int, sig: float, refit: float | None, mode_: str) -> Geometry:
         raw = _core.estimate_geometry(
@@ -386,7 +387,8 @@ def estimate_geometry(
             n_threads=n_threads,
         )
         n = pts.shape[0]
-        smoothed.append(np.asarray(raw["smoothed_normals"]))
+        if not smoothed:
+            smoothed.append((np.asarray(raw["one_sided"]), np.asarray(raw["smoothed_normals"])))
         quality = Quality(
             patch_index=raw["patch_index"],
             condition_number=raw["condition_number"],
@@ -457,10 +459,15 @@ def estimate_geometry(
         # The signs propagate over the straddling fits' normals where one-sided fits stand in at a
         # sharp edge (the face normals turn by 90 degrees there and would cut the tree of signs:
         # the couplingdown resampling came out 18 % inward), on the side of the point's normal.
-        sign_normals = np.array(fine.normals, copy=True)
+        sign_normals = fine.normals
+        sided, straddling = smoothed[0]
         m = at_fine_scale & fine.quality.one_sided
-        own = smoothed[0][m]
-        sign_normals[m] = own * np.where(np.einsum("ij,ij->i", own, sign_normals[m]) < 0, -1.0, 1.0)[:, None]
+        if m.any():
+            own = np.empty_like(sign_normals)
+            own[sided] = straddling
+            own = own[m]
+            sign_normals = np.array(sign_normals, copy=True)
+            sign_normals[m] = own * np.where(np.einsum("ij,ij->i", own, sign_normals[m]) < 0, -1.0, 1.0)[:, None]
         flip, wild, plane = _core.reorient(pts, sign_normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
         if wild.any():

@@ -167,10 +167,9 @@ pub struct GeometryResult {
     pub spacing: Vec<f64>,
     /// The point's geometry comes from a neighbouring patch on its own face ([`crease`]).
     pub one_sided: Vec<bool>,
-    /// The normal of every point's own patch fit, on the side of its final normal: the
-    /// straddling fit's at the one-sided points, the final normal elsewhere. Signs propagate
-    /// over these (a one-sided normal turns sharply at the edge, and a tree of neighbour signs
-    /// would be cut there).
+    /// The straddling fit's normal at each one-sided point (in point order, on the side of its
+    /// final normal; empty without creases). Signs propagate over these there (a one-sided
+    /// normal turns sharply at the edge, and a tree of neighbour signs would be cut there).
     pub smoothed: Vec<Vec3>,
     pub n_patches: usize,
     pub n_components: usize,
@@ -1059,20 +1058,13 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .map(|i| outs[patches.core_of[i] as usize].one_sided[slot[i] as usize])
         .collect();
     let smoothed: Vec<Vec3> = (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
+        .filter(|&i| one_sided[i])
         .map(|i| {
-            let (k, j) = (patches.core_of[i] as usize, slot[i] as usize);
-            let fin = geometry[i].normal;
-            match outs[k].smoothed.get(j) {
-                Some(s) if one_sided[i] => {
-                    if dot(s, &fin) >= 0.0 {
-                        *s
-                    } else {
-                        [-s[0], -s[1], -s[2]]
-                    }
-                }
-                _ => fin,
+            let s = outs[patches.core_of[i] as usize].smoothed[slot[i] as usize];
+            if dot(&s, &geometry[i].normal) >= 0.0 {
+                s
+            } else {
+                [-s[0], -s[1], -s[2]]
             }
         })
         .collect();

@@ -234,7 +234,10 @@ fn estimate_geometry<'py>(
     out.set_item("two_sheets", array(py, flat.two_sheets, &[n])?)?;
     out.set_item("one_sided", array(py, res.one_sided.clone(), &[n])?)?;
     let smoothed: Vec<f64> = res.smoothed.iter().flatten().copied().collect();
-    out.set_item("smoothed_normals", array(py, smoothed, &[n, 3])?)?;
+    out.set_item(
+        "smoothed_normals",
+        array(py, smoothed, &[res.smoothed.len(), 3])?,
+    )?;
     out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
