@@ -77,7 +77,7 @@ def test_no_flip_at_a_seam_and_the_inward_fraction_of_the_single_call(tiled, sin
     inward1 = np.einsum("ij,ij->i", single.normals, TORUS.normals) < 0
     assert inward.mean() == inward1.mean() == 0.0
     assert np.all(tiled.mean_curvature[TORUS.mean_curvature > 0.5] > 0)  # outer equator: H > 0 outward
-    assert tiled.n_components == 1
+    assert tiled.n_components == 1 and np.all(tiled.quality.component == 0)
     # The fields are those of the single call, and every point has them.
     assert len(tiled) == N and np.all(np.isfinite(tiled.normals)) and np.all(tiled.quality.ok)
     # n_patches counts every patch fitted, those of the halos included; the indices never clash.
@@ -92,6 +92,10 @@ def test_two_shapes_cut_by_the_tiles_are_each_outward(client) -> None:
     exact = np.concatenate([sphere.normals, ell.normals])
     geo = lbd.estimate_geometry(pts, client=client, tile_points=12_000)
     assert geo.n_components == 2
+    # The tile graph's components reach the points: one number per shape, whatever the tiles.
+    comp = geo.quality.component
+    assert len(np.unique(comp[:60_000])) == len(np.unique(comp[60_000:])) == 1 and comp[0] != comp[-1]
+    assert set(np.unique(comp)) == {0, 1}
     assert np.all(np.einsum("ij,ij->i", geo.normals, exact) > 0)
     inward = lbd.estimate_geometry(pts, client=client, tile_points=12_000, orient="inward")
     assert np.all(np.einsum("ij,ij->i", inward.normals, exact) < 0)

@@ -122,6 +122,25 @@ def test_two_components_are_each_outward():
     geo = lb.estimate_geometry(np.vstack([a.points, b.points]))
     assert geo.n_components == 2
     assert np.all(np.einsum("ij,ij->i", geo.normals, np.vstack([a.normals, b.normals])) > 0.999)
+    # Quality.component: each sphere's points are one component, numbered by their lowest point.
+    comp = geo.quality.component
+    assert comp.dtype == np.int64 and np.all(comp[:1500] == 0) and np.all(comp[1500:] == 1)
+
+
+def test_components_follow_the_point_signs_when_they_are_redone():
+    """A noisy pair of spheres has its signs redone point by point (the point graph's components
+    count then), a clean one keeps the patch graph's: both give one label per sphere."""
+    a = shapes.sphere(1500, r=1.0)
+    b = shapes.sphere(1500, r=0.5, center=(5.0, 0.0, 0.0))
+    pts = np.vstack([b.points, a.points])  # the small sphere first: component 0
+    noisy = pts + np.random.default_rng(3).normal(scale=0.01, size=pts.shape)
+    for cloud in (pts, noisy):
+        geo = lb.estimate_geometry(cloud)
+        assert geo.n_components == 2
+        assert np.array_equal(geo.quality.component, np.repeat([0, 1], 1500))
+    # Duplicates take their first copy's component.
+    dup = np.vstack([pts, pts[:10]])
+    assert np.array_equal(lb.estimate_geometry(dup).quality.component[-10:], np.zeros(10))
 
 
 # --- options, quality record and validation ----------------------------------------------------

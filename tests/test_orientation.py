@@ -64,7 +64,7 @@ def test_reorient_restores_the_exact_signs_of_scrambled_normals() -> None:
     s = lb.shapes.ellipsoid(3000, 2.0, 1.0, 1.5)
     given_normals, flip = scrambled(s.normals, 1)
     noise = np.zeros(s.points.shape[0])
-    out, _, _ = _core.reorient(s.points, given_normals, noise, nosub(s.points), "outward", None)
+    out, _, _, _ = _core.reorient(s.points, given_normals, noise, nosub(s.points), "outward", None)
     assert out.dtype == np.bool_ and np.array_equal(out, flip)
     assert np.array_equal(_core.reorient(s.points, given_normals, noise, nosub(s.points), "inward", None)[0], ~flip)
     # Consistent: each component keeps the majority of the given signs (60 % were right).

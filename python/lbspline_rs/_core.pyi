@@ -192,7 +192,7 @@ def reorient(
     substitute: NDArray[np.bool_],
     orient: str,
     n_threads: int | None,
-) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64]]: ...
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64], NDArray[np.uint32]]: ...
 def check_signs(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

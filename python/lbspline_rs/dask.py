@@ -523,47 +523,6 @@ def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
     )
 
 
-def _units(
-    pts: NDArray[np.float64], normals: NDArray[np.float64], patch: NDArray[np.int64], n_components: int
-) -> tuple[NDArray[np.int64], int]:
-    """Orientation units of a tile: its point sets that the core oriented as one.
-
-    One unit when the core's patch graph is connected. Else (a tile can cut a surface into pieces
-    that its halo does not join: two arcs of a torus, a shape and the ground) the components of a
-    graph of the core's patches: each patch's 4 nearest patches by centroid, joined where their
-    normals agree and they are no farther apart than 4 times either's nearest-patch distance (so that
-    distant objects stay apart). Patches, not points: a point graph cost 0.8x the fit's time on tiles
-    of 8e5 points, the patch graph (about 7 points a patch) a tenth of that."""
-    n = pts.shape[0]
-    if n_components <= 1:
-        return np.zeros(n, dtype=np.int64), 1
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
-
-    # Patch numbers run from 0 to n_patches - 1 (no sort needed); patches without points drop out.
-    raw_count = np.bincount(patch)
-    used = np.flatnonzero(raw_count)
-    remap = np.full(len(raw_count), -1, dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    inv = remap[patch]
-    m = len(used)
-    count = raw_count[used].astype(np.float64)
-    cen = np.stack([np.bincount(inv, weights=pts[:, d], minlength=m) for d in range(3)], axis=1) / count[:, None]
-    nrm = np.nan_to_num(normals)
-    nsum = np.stack([np.bincount(inv, weights=nrm[:, d], minlength=m) for d in range(3)], axis=1)
-    k = min(5, m)
-    dist, nb = cKDTree(cen).query(cen, k=k)
-    near = dist[:, 1] if k > 1 else np.zeros(m)
-    rows = np.repeat(np.arange(m), k - 1)
-    cols = nb[:, 1:].ravel()
-    d = dist[:, 1:].ravel()
-    keep = (np.einsum("ij,ij->i", nsum[rows], nsum[cols]) > 0) & (d <= 4.0 * np.maximum(near[rows], near[cols]))
-    graph = coo_matrix((np.ones(int(keep.sum())), (rows[keep], cols[keep])), shape=(m, m))
-    n_units, labels = connected_components(graph, directed=False)
-    return labels[inv].astype(np.int64), int(n_units)
-
-
 def _maybe_die(t: int) -> None:
     marker = os.environ.get(_SEAM_FAULT_ENV)
     if not marker or t != 0 or multiprocessing.current_process().name == "MainProcess":
@@ -672,7 +631,8 @@ def _fit_task(
     t_read = time.process_time()
     geo = _estimate(pts, **{**options, "orient": "consistent"})
     t_fit = time.process_time()
-    labels, n_units = _units(pts, geo.normals, geo.quality.patch_index, geo.n_components)
+    # Orientation units: the components over which the fit propagated its signs (Quality.component).
+    labels, n_units = geo.quality.component, geo.n_components
     t_units = time.process_time()
     out, hrec, brec, sums, chunk_offsets = _tile_outputs(rec, own, pts, geo, labels, n_units, full, starts)
     summary: dict[str, Any] = {
@@ -739,7 +699,7 @@ def _assemble_task(
     count: int,
     tiles: Sequence[int],
     workdir: str,
-    unit_sign: dict[int, NDArray[np.int8]],
+    unit_sign: dict[int, NDArray[np.int64]],
     patch_offset: dict[int, int],
 ) -> NDArray[Any]:
     """Chunk ``c``'s records in input order, every tile's unit signs applied.
@@ -755,7 +715,10 @@ def _assemble_task(
         if b <= a:
             continue
         rec = _load_raw(folder / f"t{t:06d}.bin", summ["dtype"], a, b)
-        _flip_records(rec, unit_sign[t][rec["unit"]] < 0)
+        signed = unit_sign[t][rec["unit"]]
+        _flip_records(rec, signed < 0)
+        if "q_component" in (rec.dtype.names or ()):
+            rec["q_component"] = np.abs(signed) - 1
         if "q_patch_index" in (rec.dtype.names or ()):
             rec["q_patch_index"] += patch_offset[t]
         rows = rec["gidx"] - start
@@ -781,8 +744,9 @@ def _assemble_task(
 
 def _orient_units(
     n_units: Sequence[int], sums: Sequence[NDArray[np.float64]], edges: NDArray[np.float64], mode: str
-) -> tuple[list[NDArray[np.int8]], int, int]:
-    """Signs per unit of every tile; the number of components and of conflicting edges."""
+) -> tuple[list[NDArray[np.int64]], int, int]:
+    """Per unit of every tile its sign times its component's number plus one (``±(c + 1)``, a
+    component of the tile graph); the number of components and of conflicting edges."""
     base = np.concatenate([[0], np.cumsum(n_units)]).astype(np.int64)
     total = int(base[-1])
     # Sum the agreement per unordered pair of units (both tiles' views of their shared points).
@@ -845,7 +809,9 @@ def _orient_units(
         vol = np.bincount(comp, weights=vol_u, minlength=k)
         turn = (vol < 0) != (mode == "inward")
         sign = np.where(turn[comp], -sign, sign).astype(np.int8)
-    return [sign[base[t] : base[t + 1]] for t in range(len(n_units))], int(len(comp_ids)), conflicts
+    # One array per tile: its units' signs times their global component numbers plus one.
+    signed = sign.astype(np.int64) * (comp.astype(np.int64) + 1)
+    return [signed[base[t] : base[t + 1]] for t in range(len(n_units))], int(len(comp_ids)), conflicts
 
 
 # --------------------------------------------------------------------------------------------------
@@ -961,7 +927,7 @@ class _Run:
         return list(out)
 
 
-def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.int8]], dict[str, Any]]:
+def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.int64]], dict[str, Any]]:
     """Survey, plan, scatter, fit and orient; returns the tiling, tile summaries, unit signs, stats."""
     n = int(sum(run.counts))
     if n == 0:
@@ -1060,8 +1026,8 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
 
 
 def _assemble_args(
-    run: _Run, summaries: list[dict[str, Any]], signs: list[NDArray[np.int8]]
-) -> tuple[list[list[int]], dict[int, NDArray[np.int8]], dict[int, int]]:
+    run: _Run, summaries: list[dict[str, Any]], signs: list[NDArray[np.int64]]
+) -> tuple[list[list[int]], dict[int, NDArray[np.int64]], dict[int, int]]:
     tiles = [s["tile"] for s in summaries]
     per_chunk = [
         [s["tile"] for s in summaries if s["chunk_offsets"][c + 1] > s["chunk_offsets"][c]]
@@ -1519,7 +1485,7 @@ def _write_las_stream(
     dst: Path,
     header: Any,
     per_chunk: list[list[int]],
-    unit_sign: dict[int, NDArray[np.int8]],
+    unit_sign: dict[int, NDArray[np.int64]],
     patch_offset: dict[int, int],
     mode: str,
     ref_vec: Any,

@@ -83,6 +83,10 @@ class Quality:
     two_sheets: NDArray[np.bool_]
     """The point's patch took both faces of a thin part (a plate or tube a few spacings across) and
     was fitted once per face; the point has its own face's fit."""
+    component: NDArray[np.int64]
+    """The connected component of the point in the graph over which its normal's sign was
+    propagated, in ``0 .. n_components - 1``: the points whose signs were decided together (each
+    component is turned outward, or kept consistent, as one)."""
 
 
 @dataclass(frozen=True)
@@ -407,6 +411,7 @@ def estimate_geometry(
             crease=np.asarray(raw["crease"]),
             one_sided=np.asarray(raw["one_sided"]),
             two_sheets=np.asarray(raw["two_sheets"]),
+            component=np.asarray(raw["component"], dtype=np.int64),
         )
         return Geometry(
             normals=raw["normals"],
@@ -468,8 +473,15 @@ def estimate_geometry(
             own = own[m]
             sign_normals = np.array(sign_normals, copy=True)
             sign_normals[m] = own * np.where(np.einsum("ij,ij->i", own, sign_normals[m]) < 0, -1.0, 1.0)[:, None]
-        flip, wild, plane = _core.reorient(pts, sign_normals, noise, substitute, orient_kind, n_threads)
+        flip, wild, plane, labels = _core.reorient(pts, sign_normals, noise, substitute, orient_kind, n_threads)
         fine = _flipped(fine, flip)
+        # The signs were decided over the point graph now: its components are the ones that count.
+        comp = labels.astype(np.int64)
+        fine = dataclasses.replace(
+            fine,
+            quality=dataclasses.replace(fine.quality, component=comp),
+            n_components=int(comp.max(initial=-1)) + 1,
+        )
         if wild.any():
             return _flagged(_planar(fine, wild, plane), h, wild)
     return _flagged(fine, h)
@@ -646,6 +658,8 @@ def _adaptive_scale(
         crease=pick(lambda g: g.quality.crease),
         one_sided=pick(lambda g: g.quality.one_sided),
         two_sheets=pick(lambda g: g.quality.two_sheets),
+        # The signs come from the authority pass, and with them its components.
+        component=passes[authority].quality.component,
     )
     return Geometry(
         normals=pick(lambda g: g.normals),
@@ -655,7 +669,7 @@ def _adaptive_scale(
         principal_directions=pick(lambda g: g.principal_directions),
         quality=q,
         n_patches=int(sum(g.n_patches for g in passes)),
-        n_components=fine.n_components,
+        n_components=passes[authority].n_components,
     )
 
 

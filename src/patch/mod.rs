@@ -171,6 +171,9 @@ pub struct GeometryResult {
     /// final normal; empty without creases). Signs propagate over these there (a one-sided
     /// normal turns sharply at the edge, and a tree of neighbour signs would be cut there).
     pub smoothed: Vec<Vec3>,
+    /// Connected component of every point's patch in the patch graph (`0..n_components`, in
+    /// the order of their lowest patch): the sets of points whose signs were propagated as one.
+    pub component: Vec<u32>,
     pub n_patches: usize,
     pub n_components: usize,
 }
@@ -1068,12 +1071,18 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             }
         })
         .collect();
+    let component: Vec<u32> = (0..n)
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| comp[patches.core_of[i] as usize])
+        .collect();
     Ok(GeometryResult {
         geometry,
         quality,
         spacing,
         one_sided,
         smoothed,
+        component,
         n_patches: patches.len(),
         n_components,
     })

@@ -96,6 +96,9 @@ impl Default for Reorient {
 pub struct Signs {
     pub flip: Vec<bool>,
     pub replaced: Vec<Option<Vec3>>,
+    /// Connected component of every point in the neighbour graph (`0..`, in the order of their
+    /// lowest point): the sets of points oriented as one.
+    pub component: Vec<u32>,
 }
 
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
@@ -127,6 +130,7 @@ pub fn reorient(
         return Signs {
             flip: vec![false; n],
             replaced: vec![None; n],
+            component: vec![0; n],
         };
     }
     let k = o.k.min(n - 1);
@@ -441,7 +445,26 @@ pub fn reorient(
             (nrm[i] != given).then(|| nrm[i].map(|x| x * s(i)))
         })
         .collect();
-    Signs { flip, replaced }
+    // Dense labels: a component's root is its lowest point, so numbering the roots in point
+    // order numbers the components by their lowest point.
+    let mut label = vec![u32::MAX; n];
+    let mut next = 0u32;
+    let component = comp
+        .iter()
+        .map(|&r| {
+            let l = &mut label[r as usize];
+            if *l == u32::MAX {
+                *l = next;
+                next += 1;
+            }
+            *l
+        })
+        .collect();
+    Signs {
+        flip,
+        replaced,
+        component,
+    }
 }
 
 /// A check of given signs that needs no spanning tree: whether they disagree anywhere on one

@@ -239,21 +239,24 @@ fn estimate_geometry<'py>(
         array(py, smoothed, &[res.smoothed.len(), 3])?,
     )?;
     out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
+    out.set_item("component", array(py, res.component.clone(), &[n])?)?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
     Ok(out)
 }
 
-/// `reorient`'s result: flips, replaced normals' mask, replacement normals.
+/// `reorient`'s result: flips, replaced normals' mask, replacement normals, components.
 type Signs<'py> = (
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyArray1<bool>>,
     Bound<'py, PyAny>,
+    Bound<'py, PyArray1<u32>>,
 );
 
 /// Point-level orientation (`crate::patch::reorient`): which points to flip, which normals were
-/// replaced by their PCA plane's (a fine fit gone wild), and those normals, oriented (NaN rows
-/// elsewhere). `orient` is 'outward', 'inward' or 'consistent'.
+/// replaced by their PCA plane's (a fine fit gone wild), those normals, oriented (NaN rows
+/// elsewhere), and every point's connected component in the neighbour graph (numbered by their
+/// lowest point). `orient` is 'outward', 'inward' or 'consistent'.
 #[pyfunction]
 #[pyo3(signature = (points, normals, noise, substitute, orient, n_threads))]
 fn reorient<'py>(
@@ -314,6 +317,7 @@ fn reorient<'py>(
         signs.flip.into_pyarray(py),
         replaced.into_pyarray(py),
         array(py, normals, &[n, 3])?,
+        signs.component.into_pyarray(py),
     ))
 }
 
