@@ -189,3 +189,52 @@ def test_the_sign_check_of_clean_clouds_sees_the_side_and_disagreements() -> Non
     band = np.abs(s.points[:, 2]) < 0.2
     mixed = np.where(band[:, None], -s.normals, s.normals)
     assert _core.check_signs(s.points, mixed, h, 4096, None)[0]
+
+
+def _raw_fine_pass(points: np.ndarray, orient: str, sign_check: tuple[int, float] | None) -> dict:
+    """The core's fine pass with the public defaults (as lbspline_rs.estimate_geometry calls it)."""
+    d = _core.defaults()["estimate_geometry"]
+    return _core.estimate_geometry(
+        np.ascontiguousarray(points, dtype=np.float64),
+        d["core_size"],
+        d["overlap"],
+        d["degree"],
+        d["degree"] + 1,
+        d["mode"],
+        d["weights"],
+        d["sigma"],
+        d["evaluate"],
+        d["refine_tol"],
+        d["max_refine"],
+        orient,
+        None,
+        None,
+        d["sweep_above"],
+        d["sweep_steps"],
+        d["sigma_min_tol"],
+        d["kappa_max"],
+        d["refit_above"],
+        d["refit_residual"],
+        d["refit_overlap"],
+        d["refit_sigma"],
+        sign_check=sign_check,
+    )
+
+
+@pytest.mark.parametrize("orient", ["outward", "inward", "consistent"])
+def test_the_fine_pass_checks_its_own_signs_as_check_signs_does(orient: str) -> None:
+    """The sign check that the fine pass runs with its own kd-tree (on clean clouds only) equals
+    _core.check_signs on its normals; a consistent orientation gets the disagreement alone."""
+    s = lb.shapes.torus(5000, 1.0, 0.3)
+    raw = _raw_fine_pass(s.points, orient, (4096, 0.01))
+    spacing = np.nan_to_num(raw["spacing"], nan=0.0)
+    ref = _core.check_signs(s.points, raw["normals"], spacing, 4096, None)
+    if orient == "consistent":
+        assert raw["sign_check"] == (ref[0], 0.0, 0, 0)
+    else:
+        assert raw["sign_check"] == ref and abs(ref[1]) > 0.5 and ref[3] > 0
+    assert _raw_fine_pass(s.points, orient, None)["sign_check"] is None
+    # Not clean (residuals above a hundredth of the spacing somewhere): no check.
+    noisy = s.points + np.random.default_rng(0).normal(scale=1e-3, size=s.points.shape)
+    assert np.nanmax(_raw_fine_pass(noisy, orient, None)["residual"] / spacing) > 0.01
+    assert _raw_fine_pass(noisy, orient, (4096, 0.01))["sign_check"] is None

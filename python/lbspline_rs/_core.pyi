@@ -184,6 +184,7 @@ def estimate_geometry(
     refit_overlap: int,
     refit_sigma: float,
     n_threads: int | None = None,
+    sign_check: tuple[int, float] | None = None,
 ) -> dict[str, Any]: ...
 def reorient(
     points: NDArray[np.float64],

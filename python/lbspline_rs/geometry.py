@@ -364,6 +364,9 @@ def estimate_geometry(
     # The fine pass's straddling normals at its one-sided points (crease_pass), for the signs.
     smoothed: list[tuple[NDArray[np.bool_], NDArray[np.float64]]] = []
 
+    # The fine pass's check of its own signs (its kd-tree reused), for the clean branch below.
+    checks: list[tuple[bool, float, int, int]] = []
+
     def fit(core: int, over: int, deg: int, nc: int, sig: float, refit: float | None, mode_: str) -> Geometry:
         raw = _core.estimate_geometry(
             pts,
@@ -389,10 +392,13 @@ def estimate_geometry(
             refit_overlap=refit_overlap,
             refit_sigma=refit_sigma,
             n_threads=n_threads,
+            sign_check=(_SIGN_CHECK_POINTS, _CLEAN_BELOW) if not smoothed and orient_kind in _ORIENT else None,
         )
         n = pts.shape[0]
         if not smoothed:
             smoothed.append((np.asarray(raw["one_sided"]), np.asarray(raw["smoothed_normals"])))
+            if raw["sign_check"] is not None:
+                checks.append(raw["sign_check"])
         quality = Quality(
             patch_index=raw["patch_index"],
             condition_number=raw["condition_number"],
@@ -438,8 +444,12 @@ def estimate_geometry(
         # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
         # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
         # word on the side.
-        spacing = np.ascontiguousarray(np.nan_to_num(h, nan=0.0))
-        disagree, side, rays, voted = _core.check_signs(pts, fine.normals, spacing, _SIGN_CHECK_POINTS, n_threads)
+        # (_core.check_signs on the fine normals, computed by the fine pass with its own kd-tree
+        # under the same test of cleanness.)
+        if not checks:  # pragma: no cover - the core's test of cleanness is this one
+            spacing = np.ascontiguousarray(np.nan_to_num(h, nan=0.0))
+            checks.append(_core.check_signs(pts, fine.normals, spacing, _SIGN_CHECK_POINTS, n_threads))
+        disagree, side, rays, voted = checks[0]
         redo = disagree
         # +1 / -1: the test says outward / inward; 0: unclear. Either may flip the cloud if the
         # other does not say the opposite (a CAD mesh's uneven vertices leave the winding number

@@ -91,6 +91,11 @@ pub struct Options {
     /// One-sided fits at sharp edges ([`crease`]); on for the static estimate, off for the
     /// Evolver's and the operators' patches.
     pub crease: Option<crease::Crease>,
+    /// `(sample, clean_below)`: at the end, on a clean cloud (every point's patch residual at
+    /// most `clean_below` spacings), [`reorient::check_signs_in`] at about `sample` points with
+    /// the estimate's own kd-tree (its side tests only for an outward or inward orientation):
+    /// the caller's check of a clean cloud's patch signs (docs/architecture.md, Orientation).
+    pub sign_check: Option<(usize, f64)>,
 }
 
 impl Default for Options {
@@ -116,6 +121,7 @@ impl Default for Options {
             orientation: Orientation::Outward,
             coarse: Some(coarse::CoarseRefit::default()),
             crease: Some(crease::Crease::default()),
+            sign_check: None,
         }
     }
 }
@@ -174,6 +180,8 @@ pub struct GeometryResult {
     /// Connected component of every point's patch in the patch graph (`0..n_components`, in
     /// the order of their lowest patch): the sets of points whose signs were propagated as one.
     pub component: Vec<u32>,
+    /// The check of the final signs that [`Options::sign_check`] asked for.
+    pub sign_check: Option<reorient::SignCheck>,
     pub n_patches: usize,
     pub n_components: usize,
 }
@@ -1076,6 +1084,21 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .with_min_len(4096)
         .map(|i| comp[patches.core_of[i] as usize])
         .collect();
+    let clean = |below: f64| {
+        !(0..n).any(|i| quality[i].residual / spacing[i] > below) // NaN ratios do not count
+    };
+    let sign_check = o
+        .sign_check
+        .filter(|&(_, below)| clean(below))
+        .map(|(sample, _)| {
+            let normals: Vec<Vec3> = geometry.iter().map(|g| g.normal).collect();
+            let h: Vec<f64> = spacing
+                .iter()
+                .map(|&h| if h.is_nan() { 0.0 } else { h.min(f64::MAX) })
+                .collect();
+            let side = matches!(o.orientation, Orientation::Outward | Orientation::Inward);
+            reorient::check_signs_in(&tree, points, &normals, &h, sample, side)
+        });
     Ok(GeometryResult {
         geometry,
         quality,
@@ -1083,6 +1106,7 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         one_sided,
         smoothed,
         component,
+        sign_check,
         n_patches: patches.len(),
         n_components,
     })

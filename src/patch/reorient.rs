@@ -469,6 +469,7 @@ pub fn reorient(
 
 /// A check of given signs that needs no spanning tree: whether they disagree anywhere on one
 /// sheet, and their mean outwardness by the winding number (`winding.rs`).
+#[derive(Debug, Clone, Copy)]
 pub struct SignCheck {
     /// At some point of the subsample, a neighbour among its 8 nearest lies near its tangent plane
     /// (elevation under 30 degrees) with a normal turned by more than 120 degrees. A thin part's
@@ -489,6 +490,27 @@ pub struct SignCheck {
 /// Cheap where the signs hold: clean smooth clouds, where [`reorient`] is skipped, but whose
 /// signed volume can still mislead (a gear's bore and teeth).
 pub fn check_signs(points: &[Vec3], normals: &[Vec3], spacing: &[f64], sample: usize) -> SignCheck {
+    check_signs_in(
+        &KnnTree::new(points),
+        points,
+        normals,
+        spacing,
+        sample,
+        true,
+    )
+}
+
+/// [`check_signs`] with the cloud's kd-tree given (the static estimate's own), and the side tests
+/// (winding number and rays) only where `side` asks for them: a consistent orientation needs the
+/// disagreement alone (`outwardness`, `outward` and `votes` are 0 then).
+pub fn check_signs_in(
+    tree: &KnnTree,
+    points: &[Vec3],
+    normals: &[Vec3],
+    spacing: &[f64],
+    sample: usize,
+    side: bool,
+) -> SignCheck {
     let n = points.len();
     if n < 2 {
         return SignCheck {
@@ -499,7 +521,6 @@ pub fn check_signs(points: &[Vec3], normals: &[Vec3], spacing: &[f64], sample: u
         };
     }
     let step = (n / sample.max(1)).max(1);
-    let tree = KnnTree::new(points);
     let disagree_and_radius = (0..n.div_ceil(step))
         .into_par_iter()
         .map_init(
@@ -525,6 +546,14 @@ pub fn check_signs(points: &[Vec3], normals: &[Vec3], spacing: &[f64], sample: u
         )
         .collect::<Vec<(bool, f64)>>();
     let disagree = disagree_and_radius.iter().any(|x| x.0);
+    if !side {
+        return SignCheck {
+            disagree,
+            outwardness: 0.0,
+            outward: 0,
+            votes: 0,
+        };
+    }
     // Rays through the subsample, against discs through each point's 6th nearest neighbour (the
     // subsample's radii spread to every point of its stretch of indices).
     // Above `rays_below` points the disc grid costs more than the rest of the check, and a

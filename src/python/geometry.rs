@@ -85,7 +85,7 @@ impl Flat {
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint, reference, sweep_above, sweep_steps, sigma_min_tol, kappa_max, refit_above, refit_residual, refit_overlap, refit_sigma, n_threads=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint, reference, sweep_above, sweep_steps, sigma_min_tol, kappa_max, refit_above, refit_residual, refit_overlap, refit_sigma, n_threads=None, sign_check=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
@@ -112,6 +112,7 @@ fn estimate_geometry<'py>(
     refit_overlap: usize,
     refit_sigma: f64,
     n_threads: Option<usize>,
+    sign_check: Option<(usize, f64)>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
     let (data, cols) = vec2(&points);
@@ -204,6 +205,7 @@ fn estimate_geometry<'py>(
             ..CoarseRefit::default()
         }),
         crease: Some(Crease::default()),
+        sign_check,
     };
     let (res, flat) = py
         .detach(|| {
@@ -240,6 +242,13 @@ fn estimate_geometry<'py>(
     )?;
     out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
     out.set_item("component", array(py, res.component.clone(), &[n])?)?;
+    // (disagree, mean outwardness, ray votes outward minus inward, ray votes), as check_signs.
+    out.set_item(
+        "sign_check",
+        res.sign_check
+            .as_ref()
+            .map(|c| (c.disagree, c.outwardness, c.outward, c.votes)),
+    )?;
     out.set_item("n_patches", res.n_patches)?;
     out.set_item("n_components", res.n_components)?;
     Ok(out)
