@@ -63,15 +63,14 @@ def test_noisy_clouds_take_a_wider_scale_with_outward_normals(name: str, level: 
     assert 0.7 < np.median(auto.quality.noise) / sigma < 1.7
 
 
-@pytest.mark.xfail(
-    reason="target of issue 18 (RMS normal angle <= 1.1x and |H| error <= 1.5x the best fixed-k jet) not met "
-    "everywhere: measured 1.00-1.55x (normals) and 0.37-1.79x (H) at N = 12000, worst on the torus at "
-    "0.125 %, where a few patches stay at a scale the residual test cannot tell from the shape",
-    strict=False,
-)
 @pytest.mark.parametrize("name", sorted(SHAPES))
 @pytest.mark.parametrize("level", LEVELS)
 def test_noisy_clouds_match_the_best_fixed_k_jet(name: str, level: float) -> None:
+    """Issue 18's noise target: RMS normal angle <= 1.1x and |H| error <= 1.5x the best fixed-k
+    quadratic jet. Measured at N = 12000 (2026-12-23): normals 0.87-1.08x, H 0.20-1.02x, the
+    0.125 % torus closest (1.08x / 1.02x); before the blending of the wide scales' fits
+    (blend.rs) the torus missed both at 0.125 % (1.55x / 1.58x) and at 0.6 % (1.16x / 1.84x),
+    and this test was an expected failure."""
     s, pts, _ = noisy(name, level)
     auto = lb.estimate_geometry(pts)
     jets = [osculating_jet(pts, k) for k in (32, 64, 112, 256)]

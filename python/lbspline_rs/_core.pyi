@@ -12,6 +12,7 @@ __all__ = [
     "default_stability",
     "estimate_geometry",
     "reorient",
+    "blend_geometry",
     "check_signs",
     "shifted_solve",
     "evolver_surface_operators",
@@ -183,8 +184,8 @@ def estimate_geometry(
     refit_residual: float,
     refit_overlap: int,
     refit_sigma: float,
+    sign_check: tuple[int, float] | None,
     n_threads: int | None = None,
-    sign_check: tuple[int, float] | None = None,
 ) -> dict[str, Any]: ...
 def reorient(
     points: NDArray[np.float64],
@@ -194,6 +195,21 @@ def reorient(
     orient: str,
     n_threads: int | None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64], NDArray[np.uint32]]: ...
+def blend_geometry(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    principal_curvatures: NDArray[np.float64],
+    principal_directions: NDArray[np.float64],
+    k: NDArray[np.uint32],
+    n_threads: int | None,
+) -> tuple[
+    NDArray[np.bool_],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+]: ...
 def check_signs(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

@@ -252,8 +252,11 @@ def estimate_geometry(
         support), whereas the residual of a fit that cannot follow the shape grows as a power of
         the support's radius; the two widest scales are taken only where the noise exceeds 0.15
         and 0.5 of the spacing. The decision is made per patch of the wider fit, so neighbours
-        share it. ``Quality.noise`` and ``Quality.support`` report the estimate and the chosen
-        scale per point. Clean clouds cost one nearest-neighbour query.
+        share it. A point of a wider scale then takes the mean of its neighbours' fits carried to
+        it to first order (normal and shape operator, over about one core of its scale), which
+        averages out the patch-to-patch scatter of the noisy fits. ``Quality.noise`` and
+        ``Quality.support`` report the estimate and the chosen scale per point. Clean clouds cost
+        one nearest-neighbour query.
 
     Sharp edges (CAD parts, a cube's edges) need no option: a patch whose fit leaves more than a
     fiftieth of the spacing where a neighbouring patch on one face fits at least 4 times better
@@ -434,7 +437,11 @@ def estimate_geometry(
     h = fine.quality.spacing
     clean = not np.nanmax(fine.quality.residual / h, initial=0.0) > _CLEAN_BELOW
     if scale == "auto":
-        fine = _adaptive_scale(pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h)
+        fine, unblended = _adaptive_scale(
+            pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h, n_threads
+        )
+    else:
+        unblended = fine.normals
     at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
     with np.errstate(invalid="ignore", divide="ignore"):
         depth = float(np.nanmedian(fine.quality.noise / h)) if pts.shape[0] else 0.0
@@ -474,7 +481,11 @@ def estimate_geometry(
         # The signs propagate over the straddling fits' normals where one-sided fits stand in at a
         # sharp edge (the face normals turn by 90 degrees there and would cut the tree of signs:
         # the couplingdown resampling came out 18 % inward), on the side of the point's normal.
-        sign_normals = fine.normals
+        # The signs are decided on the normals as the fits gave them, before the blending of the
+        # wide scales (whose normals lie within a few degrees, on the same side): the sign tree and
+        # the rays were tuned on those, and the elk's noisy resampling came out 8 % inward on them,
+        # 39 % on the blended ones.
+        sign_normals = unblended
         sided, straddling = smoothed[0]
         m = at_fine_scale & fine.quality.one_sided
         if m.any():
@@ -598,13 +609,16 @@ def _adaptive_scale(
     fine: Geometry,
     wider: Callable[[int, int], Geometry],
     h: NDArray[np.float64],
-) -> Geometry:
+    n_threads: int | None = None,
+) -> tuple[Geometry, NDArray[np.float64]]:
     """``scale="auto"``: each point's geometry from the widest scale whose residual is still noise
-    (``h``: the distance of every point to its nearest neighbour)."""
+    (``h``: the distance of every point to its nearest neighbour), blended over its neighbours of
+    the wide scales (``_core.blend_geometry``); and the normals before the blending (on the same
+    side as the blended ones)."""
     r_fine = fine.quality.residual
     ratio = r_fine / h
     if not np.nanmax(ratio, initial=0.0) > _CLEAN_BELOW:
-        return fine
+        return fine, fine.normals
     tiny = 1e-12 * max(float(np.abs(pts).max()), 1.0)
     passes = [fine]
     chosen = np.zeros(pts.shape[0], dtype=np.int64)
@@ -630,7 +644,7 @@ def _adaptive_scale(
         chosen[take] = level
         previous = g
     if len(passes) == 1:
-        return fine
+        return fine, fine.normals
     # Each pass is oriented on its own, and the propagation of signs over large cores can fail on
     # thin parts (the torus' tube). The signs come from one pass, point by point (every pass's
     # normal at a point lies within a few tens of degrees of the others'): the fine pass where most
@@ -671,16 +685,34 @@ def _adaptive_scale(
         # The signs come from the authority pass, and with them its components.
         component=passes[authority].quality.component,
     )
+    # A wide patch's fit serves its whole core, off its centre: each wide point takes the mean of
+    # its neighbours' first-order predictions (normal and shape operator transported to it) over
+    # about one core of its scale (docs/architecture.md, Scale). The 0.125 % torus: normals 1.13x
+    # -> 0.98x the best fixed-k jet, |H| 0.91x -> 0.58x (BENCHMARKS.md, "Real clouds").
+    cores = np.array([0] + [c for c, _, _ in _WIDER_SCALES], dtype=np.uint32)
+    normals, h_mean, k_gauss = (
+        pick(lambda g: g.normals),
+        pick(lambda g: g.mean_curvature),
+        pick(lambda g: g.gaussian_curvature),
+    )
+    changed, n_b, h_b, k_b, k12_b, d_b = _core.blend_geometry(
+        pts,
+        normals,
+        pick(lambda g: g.principal_curvatures),
+        pick(lambda g: g.principal_directions),
+        np.ascontiguousarray(cores[chosen]),
+        n_threads,
+    )
     return Geometry(
-        normals=pick(lambda g: g.normals),
-        mean_curvature=pick(lambda g: g.mean_curvature),
-        gaussian_curvature=pick(lambda g: g.gaussian_curvature),
-        principal_curvatures=pick(lambda g: g.principal_curvatures),
-        principal_directions=pick(lambda g: g.principal_directions),
+        normals=n_b,
+        mean_curvature=np.where(changed, h_b, h_mean),
+        gaussian_curvature=np.where(changed, k_b, k_gauss),
+        principal_curvatures=k12_b,
+        principal_directions=d_b,
         quality=q,
         n_patches=int(sum(g.n_patches for g in passes)),
         n_components=passes[authority].n_components,
-    )
+    ), normals
 
 
 def _expand(geo: Geometry, where: NDArray[np.int64]) -> Geometry:

@@ -12,6 +12,7 @@
 )]
 
 pub mod bezier;
+pub mod blend;
 pub mod closest;
 pub mod coarse;
 pub mod crease;

@@ -1,6 +1,6 @@
 //! Bindings of the static geometry (`lbspline_rs.geometry.estimate_geometry` wraps this).
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -9,7 +9,8 @@ use rayon::prelude::*;
 use super::convert::{array, vec1, vec2};
 use super::errors::IntoPyResult;
 use super::pool::{in_pool, make_pool};
-use crate::geometry::Vec3;
+use crate::geometry::{PointGeometry, Vec3};
+use crate::patch::blend::Blend;
 use crate::patch::coarse::CoarseRefit;
 use crate::patch::crease::Crease;
 use crate::patch::fit::{FitMode, FitOptions};
@@ -85,7 +86,7 @@ impl Flat {
 
 /// Per-point geometry of an `(N, 3)` cloud; returns a dict of arrays (see the Python wrapper).
 #[pyfunction]
-#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint, reference, sweep_above, sweep_steps, sigma_min_tol, kappa_max, refit_above, refit_residual, refit_overlap, refit_sigma, n_threads=None, sign_check=None))]
+#[pyo3(signature = (points, core_size, overlap, degree, n_ctrl, mode, weights, sigma, evaluate, refine_tol, max_refine, orient, viewpoint, reference, sweep_above, sweep_steps, sigma_min_tol, kappa_max, refit_above, refit_residual, refit_overlap, refit_sigma, sign_check, n_threads=None))]
 #[allow(clippy::too_many_arguments)]
 fn estimate_geometry<'py>(
     py: Python<'py>,
@@ -111,8 +112,8 @@ fn estimate_geometry<'py>(
     refit_residual: f64,
     refit_overlap: usize,
     refit_sigma: f64,
-    n_threads: Option<usize>,
     sign_check: Option<(usize, f64)>,
+    n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
     let (data, cols) = vec2(&points);
@@ -361,7 +362,96 @@ fn check_signs<'py>(
     Ok((c.disagree, c.outwardness, c.outward, c.votes))
 }
 
+/// `blend_geometry`'s result: which points were blended, and their normals, H, K, principal
+/// curvatures and directions (the given values elsewhere).
+type Blended<'py> = (
+    Bound<'py, PyArray1<bool>>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+    Bound<'py, PyAny>,
+);
+
+/// `crate::patch::blend::blend`: every wide-scale point's geometry (`k[i]` > 0: its scale's core
+/// size; 0 at the fine scale) as the mean of its `k[i]` nearest wide-scale neighbours'
+/// first-order predictions; points left at the fine scale among mostly wide ones too.
+#[pyfunction]
+#[pyo3(signature = (points, normals, principal_curvatures, principal_directions, k, n_threads))]
+fn blend_geometry<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    principal_curvatures: PyReadonlyArray2<'py, f64>,
+    principal_directions: PyReadonlyArray3<'py, f64>,
+    k: PyReadonlyArray1<'py, u32>,
+    n_threads: Option<usize>,
+) -> PyResult<Blended<'py>> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    let (nv, nc) = vec2(&normals);
+    let (kv, kc) = vec2(&principal_curvatures);
+    let dirs = principal_directions.as_array();
+    let k: Vec<u32> = k.as_array().iter().copied().collect();
+    let n = p.len() / 3;
+    if pc != 3
+        || nc != 3
+        || kc != 2
+        || nv.len() != p.len()
+        || kv.len() != 2 * n
+        || dirs.shape() != [n, 2, 3]
+        || k.len() != n
+    {
+        return Err(PyValueError::new_err(
+            "blend_geometry: expected points and normals of shape (N, 3), principal curvatures (N, 2), \
+             principal directions (N, 2, 3) and k (N,)",
+        ));
+    }
+    let geometry: Vec<PointGeometry> = (0..n)
+        .map(|i| {
+            let (k1, k2) = (kv[2 * i], kv[2 * i + 1]);
+            let d = |c: usize| [dirs[[i, c, 0]], dirs[[i, c, 1]], dirs[[i, c, 2]]];
+            PointGeometry {
+                normal: [nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]],
+                mean: 0.5 * (k1 + k2),
+                gaussian: k1 * k2,
+                k1,
+                k2,
+                d1: d(0),
+                d2: d(1),
+            }
+        })
+        .collect();
+    let pts = rows3(p);
+    let out = py.detach(|| {
+        in_pool(&pool, || {
+            crate::patch::blend::blend(&pts, &geometry, &k, &Blend::default())
+        })
+    });
+    let changed: Vec<bool> = out.iter().map(|g| g.is_some()).collect();
+    let out: Vec<PointGeometry> = out
+        .iter()
+        .zip(&geometry)
+        .map(|(g, own)| g.unwrap_or(*own))
+        .collect();
+    Ok((
+        changed.into_pyarray(py),
+        array(py, fill(&out, |g| g.normal), &[n, 3])?,
+        array(py, fill(&out, |g| [g.mean]), &[n])?,
+        array(py, fill(&out, |g| [g.gaussian]), &[n])?,
+        array(py, fill(&out, |g| [g.k1, g.k2]), &[n, 2])?,
+        array(
+            py,
+            fill(&out, |g| {
+                [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
+            }),
+            &[n, 2, 3],
+        )?,
+    ))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(blend_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(check_signs, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
