@@ -69,7 +69,8 @@ def test_noisy_clouds_match_the_best_fixed_k_jet(name: str, level: float) -> Non
     """Issue 18's noise target: RMS normal angle <= 1.1x and |H| error <= 1.5x the best fixed-k
     quadratic jet. Measured at N = 12000 (2026-12-23): normals 0.87-1.08x, H 0.20-1.02x, the
     0.125 % torus closest (1.08x / 1.02x); before the blending of the wide scales' fits
-    (blend.rs) the torus missed both at 0.125 % (1.55x / 1.58x) and at 0.6 % (1.16x / 1.84x),
+    (blend.rs) the torus missed both at 0.125 % (1.55x / 1.58x) and at 0.6 % (1.16x / 1.84x;
+    1.08x / 1.14x now),
     and this test was an expected failure."""
     s, pts, _ = noisy(name, level)
     auto = lb.estimate_geometry(pts)

@@ -200,7 +200,7 @@ def blend_geometry(
     normals: NDArray[np.float64],
     principal_curvatures: NDArray[np.float64],
     principal_directions: NDArray[np.float64],
-    k: NDArray[np.uint32],
+    core: NDArray[np.uint32],
     n_threads: int | None,
 ) -> tuple[
     NDArray[np.bool_],

@@ -686,9 +686,9 @@ def _adaptive_scale(
         component=passes[authority].quality.component,
     )
     # A wide patch's fit serves its whole core, off its centre: each wide point takes the mean of
-    # its neighbours' first-order predictions (normal and shape operator transported to it) over
-    # about one core of its scale (docs/architecture.md, Scale). The 0.125 % torus: normals 1.13x
-    # -> 0.98x the best fixed-k jet, |H| 0.91x -> 0.58x (BENCHMARKS.md, "Real clouds").
+    # its neighbours' first-order predictions (normal and shape operator transported to it)
+    # (docs/architecture.md, "Data flow of a static estimate"; BENCHMARKS.md, "Blending the wide
+    # scales"), over about a core of its scale.
     cores = np.array([0] + [c for c, _, _ in _WIDER_SCALES], dtype=np.uint32)
     normals, h_mean, k_gauss = (
         pick(lambda g: g.normals),

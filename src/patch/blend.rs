@@ -11,8 +11,8 @@
 //!
 //! Without the transport term the mean is biased by the normal's turn across the neighbourhood
 //! (about 2 degrees per spacing on a 2·10^4-point ellipsoid: the plain mean of 4 normals was worse
-//! than none). The neighbours are the `k` nearest points of a wide scale, `k` the point's own
-//! scale's core size, so that a mean spans about one core and reaches the cores around it; those
+//! than none). The neighbours are the nearest points of a wide scale, as many as a core of the
+//! point's scale holds (at most 32), so that a mean reaches the cores around its own; those
 //! whose prediction turns far or disagrees with the point's own normal are left out
 //! ([`Blend`]). Points at the fine scale keep their fits: on a thin tube a few spacings across
 //! those are the good ones, and blending them (as strays among wide neighbours) put its worst
@@ -29,6 +29,8 @@ use crate::geometry::{cross, dot, norm, PointGeometry, Vec3};
 /// Parameters of the blending (one source: `Blend::default()`).
 #[derive(Debug, Clone, Copy)]
 pub struct Blend {
+    /// Neighbours per mean: the point's scale's core size, at most this many ...
+    pub max_k: usize,
     /// A neighbour whose first-order prediction turns its normal by more than this
     /// (`|S_j (x_i - x_j)|`) does not count: its fit went wild, or it lies across a crease or a
     /// thin part's rim, where the first order says nothing ...
@@ -39,6 +41,10 @@ pub struct Blend {
 }
 
 impl Default for Blend {
+    /// A core of neighbours: with 16 at every scale the torus at 0.125 % noise and 12000 points
+    /// (its points at the 332-point scale) came out at 1.16x the best jet's normals, against
+    /// 1.08x with 32; at most 32: the widest scale's 64 cost 12.6 s at 10^6 points (16: 3.5 s),
+    /// for 1 % better normals.
     /// 0.5 (about 30 degrees): one neighbour of the elk's noisy resampling with `|S_j d| >> 1`
     /// outweighed the rest before the predictions were capped and normalised. 45 degrees: on the
     /// torus (1, 0.05) at 1500 points (8 points round the tube, most at the 664-point scale) the
@@ -46,6 +52,7 @@ impl Default for Blend {
     /// at 1.2 % of the diagonal).
     fn default() -> Self {
         Blend {
+            max_k: 32,
             max_turn: 0.5,
             min_agree: std::f64::consts::FRAC_1_SQRT_2,
         }
@@ -72,17 +79,18 @@ fn shape_times(g: &PointGeometry, v: &Vec3) -> Vec3 {
     ]
 }
 
-/// The blended geometry of every point (`None`: the point keeps its own): `k[i]` is the number of
-/// neighbours of a wide-scale point (its scale's core size), 0 at the fine scale.
+/// The blended geometry of every point (`None`: the point keeps its own); `core[i]`: the core size
+/// of the wide scale that gave the point's geometry, 0 at the fine scale (only wide points are
+/// blended, and only those count). A point's mean takes `min(core[i], max_k)` neighbours.
 pub fn blend(
     points: &[Vec3],
     geometry: &[PointGeometry],
-    k: &[u32],
+    core: &[u32],
     o: &Blend,
 ) -> Vec<Option<PointGeometry>> {
     let n = points.len();
     let sources: Vec<u32> = (0..n as u32)
-        .filter(|&i| k[i as usize] > 0 && finite(&geometry[i as usize]))
+        .filter(|&i| core[i as usize] > 0 && finite(&geometry[i as usize]))
         .collect();
     if sources.is_empty() {
         return vec![None; n];
@@ -96,10 +104,10 @@ pub fn blend(
             || (Vec::new(), Vec::new()),
             |(best, out), i| {
                 let own = &geometry[i];
-                if k[i] == 0 || !own.normal.iter().all(|x| x.is_finite()) {
+                if core[i] == 0 || !own.normal.iter().all(|x| x.is_finite()) {
                     return None;
                 }
-                tree.nearest_into(&points[i], k[i] as usize, best, out);
+                tree.nearest_into(&points[i], (core[i] as usize).min(o.max_k), best, out);
                 blended(
                     points,
                     geometry,

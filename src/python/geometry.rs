@@ -373,18 +373,18 @@ type Blended<'py> = (
     Bound<'py, PyAny>,
 );
 
-/// `crate::patch::blend::blend`: every wide-scale point's geometry (`k[i]` > 0: its scale's core
-/// size; 0 at the fine scale) as the mean of its `k[i]` nearest wide-scale neighbours'
-/// first-order predictions; points left at the fine scale among mostly wide ones too.
+/// `crate::patch::blend::blend`: every wide-scale point's geometry (`core[i]` > 0: its scale's core
+/// size; 0 at the fine scale) as the mean of its nearest wide-scale neighbours' first-order
+/// predictions.
 #[pyfunction]
-#[pyo3(signature = (points, normals, principal_curvatures, principal_directions, k, n_threads))]
+#[pyo3(signature = (points, normals, principal_curvatures, principal_directions, core, n_threads))]
 fn blend_geometry<'py>(
     py: Python<'py>,
     points: PyReadonlyArray2<'py, f64>,
     normals: PyReadonlyArray2<'py, f64>,
     principal_curvatures: PyReadonlyArray2<'py, f64>,
     principal_directions: PyReadonlyArray3<'py, f64>,
-    k: PyReadonlyArray1<'py, u32>,
+    core: PyReadonlyArray1<'py, u32>,
     n_threads: Option<usize>,
 ) -> PyResult<Blended<'py>> {
     let pool = make_pool(n_threads)?;
@@ -392,7 +392,7 @@ fn blend_geometry<'py>(
     let (nv, nc) = vec2(&normals);
     let (kv, kc) = vec2(&principal_curvatures);
     let dirs = principal_directions.as_array();
-    let k: Vec<u32> = k.as_array().iter().copied().collect();
+    let core: Vec<u32> = core.as_array().iter().copied().collect();
     let n = p.len() / 3;
     if pc != 3
         || nc != 3
@@ -400,11 +400,11 @@ fn blend_geometry<'py>(
         || nv.len() != p.len()
         || kv.len() != 2 * n
         || dirs.shape() != [n, 2, 3]
-        || k.len() != n
+        || core.len() != n
     {
         return Err(PyValueError::new_err(
             "blend_geometry: expected points and normals of shape (N, 3), principal curvatures (N, 2), \
-             principal directions (N, 2, 3) and k (N,)",
+             principal directions (N, 2, 3) and core (N,)",
         ));
     }
     let geometry: Vec<PointGeometry> = (0..n)
@@ -425,7 +425,7 @@ fn blend_geometry<'py>(
     let pts = rows3(p);
     let out = py.detach(|| {
         in_pool(&pool, || {
-            crate::patch::blend::blend(&pts, &geometry, &k, &Blend::default())
+            crate::patch::blend::blend(&pts, &geometry, &core, &Blend::default())
         })
     });
     let changed: Vec<bool> = out.iter().map(|g| g.is_some()).collect();
