@@ -687,7 +687,7 @@ def _adaptive_scale(
     )
     # A wide patch's fit serves its whole core, off its centre: each wide point takes the mean of
     # its neighbours' first-order predictions (normal and shape operator transported to it)
-    # (docs/architecture.md, "Data flow of a static estimate"; BENCHMARKS.md, "Blending the wide
+    # (docs/architecture.md, Data flow of a static estimate; BENCHMARKS.md, "Blending the wide
     # scales"), over about a core of its scale.
     cores = np.array([0] + [c for c, _, _ in _WIDER_SCALES], dtype=np.uint32)
     normals, h_mean, k_gauss = (

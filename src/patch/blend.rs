@@ -1,6 +1,7 @@
-//! Blending of the noisy scales' fits (issue 18, item 1; docs/architecture.md, Scale). A wide
-//! patch's fit is shared by its whole core and evaluated off its centre, so neighbouring cores'
-//! normals scatter by the fits' own noise, patch by patch. Each point of a wide scale therefore
+//! Blending of the noisy scales' fits (issue 18, item 1;
+//! docs/architecture.md, "Data flow of a static estimate"). A wide patch's fit is shared by its
+//! whole core and evaluated off its centre, so neighbouring cores' normals scatter by the fits'
+//! own noise, patch by patch. Each point of a wide scale therefore
 //! takes the mean of its neighbours' first-order predictions at its position:
 //!
 //! - the normal `n_j + S_j (x_i - x_j)`, with `S_j = k1 d1 d1^T + k2 d2 d2^T` the neighbour's shape
