@@ -198,18 +198,13 @@ def reorient(
 def blend_geometry(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],
+    mean_curvature: NDArray[np.float64],
+    gaussian_curvature: NDArray[np.float64],
     principal_curvatures: NDArray[np.float64],
     principal_directions: NDArray[np.float64],
     core: NDArray[np.uint32],
     n_threads: int | None,
-) -> tuple[
-    NDArray[np.bool_],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-    NDArray[np.float64],
-]: ...
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
 def check_signs(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

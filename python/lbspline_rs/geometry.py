@@ -367,7 +367,8 @@ def estimate_geometry(
     # The fine pass's straddling normals at its one-sided points (crease_pass), for the signs.
     smoothed: list[tuple[NDArray[np.bool_], NDArray[np.float64]]] = []
 
-    # The fine pass's check of its own signs (its kd-tree reused), for the clean branch below.
+    # The fine pass's check of its own signs (its kd-tree reused), which the core runs only on a
+    # clean cloud (every residual within _CLEAN_BELOW spacings): the clean branch below.
     checks: list[tuple[bool, float, int, int]] = []
 
     def fit(core: int, over: int, deg: int, nc: int, sig: float, refit: float | None, mode_: str) -> Geometry:
@@ -435,7 +436,6 @@ def estimate_geometry(
 
     fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
     h = fine.quality.spacing
-    clean = not np.nanmax(fine.quality.residual / h, initial=0.0) > _CLEAN_BELOW
     if scale == "auto":
         fine, unblended = _adaptive_scale(
             pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h, n_threads
@@ -447,15 +447,11 @@ def estimate_geometry(
         depth = float(np.nanmedian(fine.quality.noise / h)) if pts.shape[0] else 0.0
     mostly_fine = at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
     redo = orient_kind in _ORIENT and (mostly_fine or not depth > _POINT_SIGNS_NOISE)
-    if orient_kind in _ORIENT and clean:
+    if checks:  # the core checked the signs: orient outward, inward or consistent, and a clean cloud
         # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
         # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
         # word on the side.
-        # (_core.check_signs on the fine normals, computed by the fine pass with its own kd-tree
-        # under the same test of cleanness.)
-        if not checks:  # pragma: no cover - the core's test of cleanness is this one
-            spacing = np.ascontiguousarray(np.nan_to_num(h, nan=0.0))
-            checks.append(_core.check_signs(pts, fine.normals, spacing, _SIGN_CHECK_POINTS, n_threads))
+        # (_core.check_signs on the fine normals, run by the fine pass with its own kd-tree.)
         disagree, side, rays, voted = checks[0]
         redo = disagree
         # +1 / -1: the test says outward / inward; 0: unclear. Either may flip the cloud if the
@@ -690,14 +686,12 @@ def _adaptive_scale(
     # (docs/architecture.md, Data flow of a static estimate; BENCHMARKS.md, "Blending the wide
     # scales"), over about a core of its scale.
     cores = np.array([0] + [c for c, _, _ in _WIDER_SCALES], dtype=np.uint32)
-    normals, h_mean, k_gauss = (
-        pick(lambda g: g.normals),
-        pick(lambda g: g.mean_curvature),
-        pick(lambda g: g.gaussian_curvature),
-    )
-    changed, n_b, h_b, k_b, k12_b, d_b = _core.blend_geometry(
+    normals = pick(lambda g: g.normals)
+    n_b, h_b, k_b, k12_b, d_b = _core.blend_geometry(
         pts,
         normals,
+        pick(lambda g: g.mean_curvature),
+        pick(lambda g: g.gaussian_curvature),
         pick(lambda g: g.principal_curvatures),
         pick(lambda g: g.principal_directions),
         np.ascontiguousarray(cores[chosen]),
@@ -705,8 +699,8 @@ def _adaptive_scale(
     )
     return Geometry(
         normals=n_b,
-        mean_curvature=np.where(changed, h_b, h_mean),
-        gaussian_curvature=np.where(changed, k_b, k_gauss),
+        mean_curvature=h_b,
+        gaussian_curvature=k_b,
         principal_curvatures=k12_b,
         principal_directions=d_b,
         quality=q,

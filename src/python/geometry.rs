@@ -362,10 +362,9 @@ fn check_signs<'py>(
     Ok((c.disagree, c.outwardness, c.outward, c.votes))
 }
 
-/// `blend_geometry`'s result: which points were blended, and their normals, H, K, principal
-/// curvatures and directions (the given values elsewhere).
+/// `blend_geometry`'s result: normals, H, K, principal curvatures and directions (the given
+/// values where a point is not blended).
 type Blended<'py> = (
-    Bound<'py, PyArray1<bool>>,
     Bound<'py, PyAny>,
     Bound<'py, PyAny>,
     Bound<'py, PyAny>,
@@ -377,11 +376,14 @@ type Blended<'py> = (
 /// size; 0 at the fine scale) as the mean of its nearest wide-scale neighbours' first-order
 /// predictions.
 #[pyfunction]
-#[pyo3(signature = (points, normals, principal_curvatures, principal_directions, core, n_threads))]
+#[pyo3(signature = (points, normals, mean_curvature, gaussian_curvature, principal_curvatures, principal_directions, core, n_threads))]
+#[allow(clippy::too_many_arguments)]
 fn blend_geometry<'py>(
     py: Python<'py>,
     points: PyReadonlyArray2<'py, f64>,
     normals: PyReadonlyArray2<'py, f64>,
+    mean_curvature: PyReadonlyArray1<'py, f64>,
+    gaussian_curvature: PyReadonlyArray1<'py, f64>,
     principal_curvatures: PyReadonlyArray2<'py, f64>,
     principal_directions: PyReadonlyArray3<'py, f64>,
     core: PyReadonlyArray1<'py, u32>,
@@ -390,63 +392,66 @@ fn blend_geometry<'py>(
     let pool = make_pool(n_threads)?;
     let (p, pc) = vec2(&points);
     let (nv, nc) = vec2(&normals);
+    let (hv, gv) = (vec1(&mean_curvature), vec1(&gaussian_curvature));
     let (kv, kc) = vec2(&principal_curvatures);
-    let dirs = principal_directions.as_array();
+    let dv: Vec<f64> = principal_directions.as_array().iter().copied().collect();
+    let dirs_shape = principal_directions.as_array().shape().to_vec();
     let core: Vec<u32> = core.as_array().iter().copied().collect();
     let n = p.len() / 3;
     if pc != 3
         || nc != 3
         || kc != 2
         || nv.len() != p.len()
+        || hv.len() != n
+        || gv.len() != n
         || kv.len() != 2 * n
-        || dirs.shape() != [n, 2, 3]
+        || dirs_shape != [n, 2, 3]
         || core.len() != n
     {
         return Err(PyValueError::new_err(
-            "blend_geometry: expected points and normals of shape (N, 3), principal curvatures (N, 2), \
-             principal directions (N, 2, 3) and core (N,)",
+            "blend_geometry: expected points and normals of shape (N, 3), mean and Gaussian \
+             curvature (N,), principal curvatures (N, 2), principal directions (N, 2, 3) and core (N,)",
         ));
     }
-    let geometry: Vec<PointGeometry> = (0..n)
-        .map(|i| {
-            let (k1, k2) = (kv[2 * i], kv[2 * i + 1]);
-            let d = |c: usize| [dirs[[i, c, 0]], dirs[[i, c, 1]], dirs[[i, c, 2]]];
-            PointGeometry {
-                normal: [nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]],
-                mean: 0.5 * (k1 + k2),
-                gaussian: k1 * k2,
-                k1,
-                k2,
-                d1: d(0),
-                d2: d(1),
-            }
-        })
-        .collect();
     let pts = rows3(p);
-    let out = py.detach(|| {
+    let (normals, mean, gaussian, k12, dirs) = py.detach(|| {
         in_pool(&pool, || {
-            crate::patch::blend::blend(&pts, &geometry, &core, &Blend::default())
+            let geometry: Vec<PointGeometry> = (0..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|i| PointGeometry {
+                    normal: [nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]],
+                    mean: hv[i],
+                    gaussian: gv[i],
+                    k1: kv[2 * i],
+                    k2: kv[2 * i + 1],
+                    d1: [dv[6 * i], dv[6 * i + 1], dv[6 * i + 2]],
+                    d2: [dv[6 * i + 3], dv[6 * i + 4], dv[6 * i + 5]],
+                })
+                .collect();
+            let blended = crate::patch::blend::blend(&pts, &geometry, &core, &Blend::default());
+            let out: Vec<PointGeometry> = blended
+                .par_iter()
+                .zip(&geometry)
+                .map(|(g, own)| g.unwrap_or(*own))
+                .collect();
+            (
+                fill(&out, |g| g.normal),
+                fill(&out, |g| [g.mean]),
+                fill(&out, |g| [g.gaussian]),
+                fill(&out, |g| [g.k1, g.k2]),
+                fill(&out, |g| {
+                    [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
+                }),
+            )
         })
     });
-    let changed: Vec<bool> = out.iter().map(|g| g.is_some()).collect();
-    let out: Vec<PointGeometry> = out
-        .iter()
-        .zip(&geometry)
-        .map(|(g, own)| g.unwrap_or(*own))
-        .collect();
     Ok((
-        changed.into_pyarray(py),
-        array(py, fill(&out, |g| g.normal), &[n, 3])?,
-        array(py, fill(&out, |g| [g.mean]), &[n])?,
-        array(py, fill(&out, |g| [g.gaussian]), &[n])?,
-        array(py, fill(&out, |g| [g.k1, g.k2]), &[n, 2])?,
-        array(
-            py,
-            fill(&out, |g| {
-                [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
-            }),
-            &[n, 2, 3],
-        )?,
+        array(py, normals, &[n, 3])?,
+        array(py, mean, &[n])?,
+        array(py, gaussian, &[n])?,
+        array(py, k12, &[n, 2])?,
+        array(py, dirs, &[n, 2, 3])?,
     ))
 }
 
