@@ -128,7 +128,7 @@ def test_a_thin_torus_pinch_is_reported_with_its_time_and_points(tmp_path) -> No
     msg = str(info.value)
     assert "points " in msg and "singularity" in msg
     # The thin-tube pinch time r^2 / 2 = 0.045; the torus' own curvature (r / R = 0.3) delays it
-    # a little (measured 0.048).
+    # a little (measured 0.046).
     assert 0.9 * r * r / 2 < ev.time < 1.15 * r * r / 2
     # The last good state is kept and can be saved.
     assert np.all(np.isfinite(ev.points))

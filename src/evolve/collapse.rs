@@ -4,11 +4,15 @@
 //! cannot follow that change, so it stops there with the place and the time.
 //!
 //! The event is seen on pairs of *facing* points: `j` among the nearest points of `i`, with a
-//! normal turned away from `i`'s (`n_i . n_j < FACING_COS`) and clearly behind `i`'s tangent
-//! plane (`(x_j - x_i) . n_i < -FACING_ELEVATION |x_j - x_i|`): the two faces of a thin part seen
-//! across its inside. Where a step carries `j` in front of `i`'s plane, the faces crossed: the part
-//! collapsed within the step. Same-sheet neighbours lie near the tangent plane and never pair,
-//! even where a wrong normal sign makes them look opposite.
+//! normal turned away from `i`'s (`n_i . n_j < FACING_COS`), clearly behind `i`'s tangent plane
+//! (`(x_j - x_i) . n_i < -FACING_ELEVATION |x_j - x_i|`) and `i` as clearly behind `j`'s: the two
+//! faces of a thin part seen across its inside. Where a step carries `j` in front of `i`'s plane,
+//! the faces crossed: the part collapsed within the step. Same-sheet neighbours lie near the
+//! tangent plane and never pair, even where a wrong normal sign makes them look opposite; the
+//! second plane catches a tilted wrong normal, which can put a same-sheet neighbour behind its
+//! point's plane but leaves the point in front of the neighbour's (on the diplodocus' vertices
+//! one normal 155° off the mesh's paired three neighbours of its sheet). The caller passes NaN
+//! for normals it does not trust (`stage::core_facing_normals`), which pair with nothing.
 
 use std::num::NonZero;
 
@@ -153,7 +157,9 @@ pub fn facing_pairs(
                     points[j][2] - x[2],
                 ];
                 let along = dot(&d, &n);
-                (along < -FACING_ELEVATION * d2.sqrt()).then_some(Facing {
+                let back = -dot(&d, &normals[j]);
+                let lim = -FACING_ELEVATION * d2.sqrt();
+                (along < lim && back < lim).then_some(Facing {
                     i: i as u32,
                     j: j as u32,
                     gap: -along,
@@ -260,6 +266,29 @@ mod tests {
         let (p, mut n) = plate(10.0); // faces far apart: each is alone among its neighbours
         n[0] = [0.0, 0.0, 1.0]; // a flipped sign on the lower face
         assert!(facing_pairs(&p, &n, &mut None).is_empty());
+    }
+
+    /// A tilted wrong normal on one sheet: a point of the flat lower face whose normal is turned
+    /// 150° (up and sideways) puts its neighbour on the far side behind its plane, but the
+    /// neighbour (normal right) sees the point in its own plane: no pair.
+    #[test]
+    fn a_tilted_wrong_normal_does_not_pair_its_own_sheet() {
+        let (p, mut n) = plate(10.0);
+        let (s, c) = (150f64.to_radians().sin(), 150f64.to_radians().cos());
+        // Point 22 is (0.1, 0.1, 0) on the lower face (normal -z); turn it 150° towards +x.
+        n[22] = [s, 0.0, -c];
+        // Alone, the one-plane test would pair it with its -x neighbour.
+        let d = [p[2][0] - p[22][0], p[2][1] - p[22][1], p[2][2] - p[22][2]];
+        let len = dot(&d, &d).sqrt();
+        assert!(dot(&d, &n[22]) < -FACING_ELEVATION * len && dot(&n[22], &n[2]) < FACING_COS);
+        assert!(facing_pairs(&p, &n, &mut None).is_empty());
+        // A NaN normal pairs with nothing either, on a plate whose faces do pair.
+        let (q, mut m) = plate(0.1);
+        let all = facing_pairs(&q, &m, &mut None);
+        m[22] = [f64::NAN; 3];
+        let some = facing_pairs(&q, &m, &mut None);
+        assert!(some.len() < all.len());
+        assert!(some.iter().all(|f| f.i != 22 && f.j != 22));
     }
 
     /// The kept lists give the pairs of a fresh search, step after step, on a cloud that moves a

@@ -185,7 +185,7 @@ impl Evolver {
         }
         let (dt, t) = (self.options.dt, self.time);
         let mut report = ImplicitReport::default();
-        let normals = self.normals()?;
+        let normals = self.facing_normals()?;
         let facing = super::collapse::facing_pairs(&self.points, &normals, &mut self.neighbours);
         // Order 2 builds a second matrix at the half step, on the same patches: it takes this
         // one's per-point fits over (`FitCache`), which saves a third of its cost.

@@ -181,7 +181,7 @@ impl Evolver {
         let h = dt / substeps as f64;
         // Facing faces of thin parts at the step's start (collapse.rs): checked for a crossing
         // after the substeps, before anything rebuilds the patches.
-        let normals = self.normals()?;
+        let normals = self.facing_normals()?;
         let facing = super::collapse::facing_pairs(&self.points, &normals, &mut self.neighbours);
         // Density control measures every core point's nearest neighbour; the last restoration
         // of the step gathers the same positions, so it measures them on the way.

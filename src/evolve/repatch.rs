@@ -36,6 +36,13 @@ impl Evolver {
         self.per_core([f64::NAN; 3], super::stage::core_normals)
     }
 
+    /// [`Evolver::normals`] for the collapse check: NaN where a point's core patch stands steep
+    /// over its plane (`stage::core_facing_normals`), so that no facing pair rests on such a
+    /// normal.
+    pub fn facing_normals(&self) -> LbResult<Vec<Vec3>> {
+        self.per_core([f64::NAN; 3], super::stage::core_facing_normals)
+    }
+
     /// Geometry of every point from its core patch.
     pub fn geometry(&self) -> LbResult<Vec<PointGeometry>> {
         self.per_core(PointGeometry::NAN, super::stage::core_geometry)

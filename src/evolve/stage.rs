@@ -71,6 +71,34 @@ pub fn core_normals(p: &EvolvingPatch) -> LbResult<Vec<Vec3>> {
         .collect())
 }
 
+/// A normal more than 60° off its patch's construction plane (`e_1 x e_2` of the frame) is no
+/// estimate of the surface's for the collapse check (below).
+const STEEP_COS: f64 = 0.5;
+
+/// [`core_normals`], NaN where the patch stands steep over its frame's plane at the point
+/// (`S_u x S_v` more than 60° from `e_1 x e_2`, [`STEEP_COS`]). A patch starts as a graph over
+/// that plane, its in-plane coordinates affine in `(u, v)`, so `S_u x S_v . (e_1 x e_2)` starts
+/// constant and positive; where the surface turns steeply over the plane (a tip thinner than the
+/// patch, fitted badly) the normals there can lie 140° apart within one patch. On the vertex
+/// clouds of the development meshes such normals paired points of one sheet as facing faces, and
+/// the collapse check reported a thin part collapsing in the first step (diplodocus: a patch of fit
+/// error 1.8 spacings whose core normals lay 67–79° off its plane; collapse.rs).
+pub fn core_facing_normals(p: &EvolvingPatch) -> LbResult<Vec<Vec3>> {
+    let mut d = vec![0.0; p.stage_basis.rows() * 18];
+    p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
+    let up = crate::geometry::cross(&p.frame.axes[0], &p.frame.axes[1]);
+    Ok(d.chunks_exact(18)
+        .map(|row| {
+            let raw = crate::geometry::cross(&[row[3], row[4], row[5]], &[row[6], row[7], row[8]]);
+            if crate::geometry::dot(&raw, &up) > STEEP_COS * crate::geometry::norm(&raw) {
+                oriented(p, row, curvatures_from_derivatives).normal
+            } else {
+                [f64::NAN; 3]
+            }
+        })
+        .collect())
+}
+
 /// Rows of `S, S_u, S_v, S_uu, S_uv, S_vv` on the Greville grid (row-major over the net).
 fn greville_derivatives(p: &EvolvingPatch) -> LbResult<Vec<f64>> {
     let mut d = vec![0.0; p.greville_basis.rows() * 18];
