@@ -209,6 +209,12 @@ def _cpu() -> float:
     return float(r.ru_utime + r.ru_stime)
 
 
+def _usage() -> dict[str, float]:
+    """User and system CPU seconds and minor page faults of this process (a worker's)."""
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return {"user_s": float(r.ru_utime), "system_s": float(r.ru_stime), "minor_faults": float(r.ru_minflt)}
+
+
 def run_dask(src: str, dst: str, workers: int, tile_points: int) -> dict[str, object]:
     import distributed
     import lbspline_rs.dask as lbd
@@ -221,6 +227,7 @@ def run_dask(src: str, dst: str, workers: int, tile_points: int) -> dict[str, ob
         info = lbd.estimate_geometry_file(src, dst, client=client, tile_points=tile_points, verbose=True)
         rss = client.run(lambda: resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20)
         cpu = client.run(_cpu)
+        usage = client.run(_usage)
     # Compute seconds per kind of task (the key's stage name), and the transfers between workers
     # (the task stream is collected when its block ends).
     compute: dict[str, float] = {}
@@ -236,6 +243,7 @@ def run_dask(src: str, dst: str, workers: int, tile_points: int) -> dict[str, ob
     info["task_transfer_seconds"] = transfer
     info["worker_peak_rss_gb"] = sorted(float(v) for v in rss.values())
     info["worker_cpu_seconds"] = sorted(float(v) for v in cpu.values())
+    info["worker_rusage"] = sorted(usage.values(), key=lambda u: u["user_s"] + u["system_s"])
     info["client_peak_rss_gb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20
     info["client_cpu_seconds"] = _cpu()
     return info
