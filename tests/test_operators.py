@@ -277,3 +277,23 @@ def test_bad_input_is_refused_with_the_argument_name():
         ops.lap(np.ones(3))
     with pytest.raises(ValueError, match="v"):
         ops.div(np.ones((500, 2)))
+
+
+def _random_sphere(n: int, seed: int) -> np.ndarray:
+    p = np.random.default_rng(seed).normal(size=(n, 3))
+    return p / np.linalg.norm(p, axis=1)[:, None]
+
+
+@pytest.mark.parametrize("n", [800, 3000])
+def test_area_weights_of_a_random_sampling_integrate_to_high_order(n) -> None:
+    # A uniformly random sampling's least-squares area rows carry negative weights (single areas
+    # down to -15 times the mean here at 800 points), and with them the weights integrate smooth
+    # fields to high order; the area limiter (src/operators/area.rs) must leave them so. Exact
+    # integrals over the unit sphere: z^2 -> 4 pi / 3, x^4 -> 4 pi / 5. Measured: 7.8e-5 and 6.6e-4
+    # (800 points), 5.7e-5 and 2.8e-4 (3000); on another random sampling of 800 points a limiter
+    # ramp from q = 1.5 gave 6.8e-3 and 9.1e-3 (BENCHMARKS.md, "Area weights on real shapes").
+    p = _random_sphere(n, 1)
+    a = lb.surface_operators(p).area
+    assert abs(a.sum() / (4 * np.pi) - 1) < 5e-4
+    assert abs(a @ p[:, 2] ** 2 / (4 * np.pi / 3) - 1) < 5e-4
+    assert abs(a @ p[:, 0] ** 4 / (4 * np.pi / 5) - 1) < 2e-3

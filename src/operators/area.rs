@@ -247,7 +247,7 @@ pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: 
                     }
                 }
             }
-            let row = fit.row(&ell);
+            let row = limited(fit, &ell, fit.row(&ell));
             p.members.iter().copied().zip(row).collect()
         })
         .collect();
@@ -258,4 +258,152 @@ pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: 
         }
     }
     area
+}
+
+/// `q = sum_m |r_m| / sum_m r_m` of a patch's area row up to which the row is kept as fitted. A
+/// least-squares row has negative weights wherever the fit reaches out to far members, and they
+/// integrate smooth fields to high order (uniformly random samplings of the sphere: `q` up to 15
+/// and single areas down to -14 times the mean, yet `int z^2` within 5e-5). A fit that its points
+/// barely determine (a coarse or thin part of a real shape) has rows of huge weights of both signs
+/// (`q` up to 2.5e3 on the dino's vertices, 2.5e4 on the diplodocus', infinite on the camel's),
+/// whose sums still give the patch's area: single points got areas of -2e6 to 3e6 times the mean,
+/// and the volume `sum a (x . n) / 3` came out 86 times the mesh's. Ramps from `q` = 3 or 1.5
+/// cleaned those too, but cost the random spheres' integrals a factor 30–180 in accuracy
+/// (BENCHMARKS.md, "Area weights on real shapes").
+const AREA_LIMIT_FROM: f64 = 30.0;
+/// `q` from which the row is the positive one alone ([`positive_row`]).
+const AREA_LIMIT_TO: f64 = 100.0;
+
+/// The area row `row` of the fit's patch, blended towards [`positive_row`] where its ratio `q`
+/// exceeds [`AREA_LIMIT_FROM`] (smoothstep to [`AREA_LIMIT_TO`]). Both rows sum to the patch's
+/// share of the area, so the total is kept.
+fn limited(fit: &FieldFit<'_>, ell: &[f64], row: Vec<f64>) -> Vec<f64> {
+    let sum: f64 = row.iter().sum();
+    let abs: f64 = row.iter().map(|r| r.abs()).sum();
+    let q = if sum > 0.0 { abs / sum } else { f64::INFINITY };
+    if q <= AREA_LIMIT_FROM {
+        return row;
+    }
+    let theta = if q >= AREA_LIMIT_TO {
+        1.0
+    } else {
+        let t = (q - AREA_LIMIT_FROM) / (AREA_LIMIT_TO - AREA_LIMIT_FROM);
+        t * t * (3.0 - 2.0 * t)
+    };
+    let pos = positive_row(fit, ell);
+    row.iter()
+        .zip(&pos)
+        .map(|(r, p)| (1.0 - theta) * r + theta * p)
+        .collect()
+}
+
+/// A non-negative area row of the fit's patch: each control point's share `ell_c` of the area goes
+/// to the members in its support in proportion to `w_m B_c(u_m)` (the transpose of the fit's
+/// weighted design, normalised per control point), and the share of a control point no member
+/// supports in proportion to the weights `w_m`. The row sums to `sum_c ell_c`, the patch's area.
+fn positive_row(fit: &FieldFit<'_>, ell: &[f64]) -> Vec<f64> {
+    let nc = ell.len();
+    let dense = fit.dense();
+    let w = &fit.weights;
+    let mut denom = vec![0.0; nc];
+    for (b, wm) in dense.chunks_exact(nc).zip(w.iter()) {
+        for (d, bc) in denom.iter_mut().zip(b) {
+            *d += wm * bc;
+        }
+    }
+    let mut spill = 0.0;
+    let share: Vec<f64> = ell
+        .iter()
+        .zip(&denom)
+        .map(|(e, d)| {
+            if *d > 0.0 {
+                e / d
+            } else {
+                spill += e;
+                0.0
+            }
+        })
+        .collect();
+    let total_w: f64 = w.iter().sum();
+    dense
+        .chunks_exact(nc)
+        .zip(w.iter())
+        .map(|(b, wm)| {
+            let own: f64 = b.iter().zip(&share).map(|(bc, s)| bc * s).sum();
+            wm * own
+                + if total_w > 0.0 {
+                    spill * wm / total_w
+                } else {
+                    0.0
+                }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::fibonacci_sphere;
+    use crate::patch::{build_patches, Options as PatchOptions};
+
+    /// The invariants of the limiter on real patch fits: the positive row is non-negative and
+    /// gives the patch the same area as the fitted row; a row within the ramp's start is kept bit
+    /// for bit, one beyond its end becomes the positive row, and one on the ramp keeps the sum.
+    #[test]
+    fn limited_rows_keep_the_patch_area_and_the_positive_row_is_non_negative() {
+        let pts = fibonacci_sphere(800, 1.0);
+        let normals = vec![[f64::NAN; 3]; pts.len()];
+        let (patches, _) = build_patches(&pts, &normals, &PatchOptions::flow()).unwrap();
+        for p in patches.iter().take(40) {
+            let dense = p.design.dense();
+            let fit = FieldFit::new(p, None, &dense).unwrap();
+            // A functional of positive weights over the control points (an area functional).
+            let nc = p.normal.n;
+            let ell: Vec<f64> = (0..nc)
+                .map(|c| 1.0 + (c as f64 * 0.37).sin().abs())
+                .collect();
+            let total: f64 = ell.iter().sum();
+            let pos = positive_row(&fit, &ell);
+            assert!(pos.iter().all(|&r| r >= 0.0));
+            assert!((pos.iter().sum::<f64>() / total - 1.0).abs() < 1e-12);
+            let row = fit.row(&ell);
+            let sum: f64 = row.iter().sum();
+            assert!(
+                (sum / total - 1.0).abs() < 1e-6,
+                "a fitted row reproduces constants"
+            );
+            assert_eq!(
+                limited(&fit, &ell, row.clone()),
+                row,
+                "q of a clean patch is near 1"
+            );
+            // Rows with weights of both signs added in pairs (the same sum): an ill-determined
+            // fit's, beyond the ramp and on it.
+            let pairs = 2 * (row.len() / 2);
+            let spread = |d: f64| -> Vec<f64> {
+                row.iter()
+                    .enumerate()
+                    .map(|(m, r)| match m {
+                        m if m >= pairs => *r,
+                        m if m % 2 == 0 => r + d,
+                        _ => r - d,
+                    })
+                    .collect()
+            };
+            let ratio = |r: &[f64]| r.iter().map(|x| x.abs()).sum::<f64>() / r.iter().sum::<f64>();
+            let wild = spread(1e3 * sum);
+            assert!(ratio(&wild) > AREA_LIMIT_TO);
+            assert_eq!(
+                limited(&fit, &ell, wild),
+                pos,
+                "beyond the ramp: the positive row"
+            );
+            let mid = spread(0.5 * (AREA_LIMIT_FROM + AREA_LIMIT_TO) * sum / pairs as f64);
+            let q = ratio(&mid);
+            assert!(q > AREA_LIMIT_FROM && q < AREA_LIMIT_TO, "q {q}");
+            let out = limited(&fit, &ell, mid.clone());
+            assert!(out != mid && out != pos);
+            assert!((out.iter().sum::<f64>() / sum - 1.0).abs() < 1e-6);
+        }
+    }
 }
