@@ -1,12 +1,13 @@
 """Hard cases of real clouds with exact answers (issue 18, item 8): a thin torus, a capped cylinder
 with sharp edges, a 10:1 density gradient and a plate 1.5 spacings thick. Each asserts outward
-normals (none inward) and accuracy against the exact normals; the plate is kept at its target as an
-expected failure (one-sheet neighbourhoods, item 2, are not built yet)."""
+normals (none inward) and accuracy against the exact normals. A flat ellipsoid (a lens with knife
+rims, four spacings thick) is kept at the same target as an expected failure."""
 
 from __future__ import annotations
 
 import lbspline_rs as lb
 import numpy as np
+import pytest
 
 
 def angles_deg(n: np.ndarray, exact: np.ndarray) -> np.ndarray:
@@ -118,3 +119,18 @@ def test_a_plate_one_and_a_half_spacings_thick() -> None:
     interior = np.max(np.abs(points[:m, :2]), axis=1) < 0.7  # beyond the reach of the rim (a sharp edge)
     assert np.degrees(np.arccos(np.clip(cos[interior], 0, 1))).max() < 0.1
     assert np.median(geo.quality.noise[:m] / geo.quality.spacing[:m]) < 1e-3
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="a lens thinner than a patch's reach, with knife rims: the fine fits straddle both faces "
+    "without two clean layers (layers.rs splits 11 % of them), their residual (1.2 spacings) reads as "
+    "noise, the wide scales take the signs and give both faces one normal: 49 % inward "
+    "(scale='fixed' 3 %, Open3D k=16 with its better sign 0.7 %; 0 from 1000 points on)",
+)
+def test_a_flat_ellipsoid_four_spacings_thick() -> None:
+    # lb.shapes.ellipsoid(600, 3, 1, 0.3): 4.4 spacings thick at its centre, thinning to a rim of
+    # curvature radius 0.03 (a fifth of the spacing). Target (issue 18): no inward normal.
+    s = lb.shapes.ellipsoid(600, 3.0, 1.0, 0.3)
+    geo = lb.estimate_geometry(s.points)
+    assert inward(geo.normals, s.normals) == 0.0
