@@ -56,17 +56,21 @@ pub fn stage_bases(p: &EvolvingPatch) -> LbResult<(DerivativeDesign, GridDesign)
 /// weights recentred on each core point did not remove the spurious growing modes, so the single
 /// fit per patch is kept; figures: BENCHMARKS.md, "Rust core comments".)
 pub fn core_geometry(p: &EvolvingPatch) -> LbResult<Vec<PointGeometry>> {
+    Ok(geometry_of_rows(p, &core_rows(p)?))
+}
+
+/// Rows of `S, S_u, S_v, S_uu, S_uv, S_vv` at a patch's core parameters (the cached basis).
+fn core_rows(p: &EvolvingPatch) -> LbResult<Vec<f64>> {
     let mut d = vec![0.0; p.stage_basis.rows() * 18];
     p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
-    Ok(geometry_of_rows(p, &d))
+    Ok(d)
 }
 
 /// Outward unit normals of a patch's core points: [`core_geometry`]'s normals, without the
 /// principal directions (the collapse check needs the normals alone at every step's start).
 pub fn core_normals(p: &EvolvingPatch) -> LbResult<Vec<Vec3>> {
-    let mut d = vec![0.0; p.stage_basis.rows() * 18];
-    p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
-    Ok(d.chunks_exact(18)
+    Ok(core_rows(p)?
+        .chunks_exact(18)
         .map(|row| oriented(p, row, curvatures_from_derivatives).normal)
         .collect())
 }
@@ -84,10 +88,9 @@ const STEEP_COS: f64 = 0.5;
 /// the collapse check reported a thin part collapsing in the first step (diplodocus: a patch of fit
 /// error 1.8 spacings whose core normals lay 67–79° off its plane; collapse.rs).
 pub fn core_facing_normals(p: &EvolvingPatch) -> LbResult<Vec<Vec3>> {
-    let mut d = vec![0.0; p.stage_basis.rows() * 18];
-    p.surface.derivatives_cached(&p.stage_basis, &mut d)?;
     let up = crate::geometry::cross(&p.frame.axes[0], &p.frame.axes[1]);
-    Ok(d.chunks_exact(18)
+    Ok(core_rows(p)?
+        .chunks_exact(18)
         .map(|row| {
             let raw = crate::geometry::cross(&[row[3], row[4], row[5]], &[row[6], row[7], row[8]]);
             if crate::geometry::dot(&raw, &up) > STEEP_COS * crate::geometry::norm(&raw) {

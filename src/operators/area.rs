@@ -281,15 +281,10 @@ fn limited(fit: &FieldFit<'_>, ell: &[f64], row: Vec<f64>) -> Vec<f64> {
     let sum: f64 = row.iter().sum();
     let abs: f64 = row.iter().map(|r| r.abs()).sum();
     let q = if sum > 0.0 { abs / sum } else { f64::INFINITY };
-    if q <= AREA_LIMIT_FROM {
+    let theta = super::limiter::smoothstep(q, AREA_LIMIT_FROM, AREA_LIMIT_TO);
+    if theta == 0.0 {
         return row;
     }
-    let theta = if q >= AREA_LIMIT_TO {
-        1.0
-    } else {
-        let t = (q - AREA_LIMIT_FROM) / (AREA_LIMIT_TO - AREA_LIMIT_FROM);
-        t * t * (3.0 - 2.0 * t)
-    };
     let pos = positive_row(fit, ell);
     row.iter()
         .zip(&pos)

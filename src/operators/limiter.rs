@@ -56,13 +56,19 @@ pub fn negative_ratio(row: &[(usize, f64)], diag: usize) -> f64 {
 
 /// Blend weight `theta` of a row with ratio `q` (smoothstep from `LIMIT_FROM` to `LIMIT_TO`).
 pub fn blend(q: f64) -> f64 {
-    if q <= LIMIT_FROM {
+    smoothstep(q, LIMIT_FROM, LIMIT_TO)
+}
+
+/// 0 up to `from`, 1 from `to`, the cubic smoothstep between: the ramp of a limiter's blend (this
+/// row limiter's and the area rows', area.rs).
+pub fn smoothstep(q: f64, from: f64, to: f64) -> f64 {
+    if q <= from {
         return 0.0;
     }
-    if q >= LIMIT_TO {
+    if q >= to {
         return 1.0;
     }
-    let t = (q - LIMIT_FROM) / (LIMIT_TO - LIMIT_FROM);
+    let t = (q - from) / (to - from);
     t * t * (3.0 - 2.0 * t)
 }
 
