@@ -443,10 +443,8 @@ def estimate_geometry(
     else:
         unblended = fine.normals
     at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        depth = float(np.nanmedian(fine.quality.noise / h)) if pts.shape[0] else 0.0
     mostly_fine = at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
-    redo = orient_kind in _ORIENT and (mostly_fine or not depth > _POINT_SIGNS_NOISE)
+    redo = orient_kind in _ORIENT and (mostly_fine or not _noise_depth(fine, h) > _POINT_SIGNS_NOISE)
     if checks:  # the core checked the signs: orient outward, inward or consistent, and a clean cloud
         # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
         # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
@@ -504,12 +502,21 @@ def estimate_geometry(
     return _flagged(fine, h)
 
 
+def _noise_depth(geo: Geometry, h: NDArray[np.float64]) -> float:
+    """The median noise estimate in spacings (0 for an empty cloud)."""
+    if not h.size:
+        return 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return float(np.nanmedian(geo.quality.noise / h))
+
+
 def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | None = None) -> Geometry:
     """``geo`` with the quality fields that need the spacing: spacing, curvature outliers, confidence
     (``wild``: points whose normal is their PCA plane's, whose fit's curvatures are outliers)."""
     q = geo.quality
     with np.errstate(invalid="ignore", divide="ignore"):
-        kmax = np.abs(geo.principal_curvatures).max(axis=1)
+        pc = geo.principal_curvatures
+        kmax = np.maximum(np.abs(pc[:, 0]), np.abs(pc[:, 1]))  # (max(axis=1) over pairs: ~25x slower)
         outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
         if wild is not None:
             outlier |= wild

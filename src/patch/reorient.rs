@@ -387,18 +387,31 @@ pub fn reorient(
         for i in 0..n {
             by_comp[comp[i] as usize].push(i as u32);
         }
-        let sides: Vec<(usize, f64, f64)> = by_comp
+        // Every component's samples in one batched winding pass (component by component, a
+        // large component's samples were one thread's serial passes over the whole cloud).
+        let tested: Vec<usize> = (0..by_comp.len())
+            .filter(|&c| by_comp[c].len() >= 8)
+            .collect();
+        let mut first = Vec::with_capacity(tested.len() + 1);
+        let mut samples: Vec<(usize, f64)> = Vec::new();
+        for &c in &tested {
+            let m = &by_comp[c];
+            first.push(samples.len());
+            let take = m.len().min(per_comp);
+            for q in 0..take {
+                let i = m[q * m.len() / take] as usize;
+                samples.push((i, (2.0 * near[i].1).max(3.0 * noise[i])));
+            }
+        }
+        first.push(samples.len());
+        let outs = winding::outwardness_many(points, &now, &area, &samples);
+        let sides: Vec<(usize, f64, f64)> = tested
             .par_iter()
             .enumerate()
-            .filter(|(_, m)| m.len() >= 8)
-            .map(|(c, m)| {
-                let take = m.len().min(per_comp);
-                let mut sum = 0.0;
-                for q in 0..take {
-                    let i = m[q * m.len() / take] as usize;
-                    let e = (2.0 * near[i].1).max(3.0 * noise[i]);
-                    sum += winding::outwardness(points, &now, &area, i, &now[i], e);
-                }
+            .map(|(t, &c)| {
+                let m = &by_comp[c];
+                let take = first[t + 1] - first[t];
+                let sum: f64 = outs[first[t]..first[t + 1]].iter().sum();
                 // The signed volume about the centroid, sum (x - c) . n a.
                 let mut centre = [0.0; 3];
                 for &i in m {
@@ -579,13 +592,13 @@ pub fn check_signs_in(
     let take = ((o.winding_terms / n as f64) as usize)
         .clamp(16, o.winding_samples)
         .min(n);
-    let total: f64 = (0..take)
-        .into_par_iter()
+    let samples: Vec<(usize, f64)> = (0..take)
         .map(|q| {
             let i = q * n / take;
-            winding::outwardness(points, normals, &area, i, &normals[i], 2.0 * spacing[i])
+            (i, 2.0 * spacing[i])
         })
-        .collect::<Vec<f64>>()
+        .collect();
+    let total: f64 = winding::outwardness_many(points, normals, &area, &samples)
         .iter()
         .sum();
     SignCheck {

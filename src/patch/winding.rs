@@ -5,6 +5,8 @@
 //! where the sampling has holes or folds, where the parity of ray crossings breaks. `a_i` is the
 //! area of a point: the disc through its 6th nearest neighbour shared by those 7 points.
 
+use rayon::prelude::*;
+
 use crate::geometry::Vec3;
 
 /// `w(x)` over all points (`normals` oriented, `area` per point), skipping points closer than
@@ -42,10 +44,158 @@ pub fn outwardness(
         + winding(points, normals, area, &above, 0.5 * e)
 }
 
+/// Points per block of [`outwardness_many`]: the block's six coordinate arrays (48 KiB) stay in
+/// the L2 cache while every query of a group passes over them.
+const BLOCK: usize = 1024;
+/// Queries per pass over the blocks (their partial sums per block: `BLOCK / GROUP` times fewer
+/// numbers than points).
+const GROUP: usize = 64;
+
+/// [`outwardness`] of every `(i, e)` in `samples` (the normal `normals[i]`, depth `e`), in one
+/// pass over the cloud per group of samples instead of two per sample: the cloud is cut into
+/// blocks of [`BLOCK`] points, each block sums the terms of every query in four lanes (point `k`
+/// in lane `k % 4`), and the blocks' sums are added in block order. The result therefore depends
+/// neither on the number of threads nor on the vector build; it differs from [`outwardness`]
+/// only in the order of the additions. At 10^6 points the sign check's 20 samples were 40
+/// passes over 56 MB, about 4 % of a static estimate's time (BENCHMARKS.md, "The clean speed
+/// row").
+pub fn outwardness_many(
+    points: &[Vec3],
+    normals: &[Vec3],
+    area: &[f64],
+    samples: &[(usize, f64)],
+) -> Vec<f64> {
+    // The two test points of every sample and their squared skip radii (`outwardness`).
+    let queries: Vec<(Vec3, f64)> = samples
+        .iter()
+        .flat_map(|&(i, e)| {
+            let (p, n) = (points[i], normals[i]);
+            let s2 = 0.25 * e * e;
+            [
+                ([p[0] - e * n[0], p[1] - e * n[1], p[2] - e * n[2]], s2),
+                ([p[0] + e * n[0], p[1] + e * n[1], p[2] + e * n[2]], s2),
+            ]
+        })
+        .collect();
+    let blocks = points.len().div_ceil(BLOCK);
+    let mut w = vec![0.0; queries.len()];
+    for (g, group) in queries.chunks(GROUP).enumerate() {
+        let partial: Vec<Vec<f64>> = (0..blocks)
+            .into_par_iter()
+            .map_init(Soa::default, |soa, b| {
+                let r = b * BLOCK..((b + 1) * BLOCK).min(points.len());
+                soa.load(&points[r.clone()], &normals[r.clone()], &area[r]);
+                group
+                    .iter()
+                    .map(|(x, s2)| {
+                        crate::simd::dispatch!(avx2: block_avx2(soa, x, *s2),
+                            else block_sum(soa, x, *s2))
+                    })
+                    .collect()
+            })
+            .collect();
+        for sums in &partial {
+            for (q, s) in sums.iter().enumerate() {
+                w[g * GROUP + q] += s;
+            }
+        }
+    }
+    let four_pi = 4.0 * std::f64::consts::PI;
+    w.chunks_exact(2)
+        .map(|p| p[0] / four_pi + p[1] / four_pi)
+        .collect()
+}
+
+/// One block of points as coordinate arrays, the normals scaled by the areas.
+#[derive(Default)]
+struct Soa {
+    p: [Vec<f64>; 3],
+    an: [Vec<f64>; 3],
+}
+
+impl Soa {
+    fn load(&mut self, points: &[Vec3], normals: &[Vec3], area: &[f64]) {
+        for d in 0..3 {
+            self.p[d].clear();
+            self.p[d].extend(points.iter().map(|p| p[d]));
+            self.an[d].clear();
+            self.an[d].extend(normals.iter().zip(area).map(|(n, a)| a * n[d]));
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn block_avx2(soa: &Soa, x: &Vec3, s2: f64) -> f64 {
+    block_sum(soa, x, s2)
+}
+
+/// The block's terms of `w(x)` (times 4 pi), summed in four lanes (the same operations in every
+/// build: no fused multiply-adds, no reassociation).
+#[inline(always)]
+fn block_sum(soa: &Soa, x: &Vec3, s2: f64) -> f64 {
+    #[inline(always)]
+    fn term(p: [f64; 3], a: [f64; 3], x: &Vec3, s2: f64) -> f64 {
+        let q = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+        let r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
+        let t = (a[0] * q[0] + a[1] * q[1] + a[2] * q[2]) / (r2 * r2.sqrt());
+        if r2 > s2 {
+            t
+        } else {
+            0.0
+        }
+    }
+    let [px, py, pz] = &soa.p;
+    let [ax, ay, az] = &soa.an;
+    let n = px.len();
+    let full = n - n % 4;
+    let mut acc = [0.0f64; 4];
+    // Four-element slices (the bounds checked once per step), so that the AVX2 build is 4-wide.
+    let (px4, py4, pz4) = (&px[..full], &py[..full], &pz[..full]);
+    let (ax4, ay4, az4) = (&ax[..full], &ay[..full], &az[..full]);
+    for k in (0..full).step_by(4) {
+        let (px4, py4, pz4) = (&px4[k..k + 4], &py4[k..k + 4], &pz4[k..k + 4]);
+        let (ax4, ay4, az4) = (&ax4[k..k + 4], &ay4[k..k + 4], &az4[k..k + 4]);
+        for l in 0..4 {
+            acc[l] += term([px4[l], py4[l], pz4[l]], [ax4[l], ay4[l], az4[l]], x, s2);
+        }
+    }
+    for k in full..n {
+        acc[k % 4] += term([px[k], py[k], pz[k]], [ax[k], ay[k], az[k]], x, s2);
+    }
+    (acc[0] + acc[1]) + (acc[2] + acc[3])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::geometry::fibonacci_sphere;
+
+    #[test]
+    fn the_batched_outwardness_is_the_outwardness_and_one_build_bit_for_bit() {
+        let n = 5003; // not a multiple of the block or the lanes
+        let pts = fibonacci_sphere(n, 1.0);
+        let area = vec![4.0 * std::f64::consts::PI / n as f64; n];
+        let h = (4.0 * std::f64::consts::PI / n as f64).sqrt();
+        let samples: Vec<(usize, f64)> = (0..n).step_by(37).map(|i| (i, 2.0 * h)).collect();
+        let many = outwardness_many(&pts, &pts, &area, &samples);
+        for (&(i, e), m) in samples.iter().zip(&many) {
+            let one = outwardness(&pts, &pts, &area, i, &pts[i], e);
+            assert!((one - m).abs() < 1e-12, "point {i}: {one} vs {m}");
+        }
+        // The portable build gives the same bits as the AVX2 build.
+        let mut soa = Soa::default();
+        soa.load(&pts[..1001], &pts[..1001], &area[..1001]);
+        let x = [0.1, -0.2, 0.3];
+        let portable = block_sum(&soa, &x, 1e-4);
+        #[cfg(target_arch = "x86_64")]
+        if crate::simd::cpu_has_avx2_fma() {
+            // SAFETY: the CPU has AVX2 (checked above).
+            let fast = unsafe { block_avx2(&soa, &x, 1e-4) };
+            assert_eq!(portable.to_bits(), fast.to_bits());
+        }
+        assert!(portable.is_finite());
+    }
 
     #[test]
     fn a_sphere_is_inside_one_and_outside_zero_and_the_outwardness_tells_the_side() {
