@@ -143,6 +143,28 @@ def test_processes_dask_array_and_a_dying_worker(tiled, tmp_path: Path, monkeypa
     assert not list(fit.glob(".*"))
 
 
+def _total(x: np.ndarray, k: int) -> float:
+    return float(x.sum()) + k
+
+
+def test_a_lost_scattered_input_is_scattered_again_and_its_tasks_rerun(client, tmp_path: Path) -> None:
+    # A worker's death can lose every copy of a scattered input (it has no task to recompute it),
+    # and the scheduler then cancels the tasks that need it: the stage submits them again with
+    # the input scattered again, instead of failing the whole call.
+    said: list[str] = []
+    run = lbd._Run(client, str(tmp_path), [], [], [], TILE, None, {}, "consistent", True, 2, False, said.append)
+    value = np.arange(10.0)
+    fut = run.scatter(value, broadcast=True)
+    client.cancel(fut)  # as a death that takes the last copy
+    assert run.map("total", _total, [fut] * 3, [0, 1, 2]) == [45.0, 46.0, 47.0]
+    assert len(said) == 1 and "3 cancelled task(s) submitted again" in said[0]
+    # Without a copy to scatter again the stage fails with a message that says what to check.
+    other = client.scatter(value, hash=False)
+    client.cancel(other)
+    with pytest.raises(RuntimeError, match="cancelled its tasks 3 times.*memory limit"):
+        run.map("total", _total, [other], [0])
+
+
 def _georeferenced_scan(laspy, points: np.ndarray, folder: Path, return_numbers: bool = False):
     """``points`` x 10 as a georeferenced LAZ (offsets 512 km, 5300 km, micrometre grid) with
     per-point attributes to keep; returns the laspy data and the file."""

@@ -908,23 +908,80 @@ class _Run:
     tag: str = dataclasses.field(default_factory=lambda: uuid.uuid4().hex[:8])
     rec_dtype: Any = None
     timings: dict[str, float] = dataclasses.field(default_factory=dict)
+    #: Scattered inputs by future key: (value, broadcast), to scatter again if a worker's death
+    #: loses them (scattered data has no task to recompute it from).
+    scattered: dict[str, tuple[Any, bool]] = dataclasses.field(default_factory=dict)
+
+    def scatter(self, value: Any, broadcast: bool = False) -> Any:
+        """``client.scatter`` of one value (a key of its own), remembered for :meth:`map`'s retries."""
+        fut = self.client.scatter(value, broadcast=broadcast, hash=False)
+        self.scattered[fut.key] = (value, broadcast)
+        return fut
+
+    def _rescattered(self, arg: Any, fresh: dict[str, Any]) -> Any:
+        """``arg``, or a new future of the same value where ``arg`` is a scattered input that was lost."""
+        key = getattr(arg, "key", None)
+        if key not in self.scattered or getattr(arg, "status", "finished") == "finished":
+            return arg
+        if key not in fresh:
+            value, broadcast = self.scattered[key]
+            fresh[key] = self.scatter(value, broadcast)
+        return fresh[key]
 
     def map(self, stage: str, fn: Callable[..., Any], *iterables: Sequence[Any], **kw: Any) -> list[Any]:
+        """``fn`` over the items of ``iterables`` on the cluster, results in order.
+
+        Dask retries a task whose worker died (``retries``). A death can also lose the only copy of
+        an input this run scattered, and the scheduler then cancels the tasks that need it
+        (``FutureCancelledError``): those tasks are submitted again, with the lost inputs scattered
+        again, up to ``retries`` times. Every task writes its outputs atomically, so a rerun
+        replaces them whole.
+        """
+        from concurrent.futures import CancelledError  # distributed's FutureCancelledError is one
+
         t0 = time.perf_counter()
         items = list(zip(*iterables))
-        keys = [f"lbspline-{stage}-{self.tag}-{i}" for i in range(len(items))]
-        futs = [
-            self.client.submit(fn, *it, key=k, retries=self.retries, pure=False, **kw) for it, k in zip(items, keys)
-        ]
-        if self.progress:
-            from distributed import progress
+        out: list[Any] = [None] * len(items)
+        todo = list(range(len(items)))
+        for attempt in range(self.retries + 1):
+            suffix = f"-r{attempt}" if attempt else ""
+            futs = [
+                self.client.submit(
+                    fn,
+                    *items[i],
+                    key=f"lbspline-{stage}-{self.tag}-{i}{suffix}",
+                    retries=self.retries,
+                    pure=False,
+                    **kw,
+                )
+                for i in todo
+            ]
+            if self.progress:
+                from distributed import progress
 
-            print(f"lbspline dask: {stage} ({len(futs)} tasks)", flush=True)
-            progress(futs)
-            print(flush=True)
-        out = self.client.gather(futs)
+                print(f"lbspline dask: {stage} ({len(futs)} tasks)", flush=True)
+                progress(futs)
+                print(flush=True)
+            try:
+                for i, r in zip(todo, self.client.gather(futs)):
+                    out[i] = r
+                break
+            except CancelledError as exc:
+                if attempt == self.retries:
+                    raise RuntimeError(
+                        f"lbspline dask: stage {stage!r}: the cluster cancelled its tasks {attempt + 1} times "
+                        f"(last: {exc}); workers are dying: check their memory limit and logs, or raise retries"
+                    ) from exc
+                for i, f in zip(todo, futs):
+                    if f.status == "finished":
+                        out[i] = f.result()
+                todo = [i for i, f in zip(todo, futs) if f.status != "finished"]
+                self.log(f"stage {stage}: {len(todo)} cancelled task(s) submitted again ({exc})")
+                fresh: dict[str, Any] = {}
+                for i in todo:
+                    items[i] = tuple(self._rescattered(a, fresh) for a in items[i])
         self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - t0
-        return list(out)
+        return out
 
 
 def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.int64]], dict[str, Any]]:
@@ -956,7 +1013,7 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     run.log(
         f"{n} points in {len(run.refs)} chunks -> {tiling.n_tiles} tiles; spacing {tiling.spacing:.4g}, halo {tiling.halo:.4g}"
     )
-    tiling_f = run.client.scatter(tiling, broadcast=True, hash=False)
+    tiling_f = run.scatter(tiling, broadcast=True)
     counts = run.map(
         "scatter",
         _scatter_task,
@@ -1173,6 +1230,8 @@ def estimate_geometry(
             run = _Run(
                 cl, str(wd), refs, starts, sizes, tile_points, halo, fit_opts, mode, True, retries, progress, log
             )
+            if not lazy:  # (views of the caller's array: nothing copied to keep them)
+                run.scattered.update({f.key: (pts[a : a + b], False) for f, a, b in zip(refs, starts, sizes)})
             tiling, summaries, signs, stats = _prepare(run)
             per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
             records = run.map(
@@ -1422,10 +1481,9 @@ def estimate_geometry_file(
     t_start = time.perf_counter()
     try:
         with _client_for(client, workers, processes) as cl:
-            refs_f = [cl.scatter(r, hash=False) if isinstance(r, np.ndarray) else r for r in refs]
-            run = _Run(
-                cl, str(wd), refs_f, starts, sizes, tile_points, halo, fit_opts, mode, False, retries, progress, log
-            )
+            run = _Run(cl, str(wd), [], starts, sizes, tile_points, halo, fit_opts, mode, False, retries, progress, log)
+            run.refs = [run.scatter(r) if isinstance(r, np.ndarray) else r for r in refs]
+            refs_f = run.refs
             tiling, summaries, signs, stats = _prepare(run)
             per_chunk, unit_sign, patch_offset = _assemble_args(run, summaries, signs)
             t0 = time.perf_counter()
