@@ -105,7 +105,10 @@ def core_built() -> str | None:
     core = getattr(getattr(lb, "_core", None), "__file__", None)
     if not core or not os.path.exists(core):
         return None
-    return dt.datetime.fromtimestamp(os.path.getmtime(core), dt.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC")
+    when = dt.datetime.fromtimestamp(os.path.getmtime(core), dt.timezone.utc)
+    if when.year < 2000:  # a wheel's files unpacked as they are: the zip format's epoch, not a build
+        return f"unknown (file time {when:%Y-%m-%d}: an unpacked wheel)"
+    return when.strftime("%Y-%m-%d %H:%M:%S UTC")
 
 
 #: The build this process loaded (parts run in child processes load the file as it is then).
