@@ -83,6 +83,48 @@ def test_cube_faces_are_exact_two_spacings_from_the_edges(q, scale, shift) -> No
     assert qual.crease[edge >= 5 * h].mean() < 0.01
 
 
+def bar(w: int = 6, length: int = 80, h: float = 1.0 / 40) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A square bar ``w`` spacings thick and ``length`` long: a cell-centred grid of spacing ``h`` per
+    face; exact normals, each point's distance to its face's nearest edge, and ``h``."""
+    a, b = w * h / 2, length * h / 2
+    pts, nrm, edge = [], [], []
+    # (normal axis, in-face axes, grid counts, half extents, offset of the face)
+    for axis, (i1, i2), (n1, n2), (e1, e2), off in (
+        (0, (1, 2), (w, length), (a, b), a),
+        (1, (0, 2), (w, length), (a, b), a),
+        (2, (0, 1), (w, w), (a, a), b),
+    ):
+        u, v = (x.ravel() for x in np.meshgrid((np.arange(n1) + 0.5) * h - e1, (np.arange(n2) + 0.5) * h - e2))
+        for sign in (-1.0, 1.0):
+            p = np.empty((u.size, 3))
+            p[:, axis], p[:, i1], p[:, i2] = sign * off, u, v
+            n = np.zeros_like(p)
+            n[:, axis] = sign
+            pts.append(p)
+            nrm.append(n)
+            edge.append(np.minimum(e1 - np.abs(u), e2 - np.abs(v)))
+    return np.vstack(pts), np.vstack(nrm), np.concatenate(edge), h
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(quaternions, st.floats(0.01, 100.0), st.tuples(*[st.floats(-50, 50) for _ in range(3)]))
+def test_faces_narrower_than_a_patch_are_exact_two_spacings_from_their_edges(q, scale, shift) -> None:
+    """A bar six spacings thick: every patch takes points of two or three faces, so no neighbouring
+    patch can stand in, and small fits over a point's nearest points do. Before them the middle
+    rows of the long faces were 0.21° off (median and p95, 2026-12-23)."""
+    pts, normals, edge, h = bar()
+    rot = rotation(q)
+    geo = lb.estimate_geometry(scale * pts @ rot.T + np.asarray(shift))
+    exact = normals @ rot.T
+    far = edge >= 2 * h - 1e-12
+    a = angles_deg(geo.normals[far], exact[far])
+    assert far.sum() == 616 and np.percentile(a, 95) < 1e-4, np.percentile(a, [50, 95, 100])
+    assert geo.quality.one_sided[far].all()
+    assert np.einsum("ij,ij->i", geo.normals, exact).min() > 0  # none inward
+    # Zero curvature on the flat faces (relative to the spacing).
+    assert np.abs(geo.mean_curvature[far] * scale * h).max() < 1e-6
+
+
 def test_capped_cylinder_two_spacings_from_its_edges() -> None:
     """Before: 3.2° at the 95th percentile of the points two or more spacings from the rims."""
     pts, normals, edge = capped_cylinder()

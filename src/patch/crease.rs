@@ -6,7 +6,9 @@
 //! the spacing or more, while a patch on one face of an exact sample leaves almost none. Its core
 //! points look among the neighbouring patches for one that lies on one face (its residual is
 //! almost nothing), fits much better and passes through the point: that patch's geometry, evaluated at
-//! the point, is the point's one-sided geometry. A point on the crease itself, which no one-sided patch passes through,
+//! the point, is the point's one-sided geometry. Where none does (a face narrower than a patch:
+//! a gear's teeth, a bar a few spacings thick), the PCA plane of the point's nearest points may
+//! ([`Crease::small`]). A point on the crease itself, which no one-sided fit passes through,
 //! keeps its smoothed normal and has its curvatures flagged.
 //!
 //! On smooth clouds the rule does nothing: exact samples leave residuals of 1e-4 of the spacing
@@ -21,7 +23,9 @@ pub struct Crease {
     /// of its core) may straddle a crease. Measured with the fine default patches: 0.04-0.29 on
     /// the patches within 4 spacings of a cube's and a capped cylinder's edges, 0 on their faces,
     /// 2e-4 on the torus (1, 0.3) at 4890 points (BENCHMARKS.md, "Real clouds (issue 18)",
-    /// "Sharp edges").
+    /// "Sharp edges"). (0.002 took the donors of neighbouring patches onto a random sampling of
+    /// an ellipsoid; the patches below it that bend near an edge take exact planes instead:
+    /// `exact_faces` in `src/patch/mod.rs`.)
     pub straddle: f64,
     /// A neighbouring patch stands in where its residual is below the patch's over this ...
     pub ratio: f64,
@@ -37,6 +41,14 @@ pub struct Crease {
     /// ... and where its normal at the point lies within this angle (radians) of the straddling
     /// fit's, which averages the two faces' (45° from each on a right-angled edge).
     pub turn: f64,
+    /// The PCA plane of the point's nearest points stands in where it is exact ([`Crease::exact`]):
+    /// the largest of these counts, before any neighbouring patch, and where none serves (a face
+    /// narrower than a patch: a gear's teeth, a bar). Exact only: a smooth surface is flat to a
+    /// few thousandths of the spacing where its points cluster.
+    pub small: [usize; 5],
+    /// A small plane whose RMS residual is at most this many spacings is exact (rounding
+    /// alone).
+    pub exact: f64,
 }
 
 impl Default for Crease {
@@ -48,6 +60,14 @@ impl Default for Crease {
             height: 3.0,
             floor: 0.02,
             turn: std::f64::consts::FRAC_PI_3,
+            // 12 nearest points reach about two spacings, 6 about one and a half: a point two
+            // spacings from an edge finds them on its own face (with 24, 16 and 12 alone the
+            // pinion's flat faces kept a p95 of 3.9°, with 8 and 6 1.97°; BENCHMARKS.md, "Sharp
+            // edges: faces narrower than a patch"). Five points or more: any three are coplanar.
+            small: [24, 16, 12, 8, 6],
+            // Rounding leaves 1e-16 of the size on an exact plane; a curved face leaves h^2 / R
+            // and more over 12-24 points.
+            exact: 1e-9,
         }
     }
 }

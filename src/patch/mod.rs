@@ -768,21 +768,128 @@ fn crease_pass(
         .collect();
     let residual: Vec<f64> = outs.iter().map(|p| p.quality.residual).collect();
     let spacing: Vec<f64> = outs.iter().map(mean_spacing).collect();
-    // A patch straddles a crease where it fits badly and a neighbour fits much better: on a
-    // smooth coarse sampling (a thin torus' tube) the neighbours fit about as badly.
+    // Small fits are sought only in a cloud where some patch lies on one face, or a small fit
+    // at one of 64 straddling patches' centers does (a bar a few spacings thick has no patch on
+    // one face): under noise none does, and they would cost a few fits per point for nothing.
+    let has_faces = (0..outs.len()).any(|k| usable[k] && residual[k] <= c.face * spacing[k]) || {
+        let candidates: Vec<usize> = (0..outs.len())
+            .filter(|&k| usable[k] && c.straddles(residual[k], spacing[k]))
+            .collect();
+        let step = candidates.len().div_ceil(64).max(1);
+        let mut sf = SmallFit::default();
+        candidates.iter().step_by(step).any(|&k| {
+            let i = patches.center[k] as usize;
+            sf.one_sided(points, tree, i, c, spacing[k], None).is_some()
+        })
+    };
+    // A patch straddles a crease where it fits badly and a neighbour fits much better, or a
+    // small fit at one of its core points does (a face narrower than the patches: a gear's
+    // teeth): on a smooth coarse sampling (a thin torus' tube) both fit about as badly.
     let straddle: Vec<usize> = (0..outs.len())
-        .filter(|&k| {
-            usable[k]
-                && c.straddles(residual[k], spacing[k])
-                && outs[k].neighbours.iter().any(|&b| {
+        .into_par_iter()
+        .with_min_len(64)
+        .map_init(SmallFit::default, |sf, k| {
+            let candidate = usable[k] && c.straddles(residual[k], spacing[k]);
+            let by_neighbour = || {
+                outs[k].neighbours.iter().any(|&b| {
                     let b = b as usize;
                     usable[b] && c.better(residual[b], spacing[b], residual[k])
                 })
+            };
+            let mut at_core = || {
+                let center = patches.center[k];
+                let core = patches.core(k);
+                std::iter::once(center)
+                    .chain(core.iter().copied().filter(|&i| i != center))
+                    .any(|i| {
+                        sf.one_sided(points, tree, i as usize, c, spacing[k], None)
+                            .is_some()
+                    })
+            };
+            (candidate && (by_neighbour() || (has_faces && at_core()))).then_some(k)
         })
+        .flatten()
         .collect();
-    if straddle.is_empty() {
+    if !straddle.is_empty() {
+        stand_in(
+            points, tree, patches, o, c, outs, &straddle, &usable, &residual, &spacing,
+        );
+    }
+    exact_faces(points, tree, patches, c, outs, &usable, &residual, &spacing);
+}
+
+/// Patches that fit well but not exactly, in a cloud with exactly sampled faces (a CAD mesh's
+/// resampling): where a small fit at a core point is exact ([`crease::Crease::exact`]), it
+/// replaces the patch's geometry there (`one_sided`), which bends by hundredths of a degree
+/// where the patch nears an edge. Exact samples of smooth shapes leave no patch exact (1e-4 of
+/// the spacing and more), and then nothing runs.
+#[allow(clippy::too_many_arguments)]
+fn exact_faces(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    c: &crease::Crease,
+    outs: &mut [PatchOut],
+    usable: &[bool],
+    residual: &[f64],
+    spacing: &[f64],
+) {
+    let exact = |k: usize| residual[k] <= c.exact * spacing[k];
+    if !(0..outs.len()).any(|k| usable[k] && exact(k)) {
         return;
     }
+    let low: Vec<usize> = (0..outs.len())
+        .filter(|&k| {
+            usable[k]
+                && !outs[k].quality.crease
+                && !exact(k)
+                && !c.straddles(residual[k], spacing[k])
+        })
+        .collect();
+    let outs_ro: &[PatchOut] = outs;
+    let found: Vec<Vec<Option<PointGeometry>>> = low
+        .par_iter()
+        .map_init(SmallFit::default, |sf, &k| {
+            patches
+                .core(k)
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| {
+                    let own = &outs_ro[k].geos[j].normal;
+                    sf.one_sided(points, tree, i as usize, c, spacing[k], Some(own))
+                })
+                .collect()
+        })
+        .collect();
+    for (&k, got) in low.iter().zip(found) {
+        if got.iter().all(Option::is_none) {
+            continue;
+        }
+        let p = &mut outs[k];
+        p.smoothed = p.geos.iter().map(|g| g.normal).collect();
+        for (j, g) in got.into_iter().enumerate() {
+            if let Some(g) = g {
+                p.geos[j] = g;
+                p.one_sided[j] = true;
+            }
+        }
+    }
+}
+
+/// The stand-ins of the straddling patches' core points (see [`crease_pass`]).
+#[allow(clippy::too_many_arguments)]
+fn stand_in(
+    points: &[Vec3],
+    tree: &knn::KnnTree,
+    patches: &patching::Patches,
+    o: &Options,
+    c: &crease::Crease,
+    outs: &mut [PatchOut],
+    straddle: &[usize],
+    usable: &[bool],
+    residual: &[f64],
+    spacing: &[f64],
+) {
     let outs_ro: &[PatchOut] = outs;
     let found: Vec<Vec<Option<PointGeometry>>> = straddle
         .par_iter()
@@ -805,7 +912,18 @@ fn crease_pass(
                     .then(a.cmp(&b))
             });
             let core = patches.core(k);
-            let mut got: Vec<Option<PointGeometry>> = vec![None; core.len()];
+            // Small fits first: an exact one (a plane face sampled exactly) is better than any
+            // donor, whose fit bends by thousandths of a degree where it nears an edge.
+            let mut sf = SmallFit::default();
+            let small: Vec<Option<PointGeometry>> = core
+                .iter()
+                .enumerate()
+                .map(|(j, &i)| {
+                    let own = &outs_ro[k].geos[j].normal;
+                    sf.one_sided(points, tree, i as usize, c, spacing[k], Some(own))
+                })
+                .collect();
+            let mut got = small;
             for &b in &donors {
                 if got.iter().all(Option::is_some) {
                     break;
@@ -861,6 +979,85 @@ fn crease_pass(
                 p.one_sided[j] = true;
             }
         }
+    }
+}
+
+/// Buffers of [`SmallFit::one_sided`].
+#[derive(Default)]
+struct SmallFit {
+    best: Vec<(f64, u32)>,
+    near: Vec<u32>,
+    pts: Vec<Vec3>,
+}
+
+impl SmallFit {
+    /// The geometry at point `i` of the PCA plane of its nearest points (normal and zero
+    /// curvature), the largest count of [`crease::Crease::small`] whose plane is exact
+    /// ([`crease::Crease::exact`] of the mean core spacing `spacing`: a face sampled exactly)
+    /// and passes through the point; with `own` (the straddling fit's normal there) its normal
+    /// must lie within [`crease::Crease::turn`] of it, and is put on its side. A plane, not a
+    /// curved fit: on a cube's rim a biquadratic through two rows of one face and one of the
+    /// other interpolates them exactly, 18° off.
+    #[allow(clippy::too_many_arguments)]
+    fn one_sided(
+        &mut self,
+        points: &[Vec3],
+        tree: &knn::KnnTree,
+        i: usize,
+        c: &crease::Crease,
+        spacing: f64,
+        own: Option<&Vec3>,
+    ) -> Option<PointGeometry> {
+        for &m in &c.small {
+            if m > points.len() {
+                continue;
+            }
+            tree.nearest_into(&points[i], m, &mut self.best, &mut self.near);
+            self.pts.clear();
+            self.pts
+                .extend(self.near.iter().map(|&q| points[q as usize]));
+            let Some(frame) = Frame::pca(&self.pts) else {
+                continue;
+            };
+            let rms = (self
+                .pts
+                .iter()
+                .map(|p| frame.to_local(p)[2].powi(2))
+                .sum::<f64>()
+                / self.pts.len() as f64)
+                .sqrt();
+            let dz = frame.to_local(&points[i])[2];
+            // Exact planes only: a smooth surface's neighbourhood is flat to within a few
+            // thousandths of the spacing where its points cluster (a random sampling of an
+            // ellipsoid: 76 of 1500 points took planes, and zero curvature, when planes on one
+            // face by `better` could stand in).
+            if !(rms <= c.exact * spacing && c.on_surface(dz, rms, spacing)) {
+                continue;
+            }
+            let [d1, d2, normal] = frame.axes;
+            let g = PointGeometry {
+                normal,
+                mean: 0.0,
+                gaussian: 0.0,
+                k1: 0.0,
+                k2: 0.0,
+                d1,
+                d2,
+            };
+            let g = match own {
+                None => g,
+                Some(n) if dot(&g.normal, n).abs() >= c.turn.cos() => {
+                    if dot(&g.normal, n) >= 0.0 {
+                        g
+                    } else {
+                        g.flipped()
+                    }
+                }
+                Some(_) => continue,
+            };
+            return Some(g);
+        }
+        None
     }
 }
 
