@@ -862,16 +862,20 @@ fn exact_faces(
         })
         .collect();
     for (&k, got) in low.iter().zip(found) {
-        if got.iter().all(Option::is_none) {
-            continue;
+        if got.iter().any(Option::is_some) {
+            take_one_sided(&mut outs[k], got);
         }
-        let p = &mut outs[k];
-        p.smoothed = p.geos.iter().map(|g| g.normal).collect();
-        for (j, g) in got.into_iter().enumerate() {
-            if let Some(g) = g {
-                p.geos[j] = g;
-                p.one_sided[j] = true;
-            }
+    }
+}
+
+/// Put the one-sided geometry `got` (per core point, `None`: keep the patch's) into `p`,
+/// keeping the patch's own normals for the point signs (`smoothed`).
+fn take_one_sided(p: &mut PatchOut, got: Vec<Option<PointGeometry>>) {
+    p.smoothed = p.geos.iter().map(|g| g.normal).collect();
+    for (j, g) in got.into_iter().enumerate() {
+        if let Some(g) = g {
+            p.geos[j] = g;
+            p.one_sided[j] = true;
         }
     }
 }
@@ -970,15 +974,8 @@ fn stand_in(
         })
         .collect();
     for (&k, got) in straddle.iter().zip(found) {
-        let p = &mut outs[k];
-        p.quality.crease = true;
-        p.smoothed = p.geos.iter().map(|g| g.normal).collect();
-        for (j, g) in got.into_iter().enumerate() {
-            if let Some(g) = g {
-                p.geos[j] = g;
-                p.one_sided[j] = true;
-            }
-        }
+        outs[k].quality.crease = true;
+        take_one_sided(&mut outs[k], got);
     }
 }
 
@@ -998,7 +995,6 @@ impl SmallFit {
     /// must lie within [`crease::Crease::turn`] of it, and is put on its side. A plane, not a
     /// curved fit: on a cube's rim a biquadratic through two rows of one face and one of the
     /// other interpolates them exactly, 18° off.
-    #[allow(clippy::too_many_arguments)]
     fn one_sided(
         &mut self,
         points: &[Vec3],
