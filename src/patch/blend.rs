@@ -98,14 +98,24 @@ pub fn blend(
     }
     let src_points: Vec<Vec3> = sources.iter().map(|&i| points[i as usize]).collect();
     let tree = KnnTree::new(&src_points);
-    (0..n)
-        .into_par_iter()
+    // The queries in the tree's leaf order (the sources, then any other wide point), not in the
+    // input's: at 10^6 points in a generator's order (a Fibonacci spiral puts consecutive points
+    // far apart) the queries in input order missed the cache on every node.
+    let mut order: Vec<u32> = tree
+        .leaf_order()
+        .iter()
+        .map(|&s| sources[s as usize])
+        .collect();
+    order.extend((0..n as u32).filter(|&i| core[i as usize] > 0 && !finite(&geometry[i as usize])));
+    let got: Vec<Option<PointGeometry>> = order
+        .par_iter()
         .with_min_len(256)
         .map_init(
             || (Vec::new(), Vec::new()),
-            |(best, out), i| {
+            |(best, out), &i| {
+                let i = i as usize;
                 let own = &geometry[i];
-                if core[i] == 0 || !own.normal.iter().all(|x| x.is_finite()) {
+                if !own.normal.iter().all(|x| x.is_finite()) {
                     return None;
                 }
                 tree.nearest_into(&points[i], (core[i] as usize).min(o.max_k), best, out);
@@ -118,7 +128,12 @@ pub fn blend(
                 )
             },
         )
-        .collect()
+        .collect();
+    let mut res = vec![None; n];
+    for (&i, g) in order.iter().zip(got) {
+        res[i as usize] = g;
+    }
+    res
 }
 
 /// The mean of the neighbours' predictions at point `i` (see the module doc) that agree with its

@@ -178,6 +178,12 @@ impl KnnTree {
         self.pts.len()
     }
 
+    /// The input indices in leaf order: neighbours in space lie near each other in it, so queries
+    /// made in this order find the tree's nodes and points in cache.
+    pub fn leaf_order(&self) -> &[u32] {
+        &self.idx
+    }
+
     pub fn is_empty(&self) -> bool {
         self.pts.is_empty()
     }
