@@ -14,6 +14,7 @@ __all__ = [
     "reorient",
     "blend_geometry",
     "check_signs",
+    "facet_geometry",
     "shifted_solve",
     "evolver_surface_operators",
     "surface_operators",
@@ -205,6 +206,24 @@ def blend_geometry(
     core: NDArray[np.uint32],
     n_threads: int | None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]: ...
+def facet_geometry(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    mean_curvature: NDArray[np.float64],
+    gaussian_curvature: NDArray[np.float64],
+    principal_curvatures: NDArray[np.float64],
+    principal_directions: NDArray[np.float64],
+    spacing: NDArray[np.float64],
+    eligible: NDArray[np.bool_],
+    straddling: NDArray[np.bool_],
+    n_threads: int | None,
+) -> (
+    tuple[
+        tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]],
+        NDArray[np.uint32],
+    ]
+    | None
+): ...
 def check_signs(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

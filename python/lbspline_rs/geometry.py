@@ -59,7 +59,8 @@ class Quality:
     :func:`estimate_geometry`), else the residual of the point's fit."""
     support: NDArray[np.int64]
     """Points in the support of the fit that gave the point's geometry (core + overlap): the chosen
-    scale."""
+    scale; on a faceted cloud (a mesh resampled on its triangles), the points of the point's jet
+    where it took one (see :func:`estimate_geometry`)."""
     spacing: Array
     """Distance to the point's nearest neighbour among its fine patch's points (the cloud's nearest
     neighbour wherever that lies in the patch): the local sampling scale of the other fields."""
@@ -258,6 +259,14 @@ def estimate_geometry(
         ``Quality.support`` report the estimate and the chosen scale per point. Clean clouds cost
         one nearest-neighbour query.
 
+        A cloud sampled on flat facets (a mesh resampled on its triangles: many points lie exactly
+        on a plane with their neighbours) stands for the smooth surface of its polyhedron, which
+        the fine fits would follow kink by kink. There each fine-scale point takes a second-order
+        jet (a total-degree-2 height) over its 24 nearest points whose normals turn by less than
+        60 degrees, refitted without the points far off it, and put on its normal's side; a
+        point whose neighbours all lie exactly on its plane keeps its fit. ``Quality.support`` is
+        the jet's point count there (docs/architecture.md, Faceted clouds).
+
     Sharp edges (CAD parts, a cube's edges) need no option: a patch whose fit leaves more than a
     fiftieth of the spacing where a neighbouring patch on one face fits at least 4 times better
     straddles an edge, and its points take the geometry of such a neighbour that passes through
@@ -436,6 +445,8 @@ def estimate_geometry(
 
     fine = fit(core_size, overlap, degree, n_ctrl, sigma, refit_above, mode)
     h = fine.quality.spacing
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rough = bool(np.nanmax(fine.quality.residual / h, initial=0.0) > _CLEAN_BELOW)
     if scale == "auto":
         fine, unblended = _adaptive_scale(
             pts, fine, lambda core, over: fit(core, over, 2, 3, _D["sigma"], None, "lsq"), h, n_threads
@@ -445,6 +456,8 @@ def estimate_geometry(
     at_fine_scale = np.ascontiguousarray(fine.quality.support == core_size + overlap)
     mostly_fine = at_fine_scale.mean() >= _POINT_SIGNS_ABOVE
     redo = orient_kind in _ORIENT and (mostly_fine or not _noise_depth(fine, h) > _POINT_SIGNS_NOISE)
+    # Wild fits given their PCA planes (wild_), and every point whose curvature is flagged with them.
+    outliers = wild_ = np.zeros(pts.shape[0], dtype=bool)
     if checks:  # the core checked the signs: orient outward, inward or consistent, and a clean cloud
         # Clean: the patch signs stand unless they disagree on a sheet somewhere, but their signed
         # volume can mislead (a gear's bore and teeth), so a clear winding number has the last
@@ -498,8 +511,63 @@ def estimate_geometry(
             n_components=int(comp.max(initial=-1)) + 1,
         )
         if wild.any():
-            return _flagged(_planar(fine, wild, plane), h, wild)
-    return _flagged(fine, h)
+            fine = _planar(fine, wild, plane)
+            outliers = wild_ = wild
+    if scale == "auto" and rough:
+        # A cloud sampled on flat facets (a resampled mesh) stands for the smooth surface of its
+        # polyhedron: second-order jets there (docs/architecture.md, Faceted clouds). A clean
+        # cloud (every fine residual within _CLEAN_BELOW spacings) has no kinks to smooth.
+        # A fit exact to rounding (a grid on a cylinder beside a CAD part's flat caps) is kept. One
+        # that bends by more than half a radian per spacing (a coarse mesh's sharper kinks, a
+        # cube's corner) takes the jet's normal, but its curvature stays flagged: no one smooth
+        # sheet need pass there.
+        q = fine.quality
+        with np.errstate(invalid="ignore", divide="ignore"):
+            exact = ~(q.residual / h > _EXACT_BELOW)
+            pc = fine.principal_curvatures
+            kmax = np.maximum(np.abs(pc[:, 0]), np.abs(pc[:, 1]))
+            outliers = outliers | ~np.isfinite(kmax) | (kmax * h > 0.5)  # (as `_flagged` flags them)
+        fine = _faceted(pts, fine, at_fine_scale & ~wild_ & ~exact, q.crease & ~q.one_sided, n_threads)
+    return _flagged(fine, h, outliers if outliers.any() else None)
+
+
+def _faceted(
+    pts: NDArray[np.float64],
+    geo: Geometry,
+    eligible: NDArray[np.bool_],
+    straddling: NDArray[np.bool_],
+    n_threads: int | None,
+) -> Geometry:
+    """``geo`` with the ``eligible`` points' geometry from second-order jets if the cloud is
+    faceted (``_core.facet_geometry``; ``straddling``: the points whose fit straddles a crease),
+    their ``quality.support`` the points per jet."""
+    got = _core.facet_geometry(
+        pts,
+        geo.normals,
+        geo.mean_curvature,
+        geo.gaussian_curvature,
+        geo.principal_curvatures,
+        geo.principal_directions,
+        np.ascontiguousarray(geo.quality.spacing),
+        np.ascontiguousarray(eligible),
+        np.ascontiguousarray(straddling),
+        n_threads,
+    )
+    if got is None:
+        return geo
+    (normals, mean, gauss, k12, dirs), support = got
+    used = support > 0
+    if not used.any():
+        return geo
+    return dataclasses.replace(
+        geo,
+        normals=normals,
+        mean_curvature=mean,
+        gaussian_curvature=gauss,
+        principal_curvatures=k12,
+        principal_directions=dirs,
+        quality=dataclasses.replace(geo.quality, support=np.where(used, support.astype(np.int64), geo.quality.support)),
+    )
 
 
 def _noise_depth(geo: Geometry, h: NDArray[np.float64]) -> float:
@@ -537,6 +605,10 @@ def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | No
 _WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
 #: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
 _CLEAN_BELOW = 0.01
+#: A fine fit whose residual is below this fraction of the spacing is exact and takes no facet jet
+#: (smooth parts of a CAD cloud: a capped cylinder's grid-sampled side leaves 5e-6; the resampled
+#: meshes' fits leave above it at 97-99 % of their points).
+_EXACT_BELOW = 1e-3
 #: The point signs run where at least this fraction of the points kept the fine scale (the coarse
 #: development meshes keep 44-100 %), or where the median noise is at most this many spacings:
 #: beyond, the rays start inside the point's own noisy shell (10^6 points at 6.5 spacings of noise

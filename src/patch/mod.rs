@@ -16,6 +16,7 @@ pub mod blend;
 pub mod closest;
 pub mod coarse;
 pub mod crease;
+pub mod facets;
 pub mod fit;
 pub mod frame;
 pub mod knn;

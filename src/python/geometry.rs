@@ -13,7 +13,9 @@ use crate::geometry::{PointGeometry, Vec3};
 use crate::patch::blend::Blend;
 use crate::patch::coarse::CoarseRefit;
 use crate::patch::crease::Crease;
+use crate::patch::facets::{self, Facets};
 use crate::patch::fit::{FitMode, FitOptions};
+use crate::patch::knn::KnnTree;
 use crate::patch::reorient::Reorient;
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
@@ -414,38 +416,55 @@ fn blend_geometry<'py>(
         ));
     }
     let pts = rows3(p);
-    let (normals, mean, gaussian, k12, dirs) = py.detach(|| {
+    let out = py.detach(|| {
         in_pool(&pool, || {
-            let geometry: Vec<PointGeometry> = (0..n)
-                .into_par_iter()
-                .with_min_len(4096)
-                .map(|i| PointGeometry {
-                    normal: [nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]],
-                    mean: hv[i],
-                    gaussian: gv[i],
-                    k1: kv[2 * i],
-                    k2: kv[2 * i + 1],
-                    d1: [dv[6 * i], dv[6 * i + 1], dv[6 * i + 2]],
-                    d2: [dv[6 * i + 3], dv[6 * i + 4], dv[6 * i + 5]],
-                })
-                .collect();
+            let geometry = geometry_rows(&nv, &hv, &gv, &kv, &dv);
             let blended = crate::patch::blend::blend(&pts, &geometry, &core, &Blend::default());
             let out: Vec<PointGeometry> = blended
                 .par_iter()
                 .zip(&geometry)
                 .map(|(g, own)| g.unwrap_or(*own))
                 .collect();
-            (
-                fill(&out, |g| g.normal),
-                fill(&out, |g| [g.mean]),
-                fill(&out, |g| [g.gaussian]),
-                fill(&out, |g| [g.k1, g.k2]),
-                fill(&out, |g| {
-                    [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
-                }),
-            )
+            flat_geometry(&out)
         })
     });
+    geometry_arrays(py, out, n)
+}
+
+/// Per-point geometry from flat arrays: normals (3 per point), H, K, principal curvatures (2)
+/// and directions (6).
+fn geometry_rows(nv: &[f64], hv: &[f64], gv: &[f64], kv: &[f64], dv: &[f64]) -> Vec<PointGeometry> {
+    (0..hv.len())
+        .into_par_iter()
+        .with_min_len(4096)
+        .map(|i| PointGeometry {
+            normal: [nv[3 * i], nv[3 * i + 1], nv[3 * i + 2]],
+            mean: hv[i],
+            gaussian: gv[i],
+            k1: kv[2 * i],
+            k2: kv[2 * i + 1],
+            d1: [dv[6 * i], dv[6 * i + 1], dv[6 * i + 2]],
+            d2: [dv[6 * i + 3], dv[6 * i + 4], dv[6 * i + 5]],
+        })
+        .collect()
+}
+
+type FlatGeometry = (Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>, Vec<f64>);
+
+fn flat_geometry(out: &[PointGeometry]) -> FlatGeometry {
+    (
+        fill(out, |g| g.normal),
+        fill(out, |g| [g.mean]),
+        fill(out, |g| [g.gaussian]),
+        fill(out, |g| [g.k1, g.k2]),
+        fill(out, |g| {
+            [g.d1[0], g.d1[1], g.d1[2], g.d2[0], g.d2[1], g.d2[2]]
+        }),
+    )
+}
+
+fn geometry_arrays<'py>(py: Python<'py>, f: FlatGeometry, n: usize) -> PyResult<Blended<'py>> {
+    let (normals, mean, gaussian, k12, dirs) = f;
     Ok((
         array(py, normals, &[n, 3])?,
         array(py, mean, &[n])?,
@@ -455,10 +474,92 @@ fn blend_geometry<'py>(
     ))
 }
 
+/// `crate::patch::facets`: on a faceted cloud (one sampled on flat facets, such as a mesh
+/// resampled on its triangles), every `eligible` point's geometry from a second-order jet over its
+/// nearest points on the same smooth sheet, and the points per jet (0 where a point keeps its
+/// fit; `straddling`: the points on a crease that kept a fit across it); `None` when the cloud is not
+/// faceted.
+#[pyfunction]
+#[pyo3(signature = (points, normals, mean_curvature, gaussian_curvature, principal_curvatures, principal_directions, spacing, eligible, straddling, n_threads))]
+#[allow(clippy::too_many_arguments)]
+fn facet_geometry<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    mean_curvature: PyReadonlyArray1<'py, f64>,
+    gaussian_curvature: PyReadonlyArray1<'py, f64>,
+    principal_curvatures: PyReadonlyArray2<'py, f64>,
+    principal_directions: PyReadonlyArray3<'py, f64>,
+    spacing: PyReadonlyArray1<'py, f64>,
+    eligible: PyReadonlyArray1<'py, bool>,
+    straddling: PyReadonlyArray1<'py, bool>,
+    n_threads: Option<usize>,
+) -> PyResult<Option<(Blended<'py>, Bound<'py, PyAny>)>> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    let (nv, nc) = vec2(&normals);
+    let (hv, gv) = (vec1(&mean_curvature), vec1(&gaussian_curvature));
+    let (kv, kc) = vec2(&principal_curvatures);
+    let dv: Vec<f64> = principal_directions.as_array().iter().copied().collect();
+    let dirs_shape = principal_directions.as_array().shape().to_vec();
+    let h = vec1(&spacing);
+    let eligible: Vec<bool> = eligible.as_array().iter().copied().collect();
+    let straddling: Vec<bool> = straddling.as_array().iter().copied().collect();
+    let n = p.len() / 3;
+    if pc != 3
+        || nc != 3
+        || kc != 2
+        || nv.len() != p.len()
+        || hv.len() != n
+        || gv.len() != n
+        || kv.len() != 2 * n
+        || dirs_shape != [n, 2, 3]
+        || h.len() != n
+        || eligible.len() != n
+        || straddling.len() != n
+    {
+        return Err(PyValueError::new_err(
+            "facet_geometry: expected points and normals of shape (N, 3), mean and Gaussian \
+             curvature (N,), principal curvatures (N, 2), principal directions (N, 2, 3), spacing, \
+             eligible and straddling (N,)",
+        ));
+    }
+    let pts = rows3(p);
+    let got = py.detach(|| {
+        in_pool(&pool, || {
+            let o = Facets::default();
+            let tree = KnnTree::new(&pts);
+            let geometry = geometry_rows(&nv, &hv, &gv, &kv, &dv);
+            if !facets::is_faceted(&pts, &tree, &geometry, &h, &o) {
+                return None;
+            }
+            let jets = facets::smooth(&pts, &tree, &geometry, &h, &eligible, &straddling, &o);
+            let support: Vec<u32> = jets
+                .iter()
+                .map(|g| if g.is_some() { o.k as u32 } else { 0 })
+                .collect();
+            let out: Vec<PointGeometry> = jets
+                .par_iter()
+                .zip(&geometry)
+                .map(|(g, own)| g.unwrap_or(*own))
+                .collect();
+            Some((flat_geometry(&out), support))
+        })
+    });
+    match got {
+        None => Ok(None),
+        Some((f, support)) => Ok(Some((
+            geometry_arrays(py, f, n)?,
+            support.into_pyarray(py).into_any(),
+        ))),
+    }
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(blend_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(check_signs, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
+    m.add_function(wrap_pyfunction!(facet_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
     Ok(())
 }
