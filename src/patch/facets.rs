@@ -6,8 +6,8 @@
 //! point takes a second-order jet instead: the total-degree-2 height `z = c0 + c1 u + c2 v +
 //! c3 u^2 + c4 uv + c5 v^2` over the plane of its `k` nearest points, least squares, evaluated at
 //! the point. That is the tensor patch of section 3.2 restricted to total degree 2: the
-//! biquadratic's terms `u^2 v, u v^2, u^2 v^2` chase the kinks (bear, resampled: 0.37 degrees
-//! against the jet's 0.28 with the same 24 points).
+//! biquadratic's terms `u^2 v, u v^2, u^2 v^2` chase the kinks (bear, resampled: a biquadratic
+//! per point over 25 points 0.37 degrees median, the jet over 24 0.28).
 //!
 //! - **Which clouds.** One with exact planes: a point is inside a facet when at least
 //!   [`Facets::coplanar`] of its [`Facets::probe`] nearest points lie on a plane through it (within
