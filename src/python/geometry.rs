@@ -374,6 +374,50 @@ type Blended<'py> = (
     Bound<'py, PyAny>,
 );
 
+/// The flat per-point geometry arguments of `blend_geometry` and `facet_geometry`: points,
+/// normals, H, K, principal curvatures and directions, and the number of points `n`.
+type GeometryArgs = (
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    Vec<f64>,
+    usize,
+);
+
+type Rows<'a, 'py> = (
+    &'a PyReadonlyArray2<'py, f64>,
+    &'a PyReadonlyArray2<'py, f64>,
+    &'a PyReadonlyArray1<'py, f64>,
+    &'a PyReadonlyArray1<'py, f64>,
+);
+
+/// `(points, normals, mean_curvature, gaussian_curvature)`, then the principal curvatures and
+/// directions, as flat arrays; `None` when their shapes disagree.
+fn geometry_args(
+    (points, normals, mean_curvature, gaussian_curvature): Rows<'_, '_>,
+    principal_curvatures: &PyReadonlyArray2<'_, f64>,
+    principal_directions: &PyReadonlyArray3<'_, f64>,
+) -> Option<GeometryArgs> {
+    let (p, pc) = vec2(points);
+    let (nv, nc) = vec2(normals);
+    let (hv, gv) = (vec1(mean_curvature), vec1(gaussian_curvature));
+    let (kv, kc) = vec2(principal_curvatures);
+    let dv: Vec<f64> = principal_directions.as_array().iter().copied().collect();
+    let dirs_shape = principal_directions.as_array().shape().to_vec();
+    let n = p.len() / 3;
+    let ok = pc == 3
+        && nc == 3
+        && kc == 2
+        && nv.len() == p.len()
+        && hv.len() == n
+        && gv.len() == n
+        && kv.len() == 2 * n
+        && dirs_shape == [n, 2, 3];
+    ok.then_some((p, nv, hv, gv, kv, dv, n))
+}
+
 /// `crate::patch::blend::blend`: every wide-scale point's geometry (`core[i]` > 0: its scale's core
 /// size; 0 at the fine scale) as the mean of its nearest wide-scale neighbours' first-order
 /// predictions.
@@ -392,29 +436,17 @@ fn blend_geometry<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Blended<'py>> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    let (nv, nc) = vec2(&normals);
-    let (hv, gv) = (vec1(&mean_curvature), vec1(&gaussian_curvature));
-    let (kv, kc) = vec2(&principal_curvatures);
-    let dv: Vec<f64> = principal_directions.as_array().iter().copied().collect();
-    let dirs_shape = principal_directions.as_array().shape().to_vec();
     let core: Vec<u32> = core.as_array().iter().copied().collect();
-    let n = p.len() / 3;
-    if pc != 3
-        || nc != 3
-        || kc != 2
-        || nv.len() != p.len()
-        || hv.len() != n
-        || gv.len() != n
-        || kv.len() != 2 * n
-        || dirs_shape != [n, 2, 3]
-        || core.len() != n
-    {
+    let args = (&points, &normals, &mean_curvature, &gaussian_curvature);
+    let Some((p, nv, hv, gv, kv, dv, n)) =
+        geometry_args(args, &principal_curvatures, &principal_directions)
+            .filter(|a| core.len() == a.6)
+    else {
         return Err(PyValueError::new_err(
             "blend_geometry: expected points and normals of shape (N, 3), mean and Gaussian \
              curvature (N,), principal curvatures (N, 2), principal directions (N, 2, 3) and core (N,)",
         ));
-    }
+    };
     let pts = rows3(p);
     let out = py.detach(|| {
         in_pool(&pool, || {
@@ -496,34 +528,20 @@ fn facet_geometry<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Option<(Blended<'py>, Bound<'py, PyAny>)>> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    let (nv, nc) = vec2(&normals);
-    let (hv, gv) = (vec1(&mean_curvature), vec1(&gaussian_curvature));
-    let (kv, kc) = vec2(&principal_curvatures);
-    let dv: Vec<f64> = principal_directions.as_array().iter().copied().collect();
-    let dirs_shape = principal_directions.as_array().shape().to_vec();
     let h = vec1(&spacing);
     let eligible: Vec<bool> = eligible.as_array().iter().copied().collect();
     let straddling: Vec<bool> = straddling.as_array().iter().copied().collect();
-    let n = p.len() / 3;
-    if pc != 3
-        || nc != 3
-        || kc != 2
-        || nv.len() != p.len()
-        || hv.len() != n
-        || gv.len() != n
-        || kv.len() != 2 * n
-        || dirs_shape != [n, 2, 3]
-        || h.len() != n
-        || eligible.len() != n
-        || straddling.len() != n
-    {
+    let args = (&points, &normals, &mean_curvature, &gaussian_curvature);
+    let Some((p, nv, hv, gv, kv, dv, n)) =
+        geometry_args(args, &principal_curvatures, &principal_directions)
+            .filter(|a| [h.len(), eligible.len(), straddling.len()] == [a.6; 3])
+    else {
         return Err(PyValueError::new_err(
             "facet_geometry: expected points and normals of shape (N, 3), mean and Gaussian \
              curvature (N,), principal curvatures (N, 2), principal directions (N, 2, 3), spacing, \
              eligible and straddling (N,)",
         ));
-    }
+    };
     let pts = rows3(p);
     let got = py.detach(|| {
         in_pool(&pool, || {
