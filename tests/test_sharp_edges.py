@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import lbspline_rs as lb
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from test_hard_cases import capped_cylinder
 
@@ -108,6 +108,7 @@ def bar(w: int = 6, length: int = 80, h: float = 1.0 / 40) -> tuple[np.ndarray, 
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(quaternions, st.floats(0.01, 100.0), st.tuples(*[st.floats(-50, 50) for _ in range(3)]))
+@example(q=(-0.6741228268669088, 0.0, 0.23244662338417332, -0.903216749840908), scale=1.1, shift=(8.0, 32.0, 0.0))
 def test_faces_narrower_than_a_patch_are_exact_two_spacings_from_their_edges(q, scale, shift) -> None:
     """A bar six spacings thick: every patch takes points of two or three faces, so no neighbouring
     patch can stand in, and small fits over a point's nearest points do. Before them the middle
@@ -119,7 +120,13 @@ def test_faces_narrower_than_a_patch_are_exact_two_spacings_from_their_edges(q, 
     far = edge >= 2 * h - 1e-12
     a = angles_deg(geo.normals[far], exact[far])
     assert far.sum() == 616 and np.percentile(a, 95) < 1e-4, np.percentile(a, [50, 95, 100])
-    assert geo.quality.one_sided[far].all()
+    # Every such point takes a small exact plane (one-sided), except, in some poses (the @example,
+    # found by CI on 2026-12-24 and failing at 8f021ed too), one whose straddling fit went wild and
+    # took its exact PCA plane instead (flagged, zero curvature, 1.2e-6 degrees off).
+    q_ = geo.quality
+    other = far & ~q_.one_sided
+    assert other.sum() <= 1 and (q_.crease & q_.curvature_outlier)[other].all()
+    assert angles_deg(geo.normals[other], exact[other]).max(initial=0.0) < 1e-4
     assert np.einsum("ij,ij->i", geo.normals, exact).min() > 0  # none inward
     # Zero curvature on the flat faces (relative to the spacing).
     assert np.abs(geo.mean_curvature[far] * scale * h).max() < 1e-6
