@@ -164,7 +164,9 @@ struct Buf {
     near: Vec<u32>,
     pts: Vec<Vec3>,
     kept: Vec<bool>,
+    first: Vec<bool>,
     dev: Vec<f64>,
+    med: Vec<f64>,
 }
 
 /// Whether the cloud is faceted (see the module doc): `h[i]` is the spacing at point `i`.
@@ -362,7 +364,9 @@ pub fn smooth(
                         cos_turn
                     }
             }));
-            let first = kept.clone();
+            let mut first = std::mem::take(&mut buf.first);
+            first.clear();
+            first.extend_from_slice(&kept);
             let mut out = None;
             for round in 0..=o.rounds {
                 if kept.iter().filter(|&&k| k).count() < o.min_points {
@@ -373,13 +377,15 @@ pub fn smooth(
                 if out.is_none() || round == o.rounds {
                     break;
                 }
-                let mut d: Vec<f64> = buf
-                    .dev
-                    .iter()
-                    .zip(&kept)
-                    .filter(|(_, &k)| k)
-                    .map(|(&x, _)| x)
-                    .collect();
+                let d = &mut buf.med;
+                d.clear();
+                d.extend(
+                    buf.dev
+                        .iter()
+                        .zip(&kept)
+                        .filter(|(_, &k)| k)
+                        .map(|(&x, _)| x),
+                );
                 let mid = d.len() / 2;
                 d.select_nth_unstable_by(mid, f64::total_cmp);
                 let limit = o.outlier * d[mid] + tol;
@@ -389,6 +395,7 @@ pub fn smooth(
             }
             buf.near = near;
             buf.kept = kept;
+            buf.first = first;
             out.map(|g| {
                 if dot(&g.normal, &own.normal) < 0.0 {
                     g.flipped()
