@@ -14,6 +14,7 @@ __all__ = [
     "reorient",
     "blend_geometry",
     "check_signs",
+    "winding_numbers",
     "facet_geometry",
     "shifted_solve",
     "evolver_surface_operators",
@@ -231,6 +232,14 @@ def check_signs(
     sample: int,
     n_threads: int | None,
 ) -> tuple[bool, float, int, int]: ...
+def winding_numbers(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    area: NDArray[np.float64],
+    queries: NDArray[np.float64],
+    skip: NDArray[np.float64],
+    n_threads: int | None,
+) -> NDArray[np.float64]: ...
 
 # Surface operators (src/python/operators.rs): CSR matrices as (data, indices, indptr) triples.
 def surface_operators(

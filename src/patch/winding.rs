@@ -51,14 +51,11 @@ const BLOCK: usize = 1024;
 /// numbers than points).
 const GROUP: usize = 64;
 
-/// [`outwardness`] of every `(i, e)` in `samples` (the normal `normals[i]`, depth `e`), in one
-/// pass over the cloud per group of samples instead of two per sample: the cloud is cut into
-/// blocks of [`BLOCK`] points, each block sums the terms of every query in four lanes (point `k`
-/// in lane `k % 4`), and the blocks' sums are added in block order. The result therefore depends
-/// neither on the number of threads nor on the vector build; it differs from [`outwardness`]
-/// only in the order of the additions. At 10^6 points the sign check's 20 samples were 40
-/// passes over 56 MB, about 4 % of a static estimate's time (BENCHMARKS.md, "The clean speed
-/// row").
+/// [`outwardness`] of every `(i, e)` in `samples` (the normal `normals[i]`, depth `e`), by
+/// [`winding_many`] at the two test points of each sample: the same sums in the same order, so
+/// it differs from [`outwardness`] only in the order of the additions. At 10^6 points the sign
+/// check's 20 samples were 40 passes over 56 MB, about 4 % of a static estimate's time
+/// (BENCHMARKS.md, "The clean speed row").
 pub fn outwardness_many(
     points: &[Vec3],
     normals: &[Vec3],
@@ -77,6 +74,24 @@ pub fn outwardness_many(
             ]
         })
         .collect();
+    winding_many(points, normals, area, &queries)
+        .chunks_exact(2)
+        .map(|p| p[0] + p[1])
+        .collect()
+}
+
+/// [`winding`] at every `(x, skip^2)` of `queries`, in one pass over the cloud per group of
+/// queries instead of one per query: the cloud is cut into blocks of [`BLOCK`] points, each
+/// block sums the terms of every query in four lanes (point `k` in lane `k % 4`), and the blocks'
+/// sums are added in block order. The result therefore depends neither on the number of threads
+/// nor on the vector build. The scale-out's outward test sums it tile by tile over the points of
+/// one component (docs/architecture.md, Scale-out).
+pub fn winding_many(
+    points: &[Vec3],
+    normals: &[Vec3],
+    area: &[f64],
+    queries: &[(Vec3, f64)],
+) -> Vec<f64> {
     let blocks = points.len().div_ceil(BLOCK);
     let mut w = vec![0.0; queries.len()];
     for (g, group) in queries.chunks(GROUP).enumerate() {
@@ -101,9 +116,7 @@ pub fn outwardness_many(
         }
     }
     let four_pi = 4.0 * std::f64::consts::PI;
-    w.chunks_exact(2)
-        .map(|p| p[0] / four_pi + p[1] / four_pi)
-        .collect()
+    w.iter().map(|s| s / four_pi).collect()
 }
 
 /// One block of points as coordinate arrays, the normals scaled by the areas.
@@ -124,27 +137,76 @@ impl Soa {
     }
 }
 
+/// [`block_sum`] four points at a time in explicit AVX2: the same correctly rounded operations
+/// (subtractions, products, sums in the same order, one square root and one division per term)
+/// in the same lanes, so the same bits; the compiler left the portable loop's division and
+/// square root scalar (about 5 ns a term at 10^6 points).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn block_avx2(soa: &Soa, x: &Vec3, s2: f64) -> f64 {
-    block_sum(soa, x, s2)
+    use std::arch::x86_64::*;
+    let [px, py, pz] = &soa.p;
+    let [ax, ay, az] = &soa.an;
+    let n = px.len();
+    assert!(py.len() == n && pz.len() == n && ax.len() == n && ay.len() == n && az.len() == n);
+    let full = n - n % 4;
+    let (x0, x1, x2) = (
+        _mm256_set1_pd(x[0]),
+        _mm256_set1_pd(x[1]),
+        _mm256_set1_pd(x[2]),
+    );
+    let skip = _mm256_set1_pd(s2);
+    let mut acc = _mm256_setzero_pd();
+    for k in (0..full).step_by(4) {
+        // SAFETY: k + 4 <= full <= n, the length of every array (asserted above).
+        let (q0, q1, q2, a0, a1, a2) = unsafe {
+            (
+                _mm256_sub_pd(_mm256_loadu_pd(px.as_ptr().add(k)), x0),
+                _mm256_sub_pd(_mm256_loadu_pd(py.as_ptr().add(k)), x1),
+                _mm256_sub_pd(_mm256_loadu_pd(pz.as_ptr().add(k)), x2),
+                _mm256_loadu_pd(ax.as_ptr().add(k)),
+                _mm256_loadu_pd(ay.as_ptr().add(k)),
+                _mm256_loadu_pd(az.as_ptr().add(k)),
+            )
+        };
+        let r2 = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(q0, q0), _mm256_mul_pd(q1, q1)),
+            _mm256_mul_pd(q2, q2),
+        );
+        let dot = _mm256_add_pd(
+            _mm256_add_pd(_mm256_mul_pd(a0, q0), _mm256_mul_pd(a1, q1)),
+            _mm256_mul_pd(a2, q2),
+        );
+        let t = _mm256_div_pd(dot, _mm256_mul_pd(r2, _mm256_sqrt_pd(r2)));
+        let keep = _mm256_cmp_pd::<_CMP_GT_OQ>(r2, skip);
+        acc = _mm256_add_pd(acc, _mm256_and_pd(t, keep));
+    }
+    let mut lanes = [0.0f64; 4];
+    // SAFETY: `lanes` holds four f64.
+    unsafe { _mm256_storeu_pd(lanes.as_mut_ptr(), acc) };
+    for k in full..n {
+        lanes[k % 4] += term([px[k], py[k], pz[k]], [ax[k], ay[k], az[k]], x, s2);
+    }
+    (lanes[0] + lanes[1]) + (lanes[2] + lanes[3])
+}
+
+/// One point's term of `w(x)` (times 4 pi), zero within the skip radius.
+#[inline(always)]
+fn term(p: [f64; 3], a: [f64; 3], x: &Vec3, s2: f64) -> f64 {
+    let q = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
+    let r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
+    let t = (a[0] * q[0] + a[1] * q[1] + a[2] * q[2]) / (r2 * r2.sqrt());
+    if r2 > s2 {
+        t
+    } else {
+        0.0
+    }
 }
 
 /// The block's terms of `w(x)` (times 4 pi), summed in four lanes (the same operations in every
 /// build: no fused multiply-adds, no reassociation).
 #[inline(always)]
 fn block_sum(soa: &Soa, x: &Vec3, s2: f64) -> f64 {
-    #[inline(always)]
-    fn term(p: [f64; 3], a: [f64; 3], x: &Vec3, s2: f64) -> f64 {
-        let q = [p[0] - x[0], p[1] - x[1], p[2] - x[2]];
-        let r2 = q[0] * q[0] + q[1] * q[1] + q[2] * q[2];
-        let t = (a[0] * q[0] + a[1] * q[1] + a[2] * q[2]) / (r2 * r2.sqrt());
-        if r2 > s2 {
-            t
-        } else {
-            0.0
-        }
-    }
     let [px, py, pz] = &soa.p;
     let [ax, ay, az] = &soa.an;
     let n = px.len();
@@ -193,8 +255,25 @@ mod tests {
             // SAFETY: the CPU has AVX2 (checked above).
             let fast = unsafe { block_avx2(&soa, &x, 1e-4) };
             assert_eq!(portable.to_bits(), fast.to_bits());
+            // At a point of the block, whose term and its neighbours' the skip radius drops.
+            let (at, s2) = (pts[5], 4.0 * h * h);
+            // SAFETY: as above.
+            let fast = unsafe { block_avx2(&soa, &at, s2) };
+            assert_eq!(block_sum(&soa, &at, s2).to_bits(), fast.to_bits());
         }
         assert!(portable.is_finite());
+        // At free query points too, with each query's own skip radius.
+        let queries = [
+            ([0.1, -0.2, 0.3], 0.0),
+            ([1.0, 0.0, h], h * h),
+            ([0.0, 3.0, 0.0], 0.0),
+        ];
+        let w = winding_many(&pts, &pts, &area, &queries);
+        for ((x, s2), w) in queries.iter().zip(&w) {
+            let one = winding(&pts, &pts, &area, x, s2.sqrt());
+            assert!((one - w).abs() < 1e-12, "{x:?}: {one} vs {w}");
+        }
+        assert!((w[0] - 1.0).abs() < 1e-3 && w[2].abs() < 1e-3);
     }
 
     #[test]

@@ -109,6 +109,15 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("area_cells", o.area_cells)?;
     d.set_item("stabilize", o.stabilize)?;
     out.set_item("surface_operators", d)?;
+
+    // The winding-number outward test of a component (`Reorient`), which the scale-out repeats
+    // over the tile graph.
+    let r = crate::patch::reorient::Reorient::default();
+    let d = PyDict::new(py);
+    d.set_item("samples", r.winding_samples)?;
+    d.set_item("terms", r.winding_terms)?;
+    d.set_item("margin", r.winding_margin)?;
+    out.set_item("winding", d)?;
     Ok(out)
 }
 

@@ -364,6 +364,48 @@ fn check_signs<'py>(
     Ok((c.disagree, c.outwardness, c.outward, c.votes))
 }
 
+/// `crate::patch::winding::winding_many`: the generalized winding number of the oriented points
+/// (`normals`, `area` per point) at each row of `queries`, skipping points closer than `skip`
+/// to it (the scale-out's outward test, tile by tile: docs/architecture.md, Scale-out).
+#[pyfunction]
+#[pyo3(signature = (points, normals, area, queries, skip, n_threads))]
+fn winding_numbers<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    area: PyReadonlyArray1<'py, f64>,
+    queries: PyReadonlyArray2<'py, f64>,
+    skip: PyReadonlyArray1<'py, f64>,
+    n_threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    let (nv, nc) = vec2(&normals);
+    let (q, qc) = vec2(&queries);
+    let (area, skip) = (vec1(&area), vec1(&skip));
+    if pc != 3 || nc != 3 || qc != 3 || nv.len() != p.len() || area.len() * 3 != p.len() {
+        return Err(PyValueError::new_err(
+            "winding_numbers: expected points and normals of shape (N, 3) and area of shape (N,)",
+        ));
+    }
+    if skip.len() * 3 != q.len() {
+        return Err(PyValueError::new_err(
+            "winding_numbers: expected queries of shape (Q, 3) and skip of shape (Q,)",
+        ));
+    }
+    let (pts, nrm) = (rows3(p), rows3(nv));
+    let qs: Vec<(Vec3, f64)> = rows3(q)
+        .into_iter()
+        .zip(skip.iter().map(|s| s * s))
+        .collect();
+    let w = py.detach(|| {
+        in_pool(&pool, || {
+            crate::patch::winding::winding_many(&pts, &nrm, &area, &qs)
+        })
+    });
+    Ok(w.into_pyarray(py))
+}
+
 /// `blend_geometry`'s result: normals, H, K, principal curvatures and directions (the given
 /// values where a point is not blended).
 type Blended<'py> = (
@@ -579,5 +621,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(facet_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
+    m.add_function(wrap_pyfunction!(winding_numbers, m)?)?;
     Ok(())
 }
