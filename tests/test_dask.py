@@ -103,6 +103,45 @@ def test_two_shapes_cut_by_the_tiles_are_each_outward(client) -> None:
     np.testing.assert_allclose(inward.principal_curvatures, -geo.principal_curvatures[:, ::-1])
 
 
+def test_a_thin_torus_cut_by_the_tiles_is_turned_outward_as_the_single_call(client) -> None:
+    # A tube 2.5 spacings thick: its signed volume is the difference of terms about 800 times
+    # larger (the inner and outer sides' R cos v), so the areas per point decide it; the winding
+    # number over the tile graph tells the side (before: all 2e5 normals inward, the single call none).
+    r = 6.25 * 4 * np.pi**2 / N
+    s = lb.shapes.torus(N, 1.0, r)
+    geo = lbd.estimate_geometry(s.points, client=client, tile_points=TILE)
+    one = lb.estimate_geometry(s.points, n_threads=2)
+    tube = r / float(np.median(one.quality.spacing))
+    assert 2.0 < tube < 3.0
+    inward = np.mean(np.einsum("ij,ij->i", geo.normals, s.normals) < 0)
+    assert inward == np.mean(np.einsum("ij,ij->i", one.normals, s.normals) < 0) == 0.0
+    assert geo.n_components == 1
+
+
+def test_winding_samples_of_a_component_do_not_depend_on_its_units() -> None:
+    # Each unit's bottom-k sketch (its k points of the smallest hashes); merged over the units of a
+    # component, the smallest k of the union are the component's own, however it was cut.
+    rng = np.random.default_rng(3)
+    gidx = np.sort(rng.choice(10**9, size=20_000, replace=False))
+    comp = rng.integers(0, 3, size=gidx.size)
+    k = 64
+    direct = {c: np.sort(lbd._splitmix(gidx[comp == c]))[:k] for c in range(3)}
+    for n_tiles in (2, 5):
+        tile = rng.integers(0, n_tiles, size=gidx.size)
+        merged: dict[int, list[int]] = {c: [] for c in range(3)}
+        for t in range(n_tiles):
+            m = tile == t
+            # the tile's units: its parts of the components, numbered in its own order
+            lab_of = {c: u for u, c in enumerate(rng.permutation(3))}
+            labels = np.array([lab_of[c] for c in comp[m]])
+            at = lbd._unit_samples(gidx[m], labels, 3, k)
+            assert np.all(np.bincount(labels[at], minlength=3) == np.minimum(np.bincount(labels, minlength=3), k))
+            for i in at:
+                merged[int(comp[m][i])].append(int(lbd._splitmix(gidx[m][i : i + 1])[0]))
+        for c in range(3):
+            np.testing.assert_array_equal(np.sort(np.array(merged[c], dtype=np.uint64))[:k], direct[c])
+
+
 def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
     s = lb.shapes.sphere(30_000)
     view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))
@@ -305,6 +344,9 @@ def test_a_cloud_smaller_than_a_tile_is_one_fit(client) -> None:
     one = lb.estimate_geometry(s.points - 0.5 * (s.points.min(axis=0) + s.points.max(axis=0)), n_threads=1)
     np.testing.assert_array_equal(geo.normals, one.normals)
     np.testing.assert_array_equal(geo.mean_curvature, one.mean_curvature)
+    # Inward: the single call's outward normals, turned.
+    inward = lbd.estimate_geometry(s.points, client=client, orient="inward")
+    np.testing.assert_array_equal(inward.normals, -one.normals)
     # A dask array with an empty block.
     arr = da.concatenate(
         [

@@ -23,9 +23,12 @@ atomically, so a retried task neither doubles nor loses output):
 4. *Fit*, per tile: :func:`lbspline_rs.estimate_geometry` on the tile and its halo with
    ``orient='consistent'``; the tile keeps its own points' geometry.
 5. *Orient*: the normals that two tiles computed for the same points decide their relative sign;
-   the signs are propagated over the tile graph (a maximum spanning forest of the agreements), then
-   each connected component is turned outward by its signed volume, as the single-process call does.
-6. *Assemble*, per chunk: the results in input order, signs applied.
+   the signs are propagated over the tile graph (a maximum spanning forest of the agreements).
+6. *Wind* (``orient='outward'`` or ``'inward'``): each connected component is turned outward by
+   its signed volume where that is clear, else, as the single-process call does, by its winding
+   number at points just inside and outside its samples (summed tile by tile) where that is
+   clear, and by the signed volume otherwise.
+7. *Assemble*, per chunk: the results in input order, signs applied.
 
 Results do not depend on the number of workers or threads: the tiles depend only on the data, every
 tile's fit is deterministic, and the client reduces the tiles' sums in tile order.
@@ -88,6 +91,10 @@ WIDEST_SUPPORT = 664
 #: scale takes its widest patches, it is 1.33x at 0.15, 1.08x at 0.5 and 1.00x at 1.0. 1.5 leaves a
 #: margin of half the widest support for density changes the sample does not resolve.
 HALO_FACTOR = 1.5
+
+#: Area per point in the winding number: a hexagonal packing at the nearest-neighbour distance
+#: (``sqrt(3) / 2 h^2``, as the single process's sign check: ``src/patch/reorient.rs``).
+_HEXAGON = 0.866
 
 _SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
 
@@ -373,6 +380,11 @@ _SCATTER_DTYPE = np.dtype([("xyz", "<f8", (3,)), ("gidx", "<i8"), ("owner", "<i4
 _OWN, _SHARED = 1, 2
 _HALO_DTYPE = np.dtype([("gidx", "<i8"), ("owner", "<i4"), ("unit", "<i4"), ("n", "<f4", (3,))])
 _SHARED_DTYPE = np.dtype([("gidx", "<i8"), ("unit", "<i4"), ("n", "<f4", (3,))])
+#: The winding-number samples of a unit: the global number and its hash, the point, the normal and
+#: the depth of the two test points.
+_SAMPLE_DTYPE = np.dtype(
+    [("hash", "<u8"), ("gidx", "<i8"), ("unit", "<i4"), ("x", "<f8", (3,)), ("n", "<f8", (3,)), ("e", "<f8")]
+)
 
 
 def _save_raw(path: Path, arr: NDArray[Any]) -> None:
@@ -536,6 +548,30 @@ def _maybe_die(t: int) -> None:
     os.kill(os.getpid(), signal.SIGKILL)
 
 
+def _unit_samples(gidx: NDArray[np.int64], labels: NDArray[Any], n_units: int, k: int) -> NDArray[np.int64]:
+    """Positions of the winding-number samples of every unit: its own points with the ``k``
+    smallest hashes of their global numbers (``_splitmix``). A bottom-k sketch: the union over the
+    units of a component holds the component's own bottom-k, whatever the tiles, and the hash
+    spreads the samples evenly over it."""
+    if len(gidx) == 0 or n_units == 0:
+        return np.zeros(0, dtype=np.int64)
+    h = _splitmix(gidx)
+    lab = np.asarray(labels, dtype=np.int64)
+    count = np.bincount(lab, minlength=n_units)
+    # Only points whose hash lies in the lowest 4k / count of its range are sorted (about 4k per
+    # unit), and all of a unit's points where that leaves it short.
+    frac = np.minimum(1.0, 4.0 * k / np.maximum(count, 1))
+    top = np.array([np.iinfo(np.uint64).max if f >= 1.0 else np.uint64(f * 2.0**64) for f in frac], dtype=np.uint64)
+    cand = h <= (top[0] if n_units == 1 else top[lab])
+    short = np.bincount(lab[cand], minlength=n_units) < np.minimum(count, k)
+    cand |= short[lab]
+    idx = np.flatnonzero(cand)
+    idx = idx[np.lexsort((h[idx], lab[idx]))]
+    first = np.searchsorted(lab[idx], np.arange(n_units))
+    rank = np.arange(len(idx)) - first[lab[idx]]
+    return np.asarray(idx[rank < k], dtype=np.int64)
+
+
 def _tile_outputs(
     rec: NDArray[Any],
     own: NDArray[np.bool_],
@@ -545,10 +581,11 @@ def _tile_outputs(
     n_units: int,
     full: bool,
     starts: Sequence[int],
-) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[np.float64], NDArray[np.int64]]:
+) -> tuple[NDArray[Any], NDArray[Any], NDArray[Any], NDArray[np.float64], NDArray[np.int64], dict[str, Any]]:
     """A fitted tile's records: its own points' geometry, the normals at its halo points and at its
-    own points that other tiles' halos hold, the orientation sums of its units, and where each
-    input chunk's points start in the own records.
+    own points that other tiles' halos hold, the orientation sums of its units, where each input
+    chunk's points start in the own records, and the own points' coordinates, normals, spacings and
+    area-weighted normals (``x``, ``n``, ``h``, ``an``: columns, as ``_wind_records`` takes them).
 
     The scatter files are sorted by tile and then by global point number, and a tile reads them in
     chunk order, so ``rec`` is in ascending global order already; every record below keeps it
@@ -558,40 +595,57 @@ def _tile_outputs(
         raise RuntimeError("a tile's points are not in ascending global order (a scatter file is corrupt)")
     dtype = _record_dtype(geo, full)
     out = np.empty(int(own.sum()), dtype=dtype)
-    out["gidx"] = gidx[own]
-    out["unit"] = labels[own]
+    # (np.compress, not boolean indexing: 4x faster on the (N, 3) arrays.)
+    out["gidx"] = np.compress(own, gidx)
+    out["unit"] = lab = np.compress(own, labels)
     for name in dtype.names or ():
         if name.startswith("q_"):
-            out[name] = getattr(geo.quality, name[2:])[own]
+            out[name] = np.compress(own, getattr(geo.quality, name[2:]), axis=0)
         elif name not in ("gidx", "unit"):
-            out[name] = np.asarray(getattr(geo, name))[own]
+            out[name] = np.compress(own, np.asarray(getattr(geo, name)), axis=0)
     # The orientation sums of every unit over its own points: count, sum of x, and the signed-volume
-    # terms sum a (x . n) and sum a n with a = spacing^2, so that the client can form
+    # terms sum a (x . n) and sum a n with a = spacing^2 (then sum a, sum |x|^2), so that the client can form
     # sum a (x - c) . n for any centroid c (as the core does per component: docs/architecture.md, Orientation).
     x = np.compress(own, pts, axis=0)
-    nrm = np.nan_to_num(np.compress(own, geo.normals, axis=0), copy=False)
-    area = np.nan_to_num(np.compress(own, geo.quality.spacing), copy=False) ** 2
-    lab = out["unit"]
-    sums = np.zeros((n_units, 8))
-    sums[:, 0] = np.bincount(lab, minlength=n_units)
-    for d in range(3):
-        sums[:, 1 + d] = np.bincount(lab, weights=x[:, d], minlength=n_units)
-        sums[:, 5 + d] = np.bincount(lab, weights=area * nrm[:, d], minlength=n_units)
-    sums[:, 4] = np.bincount(lab, weights=area * np.einsum("ij,ij->i", x, nrm), minlength=n_units)
+    nrm = np.compress(own, geo.normals, axis=0)
+    np.copyto(nrm, 0.0, where=np.isnan(nrm))  # (a point without geometry adds nothing)
+    h = np.compress(own, geo.quality.spacing)
+    np.copyto(h, 0.0, where=~np.isfinite(h))
+    area = h * h
+    an = nrm * area[:, None]
+    xn = area * np.einsum("ij,ij->i", x, nrm)
+    # Also sum a and sum |x|^2: how far the signed volume can be trusted (`_volume_side`).
+    x2 = np.einsum("ij,ij->i", x, x)
+    sums = np.zeros((n_units, 10))
+    if n_units == 1:  # the usual tile of a clean cloud: plain sums
+        sums[0] = [len(lab), *x.sum(axis=0), xn.sum(), *an.sum(axis=0), area.sum(), x2.sum()]
+    else:
+        sums[:, 8] = np.bincount(lab, weights=area, minlength=n_units)
+        sums[:, 9] = np.bincount(lab, weights=x2, minlength=n_units)
+        sums[:, 0] = np.bincount(lab, minlength=n_units)
+        for d in range(3):
+            sums[:, 1 + d] = np.bincount(lab, weights=np.ascontiguousarray(x[:, d]), minlength=n_units)
+            sums[:, 5 + d] = np.bincount(lab, weights=np.ascontiguousarray(an[:, d]), minlength=n_units)
+        sums[:, 4] = np.bincount(lab, weights=xn, minlength=n_units)
+    own_arrays = {"x": x, "n": nrm, "h": h, "an": an}
     # Normals at the shared points, for the agreement of neighbouring tiles.
     halo = ~own
     hrec = np.empty(int(halo.sum()), dtype=_HALO_DTYPE)
     hrec["gidx"], hrec["owner"], hrec["unit"], hrec["n"] = (
-        gidx[halo],
-        rec["owner"][halo],
-        labels[halo],
-        geo.normals[halo],
+        np.compress(halo, gidx),
+        np.compress(halo, rec["owner"]),
+        np.compress(halo, labels),
+        np.compress(halo, geo.normals, axis=0),
     )
     shared = (rec["flags"] & _SHARED) > 0
     brec = np.empty(int(shared.sum()), dtype=_SHARED_DTYPE)
-    brec["gidx"], brec["unit"], brec["n"] = gidx[shared], labels[shared], geo.normals[shared]
+    brec["gidx"], brec["unit"], brec["n"] = (
+        np.compress(shared, gidx),
+        np.compress(shared, labels),
+        np.compress(shared, geo.normals, axis=0),
+    )
     chunk_offsets = np.append(np.searchsorted(out["gidx"], np.asarray(starts, dtype=np.int64)), len(out))
-    return out, hrec, brec, sums, chunk_offsets.astype(np.int64)
+    return out, hrec, brec, sums, chunk_offsets.astype(np.int64), own_arrays
 
 
 def _fit_task(
@@ -602,9 +656,14 @@ def _fit_task(
     options: dict[str, Any],
     full: bool,
     starts: Sequence[int],
+    whole: bool = False,
+    wind: bool = False,
 ) -> dict[str, Any]:
     """Fit tile ``t`` with its halo; write its own points' records, its halo's and its shared
-    points' normals; return the orientation sums of its units."""
+    points' normals, and where ``wind`` asks for the outward test over the tile graph the
+    winding-number records of its own points; return the orientation sums of its units (and their
+    winding-number samples). ``whole``: the tile is the whole cloud, and an outward test is asked
+    for."""
     folder = Path(workdir)
     done = folder / "fit" / f"t{t:06d}.summary"
     if done.exists():  # a retry after the worker died between writing and reporting: the same result
@@ -629,12 +688,16 @@ def _fit_task(
 
     pts = np.ascontiguousarray(rec["xyz"])
     t_read = time.process_time()
-    geo = _estimate(pts, **{**options, "orient": "consistent"})
+    # A cloud of one tile is oriented as the single process orients it (its rays decide the side
+    # of each stretch of signs: coarse meshes). A tile of several, whose surfaces its bounds cut
+    # open, only propagates its signs: its rays leak at the cuts (a noisy ellipsoid cut into 8
+    # tiles came out 4.5 % inward with them, 0.02 % without) and the tile graph decides the side.
+    geo = _estimate(pts, **{**options, "orient": "outward" if whole else "consistent"})
     t_fit = time.process_time()
     # Orientation units: the components over which the fit propagated its signs (Quality.component).
     labels, n_units = geo.quality.component, geo.n_components
     t_units = time.process_time()
-    out, hrec, brec, sums, chunk_offsets = _tile_outputs(rec, own, pts, geo, labels, n_units, full, starts)
+    out, hrec, brec, sums, chunk_offsets, own_arrays = _tile_outputs(rec, own, pts, geo, labels, n_units, full, starts)
     summary: dict[str, Any] = {
         "tile": t,
         "n_own": n_own,
@@ -647,12 +710,87 @@ def _fit_task(
         # CPU seconds of the worker (one thread): robust to other load on the machine.
         "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
     }
+    if wind:
+        summary["centre"], summary["samples"] = _wind_records(
+            folder / "fit" / f"t{t:06d}.wind", own, geo, out, own_arrays
+        )
     _save_raw(folder / "fit" / f"t{t:06d}.bin", out)
     _save_raw(folder / "fit" / f"t{t:06d}.halo", hrec)
     _save_raw(folder / "fit" / f"t{t:06d}.shared", brec)
     summary["cpu"]["write"] = time.process_time() - t_units
     _save_pickle(done, summary)  # last: its presence says the tile is complete
     return summary
+
+
+def _winding() -> dict[str, Any]:
+    """The winding-number test's defaults (the core's: samples per component, terms, margin)."""
+    from . import _core
+
+    return dict(_core.defaults()["winding"])
+
+
+def _wind_records(
+    path: Path, own: NDArray[np.bool_], geo: Any, out: NDArray[Any], own_arrays: dict[str, Any]
+) -> tuple[NDArray[np.float64], NDArray[Any]]:
+    """Write a tile's own points for the winding number (float32 rows: the coordinates relative
+    to the returned centre, then the normal times the point's area; then the units as int32) and
+    return that centre and the tile's units' winding-number samples (``_SAMPLE_DTYPE``).
+
+    As the single process's sign check (docs/architecture.md, Orientation): a point's area is a
+    hexagonal packing at its nearest-neighbour distance ``h``, and a sample's test points lie
+    ``max(2 h, 3 noise)`` to either side of it."""
+    x, nrm, h = own_arrays["x"], own_arrays["n"], own_arrays["h"]
+    m = len(x)
+    # (Any point of the tile will do as the origin of its float32 coordinates: x.min(axis=0) of
+    # an (M, 3) array costs 30 ms a million points.)
+    centre = np.array(x[0]) if m else np.zeros(3)
+    buf = np.empty(7 * m, dtype=np.int32)
+    rows = buf[: 6 * m].view(np.float32).reshape(m, 6)
+    np.subtract(x, centre, out=rows[:, :3], casting="same_kind")
+    rows[:, 3:] = own_arrays["an"]  # spacing^2 n, times the hexagon's factor at the task
+    unit = buf[6 * m :]
+    unit[:] = out["unit"]
+    _save_raw(path, buf)
+    n_units = int(unit.max(initial=-1)) + 1
+    at = _unit_samples(out["gidx"], unit, n_units, int(_winding()["samples"]))
+    noise = np.nan_to_num(np.compress(own, geo.quality.noise)[at], posinf=0.0)
+    smp = np.empty(len(at), dtype=_SAMPLE_DTYPE)
+    smp["gidx"], smp["unit"] = out["gidx"][at], unit[at]
+    smp["hash"] = _splitmix(smp["gidx"])
+    smp["x"], smp["n"] = x[at], nrm[at]
+    smp["e"] = np.maximum(2.0 * h[at], 3.0 * noise)
+    return centre, smp
+
+
+def _wind_task(
+    t: int,
+    workdir: str,
+    signed: NDArray[np.int64],
+    centre: NDArray[np.float64],
+    queries: dict[int, Any],
+    n_threads: Any,
+) -> dict[int, NDArray[np.float64]]:
+    """Tile ``t``'s part of every component's winding number at that component's test points:
+    ``queries`` maps a component to its test points and skip radii; ``signed`` holds the tile's
+    unit signs relative to their components' roots, as ``±(component + 1)``."""
+    from . import _core
+
+    raw = _load_raw(Path(workdir) / "fit" / f"t{t:06d}.wind", np.int32)
+    m_pts = raw.size // 7
+    rows = raw[: 6 * m_pts].view(np.float32).reshape(m_pts, 6)
+    sg = signed[raw[6 * m_pts :]]
+    comp = np.abs(sg) - 1
+    one = len(comp) > 0 and comp.min() == comp.max()  # the usual tile: one component
+    order = np.arange(len(comp)) if one else np.argsort(comp, kind="stable")
+    by = comp[order]
+    out: dict[int, NDArray[np.float64]] = {}
+    for c, (q, skip) in queries.items():
+        m = order[np.searchsorted(by, c, "left") : np.searchsorted(by, c, "right")]
+        part = rows if one else rows[m]
+        x = part[:, :3].astype(np.float64) + centre
+        an = part[:, 3:].astype(np.float64) * (_HEXAGON * np.sign(sg[m]).astype(np.float64))[:, None]
+        out[c] = _core.winding_numbers(x, an, np.ones(len(m)), q, skip, n_threads)
+    return out
 
 
 def _edges_task(t: int, workdir: str) -> NDArray[np.float64]:
@@ -799,19 +937,120 @@ def _orient_units(
         roots[u], sign[u] = r, -1 if p else 1
     comp_ids, comp = np.unique(roots, return_inverse=True)
     if mode in ("outward", "inward"):
-        s = np.concatenate(sums) if sums else np.zeros((0, 8))
-        k = len(comp_ids)
-        count = np.bincount(comp, weights=s[:, 0], minlength=k)
-        sx = np.stack([np.bincount(comp, weights=s[:, 1 + d], minlength=k) for d in range(3)], axis=1)
-        cen = sx / np.maximum(count, 1.0)[:, None]
-        # sum over units of s_u (sum a x.n - c . sum a n): the signed volume, 3 V > 0 when outward.
-        vol_u = sign * (s[:, 4] - np.einsum("ij,ij->i", cen[comp], s[:, 5:8]))
-        vol = np.bincount(comp, weights=vol_u, minlength=k)
-        turn = (vol < 0) != (mode == "inward")
-        sign = np.where(turn[comp], -sign, sign).astype(np.int8)
+        sign = _turned(sign, comp, sums, len(comp_ids), mode, None)
     # One array per tile: its units' signs times their global component numbers plus one.
     signed = sign.astype(np.int64) * (comp.astype(np.int64) + 1)
     return [signed[base[t] : base[t + 1]] for t in range(len(n_units))], int(len(comp_ids)), conflicts
+
+
+def _turned(
+    sign: NDArray[np.int8],
+    comp: NDArray[np.int64],
+    sums: Sequence[NDArray[np.float64]],
+    k: int,
+    mode: str,
+    side: NDArray[np.float64] | None,
+) -> NDArray[np.int8]:
+    """The units' signs (``sign``, in components ``comp`` of ``k``) with every component turned
+    outward (or inward): by its mean winding-number outwardness ``side`` where that is clear
+    (at least the core's margin), else by its signed volume, as the core does per component
+    (docs/architecture.md, Orientation)."""
+    volume, _ = _volume_side(sign, comp, sums, k)
+    outward_now = volume > 0
+    if side is not None:
+        clear = np.abs(np.nan_to_num(side)) >= float(_winding()["margin"])
+        outward_now = np.where(clear, side > 0, outward_now)
+    turn = outward_now == (mode == "inward")
+    return np.where(turn[comp], -sign, sign).astype(np.int8)
+
+
+#: The signed volume decides a component's side without the winding number where
+#: ``|3 V| >= _VOLUME_CLEAR * A * R`` (A its area, R its RMS radius about its centroid). Measured
+#: with the exact normals and the areas spacing^2 at 2e5 points: 1 for a sphere, 0.89 for the
+#: ellipsoid (2, 1, 1.5), 0.51 for the torus (1, 0.4), 0.11 for a lens (the ellipsoid (3, 1,
+#: 0.094)); a torus (1, 0.0012) whose tube is 2.5 spacings thick gives 0.03 with the wrong sign
+#: (exact: 0.0018): its inner and outer sides' terms cancel to 1 part in 800, and the areas per
+#: point decide (all of its normals came out inward on the volume alone).
+_VOLUME_CLEAR = 0.2
+
+
+def _volume_side(
+    sign: NDArray[np.int8], comp: NDArray[np.int64], sums: Sequence[NDArray[np.float64]], k: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per component (``comp`` of the units, ``k`` components, units signed ``sign``): the signed
+    volume ``sum a (x - c) . n`` about its centroid ``c`` (3 V > 0 when outward) and ``|3 V| / (A R)``."""
+    s = np.concatenate(sums) if sums else np.zeros((0, 10))
+    count = np.bincount(comp, weights=s[:, 0], minlength=k)
+    sx = np.stack([np.bincount(comp, weights=s[:, 1 + d], minlength=k) for d in range(3)], axis=1)
+    cen = sx / np.maximum(count, 1.0)[:, None]
+    # sum over units of s_u (sum a x.n - c . sum a n): the signed volume, 3 V > 0 when outward.
+    vol_u = sign * (s[:, 4] - np.einsum("ij,ij->i", cen[comp], s[:, 5:8]))
+    volume = np.bincount(comp, weights=vol_u, minlength=k)
+    area = np.bincount(comp, weights=s[:, 8], minlength=k)
+    r2 = np.bincount(comp, weights=s[:, 9], minlength=k) / np.maximum(count, 1.0) - np.einsum("ij,ij->i", cen, cen)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.abs(volume) / (area * np.sqrt(np.maximum(r2, 0.0)))
+    return np.asarray(volume, dtype=np.float64), np.nan_to_num(np.asarray(ratio, dtype=np.float64), nan=0.0, posinf=0.0)
+
+
+def _winding_sides(
+    run: _Run, summaries: list[dict[str, Any]], signed: list[NDArray[np.int64]], n_comp: int
+) -> NDArray[np.float64]:
+    """Each component's mean winding-number outwardness at its samples (NaN where it has fewer
+    than 8 points or its signed volume is clear: ``_VOLUME_CLEAR``), for the normals signed as
+    ``signed`` (relative to the components' roots).
+
+    The samples are the component's points of the smallest hashes (the union of its units'
+    sketches), as many as the core's budget gives a cloud of the component's size; the winding
+    number at their test points is summed tile by tile in tile order (the *wind* stage), so it
+    does not depend on the workers."""
+    w = _winding()
+    count = np.zeros(n_comp)
+    parts = []
+    for s, sg in zip(summaries, signed):
+        np.add.at(count, np.abs(sg) - 1, s["sums"][:, 0])
+
+        smp = s["samples"]
+        parts.append((np.abs(sg[smp["unit"]]) - 1, smp))
+    comp = np.concatenate([c for c, _ in parts]) if parts else np.zeros(0, dtype=np.int64)
+    smp = np.concatenate([m for _, m in parts]) if parts else np.empty(0, dtype=_SAMPLE_DTYPE)
+    order = np.lexsort((smp["gidx"], smp["hash"], comp))
+    comp, smp = comp[order], smp[order]
+    tested: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
+    flat = np.concatenate(signed) if signed else np.zeros(0, dtype=np.int64)
+    _, ratio = _volume_side(np.sign(flat).astype(np.int8), np.abs(flat) - 1, [s["sums"] for s in summaries], n_comp)
+    for c in range(n_comp):
+        if count[c] < 8 or ratio[c] >= _VOLUME_CLEAR:  # too small, or the volume is clear
+            continue
+        take = int(np.clip(int(float(w["terms"]) / count[c]), 16, int(w["samples"])))
+        lo = int(np.searchsorted(comp, c, "left"))
+        m = smp[lo : min(lo + take, int(np.searchsorted(comp, c, "right")))]
+        e = m["e"][:, None]
+        # The two test points of every sample, below and above it, and their skip radii.
+        q = np.stack([m["x"] - e * m["n"], m["x"] + e * m["n"]], axis=1).reshape(-1, 3)
+        tested[c] = (np.ascontiguousarray(q), np.repeat(0.5 * m["e"], 2))
+    side = np.full(n_comp, np.nan)
+    if not tested:
+        return side
+    present = [set((np.abs(sg) - 1).tolist()) & tested.keys() for sg in signed]
+    use = [i for i, p in enumerate(present) if p]
+    parts_w = run.map(
+        "wind",
+        _wind_task,
+        [summaries[i]["tile"] for i in use],
+        [run.workdir] * len(use),
+        [signed[i] for i in use],
+        [summaries[i]["centre"] for i in use],
+        [{c: tested[c] for c in sorted(present[i])} for i in use],
+        [run.options.get("n_threads")] * len(use),
+    )
+    total = {c: np.zeros(len(q)) for c, (q, _) in tested.items()}
+    for part in parts_w:  # in tile order
+        for c, v in part.items():
+            total[c] += v
+    for c, v in total.items():
+        side[c] = float(np.mean(v[0::2] + v[1::2]))
+    return side
 
 
 # --------------------------------------------------------------------------------------------------
@@ -1044,6 +1283,8 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         [run.options] * len(tiles),
         [run.full] * len(tiles),
         [run.starts] * len(tiles),
+        [run.mode in ("outward", "inward") and len(tiles) == 1] * len(tiles),
+        [run.mode in ("outward", "inward") and len(tiles) > 1] * len(tiles),
     )
     edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
     # Tile numbers -> positions in `tiles` for the orientation.
@@ -1055,12 +1296,23 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     mode = run.mode
     t0 = time.perf_counter()
     signs, n_comp, conflicts = _orient_units(
-        [s["n_units"] for s in summaries],
-        [s["sums"] for s in summaries],
-        e,
-        "consistent" if mode in ("viewpoint", "reference") else mode,
+        [s["n_units"] for s in summaries], [s["sums"] for s in summaries], e, "consistent"
     )
     run.timings["orient"] = time.perf_counter() - t0
+    side = None
+    if mode == "inward" and len(tiles) == 1:  # the one tile was oriented outward (`_fit_task`)
+        signs = [-sg for sg in signs]
+    elif mode in ("outward", "inward") and len(tiles) > 1:
+        side = _winding_sides(run, summaries, signs, n_comp)
+        t0 = time.perf_counter()
+        flat = np.concatenate(signs)
+        turned = _turned(
+            np.sign(flat).astype(np.int8), np.abs(flat) - 1, [s["sums"] for s in summaries], n_comp, mode, side
+        )
+        flat = turned.astype(np.int64) * np.abs(flat)
+        bounds = np.cumsum([0] + [len(sg) for sg in signs])
+        signs = [flat[bounds[i] : bounds[i + 1]] for i in range(len(signs))]
+        run.timings["orient"] += time.perf_counter() - t0
     n_fit = sum(s["n_fit"] for s in summaries)
     stats = {
         "n_points": n,
@@ -1071,6 +1323,9 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         "halo_fraction": n_fit / n - 1.0,
         "n_components": n_comp,
         "orientation_conflicts": conflicts,
+        # Per component: the mean winding-number outwardness (NaN: not tested; under the margin
+        # the signed volume decided).
+        "outwardness": [] if side is None else side.tolist(),
         "n_patches": sum(s["n_patches"] for s in summaries),
         "tiles": tiles,
         "fit_cpu_seconds": {k: float(sum(s["cpu"][k] for s in summaries)) for k in ("read", "fit", "units", "write")},
