@@ -478,9 +478,10 @@ def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dic
         empty = np.empty((0, 3))
         return {"lo": np.full(3, np.inf), "hi": np.full(3, -np.inf), "n": 0, "sample": empty, "rec_dtype": rec_dtype}
     mask = _sample_mask(start, pts.shape[0], stride)
+    # Column by column: min(axis=0) over rows of three is 8x slower (40 ms a million points).
     return {
-        "lo": pts.min(axis=0),
-        "hi": pts.max(axis=0),
+        "lo": np.array([pts[:, d].min() for d in range(3)]),
+        "hi": np.array([pts[:, d].max() for d in range(3)]),
         "n": pts.shape[0],
         "sample": pts[mask],
         "rec_dtype": rec_dtype,
@@ -618,7 +619,8 @@ def _tile_outputs(
     x2 = np.einsum("ij,ij->i", x, x)
     sums = np.zeros((n_units, 10))
     if n_units == 1:  # the usual tile of a clean cloud: plain sums
-        sums[0] = [len(lab), *x.sum(axis=0), xn.sum(), *an.sum(axis=0), area.sum(), x2.sum()]
+        # (einsum sums the columns of rows of three 4-8x faster than sum(axis=0))
+        sums[0] = [len(lab), *np.einsum("ij->j", x), xn.sum(), *np.einsum("ij->j", an), area.sum(), x2.sum()]
     else:
         sums[:, 8] = np.bincount(lab, weights=area, minlength=n_units)
         sums[:, 9] = np.bincount(lab, weights=x2, minlength=n_units)

@@ -526,7 +526,9 @@ def read_las_chunk(
         raise ValueError(f"{what}: not readable ({_one_line(exc)})") from None
     if len(record) != count:
         raise ValueError(f"{what}: the file ends after {len(record)} of the chunk's {count} points (truncated)")
-    points = np.column_stack([np.asarray(record.x), np.asarray(record.y), np.asarray(record.z)]).astype(np.float64)
+    points = np.column_stack([np.asarray(record.x), np.asarray(record.y), np.asarray(record.z)]).astype(
+        np.float64, copy=False
+    )
     if offset is not None:
         points -= np.asarray(offset, dtype=np.float64).reshape(1, 3)
     if not np.all(np.isfinite(points)):
