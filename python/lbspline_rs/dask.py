@@ -1690,7 +1690,8 @@ def estimate_geometry_file(
     -------
     dict
         ``output``, point, chunk and tile counts, halo width and fraction, components, orientation
-        conflicts and the seconds of each stage.
+        conflicts, each component's mean winding-number outwardness (``outwardness``: NaN where
+        its signed volume was clear or it has under 8 points) and the seconds of each stage.
     """
     from . import io as lio
 
