@@ -625,6 +625,11 @@ _SIGN_CHECK_VOTES = 32
 #: fit's: the first quadratic scale against the (nearly interpolating) fine fits, each next one
 #: against the scale below it.
 _NOISE_RATIO, _LEVEL_RATIO = 3.0, 1.5
+#: ... and a point takes the second or third quadratic scale only where its normal there turns by
+#: less than this (degrees) from the scale below: widening averages noise and keeps the plane, so a
+#: larger turn means the wider patch reaches across a thin part (a leg or a tail under noise: the
+#: 0.2 %-noisy dino resampling's inward normals 1.52 -> 1.26 %, 609 of its 759 at the widest scale).
+_WIDER_TURN = 20.0
 
 
 def _planar(g: Geometry, wild: NDArray[np.bool_], plane: NDArray[np.float64]) -> Geometry:
@@ -713,6 +718,8 @@ def _adaptive_scale(
         take = candidates & g.quality.ok & (growth < np.log(_NOISE_RATIO if level == 1 else _LEVEL_RATIO))
         if level > 1:
             take &= _patch_mean(g.quality.residual / h, patch) > above
+            cos = np.abs(np.einsum("ij,ij->i", g.normals, previous.normals))
+            take &= ~(cos < np.cos(np.radians(_WIDER_TURN)))  # (a NaN normal does not stop it)
         if not take.any():
             break
         passes.append(g)
