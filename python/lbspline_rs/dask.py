@@ -882,11 +882,10 @@ def _assemble_task(
 # --------------------------------------------------------------------------------------------------
 
 
-def _orient_units(
-    n_units: Sequence[int], sums: Sequence[NDArray[np.float64]], edges: NDArray[np.float64], mode: str
-) -> tuple[list[NDArray[np.int64]], int, int]:
-    """Per unit of every tile its sign times its component's number plus one (``±(c + 1)``, a
-    component of the tile graph); the number of components and of conflicting edges."""
+def _orient_units(n_units: Sequence[int], edges: NDArray[np.float64]) -> tuple[list[NDArray[np.int64]], int, int]:
+    """Per unit of every tile its sign relative to its component's root times the component's
+    number plus one (``±(c + 1)``, a component of the tile graph); the number of components and of
+    conflicting edges. The side of each component is decided after (``_turned``)."""
     base = np.concatenate([[0], np.cumsum(n_units)]).astype(np.int64)
     total = int(base[-1])
     # Sum the agreement per unordered pair of units (both tiles' views of their shared points).
@@ -938,8 +937,6 @@ def _orient_units(
         r, p = find(u)
         roots[u], sign[u] = r, -1 if p else 1
     comp_ids, comp = np.unique(roots, return_inverse=True)
-    if mode in ("outward", "inward"):
-        sign = _turned(sign, comp, sums, len(comp_ids), mode, None)
     # One array per tile: its units' signs times their global component numbers plus one.
     signed = sign.astype(np.int64) * (comp.astype(np.int64) + 1)
     return [signed[base[t] : base[t + 1]] for t in range(len(n_units))], int(len(comp_ids)), conflicts
@@ -948,20 +945,16 @@ def _orient_units(
 def _turned(
     sign: NDArray[np.int8],
     comp: NDArray[np.int64],
-    sums: Sequence[NDArray[np.float64]],
-    k: int,
+    volume: NDArray[np.float64],
     mode: str,
-    side: NDArray[np.float64] | None,
+    side: NDArray[np.float64],
 ) -> NDArray[np.int8]:
-    """The units' signs (``sign``, in components ``comp`` of ``k``) with every component turned
-    outward (or inward): by its mean winding-number outwardness ``side`` where that is clear
-    (at least the core's margin), else by its signed volume, as the core does per component
+    """The units' signs (``sign``, in components ``comp``) with every component turned outward
+    (or inward): by its mean winding-number outwardness ``side`` where that is clear (at least the
+    core's margin), else by its signed ``volume``, as the core does per component
     (docs/architecture.md, Orientation)."""
-    volume, _ = _volume_side(sign, comp, sums, k)
-    outward_now = volume > 0
-    if side is not None:
-        clear = np.abs(np.nan_to_num(side)) >= float(_winding()["margin"])
-        outward_now = np.where(clear, side > 0, outward_now)
+    clear = np.abs(np.nan_to_num(side)) >= float(_winding()["margin"])
+    outward_now = np.where(clear, side > 0, volume > 0)
     turn = outward_now == (mode == "inward")
     return np.where(turn[comp], -sign, sign).astype(np.int8)
 
@@ -996,22 +989,22 @@ def _volume_side(
 
 
 def _winding_sides(
-    run: _Run, summaries: list[dict[str, Any]], signed: list[NDArray[np.int64]], n_comp: int
+    run: _Run, summaries: list[dict[str, Any]], signed: list[NDArray[np.int64]], ratio: NDArray[np.float64]
 ) -> NDArray[np.float64]:
     """Each component's mean winding-number outwardness at its samples (NaN where it has fewer
-    than 8 points or its signed volume is clear: ``_VOLUME_CLEAR``), for the normals signed as
-    ``signed`` (relative to the components' roots).
+    than 8 points or its signed volume is clear: ``ratio``, ``_volume_side``'s, at least
+    ``_VOLUME_CLEAR``), for the normals signed as ``signed`` (relative to the components' roots).
 
     The samples are the component's points of the smallest hashes (the union of its units'
     sketches), as many as the core's budget gives a cloud of the component's size; the winding
     number at their test points is summed tile by tile in tile order (the *wind* stage), so it
     does not depend on the workers."""
     w = _winding()
+    n_comp = len(ratio)
     count = np.zeros(n_comp)
     parts = []
     for s, sg in zip(summaries, signed):
         np.add.at(count, np.abs(sg) - 1, s["sums"][:, 0])
-
         smp = s["samples"]
         parts.append((np.abs(sg[smp["unit"]]) - 1, smp))
     comp = np.concatenate([c for c, _ in parts]) if parts else np.zeros(0, dtype=np.int64)
@@ -1019,8 +1012,6 @@ def _winding_sides(
     order = np.lexsort((smp["gidx"], smp["hash"], comp))
     comp, smp = comp[order], smp[order]
     tested: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
-    flat = np.concatenate(signed) if signed else np.zeros(0, dtype=np.int64)
-    _, ratio = _volume_side(np.sign(flat).astype(np.int8), np.abs(flat) - 1, [s["sums"] for s in summaries], n_comp)
     for c in range(n_comp):
         if count[c] < 8 or ratio[c] >= _VOLUME_CLEAR:  # too small, or the volume is clear
             continue
@@ -1297,24 +1288,21 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         e[:, 2] = [pos[int(x)] for x in e[:, 2]]
     mode = run.mode
     t0 = time.perf_counter()
-    signs, n_comp, conflicts = _orient_units(
-        [s["n_units"] for s in summaries], [s["sums"] for s in summaries], e, "consistent"
-    )
-    run.timings["orient"] = time.perf_counter() - t0
+    signs, n_comp, conflicts = _orient_units([s["n_units"] for s in summaries], e)
     side = None
     if mode == "inward" and len(tiles) == 1:  # the one tile was oriented outward (`_fit_task`)
         signs = [-sg for sg in signs]
     elif mode in ("outward", "inward") and len(tiles) > 1:
-        side = _winding_sides(run, summaries, signs, n_comp)
-        t0 = time.perf_counter()
         flat = np.concatenate(signs)
-        turned = _turned(
-            np.sign(flat).astype(np.int8), np.abs(flat) - 1, [s["sums"] for s in summaries], n_comp, mode, side
-        )
-        flat = turned.astype(np.int64) * np.abs(flat)
+        unit_sign, unit_comp = np.sign(flat).astype(np.int8), np.abs(flat) - 1
+        volume, ratio = _volume_side(unit_sign, unit_comp, [s["sums"] for s in summaries], n_comp)
+        run.timings["orient"] = time.perf_counter() - t0
+        side = _winding_sides(run, summaries, signs, ratio)
+        t0 = time.perf_counter()
+        flat = _turned(unit_sign, unit_comp, volume, mode, side).astype(np.int64) * np.abs(flat)
         bounds = np.cumsum([0] + [len(sg) for sg in signs])
         signs = [flat[bounds[i] : bounds[i + 1]] for i in range(len(signs))]
-        run.timings["orient"] += time.perf_counter() - t0
+    run.timings["orient"] = run.timings.get("orient", 0.0) + time.perf_counter() - t0
     n_fit = sum(s["n_fit"] for s in summaries)
     stats = {
         "n_points": n,
