@@ -348,3 +348,60 @@ def test_a_step_of_given_length_is_the_step_of_an_evolver_with_that_dt():
     assert np.array_equal(a.points, b.points) and a.time == b.time
     with pytest.raises(ValueError, match="dt"):
         a.step(dt=-1.0)
+
+
+def two_density_sphere() -> np.ndarray:
+    """The unit sphere, its upper half sampled twice as finely as its lower half (four times the density),
+    as a mesh's vertices are denser where the shape is finer."""
+    lower, upper = fibonacci_sphere(1500), fibonacci_sphere(6000)
+    return np.vstack([lower[lower[:, 2] < 0], upper[upper[:, 2] >= 0]])
+
+
+def test_an_uneven_start_is_held_to_its_own_density_and_restarts_bit_exact(tmp_path):
+    """Density control holds each part of an uneven start to its own spacing (the uneven starts of
+    docs/architecture.md, Data flow of a time step): the start keeps its points but the seam's close pairs
+    (with one global spacing the first step thinned 8 % of the points), a shrinking sphere is thinned in
+    both halves alike, and a restart across the events is bit-exact."""
+    p = two_density_sphere()
+    ratio0 = np.sum(p[:, 2] >= 0.05) / np.sum(p[:, 2] <= -0.05)
+
+    def run(ev: lb.Evolver, until: float) -> None:
+        ev.run(until=until)
+
+    straight = lb.Evolver(p, dt=2e-3)
+    straight.step()
+    assert straight.n_points > 0.98 * len(p)  # the seam's close pairs only
+    run(straight, 0.16)
+    d = np.linalg.norm(straight.points, axis=1)  # about the sphere's centre: the cloud's centroid is not
+    assert abs(d.mean() - np.sqrt(1 - 4 * 0.16)) < 1e-3 and d.std() < 1e-3 * d.mean()
+    r = d.mean()
+    assert straight.stats["points_removed"] > 0.3 * len(p)  # the area fell to 0.36
+    x = straight.points
+    ratio = np.sum(x[:, 2] >= 0.05 * r) / np.sum(x[:, 2] <= -0.05 * r)
+    assert abs(ratio / ratio0 - 1) < 0.2, (ratio0, ratio)
+
+    resumed = lb.Evolver(p, dt=2e-3)
+    run(resumed, 0.1)
+    resumed.save(tmp_path / "state.npz")
+    back = lb.Evolver.load(tmp_path / "state.npz")
+    run(back, 0.16)
+    assert back.points.tobytes() == straight.points.tobytes()
+    assert back.stats == straight.stats
+
+
+def test_a_checkpoint_without_reference_scales_loads_as_an_even_start(tmp_path):
+    """Checkpoints written before the per-point reference spacings hold none: they load with every scale 1
+    (an even start's), so an even run continues bit for bit."""
+    from lbspline_rs._checkpoint import load_checkpoint, save_checkpoint
+
+    straight = small()
+    straight.step(20)
+    resumed = small()
+    resumed.step(8)
+    resumed.save(tmp_path / "state.npz")
+    arrays, meta = load_checkpoint(tmp_path / "state.npz", "Evolver")
+    assert np.all(arrays.pop("reference_scale") == 1.0)
+    save_checkpoint(tmp_path / "old.npz", "Evolver", arrays, meta)
+    back = lb.Evolver.load(tmp_path / "old.npz")
+    back.step(12)
+    assert back.points.tobytes() == straight.points.tobytes()

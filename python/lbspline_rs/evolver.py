@@ -128,7 +128,11 @@ class Evolver:
         shrunk by it) and the patches are rebuilt (``stats["repatches"]``). This keeps the shrinking
         sphere's MCF run accurate until few points are left, whereas removing one point of each close
         pair (the literal rule) tears the cloud (figures: BENCHMARKS.md,
-        "Figures behind the defaults and docstrings", "Evolver").
+        "Figures behind the defaults and docstrings", "Evolver"). On an uneven start (a patch's mean
+        spacing outside 0.75–1.33 of the cloud's: real meshes' vertices, random samples) every point is
+        held to its own patch's start spacing instead of the mean, the disks never join points that face
+        away from each other (the two sides of a thin part), and only the points near an event are
+        spread (docs/architecture.md, Data flow of a time step).
         ``None`` disables it.
     refit : {"never", "always"}
         ``"always"`` rebuilds and refits every patch each step (the traditional method, section 3.7).

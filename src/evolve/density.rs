@@ -8,13 +8,13 @@ use rayon::prelude::*;
 
 use super::fields::transfer_fields;
 use super::init::build_patches;
-use super::redistribute::{centroid, keep_centroid, relax, thin, RELAX_SWEEPS};
+use super::redistribute::{centroid, keep_centroid, relax, thin_scaled, RELAX_SWEEPS};
+pub use super::reference::nearest_in_patches;
 use super::stage::patch_geometry;
 use super::state::Evolver;
 use crate::error::LbResult;
 use crate::geometry::Vec3;
 use crate::patch::closest_point_uv;
-use crate::patch::knn::nearest_among;
 
 /// Radius of the removal's Poisson-disk thinning as a multiple of `d_min`: the margin above the
 /// bound that spaces density events out (thinning to the midpoint of `d_min` and the initial
@@ -22,24 +22,11 @@ use crate::patch::knn::nearest_among;
 /// BENCHMARKS.md, "Rust core comments").
 const THINNING: f64 = 1.1;
 
-/// Nearest neighbour of every point among its core patch's members (section 3.6's per-core
-/// density measure): the cloud's nearest neighbour whenever that lies in the patch, which it does
-/// for points inside their patch's member ball (a test checks every point of evolved clouds); a
-/// few contiguous distances per point instead of a kd-tree over the whole cloud every step.
-pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
-    let total: usize = ev.patches.iter().map(|p| p.n_core).sum();
-    let mut cores = vec![(f64::INFINITY, 0u32); total];
-    let slots = super::stage::split_by(&mut cores, ev.patches.iter().map(|p| p.n_core));
-    ev.patches
-        .par_iter()
-        .zip(slots)
-        .with_min_len(8)
-        .for_each_init(Vec::new, |members: &mut Vec<Vec3>, (p, slot)| {
-            members.clear();
-            members.extend(p.members.iter().map(|&m| ev.points[m as usize]));
-            nearest_among(&p.members, |b| members[b], slot);
-        });
-    super::stage::gather_cores(ev, &cores)
+/// The reference scales for the arithmetic of density control: `None` when every point's is 1
+/// (an even start), which takes the plain global-spacing path.
+fn scales(ev: &Evolver) -> Option<&[f64]> {
+    let s = &ev.reference_scale;
+    (s.len() == ev.points.len() && s.iter().any(|&x| x != 1.0)).then_some(s.as_slice())
 }
 
 /// Apply removal and insertion (section 3.6), even out the sampling and rebuild the patches.
@@ -60,22 +47,26 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     };
     let (d_min, d_max) = (lo * ev.spacing, hi * ev.spacing);
     let n = ev.points.len();
+    let scale = scales(ev);
+    let s = |i: usize| scale.map_or(1.0, |s| s[i]);
     // Removal: where a point is closer than d_min to another, a Poisson-disk thinning at
     // `THINNING * d_min` (see redistribute.rs for why not pairwise; the margin spaces the events
-    // out instead of re-patching every step as the cloud shrinks).
-    let removed = if near.iter().any(|&(d, _)| d < d_min) {
-        thin(&ev.points, THINNING * d_min)
+    // out instead of re-patching every step as the cloud shrinks); both against each point's
+    // reference spacing.
+    let removed = if near.iter().enumerate().any(|(i, &(d, _))| d < d_min * s(i)) {
+        let normals = scale.map(|_| ev.normals()).transpose()?;
+        thin_scaled(&ev.points, THINNING * d_min, scale, normals.as_deref())
     } else {
         vec![false; n]
     };
     let n_removed = removed.iter().filter(|&&r| r).count();
     // Insertion at parameter midpoints `S((u_i + u_j) / 2, ...)` between core neighbours that
-    // are too far apart.
-    let mut inserted: Vec<(usize, [f64; 2])> = Vec::new();
+    // are too far apart (for both of them); the new point takes the pair's mean reference scale.
+    let mut inserted: Vec<Inserted> = Vec::new();
     for i in 0..n {
         let (d, j) = near[i];
-        if d > d_max
-            && (i as u32) < j
+        if (i as u32) < j
+            && d > d_max * s(i).max(s(j as usize))
             && !removed[i]
             && !removed[j as usize]
             && ev.core_of[i] == ev.core_of[j as usize]
@@ -86,6 +77,7 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
             inserted.push((
                 k,
                 [(uv[a][0] + uv[b][0]) / 2.0, (uv[a][1] + uv[b][1]) / 2.0],
+                0.5 * (s(i) + s(j as usize)),
             ));
         }
     }
@@ -123,16 +115,23 @@ pub const GROWTH_INSERT_AT: f64 = 1.1;
 /// Growth (no removal due): when the mean spacing exceeds `GROWTH_INSERT_AT` times the
 /// resampled one, add to `inserted` the parameter midpoints of the widest pairs (a point and its nearest
 /// member of its core patch, widest first, each point in one pair at most) until the count would
-/// bring the spacing back (the density goes as `1 / h^2`).
-fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<(usize, [f64; 2])>) {
+/// bring the spacing back (the density goes as `1 / h^2`). Widest relative to each point's
+/// reference spacing.
+fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<Inserted>) {
     let ratio = ev.current_spacing / ev.resampled_spacing;
     if !(ratio > GROWTH_INSERT_AT) {
         return;
     }
     let n = ev.points.len();
     let want = ((n as f64) * (ratio * ratio - 1.0)).round() as usize;
+    let scale = scales(ev);
+    let s = |i: usize| scale.map_or(1.0, |s| s[i]);
     let mut order: Vec<usize> = (0..n).filter(|&i| near[i].0.is_finite()).collect();
-    order.sort_by(|&a, &b| near[b].0.total_cmp(&near[a].0).then(a.cmp(&b)));
+    order.sort_by(|&a, &b| {
+        (near[b].0 / s(b))
+            .total_cmp(&(near[a].0 / s(a)))
+            .then(a.cmp(&b))
+    });
     let mut used = vec![false; n];
     for &i in &order {
         if inserted.len() >= want {
@@ -154,11 +153,52 @@ fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<(usize, [f64; 2])>
                 (p.uv[a][0] + p.uv[b][0]) / 2.0,
                 (p.uv[a][1] + p.uv[b][1]) / 2.0,
             ],
+            0.5 * (s(i) + s(j)),
         ));
         used[i] = true;
         used[j] = true;
     }
 }
+
+/// Reference spacings (multiples of each point's own) within which a point of an uneven cloud
+/// moves in the relaxation after a density event: the sampling is evened around the removed and
+/// inserted points only.
+const EVENT_REACH: f64 = 3.0;
+
+/// Which points of the new cloud `points` (the kept ones first, `n_kept` of them, then the
+/// inserted) lie within `EVENT_REACH` reference spacings of a removed or an inserted point.
+fn near_events(
+    ev: &Evolver,
+    removed: &[bool],
+    points: &[Vec3],
+    n_kept: usize,
+    scale: &[f64],
+) -> Vec<bool> {
+    let mut events: Vec<Vec3> = (0..ev.points.len())
+        .filter(|&i| removed[i])
+        .map(|i| ev.points[i])
+        .collect();
+    events.extend_from_slice(&points[n_kept..]);
+    if events.is_empty() {
+        // `Evolver::redistribute`: the whole sampling is evened.
+        return vec![true; points.len()];
+    }
+    let tree: crate::patch::patching::Tree =
+        kiddo::immutable::float::kdtree::ImmutableKdTree::new_from_slice(&events);
+    points
+        .par_iter()
+        .zip(scale)
+        .with_min_len(256)
+        .map(|(p, &s)| {
+            let d2 = tree.nearest_one::<kiddo::SquaredEuclidean>(p).distance;
+            let reach = EVENT_REACH * s * ev.spacing;
+            d2 < reach * reach
+        })
+        .collect()
+}
+
+/// A point to insert: its patch, its parameters there and its reference scale.
+type Inserted = (usize, [f64; 2], f64);
 
 /// Replace the cloud by its kept points plus the points at `inserted` (patch, parameters), spread
 /// them evenly along the surface (no pair closer than `spacing_after` once relaxed, nor than
@@ -166,10 +206,11 @@ fn grow(ev: &Evolver, near: &[(f64, u32)], inserted: &mut Vec<(usize, [f64; 2])>
 fn resample(
     ev: &mut Evolver,
     removed: &[bool],
-    inserted: &[(usize, [f64; 2])],
+    inserted: &[Inserted],
     d_min: f64,
     spacing_after: f64,
 ) -> LbResult<()> {
+    let scale_before = scales(ev);
     let n = ev.points.len();
     let n_new = n - removed.iter().filter(|&&r| r).count() + inserted.len();
     // New cloud with the normal of every point (for the relaxation and the orientation).
@@ -178,17 +219,25 @@ fn resample(
     let mut normals = Vec::with_capacity(n_new);
     // The patch that carries each new point (its core patch) and its parameters there.
     let mut home = Vec::with_capacity(n_new);
+    // Reference scales of the new cloud (only where the start was uneven).
+    let mut scale: Option<Vec<f64>> = scale_before.map(|_| Vec::with_capacity(n_new));
     for i in (0..n).filter(|&i| !removed[i]) {
         points.push(ev.points[i]);
         normals.push(geometry[i].normal);
         let k = ev.core_of[i] as usize;
         home.push((k, ev.patches[k].uv[ev.core_slot[i] as usize]));
+        if let (Some(s), Some(before)) = (scale.as_mut(), scale_before) {
+            s.push(before[i]);
+        }
     }
-    for &(k, uv) in inserted {
+    for &(k, uv, si) in inserted {
         let (pos, g) = patch_geometry(&ev.patches[k], &[uv])?;
         points.push(pos[0]);
         normals.push(g[0].normal);
         home.push((k, uv));
+        if let Some(s) = scale.as_mut() {
+            s.push(si);
+        }
     }
     // Each projection starts from the point's parameters of the previous one (warm start).
     let patches_now = &ev.patches;
@@ -197,16 +246,33 @@ fn resample(
         home.1 = uv;
         on
     };
-    relax(&mut points, &normals, RELAX_SWEEPS, &mut home, project);
+    // On an uneven start only the points near an event move (see `relax`).
+    let active = scale
+        .as_ref()
+        .map(|s| near_events(ev, removed, &points, n_new - inserted.len(), s));
+    relax(
+        &mut points,
+        &normals,
+        RELAX_SWEEPS,
+        &mut home,
+        scale.as_deref().zip(active.as_deref()),
+        project,
+    );
     // Relaxation spreads points apart, but keep the bounds exact: drop any pair it left below
     // `spacing_after` before the centroid is restored, and below d_min after (removing one point
     // moves the centroid by ~r/N, so restore it again; the shifts are tiny, this ends at once in
     // practice).
-    let mut n_close = drop_close(&mut points, &mut normals, &mut home, spacing_after);
+    let mut n_close = drop_close(
+        &mut points,
+        &mut normals,
+        &mut home,
+        &mut scale,
+        spacing_after,
+    );
     let target = centroid(&ev.points);
     for _ in 0..3 {
         keep_centroid(&mut points, &normals, &target, &mut home, project);
-        let dropped = drop_close(&mut points, &mut normals, &mut home, d_min);
+        let dropped = drop_close(&mut points, &mut normals, &mut home, &mut scale, d_min);
         n_close += dropped;
         if dropped == 0 {
             break;
@@ -231,6 +297,7 @@ fn resample(
     ev.fields = fields;
     ev.stats.points_removed += n_close as u64;
     ev.stats.repatches += 1;
+    ev.reference_scale = scale.unwrap_or_else(|| vec![1.0; points.len()]);
     ev.points = points;
     ev.patches = patches;
     ev.reindex();
@@ -283,14 +350,17 @@ impl Evolver {
     }
 }
 
-/// Remove one point of every pair closer than `d_min` (Poisson-disk rule); returns how many.
+/// Remove one point of every pair closer than `d_min` (Poisson-disk rule, against the points'
+/// reference scales where there are some); returns how many.
 fn drop_close(
     points: &mut Vec<Vec3>,
     normals: &mut Vec<Vec3>,
     home: &mut Vec<(usize, [f64; 2])>,
+    scale: &mut Option<Vec<f64>>,
     d_min: f64,
 ) -> usize {
-    let close = thin(points, d_min);
+    let sides = scale.as_ref().map(|_| normals.as_slice());
+    let close = thin_scaled(points, d_min, scale.as_deref(), sides);
     let n_close = close.iter().filter(|&&c| c).count();
     if n_close > 0 {
         fn keep<T: Copy>(v: &mut Vec<T>, drop: &[bool]) {
@@ -304,6 +374,9 @@ fn drop_close(
         keep(points, &close);
         keep(normals, &close);
         keep(home, &close);
+        if let Some(s) = scale.as_mut() {
+            keep(s, &close);
+        }
     }
     n_close
 }
@@ -475,6 +548,81 @@ mod tests {
                 "point {i}: {a:?} vs {b:?}"
             );
         }
+    }
+
+    /// A sphere whose upper half is sampled twice as finely as its lower half (four times the
+    /// density), as a mesh's vertices are denser where the shape is finer.
+    fn two_density_sphere() -> Vec<Vec3> {
+        let mut cloud: Vec<Vec3> = fibonacci_sphere(1500, 1.0)
+            .into_iter()
+            .filter(|p| p[2] < 0.0)
+            .collect();
+        cloud.extend(
+            fibonacci_sphere(6000, 1.0)
+                .into_iter()
+                .filter(|p| p[2] >= 0.0),
+        );
+        cloud
+    }
+
+    /// An even start keeps one global spacing (every reference scale 1, the global rule bit for
+    /// bit); an uneven one is held to its own density: the start's event touches only the
+    /// seam's close pairs (with the global spacing it thinned 8 % of the points), and a
+    /// shrink thins both halves alike, so the upper half keeps about four times the lower's
+    /// points.
+    #[test]
+    fn an_uneven_start_is_held_to_its_own_density() {
+        let mut o = default_patches(1e-3);
+        o.density = Some((0.7, 2.0));
+        let even = Evolver::new(fibonacci_sphere(3000, 1.0), o.clone()).unwrap();
+        assert!(even.reference_scale.iter().all(|&s| s == 1.0));
+        let mut ev = Evolver::new(two_density_sphere(), o).unwrap();
+        let upper = |ev: &Evolver| ev.points.iter().filter(|p| p[2] >= 0.05).count();
+        let lower = |ev: &Evolver| ev.points.iter().filter(|p| p[2] <= -0.05).count();
+        let ratio0 = upper(&ev) as f64 / lower(&ev) as f64;
+        let (s_up, s_low): (Vec<f64>, Vec<f64>) = (
+            (0..ev.points.len())
+                .filter(|&i| ev.points[i][2] > 0.3)
+                .map(|i| ev.reference_scale[i])
+                .collect(),
+            (0..ev.points.len())
+                .filter(|&i| ev.points[i][2] < -0.3)
+                .map(|i| ev.reference_scale[i])
+                .collect(),
+        );
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        // Spacings 1 : 2 between the halves.
+        let spacing_ratio = mean(&s_low) / mean(&s_up);
+        assert!(
+            (1.7..2.3).contains(&spacing_ratio),
+            "reference spacings lower / upper {spacing_ratio}"
+        );
+        let n0 = ev.points.len();
+        control(&mut ev).unwrap();
+        let n1 = ev.points.len();
+        assert!(
+            n1 as f64 > 0.98 * n0 as f64,
+            "{n0} -> {n1} points at the start"
+        );
+        let shrunk: Vec<Vec3> = ev.points.iter().map(|p| p.map(|x| 0.68 * x)).collect();
+        ev.set_positions(shrunk).unwrap();
+        let events = ev.stats.repatches;
+        control(&mut ev).unwrap();
+        assert_eq!(ev.stats.repatches, events + 1);
+        assert!((ev.points.len() as f64) < 0.8 * n1 as f64);
+        let ratio = upper(&ev) as f64 / lower(&ev) as f64;
+        assert!(
+            (ratio / ratio0 - 1.0).abs() < 0.2,
+            "upper / lower points {ratio0:.2} before, {ratio:.2} after"
+        );
+        let worst = ev
+            .points
+            .iter()
+            .map(|p| (crate::geometry::norm(p) / 0.68 - 1.0).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-4, "radius error {worst}");
+        // The kept and the relaxed points carry their scales.
+        assert_eq!(ev.reference_scale.len(), ev.points.len());
     }
 
     #[test]

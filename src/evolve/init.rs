@@ -120,12 +120,14 @@ impl super::state::Evolver {
             spacing,
             current_spacing: spacing,
             resampled_spacing: spacing,
+            reference_scale: Vec::new(),
             stats: Default::default(),
             fields: Vec::new(),
             defer_density: false,
             neighbours: None,
         };
         ev.reindex();
+        ev.reference_scale = super::reference::reference_scale(&ev);
         Ok(ev)
     }
 }

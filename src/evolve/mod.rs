@@ -25,6 +25,7 @@ pub mod law;
 pub mod neighbours;
 pub mod operators;
 pub mod redistribute;
+pub mod reference;
 pub mod refine;
 pub mod reparameterize;
 pub mod repatch;

@@ -37,15 +37,39 @@ const STEP: f64 = 0.3;
 /// Poisson-disk thinning: `true` for the points to remove so that no two kept points are closer
 /// than `d_min` (greedy in index order, so the result does not depend on the thread count).
 pub fn thin(points: &[Vec3], d_min: f64) -> Vec<bool> {
+    thin_scaled(points, d_min, None, None)
+}
+
+/// [`thin`] with a disk per pair: `i` and `j` may not be closer than `d_min min(s_i, s_j)`,
+/// `s` the points' reference scales (`None`: all 1, the same arithmetic as [`thin`]), so that a
+/// cloud whose density varies is thinned against its own local spacing (the smaller of the two:
+/// a dense part's points are not thinned by a coarser neighbour's disk). With `normals`, points
+/// that face away from each other (the two sides of a thin part) never conflict: on the hand the
+/// disks reached across the fingers and took 81 points of their far sides in the first event.
+pub fn thin_scaled(
+    points: &[Vec3],
+    d_min: f64,
+    scale: Option<&[f64]>,
+    normals: Option<&[Vec3]>,
+) -> Vec<bool> {
     let tree: Tree = ImmutableKdTree::new_from_slice(points);
     let mut removed = vec![false; points.len()];
     for i in 0..points.len() {
         if removed[i] {
             continue;
         }
-        for n in tree.within_unsorted::<SquaredEuclidean>(&points[i], d_min * d_min) {
+        let reach = match scale {
+            None => d_min,
+            Some(s) => d_min * s[i],
+        };
+        for n in tree.within_unsorted::<SquaredEuclidean>(&points[i], reach * reach) {
             let j = n.item as usize;
-            if j != i && n.distance < d_min * d_min {
+            let disk = match scale {
+                None => d_min,
+                Some(s) => d_min * s[i].min(s[j]),
+            };
+            let facing_away = normals.is_some_and(|nm| dot(&nm[i], &nm[j]) < 0.0);
+            if j != i && n.distance < disk * disk && !facing_away {
                 removed[j] = true;
             }
         }
@@ -148,16 +172,25 @@ type Neighbours = [(f64, usize); NEIGHBOURS];
 /// pushes every point away from its nearest neighbours within the tangent plane of `normals[i]`,
 /// then `project(&mut state[i], x)` puts point `i` back on the surface (the state carries what
 /// the projection needs from one sweep to the next, the evolver's patch parameters).
+///
+/// With `local = (s, active)`, reference scales (density.rs) and the points that may move, the
+/// pair `i, j` is pushed against the spacing `h (s_i + s_j) / (2 mean s)` instead of the mean
+/// `h`, and only the active points move (the others push but stay): a cloud denser in some parts
+/// keeps them denser, and only the sampling around an event is evened (evening the whole hand to
+/// `h` at every event thinned its fingers until their patches tore).
 pub fn relax<S: Send>(
     points: &mut [Vec3],
     normals: &[Vec3],
     sweeps: usize,
     state: &mut [S],
+    local: Option<(&[f64], &[bool])>,
     project: impl Fn(&mut S, &Vec3) -> Vec3 + Sync,
 ) {
     if points.len() <= NEIGHBOURS {
         return;
     }
+    let scale = local.map(|l| l.0);
+    let mean_scale = scale.map_or(1.0, |s| s.iter().sum::<f64>() / s.len().max(1) as f64);
     let mut candidates = Candidates::new(points);
     for _ in 0..sweeps {
         let near = candidates.nearest(points);
@@ -169,8 +202,15 @@ pub fn relax<S: Send>(
             .with_min_len(256)
             .enumerate()
             .map(|(i, (p, state))| {
+                if local.is_some_and(|l| !l.1[i]) {
+                    return *p;
+                }
                 let mut f = [0.0; 3];
                 for &(d, j) in &near[i] {
+                    let h = match scale {
+                        None => h,
+                        Some(s) => h * 0.5 * (s[i] + s[j]) / mean_scale,
+                    };
                     let strength = (1.0 - d / (PUSH_RADIUS * h)).max(0.0);
                     if d > 0.0 && strength > 0.0 {
                         for a in 0..3 {
@@ -344,7 +384,14 @@ mod tests {
             let r = crate::geometry::norm(x) / 0.5;
             [x[0] / r, x[1] / r, x[2] / r]
         };
-        relax(&mut kept, &normals, RELAX_SWEEPS, &mut state, onto_sphere);
+        relax(
+            &mut kept,
+            &normals,
+            RELAX_SWEEPS,
+            &mut state,
+            None,
+            onto_sphere,
+        );
         assert!(spread(&kept) < before, "{} vs {before}", spread(&kept));
         assert!(kept
             .iter()

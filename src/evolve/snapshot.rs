@@ -18,6 +18,9 @@ pub struct Snapshot {
     pub spacing: f64,
     pub current_spacing: f64,
     pub resampled_spacing: f64,
+    /// Per point (`Evolver::reference_scale`); checkpoints written before it have none (an even
+    /// start's scales, all 1).
+    pub reference_scale: Vec<f64>,
     pub degree: usize,
     /// Per patch `k`: members `members[member_offsets[k]..member_offsets[k+1]]` (core first).
     pub member_offsets: Vec<usize>,
@@ -168,14 +171,27 @@ impl Snapshot {
             ("frame", f(self.frame.clone())),
             ("map", f(self.map.clone())),
             ("stats", f(self.stats.values().to_vec())),
+            ("reference_scale", f(self.reference_scale.clone())),
         ]
     }
 
     /// The snapshot of named arrays as [`Snapshot::columns`] writes them; `get` returns the
-    /// values of a name (float64 arrays as `F64`, index arrays as `I64`). Shapes are checked by
-    /// `from_snapshot`'s consistency checks.
-    pub fn from_columns(mut get: impl FnMut(&str) -> LbResult<Column>) -> LbResult<Snapshot> {
+    /// values of a name (float64 arrays as `F64`, index arrays as `I64`), `None` where the
+    /// checkpoint has no such array. Shapes are checked by `from_snapshot`'s consistency checks.
+    pub fn from_columns(
+        mut get: impl FnMut(&str) -> LbResult<Option<Column>>,
+    ) -> LbResult<Snapshot> {
         let bad = |what: String| LbError::invalid("state", format!("malformed checkpoint: {what}"));
+        let mut get = |k: &str| -> LbResult<Option<Column>> { get(k) };
+        let reference_scale = match get("reference_scale")? {
+            None => None,
+            Some(Column::F64(v, _)) => Some(v),
+            Some(Column::I64(..)) => {
+                return Err(bad("\"reference_scale\" must hold floats".into()))
+            }
+        };
+        let mut get =
+            |k: &str| get(k)?.ok_or_else(|| LbError::invalid("state", format!("missing {k:?}")));
         let mut f = |k: &str| match get(k)? {
             Column::F64(v, _) => Ok(v),
             Column::I64(..) => Err(bad(format!("{k:?} must hold floats"))),
@@ -214,6 +230,7 @@ impl Snapshot {
             degree: scalars[3] as usize,
             current_spacing: scalars[4],
             resampled_spacing: if old { scalars[2] } else { scalars[5] },
+            reference_scale: reference_scale.unwrap_or_else(|| vec![1.0; points.len() / 3]),
             member_offsets: idx("member_offsets")?,
             members: members.into_iter().map(|m| m as u32).collect(),
             uv: uv.chunks_exact(2).map(|c| [c[0], c[1]]).collect(),
@@ -245,6 +262,7 @@ impl Evolver {
             spacing: self.spacing,
             current_spacing: self.current_spacing,
             resampled_spacing: self.resampled_spacing,
+            reference_scale: self.reference_scale.clone(),
             degree: self.options.patch.fit.degree,
             stats: self.stats.clone(),
             member_offsets: vec![0],
@@ -300,7 +318,8 @@ impl Evolver {
             && s.frame.len() == 12 * n_patches
             && s.map.len() == 7 * n_patches
             && s.uv.len() == s.members.len()
-            && s.weights.len() == s.members.len();
+            && s.weights.len() == s.members.len()
+            && s.reference_scale.len() == s.points.len();
         if !lens_ok {
             return Err(bad("array lengths do not match the number of patches"));
         }
@@ -380,6 +399,7 @@ impl Evolver {
             spacing: s.spacing,
             current_spacing: s.current_spacing,
             resampled_spacing: s.resampled_spacing,
+            reference_scale: s.reference_scale,
             stats: s.stats,
             fields: Vec::new(),
             defer_density: false,

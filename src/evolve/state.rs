@@ -229,6 +229,10 @@ pub struct Evolver {
     /// spacing before any): what growth insertion restores (density.rs). A relaxed cloud is more
     /// even than most starts, so its spacing, not the start's, is the resolution to hold.
     pub resampled_spacing: f64,
+    /// Every point's reference spacing as a multiple of `spacing` (reference.rs): 1 on an even
+    /// start, the local spacing where the start's density varies; density control holds each
+    /// point to its own.
+    pub reference_scale: Vec<f64>,
     pub stats: Stats,
     /// Scalar fields carried by the points (one value per point each): density control drops the
     /// values of removed points and gives moved and inserted points the value of the patch fit of

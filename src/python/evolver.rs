@@ -204,19 +204,23 @@ fn velocities_of(obj: &Bound<'_, PyAny>, m: usize) -> Result<Velocities, LbError
 /// The exact state written by `get_state()` as a core snapshot.
 fn snapshot_of(state: &Bound<'_, PyDict>) -> PyResult<Snapshot> {
     Snapshot::from_columns(|k| {
-        let item = state
-            .get_item(k)
-            .ok()
-            .flatten()
-            .ok_or_else(|| LbError::invalid("state", format!("missing {k:?}")))?;
+        let Some(item) = state.get_item(k).ok().flatten() else {
+            return Ok(None);
+        };
         let wrong = || LbError::invalid("state", format!("{k:?} is not a numeric array"));
         if let Ok(a) = item.extract::<PyReadonlyArrayDyn<'_, f64>>() {
             let shape = a.shape().to_vec();
-            return Ok(Column::F64(a.as_array().iter().copied().collect(), shape));
+            return Ok(Some(Column::F64(
+                a.as_array().iter().copied().collect(),
+                shape,
+            )));
         }
         if let Ok(a) = item.extract::<PyReadonlyArrayDyn<'_, i64>>() {
             let shape = a.shape().to_vec();
-            return Ok(Column::I64(a.as_array().iter().copied().collect(), shape));
+            return Ok(Some(Column::I64(
+                a.as_array().iter().copied().collect(),
+                shape,
+            )));
         }
         Err(wrong())
     })
