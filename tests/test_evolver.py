@@ -405,3 +405,26 @@ def test_a_checkpoint_without_reference_scales_loads_as_an_even_start(tmp_path):
     back = lb.Evolver.load(tmp_path / "old.npz")
     back.step(12)
     assert back.points.tobytes() == straight.points.tobytes()
+
+
+@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.floats(1.6, 3.0), st.floats(-0.5, 0.5), st.integers(0, 2))
+def test_uneven_starts_shrink_under_mcf_on_the_sphere(fine, split, axis):
+    """Property: a unit sphere sampled ``fine`` times more finely on one side of the plane ``x[axis] =
+    split`` than on the other follows r(t) = sqrt(1 - 4t) under MCF with density control, and each side
+    keeps its own density (the ratio of points per area within 30 % of the start's; one global spacing
+    thinned the fine side towards the coarse one's)."""
+    n_coarse = 700
+    coarse, dense = fibonacci_sphere(n_coarse), fibonacci_sphere(int(n_coarse * fine * fine))
+    p = np.vstack([coarse[coarse[:, axis] < split], dense[dense[:, axis] >= split]])
+    ev = lb.Evolver(p, dt=1e-3)
+    ev.run(until=0.05)
+    d = np.linalg.norm(ev.points, axis=1)
+    assert abs(d.mean() - np.sqrt(1 - 4 * 0.05)) < 2e-3 and d.std() < 2e-3
+
+    def density_ratio(points: np.ndarray) -> float:
+        side = (points / np.linalg.norm(points, axis=1)[:, None])[:, axis] >= split
+        # points per unit area on each side: the caps' areas are 2 pi (1 -+ split) on the unit sphere
+        return float(side.sum() / (1 - split) / ((~side).sum() / (1 + split)))
+
+    assert abs(density_ratio(ev.points) / density_ratio(p) - 1) < 0.3

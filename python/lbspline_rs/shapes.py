@@ -109,7 +109,7 @@ def _implicit_geometry(points: Array, grad: Array, hess: Array) -> tuple[Array, 
     # Drop the eigenvector closest to the normal.
     along = np.abs(np.einsum("nij,ni->nj", v, normals))
     drop = np.argmax(along, axis=1)
-    keep = np.array([[j for j in range(3) if j != d] for d in drop])
+    keep = np.array([[1, 2], [0, 2], [0, 1]])[drop]
     kk = np.take_along_axis(w, keep, axis=1)
     dirs = np.take_along_axis(v, keep[:, None, :], axis=2)  # (n, 3, 2)
     order = np.argsort(-kk, axis=1)
