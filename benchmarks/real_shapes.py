@@ -38,9 +38,11 @@ Parts (``--only``, comma separated; default all):
     integrator (``euler``, automatic substeps, stepped semi-implicitly where its explicit step is
     unsafe: ``stats["implicit_steps"]``) and ``"semi-implicit"``, at every ``--dt`` (default 1e-4 and 1e-3), run by
     ``ev.run(until=t_k)`` through 10 sample times; a ``NumericalError`` (or any error) is recorded with
-    its message and the time reached. Area = ``lb.surface_operators(ev).area.sum()``, volume by the
-    divergence theorem ``Σ area (x · n) / 3`` with ``ev.normals``, at every sample and at the last good
-    state. Wall time = the stepping only. A run is flagged as diverged where the cloud's bounding-box
+    its message and the time reached. Area = ``lb.surface_operators(ev).area.sum()``, volume = the
+    grid cells inside by the generalized winding number of ``ev.points``, ``ev.normals`` and those area
+    weights (``winding_volume``, 64 cells along the box's longest side; the divergence sum ``Σ area (x ·
+    n) / 3``, which the hand's weights throw off by 9 %, is kept beside it as ``volume_divergence``), at
+    every sample and at the last good state. Wall time = the stepping only. A run is flagged as diverged where the cloud's bounding-box
     diagonal grows by more than 5 % or V leaves (0, 1.5) V0 (MCF shrinks both), and stopped by the
     benchmark where the diagonal has grown 1000-fold with no error raised. libigl: ``peers.libigl_implicit_mcf`` (matrices rebuilt every
     step, SuperLU), one step per call so that a failing step is found, at Δt = 1e-4 (the reference) and at
@@ -98,6 +100,7 @@ import lbspline_rs as lb  # noqa: E402
 import peers  # noqa: E402
 import real_clouds as rc  # noqa: E402
 from _common import RESULTS, machine, write_generated_block  # noqa: E402
+from lbspline_rs import _core  # noqa: E402
 
 PARTS = ("spectrum", "mcf", "rd", "checks")
 SHAPES = ("bear", "cow", "dino", "hand", "diplodocus", "camel")
@@ -365,11 +368,43 @@ def part_spectrum(data: Path | None, shapes: list[str], dense_max: int) -> dict:
 # -------------------------------------------------------------------------------------------- 2. mcf
 
 
-def ours_geometry(ev) -> tuple[float, float]:
-    """(area, volume) of an Evolver's state: area weights and ``Σ a (x · n) / 3``."""
+#: Grid cells along the longest side of the box on which our volume is counted (``winding_volume``).
+VOLUME_CELLS = 64
+
+
+def winding_volume(x: np.ndarray, n: np.ndarray, a: np.ndarray, cells: int = VOLUME_CELLS) -> float:
+    """Volume inside an oriented cloud: the cells of a grid over its box (``cells`` along the longest
+    side, 2 % of the diagonal beyond it) whose generalized winding number ``Σ a (x - q) · n / (4π |x -
+    q|³)`` (the core's kernel, ``_core.winding_numbers``) exceeds 1/2, times the cell volume. Unlike the
+    divergence sum ``Σ a (x · n) / 3`` it reads each area weight only near the surface: on the hand's
+    vertices (whose weights run from -21 to 31 times the mean) -9.1 % of the mesh's volume by the sum,
+    +0.5 % by the grid; the sphere, ellipsoid, torus and a random sphere within 0.1 % by both."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    pad = 0.02 * float(np.linalg.norm(hi - lo))
+    lo, hi = lo - pad, hi + pad
+    step = float((hi - lo).max()) / cells
+    axes = [lo[d] + step * (np.arange(int(np.ceil((hi[d] - lo[d]) / step))) + 0.5) for d in range(3)]
+    q = np.ascontiguousarray(np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3))
+    w = np.asarray(
+        _core.winding_numbers(
+            np.ascontiguousarray(x, dtype=np.float64),
+            np.ascontiguousarray(n, dtype=np.float64),
+            np.ascontiguousarray(a, dtype=np.float64),
+            q,
+            np.zeros(len(q)),
+            None,
+        )
+    )
+    return float(np.count_nonzero(w > 0.5)) * step**3
+
+
+def ours_geometry(ev) -> tuple[float, float, float]:
+    """(area, volume, divergence-sum volume) of an Evolver's state: the area weights of
+    ``lb.surface_operators``, their winding-number volume (``winding_volume``) and ``Σ a (x · n) / 3``."""
     ops = lb.surface_operators(ev)
     a = np.asarray(ops.area)
-    return float(a.sum()), float(np.sum(a * np.einsum("ij,ij->i", ev.points, ev.normals)) / 3.0)
+    x, n = ev.points, ev.normals
+    return float(a.sum()), winding_volume(x, n, a), float(np.sum(a * np.einsum("ij,ij->i", x, n)) / 3.0)
 
 
 def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: str | None = None) -> dict:
@@ -380,18 +415,20 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: 
         "times": [],
         "area": [],
         "volume": [],
+        "volume_divergence": [],
         "diagonal": [],
     }
 
     def sample(ev) -> None:
         try:
-            a, v = ours_geometry(ev)
+            a, v, v_sum = ours_geometry(ev)
         except Exception as exc:  # the operators of a state may fail too
             out.setdefault("geometry_errors", []).append(f"t = {ev.time:.6g}: {err_text(exc)}")
             return
         out["times"].append(ev.time)
         out["area"].append(a)
         out["volume"].append(v)
+        out["volume_divergence"].append(v_sum)
         out["diagonal"].append(diagonal(ev.points))
 
     try:
@@ -1196,7 +1233,8 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
         out += [
             f"**Mean curvature flow to t = {mc['until']:g}** (diagonal 2). Ours: `lb.Evolver(P, dt, integrator)` "
             "(defaults, density control on), wall time of the stepping; area from `lb.surface_operators(ev).area`, volume "
-            "Σ a (x·n)/3. libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
+            f"from the winding number of the oriented cloud with those weights, counted on a grid of {VOLUME_CELLS} cells "
+            "along the box's longest side (`winding_volume`; the divergence sum Σ a (x·n)/3 is in the JSON). libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
             "area and volume of the mesh. V and A at the last state against the start; volume lost against the "
             f"libigl reference at Δt = {mc['ref_dt']:g} at the last time both reached. Met: t = {mc['until']:g} (or "
             "a reported pinch) reached and the volume lost within 5 %.",
