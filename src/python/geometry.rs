@@ -26,6 +26,15 @@ fn rows3(data: Vec<f64>) -> Vec<Vec3> {
         .collect()
 }
 
+/// An oriented cloud's `points` and `normals` as rows, or `None` unless both have shape (N, 3).
+fn oriented_rows(
+    points: &PyReadonlyArray2<'_, f64>,
+    normals: &PyReadonlyArray2<'_, f64>,
+) -> Option<(Vec<Vec3>, Vec<Vec3>)> {
+    let ((p, pc), (n, nc)) = (vec2(points), vec2(normals));
+    (pc == 3 && nc == 3 && n.len() == p.len()).then(|| (rows3(p), rows3(n)))
+}
+
 /// The result as flat row-major arrays, filled in parallel without the GIL.
 struct Flat {
     normals: Vec<f64>,
@@ -281,20 +290,15 @@ fn reorient<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Signs<'py>> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    let (nv, nc) = vec2(&normals);
     let noise = vec1(&noise);
     let substitute: Vec<bool> = substitute.as_array().iter().copied().collect();
-    if pc != 3
-        || nc != 3
-        || nv.len() != p.len()
-        || noise.len() * 3 != p.len()
-        || substitute.len() * 3 != p.len()
-    {
+    let Some((pts, nrm)) = oriented_rows(&points, &normals)
+        .filter(|(p, _)| noise.len() == p.len() && substitute.len() == p.len())
+    else {
         return Err(PyValueError::new_err(
             "reorient: expected points and normals of shape (N, 3), noise and substitute of shape (N,)",
         ));
-    }
+    };
     let outward = match orient {
         "outward" => Some(true),
         "inward" => Some(false),
@@ -305,7 +309,6 @@ fn reorient<'py>(
             )))
         }
     };
-    let (pts, nrm) = (rows3(p), rows3(nv));
     let signs = py.detach(|| {
         in_pool(&pool, || {
             crate::patch::reorient::reorient(
@@ -347,15 +350,14 @@ fn check_signs<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<(bool, f64, i64, u64)> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    let (nv, nc) = vec2(&normals);
     let spacing = vec1(&spacing);
-    if pc != 3 || nc != 3 || nv.len() != p.len() || spacing.len() * 3 != p.len() {
+    let Some((pts, nrm)) =
+        oriented_rows(&points, &normals).filter(|(p, _)| spacing.len() == p.len())
+    else {
         return Err(PyValueError::new_err(
             "check_signs: expected points and normals of shape (N, 3) and spacing of shape (N,)",
         ));
-    }
-    let (pts, nrm) = (rows3(p), rows3(nv));
+    };
     let c = py.detach(|| {
         in_pool(&pool, || {
             crate::patch::reorient::check_signs(&pts, &nrm, &spacing, sample)
@@ -379,21 +381,19 @@ fn winding_numbers<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    let (nv, nc) = vec2(&normals);
     let (q, qc) = vec2(&queries);
     let (area, skip) = (vec1(&area), vec1(&skip));
-    if pc != 3 || nc != 3 || qc != 3 || nv.len() != p.len() || area.len() * 3 != p.len() {
+    let Some((pts, nrm)) = oriented_rows(&points, &normals).filter(|(p, _)| area.len() == p.len())
+    else {
         return Err(PyValueError::new_err(
             "winding_numbers: expected points and normals of shape (N, 3) and area of shape (N,)",
         ));
-    }
-    if skip.len() * 3 != q.len() {
+    };
+    if qc != 3 || skip.len() * 3 != q.len() {
         return Err(PyValueError::new_err(
             "winding_numbers: expected queries of shape (Q, 3) and skip of shape (Q,)",
         ));
     }
-    let (pts, nrm) = (rows3(p), rows3(nv));
     let qs: Vec<(Vec3, f64)> = rows3(q)
         .into_iter()
         .zip(skip.iter().map(|s| s * s))
