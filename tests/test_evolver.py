@@ -389,9 +389,40 @@ def test_an_uneven_start_is_held_to_its_own_density_and_restarts_bit_exact(tmp_p
     assert back.stats == straight.stats
 
 
+def random_torus(n: int, big: float, small: float, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points uniformly at random (by area) on the torus of radii ``big``, ``small``."""
+    out = np.empty((0, 3))
+    while len(out) < n:
+        th, ph = rng.uniform(0, 2 * np.pi, (2, 2 * n))
+        kept = rng.uniform(0, big + small, 2 * n) <= big + small * np.cos(ph)
+        th, ph = th[kept], ph[kept]
+        ring = big + small * np.cos(ph)
+        out = np.vstack([out, np.stack([ring * np.cos(th), ring * np.sin(th), small * np.sin(ph)], axis=1)])
+    return np.ascontiguousarray(out[:n])
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**32 - 1), st.floats(0.01, 100.0), st.floats(-1e3, 1e3))
+def test_density_control_leaves_an_unmoved_under_resolved_start_alone(seed, scale, offset):
+    """Property: on an uneven start that the sampling barely resolves (a randomly sampled thin torus,
+    its tube about 3 spacings across, any rotation, scale and offset) density control before any motion
+    changes nothing: removal and insertion take each point's own start spacing where it is below or
+    above its patch's (docs/architecture.md, Data flow of a time step). With the patches' spacing alone,
+    its close pairs were thinned at once."""
+    rng = np.random.default_rng(seed)
+    p = random_torus(1500, 1.0, 0.05, rng)
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    p = np.ascontiguousarray(scale * p @ q.T + offset)
+    ev = lb.Evolver(p, dt=1e-5 * scale**2)
+    before = ev.points.copy()
+    ev.control_density()
+    assert ev.points.tobytes() == before.tobytes()
+    assert ev.stats["points_removed"] == ev.stats["points_inserted"] == ev.stats["repatches"] == 0
+
+
 def test_a_checkpoint_without_reference_scales_loads_as_an_even_start(tmp_path):
-    """Checkpoints written before the per-point reference spacings hold none: they load with every scale 1
-    (an even start's), so an even run continues bit for bit."""
+    """Checkpoints written before the per-point reference and start spacings hold none: they load with
+    every scale 1 (an even start's), so an even run continues bit for bit."""
     from lbspline_rs._checkpoint import load_checkpoint, save_checkpoint
 
     straight = small()
@@ -401,6 +432,7 @@ def test_a_checkpoint_without_reference_scales_loads_as_an_even_start(tmp_path):
     resumed.save(tmp_path / "state.npz")
     arrays, meta = load_checkpoint(tmp_path / "state.npz", "Evolver")
     assert np.all(arrays.pop("reference_scale") == 1.0)
+    assert np.all(arrays.pop("start_spacing") == 1.0)
     save_checkpoint(tmp_path / "old.npz", "Evolver", arrays, meta)
     back = lb.Evolver.load(tmp_path / "old.npz")
     back.step(12)

@@ -338,7 +338,9 @@ class Evolver:
         ------
         lbspline_rs.NumericalError
             When a step diverges; the message names the step, the time and the indicator, and the
-            state stays at the last good step (readable and saveable).
+            state stays at the last good step (readable and saveable). When a thin part collapses
+            within a step (a singularity of the flow), the step is halved around it, down to
+            ``dt / 16``, and the state kept is the last good one before the collapse.
         """
         n = _count(n, "n", 0)
         if dt is not None:
@@ -554,7 +556,8 @@ class Evolver:
         """Named per-point fields (``ev.fields["u"] = values``): they travel with the points and are
         saved and loaded with the state. Evolve them with :class:`lbspline_rs.fields.ReactionDiffusion`
         (or read them in a velocity law). Density control maps them: removed points drop their values,
-        moved and inserted points get the patch fit of the field at their new parameters, so a
+        moved and inserted points get the patch fit of the field at their new parameters, points it
+        does not move keep theirs exactly, so a
         smooth field stays close to that function of the new points (figures:
         BENCHMARKS.md, "Figures behind the defaults and docstrings", "Evolver")."""
         return self._fields

@@ -29,6 +29,17 @@ fn scales(ev: &Evolver) -> Option<&[f64]> {
     (s.len() == ev.points.len() && s.iter().any(|&x| x != 1.0)).then_some(s.as_slice())
 }
 
+/// On an uneven start, the scales that removal and insertion take (`reference::start_spacing`):
+/// the smaller and the larger of each point's reference scale and its own start spacing.
+fn event_scales(ev: &Evolver) -> Option<(Vec<f64>, Vec<f64>)> {
+    let s = scales(ev)?;
+    let r = &ev.start_spacing;
+    if r.len() != s.len() {
+        return Some((s.to_vec(), s.to_vec()));
+    }
+    Some(s.iter().zip(r).map(|(&a, &b)| (a.min(b), a.max(b))).unzip())
+}
+
 /// Apply removal and insertion (section 3.6), even out the sampling and rebuild the patches.
 pub fn control(ev: &mut Evolver) -> LbResult<()> {
     control_with(ev, None)
@@ -49,24 +60,36 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     let n = ev.points.len();
     let scale = scales(ev);
     let s = |i: usize| scale.map_or(1.0, |s| s[i]);
+    let bounds = event_scales(ev);
+    let (s_rm, s_ins) = match &bounds {
+        Some((lo, hi)) => (Some(lo.as_slice()), Some(hi.as_slice())),
+        None => (None, None),
+    };
     // Removal: where a point is closer than d_min to another, a Poisson-disk thinning at
     // `THINNING * d_min` (see redistribute.rs for why not pairwise; the margin spaces the events
     // out instead of re-patching every step as the cloud shrinks); both against each point's
-    // reference spacing.
-    let removed = if near.iter().enumerate().any(|(i, &(d, _))| d < d_min * s(i)) {
+    // removal scale (its reference spacing, or its own start spacing where that is smaller).
+    let rm = |i: usize| s_rm.map_or(1.0, |s| s[i]);
+    let removed = if near
+        .iter()
+        .enumerate()
+        .any(|(i, &(d, _))| d < d_min * rm(i))
+    {
         let normals = scale.map(|_| ev.normals()).transpose()?;
-        thin_scaled(&ev.points, THINNING * d_min, scale, normals.as_deref())
+        thin_scaled(&ev.points, THINNING * d_min, s_rm, normals.as_deref())
     } else {
         vec![false; n]
     };
     let n_removed = removed.iter().filter(|&&r| r).count();
     // Insertion at parameter midpoints `S((u_i + u_j) / 2, ...)` between core neighbours that
-    // are too far apart (for both of them); the new point takes the pair's mean reference scale.
+    // are too far apart (for both of them: their insertion scales, the larger of the reference
+    // and the start spacing); the new point takes the pair's mean reference scale.
+    let ins = |i: usize| s_ins.map_or(1.0, |s| s[i]);
     let mut inserted: Vec<Inserted> = Vec::new();
     for i in 0..n {
         let (d, j) = near[i];
         if (i as u32) < j
-            && d > d_max * s(i).max(s(j as usize))
+            && d > d_max * ins(i).max(ins(j as usize))
             && !removed[i]
             && !removed[j as usize]
             && ev.core_of[i] == ev.core_of[j as usize]
@@ -197,6 +220,21 @@ fn near_events(
         .collect()
 }
 
+/// On an uneven start, each new point's position before the relaxation and whether it is near
+/// an event (moved by it).
+type Local = (Vec<Vec3>, Vec<bool>);
+
+/// The per-point arrays that `drop_close` thins with the points: home patches, origins and, on
+/// an uneven start, the [`Local`] arrays.
+type Kept<'a> = (
+    &'a mut Vec<(usize, [f64; 2])>,
+    &'a mut Vec<u32>,
+    Option<&'a mut Local>,
+);
+
+/// The origin of an inserted point in `resample` (kept points carry their index before it).
+const INSERTED: u32 = u32::MAX;
+
 /// A point to insert: its patch, its parameters there and its reference scale.
 type Inserted = (usize, [f64; 2], f64);
 
@@ -217,17 +255,26 @@ fn resample(
     let geometry = ev.geometry()?;
     let mut points = Vec::with_capacity(n_new);
     let mut normals = Vec::with_capacity(n_new);
-    // The patch that carries each new point (its core patch) and its parameters there.
+    // The patch that carries each new point (its core patch) and its parameters there, and the
+    // point it was (`INSERTED` for a new one).
     let mut home = Vec::with_capacity(n_new);
-    // Reference scales of the new cloud (only where the start was uneven).
+    let mut origin: Vec<u32> = Vec::with_capacity(n_new);
+    // Reference scales and start spacings of the new cloud (only where the start was uneven;
+    // an inserted point's start spacing is its reference scale).
     let mut scale: Option<Vec<f64>> = scale_before.map(|_| Vec::with_capacity(n_new));
+    let mut start: Option<Vec<f64>> = scale_before.map(|_| Vec::with_capacity(n_new));
+    let start_before = &ev.start_spacing;
     for i in (0..n).filter(|&i| !removed[i]) {
         points.push(ev.points[i]);
         normals.push(geometry[i].normal);
         let k = ev.core_of[i] as usize;
         home.push((k, ev.patches[k].uv[ev.core_slot[i] as usize]));
+        origin.push(i as u32);
         if let (Some(s), Some(before)) = (scale.as_mut(), scale_before) {
             s.push(before[i]);
+        }
+        if let (Some(r), Some(before)) = (start.as_mut(), scale_before) {
+            r.push(start_before.get(i).copied().unwrap_or(before[i]));
         }
     }
     for &(k, uv, si) in inserted {
@@ -235,8 +282,12 @@ fn resample(
         points.push(pos[0]);
         normals.push(g[0].normal);
         home.push((k, uv));
+        origin.push(INSERTED);
         if let Some(s) = scale.as_mut() {
             s.push(si);
+        }
+        if let Some(r) = start.as_mut() {
+            r.push(si);
         }
     }
     // Each projection starts from the point's parameters of the previous one (warm start).
@@ -246,16 +297,18 @@ fn resample(
         home.1 = uv;
         on
     };
-    // On an uneven start only the points near an event move (see `relax`).
-    let active = scale
-        .as_ref()
-        .map(|s| near_events(ev, removed, &points, n_new - inserted.len(), s));
+    // On an uneven start only the points near an event move (see `relax`); their positions
+    // before it are kept for the centroid below.
+    let mut local = scale.as_ref().map(|s| {
+        let active = near_events(ev, removed, &points, n_new - inserted.len(), s);
+        (points.clone(), active)
+    });
     relax(
         &mut points,
         &normals,
         RELAX_SWEEPS,
         &mut home,
-        scale.as_deref().zip(active.as_deref()),
+        scale.as_deref().zip(local.as_ref().map(|l| l.1.as_slice())),
         project,
     );
     // Relaxation spreads points apart, but keep the bounds exact: drop any pair it left below
@@ -265,14 +318,43 @@ fn resample(
     let mut n_close = drop_close(
         &mut points,
         &mut normals,
-        &mut home,
-        &mut scale,
+        (&mut home, &mut origin, local.as_mut()),
+        (&mut scale, &mut start),
         spacing_after,
     );
-    let target = centroid(&ev.points);
+    // The centroid goes back to that of the points before the event by a shift of all points
+    // (an even start, or an event that moved nine in ten points), or, where the event moved
+    // fewer, to that of the points before the relaxation by shifting only those it moved
+    // (`keep_centroid`'s `only`): the relaxation's drift is undone, a removal's or an
+    // insertion's own shift of the centroid kept. The shift of all points projects each onto
+    // its patch, which moves it by the patch's fit error, up to a spacing on a real mesh's
+    // coarse parts (the cow's vertices lost 160 points so in a density control with no motion);
+    // spread over the few moved points, the shift to the centroid before the event carried
+    // them off the surface (the camel's vertices: 319 points out of the box).
+    if local
+        .as_ref()
+        .is_some_and(|l| 10 * l.1.iter().filter(|&&a| a).count() >= 9 * l.1.len())
+    {
+        local = None;
+    }
+    let before_event = centroid(&ev.points);
     for _ in 0..3 {
-        keep_centroid(&mut points, &normals, &target, &mut home, project);
-        let dropped = drop_close(&mut points, &mut normals, &mut home, &mut scale, d_min);
+        let target = local.as_ref().map_or(before_event, |l| centroid(&l.0));
+        keep_centroid(
+            &mut points,
+            &normals,
+            &target,
+            &mut home,
+            local.as_ref().map(|l| l.1.as_slice()),
+            project,
+        );
+        let dropped = drop_close(
+            &mut points,
+            &mut normals,
+            (&mut home, &mut origin, local.as_mut()),
+            (&mut scale, &mut start),
+            d_min,
+        );
         n_close += dropped;
         if dropped == 0 {
             break;
@@ -286,18 +368,29 @@ fn resample(
         ev.current_spacing.min(ev.spacing),
         ev.time,
     )?;
-    // `home` holds every point's parameters on its patch from its last projection. Nothing of
-    // `ev` changes before the new patches stand, so a failure leaves the state whole.
+    // `home` holds every point's parameters on its patch from its last projection. A point that
+    // did not move keeps its values exactly (on an uneven start most do): refitting them at every
+    // event smoothed the fields, a little each time. Nothing of `ev` changes before the new
+    // patches stand, so a failure leaves the state whole.
     let fields = if ev.fields.is_empty() {
         Vec::new()
     } else {
-        transfer_fields(&ev.patches, &ev.fields, &home)?
+        let mut fields = transfer_fields(&ev.patches, &ev.fields, &home)?;
+        for (new, &i) in origin.iter().enumerate() {
+            if i != INSERTED && points[new] == ev.points[i as usize] {
+                for (f, before) in fields.iter_mut().zip(&ev.fields) {
+                    f[new] = before[i as usize];
+                }
+            }
+        }
+        fields
     };
     let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
     ev.fields = fields;
     ev.stats.points_removed += n_close as u64;
     ev.stats.repatches += 1;
     ev.reference_scale = scale.unwrap_or_else(|| vec![1.0; points.len()]);
+    ev.start_spacing = start.unwrap_or_else(|| vec![1.0; points.len()]);
     ev.points = points;
     ev.patches = patches;
     ev.reindex();
@@ -355,12 +448,17 @@ impl Evolver {
 fn drop_close(
     points: &mut Vec<Vec3>,
     normals: &mut Vec<Vec3>,
-    home: &mut Vec<(usize, [f64; 2])>,
-    scale: &mut Option<Vec<f64>>,
+    (home, origin, local): Kept<'_>,
+    (scale, start): (&mut Option<Vec<f64>>, &mut Option<Vec<f64>>),
     d_min: f64,
 ) -> usize {
     let sides = scale.as_ref().map(|_| normals.as_slice());
-    let close = thin_scaled(points, d_min, scale.as_deref(), sides);
+    // Against the removal scales, as removal itself (`event_scales`).
+    let removal: Option<Vec<f64>> = match (scale.as_ref(), start.as_ref()) {
+        (Some(s), Some(r)) => Some(s.iter().zip(r).map(|(a, b)| a.min(*b)).collect()),
+        (s, _) => s.cloned(),
+    };
+    let close = thin_scaled(points, d_min, removal.as_deref(), sides);
     let n_close = close.iter().filter(|&&c| c).count();
     if n_close > 0 {
         fn keep<T: Copy>(v: &mut Vec<T>, drop: &[bool]) {
@@ -374,8 +472,16 @@ fn drop_close(
         keep(points, &close);
         keep(normals, &close);
         keep(home, &close);
+        keep(origin, &close);
+        if let Some((before, active)) = local {
+            keep(before, &close);
+            keep(active, &close);
+        }
         if let Some(s) = scale.as_mut() {
             keep(s, &close);
+        }
+        if let Some(r) = start.as_mut() {
+            keep(r, &close);
         }
     }
     n_close
@@ -623,6 +729,96 @@ mod tests {
         assert!(worst < 1e-4, "radius error {worst}");
         // The kept and the relaxed points carry their scales.
         assert_eq!(ev.reference_scale.len(), ev.points.len());
+    }
+
+    /// `n` points uniformly at random on the torus of radii `big`, `small` (by area: rejection on
+    /// `(big + small cos phi) / (big + small)`), from a fixed seed.
+    fn random_torus(n: usize, big: f64, small: f64) -> Vec<Vec3> {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut uniform = move || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let tau = std::f64::consts::TAU;
+        let mut out = Vec::with_capacity(n);
+        while out.len() < n {
+            let (theta, phi, keep) = (tau * uniform(), tau * uniform(), uniform());
+            if keep * (big + small) <= big + small * phi.cos() {
+                let ring = big + small * phi.cos();
+                out.push([ring * theta.cos(), ring * theta.sin(), small * phi.sin()]);
+            }
+        }
+        out
+    }
+
+    /// On an uneven start no density event happens before the flow moves the points where the
+    /// sampling is coarse for the curvature: a randomly sampled thin torus (tube radius 0.05,
+    /// about 3 nearest-neighbour spacings; every patch's normals turn past
+    /// `reference::UNDER_RESOLVED_COS`) keeps
+    /// its close and wide pairs, the start's own resolution (`reference::start_spacing`). With
+    /// the patch's spacing alone its close pairs were thinned at once.
+    #[test]
+    fn an_under_resolved_uneven_start_has_no_density_event_before_it_moves() {
+        let mut o = default_patches(1e-4);
+        o.density = Some((0.7, 2.0));
+        let mut ev = Evolver::new(random_torus(1500, 1.0, 0.05), o).unwrap();
+        assert!(scales(&ev).is_some(), "a random sampling is uneven");
+        let before = ev.points.clone();
+        control(&mut ev).unwrap();
+        assert_eq!(ev.stats.repatches, 0);
+        assert_eq!(ev.stats.points_removed + ev.stats.points_inserted, 0);
+        assert_eq!(ev.points, before);
+    }
+
+    /// A density event on an uneven start moves only the points near it, and the points it does
+    /// not move keep their fields' values bit for bit (a refit at every event smoothed them).
+    #[test]
+    fn an_event_keeps_the_fields_of_the_points_it_does_not_move() {
+        let mut o = default_patches(1e-3);
+        o.density = Some((0.7, 2.0));
+        let mut ev = Evolver::new(two_density_sphere(), o).unwrap();
+        ev.fields = vec![ev
+            .points
+            .iter()
+            .map(|p| (3.0 * p[0]).sin() + p[1] * p[2])
+            .collect()];
+        // Squeeze a cap of the coarse half towards its pole: a local removal.
+        let squeezed: Vec<Vec3> = ev
+            .points
+            .iter()
+            .map(|p| {
+                if p[2] < -0.85 {
+                    let (x, y) = (0.5 * p[0], 0.5 * p[1]);
+                    [x, y, -(1.0 - x * x - y * y).sqrt()]
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        ev.set_positions(squeezed).unwrap();
+        let (before, values) = (ev.points.clone(), ev.fields[0].clone());
+        control(&mut ev).unwrap();
+        assert_eq!(ev.stats.repatches, 1);
+        assert!(ev.stats.points_removed > 0);
+        let old: std::collections::HashMap<[u64; 3], usize> = before
+            .iter()
+            .enumerate()
+            .map(|(i, p)| (p.map(f64::to_bits), i))
+            .collect();
+        let mut kept = 0;
+        for (p, &v) in ev.points.iter().zip(&ev.fields[0]) {
+            if let Some(&i) = old.get(&p.map(f64::to_bits)) {
+                assert_eq!(v.to_bits(), values[i].to_bits(), "point {i}");
+                kept += 1;
+            }
+        }
+        assert!(
+            kept > ev.points.len() / 2,
+            "{kept} of {} unmoved",
+            ev.points.len()
+        );
     }
 
     #[test]

@@ -121,6 +121,7 @@ impl super::state::Evolver {
             current_spacing: spacing,
             resampled_spacing: spacing,
             reference_scale: Vec::new(),
+            start_spacing: Vec::new(),
             stats: Default::default(),
             fields: Vec::new(),
             defer_density: false,
@@ -128,6 +129,7 @@ impl super::state::Evolver {
         };
         ev.reindex();
         ev.reference_scale = super::reference::reference_scale(&ev);
+        ev.start_spacing = super::reference::start_spacing(&ev, &ev.reference_scale);
         Ok(ev)
     }
 }

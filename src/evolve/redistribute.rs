@@ -243,27 +243,47 @@ pub fn centroid(points: &[Vec3]) -> Vec3 {
 }
 
 /// Shift the sampling along the surface so that the centroid of `points` returns to `target`:
-/// `x_i += -(I - n_i n_i^T) a` with `mean_i (I - n_i n_i^T) a = centroid - target` (the mean
-/// tangential projector is `2/3 I` on a sphere), then `project` back onto the surface (with
-/// per-point state as in [`relax`]); twice.
+/// `x_i += -(I - n_i n_i^T) a` with `sum_i (I - n_i n_i^T) a = N (centroid - target)` over the
+/// points that move (all, or those of `only`; the mean tangential projector is `2/3 I` on a
+/// sphere), then `project` back onto the surface (with per-point state as in [`relax`]); twice.
+/// `only` leaves the other points where they are: projecting a point moves it by its patch's
+/// fit error, up to a spacing on a real mesh's coarse parts, where its neighbours then came
+/// closer than `d_min` and were dropped (the cow's vertices lost 160 points in a density control
+/// with no motion at all). With `only`, directions in which the moving points' tangent planes
+/// barely reach (an eigenvalue of the projector sum below a tenth of its mean) get no shift.
 pub fn keep_centroid<S: Send>(
     points: &mut [Vec3],
     normals: &[Vec3],
     target: &Vec3,
     state: &mut [S],
+    only: Option<&[bool]>,
     project: impl Fn(&mut S, &Vec3) -> Vec3 + Sync,
 ) {
     if points.is_empty() {
         return;
     }
+    let moves = |i: usize| only.is_none_or(|o| o[i]);
     let mut m = nalgebra::Matrix3::<f64>::zeros();
-    for n in normals {
-        let v = nalgebra::Vector3::new(n[0], n[1], n[2]);
-        m += nalgebra::Matrix3::identity() - v * v.transpose();
+    for (i, n) in normals.iter().enumerate() {
+        if moves(i) {
+            let v = nalgebra::Vector3::new(n[0], n[1], n[2]);
+            m += nalgebra::Matrix3::identity() - v * v.transpose();
+        }
     }
     m /= normals.len() as f64;
-    let Some(inv) = m.try_inverse() else {
-        return;
+    let inv = if only.is_none() {
+        let Some(inv) = m.try_inverse() else {
+            return;
+        };
+        inv
+    } else {
+        let e = m.symmetric_eigen();
+        let floor = 0.1 * e.eigenvalues.sum() / 3.0;
+        if !(floor > 0.0) {
+            return;
+        }
+        let d = e.eigenvalues.map(|l| if l > floor { 1.0 / l } else { 0.0 });
+        e.eigenvectors * nalgebra::Matrix3::from_diagonal(&d) * e.eigenvectors.transpose()
     };
     for _ in 0..2 {
         let c = centroid(points);
@@ -274,7 +294,11 @@ pub fn keep_centroid<S: Send>(
             .with_min_len(256)
             .zip(normals.par_iter())
             .zip(state.par_iter_mut())
-            .map(|((p, n), state)| {
+            .enumerate()
+            .map(|(i, ((p, n), state))| {
+                if !moves(i) {
+                    return *p;
+                }
                 let an = dot(&a, n);
                 let x = [
                     p[0] - (a[0] - an * n[0]),
@@ -399,7 +423,7 @@ mod tests {
         // The centroid shift of thinning is undone along the surface.
         let target = [0.0; 3];
         let before = crate::geometry::norm(&centroid(&kept));
-        keep_centroid(&mut kept, &normals, &target, &mut state, onto_sphere);
+        keep_centroid(&mut kept, &normals, &target, &mut state, None, onto_sphere);
         let after = crate::geometry::norm(&centroid(&kept));
         assert!(
             before > 1e-4 && after < 1e-3 * before,

@@ -41,6 +41,76 @@ pub fn nearest_in_patches(ev: &Evolver) -> Vec<(f64, u32)> {
 /// unit sphere of 2000 points under MCF to t = 0.1: r = 0.77454 either way).
 pub const EVEN_BAND: (f64, f64) = (0.75, 1.33);
 
+/// The normals of a core patch's members turning more than this far (45°) from their mean mark
+/// its points of an uneven start as under-resolved: a patch's worth of points spans more than an
+/// eighth of a turn. There the start's close and wide pairs are its resolution (a mesh's
+/// vertices crowd where the shape is fine: the hand's fingers, the cow's tail), and removal and
+/// insertion keep to each point's own start spacing ([`start_spacing`]). Elsewhere they are
+/// sampling noise, thinned at the first event as the global rule does: a random sphere keeping
+/// its close pairs took its explicit steps semi-implicitly (89 of 100 at `dt = 1e-3`) and
+/// re-patched 67 times to t = 0.1, against 13 with them thinned (r = 0.77434, exact 0.77460).
+/// Over 38 nearest neighbours
+/// (with `estimate_geometry`'s normals) a random unit sphere of 2000 points turns at most 20°,
+/// the random ellipsoid (2, 1, 1.5) 37°, while 93 % of the hand's and the cow's vertices turn
+/// 40° or more, 81 % of the camel's, all of the dino's, 29 % of the diplodocus' and 24 % of the
+/// bear's (an even start: not used). Curvature times spacing, tried first, failed where it is
+/// needed: on a randomly sampled thin torus the patches' curvatures ran from a fifth to 7 times
+/// the exact one.
+pub const UNDER_RESOLVED_COS: f64 = std::f64::consts::FRAC_1_SQRT_2;
+
+/// Every point's own spacing at the start as a multiple of the mean: its nearest-neighbour
+/// distance where the start is uneven (`scale`, its [`reference_scale`], not all 1) and the point
+/// under-resolved ([`UNDER_RESOLVED_COS`]), else its reference scale (all 1 on an even start).
+/// Density control removes a point only below `d_min` times the smaller of this and its
+/// reference scale, and inserts only above `d_max` times the larger, so that no event happens
+/// there before the flow has moved a point as far from its own start spacing as `d_min` and
+/// `d_max` allow: with the patch's spacing alone the first event (step 1) thinned what the start
+/// had closer than that, with no motion to call for it (89 of the hand's 1197 vertices, 404 of
+/// the cow's 2903; figures: BENCHMARKS.md, "Density control: no events from the start").
+/// Clamping the reference scale itself to this spacing was tried first and dropped: relaxation
+/// then set off insertions between close pairs (a random sphere grew from 2000 to 2611 points
+/// while it shrank).
+pub fn start_spacing(ev: &Evolver, scale: &[f64]) -> Vec<f64> {
+    if scale.iter().all(|&s| s == 1.0) {
+        return vec![1.0; scale.len()];
+    }
+    let h = ev.spacing;
+    let Ok(geometry) = ev.geometry() else {
+        return scale.to_vec();
+    };
+    // Per patch: whether its members' normals turn past UNDER_RESOLVED_COS from their mean.
+    let coarse: Vec<bool> = ev
+        .patches
+        .par_iter()
+        .map(|p| {
+            let mut mean = [0.0; 3];
+            for &m in &p.members {
+                let n = geometry[m as usize].normal;
+                (0..3).for_each(|d| mean[d] += n[d]);
+            }
+            let len = crate::geometry::norm(&mean);
+            !(len > 0.0)
+                || p.members.iter().any(|&m| {
+                    let n = geometry[m as usize].normal;
+                    !(crate::geometry::dot(&n, &mean) / len >= UNDER_RESOLVED_COS)
+                })
+        })
+        .collect();
+    nearest_in_patches(ev)
+        .iter()
+        .zip(scale)
+        .zip(&ev.core_of)
+        .map(|((&(d, _), &s), &k)| {
+            let r = d / h;
+            if r.is_finite() && r > 0.0 && coarse[k as usize] {
+                r
+            } else {
+                s
+            }
+        })
+        .collect()
+}
+
 /// Every point's reference spacing as a multiple of the mean (`ev.spacing`): on an even start
 /// (every core patch's mean nearest-neighbour distance over its members within [`EVEN_BAND`] of
 /// the mean) all 1, otherwise its core patch's ratio (a patch's worth of points, so that the

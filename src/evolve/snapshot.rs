@@ -21,6 +21,9 @@ pub struct Snapshot {
     /// Per point (`Evolver::reference_scale`); checkpoints written before it have none (an even
     /// start's scales, all 1).
     pub reference_scale: Vec<f64>,
+    /// Per point (`Evolver::start_spacing`); checkpoints written before it have none (each
+    /// point's reference scale, which leaves removal and insertion as they were).
+    pub start_spacing: Vec<f64>,
     pub degree: usize,
     /// Per patch `k`: members `members[member_offsets[k]..member_offsets[k+1]]` (core first).
     pub member_offsets: Vec<usize>,
@@ -172,6 +175,7 @@ impl Snapshot {
             ("map", f(self.map.clone())),
             ("stats", f(self.stats.values().to_vec())),
             ("reference_scale", f(self.reference_scale.clone())),
+            ("start_spacing", f(self.start_spacing.clone())),
         ]
     }
 
@@ -183,13 +187,13 @@ impl Snapshot {
     ) -> LbResult<Snapshot> {
         let bad = |what: String| LbError::invalid("state", format!("malformed checkpoint: {what}"));
         let mut get = |k: &str| -> LbResult<Option<Column>> { get(k) };
-        let reference_scale = match get("reference_scale")? {
-            None => None,
-            Some(Column::F64(v, _)) => Some(v),
-            Some(Column::I64(..)) => {
-                return Err(bad("\"reference_scale\" must hold floats".into()))
-            }
+        let mut optional = |k: &str| match get(k)? {
+            None => Ok(None),
+            Some(Column::F64(v, _)) => Ok(Some(v)),
+            Some(Column::I64(..)) => Err(bad(format!("{k:?} must hold floats"))),
         };
+        let reference_scale = optional("reference_scale")?;
+        let start_spacing = optional("start_spacing")?;
         let mut get =
             |k: &str| get(k)?.ok_or_else(|| LbError::invalid("state", format!("missing {k:?}")));
         let mut f = |k: &str| match get(k)? {
@@ -230,6 +234,9 @@ impl Snapshot {
             degree: scalars[3] as usize,
             current_spacing: scalars[4],
             resampled_spacing: if old { scalars[2] } else { scalars[5] },
+            start_spacing: start_spacing
+                .or_else(|| reference_scale.clone())
+                .unwrap_or_else(|| vec![1.0; points.len() / 3]),
             reference_scale: reference_scale.unwrap_or_else(|| vec![1.0; points.len() / 3]),
             member_offsets: idx("member_offsets")?,
             members: members.into_iter().map(|m| m as u32).collect(),
@@ -263,6 +270,7 @@ impl Evolver {
             current_spacing: self.current_spacing,
             resampled_spacing: self.resampled_spacing,
             reference_scale: self.reference_scale.clone(),
+            start_spacing: self.start_spacing.clone(),
             degree: self.options.patch.fit.degree,
             stats: self.stats.clone(),
             member_offsets: vec![0],
@@ -319,7 +327,8 @@ impl Evolver {
             && s.map.len() == 7 * n_patches
             && s.uv.len() == s.members.len()
             && s.weights.len() == s.members.len()
-            && s.reference_scale.len() == s.points.len();
+            && s.reference_scale.len() == s.points.len()
+            && s.start_spacing.len() == s.points.len();
         if !lens_ok {
             return Err(bad("array lengths do not match the number of patches"));
         }
@@ -400,6 +409,7 @@ impl Evolver {
             current_spacing: s.current_spacing,
             resampled_spacing: s.resampled_spacing,
             reference_scale: s.reference_scale,
+            start_spacing: s.start_spacing,
             stats: s.stats,
             fields: Vec::new(),
             defer_density: false,

@@ -233,6 +233,10 @@ pub struct Evolver {
     /// start, the local spacing where the start's density varies; density control holds each
     /// point to its own.
     pub reference_scale: Vec<f64>,
+    /// Every point's own nearest-neighbour distance at the start, as a multiple of `spacing`
+    /// (reference.rs; 1 on an even start, the reference scale for inserted points): removal and
+    /// insertion take the smaller and the larger of it and `reference_scale`.
+    pub start_spacing: Vec<f64>,
     pub stats: Stats,
     /// Scalar fields carried by the points (one value per point each): density control drops the
     /// values of removed points and gives moved and inserted points the value of the patch fit of
