@@ -139,6 +139,26 @@ def test_a_thin_torus_pinch_is_reported_with_its_time_and_points(tmp_path) -> No
     np.testing.assert_array_equal(back.points, ev.points)
 
 
+@pytest.mark.parametrize("dt", [2e-3, 4e-3])
+def test_a_collapse_is_located_within_its_step(dt: float) -> None:
+    # The step in which the thin torus' faces cross is halved around the crossing (down to
+    # dt / 16): the state kept is the last good one that shorter steps reach inside that step,
+    # short of its end (before, the step's start), and the message names both times.
+    import re
+
+    ev = lb.Evolver(lb.shapes.torus(3000, 1.0, 0.3).points, dt=dt, integrator="semi-implicit")
+    with pytest.raises(lb.NumericalError, match="located by halving") as info:
+        ev.run(until=1.0)
+    msg = str(info.value)
+    a, b = (float(x) for x in re.search(r"collapsed between t = ([0-9.]+) and t = ([0-9.]+)", msg).groups())
+    assert b - a == pytest.approx(dt, abs=2e-6), (a, b)
+    assert a - 1e-9 <= ev.time <= b - dt / 16 + 1e-6, (a, ev.time, b)
+    assert f"the last good one, at t = {ev.time:.6f}, before the collapse by t = {b:.6f}" in msg
+    assert np.all(np.isfinite(ev.points))
+    # The thin-tube estimate r^2 / 2 = 0.045, delayed a little by the torus' own curvature.
+    assert 0.9 * 0.045 < ev.time < 1.15 * 0.045
+
+
 def test_growth_to_three_times_the_area_holds_the_resolution() -> None:
     # Issue 19 item 3: a sphere growing at unit normal speed, r = 1 + t, to area x3. Before, the
     # 1806 points stayed 1806 until r = 2 (insertion only past twice the initial spacing).

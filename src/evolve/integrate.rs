@@ -28,6 +28,10 @@ pub const START_ERROR_CAP: f64 = 1.0;
 pub const MIN_PATCH_MULTIPLE: usize = 2;
 
 /// A collapse (collapse.rs) as the error of step `step` from `time`: no time-step advice.
+/// Halvings of a step in which a thin part collapsed ([`Evolver::step`]): the collapse is
+/// located to within `dt / 16`.
+const COLLAPSE_HALVINGS: u32 = 4;
+
 fn collapsed_at(step: u64, time: f64, msg: &str) -> LbError {
     LbError::Numerical(format!("step {step} (t = {time:.6}): {msg}"))
 }
@@ -75,8 +79,73 @@ impl Evolver {
         out
     }
 
-    /// Advance one time step; on error the state is left as it was before the step.
-    pub fn step(&mut self, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+    /// Advance one time step; on error the state is left as it was before the step, except at a
+    /// collapse, where it is the last good state that halving the step found
+    /// ([`Self::locate_collapse`]).
+    pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
+        match self.step_once(law, external.as_deref_mut()) {
+            Err(LbError::Numerical(msg)) if msg.contains(super::collapse::COLLAPSED) => {
+                self.locate_collapse(law, external, msg)
+            }
+            other => other,
+        }
+    }
+
+    /// After a step of `dt` found a thin part collapsed (the state is back at the step's start):
+    /// march on in steps of `dt / 2`, halving the step at each failure and short of the step's
+    /// end, down to `dt / 2^COLLAPSE_HALVINGS`, so that the last good state (and the reported
+    /// time) lies within that much of the collapse, not a whole step before it. A cloud whose
+    /// thin parts vanish in the first step of 1e-3 (the cow's, the dino's vertices) then stops
+    /// near where they do (a tube of radius r at r²/2), where libigl's mesh flow still has states
+    /// to compare.
+    fn locate_collapse(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+        first: String,
+    ) -> LbResult<()> {
+        let dt = self.options.dt;
+        let end = self.time + dt;
+        let finest = dt / f64::from(1u32 << COLLAPSE_HALVINGS);
+        let mut h = dt / 2.0;
+        // Shorter steps may see the faces cross earlier (each takes the facing pairs anew) or
+        // another check fail first nearer to it (density control's resampling off the surface, a
+        // fit error): both halve the step, and the last is named with the collapse.
+        let mut nearer: Option<String> = None;
+        let result = loop {
+            if h < finest * (1.0 - 1e-9) {
+                let also = nearer.map_or(String::new(), |m| {
+                    format!("; the last shorter step that failed: {m}")
+                });
+                break Err(LbError::Numerical(format!(
+                    "{first} (located by halving the step of {dt} down to {finest:.3e}: the state kept \
+                     is the last good one, at t = {:.6}, before the collapse by t = {end:.6}{also})",
+                    self.time
+                )));
+            }
+            // The collapse happened before `end` (the whole step saw its faces cross), even where
+            // shorter steps would not see it: the march stops short of `end`.
+            if self.time + h >= end - 1e-9 * dt {
+                h /= 2.0;
+                continue;
+            }
+            self.options.dt = h;
+            match self.step_once(law, external.as_deref_mut()) {
+                Ok(()) => {}
+                Err(LbError::Numerical(msg)) => {
+                    // Its first sentence (what and where; the advice is the collapse's).
+                    let cut = msg.find(". ").map_or(msg.len(), |i| i + 1);
+                    nearer = Some(msg[..cut].to_string());
+                    h /= 2.0;
+                }
+                Err(e) => break Err(e),
+            }
+        };
+        self.options.dt = dt;
+        result
+    }
+
+    fn step_once(&mut self, law: &Law, external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
         let least =
             MIN_PATCH_MULTIPLE * (self.options.patch.core_size + self.options.patch.overlap);
         if self.points.len() < least {
