@@ -39,9 +39,14 @@ Parts (``--only``, comma separated; default all):
     unsafe: ``stats["implicit_steps"]``) and ``"semi-implicit"``, at every ``--dt`` (default 1e-4 and 1e-3), run by
     ``ev.run(until=t_k)`` through 10 sample times; a ``NumericalError`` (or any error) is recorded with
     its message and the time reached. Area = ``lb.surface_operators(ev).area.sum()``, volume = the
-    grid cells inside by the generalized winding number of ``ev.points``, ``ev.normals`` and those area
-    weights (``winding_volume``, 64 cells along the box's longest side; the divergence sum ``Σ area (x ·
-    n) / 3``, which the hand's weights throw off by 9 %, is kept beside it as ``volume_divergence``), at
+    signed volume of the start mesh carried by our flow (``lagrangian_vertices``: every point carries its
+    start position as fields, and each mesh vertex is placed where the points carrying its start position
+    now are; with density control off that is exactly the mesh of the moved points), so that both sides
+    measure a mesh of the same connectivity. The winding-number volume of the points with our area
+    weights (``winding_volume``, 64 cells along the box's longest side) and the divergence sum ``Σ area
+    (x · n) / 3`` are kept beside it (``volume_winding``, ``volume_divergence``): where parts are thin
+    both misread (the hand's density-off state at t = 0.005: mesh 0.8548 V0, winding 0.8137,
+    divergence 0.7648; the cow's weights run from -158 to 140 times the mean), at
     every sample and at the last good state. Wall time = the stepping only. A run is flagged as diverged where the cloud's bounding-box
     diagonal grows by more than 5 % or V leaves (0, 1.5) V0 (MCF shrinks both), and stopped by the
     benchmark where the diagonal has grown 1000-fold with no error raised. libigl: ``peers.libigl_implicit_mcf`` (matrices rebuilt every
@@ -49,7 +54,7 @@ Parts (``--only``, comma separated; default all):
     every other ``--dt``; area and signed volume from the mesh at every step; a failure (an error or
     non-finite positions) is recorded with the step, the smallest triangle area and its vertices.
     Volume lost: ``(V0 - V(t*)) / (V0_ref - V_ref(t*)) - 1`` at the last sample time t* that both reached
-    (each side against its own V0). Target: our run reaches t = 0.01 (or stops with a reported pinch)
+    (each side against its own V0; the reference's volume linear between its steps). Target: our run reaches t = 0.01 (or stops with a reported pinch)
     and the volume lost is within 5 % of the reference's.
 ``rd``
     A Turing pattern on the bear (``--rd-shape``): Schnakenberg kinetics (``lb.fields.Schnakenberg``,
@@ -398,16 +403,58 @@ def winding_volume(x: np.ndarray, n: np.ndarray, a: np.ndarray, cells: int = VOL
     return float(np.count_nonzero(w > 0.5)) * step**3
 
 
-def ours_geometry(ev) -> tuple[float, float, float]:
-    """(area, volume, divergence-sum volume) of an Evolver's state: the area weights of
-    ``lb.surface_operators``, their winding-number volume (``winding_volume``) and ``Σ a (x · n) / 3``."""
+#: The start's vertex positions, carried by the points as fields (``lagrangian_vertices``).
+START_FIELDS = ("start_x", "start_y", "start_z")
+#: Points whose carried start positions are nearest a vertex's, for its affine map.
+LAGRANGIAN_NEIGHBOURS = 10
+
+
+def carry_start(ev, x0: np.ndarray) -> None:
+    """Give every point its start position as three fields, which the Evolver carries with the points
+    (density control refits them at moved and inserted points); the flow does not read them (the
+    positions stay bit for bit those of a run without them)."""
+    for name, col in zip(START_FIELDS, x0.T):
+        ev.fields[name] = np.ascontiguousarray(col)
+
+
+def lagrangian_vertices(ev, x0: np.ndarray) -> np.ndarray:
+    """Where the flow of ``ev`` has carried each start vertex ``x0``: the start mesh moved by our
+    flow. A point that still carries a vertex's own start position (no density event yet) gives it
+    exactly; otherwise a weighted (``1 / d²``) affine least-squares map from the
+    ``LAGRANGIAN_NEIGHBOURS`` points whose carried start positions are nearest. With density control
+    off this is the mesh of the moved points; with it the points that keep a vertex's material
+    point weigh in almost alone."""
+    from scipy.spatial import cKDTree
+
+    carried = np.stack([np.asarray(ev.fields[n]) for n in START_FIELDS], axis=1)
+    x = ev.points
+    k = min(LAGRANGIAN_NEIGHBOURS, len(x))
+    d, j = cKDTree(carried).query(x0, k=k)
+    out = np.empty_like(x0)
+    exact = d[:, 0] <= 1e-12 * (1.0 + float(np.abs(x0).max()))
+    out[exact] = x[j[exact, 0]]
+    for v in np.flatnonzero(~exact):
+        w = np.sqrt(1.0 / (d[v] ** 2 + 1e-300))[:, None]
+        a = np.hstack([np.ones((k, 1)), carried[j[v]] - x0[v]])
+        out[v] = np.linalg.lstsq(a * w, x[j[v]] * w, rcond=None)[0][0]
+    return out
+
+
+def ours_geometry(ev, x0: np.ndarray, faces: np.ndarray) -> tuple[float, float, float, float]:
+    """(area, volume, winding-number volume, divergence-sum volume) of an Evolver's state: the area
+    weights of ``lb.surface_operators``; the signed volume of the start mesh carried by our flow
+    (``lagrangian_vertices``, the same connectivity as libigl's mesh); the grid volume inside by the
+    winding number of the points with those weights (``winding_volume``); and ``Σ a (x · n) / 3``."""
     ops = lb.surface_operators(ev)
     a = np.asarray(ops.area)
     x, n = ev.points, ev.normals
-    return float(a.sum()), winding_volume(x, n, a), float(np.sum(a * np.einsum("ij,ij->i", x, n)) / 3.0)
+    v = mesh_measures(lagrangian_vertices(ev, x0), faces)[1]
+    return float(a.sum()), v, winding_volume(x, n, a), float(np.sum(a * np.einsum("ij,ij->i", x, n)) / 3.0)
 
 
-def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: str | None = None) -> dict:
+def run_ours(
+    p: np.ndarray, faces: np.ndarray, dt_: float, integrator: str, until: float, density: str | None = None
+) -> dict:
     out: dict = {
         "tool": "ours",
         "integrator": integrator,
@@ -415,19 +462,21 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: 
         "times": [],
         "area": [],
         "volume": [],
+        "volume_winding": [],
         "volume_divergence": [],
         "diagonal": [],
     }
 
     def sample(ev) -> None:
         try:
-            a, v, v_sum = ours_geometry(ev)
+            a, v, v_wind, v_sum = ours_geometry(ev, p, faces)
         except Exception as exc:  # the operators of a state may fail too
             out.setdefault("geometry_errors", []).append(f"t = {ev.time:.6g}: {err_text(exc)}")
             return
         out["times"].append(ev.time)
         out["area"].append(a)
         out["volume"].append(v)
+        out["volume_winding"].append(v_wind)
         out["volume_divergence"].append(v_sum)
         out["diagonal"].append(diagonal(ev.points))
 
@@ -435,6 +484,7 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: 
         t0 = time.perf_counter()
         ev = lb.Evolver(p, dt=dt_, integrator=integrator, density=density)
         out["setup_seconds"] = time.perf_counter() - t0
+        carry_start(ev, p)
     except Exception as exc:
         out.update(error=err_text(exc), t_stop=0.0, reached=False, wall_seconds=0.0, steps=0)
         return out
@@ -456,7 +506,7 @@ def run_ours(p: np.ndarray, dt_: float, integrator: str, until: float, density: 
                 f"{out['diagonal'][-1]:.3g} with no error raised"
             )
             break
-    if "error" in out and (not out["times"] or ev.time > out["times"][-1] + 0.5 * dt_):
+    if "error" in out and (not out["times"] or ev.time > out["times"][-1] + 1e-12):
         sample(ev)  # the last good state
     out.update(
         t_stop=ev.time,
@@ -554,8 +604,9 @@ def compare(ours: dict, ref: dict, ref_vols: np.ndarray, ref_dt: float) -> dict:
     if not cand:
         return {"t": 0.0, "note": "ours stopped before its first step" if ours["t_stop"] == 0 else "no common time"}
     i, t = cand[-1]
-    j = int(round(t / ref_dt))
-    vr0, vr = ref_vols[0], ref_vols[j]
+    # The reference's volume at t, linear between its steps (a collapse located within a step
+    # leaves our last good state between two of them).
+    vr0, vr = ref_vols[0], float(np.interp(t, ref_dt * np.arange(len(ref_vols)), ref_vols))
     lost_ours = ours["volume"][0] - ours["volume"][i]
     lost_ref = vr0 - vr
     return {
@@ -589,7 +640,7 @@ def part_mcf(data: Path, shapes: list[str], dts: list[float], until: float) -> d
                 print(_mcf_line(name, r), flush=True)
         for integ in integrators:
             for d in dts:
-                r = run_ours(p, d, integ, until, density="auto")
+                r = run_ours(p, f, d, integ, until, density="auto")
                 r["vs_reference"] = compare(r, ref, ref_vols, REF_DT)
                 row["runs"].append(r)
                 print(_mcf_line(name, r), flush=True)
@@ -1233,8 +1284,9 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
         out += [
             f"**Mean curvature flow to t = {mc['until']:g}** (diagonal 2). Ours: `lb.Evolver(P, dt, integrator)` "
             "(defaults, density control on), wall time of the stepping; area from `lb.surface_operators(ev).area`, volume "
-            f"from the winding number of the oriented cloud with those weights, counted on a grid of {VOLUME_CELLS} cells "
-            "along the box's longest side (`winding_volume`; the divergence sum Σ a (x·n)/3 is in the JSON). libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
+            "of the start mesh carried by our flow (each vertex where the points that carry its start position as "
+            "fields now are: `lagrangian_vertices`; the winding-number and divergence-sum volumes are in the JSON). "
+            "libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
             "area and volume of the mesh. V and A at the last state against the start; volume lost against the "
             f"libigl reference at Δt = {mc['ref_dt']:g} at the last time both reached. Met: t = {mc['until']:g} (or "
             "a reported pinch) reached and the volume lost within 5 %.",
