@@ -360,8 +360,50 @@ fn resample(
             break;
         }
     }
-    // A resampled point far outside shows a patch that no longer holds the surface; going on
-    // without the resampling let the hand's cloud drift out of its box with no error.
+    // A resampled point far outside shows a patch that no longer holds the surface (a coarse or
+    // thin part near its collapse): a kept point goes back to where it was, an inserted one is
+    // dropped. Refusing the event instead stopped the cow's vertex cloud at its first step of
+    // 6.25e-5 (a point of a tip relaxed off its patch), which steps of 1e-4 passed.
+    let escaped = super::bounds::outside(
+        &ev.points,
+        &points,
+        RESAMPLE_ESCAPE_SPACINGS * ev.current_spacing.min(ev.spacing),
+    );
+    if !escaped.is_empty() {
+        let mut gone = vec![false; points.len()];
+        for &(i, _) in &escaped {
+            match origin[i] {
+                INSERTED => gone[i] = true,
+                o => {
+                    let o = o as usize;
+                    let k = ev.core_of[o] as usize;
+                    points[i] = ev.points[o];
+                    normals[i] = geometry[o].normal;
+                    home[i] = (k, ev.patches[k].uv[ev.core_slot[o] as usize]);
+                }
+            }
+        }
+        let dropped = gone.iter().filter(|&&g| g).count();
+        if dropped > 0 {
+            keep_where(&mut points, &gone);
+            keep_where(&mut normals, &gone);
+            keep_where(&mut home, &gone);
+            keep_where(&mut origin, &gone);
+            for v in [scale.as_mut(), start.as_mut()].into_iter().flatten() {
+                keep_where(v, &gone);
+            }
+            n_close += dropped;
+        }
+        n_close += drop_close(
+            &mut points,
+            &mut normals,
+            (&mut home, &mut origin, None),
+            (&mut scale, &mut start),
+            d_min,
+        );
+    }
+    // Nothing should be left outside; a check all the same (going on without the resampling let
+    // the hand's cloud drift out of its box with no error).
     stays_in_box(
         &ev.points,
         &points,
@@ -443,6 +485,16 @@ impl Evolver {
     }
 }
 
+/// Keep the entries of `v` whose `drop` flag is false, in order.
+fn keep_where<T: Copy>(v: &mut Vec<T>, drop: &[bool]) {
+    *v = v
+        .iter()
+        .zip(drop)
+        .filter(|(_, &d)| !d)
+        .map(|(x, _)| *x)
+        .collect();
+}
+
 /// Remove one point of every pair closer than `d_min` (Poisson-disk rule, against the points'
 /// reference scales where there are some); returns how many.
 fn drop_close(
@@ -461,27 +513,19 @@ fn drop_close(
     let close = thin_scaled(points, d_min, removal.as_deref(), sides);
     let n_close = close.iter().filter(|&&c| c).count();
     if n_close > 0 {
-        fn keep<T: Copy>(v: &mut Vec<T>, drop: &[bool]) {
-            *v = v
-                .iter()
-                .zip(drop)
-                .filter(|(_, &d)| !d)
-                .map(|(x, _)| *x)
-                .collect();
-        }
-        keep(points, &close);
-        keep(normals, &close);
-        keep(home, &close);
-        keep(origin, &close);
+        keep_where(points, &close);
+        keep_where(normals, &close);
+        keep_where(home, &close);
+        keep_where(origin, &close);
         if let Some((before, active)) = local {
-            keep(before, &close);
-            keep(active, &close);
+            keep_where(before, &close);
+            keep_where(active, &close);
         }
         if let Some(s) = scale.as_mut() {
-            keep(s, &close);
+            keep_where(s, &close);
         }
         if let Some(r) = start.as_mut() {
-            keep(r, &close);
+            keep_where(r, &close);
         }
     }
     n_close
@@ -819,6 +863,40 @@ mod tests {
             "{kept} of {} unmoved",
             ev.points.len()
         );
+    }
+
+    /// A resampled point that a broken patch carries far outside the box goes back to where it
+    /// was (an inserted one is dropped) instead of refusing the event: here the patches around
+    /// a squeezed cap get nets blown up tenfold, so the relaxation's projections leave the box.
+    #[test]
+    fn an_escaped_resampled_point_goes_back_instead_of_failing_the_event() {
+        let mut o = default_patches(1e-3);
+        o.density = Some((0.7, 2.0));
+        let mut ev = Evolver::new(two_density_sphere(), o).unwrap();
+        let squeezed: Vec<Vec3> = ev
+            .points
+            .iter()
+            .map(|p| {
+                if p[2] < -0.85 {
+                    let (x, y) = (0.5 * p[0], 0.5 * p[1]);
+                    [x, y, -(1.0 - x * x - y * y).sqrt()]
+                } else {
+                    *p
+                }
+            })
+            .collect();
+        ev.set_positions(squeezed).unwrap();
+        for i in 0..ev.points.len() {
+            if ev.points[i][2] < -0.7 {
+                let k = ev.core_of[i] as usize;
+                ev.patches[k].surface.c.iter_mut().for_each(|c| *c *= 10.0);
+            }
+        }
+        let before = ev.points.clone();
+        control(&mut ev).unwrap();
+        assert!(ev.stats.points_removed > 0);
+        let out = super::super::bounds::outside(&before, &ev.points, 3.0 * ev.spacing);
+        assert!(out.is_empty(), "{} points outside", out.len());
     }
 
     #[test]
