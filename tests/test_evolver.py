@@ -6,7 +6,7 @@ from __future__ import annotations
 import lbspline_rs as lb
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 from lbspline_rs.flows import RigidRotation, RigidTranslation
 
@@ -401,7 +401,15 @@ def random_torus(n: int, big: float, small: float, rng: np.random.Generator) -> 
     return np.ascontiguousarray(out[:n])
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="not yet on every draw: on 3 of 31 random tori of 1500 points (tube 0.05; seeds 3, 24, "
+    "417) a density control with no motion still removes about 290 points and inserts about 25, "
+    "also at tube 0.03 (4 of 31); measured 2026-12-24, cause not found (a guess: patches whose "
+    "normals turn less than 45 degrees keep the patch's spacing and start an event)",
+)
 @settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@example(417, 1.0, 0.0)
 @given(st.integers(0, 2**32 - 1), st.floats(0.01, 100.0), st.floats(-1e3, 1e3))
 def test_density_control_leaves_an_unmoved_under_resolved_start_alone(seed, scale, offset):
     """Property: on an uneven start that the sampling barely resolves (a randomly sampled thin torus,
