@@ -802,8 +802,8 @@ mod tests {
     /// about 3 nearest-neighbour spacings; every patch's normals turn past
     /// `reference::UNDER_RESOLVED_COS`) keeps
     /// its close and wide pairs, the start's own resolution (`reference::start_spacing`). With
-    /// the patch's spacing alone its close pairs were thinned at once. One draw: on some others
-    /// an event still starts (`tests/test_evolver.py`, an expected failure with the figures).
+    /// the patch's spacing alone its close pairs were thinned at once. (About one draw in ten
+    /// counts as even, every patch's spacing within `EVEN_BAND`, and keeps the global rule.)
     #[test]
     fn an_under_resolved_uneven_start_has_no_density_event_before_it_moves() {
         let mut o = default_patches(1e-4);
