@@ -433,10 +433,12 @@ def lagrangian_vertices(ev, x0: np.ndarray) -> np.ndarray:
     out = np.empty_like(x0)
     exact = d[:, 0] <= 1e-12 * (1.0 + float(np.abs(x0).max()))
     out[exact] = x[j[exact, 0]]
-    for v in np.flatnonzero(~exact):
-        w = np.sqrt(1.0 / (d[v] ** 2 + 1e-300))[:, None]
-        a = np.hstack([np.ones((k, 1)), carried[j[v]] - x0[v]])
-        out[v] = np.linalg.lstsq(a * w, x[j[v]] * w, rcond=None)[0][0]
+    v = np.flatnonzero(~exact)
+    if len(v):
+        # All the weighted affine fits at once: the minimum-norm least-squares solution, as lstsq.
+        w = np.sqrt(1.0 / (d[v] ** 2 + 1e-300))[:, :, None]
+        a = np.concatenate([np.ones((len(v), k, 1)), carried[j[v]] - x0[v][:, None, :]], axis=2)
+        out[v] = (np.linalg.pinv(a * w) @ (x[j[v]] * w))[:, 0, :]
     return out
 
 

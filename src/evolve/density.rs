@@ -383,17 +383,13 @@ fn resample(
                 }
             }
         }
-        let dropped = gone.iter().filter(|&&g| g).count();
-        if dropped > 0 {
-            keep_where(&mut points, &gone);
-            keep_where(&mut normals, &gone);
-            keep_where(&mut home, &gone);
-            keep_where(&mut origin, &gone);
-            for v in [scale.as_mut(), start.as_mut()].into_iter().flatten() {
-                keep_where(v, &gone);
-            }
-            n_close += dropped;
-        }
+        n_close += discard(
+            &mut points,
+            &mut normals,
+            (&mut home, &mut origin, None),
+            (&mut scale, &mut start),
+            &gone,
+        );
         n_close += drop_close(
             &mut points,
             &mut normals,
@@ -511,24 +507,39 @@ fn drop_close(
         (s, _) => s.cloned(),
     };
     let close = thin_scaled(points, d_min, removal.as_deref(), sides);
-    let n_close = close.iter().filter(|&&c| c).count();
-    if n_close > 0 {
-        keep_where(points, &close);
-        keep_where(normals, &close);
-        keep_where(home, &close);
-        keep_where(origin, &close);
+    discard(
+        points,
+        normals,
+        (home, origin, local),
+        (scale, start),
+        &close,
+    )
+}
+
+/// Remove the points flagged in `gone` from the new cloud and every array kept with it; returns
+/// how many.
+fn discard(
+    points: &mut Vec<Vec3>,
+    normals: &mut Vec<Vec3>,
+    (home, origin, local): Kept<'_>,
+    (scale, start): (&mut Option<Vec<f64>>, &mut Option<Vec<f64>>),
+    gone: &[bool],
+) -> usize {
+    let n = gone.iter().filter(|&&g| g).count();
+    if n > 0 {
+        keep_where(points, gone);
+        keep_where(normals, gone);
+        keep_where(home, gone);
+        keep_where(origin, gone);
         if let Some((before, active)) = local {
-            keep_where(before, &close);
-            keep_where(active, &close);
+            keep_where(before, gone);
+            keep_where(active, gone);
         }
-        if let Some(s) = scale.as_mut() {
-            keep_where(s, &close);
-        }
-        if let Some(r) = start.as_mut() {
-            keep_where(r, &close);
+        for v in [scale.as_mut(), start.as_mut()].into_iter().flatten() {
+            keep_where(v, gone);
         }
     }
-    n_close
+    n
 }
 
 #[cfg(test)]
@@ -817,6 +828,22 @@ mod tests {
         assert_eq!(ev.points, before);
     }
 
+    /// The unit-sphere points with the cap `z < -0.85` pulled halfway towards its pole (a local
+    /// crowding that a density event thins).
+    fn squeeze_cap(points: &[Vec3]) -> Vec<Vec3> {
+        points
+            .iter()
+            .map(|p| {
+                if p[2] < -0.85 {
+                    let (x, y) = (0.5 * p[0], 0.5 * p[1]);
+                    [x, y, -(1.0 - x * x - y * y).sqrt()]
+                } else {
+                    *p
+                }
+            })
+            .collect()
+    }
+
     /// A density event on an uneven start moves only the points near it, and the points it does
     /// not move keep their fields' values bit for bit (a refit at every event smoothed them).
     #[test]
@@ -830,19 +857,7 @@ mod tests {
             .map(|p| (3.0 * p[0]).sin() + p[1] * p[2])
             .collect()];
         // Squeeze a cap of the coarse half towards its pole: a local removal.
-        let squeezed: Vec<Vec3> = ev
-            .points
-            .iter()
-            .map(|p| {
-                if p[2] < -0.85 {
-                    let (x, y) = (0.5 * p[0], 0.5 * p[1]);
-                    [x, y, -(1.0 - x * x - y * y).sqrt()]
-                } else {
-                    *p
-                }
-            })
-            .collect();
-        ev.set_positions(squeezed).unwrap();
+        ev.set_positions(squeeze_cap(&ev.points)).unwrap();
         let (before, values) = (ev.points.clone(), ev.fields[0].clone());
         control(&mut ev).unwrap();
         assert_eq!(ev.stats.repatches, 1);
@@ -874,19 +889,7 @@ mod tests {
         let mut o = default_patches(1e-3);
         o.density = Some((0.7, 2.0));
         let mut ev = Evolver::new(two_density_sphere(), o).unwrap();
-        let squeezed: Vec<Vec3> = ev
-            .points
-            .iter()
-            .map(|p| {
-                if p[2] < -0.85 {
-                    let (x, y) = (0.5 * p[0], 0.5 * p[1]);
-                    [x, y, -(1.0 - x * x - y * y).sqrt()]
-                } else {
-                    *p
-                }
-            })
-            .collect();
-        ev.set_positions(squeezed).unwrap();
+        ev.set_positions(squeeze_cap(&ev.points)).unwrap();
         for i in 0..ev.points.len() {
             if ev.points[i][2] < -0.7 {
                 let k = ev.core_of[i] as usize;
