@@ -142,6 +142,38 @@ def test_winding_samples_of_a_component_do_not_depend_on_its_units() -> None:
             np.testing.assert_array_equal(np.sort(np.array(merged[c], dtype=np.uint64))[:k], direct[c])
 
 
+def test_a_component_a_tile_holds_only_in_its_halo_adds_nothing_to_its_winding_number(tmp_path: Path) -> None:
+    # A tile whose own points all belong to one component can hold another only in its halo (a
+    # coarse mesh cut into small tiles: the man's 17 495 vertices in tiles of 2915). That unit has
+    # no own points here, so the tile adds nothing to that component's winding number; before, the
+    # wind stage took all the tile's rows for it and failed ("operands could not be broadcast").
+    s = lb.shapes.sphere(400, 1.0)
+    m = len(s.points)
+    centre = s.points[0].copy()
+    area = np.full(m, 4.0 * np.pi / m)
+    buf = np.empty(7 * m, dtype=np.int32)
+    rows = buf[: 6 * m].view(np.float32).reshape(m, 6)
+    rows[:, :3] = s.points - centre
+    rows[:, 3:] = s.normals * (area / lbd._HEXAGON)[:, None]
+    buf[6 * m :] = 0  # every own point is unit 0
+    (tmp_path / "fit").mkdir()
+    buf.tofile(tmp_path / "fit" / "t000003.wind")
+    signed = np.array([1, 2])  # unit 0: component 0; unit 1 (halo only): component 1
+    q = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 3.0]])
+    skip = np.full(2, 1e-3)
+    out = lbd._wind_task(
+        3, str(tmp_path), signed, np.asarray(centre, dtype=np.float64), {0: (q, skip), 1: (q, skip)}, 1
+    )
+    np.testing.assert_array_equal(out[1], np.zeros(2))
+    # Component 0 gets the sphere's winding number: 1 inside, 0 outside (to its quadrature).
+    x = rows[:, :3].astype(np.float64) + centre
+    d = x[None, :, :] - q[:, None, :]
+    an = rows[:, 3:].astype(np.float64) * lbd._HEXAGON
+    direct = np.einsum("qij,ij->q", d / np.linalg.norm(d, axis=2, keepdims=True) ** 3, an) / (4.0 * np.pi)
+    np.testing.assert_allclose(out[0], direct, rtol=1e-9, atol=1e-12)
+    assert abs(out[0][0] - 1.0) < 0.02 and abs(out[0][1]) < 0.02
+
+
 def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
     s = lb.shapes.sphere(30_000)
     view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))

@@ -788,7 +788,9 @@ def _wind_task(
     out: dict[int, NDArray[np.float64]] = {}
     for c, (q, skip) in queries.items():
         m = order[np.searchsorted(by, c, "left") : np.searchsorted(by, c, "right")]
-        part = rows if one else rows[m]
+        # (All rows where the tile's own points are all this component's. A component the tile
+        # holds only in its halo has no own points here: it adds nothing.)
+        part = rows if one and len(m) == m_pts else rows[m]
         x = part[:, :3].astype(np.float64) + centre
         an = part[:, 3:].astype(np.float64) * (_HEXAGON * np.sign(sg[m]).astype(np.float64))[:, None]
         out[c] = _core.winding_numbers(x, an, np.ones(len(m)), q, skip, n_threads)
