@@ -200,6 +200,7 @@ def run_single(src: str, dst: str) -> dict[str, float]:
         "cpu_seconds": _cpu(),
         "read_cpu_seconds": c1,
         "fit_cpu_seconds": c2 - c1,
+        "rusage": _usage(),
     }
 
 

@@ -174,6 +174,38 @@ def test_a_component_a_tile_holds_only_in_its_halo_adds_nothing_to_its_winding_n
     assert abs(out[0][0] - 1.0) < 0.02 and abs(out[0][1]) < 0.02
 
 
+def _faults_of_fresh_arrays() -> tuple[int, int]:
+    """Page faults of 256 arrays of 256 KiB allocated, filled and freed (the second of two rounds),
+    before and after ``_keep_freed_memory``, in the calling process."""
+    import resource
+
+    def fresh() -> int:
+        a = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        xs = [np.ones(1 << 15) for _ in range(256)]
+        del xs
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - a
+
+    fresh()
+    before = fresh()
+    lbd._keep_freed_memory()
+    fresh()
+    return before, fresh()
+
+
+def test_worker_processes_reuse_freed_memory_instead_of_faulting_it_in_again() -> None:
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536, which also fixes glibc's mapping
+    # threshold at 128 KiB: every array above it is mapped afresh and faulted in page by page (the
+    # 10^7-point benchmark's workers: 3e6 faults, 18 s of system time). After the first task's
+    # setting, freed arrays are reused (BENCHMARKS.md, "The workers keep their freed memory").
+    with (
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
+        distributed.Client(cl) as c,
+    ):
+        before, after = c.submit(_faults_of_fresh_arrays, pure=False).result()
+    assert before >= 256 * 64  # a fault per 4 KiB page of every array
+    assert after < 1000
+
+
 def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
     s = lb.shapes.sphere(30_000)
     view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))

@@ -69,6 +69,7 @@ __all__ = [
     "Tiling",
     "DEFAULT_TILE_POINTS",
     "DEFAULT_CHUNK_POINTS",
+    "KEEP_FREED_BYTES",
 ]
 
 #: Own points per tile (before the halo; a tile holds between half and all of it). A worker fitting
@@ -95,6 +96,15 @@ HALO_FACTOR = 1.5
 #: Area per point in the winding number: a hexagonal packing at the nearest-neighbour distance
 #: (``sqrt(3) / 2 h^2``, as the single process's sign check: ``src/patch/reorient.rs``).
 _HEXAGON = 0.866
+
+#: Freed memory a worker process keeps for its next task, and the size up to which its arrays come
+#: from the heap instead of fresh mappings (glibc's ``M_TRIM_THRESHOLD`` and ``M_MMAP_THRESHOLD``,
+#: set with ``mallopt`` by the first task in each worker process). Dask starts its workers with
+#: ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes the mapping threshold at 128 KiB, so every
+#: array of every tile was mapped and faulted in afresh: the stages of the 10^7-point benchmark run
+#: in one worker thread spent 18-20 s of system time on 2.9-3.5e6 page faults, 7-8 s with these
+#: settings (BENCHMARKS.md, "The workers keep their freed memory"). 0 leaves the allocator alone.
+KEEP_FREED_BYTES = 1 << 30
 
 _SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
 
@@ -460,6 +470,7 @@ def _load_chunk(ref: Any, centre: NDArray[np.float64] | None = None) -> NDArray[
 
 
 def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dict[str, Any]:
+    _keep_freed_memory()
     rec_dtype = None
     if isinstance(ref, tuple) and ref[0] == "las":
         from .io import read_las_chunk
@@ -490,6 +501,7 @@ def _survey_task(ref: Any, start: int, stride: int, workdir: str, c: int) -> dic
 
 def _scatter_task(ref: Any, start: int, c: int, tiling: Tiling, workdir: str) -> NDArray[np.int64]:
     """Route one chunk and write it sorted by tile; returns the per-tile (own, all) counts."""
+    _keep_freed_memory()
     cached = Path(workdir) / "xyz" / f"c{c:06d}.bin"
     if isinstance(ref, tuple) and cached.exists():
         pts = _load_raw(cached, np.float64).reshape(-1, 3)
@@ -534,6 +546,31 @@ def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
             ("q_confidence", "<f4"),
         ]
     )
+
+
+_ALLOCATOR_SET = False
+
+
+def _keep_freed_memory() -> None:
+    """Set the allocator of this worker process once (``KEEP_FREED_BYTES``): only in a worker
+    process on glibc, never in the caller's own process (a threads cluster runs the tasks there)."""
+    global _ALLOCATOR_SET
+    if _ALLOCATOR_SET:
+        return
+    _ALLOCATOR_SET = True
+    if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
+        return
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):  # not glibc: nothing to set
+        return
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    mallopt(m_trim_threshold, ctypes.c_int(KEEP_FREED_BYTES))
+    mallopt(m_mmap_threshold, ctypes.c_int(KEEP_FREED_BYTES))
 
 
 def _maybe_die(t: int) -> None:
@@ -666,6 +703,7 @@ def _fit_task(
     winding-number records of its own points; return the orientation sums of its units (and their
     winding-number samples). ``whole``: the tile is the whole cloud, and an outward test is asked
     for."""
+    _keep_freed_memory()
     folder = Path(workdir)
     done = folder / "fit" / f"t{t:06d}.summary"
     if done.exists():  # a retry after the worker died between writing and reporting: the same result
@@ -775,6 +813,7 @@ def _wind_task(
     """Tile ``t``'s part of every component's winding number at that component's test points:
     ``queries`` maps a component to its test points and skip radii; ``signed`` holds the tile's
     unit signs relative to their components' roots, as ``±(component + 1)``."""
+    _keep_freed_memory()
     from . import _core
 
     raw = _load_raw(Path(workdir) / "fit" / f"t{t:06d}.wind", np.int32)
@@ -800,6 +839,7 @@ def _wind_task(
 def _edges_task(t: int, workdir: str) -> NDArray[np.float64]:
     """Agreement of tile ``t``'s normals at its halo points with their owners' normals: rows
     ``(t, unit, owner, owner's unit, sum of n_t . n_owner)``."""
+    _keep_freed_memory()
     folder = Path(workdir) / "fit"
     hrec = _load_raw(folder / f"t{t:06d}.halo", _HALO_DTYPE)
     rows = []
@@ -848,6 +888,7 @@ def _assemble_task(
 
     Each tile's records are in ascending point order, so they go straight to their rows (no sort);
     a point that no tile or two tiles delivered is an error."""
+    _keep_freed_memory()
     folder = Path(workdir) / "fit"
     out: NDArray[Any] | None = None
     filled = np.zeros(count, dtype=bool)
@@ -1576,6 +1617,7 @@ def _las_out_task(
 ) -> Any:
     """The output chunk as a structured array of the output file's point format (the input's
     record with the extra dimensions), or the plain values for a non-LAS input."""
+    _keep_freed_memory()
     from .io import read_las_chunk
 
     pts = None
@@ -1621,6 +1663,7 @@ def _table_schema(header: Any) -> dict[str, Any]:
 def _table_chunk_task(out: Any, writer: Any, c: int, source: str | None) -> int:
     """Write output chunk ``c`` into the Zarr/Parquet store: the file's coordinates, every LAS
     dimension of a LAS/LAZ input, the geometry (io.TableWriter: atomic per chunk)."""
+    _keep_freed_memory()
     from . import io as lio
 
     record, values, pts = out
@@ -1774,6 +1817,7 @@ def _bounds(tiling: Tiling) -> NDArray[np.float64]:
 def _chunk_file_task(out: Any, path: str, source: str | None, bounds: NDArray[np.float64]) -> str:
     """Write one output chunk as its own LAZ file (the input's header and records when the input
     is LAS/LAZ), atomically: the workers write the output in parallel, no client in the way."""
+    _keep_freed_memory()
     from . import io as lio
 
     record, values, pts = out
