@@ -380,10 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.stream:
         n = int(args.stream)
         src = scratch / f"scene_{n}.laz"
-        print(f"writing the {n}-point scene to {src}", flush=True)
         machine = _machine()
-        layout = write_scene(src, n)
-        print(f"  {layout}", flush=True)
+        layout = _scene(src, n, args.keep_scene)
         dsk = _in_subprocess("dask", str(src), str(scratch / "dask.laz"), str(args.workers), str(args.tile_points))
         dsk.update(shape_accuracy(scratch / "dask.laz", layout))
         print(f"  {dsk}", flush=True)
@@ -398,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
                 "dask": dsk,
             },
         )
-        for f in (src, scratch / "dask.laz"):
+        for f in ((src,) if not args.keep_scene else ()) + (scratch / "dask.laz",):
             f.unlink(missing_ok=True)
     return 0
 

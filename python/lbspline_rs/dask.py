@@ -103,7 +103,9 @@ _HEXAGON = 0.866
 #: ``MALLOC_TRIM_THRESHOLD_=65536``, which also fixes the mapping threshold at 128 KiB, so every
 #: array of every tile was mapped and faulted in afresh: the stages of the 10^7-point benchmark run
 #: in one worker thread spent 18-20 s of system time on 2.9-3.5e6 page faults, 7-8 s with these
-#: settings (BENCHMARKS.md, "The workers keep their freed memory"). 0 leaves the allocator alone.
+#: settings (BENCHMARKS.md, "The workers keep their freed memory"); each fit then ends with
+#: ``malloc_trim`` (``_release_freed_memory``), which keeps the peak per worker within its bound.
+#: 0 leaves the allocator alone.
 KEEP_FREED_BYTES = 1 << 30
 
 _SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
@@ -551,6 +553,23 @@ def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
 _ALLOCATOR_SET = False
 
 
+def _release_freed_memory() -> None:
+    """Give the freed memory of this worker process back to the system (glibc's ``malloc_trim``)
+    at the end of a tile's fit: the heap keeps what a fit frees for the fit's own later arrays, but
+    not from one tile to the next, whose arenas' retained peaks would add up (the 10^8-point
+    stream's workers peaked at 1.64 and 1.73 GB without this)."""
+    if not _ALLOCATOR_SET or not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
+        return
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        libc.malloc_trim(ctypes.c_size_t(0))
+    except (OSError, AttributeError):
+        return
+
+
 def _keep_freed_memory() -> None:
     """Set the allocator of this worker process once (``KEEP_FREED_BYTES``): only in a worker
     process on glibc, never in the caller's own process (a threads cluster runs the tasks there)."""
@@ -759,6 +778,8 @@ def _fit_task(
     _save_raw(folder / "fit" / f"t{t:06d}.shared", brec)
     summary["cpu"]["write"] = time.process_time() - t_units
     _save_pickle(done, summary)  # last: its presence says the tile is complete
+    del geo, rec, pts, out, hrec, brec, own_arrays, parts
+    _release_freed_memory()
     return summary
 
 
