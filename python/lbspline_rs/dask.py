@@ -560,14 +560,28 @@ def _release_freed_memory() -> None:
     stream's workers peaked at 1.64 and 1.73 GB without this)."""
     if not _ALLOCATOR_SET or not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
         return
-    import ctypes
-    import ctypes.util
+    libc = _glibc()
+    if libc is not None:
+        import ctypes
 
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         libc.malloc_trim(ctypes.c_size_t(0))
-    except (OSError, AttributeError):
-        return
+
+
+_LIBC: list[Any] = []
+
+
+def _glibc() -> Any:
+    """glibc's handle with ``mallopt`` and ``malloc_trim``, or None (another C library), loaded once."""
+    if not _LIBC:
+        import ctypes
+
+        try:
+            libc: Any = ctypes.CDLL("libc.so.6")
+            libc.mallopt, libc.malloc_trim  # noqa: B018 (both must exist)
+        except (OSError, AttributeError):
+            libc = None
+        _LIBC.append(libc)
+    return _LIBC[0]
 
 
 def _keep_freed_memory() -> None:
@@ -579,17 +593,14 @@ def _keep_freed_memory() -> None:
     _ALLOCATOR_SET = True
     if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
         return
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):  # not glibc: nothing to set
+    libc = _glibc()
+    if libc is None:  # not glibc: nothing to set
         return
+    import ctypes
+
     m_trim_threshold, m_mmap_threshold = -1, -3
-    mallopt(m_trim_threshold, ctypes.c_int(KEEP_FREED_BYTES))
-    mallopt(m_mmap_threshold, ctypes.c_int(KEEP_FREED_BYTES))
+    libc.mallopt(m_trim_threshold, ctypes.c_int(KEEP_FREED_BYTES))
+    libc.mallopt(m_mmap_threshold, ctypes.c_int(KEEP_FREED_BYTES))
 
 
 def _maybe_die(t: int) -> None:
