@@ -206,6 +206,37 @@ def test_worker_processes_reuse_freed_memory_instead_of_faulting_it_in_again() -
     assert after < 1000
 
 
+def _allocator_state() -> tuple[bool, int]:
+    """Whether this worker process holds the kept-memory setting, and the page faults of fresh
+    arrays (``_faults_of_fresh_arrays``'s round) as it stands."""
+    import resource
+
+    def fresh() -> int:
+        a = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+        xs = [np.ones(1 << 15) for _ in range(256)]
+        del xs
+        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - a
+
+    fresh()
+    return lbd._ALLOCATOR_SET, fresh()
+
+
+def test_a_cluster_the_caller_brought_gets_dasks_allocator_back() -> None:
+    # The setting is the call's, not the caller's workers': after the call they map and give back
+    # freed arrays as Dask set them up (every 256 KiB array faulted in afresh).
+    s = lb.shapes.sphere(8000, 1.0)
+    with (
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
+        distributed.Client(cl) as c,
+    ):
+        geo = lbd.estimate_geometry(s.points, client=c, tile_points=4000)
+        assert np.all(np.einsum("ij,ij->i", geo.normals, s.normals) > 0)
+        (state,) = c.run(_allocator_state).values()
+    kept, faults = state
+    assert not kept
+    assert faults >= 256 * 64
+
+
 def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
     s = lb.shapes.sphere(30_000)
     view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))

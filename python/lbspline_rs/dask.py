@@ -105,7 +105,8 @@ _HEXAGON = 0.866
 #: in one worker thread spent 18-20 s of system time on 2.9-3.5e6 page faults, 7-8 s with these
 #: settings (BENCHMARKS.md, "The workers keep their freed memory"); each fit then ends with
 #: ``malloc_trim`` (``_release_freed_memory``), which keeps the peak per worker within its bound.
-#: 0 leaves the allocator alone.
+#: On a cluster the caller brought, Dask's setting is restored at the end of each call. 0 leaves the
+#: allocator alone.
 KEEP_FREED_BYTES = 1 << 30
 
 _SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
@@ -582,6 +583,35 @@ def _glibc() -> Any:
             libc = None
         _LIBC.append(libc)
     return _LIBC[0]
+
+
+def _restore_allocator() -> None:
+    """Undo ``_keep_freed_memory`` in this worker process: Dask's setting again (its
+    ``MALLOC_TRIM_THRESHOLD_``, glibc's first mapping threshold of 128 KiB) and what the heap kept
+    given back. Run on the workers of a cluster the caller brought, at the end of each call."""
+    global _ALLOCATOR_SET
+    if not _ALLOCATOR_SET:
+        return
+    _ALLOCATOR_SET = False
+    libc = _glibc()
+    if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess" or libc is None:
+        return
+    import ctypes
+
+    try:
+        trim = int(os.environ.get("MALLOC_TRIM_THRESHOLD_", 128 << 10))
+    except ValueError:
+        trim = 128 << 10
+    libc.mallopt(-1, ctypes.c_int(trim))  # M_TRIM_THRESHOLD
+    libc.mallopt(-3, ctypes.c_int(128 << 10))  # M_MMAP_THRESHOLD
+    libc.malloc_trim(ctypes.c_size_t(0))
+
+
+def _restore_workers(client: Any) -> None:
+    """``_restore_allocator`` on every worker of the caller's cluster (best effort: a worker that
+    is gone has nothing to restore)."""
+    with contextlib.suppress(Exception):
+        client.run(_restore_allocator)
 
 
 def _keep_freed_memory() -> None:
@@ -1133,11 +1163,17 @@ def _client_for(client: Any, workers: int | str | None, processes: bool) -> Iter
     except ImportError as exc:  # pragma: no cover - depends on the environment
         raise ImportError("lbspline_rs.dask needs dask and distributed: pip install 'lbspline_rs[dask]'") from exc
     if client is not None:
-        yield client
+        try:
+            yield client
+        finally:
+            _restore_workers(client)
         return
     if isinstance(workers, str):  # a scheduler address
         with distributed.Client(workers) as c:
-            yield c
+            try:
+                yield c
+            finally:
+                _restore_workers(c)
         return
     n = workers or max(1, os.cpu_count() or 1)
     with (
