@@ -118,6 +118,26 @@ def test_a_thin_torus_cut_by_the_tiles_is_turned_outward_as_the_single_call(clie
     assert geo.n_components == 1
 
 
+def test_a_cloud_wide_rule_near_its_threshold_follows_the_whole_cloud(client) -> None:
+    # Noise of 1.2 % of the diagonal leaves a median noise of about 3.0 spacings, the threshold
+    # above which the signs stay the wide fits' (below, they are redone point by point). Over the
+    # whole torus it is 3.007; each tile's own median went the other way in 7 of the 8 tiles, and
+    # one tile's signs came out 24 % inconsistent (3.19 % of the normals inward against the single
+    # call's 0.136 %). The tiles now take the whole cloud's verdict from their summed counts.
+    s = lb.shapes.torus(N, 1.0, 0.3)
+    diag = float(np.linalg.norm(s.points.max(axis=0) - s.points.min(axis=0)))
+    pts = s.points + np.random.default_rng(0).normal(0.0, 0.012 * diag, s.points.shape)
+    one = lb.estimate_geometry(pts, n_threads=2)
+    depth = float(np.nanmedian(one.quality.noise / one.quality.spacing))
+    assert 2.9 < depth < 3.1  # the case this test is about: the rule's threshold
+    geo = lbd.estimate_geometry(pts, client=client, tile_points=TILE)
+    inward = np.mean(np.einsum("ij,ij->i", geo.normals, s.normals) < 0)
+    inward1 = np.mean(np.einsum("ij,ij->i", one.normals, s.normals) < 0)
+    # Noisy normals differ point by point; the single call itself gives 0.11-0.20 % on such clouds
+    # under permutations of its input (BENCHMARKS.md, "Cloud-wide rules over tiles").
+    assert inward <= 2.0 * inward1
+
+
 def test_winding_samples_of_a_component_do_not_depend_on_its_units() -> None:
     # Each unit's bottom-k sketch (its k points of the smallest hashes); merged over the units of a
     # component, the smallest k of the union are the component's own, however it was cut.

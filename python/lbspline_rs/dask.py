@@ -757,17 +757,22 @@ def _fit_task(
     starts: Sequence[int],
     whole: bool = False,
     wind: bool = False,
+    point_signs: bool | None = None,
 ) -> dict[str, Any]:
     """Fit tile ``t`` with its halo; write its own points' records, its halo's and its shared
     points' normals, and where ``wind`` asks for the outward test over the tile graph the
     winding-number records of its own points; return the orientation sums of its units (and their
-    winding-number samples). ``whole``: the tile is the whole cloud, and an outward test is asked
-    for."""
+    winding-number samples), and the counts of its own points for the cloud-wide rule of point
+    signs (``"signs"``, None where the tile is clean). ``whole``: the tile is the whole cloud, and
+    an outward test is asked for. ``point_signs``: that rule's verdict over the whole cloud (a
+    refit of a tile whose own verdict went the other way)."""
     _keep_freed_memory()
     folder = Path(workdir)
     done = folder / "fit" / f"t{t:06d}.summary"
     if done.exists():  # a retry after the worker died between writing and reporting: the same result
-        return dict(_load_pickle(done))
+        cached = dict(_load_pickle(done))
+        if cached.get("point_signs") == point_signs:
+            return cached
     _maybe_die(t)
     t_start = time.process_time()
     parts = []
@@ -792,7 +797,14 @@ def _fit_task(
     # of each stretch of signs: coarse meshes). A tile of several, whose surfaces its bounds cut
     # open, only propagates its signs: its rays leak at the cuts (a noisy ellipsoid cut into 8
     # tiles came out 4.5 % inward with them, 0.02 % without) and the tile graph decides the side.
-    geo = _estimate(pts, **{**options, "orient": "outward" if whole else "consistent"})
+    from .geometry import _TILE
+
+    tile_ctx: dict[str, Any] = {"own": own, "point_signs": point_signs}
+    token = _TILE.set(tile_ctx)
+    try:
+        geo = _estimate(pts, **{**options, "orient": "outward" if whole else "consistent"})
+    finally:
+        _TILE.reset(token)
     t_fit = time.process_time()
     # Orientation units: the components over which the fit propagated its signs (Quality.component).
     labels, n_units = geo.quality.component, geo.n_components
@@ -807,6 +819,8 @@ def _fit_task(
         "sums": sums,
         "chunk_offsets": chunk_offsets,
         "dtype": out.dtype,
+        "signs": tile_ctx.get("stats"),
+        "point_signs": point_signs,
         # CPU seconds of the worker (one thread): robust to other load on the machine.
         "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
     }
@@ -1390,6 +1404,33 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         [run.mode in ("outward", "inward") and len(tiles) == 1] * len(tiles),
         [run.mode in ("outward", "inward") and len(tiles) > 1] * len(tiles),
     )
+    # The cloud-wide rule of point signs (lbspline_rs.geometry) over the rough tiles' counts: a tile
+    # whose own verdict went the other way is fitted again with the cloud's.
+    rough = [i for i, sm in enumerate(summaries) if sm.get("signs") is not None]
+    if len(tiles) > 1 and rough:
+        from .geometry import _point_signs_rule
+
+        c = {k: sum(int(summaries[i]["signs"][k]) for i in rough) for k in ("n_own", "n_fine", "n_valid", "n_above")}
+        verdict = _point_signs_rule(c["n_own"], c["n_fine"], c["n_valid"], c["n_above"])
+        again = [i for i in rough if bool(summaries[i]["signs"]["redo"]) != verdict]
+        if again:
+            run.log(f"{len(again)} tile(s) fitted again with the cloud's rule of point signs ({verdict})")
+            redone = run.map(
+                "refit",
+                _fit_task,
+                [tiles[i] for i in again],
+                [chunk_lists[i] for i in again],
+                [tiling_f] * len(again),
+                [run.workdir] * len(again),
+                [run.options] * len(again),
+                [run.full] * len(again),
+                [run.starts] * len(again),
+                [False] * len(again),
+                [run.mode in ("outward", "inward")] * len(again),
+                [verdict] * len(again),
+            )
+            for i, sm in zip(again, redone):
+                summaries[i] = sm
     edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
     # Tile numbers -> positions in `tiles` for the orientation.
     pos = {t: i for i, t in enumerate(tiles)}

@@ -8,6 +8,7 @@ patches, with the GIL released; results do not depend on the number of threads.
 
 from __future__ import annotations
 
+import contextvars
 import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -366,6 +367,9 @@ def estimate_geometry(
     if dup is not None:
         keep, where = dup
         ref = None if reference is None else np.ascontiguousarray(reference[keep])
+        tile = _TILE.get()
+        if tile is not None:  # a tile's own points among the merged ones (lbspline_rs.dask)
+            tile["own"] = np.asarray(tile["own"])[keep]
         return _expand(estimate_geometry(pts[keep], **{**options, "orient": orient if ref is None else ref}), where)
     offset = far_offset(pts)
     if offset is not None:
@@ -474,6 +478,22 @@ def estimate_geometry(
         want = {"outward": 1.0, "inward": -1.0}.get(orient_kind, 0.0)
         if not disagree and verdict * want < 0:
             fine = _flipped(fine, np.ones(pts.shape[0], dtype=bool))
+    tile = _TILE.get()
+    if tile is not None and not checks and orient_kind in _ORIENT:
+        # A tile of lbspline_rs.dask: its counts for the cloud-wide rule, and the rule's verdict
+        # over the whole cloud where the client gives it (docs/architecture.md, Scale-out, step 4).
+        own = np.asarray(tile["own"], dtype=bool)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            depth = fine.quality.noise[own] / h[own]
+        tile["stats"] = {
+            "n_own": int(own.sum()),
+            "n_fine": int(at_fine_scale[own].sum()),
+            "n_valid": int((~np.isnan(depth)).sum()),
+            "n_above": int((depth > _POINT_SIGNS_NOISE).sum()),
+            "redo": bool(redo),
+        }
+        if tile.get("point_signs") is not None:
+            redo = bool(tile["point_signs"])
     if redo:
         # The patch signs hold on clean, smooth clouds whose signs agree on every sheet, and on
         # clouds whose noise took most points to wider fits; elsewhere (thin parts, coarse
@@ -615,6 +635,22 @@ _EXACT_BELOW = 1e-3
 #: came out 99.7 % inward) and the wide fits' patch signs are right (BENCHMARKS.md, "Orientation
 #: point by point").
 _POINT_SIGNS_ABOVE, _POINT_SIGNS_NOISE = 0.25, 3.0
+
+
+def _point_signs_rule(n_own: int, n_fine: int, n_valid: int, n_above: int) -> bool:
+    """Whether a rough cloud's signs are redone point by point, from its counts: the points, those
+    that kept the fine scale, those with a noise estimate, and those whose noise exceeds
+    ``_POINT_SIGNS_NOISE`` spacings (the median above it when more than half of them do). The
+    rule of ``estimate_geometry``, summed over a tiled cloud's tiles by lbspline_rs.dask."""
+    return n_fine >= _POINT_SIGNS_ABOVE * n_own or not 2 * n_above > n_valid
+
+
+#: Set by lbspline_rs.dask around a tile's fit: ``{"own": mask of the tile's own points,
+#: "point_signs": the whole cloud's verdict or None}``; the fit writes its counts into ``"stats"``.
+#: A cloud-wide rule evaluated on a tile alone can go the other way near its threshold (a torus with
+#: noise of 3.0 spacings: 3.007 over the cloud, 2.975 in one tile, whose signs then came out 24 %
+#: inconsistent: BENCHMARKS.md, "Cloud-wide rules over tiles").
+_TILE: contextvars.ContextVar[dict[str, Any] | None] = contextvars.ContextVar("lbspline_tile", default=None)
 #: Points of a clean cloud at which the patch signs are checked against their neighbours' (one in
 #: every N / 4096), and the mean winding-number outwardness (1 for outward normals of a closed
 #: surface, -1 for inward ones) beyond which it decides the side of the whole cloud.
