@@ -194,22 +194,23 @@ def test_a_component_a_tile_holds_only_in_its_halo_adds_nothing_to_its_winding_n
     assert abs(out[0][0] - 1.0) < 0.02 and abs(out[0][1]) < 0.02
 
 
-def _faults_of_fresh_arrays() -> tuple[int, int]:
-    """Page faults of 256 arrays of 256 KiB allocated, filled and freed (the second of two rounds),
-    before and after ``_keep_freed_memory``, in the calling process."""
+def _fresh_array_faults() -> int:
+    """Page faults of 256 arrays of 256 KiB allocated, filled and freed, in the calling process."""
     import resource
 
-    def fresh() -> int:
-        a = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        xs = [np.ones(1 << 15) for _ in range(256)]
-        del xs
-        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - a
+    a = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    xs = [np.ones(1 << 15) for _ in range(256)]
+    del xs
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - a
 
-    fresh()
-    before = fresh()
+
+def _faults_of_fresh_arrays() -> tuple[int, int]:
+    """``_fresh_array_faults`` (the second of two rounds) before and after ``_keep_freed_memory``."""
+    _fresh_array_faults()
+    before = _fresh_array_faults()
     lbd._keep_freed_memory()
-    fresh()
-    return before, fresh()
+    _fresh_array_faults()
+    return before, _fresh_array_faults()
 
 
 def test_worker_processes_reuse_freed_memory_instead_of_faulting_it_in_again() -> None:
@@ -227,18 +228,10 @@ def test_worker_processes_reuse_freed_memory_instead_of_faulting_it_in_again() -
 
 
 def _allocator_state() -> tuple[bool, int]:
-    """Whether this worker process holds the kept-memory setting, and the page faults of fresh
-    arrays (``_faults_of_fresh_arrays``'s round) as it stands."""
-    import resource
-
-    def fresh() -> int:
-        a = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
-        xs = [np.ones(1 << 15) for _ in range(256)]
-        del xs
-        return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - a
-
-    fresh()
-    return lbd._ALLOCATOR_SET, fresh()
+    """Whether this worker process holds the kept-memory setting, and ``_fresh_array_faults`` (the
+    second of two rounds) as it stands."""
+    _fresh_array_faults()
+    return lbd._ALLOCATOR_SET, _fresh_array_faults()
 
 
 def test_a_cluster_the_caller_brought_gets_dasks_allocator_back() -> None:

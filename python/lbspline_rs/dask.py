@@ -554,25 +554,17 @@ def _record_dtype(geo: Any, full: bool) -> np.dtype[Any]:
 _ALLOCATOR_SET = False
 
 
-def _release_freed_memory() -> None:
-    """Give the freed memory of this worker process back to the system (glibc's ``malloc_trim``)
-    at the end of a tile's fit: the heap keeps what a fit frees for the fit's own later arrays, but
-    not from one tile to the next, whose arenas' retained peaks would add up (the 10^8-point
-    stream's workers peaked at 1.64 and 1.73 GB without this)."""
-    if not _ALLOCATOR_SET or not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
-        return
-    libc = _glibc()
-    if libc is not None:
-        import ctypes
-
-        libc.malloc_trim(ctypes.c_size_t(0))
-
-
 _LIBC: list[Any] = []
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters
+_GLIBC_FIRST_MMAP_THRESHOLD = 128 << 10
 
 
-def _glibc() -> Any:
-    """glibc's handle with ``mallopt`` and ``malloc_trim``, or None (another C library), loaded once."""
+def _worker_glibc() -> Any:
+    """glibc's handle (``mallopt``, ``malloc_trim``; loaded once) where the allocator may be set:
+    in a worker process, with ``KEEP_FREED_BYTES``; else None (the caller's own process, which a
+    threads cluster runs the tasks in, or another C library)."""
+    if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
+        return None
     if not _LIBC:
         import ctypes
 
@@ -585,6 +577,36 @@ def _glibc() -> Any:
     return _LIBC[0]
 
 
+def _set_thresholds(libc: Any, trim: int, mmap: int) -> None:
+    import ctypes
+
+    libc.mallopt(_M_TRIM_THRESHOLD, ctypes.c_int(trim))
+    libc.mallopt(_M_MMAP_THRESHOLD, ctypes.c_int(mmap))
+
+
+def _keep_freed_memory() -> None:
+    """Set the allocator of this worker process once (``KEEP_FREED_BYTES``)."""
+    global _ALLOCATOR_SET
+    if _ALLOCATOR_SET:
+        return
+    _ALLOCATOR_SET = True
+    libc = _worker_glibc()
+    if libc is not None:
+        _set_thresholds(libc, KEEP_FREED_BYTES, KEEP_FREED_BYTES)
+
+
+def _release_freed_memory() -> None:
+    """Give the freed memory of this worker process back to the system (glibc's ``malloc_trim``)
+    at the end of a tile's fit: the heap keeps what a fit frees for the fit's own later arrays, but
+    not from one tile to the next, whose arenas' retained peaks would add up (the 10^8-point
+    stream's workers peaked at 1.64 and 1.73 GB without this)."""
+    libc = _worker_glibc() if _ALLOCATOR_SET else None
+    if libc is not None:
+        import ctypes
+
+        libc.malloc_trim(ctypes.c_size_t(0))
+
+
 def _restore_allocator() -> None:
     """Undo ``_keep_freed_memory`` in this worker process: Dask's setting again (its
     ``MALLOC_TRIM_THRESHOLD_``, glibc's first mapping threshold of 128 KiB) and what the heap kept
@@ -593,17 +615,16 @@ def _restore_allocator() -> None:
     if not _ALLOCATOR_SET:
         return
     _ALLOCATOR_SET = False
-    libc = _glibc()
-    if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess" or libc is None:
+    libc = _worker_glibc()
+    if libc is None:
         return
+    try:
+        trim = int(os.environ.get("MALLOC_TRIM_THRESHOLD_", _GLIBC_FIRST_MMAP_THRESHOLD))
+    except ValueError:
+        trim = _GLIBC_FIRST_MMAP_THRESHOLD
+    _set_thresholds(libc, trim, _GLIBC_FIRST_MMAP_THRESHOLD)
     import ctypes
 
-    try:
-        trim = int(os.environ.get("MALLOC_TRIM_THRESHOLD_", 128 << 10))
-    except ValueError:
-        trim = 128 << 10
-    libc.mallopt(-1, ctypes.c_int(trim))  # M_TRIM_THRESHOLD
-    libc.mallopt(-3, ctypes.c_int(128 << 10))  # M_MMAP_THRESHOLD
     libc.malloc_trim(ctypes.c_size_t(0))
 
 
@@ -612,25 +633,6 @@ def _restore_workers(client: Any) -> None:
     is gone has nothing to restore)."""
     with contextlib.suppress(Exception):
         client.run(_restore_allocator)
-
-
-def _keep_freed_memory() -> None:
-    """Set the allocator of this worker process once (``KEEP_FREED_BYTES``): only in a worker
-    process on glibc, never in the caller's own process (a threads cluster runs the tasks there)."""
-    global _ALLOCATOR_SET
-    if _ALLOCATOR_SET:
-        return
-    _ALLOCATOR_SET = True
-    if not KEEP_FREED_BYTES or multiprocessing.current_process().name == "MainProcess":
-        return
-    libc = _glibc()
-    if libc is None:  # not glibc: nothing to set
-        return
-    import ctypes
-
-    m_trim_threshold, m_mmap_threshold = -1, -3
-    libc.mallopt(m_trim_threshold, ctypes.c_int(KEEP_FREED_BYTES))
-    libc.mallopt(m_mmap_threshold, ctypes.c_int(KEEP_FREED_BYTES))
 
 
 def _maybe_die(t: int) -> None:
@@ -1391,19 +1393,26 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
             f"{int(per_tile[0, t])} points, fewer than the {MIN_TILE_POINTS} a tile needs; use a larger tile_points"
         )
     chunk_lists = [[c for c in range(len(run.refs)) if counts[c][1, t] > 0] for t in tiles]
-    summaries = run.map(
-        "fit",
-        _fit_task,
-        tiles,
-        chunk_lists,
-        [tiling_f] * len(tiles),
-        [run.workdir] * len(tiles),
-        [run.options] * len(tiles),
-        [run.full] * len(tiles),
-        [run.starts] * len(tiles),
-        [run.mode in ("outward", "inward") and len(tiles) == 1] * len(tiles),
-        [run.mode in ("outward", "inward") and len(tiles) > 1] * len(tiles),
-    )
+    sided = run.mode in ("outward", "inward")
+
+    def fit(stage: str, which: list[int], point_signs: bool | None) -> list[dict[str, Any]]:
+        k = len(which)
+        return run.map(
+            stage,
+            _fit_task,
+            [tiles[i] for i in which],
+            [chunk_lists[i] for i in which],
+            [tiling_f] * k,
+            [run.workdir] * k,
+            [run.options] * k,
+            [run.full] * k,
+            [run.starts] * k,
+            [sided and len(tiles) == 1] * k,
+            [sided and len(tiles) > 1] * k,
+            [point_signs] * k,
+        )
+
+    summaries = fit("fit", list(range(len(tiles))), None)
     # The cloud-wide rule of point signs (lbspline_rs.geometry) over the rough tiles' counts: a tile
     # whose own verdict went the other way is fitted again with the cloud's.
     rough = [i for i, sm in enumerate(summaries) if sm.get("signs") is not None]
@@ -1415,21 +1424,7 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         again = [i for i in rough if bool(summaries[i]["signs"]["redo"]) != verdict]
         if again:
             run.log(f"{len(again)} tile(s) fitted again with the cloud's rule of point signs ({verdict})")
-            redone = run.map(
-                "refit",
-                _fit_task,
-                [tiles[i] for i in again],
-                [chunk_lists[i] for i in again],
-                [tiling_f] * len(again),
-                [run.workdir] * len(again),
-                [run.options] * len(again),
-                [run.full] * len(again),
-                [run.starts] * len(again),
-                [False] * len(again),
-                [run.mode in ("outward", "inward")] * len(again),
-                [verdict] * len(again),
-            )
-            for i, sm in zip(again, redone):
+            for i, sm in zip(again, fit("refit", again, verdict)):
                 summaries[i] = sm
     edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
     # Tile numbers -> positions in `tiles` for the orientation.
