@@ -220,9 +220,10 @@ def run_dask(src: str, dst: str, workers: int, tile_points: int) -> dict[str, ob
     import distributed
     import lbspline_rs.dask as lbd
 
+    # The cluster that estimate_geometry_file starts when given no client (lbd.CLUSTER_CONFIG); the
+    # benchmark brings it itself only to read the workers' figures at the end.
     with (
-        distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cl,
-        distributed.Client(cl) as client,
+        lbd.local_client(workers, processes=True) as client,
         distributed.get_task_stream(client) as stream,
     ):
         info = lbd.estimate_geometry_file(src, dst, client=client, tile_points=tile_points, verbose=True)

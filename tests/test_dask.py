@@ -250,6 +250,32 @@ def test_a_cluster_the_caller_brought_gets_dasks_allocator_back() -> None:
     assert faults >= 256 * 64
 
 
+def _quiet_state(dask_worker) -> tuple[float, bool]:
+    return dask_worker._tick_interval, "profile" in dask_worker.periodic_callbacks
+
+
+def test_the_cluster_a_call_starts_runs_with_quiet_event_loops() -> None:
+    # At Dask's defaults every process of an idle 2-worker cluster wakes every 20 ms (the tick) and
+    # the workers sample their threads every 10 ms: 2.5 CPU-s in 20 s, against 0.47 with
+    # CLUSTER_CONFIG (BENCHMARKS.md, "A quieter cluster"). The worker processes read the settings
+    # when they start, after the call's dask.config.set has ended in the client.
+    import dask
+    from dask.utils import parse_timedelta
+
+    tick = parse_timedelta(lbd.CLUSTER_CONFIG["distributed.admin.tick.interval"])
+    assert tick > parse_timedelta(dask.config.get("distributed.admin.tick.interval"))  # not the default
+    with lbd._client_for(None, 1, True) as c:
+        (worker,) = c.run(_quiet_state).values()
+        scheduler_tick = c.run_on_scheduler(lambda dask_scheduler: dask_scheduler._tick_interval)
+        geo = lbd.estimate_geometry(lb.shapes.sphere(4000, 1.0).points, client=c, tile_points=4000)
+    assert worker == (tick, False)
+    assert scheduler_tick == tick
+    assert geo.normals.shape == (4000, 3)
+    with pytest.raises(ValueError, match="workers"):
+        with lbd.local_client(-1):
+            pass
+
+
 def test_viewpoint_and_reference_normals_are_per_point(client) -> None:
     s = lb.shapes.sphere(30_000)
     view = lbd.estimate_geometry(s.points, client=client, tile_points=5_000, orient=(0.0, 0.0, 0.0))

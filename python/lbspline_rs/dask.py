@@ -70,6 +70,8 @@ __all__ = [
     "DEFAULT_TILE_POINTS",
     "DEFAULT_CHUNK_POINTS",
     "KEEP_FREED_BYTES",
+    "CLUSTER_CONFIG",
+    "local_client",
 ]
 
 #: Own points per tile (before the halo; a tile holds between half and all of it). A worker fitting
@@ -108,6 +110,19 @@ _HEXAGON = 0.866
 #: On a cluster the caller brought, Dask's setting is restored at the end of each call. 0 leaves the
 #: allocator alone.
 KEEP_FREED_BYTES = 1 << 30
+
+#: Dask settings of the LocalCluster that a call starts itself (:func:`local_client`; a cluster the
+#: caller brought keeps its own): the event loops' tick and the statistical profiler at what
+#: distributed's own test clusters use, the system and memory monitors at 2 s and 1 s. At Dask's
+#: defaults (a 20 ms tick, a profile sample every 10 ms, monitors at 0.5 s and 0.1 s) an idle
+#: cluster of 2 worker processes burnt 2.5 CPU-s in 20 s, about 6 of a 10^7-point run's 45 s of
+#: wall time; with these, 0.47 (BENCHMARKS.md, "A quieter cluster").
+CLUSTER_CONFIG: dict[str, Any] = {
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.system-monitor.interval": "2s",
+    "distributed.worker.memory.monitor-interval": "1s",
+}
 
 _SEAM_FAULT_ENV = "LBSPLINE_DASK_FAULT_ONCE"  # tests: path of a marker; the first fit of tile 0 kills its worker
 
@@ -1191,13 +1206,29 @@ def _client_for(client: Any, workers: int | str | None, processes: bool) -> Iter
             finally:
                 _restore_workers(c)
         return
+    with local_client(workers, processes) as c:
+        yield c
+
+
+@contextlib.contextmanager
+def local_client(workers: int | None = None, processes: bool = True) -> Iterator[Any]:
+    """The client of the ``LocalCluster`` that :func:`estimate_geometry` and
+    :func:`estimate_geometry_file` start when given no client: ``workers`` single-threaded workers
+    (default: one per core), in processes or threads, no dashboard, with :data:`CLUSTER_CONFIG`.
+    Closed (cluster and all) when the block ends."""
+    import dask
+    import distributed
+
     n = workers or max(1, os.cpu_count() or 1)
-    with (
-        distributed.LocalCluster(
+    if not (isinstance(n, int) and n >= 1):
+        raise ValueError(f"workers: expected a positive number of workers, got {workers!r}")
+    # Read when the scheduler, the nannies and the workers start (a nanny hands its copy to the
+    # worker processes it spawns), so the settings need to hold only while the cluster starts.
+    with dask.config.set(CLUSTER_CONFIG):
+        cluster = distributed.LocalCluster(
             n_workers=n, threads_per_worker=1, processes=processes, dashboard_address=None, silence_logs=40
-        ) as cluster,
-        distributed.Client(cluster) as c,
-    ):
+        )
+    with cluster, distributed.Client(cluster) as c:
         yield c
 
 
