@@ -17,6 +17,8 @@
 //! fiftieth of the spacing no patch lies on one face by this rule, and the rule stays off.
 
 /// When a patch straddles a crease and which neighbouring patch may stand in for it.
+use crate::geometry::PointGeometry;
+
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crease {
     /// A patch whose RMS residual exceeds this many spacings (the mean nearest-neighbour distance
@@ -49,6 +51,12 @@ pub struct Crease {
     /// A small plane whose RMS residual is at most this many spacings is exact (rounding
     /// alone).
     pub exact: f64,
+    /// An exact patch lies on an exactly sampled plane (a CAD mesh's face) when it also bends by
+    /// rounding alone: `max(|k1|, |k2|) h` at most this at every core point (`h`: the patch's
+    /// spacing). A dense sample of a smooth surface fits exactly too: at 10^5 points of the
+    /// ellipsoid (2, 1, 1.5) 304 points' patches left under 1e-9 spacings, at 10^6 the median
+    /// patch 6e-10, but they bend by `h / R` (7e-3).
+    pub flat: f64,
 }
 
 impl Default for Crease {
@@ -68,6 +76,9 @@ impl Default for Crease {
             // Rounding leaves 1e-16 of the size on an exact plane; a curved face leaves h^2 / R
             // and more over 12-24 points.
             exact: 1e-9,
+            // Exact faces of the pinion's, the anchor's and the couplingdown's resamplings and
+            // of a cube bend by at most 9e-13 (BENCHMARKS.md, "The clean speed row: exact faces").
+            flat: 1e-9,
         }
     }
 }
@@ -82,6 +93,16 @@ impl Crease {
     /// patch of residual `own`?
     pub fn better(&self, donor: f64, spacing: f64, own: f64) -> bool {
         donor.is_finite() && donor * self.ratio < own && donor <= self.face * spacing
+    }
+
+    /// Does a patch of RMS residual `residual`, mean core spacing `spacing` and core geometry
+    /// `geos` lie on an exactly sampled plane: exact ([`Crease::exact`]) and flat
+    /// ([`Crease::flat`]) at every core point?
+    pub fn exact_face(&self, residual: f64, spacing: f64, geos: &[PointGeometry]) -> bool {
+        residual <= self.exact * spacing
+            && geos
+                .iter()
+                .all(|g| g.k1.abs() * spacing <= self.flat && g.k2.abs() * spacing <= self.flat)
     }
 
     /// Does a point at height `dz` over a neighbouring patch's fit (of residual `donor`) lie on
@@ -104,5 +125,28 @@ mod tests {
         assert!(!c.better(f64::NAN, h, 1.0) && !c.better(0.005 * h, h, 1.0));
         assert!(c.on_surface(0.015 * h, 0.0, h) && !c.on_surface(0.03 * h, 0.0, h));
         assert!(c.on_surface(0.25, 0.1, h) && !c.on_surface(0.35, 0.1, h));
+    }
+
+    #[test]
+    fn a_dense_exact_fit_of_a_curved_surface_is_no_exact_face() {
+        // 10^6 points of the ellipsoid (2, 1, 1.5): spacing ~ 6e-3, patches fitted to 6e-10
+        // spacings, curvatures ~ 1: not a face, so `exact_faces` has nothing to do there.
+        let c = Crease::default();
+        let h = 6e-3;
+        let at = |k1: f64, k2: f64| PointGeometry {
+            k1,
+            k2,
+            ..PointGeometry::NAN
+        };
+        let curved = vec![at(1.2, 0.6); 4];
+        assert!(!c.exact_face(6e-10 * h, h, &curved));
+        // A CAD face: rounding-level curvature, at every core point.
+        let flat = vec![at(2e-14, -1e-14); 4];
+        assert!(c.exact_face(1e-12 * h, h, &flat));
+        let mut one_bent = flat.clone();
+        one_bent[2] = at(0.5, 0.0);
+        assert!(!c.exact_face(1e-12 * h, h, &one_bent));
+        assert!(!c.exact_face(1e-6 * h, h, &flat)); // not exact
+        assert!(!c.exact_face(0.0, h, &[at(f64::NAN, 0.0)]));
     }
 }

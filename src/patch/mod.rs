@@ -822,8 +822,10 @@ fn crease_pass(
 /// Patches that fit well but not exactly, in a cloud with exactly sampled faces (a CAD mesh's
 /// resampling): where a small fit at a core point is exact ([`crease::Crease::exact`]), it
 /// replaces the patch's geometry there (`one_sided`), which bends by hundredths of a degree
-/// where the patch nears an edge. Exact samples of smooth shapes leave no patch exact (1e-4 of
-/// the spacing and more), and then nothing runs.
+/// where the patch nears an edge. Only a cloud with an exact patch that is flat
+/// ([`crease::Crease::flat`]) runs it: dense exact samples of smooth shapes fit exactly as well
+/// (from about 10^5 points of a unit shape), and on 10^6 points of an ellipsoid the small fits
+/// of every other patch's core points, none of them exact, took half of the estimate's time.
 #[allow(clippy::too_many_arguments)]
 fn exact_faces(
     points: &[Vec3],
@@ -836,7 +838,7 @@ fn exact_faces(
     spacing: &[f64],
 ) {
     let exact = |k: usize| residual[k] <= c.exact * spacing[k];
-    if !(0..outs.len()).any(|k| usable[k] && exact(k)) {
+    if !(0..outs.len()).any(|k| usable[k] && c.exact_face(residual[k], spacing[k], &outs[k].geos)) {
         return;
     }
     let low: Vec<usize> = (0..outs.len())
