@@ -16,9 +16,9 @@
 //! all the noise's, and none fits [`Crease::ratio`] times better. Under noise well above a
 //! fiftieth of the spacing no patch lies on one face by this rule, and the rule stays off.
 
-/// When a patch straddles a crease and which neighbouring patch may stand in for it.
 use crate::geometry::PointGeometry;
 
+/// When a patch straddles a crease and which neighbouring patch may stand in for it.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Crease {
     /// A patch whose RMS residual exceeds this many spacings (the mean nearest-neighbour distance
@@ -95,11 +95,16 @@ impl Crease {
         donor.is_finite() && donor * self.ratio < own && donor <= self.face * spacing
     }
 
+    /// Is a fit of RMS residual `rms` exact to rounding ([`Crease::exact`]) at spacing `spacing`?
+    pub fn is_exact(&self, rms: f64, spacing: f64) -> bool {
+        rms <= self.exact * spacing
+    }
+
     /// Does a patch of RMS residual `residual`, mean core spacing `spacing` and core geometry
     /// `geos` lie on an exactly sampled plane: exact ([`Crease::exact`]) and flat
     /// ([`Crease::flat`]) at every core point?
     pub fn exact_face(&self, residual: f64, spacing: f64, geos: &[PointGeometry]) -> bool {
-        residual <= self.exact * spacing
+        self.is_exact(residual, spacing)
             && geos
                 .iter()
                 .all(|g| g.k1.abs() * spacing <= self.flat && g.k2.abs() * spacing <= self.flat)

@@ -837,7 +837,7 @@ fn exact_faces(
     residual: &[f64],
     spacing: &[f64],
 ) {
-    let exact = |k: usize| residual[k] <= c.exact * spacing[k];
+    let exact = |k: usize| c.is_exact(residual[k], spacing[k]);
     if !(0..outs.len()).any(|k| usable[k] && c.exact_face(residual[k], spacing[k], &outs[k].geos)) {
         return;
     }
@@ -1030,7 +1030,7 @@ impl SmallFit {
             // thousandths of the spacing where its points cluster (a random sampling of an
             // ellipsoid: 76 of 1500 points took planes, and zero curvature, when planes on one
             // face by `better` could stand in).
-            if !(rms <= c.exact * spacing && c.on_surface(dz, rms, spacing)) {
+            if !(c.is_exact(rms, spacing) && c.on_surface(dz, rms, spacing)) {
                 continue;
             }
             let [d1, d2, normal] = frame.axes;
