@@ -6,7 +6,7 @@ from __future__ import annotations
 import lbspline_rs as lb
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from lbspline_rs.flows import RigidRotation, RigidTranslation
 
@@ -448,6 +448,9 @@ def test_a_checkpoint_without_reference_scales_loads_as_an_even_start(tmp_path):
 
 @settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.floats(1.6, 3.0), st.floats(-0.5, 0.5), st.integers(0, 2))
+# A CI draw (2026-12-24): a relaxation's projection jumped across its patch and left a point
+# 0.16 off the sphere (std 2.05e-3); closest_point_uv now takes only steps that come nearer.
+@example(3.0, 0.0, 2)
 def test_uneven_starts_shrink_under_mcf_on_the_sphere(fine, split, axis):
     """Property: a unit sphere sampled ``fine`` times more finely on one side of the plane ``x[axis] =
     split`` than on the other follows r(t) = sqrt(1 - 4t) under MCF with density control, and each side

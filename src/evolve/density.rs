@@ -548,6 +548,7 @@ mod tests {
     use super::super::state::Integrator;
     use super::super::tests::{fibonacci_sphere, options, radius_stats};
     use super::*;
+    use crate::geometry::{cross, distance};
 
     /// Euler options with the Evolver's default patches (cores of 4, overlap 34, sigma 0.3).
     fn default_patches(dt: f64) -> super::super::state::EvolveOptions {
@@ -784,6 +785,62 @@ mod tests {
         assert!(worst < 1e-4, "radius error {worst}");
         // The kept and the relaxed points carry their scales.
         assert_eq!(ev.reference_scale.len(), ev.points.len());
+    }
+
+    /// The projections of a relaxation never end farther from their targets than they start: on a
+    /// sphere sampled three times more finely on one half (the CI draw where one did, and put a
+    /// relaxed point 0.16 off the sphere), every member of every patch is pushed tangentially by
+    /// up to a spacing in eight directions and projected from its parameters, as `relax` does.
+    #[test]
+    fn a_projection_onto_a_patch_never_moves_away_from_its_target() {
+        let mut cloud: Vec<Vec3> = fibonacci_sphere(700, 1.0)
+            .into_iter()
+            .filter(|p| p[2] < 0.0)
+            .collect();
+        cloud.extend(
+            fibonacci_sphere(6300, 1.0)
+                .into_iter()
+                .filter(|p| p[2] >= 0.0),
+        );
+        let mut o = default_patches(1e-3);
+        o.density = Some((0.7, 2.0));
+        let ev = Evolver::new(cloud, o).unwrap();
+        let coarse = (4.0 * std::f64::consts::PI / 700.0).sqrt();
+        let (mut worst, mut tried, mut far) = (0.0f64, 0usize, 0.0f64);
+        for p in &ev.patches {
+            for (m, &i) in p.members.iter().enumerate() {
+                let x0 = ev.points[i as usize];
+                let unit = |v: Vec3| v.map(|c| c / crate::geometry::norm(&v));
+                let n = unit(x0);
+                // A tangent basis at the point.
+                let a = if n[0].abs() < 0.9 {
+                    [1.0, 0.0, 0.0]
+                } else {
+                    [0.0, 1.0, 0.0]
+                };
+                let t1 = unit(cross(&n, &a));
+                let t2 = cross(&n, &t1);
+                for k in 0..8 {
+                    let th = k as f64 * std::f64::consts::FRAC_PI_4;
+                    let step = coarse * (0.25 + 0.75 * (k % 2) as f64);
+                    let x: Vec3 = std::array::from_fn(|d| {
+                        x0[d] + step * (th.cos() * t1[d] + th.sin() * t2[d])
+                    });
+                    let start = p.surface.point_and_tangents(p.uv[m][0], p.uv[m][1])[0];
+                    let (on, _) = closest_point_uv(p, p.uv[m], &x);
+                    let (d_start, d_end) = (distance(&start, &x), distance(&on, &x));
+                    worst = worst.max(d_end / d_start - 1.0);
+                    far = far.max(d_end);
+                    tried += 1;
+                }
+            }
+        }
+        assert!(tried > 100_000, "{tried} projections");
+        assert!(
+            worst <= 1e-5, // (a step may read up to `FARTHER` of the squared distance farther)
+            "a projection ended {worst:.3e} of its start's distance farther from its target (the \
+             farthest end {far:.3e}; spacing {coarse:.3e})"
+        );
     }
 
     /// `n` points uniformly at random on the torus of radii `big`, `small` (by area: rejection on
