@@ -715,12 +715,18 @@ mod tests {
     /// A sphere whose upper half is sampled twice as finely as its lower half (four times the
     /// density), as a mesh's vertices are denser where the shape is finer.
     fn two_density_sphere() -> Vec<Vec3> {
-        let mut cloud: Vec<Vec3> = fibonacci_sphere(1500, 1.0)
+        sphere_of_two_densities(1500, 6000)
+    }
+
+    /// The unit sphere: below `z = 0` the points of a `lower`-point Fibonacci sphere, above it
+    /// those of an `upper`-point one.
+    fn sphere_of_two_densities(lower: usize, upper: usize) -> Vec<Vec3> {
+        let mut cloud: Vec<Vec3> = fibonacci_sphere(lower, 1.0)
             .into_iter()
             .filter(|p| p[2] < 0.0)
             .collect();
         cloud.extend(
-            fibonacci_sphere(6000, 1.0)
+            fibonacci_sphere(upper, 1.0)
                 .into_iter()
                 .filter(|p| p[2] >= 0.0),
         );
@@ -793,15 +799,7 @@ mod tests {
     /// up to a spacing in eight directions and projected from its parameters, as `relax` does.
     #[test]
     fn a_projection_onto_a_patch_never_moves_away_from_its_target() {
-        let mut cloud: Vec<Vec3> = fibonacci_sphere(700, 1.0)
-            .into_iter()
-            .filter(|p| p[2] < 0.0)
-            .collect();
-        cloud.extend(
-            fibonacci_sphere(6300, 1.0)
-                .into_iter()
-                .filter(|p| p[2] >= 0.0),
-        );
+        let cloud = sphere_of_two_densities(700, 6300);
         let mut o = default_patches(1e-3);
         o.density = Some((0.7, 2.0));
         let ev = Evolver::new(cloud, o).unwrap();
