@@ -139,24 +139,7 @@ def test_a_thin_torus_pinch_is_reported_with_its_time_and_points(tmp_path) -> No
     np.testing.assert_array_equal(back.points, ev.points)
 
 
-@pytest.mark.parametrize(
-    "dt",
-    [
-        2e-3,
-        pytest.param(
-            4e-3,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="located at t = 0.05175 = 1.150 x 0.045, the step's last sixteenth (2026-12-24): the "
-                "step 0.048-0.052 sees the faces cross, shorter steps from 0.048 pass (N 319 -> 873 as density "
-                "control inserts round the pinching tube) until 0.05175. Before the projection fix of "
-                "closest_point_uv the first sixteenth failed and the state stayed at 0.048; the cloud there is "
-                "already under-resolved (tube radius 0.060, spacing about 0.09) and the collapse check does not "
-                "yet call that a pinch",
-            ),
-        ),
-    ],
-)
+@pytest.mark.parametrize("dt", [2e-3, 4e-3])
 def test_a_collapse_is_located_within_its_step(dt: float) -> None:
     # The step in which the thin torus' faces cross is halved around the crossing (down to
     # dt / 16): the state kept is the last good one that shorter steps reach inside that step,

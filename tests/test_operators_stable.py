@@ -124,6 +124,37 @@ def test_the_stabilised_operator_stays_accurate_on_a_jittered_sphere():
     assert err[True] <= 1.25 * err[False], err
 
 
+def seamed_sphere(n_coarse: int, fine: float, split: float, axis: int) -> np.ndarray:
+    """The unit sphere sampled by a ``n_coarse``-point Fibonacci sphere below the plane ``x[axis] =
+    split`` and one ``fine`` times finer (``fine^2`` the density) above it: a density jump, as a
+    mesh's vertices have where its detail changes."""
+    coarse, dense = lb.shapes.sphere(n_coarse).points, lb.shapes.sphere(int(n_coarse * fine * fine)).points
+    return np.vstack([coarse[coarse[:, axis] < split], dense[dense[:, axis] >= split]])
+
+
+def pointwise_error_of_laplacian_of_x(p: np.ndarray) -> np.ndarray:
+    """|Δ_Γ x + 2 x| / 2 at every point (Δ_Γ x = -2 x on the unit sphere)."""
+    lap = lb.surface_operators(p).laplacian
+    lx = np.column_stack([lap @ p[:, k] for k in range(3)])
+    return np.linalg.norm(lx + 2 * p, axis=1) / 2
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(fine=st.floats(1.6, 3.0), split=st.floats(-0.5, 0.5), axis=st.integers(0, 2))
+def test_a_density_seam_keeps_every_row_accurate(fine, split, axis):
+    """Property: on a sphere with a density jump of up to 3:1 in spacing, the stabilised Laplacian
+    of the coordinates is within 15 % of -2 x at every point. The limiter's positive stencils over
+    the nearest members of the point's own patch were one-sided there: 700 / 6300 points split at
+    z = 0 missed by up to 6.6 times |Δx| (median 2.6 on the coarse side); measured 2026-12-24 after
+    the balanced stencils: at most 0.062."""
+    err = pointwise_error_of_laplacian_of_x(seamed_sphere(700, fine, split, axis))
+    assert err.max() <= 0.15, (err.max(), int(err.argmax()))
+
+
+def test_a_density_seam_has_no_growing_mode():
+    assert_clean(spectrum(seamed_sphere(500, 3.0, 0.0, 2)))
+
+
 def test_stabilize_must_be_a_flag():
     with pytest.raises(TypeError, match="stabilize"):
         lb.surface_operators(lb.shapes.sphere(200).points, stabilize="yes")

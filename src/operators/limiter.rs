@@ -169,8 +169,16 @@ fn tangent_frame(su: &Vec3, sv: &Vec3) -> Option<[Vec3; 3]> {
     Some([e1, cross(&n, &e1), n])
 }
 
-/// The nearest `STENCIL` candidates whose offset from `x` rises at most `max_elevation` (sine) out
-/// of the plane `axes[0..2]`: `(distance, index, u, v)`, nearest first.
+/// `STENCIL` candidates whose offset from `x` rises at most `max_elevation` (sine) out of the plane
+/// `axes[0..2]`, balanced round `x`: the nearest `PER_SECTOR` of each of `SECTORS` equal angular
+/// sectors of the plane, then the nearest of the rest up to `STENCIL`; `(distance, index, u, v)`,
+/// nearest first.
+///
+/// The nearest alone lie on one side where the density jumps (a coarse point by a 3:1 seam: its
+/// twelve nearest were the fine side's), and no non-negative stencil over one side is exact for
+/// the linear functions, so the limited rows there missed `Delta x` by a median 130 % (BENCHMARKS.md,
+/// "The limiter at a density seam"). Where the nearest already surround the point (`MAX_GAP`)
+/// they are the stencil's points.
 fn in_plane(
     x: &Vec3,
     axes: &[Vec3; 3],
@@ -189,8 +197,65 @@ fn in_plane(
         })
         .collect();
     near.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-    near.truncate(STENCIL);
-    near
+    if near.len() <= STENCIL || widest_gap(&near[..STENCIL]) <= MAX_GAP {
+        near.truncate(STENCIL);
+        return near;
+    }
+    let sector = |u: f64, v: f64| {
+        let a = v.atan2(u) + std::f64::consts::PI; // [0, 2 pi]
+        ((a / std::f64::consts::TAU * SECTORS as f64) as usize).min(SECTORS - 1)
+    };
+    let mut count = [0usize; SECTORS];
+    let mut take = vec![false; near.len()];
+    let mut taken = 0;
+    for (a, e) in near.iter().enumerate() {
+        let s = sector(e.2, e.3);
+        if count[s] < PER_SECTOR {
+            count[s] += 1;
+            take[a] = true;
+            taken += 1;
+        }
+    }
+    for t in take.iter_mut() {
+        if taken >= STENCIL {
+            break;
+        }
+        if !*t {
+            *t = true;
+            taken += 1;
+        }
+    }
+    // The nearest of the balanced set, when the sectors alone gave more than the stencil holds.
+    let mut out: Vec<(f64, usize, f64, f64)> = near
+        .into_iter()
+        .zip(take)
+        .filter_map(|(e, t)| t.then_some(e))
+        .collect();
+    out.truncate(STENCIL);
+    out
+}
+
+/// Angular sectors of the balanced stencil, and the nearest candidates taken from each.
+const SECTORS: usize = 6;
+const PER_SECTOR: usize = 2;
+/// The nearest `STENCIL` are kept as they are where no angle round the point wider than this
+/// (radians, 60 degrees: one sector) is empty of them: they surround it, and nearer points keep
+/// the stencil's second-order error smaller (balancing every limited row of the 2000-point
+/// ellipsoid raised its worst `Delta x` error from 1.1e-2 to 1.6e-2; keeping the nearest up to a
+/// 120-degree gap left rows on the fine side of the 3:1 seam 0.42 off).
+const MAX_GAP: f64 = std::f64::consts::FRAC_PI_3;
+
+/// The widest empty angle round the origin between the plane offsets `(u, v)` of `near`.
+fn widest_gap(near: &[(f64, usize, f64, f64)]) -> f64 {
+    let mut a: Vec<f64> = near.iter().map(|e| e.3.atan2(e.2)).collect();
+    a.sort_by(f64::total_cmp);
+    let wrap = a
+        .first()
+        .zip(a.last())
+        .map_or(std::f64::consts::TAU, |(lo, hi)| {
+            lo + std::f64::consts::TAU - hi
+        });
+    a.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max)
 }
 
 /// Blend `row` (global indices, diagonal `diag`) with the positive stencil `pos` by `theta`, and
@@ -242,6 +307,33 @@ mod tests {
         let f = |p: &Vec3| p[0] * p[0] + 3.0 * p[1] * p[1] + p[0] * p[1] + p[0];
         let lap: f64 = s.iter().map(|&(j, w)| w * (f(&c[j].1) - 0.0)).sum();
         assert!((lap - 8.0).abs() < 8.0 * 1e-2, "{lap}");
+    }
+
+    #[test]
+    fn a_point_by_a_density_seam_gets_a_stencil_round_it() {
+        // Twenty near neighbours on the fine side (v < 0) and six three times farther on the
+        // coarse side: the twelve nearest are all fine, and a non-negative stencil over them
+        // cannot be exact for v. The balanced choice reaches the coarse side.
+        let mut c: Vec<(usize, Vec3)> = (0..20)
+            .map(|j| {
+                let a = -std::f64::consts::PI * (j as f64 + 0.5) / 20.0;
+                let r = 0.1 * (1.0 + 0.02 * j as f64);
+                (j, [r * a.cos(), r * a.sin(), 0.0])
+            })
+            .collect();
+        for j in 0..6 {
+            let a = std::f64::consts::PI * (j as f64 + 0.5) / 6.0;
+            c.push((20 + j, [0.3 * a.cos(), 0.3 * a.sin(), 0.0]));
+        }
+        let s = positive_stencil(&[0.0; 3], &[1.0, 0.0, 0.0], &[0.0, 1.0, 0.0], &c);
+        assert!(s.iter().any(|e| e.0 >= 20), "no coarse-side point in {s:?}");
+        // Exact for u, v and |x|^2 as far as the fit's ridge allows (the nearest twelve alone: two
+        // weights, Σ w v = -10).
+        let moment = |f: &dyn Fn(&Vec3) -> f64| s.iter().map(|&(j, w)| w * f(&c[j].1)).sum::<f64>();
+        let (mu, mv) = (moment(&|p| p[0]), moment(&|p| p[1]));
+        let m2 = moment(&|p| p[0] * p[0] + p[1] * p[1]);
+        assert!(mu.abs() < 0.2 && mv.abs() < 0.2, "first moments {mu}, {mv}");
+        assert!((m2 - 4.0).abs() < 0.1, "{m2}");
     }
 
     #[test]

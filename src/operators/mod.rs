@@ -87,12 +87,16 @@ fn zero_sum(row: &mut [(usize, f64)], diag: usize) {
 
 /// Stabilise core point `i`'s Laplacian row `lap` (docs/architecture.md, Stability): the hourglass
 /// penalty with the value of the point's own `fit`, then the row limiter. `pts` are the patch's
-/// member positions, `basis` and `jet` the basis and surface derivatives at the point.
+/// member positions, `basis` and `jet` the basis and surface derivatives at the point; the
+/// limiter's positive stencil chooses among the members of every patch that holds the point
+/// (`neighbourhood`), so that it can surround a point at its own patch's edge.
+#[allow(clippy::too_many_arguments)]
 fn stabilize_row(
     lap: &mut Vec<(usize, f64)>,
     p: &Patch,
     pts: &[Vec3],
     i: usize,
+    neighbourhood: &Neighbourhood<'_>,
     fit: &FieldFit<'_>,
     basis: &BasisJet,
     jet: &Jet,
@@ -113,10 +117,7 @@ fn stabilize_row(
     zero_sum(lap, me);
     let theta = limiter::blend(limiter::negative_ratio(lap, me));
     if theta > 0.0 {
-        let others: Vec<(usize, Vec3)> = (0..pts.len())
-            .filter(|&b| b != i)
-            .map(|b| (p.members[b] as usize, pts[b]))
-            .collect();
+        let others = neighbourhood.around(me);
         let pos = limiter::positive_stencil(&pts[i], &jet[0], &jet[1], &others);
         if !pos.is_empty() {
             limiter::limit(lap, me, &pos, theta);
@@ -127,16 +128,17 @@ fn stabilize_row(
 /// Rows of a patch's core points. `dense` is the patch's design (`p.design.dense()`), `shared` its
 /// own fit if the caller has it (built here for `Evaluation::Patch` otherwise); with
 /// `gradient = false` the gradient rows are left empty (the implicit MCF step needs the Laplacian
-/// alone).
+/// alone). The cloud's points come with `neighbourhood` (the limiter's candidates).
 fn patch_rows(
-    points: &[Vec3],
     p: &Patch,
     dense: &[f64],
     shared: Option<&FieldFit<'_>>,
     fits: Fits<'_>,
     o: &OperatorOptions,
     gradient: bool,
+    neighbourhood: &Neighbourhood<'_>,
 ) -> LbResult<(Vec<PointRows>, Vec<FitParts>)> {
+    let points = neighbourhood.points;
     let (tu, tv) = (&p.surface.tu, &p.surface.tv);
     let nc = p.normal.n;
     let singular = |m: u32| {
@@ -199,7 +201,7 @@ fn patch_rows(
         let mut lap = global(fit.row(&ell));
         zero_sum(&mut lap, me as usize);
         if o.stabilize {
-            stabilize_row(&mut lap, p, &pts, i, fit, &basis, &jet);
+            stabilize_row(&mut lap, p, &pts, i, neighbourhood, fit, &basis, &jet);
         }
         if !gradient {
             out.push((me, lap, Default::default()));
@@ -219,6 +221,66 @@ fn patch_rows(
         }
     }
     Ok((out, kept))
+}
+
+/// The candidates of the row limiter's positive stencil: for every point, the patches whose
+/// members include it. A point's own patch can end at the point: on the fine side of a 3:1
+/// density seam a core point's patch members all lay on its side, its limited row was one-sided and
+/// missed `Delta x` by up to 5 times its size (BENCHMARKS.md, "The limiter at a density seam").
+/// The members of all the patches that hold it (one-sheet patches, so on its own sheet) reach
+/// round it.
+struct Neighbourhood<'a> {
+    points: &'a [Vec3],
+    patches: &'a [&'a Patch],
+    /// Patches holding point `i`: `holding[start[i]..start[i + 1]]`, ascending.
+    start: Vec<usize>,
+    holding: Vec<u32>,
+}
+
+impl<'a> Neighbourhood<'a> {
+    /// Empty (never asked) unless `stabilize`.
+    fn new(points: &'a [Vec3], patches: &'a [&'a Patch], stabilize: bool) -> Self {
+        let n = points.len();
+        let mut start = vec![0usize; n + 1];
+        let mut holding = Vec::new();
+        if stabilize {
+            for p in patches {
+                for &m in &p.members {
+                    start[m as usize + 1] += 1;
+                }
+            }
+            for i in 0..n {
+                start[i + 1] += start[i];
+            }
+            let mut fill = start.clone();
+            holding = vec![0u32; start[n]];
+            for (k, p) in patches.iter().enumerate() {
+                for &m in &p.members {
+                    holding[fill[m as usize]] = k as u32;
+                    fill[m as usize] += 1;
+                }
+            }
+        }
+        Neighbourhood {
+            points,
+            patches,
+            start,
+            holding,
+        }
+    }
+
+    /// The distinct members, other than `i`, of the patches holding point `i`, ascending by
+    /// index, with their positions.
+    fn around(&self, i: usize) -> Vec<(usize, Vec3)> {
+        let mut near: Vec<usize> = self.holding[self.start[i]..self.start[i + 1]]
+            .iter()
+            .flat_map(|&k| self.patches[k as usize].members.iter().map(|&m| m as usize))
+            .filter(|&m| m != i)
+            .collect();
+        near.sort_unstable();
+        near.dedup();
+        near.into_iter().map(|m| (m, self.points[m])).collect()
+    }
 }
 
 /// What a build does with its per-point fits (`Evaluation::Point`).
@@ -343,6 +405,7 @@ fn build<P: AsRef<Patch> + Sync>(
         Vec::new()
     };
     let keep = cache.is_some() && reuse.is_none() && point_fits;
+    let neighbourhood = Neighbourhood::new(points, &patches, o.stabilize);
     let (per_patch, kept): (Vec<Vec<PointRows>>, Vec<Vec<FitParts>>) = patches
         .par_iter()
         .zip(designs.par_iter())
@@ -354,7 +417,7 @@ fn build<P: AsRef<Patch> + Sync>(
                 _ if keep => Fits::Keep,
                 _ => Fits::Fresh,
             };
-            patch_rows(points, p, dense, fits.get(k), mode, o, gradient)
+            patch_rows(p, dense, fits.get(k), mode, o, gradient, &neighbourhood)
         })
         .collect::<LbResult<Vec<_>>>()?
         .into_iter()
