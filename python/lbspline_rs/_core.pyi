@@ -12,6 +12,7 @@ __all__ = [
     "default_stability",
     "estimate_geometry",
     "reorient",
+    "vote_signs",
     "blend_geometry",
     "check_signs",
     "winding_numbers",
@@ -197,6 +198,11 @@ def reorient(
     orient: str,
     n_threads: int | None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64], NDArray[np.uint32]]: ...
+def vote_signs(
+    points: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    n_threads: int | None,
+) -> NDArray[np.bool_]: ...
 def blend_geometry(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

@@ -533,6 +533,15 @@ def estimate_geometry(
         if wild.any():
             fine = _planar(fine, wild, plane)
             outliers = wild_ = wild
+    if orient_kind in _ORIENT and scale == "auto" and not checks and not mostly_fine:
+        # Noise took most points to the wide fits. Whichever way their signs were decided, a few
+        # clusters of points come out turned among right neighbours, and they take the sign of
+        # the neighbours on their own sheet: docs/architecture.md, Orientation, step 4. (Not where
+        # most points kept the fine scale: on the clean resamplings of coarse meshes the vote
+        # turned as many right points as wrong ones.)
+        turned = _core.vote_signs(pts, fine.normals, n_threads)
+        if turned.any():
+            fine = _flipped(fine, turned)
     if scale == "auto" and rough:
         # A cloud sampled on flat facets (a resampled mesh) stands for the smooth surface of its
         # polyhedron: second-order jets there (docs/architecture.md, Faceted clouds). A clean

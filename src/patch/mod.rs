@@ -30,6 +30,7 @@ pub mod projector;
 pub mod refine;
 pub mod reorient;
 pub mod sheet;
+pub mod vote;
 pub mod winding;
 
 pub use closest::closest_point_uv;

@@ -336,6 +336,30 @@ fn reorient<'py>(
     ))
 }
 
+/// `crate::patch::vote::vote`: which points the sign vote of their own sheet's neighbours turns
+/// (a noisy cloud's isolated sign errors; docs/architecture.md, Orientation, step 4).
+#[pyfunction]
+#[pyo3(signature = (points, normals, n_threads))]
+fn vote_signs<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    normals: PyReadonlyArray2<'py, f64>,
+    n_threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<bool>>> {
+    let pool = make_pool(n_threads)?;
+    let Some((pts, nrm)) = oriented_rows(&points, &normals) else {
+        return Err(PyValueError::new_err(
+            "vote_signs: expected points and normals of the same shape (N, 3)",
+        ));
+    };
+    let turned = py.detach(|| {
+        in_pool(&pool, || {
+            crate::patch::vote::vote(&pts, &nrm, &crate::patch::vote::SignVote::default())
+        })
+    });
+    Ok(turned.into_pyarray(py))
+}
+
 /// `crate::patch::reorient::check_signs`: (disagree, mean outwardness, ray votes outward minus
 /// inward, ray votes) at about `sample` points,
 /// with `spacing` each point's nearest-neighbour distance.
@@ -621,6 +645,7 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(facet_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
+    m.add_function(wrap_pyfunction!(vote_signs, m)?)?;
     m.add_function(wrap_pyfunction!(winding_numbers, m)?)?;
     Ok(())
 }
