@@ -10,14 +10,10 @@
 //! votes) takes their sign. The rounds are Jacobi sweeps: each decides on the signs of the round
 //! before, so the result depends neither on the point order nor on the threads.
 
-use std::num::NonZero;
-
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
 use crate::geometry::{dot, Vec3};
-use crate::patch::patching::Tree;
+use crate::patch::knn::KnnTree;
 
 /// The vote's settings; the defaults were chosen on the development set's noisy resamplings
 /// (`BENCHMARKS.md`, "Isolated signs under noise").
@@ -60,26 +56,30 @@ pub fn vote(points: &[Vec3], normals: &[Vec3], o: &SignVote) -> Vec<bool> {
     if k == 0 || o.least > k || o.rounds == 0 {
         return turned;
     }
-    let tree: Tree = ImmutableKdTree::new_from_slice(points);
-    let kk = NonZero::new(k + 1).expect("k + 1 > 0");
+    let tree = KnnTree::new(points);
     // Each point's neighbours, nearest first, itself left out (a duplicate of it is no vote: its
-    // offset and distance are both zero).
-    let near: Vec<u32> = points
+    // offset and distance are both zero). The queries run in the tree's leaf order, so that
+    // they find its nodes in cache (10^6 points in a generator's order: 2.1 s in input order
+    // with kiddo), and land in point order.
+    let order = tree.leaf_order();
+    let found: Vec<Vec<u32>> = order
         .par_iter()
-        .enumerate()
         .with_min_len(1024)
-        .flat_map_iter(|(i, x)| {
-            let mut found: Vec<u32> = tree
-                .nearest_n::<SquaredEuclidean>(x, kk)
-                .into_iter()
-                .map(|e| e.item)
-                .filter(|&j| j as usize != i)
-                .collect();
-            found.truncate(k);
-            found.resize(k, u32::MAX);
-            found
-        })
+        .map_init(
+            || (Vec::new(), Vec::new()),
+            |(best, out), &i| {
+                tree.nearest_into(&points[i as usize], k + 1, best, out);
+                let mut mine: Vec<u32> = out.iter().copied().filter(|&j| j != i).collect();
+                mine.truncate(k);
+                mine.resize(k, u32::MAX);
+                mine
+            },
+        )
         .collect();
+    let mut near = vec![u32::MAX; n * k];
+    for (&i, list) in order.iter().zip(found) {
+        near[i as usize * k..(i as usize + 1) * k].copy_from_slice(&list);
+    }
     let mut sign = vec![1.0f64; n];
     for _ in 0..o.rounds {
         let flip: Vec<bool> = (0..n)
@@ -125,6 +125,10 @@ pub fn vote(points: &[Vec3], normals: &[Vec3], o: &SignVote) -> Vec<bool> {
 mod tests {
     use super::*;
     use crate::geometry::fibonacci_sphere;
+    use crate::patch::patching::Tree;
+    use kiddo::immutable::float::kdtree::ImmutableKdTree;
+    use kiddo::SquaredEuclidean;
+    use std::num::NonZero;
 
     /// A unit sphere whose outward normals are turned in a few small clusters comes back
     /// outward, and a right sphere is left alone.
