@@ -206,7 +206,12 @@ def estimate_geometry(
     orient : 'outward' | 'inward' | 'consistent' | (3,) viewpoint | (N, 3) reference normals
         Normals are made consistent across the patch graph and then outward (or inward) by the
         signed volume of each connected component; a viewpoint turns every normal towards it;
-        reference normals choose each normal's side.
+        reference normals choose each normal's side. With 'outward', 'inward' or 'consistent'
+        (docs/architecture.md, Orientation), a clean cloud's signs are checked on its sheets and
+        by the winding number. Where the fine fits are rough (thin parts, coarse samplings) the
+        signs are redone point by point over a neighbour tree, outward by ray parity and the
+        winding number. Where noise took most points to the wide fits, a last vote of each
+        point's own-sheet neighbours turns back small clusters of wrong signs.
     sweep_above, sweep_steps : rotations ``omega in [0, pi/2)`` (``sweep_steps`` of them) are tried
         only where the condition number at ``omega = 0`` exceeds ``sweep_above`` (a quarter turn
         leaves it unchanged). Default: 1e3 for 'square'/'auto' (where it lowers the normal error
