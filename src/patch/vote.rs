@@ -60,62 +60,77 @@ pub fn vote(points: &[Vec3], normals: &[Vec3], o: &SignVote) -> Vec<bool> {
     // Each point's neighbours, nearest first, itself left out (a duplicate of it is no vote: its
     // offset and distance are both zero). The queries run in the tree's leaf order, so that
     // they find its nodes in cache (10^6 points in a generator's order: 2.1 s in input order
-    // with kiddo), and land in point order.
+    // with kiddo). Which of them vote, and whether they contradict the point as the normals
+    // come, is decided with them: the geometry of a vote does not change with the signs. A slot
+    // holds `u32::MAX` where its neighbour does not vote.
     let order = tree.leaf_order();
-    let found: Vec<Vec<u32>> = order
+    let found: Vec<(u32, bool)> = order
         .par_iter()
         .with_min_len(1024)
         .map_init(
             || (Vec::new(), Vec::new()),
             |(best, out), &i| {
                 tree.nearest_into(&points[i as usize], k + 1, best, out);
-                let mut mine: Vec<u32> = out.iter().copied().filter(|&j| j != i).collect();
-                mine.truncate(k);
-                mine.resize(k, u32::MAX);
-                mine
+                let (xi, ni) = (points[i as usize], normals[i as usize]);
+                let mut slots: Vec<(u32, bool)> = out
+                    .iter()
+                    .filter(|&&j| j != i)
+                    .take(k)
+                    .map(|&j| {
+                        let (xj, nj) = (points[j as usize], normals[j as usize]);
+                        let c = dot(&ni, &nj);
+                        let e = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
+                        let votes = c.abs() > o.parallel
+                            && dot(&e, &ni).abs() < o.elevation * dot(&e, &e).sqrt();
+                        if votes {
+                            (j, c < 0.0)
+                        } else {
+                            (u32::MAX, false)
+                        }
+                    })
+                    .collect();
+                slots.resize(k, (u32::MAX, false));
+                slots
             },
         )
+        .flatten_iter()
         .collect();
-    let mut near = vec![u32::MAX; n * k];
-    for (&i, list) in order.iter().zip(found) {
-        near[i as usize * k..(i as usize + 1) * k].copy_from_slice(&list);
+    let mut voter = vec![u32::MAX; n * k];
+    let mut against = vec![false; n * k];
+    for (&i, list) in order.iter().zip(found.chunks_exact(k)) {
+        for (s, &(j, a)) in (i as usize * k..).zip(list) {
+            voter[s] = j;
+            against[s] = a;
+        }
     }
-    let mut sign = vec![1.0f64; n];
+    let votes: Vec<usize> = voter
+        .chunks_exact(k)
+        .map(|v| v.iter().filter(|&&j| j != u32::MAX).count())
+        .collect();
     for _ in 0..o.rounds {
         let flip: Vec<bool> = (0..n)
             .into_par_iter()
             .with_min_len(1024)
             .map(|i| {
-                let (xi, ni) = (points[i], normals[i]);
-                let (mut votes, mut contra) = (0usize, 0usize);
-                for &j in &near[i * k..(i + 1) * k] {
-                    if j == u32::MAX {
-                        continue;
-                    }
-                    let j = j as usize;
-                    let c = sign[i] * sign[j] * dot(&ni, &normals[j]);
-                    let e = [
-                        points[j][0] - xi[0],
-                        points[j][1] - xi[1],
-                        points[j][2] - xi[2],
-                    ];
-                    let dist = dot(&e, &e).sqrt();
-                    if c.abs() > o.parallel && dot(&e, &ni).abs() < o.elevation * dist {
-                        votes += 1;
-                        contra += usize::from(c < 0.0);
-                    }
+                if votes[i] < o.least {
+                    return false;
                 }
-                votes >= o.least && contra as f64 > o.against * votes as f64
+                // A vote contradicts the point now where it did at the start unless exactly one
+                // of the two has turned since.
+                let contra = (i * k..(i + 1) * k)
+                    .filter(|&s| {
+                        let j = voter[s];
+                        j != u32::MAX && against[s] != (turned[i] != turned[j as usize])
+                    })
+                    .count();
+                contra as f64 > o.against * votes[i] as f64
             })
             .collect();
         if !flip.contains(&true) {
             break;
         }
-        for (i, f) in flip.into_iter().enumerate() {
-            if f {
-                sign[i] = -sign[i];
-                turned[i] = !turned[i];
-            }
+        for (t, f) in turned.iter_mut().zip(flip) {
+            *t ^= f;
         }
     }
     turned
