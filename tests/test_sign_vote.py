@@ -10,6 +10,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from lbspline_rs import _core
+from scipy.spatial import cKDTree
 
 
 def rotation(rng: np.random.Generator) -> np.ndarray:
@@ -28,19 +29,41 @@ def clusters(points: np.ndarray, rng: np.random.Generator, sizes: list[int]) -> 
     return mask
 
 
-@settings(max_examples=12, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), scale=st.floats(1e-3, 1e3), noise=st.sampled_from([0.0, 0.2, 0.4]))
-def test_small_turned_clusters_on_a_noisy_sphere_come_back(seed: int, scale: float, noise: float) -> None:
+def turned_sphere(seed: int, noise: float, sizes: list[int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(points, normals, turned) of ``lb.shapes.sphere(6000)`` with Gaussian noise of ``noise``
+    spacings and the exact normals turned in clusters of ``sizes``."""
     rng = np.random.default_rng(seed)
     s = lb.shapes.sphere(6000)
     exact = s.points.copy()  # the unit sphere's outward normals
     spacing = np.sqrt(4 * np.pi / 6000)
     p = s.points + rng.normal(scale=noise * spacing, size=s.points.shape)
-    turned = clusters(p, rng, [1, 3, 5, 8])
-    n = np.where(turned[:, None], -exact, exact)
+    turned = clusters(p, rng, sizes)
+    return p, np.where(turned[:, None], -exact, exact), turned
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), scale=st.floats(1e-3, 1e3), noise=st.sampled_from([0.0, 0.2, 0.4]))
+def test_small_turned_clusters_on_a_noisy_sphere_come_back(seed: int, scale: float, noise: float) -> None:
+    # Clusters of up to seven points, whatever their shape: a member sees at most six turned
+    # mates among its 16 neighbours, so at least 10 of 16 votes (more than 60 %) contradict it.
+    p, n, turned = turned_sphere(seed, noise, [1, 3, 5, 7])
+    rng = np.random.default_rng(seed + 1)
     q, t = rotation(rng), rng.normal(size=3)
     back = _core.vote_signs(np.ascontiguousarray(scale * p @ q.T + t), np.ascontiguousarray(n @ q.T), None)
     np.testing.assert_array_equal(back, turned)
+
+
+def test_a_compact_cluster_of_eight_is_beyond_the_vote() -> None:
+    # The limit of the rule above: eight turned points each of which has the seven others among
+    # its 16 nearest get 9 of 16 votes against (56 %, not above 60 %) and stay turned (seed 93,
+    # noise 0.4 spacings, drawn by hypothesis when the test above took clusters of eight).
+    p, n, turned = turned_sphere(93, 0.4, [1, 3, 5, 8])
+    back = _core.vote_signs(np.ascontiguousarray(p), np.ascontiguousarray(n), None)
+    eight = turned & ~back
+    assert eight.sum() == 8
+    near = cKDTree(p).query(p[eight], 17)[1][:, 1:]
+    assert (eight[near].sum(axis=1) == 7).all()
+    np.testing.assert_array_equal(back, turned & ~eight)
 
 
 @settings(max_examples=12, deadline=None)

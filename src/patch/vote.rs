@@ -8,7 +8,10 @@
 //! `elevation` times their distance: the other face of a thin part lies behind the plane, along
 //! the normal). A point that most of them contradict (more than `against` of at least `least`
 //! votes) takes their sign. The rounds are Jacobi sweeps: each decides on the signs of the round
-//! before, so the result depends neither on the point order nor on the threads.
+//! before, so the result depends neither on the point order nor on the threads. With the
+//! defaults a cluster of up to seven points comes back whatever its shape (a member sees at most
+//! six turned mates among its 16 neighbours); a compact one of eight, each member with the other
+//! seven among its 16 nearest, gets 9 of 16 votes against and stays.
 
 use rayon::prelude::*;
 
