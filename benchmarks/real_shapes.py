@@ -455,8 +455,17 @@ def ours_geometry(ev, x0: np.ndarray, faces: np.ndarray) -> tuple[float, float, 
 
 
 def run_ours(
-    p: np.ndarray, faces: np.ndarray, dt_: float, integrator: str, until: float, density: str | None = None
+    p: np.ndarray,
+    faces: np.ndarray,
+    dt_: float,
+    integrator: str,
+    until: float,
+    density: str | None = None,
+    also_at: tuple[float, ...] = (),
 ) -> dict:
+    """Our MCF of ``p`` to ``until``, measured at ``SAMPLES`` even times and at ``also_at`` (the time
+    where libigl's reference stopped, so that both are compared where both ran; a time that is not
+    a multiple of ``dt_`` shortens the step that ends there, as ``run(until)`` does)."""
     out: dict = {
         "tool": "ours",
         "integrator": integrator,
@@ -492,10 +501,11 @@ def run_ours(
         return out
     sample(ev)
     wall = 0.0
-    for k in range(1, SAMPLES + 1):
+    marks = sorted({until * k / SAMPLES for k in range(1, SAMPLES + 1)} | {t for t in also_at if 0 < t < until})
+    for mark in marks:
         t0 = time.perf_counter()
         try:
-            ev.run(until=until * k / SAMPLES)
+            ev.run(until=mark)
         except Exception as exc:
             wall += time.perf_counter() - t0
             out["error"] = err_text(exc)
@@ -642,7 +652,7 @@ def part_mcf(data: Path, shapes: list[str], dts: list[float], until: float) -> d
                 print(_mcf_line(name, r), flush=True)
         for integ in integrators:
             for d in dts:
-                r = run_ours(p, f, d, integ, until, density="auto")
+                r = run_ours(p, f, d, integ, until, density="auto", also_at=(ref["t_stop"],))
                 r["vs_reference"] = compare(r, ref, ref_vols, REF_DT)
                 row["runs"].append(r)
                 print(_mcf_line(name, r), flush=True)
@@ -1290,7 +1300,9 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_shapes.json`") ->
             "fields now are: `lagrangian_vertices`; the winding-number and divergence-sum volumes are in the JSON). "
             "libigl: implicit cotangent MCF, matrices rebuilt every step (SuperLU), one step per call; "
             "area and volume of the mesh. V and A at the last state against the start; volume lost against the "
-            f"libigl reference at Δt = {mc['ref_dt']:g} at the last time both reached. Met: t = {mc['until']:g} (or "
+            f"libigl reference at Δt = {mc['ref_dt']:g} at the last time both reached (ours is measured at the "
+            "reference's last time too, where that stopped early). Met: "
+            f"t = {mc['until']:g} (or "
             "a reported pinch) reached and the volume lost within 5 %.",
             "",
             *_table(

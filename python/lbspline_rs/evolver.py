@@ -157,7 +157,11 @@ class Evolver:
     singularity of the flow, past which the surface would change topology) raises
     :class:`NumericalError` beginning "a thin part collapsed", with the time and the points; so does
     a step of a cloud shrunk to fewer than twice a patch's points. In both cases, as for every failed
-    step, the state before the step is kept and can be saved.
+    step, the state before the step is kept and can be saved. With density control on, a part finer
+    than the sampling (its faces nearer than ``d_min`` when they cross, on a cloud at most a quarter
+    of whose points face a partner across a thin part: a mesh's claws and teeth finer than its
+    vertices' spacing) is thinned instead, its crossing points removed and the step taken again,
+    counted in ``stats["collapses_thinned"]`` (docs/architecture.md, Singularities of the flow).
     """
 
     #: ``(step_count, core geometry)`` of the last :meth:`_geometry` call; reset by every state change.
@@ -340,7 +344,9 @@ class Evolver:
             When a step diverges; the message names the step, the time and the indicator, and the
             state stays at the last good step (readable and saveable). When a thin part collapses
             within a step (a singularity of the flow), the step is halved around it, down to
-            ``dt / 16``, and the state kept is the last good one before the collapse.
+            ``dt / 16`` (or ``d_min² / 16`` where that is shorter), and the state kept is the last
+            good one before the collapse. Parts finer than the sampling are thinned instead (see
+            the class notes).
         """
         n = _count(n, "n", 0)
         if dt is not None:
@@ -565,7 +571,9 @@ class Evolver:
     @property
     def stats(self) -> dict[str, float]:
         """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches,
-        substeps, re-parameterisations, ``implicit_steps`` (explicit MCF steps taken semi-implicitly), and
+        substeps, re-parameterisations, ``implicit_steps`` (explicit MCF steps taken semi-implicitly),
+        ``collapses_thinned`` (steps taken again after a part finer than the sampling collapsed and its
+        crossing points were removed), and
         ``spacing_ratio``: the mean nearest-neighbour spacing now over the initial one (the resolution that
         density control holds)."""
         return dict(self._core.stats)

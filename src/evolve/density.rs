@@ -126,6 +126,80 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     Ok(())
 }
 
+/// The share of a cloud's points on thin parts (with a facing partner, collapse.rs) up to which
+/// a part finer than the sampling that collapses is a detail, thinned away
+/// ([`unresolved_crossings`]). Above it the surface as a whole is thin: the torus of tube 0.3
+/// had shrunk to 550 points, 181 of them facing (33 %), when its tube pinched at t = 0.045, and
+/// thinned there it flew apart (5290 points by t = 0.058); the dino's vertices have 8–17 % of
+/// their points facing while their claws retract.
+const THIN_SHARE: f64 = 0.25;
+
+/// Parts finer than the sampling (docs/architecture.md, Singularities of the flow): a step was
+/// refused because facing faces crossed (`ev.crossings`, taken; the state is back at the step's
+/// start), and every crossing pair was nearer along its normal at the start than density control
+/// lets two points come (`d_min`). Density control keeps such pairs only because they face away
+/// from each other (the two sides of a thin part, `thin_scaled`); once their faces meet within a
+/// step, the part is thinner than the resolution the cloud holds and is gone at it. Returns the
+/// points to remove (both of every crossing pair), or `None` where density control is off, where
+/// some crossing pair was at least `d_min` apart (a part the sampling resolves), or where more
+/// than [`THIN_SHARE`] of the points lie on thin parts (`ev.facing`, the facing pairs at the
+/// step's start: the surface as a whole is thin). Those collapses are singularities of the flow,
+/// which the caller reports.
+///
+/// (The gap along the normal, against the global `d_min`: the dino's claws and teeth are finer
+/// than its vertices' spacing, `|k| h` up to 82 at the start, but sampled about as densely as
+/// they are thick, so their pairs' distances reach 1.1 spacings and their points' own spacings
+/// are their partners' distance; gaps 0.04–0.48 spacings. They took no step before:
+/// BENCHMARKS.md, "Parts finer than the sampling".)
+pub fn unresolved_crossings(ev: &mut Evolver) -> Option<Vec<bool>> {
+    let crossings = std::mem::take(&mut ev.crossings);
+    let (lo, _) = ev.options.density?;
+    let n = ev.points.len();
+    if crossings.is_empty() {
+        return None;
+    }
+    let d_min = lo * ev.spacing;
+    let facing = std::mem::take(&mut ev.facing);
+    let mut thin = vec![false; n];
+    for f in facing
+        .iter()
+        .filter(|f| (f.i as usize) < n && (f.j as usize) < n)
+    {
+        thin[f.i as usize] = true;
+        thin[f.j as usize] = true;
+    }
+    let n_thin = thin.iter().filter(|&&t| t).count();
+    if n_thin as f64 > THIN_SHARE * n as f64 {
+        return None;
+    }
+    let mut removed = vec![false; n];
+    for f in &crossings {
+        let (i, j) = (f.i as usize, f.j as usize);
+        if i >= n || j >= n || !(f.gap < d_min) {
+            return None;
+        }
+        removed[i] = true;
+        removed[j] = true;
+    }
+    Some(removed)
+}
+
+/// Remove the points `gone` of [`unresolved_crossings`] and resample the cloud (counted in
+/// `stats.collapses_thinned`), so that the caller can take the step again. Returns whether it
+/// did; where the resampling fails the state is left as it was.
+pub fn thin_collapsing(ev: &mut Evolver, gone: &[bool]) -> bool {
+    let Some((lo, _)) = ev.options.density else {
+        return false;
+    };
+    let d_min = lo * ev.spacing;
+    if gone.len() != ev.points.len() || resample(ev, gone, &[], d_min, THINNING * d_min).is_err() {
+        return false;
+    }
+    ev.stats.points_removed += gone.iter().filter(|&&r| r).count() as u64;
+    ev.stats.collapses_thinned += 1;
+    true
+}
+
 /// Mean spacing, relative to the spacing after the last resampling (the initial one before any),
 /// above which a growing cloud gets points: without it only pairs farther apart than `d_max` did,
 /// so a sphere growing at unit speed kept its 1806 points until its area had grown fourfold, and
@@ -557,6 +631,67 @@ mod tests {
         o.patch.overlap = 34;
         o.patch.weights = crate::patch::Weighting::Gaussian { sigma: 0.3 };
         o
+    }
+
+    /// The rule for parts finer than the sampling: crossing pairs nearer than `d_min` along
+    /// their normals, on a cloud with few thin points, are removed (both points) and the cloud
+    /// resampled; a pair at `d_min` or beyond, a cloud mostly thin, or density control off leave
+    /// the state untouched for the caller's report.
+    #[test]
+    fn crossings_finer_than_the_sampling_are_thinned_and_others_left_to_report() {
+        use super::super::collapse::Facing;
+        let o = default_patches(1e-4);
+        let fresh = || Evolver::new(fibonacci_sphere(1200, 1.0), o.clone()).unwrap();
+        let d_min = o.density.unwrap().0 * fresh().spacing;
+        let pair = |i: u32, j: u32, gap: f64| Facing { i, j, gap };
+        let set = |ev: &mut Evolver, crossing: Vec<Facing>, facing: Vec<Facing>| {
+            ev.crossings = crossing;
+            ev.facing = facing;
+        };
+        // Two crossing pairs below d_min among 10 facing points: removed, both points of each.
+        let mut ev = fresh();
+        let facing: Vec<Facing> = (0..5)
+            .map(|k| pair(2 * k, 2 * k + 1, 0.5 * d_min))
+            .collect();
+        set(
+            &mut ev,
+            vec![pair(0, 1, 0.3 * d_min), pair(4, 5, 0.99 * d_min)],
+            facing.clone(),
+        );
+        let gone = unresolved_crossings(&mut ev).expect("finer than the sampling");
+        assert!(ev.crossings.is_empty() && ev.facing.is_empty());
+        let marked: Vec<usize> = (0..gone.len()).filter(|&i| gone[i]).collect();
+        assert_eq!(marked, vec![0, 1, 4, 5]);
+        let (n, removed) = (ev.points.len(), ev.stats.points_removed);
+        assert!(thin_collapsing(&mut ev, &gone));
+        assert_eq!(ev.stats.collapses_thinned, 1);
+        assert!(ev.points.len() <= n - 4 && ev.stats.points_removed >= removed + 4);
+        assert_eq!(
+            ev.patches.iter().map(|p| p.n_core).sum::<usize>(),
+            ev.points.len()
+        );
+        // One pair at d_min: a part the sampling resolves.
+        let mut ev = fresh();
+        set(
+            &mut ev,
+            vec![pair(0, 1, 0.3 * d_min), pair(4, 5, d_min)],
+            facing.clone(),
+        );
+        assert!(unresolved_crossings(&mut ev).is_none());
+        // More than a quarter of the points thin: the surface as a whole is.
+        let mut ev = fresh();
+        let many: Vec<Facing> = (0..160)
+            .map(|k| pair(2 * k, 2 * k + 1, 0.5 * d_min))
+            .collect();
+        set(&mut ev, vec![pair(0, 1, 0.3 * d_min)], many);
+        assert!(unresolved_crossings(&mut ev).is_none());
+        // Without density control nothing is thinned.
+        let mut off = o.clone();
+        off.density = None;
+        let mut ev = Evolver::new(fibonacci_sphere(1200, 1.0), off).unwrap();
+        set(&mut ev, vec![pair(0, 1, 0.3 * d_min)], facing);
+        assert!(unresolved_crossings(&mut ev).is_none());
+        assert!(!thin_collapsing(&mut ev, &[true; 2]));
     }
 
     /// The per-patch nearest neighbours are the cloud's on an unevenly sampled ellipsoid, at

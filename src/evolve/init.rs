@@ -126,6 +126,8 @@ impl super::state::Evolver {
             fields: Vec::new(),
             defer_density: false,
             neighbours: None,
+            crossings: Vec::new(),
+            facing: Vec::new(),
         };
         ev.reindex();
         ev.reference_scale = super::reference::reference_scale(&ev);

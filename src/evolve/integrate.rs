@@ -27,11 +27,15 @@ pub const START_ERROR_CAP: f64 = 1.0;
 /// 66 points of 38-point patches, the 1200-point sphere with 11 points flung off the surface).
 pub const MIN_PATCH_MULTIPLE: usize = 2;
 
-/// A collapse (collapse.rs) as the error of step `step` from `time`: no time-step advice.
 /// Halvings of a step in which a thin part collapsed ([`Evolver::step`]): the collapse is
 /// located to within `dt / 16`.
 const COLLAPSE_HALVINGS: u32 = 4;
 
+/// Times a step is taken again after parts finer than the sampling were thinned in it
+/// ([`Evolver::step_thinning`]); the dino's vertices needed 4 in their first step of 1e-4.
+const THINNED_RETRIES: u32 = 8;
+
+/// A collapse (collapse.rs) as the error of step `step` from `time`: no time-step advice.
 fn collapsed_at(step: u64, time: f64, msg: &str) -> LbError {
     LbError::Numerical(format!("step {step} (t = {time:.6}): {msg}"))
 }
@@ -83,7 +87,7 @@ impl Evolver {
     /// collapse, where it is the last good state that halving the step found
     /// ([`Self::locate_collapse`]).
     pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
-        match self.step_once(law, external.as_deref_mut()) {
+        match self.step_thinning(law, external.as_deref_mut()) {
             Err(LbError::Numerical(msg)) if msg.contains(super::collapse::COLLAPSED) => {
                 self.locate_collapse(law, external, msg)
             }
@@ -91,13 +95,46 @@ impl Evolver {
         }
     }
 
+    /// [`Self::step_once`], taken again after density control removed a part finer than the
+    /// sampling whose faces crossed in it (`density::thin_collapsing`), up to
+    /// [`THINNED_RETRIES`] times; a collapse of a part the sampling resolves is returned at once.
+    fn step_thinning(
+        &mut self,
+        law: &Law,
+        mut external: Option<&mut ExternalLaw<'_>>,
+    ) -> LbResult<()> {
+        let mut retries = 0;
+        loop {
+            self.crossings.clear();
+            self.facing.clear();
+            match self.step_once(law, external.as_deref_mut()) {
+                Err(LbError::Numerical(msg)) if msg.contains(super::collapse::COLLAPSED) => {
+                    let thinned = retries < THINNED_RETRIES
+                        && density::unresolved_crossings(self)
+                            .is_some_and(|gone| density::thin_collapsing(self, &gone));
+                    if !thinned {
+                        return Err(LbError::Numerical(msg));
+                    }
+                    retries += 1;
+                }
+                other => return other,
+            }
+        }
+    }
+
     /// After a step of `dt` found a thin part collapsed (the state is back at the step's start):
     /// march on in steps of `dt / 2`, halving the step at each failure and short of the step's
     /// end, down to `dt / 2^COLLAPSE_HALVINGS`, so that the last good state (and the reported
     /// time) lies within that much of the collapse, not a whole step before it. A cloud whose
-    /// thin parts vanish in the first step of 1e-3 (the cow's, the dino's vertices) then stops
-    /// near where they do (a tube of radius r at r²/2), where libigl's mesh flow still has states
-    /// to compare.
+    /// thin parts vanish in the first step of 1e-3 (the cow's) then stops near where they do (a
+    /// tube of radius r at r²/2), where libigl's mesh flow still has states to compare.
+    ///
+    /// Where the shorter steps thinned parts finer than the sampling away
+    /// (`density::thin_collapsing`), the cloud is no longer the one whose whole step collapsed:
+    /// the march goes on to the step's end, and the step counts as one. (The dino's claws, finer
+    /// than its vertices' spacing, crossed more often within a step of 1e-4 than the retries of
+    /// one step allow, and the whole step's crossings included pairs farther apart than
+    /// `d_min`, which shorter steps thinned as they came nearer.)
     fn locate_collapse(
         &mut self,
         law: &Law,
@@ -106,7 +143,17 @@ impl Evolver {
     ) -> LbResult<()> {
         let dt = self.options.dt;
         let end = self.time + dt;
-        let finest = dt / f64::from(1u32 << COLLAPSE_HALVINGS);
+        let (count0, thinned0) = (self.step_count, self.stats.collapses_thinned);
+        // Down to dt / 16, or below that to half the time in which a part at the resolution
+        // that density control holds vanishes (faces `d_min` apart, a tube of radius d_min / 2:
+        // (d_min / 2)^2 / 2), so that such a part's faces are seen nearing, and it is thinned
+        // (`density::unresolved_crossings`), before they cross: the dino's vertices at dt = 4e-4
+        // stopped at t = 0 with the march at dt / 16 and went on with steps of 1.25e-5.
+        let resolution = self
+            .options
+            .density
+            .map_or(f64::INFINITY, |(lo, _)| (lo * self.spacing).powi(2) / 16.0);
+        let finest = (dt / f64::from(1u32 << COLLAPSE_HALVINGS)).min(resolution);
         let mut h = dt / 2.0;
         // Shorter steps may see the faces cross earlier (each takes the facing pairs anew) or
         // another check fail first nearer to it (density control's resampling off the surface, a
@@ -124,13 +171,21 @@ impl Evolver {
                 )));
             }
             // The collapse happened before `end` (the whole step saw its faces cross), even where
-            // shorter steps would not see it: the march stops short of `end`.
-            if self.time + h >= end - 1e-9 * dt {
+            // shorter steps would not see it: the march stops short of `end`, unless what
+            // collapsed was finer than the sampling and has been thinned since.
+            let through = self.stats.collapses_thinned > thinned0;
+            let last = self.time + h >= end - 1e-9 * dt;
+            if last && !through {
                 h /= 2.0;
                 continue;
             }
-            self.options.dt = h;
-            match self.step_once(law, external.as_deref_mut()) {
+            self.options.dt = if last { end - self.time } else { h };
+            match self.step_thinning(law, external.as_deref_mut()) {
+                Ok(()) if last => {
+                    self.time = end;
+                    self.step_count = count0 + 1;
+                    break Ok(());
+                }
                 Ok(()) => {}
                 Err(LbError::Numerical(msg)) => {
                     // Its first sentence (what and where; the advice is the collapse's).
@@ -283,7 +338,11 @@ impl Evolver {
         }
         if !facing.is_empty() {
             let crossings = super::collapse::crossed(&facing, &normals, &self.points);
-            super::collapse::check(&crossings, time0, dt, self.current_spacing)?;
+            if let Err(e) = super::collapse::check(&crossings, time0, dt, self.current_spacing) {
+                self.crossings = crossings; // (for `density::unresolved_crossings`)
+                self.facing = facing;
+                return Err(e);
+            }
         }
         if !(self.stats.max_interp_error.is_finite()) {
             return Err(LbError::Numerical(

@@ -57,7 +57,7 @@ pub enum Column {
 impl Stats {
     /// The counters' names, in the order of [`Stats::values`] (the checkpoint's `stats` array and
     /// the Python `stats` dict).
-    pub const NAMES: [&'static str; 10] = [
+    pub const NAMES: [&'static str; 11] = [
         "gauss_seidel_patches",
         "gauss_seidel_sweeps",
         "max_interp_error",
@@ -68,9 +68,10 @@ impl Stats {
         "substeps",
         "reparameterizations",
         "implicit_steps",
+        "collapses_thinned",
     ];
 
-    pub fn values(&self) -> [f64; 10] {
+    pub fn values(&self) -> [f64; 11] {
         [
             self.gauss_seidel_patches as f64,
             self.gauss_seidel_sweeps as f64,
@@ -82,14 +83,15 @@ impl Stats {
             self.substeps as f64,
             self.reparameterizations as f64,
             self.implicit_steps as f64,
+            self.collapses_thinned as f64,
         ]
     }
 
-    /// From [`Stats::values`]; a checkpoint written before `implicit_steps` existed has the
-    /// first nine counters (and took no such step).
+    /// From [`Stats::values`]; a checkpoint written before `implicit_steps` or
+    /// `collapses_thinned` existed has the first nine or ten counters (and counted no such event).
     pub fn from_values(v: &[f64]) -> Option<Stats> {
-        let v: [f64; 10] = match v.len() {
-            9 => std::array::from_fn(|i| if i < 9 { v[i] } else { 0.0 }),
+        let v: [f64; 11] = match v.len() {
+            9 | 10 => std::array::from_fn(|i| if i < v.len() { v[i] } else { 0.0 }),
             _ => v.try_into().ok()?,
         };
         Some(Stats {
@@ -103,6 +105,7 @@ impl Stats {
             substeps: v[7] as u64,
             reparameterizations: v[8] as u64,
             implicit_steps: v[9] as u64,
+            collapses_thinned: v[10] as u64,
         })
     }
 }
@@ -414,6 +417,8 @@ impl Evolver {
             fields: Vec::new(),
             defer_density: false,
             neighbours: None,
+            crossings: Vec::new(),
+            facing: Vec::new(),
         };
         ev.reindex();
         if ev.core_of.contains(&u32::MAX) {

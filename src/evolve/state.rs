@@ -207,6 +207,9 @@ pub struct Stats {
     /// Mean curvature flow steps of an explicit integrator taken by the semi-implicit scheme
     /// instead, where the explicit step was unsafe (integrate.rs).
     pub implicit_steps: u64,
+    /// Steps retried after the faces of a part finer than `d_min` crossed and density control
+    /// removed the crossing points (density.rs `thin_collapsing`).
+    pub collapses_thinned: u64,
 }
 
 /// The evolving cloud.
@@ -248,4 +251,10 @@ pub struct Evolver {
     /// Nearest-point lists of the collapse check, kept between steps (collapse.rs; rebuilt
     /// whenever they may have gone stale, not checkpointed).
     pub neighbours: Option<super::collapse::Neighbours>,
+    /// The facing pairs that crossed in the last step refused as a collapse (collapse.rs), for
+    /// the thinning of parts finer than the sampling (density.rs `thin_collapsing`); transient.
+    pub crossings: Vec<super::collapse::Facing>,
+    /// Every facing pair at the start of that step (the thin parts, of which the crossing pairs
+    /// are the collapsing places); transient.
+    pub facing: Vec<super::collapse::Facing>,
 }
