@@ -110,6 +110,23 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     if n_removed == 0 && inserted.is_empty() {
         return Ok(());
     }
+    // (Against the cloud at the step's start where a step runs: the shorter steps that locate a
+    // collapse and the retries after a thinning each take their own events.)
+    let base = if ev.points_at_step > 0 {
+        ev.points_at_step
+    } else {
+        n
+    };
+    if (n + inserted.len()) as f64 > (1.0 + INSERT_LIMIT) * base as f64 {
+        return Err(crate::error::LbError::Numerical(format!(
+            "density control at t = {:.6} would insert {} points into a cloud of {n} ({base} at \
+             the step's start): that many neighbours lie farther apart than d_max only where the \
+             points have flown apart (a torn cloud, or a thin part past its collapse), not where \
+             a surface stretches. The state before the step is kept; try a smaller dt",
+            ev.time,
+            inserted.len()
+        )));
+    }
     // After a removal the relaxed cloud keeps the thinning radius too: relaxation evens the
     // spacing but lets some pairs drift back towards d_min, and a cloud left just above d_min
     // triggers the next event within a few steps as the surface shrinks (on the shrinking unit
@@ -199,6 +216,14 @@ pub fn thin_collapsing(ev: &mut Evolver, gone: &[bool]) -> bool {
     ev.stats.collapses_thinned += 1;
     true
 }
+
+/// The most a cloud may grow by insertions within one step, as a share of its points at the
+/// step's start. A surface that stretches needs a few (growth to 3x the area at dt = 1e-2: one
+/// event per few steps, each under a tenth of the points), and the growth rule inserts about
+/// `GROWTH_INSERT_AT^2 - 1` = 0.21 of them at most; where neighbours fly apart the pairs beyond
+/// `d_max` multiply from event to event (the camel's vertices, thinned at their parts finer than
+/// the sampling, went from 8156 to 108375 points in 76 events of one step of 1e-3, each under 4 %).
+const INSERT_LIMIT: f64 = 0.25;
 
 /// Mean spacing, relative to the spacing after the last resampling (the initial one before any),
 /// above which a growing cloud gets points: without it only pairs farther apart than `d_max` did,
@@ -518,7 +543,13 @@ fn resample(
 /// Spacings outside the bounding box of the cloud before resampling from which a resampled point
 /// is refused: inserted and relaxed points lie on the patches, so one far outside shows a patch
 /// that no longer holds the surface (the coarse hand's fingers sent points 1.6 diagonals out).
-const RESAMPLE_ESCAPE_SPACINGS: f64 = 3.0;
+/// Half a spacing, not 3: each event measures against the box before it, so events in a row
+/// ratcheted the box out. The dino's vertices, thinned at their claws 25 times by t = 4e-4
+/// (`thin_collapsing`, 88 events), had 14 points up to 5 spacings out of the start's box by
+/// then, and its diagonal had grown from 2 to 2.17 by t = 0.001 under a flow that shrinks it:
+/// a relaxed point slid along a patch past a tip by up to a spacing per event. With half a
+/// spacing the box held (diagonal 1.97 at 4e-4, 1.92 at 0.001).
+const RESAMPLE_ESCAPE_SPACINGS: f64 = 0.5;
 
 fn stays_in_box(before: &[Vec3], after: &[Vec3], spacing: f64, t: f64) -> LbResult<()> {
     let out = super::bounds::outside(before, after, RESAMPLE_ESCAPE_SPACINGS * spacing);
@@ -1089,15 +1120,20 @@ mod tests {
         let before = ev.points.clone();
         control(&mut ev).unwrap();
         assert!(ev.stats.points_removed > 0);
-        let out = super::super::bounds::outside(&before, &ev.points, 3.0 * ev.spacing);
+        let out = super::super::bounds::outside(
+            &before,
+            &ev.points,
+            RESAMPLE_ESCAPE_SPACINGS * ev.spacing,
+        );
         assert!(out.is_empty(), "{} points outside", out.len());
     }
 
     #[test]
     fn a_resampled_point_far_outside_the_box_is_refused_with_the_time() {
         let before: Vec<Vec3> = vec![[0.0; 3], [1.0, 1.0, 1.0]];
-        assert!(stays_in_box(&before, &[[1.25, 0.5, 0.5]], 0.1, 0.0).is_ok());
-        let e = stays_in_box(&before, &[[0.5, 0.5, 1.45]], 0.1, 0.25).unwrap_err();
+        // Half a spacing of slack (RESAMPLE_ESCAPE_SPACINGS): 0.4 spacings out pass, 0.7 do not.
+        assert!(stays_in_box(&before, &[[1.04, 0.5, 0.5]], 0.1, 0.0).is_ok());
+        let e = stays_in_box(&before, &[[0.5, 0.5, 1.07]], 0.1, 0.25).unwrap_err();
         assert!(e.to_string().contains("t = 0.25"), "{e}");
         assert!(stays_in_box(&before, &[[f64::NAN, 0.5, 0.5]], 0.1, 0.0).is_err());
     }

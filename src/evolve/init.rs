@@ -128,6 +128,7 @@ impl super::state::Evolver {
             neighbours: None,
             crossings: Vec::new(),
             facing: Vec::new(),
+            points_at_step: 0,
         };
         ev.reindex();
         ev.reference_scale = super::reference::reference_scale(&ev);

@@ -87,12 +87,15 @@ impl Evolver {
     /// collapse, where it is the last good state that halving the step found
     /// ([`Self::locate_collapse`]).
     pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
-        match self.step_thinning(law, external.as_deref_mut()) {
+        self.points_at_step = self.points.len();
+        let out = match self.step_thinning(law, external.as_deref_mut()) {
             Err(LbError::Numerical(msg)) if msg.contains(super::collapse::COLLAPSED) => {
                 self.locate_collapse(law, external, msg)
             }
             other => other,
-        }
+        };
+        self.points_at_step = 0;
+        out
     }
 
     /// [`Self::step_once`], taken again after density control removed a part finer than the

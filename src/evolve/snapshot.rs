@@ -419,6 +419,7 @@ impl Evolver {
             neighbours: None,
             crossings: Vec::new(),
             facing: Vec::new(),
+            points_at_step: 0,
         };
         ev.reindex();
         if ev.core_of.contains(&u32::MAX) {

@@ -257,4 +257,8 @@ pub struct Evolver {
     /// Every facing pair at the start of that step (the thin parts, of which the crossing pairs
     /// are the collapsing places); transient.
     pub facing: Vec<super::collapse::Facing>,
+    /// The number of points when the current [`Evolver::step`] began (0: none running), against
+    /// which density control bounds the growth of the cloud within one step (density.rs
+    /// `INSERT_LIMIT`); transient.
+    pub points_at_step: usize,
 }
