@@ -16,6 +16,8 @@ from __future__ import annotations
 import lbspline_rs as lb
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import cKDTree
 
 
@@ -215,3 +217,24 @@ def test_a_quarter_spacing_jittered_sphere_flows_explicitly(gaussian: bool, dens
     r = np.linalg.norm(ev.points, axis=1)
     assert abs(r.mean() - np.sqrt(1 - 0.4)) < 1e-3 and r.std() < 1e-4
     assert ev.n_points <= 2000
+
+
+@settings(max_examples=4, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), axes=st.tuples(*[st.floats(0.6, 1.6)] * 3))
+def test_mcf_stays_in_its_start_box_on_uneven_samplings(seed: int, axes: tuple[float, float, float]) -> None:
+    # The comparison principle: a closed surface under mean curvature flow stays on its side of
+    # every plane it starts on one side of, so inside its start's bounding box. The discrete flow
+    # with density control (thinning, insertion, relaxation onto the patches) may not ratchet out
+    # of it event by event (src/evolve/density.rs, RESAMPLE_ESCAPE_SPACINGS: half a spacing per
+    # event). Uniformly random samples of an ellipsoid: density varying about 2:1 and close pairs.
+    rng = np.random.default_rng(seed)
+    u = rng.normal(size=(2500, 3))
+    p = u / np.linalg.norm(u, axis=1, keepdims=True) * np.asarray(axes)
+    h = cKDTree(p).query(p, 2)[0][:, 1].mean()
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    ev = lb.Evolver(p, dt=2e-3, integrator="semi-implicit")
+    ev.step(10)
+    x = ev.points
+    out = np.maximum(lo - x, 0.0).max(axis=1) + np.maximum(x - hi, 0.0).max(axis=1)
+    assert out.max() <= 0.5 * h, (out.max() / h, ev.stats)
+    assert ev.n_points <= 1.25 * len(p)
