@@ -48,7 +48,7 @@ Parts (``--only``, comma separated; default all):
     both misread (the hand's density-off state at t = 0.005: mesh 0.8548 V0, winding 0.8137,
     divergence 0.7648; the cow's weights run from -158 to 140 times the mean), at
     every sample and at the last good state. Wall time = the stepping only. A run is flagged as diverged where the cloud's bounding-box
-    diagonal grows by more than 5 % or V leaves (0, 1.5) V0 (MCF shrinks both), and stopped by the
+    diagonal or its area grows by more than 5 % or V leaves (0, 1.5) V0 (MCF shrinks all three), and stopped by the
     benchmark where the diagonal has grown 1000-fold with no error raised. libigl: ``peers.libigl_implicit_mcf`` (matrices rebuilt every
     step, SuperLU), one step per call so that a failing step is found, at Δt = 1e-4 (the reference) and at
     every other ``--dt``; area and signed volume from the mesh at every step; a failure (an error or
@@ -544,13 +544,19 @@ def diagonal(x: np.ndarray) -> float:
 
 def silent_divergence(r: dict) -> str | None:
     """What betrays a run that diverged before any error (or without one): the cloud's bounding box grew
-    (MCF shrinks it) or the volume left (0, 1.5) V0."""
+    or its area grew (MCF shrinks both: the area's rate is minus the integral of H^2), or the volume
+    left (0, 1.5) V0. (An area that could not be measured at a sample, NaN, says nothing.)"""
     if not r["times"]:
         return None
     d0, v0 = r["diagonal"][0], r["volume"][0]
-    for t, d, v in zip(r["times"], r["diagonal"], r["volume"]):
-        if not (d <= 1.05 * d0) or not (0 < v / v0 < 1.5):
-            return f"from t = {t:.4g}: bounding-box diagonal {d0:.3g} -> {d:.3g}, V/V0 = {v / v0:.3g}"
+    areas = r.get("area") or [float("nan")] * len(r["times"])
+    a0 = areas[0]
+    for t, d, v, a in zip(r["times"], r["diagonal"], r["volume"], areas):
+        grew = bool(np.isfinite(a) and np.isfinite(a0) and a > 1.05 * a0)
+        if not (d <= 1.05 * d0) or not (0 < v / v0 < 1.5) or grew:
+            return (
+                f"from t = {t:.4g}: bounding-box diagonal {d0:.3g} -> {d:.3g}, V/V0 = {v / v0:.3g}, A/A0 = {a / a0:.3g}"
+            )
     return None
 
 
@@ -1068,6 +1074,7 @@ def targets(res: dict) -> list[dict]:
             if r["tool"] != "ours":
                 continue
             c = r.get("vs_reference", {})
+            r["silent_divergence"] = silent_divergence(r) if r.get("times") else r.get("silent_divergence")
             ok_run = r["reached"] or reported_pinch(r)
             rel = c.get("rel")
             ok = bool(
