@@ -162,6 +162,49 @@ def test_winding_samples_of_a_component_do_not_depend_on_its_units() -> None:
             np.testing.assert_array_equal(np.sort(np.array(merged[c], dtype=np.uint64))[:k], direct[c])
 
 
+def _signed_after_units(pts: np.ndarray, nrm: np.ndarray) -> tuple[np.ndarray, int]:
+    """A tile's normals after `_sign_units` and the tile graph over its links alone (one tile whose
+    signs all came from one component), and the number of units."""
+    comp = np.zeros(len(pts), dtype=np.int64)
+    unit, n_units, flip, links = lbd._sign_units(pts, nrm, comp, 0)
+    signed, _, _ = lbd._orient_units([n_units], links)
+    s = np.sign(signed[0][unit]) * np.where(flip, -1.0, 1.0)
+    return nrm * s[:, None], n_units
+
+
+@pytest.mark.parametrize("cap_points", [20, 300])
+def test_a_stretch_of_wrong_signs_inside_a_tile_is_mended_by_its_units(cap_points: int) -> None:
+    # A tile's tree of signs that crossed one costly edge the wrong way leaves a stretch of its
+    # points turned (the man's vertices in 6 tiles: half a tile inward). Its units split there, so
+    # the agreement over the stretch's rim turns it back: a large stretch as a unit of its own in
+    # the tile graph, a small one (under MIN_UNIT_POINTS) joined to its neighbour and flipped.
+    sph = lb.shapes.sphere(3000)
+    exact = sph.normals
+    near_pole = np.argsort(-sph.points[:, 2])[:cap_points]
+    nrm = exact.copy()
+    nrm[near_pole] *= -1
+    out, n_units = _signed_after_units(sph.points, nrm)
+    dots = np.einsum("ij,ij->i", out, exact)
+    assert np.all(dots > 0) or np.all(dots < 0)
+    assert n_units == (2 if cap_points >= lbd.MIN_UNIT_POINTS else 1)
+
+
+def test_the_faces_of_a_thin_plate_are_not_joined_across_its_gap() -> None:
+    # Two parallel sheets 0.6 spacings apart with opposite (outward) normals: the edges across the
+    # gap run along the normals and do not vote, so neither face is turned to agree with the other.
+    g = np.linspace(0.0, 1.0, 40)
+    x, y = (a.ravel() for a in np.meshgrid(g, g))
+    h = g[1] - g[0]
+    top = np.column_stack([x, y, np.full_like(x, 0.3 * h)])
+    bottom = np.column_stack([x + 0.5 * h, y + 0.5 * h, np.full_like(x, -0.3 * h)])
+    pts = np.vstack([top, bottom])
+    exact = np.vstack([np.tile([0.0, 0.0, 1.0], (len(x), 1)), np.tile([0.0, 0.0, -1.0], (len(x), 1))])
+    out, n_units = _signed_after_units(pts, exact)
+    assert n_units == 2
+    dots = np.einsum("ij,ij->i", out, exact)
+    assert np.all(dots > 0) or np.all(dots < 0)
+
+
 def test_a_component_a_tile_holds_only_in_its_halo_adds_nothing_to_its_winding_number(tmp_path: Path) -> None:
     # A tile whose own points all belong to one component can hold another only in its halo (a
     # coarse mesh cut into small tiles: the man's 17 495 vertices in tiles of 2915). That unit has

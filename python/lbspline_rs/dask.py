@@ -95,6 +95,18 @@ WIDEST_SUPPORT = 664
 #: margin of half the widest support for density changes the sample does not resolve.
 HALO_FACTOR = 1.5
 
+#: A segment of a tile's signs (below) with fewer points joins the neighbour segment it agrees with
+#: most before the tile graph: a coarse mesh leaves many segments of a few points between costly
+#: edges, and each would otherwise be a unit of the graph with samples of its own.
+MIN_UNIT_POINTS = 64
+
+#: An edge between two units of a tile votes on their relative sign with ``n_i . n_j`` times
+#: ``1 - elevation / SIGN_VOTE_ELEVATION`` (none from this elevation out of the tangent planes on):
+#: across the gap of a thin part the other face's points are offset along the normals, and at the
+#: rim of a plate 0.6 spacings thick such an edge still had an elevation of 0.36 (its faces, right,
+#: were joined the wrong way round at 0.5; tests/test_dask.py).
+SIGN_VOTE_ELEVATION = 0.25
+
 #: Area per point in the winding number: a hexagonal packing at the nearest-neighbour distance
 #: (``sqrt(3) / 2 h^2``, as the single process's sign check: ``src/patch/reorient.rs``).
 _HEXAGON = 0.866
@@ -687,6 +699,112 @@ def _unit_samples(gidx: NDArray[np.int64], labels: NDArray[Any], n_units: int, k
     return np.asarray(idx[rank < k], dtype=np.int64)
 
 
+def _signs_defaults() -> dict[str, Any]:
+    """The core's sign tree (``_core.defaults()["signs"]``: its neighbours ``k`` and segment ``cut``)."""
+    from . import _core
+
+    return dict(_core.defaults()["signs"])
+
+
+def _sign_units(
+    pts: NDArray[np.float64], nrm: NDArray[np.float64], comp: NDArray[np.int64], t: int
+) -> tuple[NDArray[np.int64], int, NDArray[np.bool_], NDArray[np.float64]]:
+    """Split a tile's units of signs redone point by point into segments (docs/architecture.md,
+    Scale-out, step 4): its ``k``-nearest-neighbour edges that cost at most the core's cut (``1 -
+    |n_i . n_j|`` plus the edge's elevation out of the tangent planes) and whose oriented normals
+    agree join points into segments, each consistent on its own; segments under
+    ``MIN_UNIT_POINTS`` join their strongest neighbour. Returns the units, their number, the points
+    to flip (a small segment taken into its neighbour the other way round) and the agreement of
+    every pair of units over the other edges, as rows ``(t, unit, t, unit, sum w)`` of the tile
+    graph (``w = n_i . n_j``, weighted down to 0 at an elevation of ``SIGN_VOTE_ELEVATION``: an edge
+    across the gap of a thin part does not vote).
+
+    Why: a tile's tree of signs cannot go round a limb that the tile's bounds cut, and one wrong
+    costly edge inside it left half of a tile of the man's vertices inward, a unit wrong inside
+    that the tile graph could not mend (15 % inward against the single call's 8 %)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    n = len(pts)
+    o = _signs_defaults()
+    k = min(int(o["k"]), n - 1)
+    if k < 1:
+        return np.asarray(comp, dtype=np.int64), int(comp.max(initial=-1)) + 1, np.zeros(n, bool), np.zeros((0, 5))
+    nrm = np.nan_to_num(np.asarray(nrm, dtype=np.float64))
+    _, nb = cKDTree(pts).query(pts, k=k + 1)
+    i = np.repeat(np.arange(n, dtype=np.int64), k)
+    j = np.asarray(nb[:, 1:], dtype=np.int64).ravel()
+    ok = (j < n) & (j != i)
+    lo_, hi_ = np.minimum(i[ok], j[ok]), np.maximum(i[ok], j[ok])
+    key = np.unique(lo_ * n + hi_)
+    a, b = key // n, key % n
+    e = pts[b] - pts[a]
+    e /= np.maximum(np.linalg.norm(e, axis=1), 1e-300)[:, None]
+    dot = np.einsum("ij,ij->i", nrm[a], nrm[b])
+    elev = np.maximum(np.abs(np.einsum("ij,ij->i", nrm[a], e)), np.abs(np.einsum("ij,ij->i", nrm[b], e)))
+    same = comp[a] == comp[b]
+    join = same & (dot > 0) & (1.0 - np.abs(dot) + elev <= float(o["cut"]))
+    graph = coo_matrix((np.ones(int(join.sum())), (a[join], b[join])), shape=(n, n))
+    _, seg = connected_components(graph, directed=False)
+    seg = seg.astype(np.int64)
+    w = dot * np.clip(1.0 - elev / SIGN_VOTE_ELEVATION, 0.0, 1.0)
+    cross = same & (seg[a] != seg[b]) & (w != 0)
+
+    def pairs(ua: NDArray[np.int64], ub: NDArray[np.int64], ww: NDArray[np.float64]) -> tuple[Any, Any, Any]:
+        m = int(max(ua.max(initial=0), ub.max(initial=0))) + 1
+        kk, inv = np.unique(np.minimum(ua, ub) * m + np.maximum(ua, ub), return_inverse=True)
+        return kk // m, kk % m, np.bincount(inv, weights=ww, minlength=len(kk))
+
+    sa, sb, sw = pairs(seg[a[cross]], seg[b[cross]], w[cross])
+    # Small segments join their neighbours, strongest agreement first (ties by segment number), with
+    # a parity union-find: a segment joined the other way round is flipped.
+    n_seg = int(seg.max(initial=-1)) + 1
+    parent = np.arange(n_seg)
+    parity = np.zeros(n_seg, dtype=np.int8)
+    size = np.bincount(seg, minlength=n_seg)
+
+    def find(x: int) -> tuple[int, int]:
+        p = 0
+        while parent[x] != x:
+            p ^= int(parity[x])
+            x = int(parent[x])
+        return x, p
+
+    def merge(qa: NDArray[np.int64], qb: NDArray[np.int64], qw: NDArray[np.float64]) -> None:
+        for q in np.lexsort((qb, qa, -np.abs(qw))):
+            ra, pa = find(int(qa[q]))
+            rb, pb = find(int(qb[q]))
+            if ra == rb or min(size[ra], size[rb]) >= MIN_UNIT_POINTS:
+                continue
+            if size[ra] < size[rb] or (size[ra] == size[rb] and ra > rb):
+                ra, rb, pa, pb = rb, ra, pb, pa
+            parent[rb] = ra
+            parity[rb] = pa ^ pb ^ (0 if qw[q] >= 0 else 1)
+            size[ra] += size[rb]
+
+    merge(sa, sb, sw)
+    # A small segment that no edge agrees or disagrees with (all its edges steep) keeps the sign
+    # the tile's tree gave it, with the neighbour it has most edges to.
+    steep = same & (seg[a] != seg[b]) & (w == 0)
+    if steep.any():
+        za, zb, zc = pairs(seg[a[steep]], seg[b[steep]], np.ones(int(steep.sum())))
+        merge(za, zb, zc)
+    root = np.empty(n_seg, dtype=np.int64)
+    par = np.empty(n_seg, dtype=np.int8)
+    for x in range(n_seg):
+        root[x], par[x] = find(x)
+    _, unit_of_seg = np.unique(root, return_inverse=True)
+    unit = unit_of_seg[seg].astype(np.int64)
+    flip = par[seg] == 1
+    s_pt = np.where(flip, -1.0, 1.0)
+    between = same & (unit[a] != unit[b]) & (w != 0)
+    ua, ub, uw = pairs(unit[a[between]], unit[b[between]], (w * s_pt[a] * s_pt[b])[between])
+    links = np.empty((len(ua), 5))
+    links[:, 0], links[:, 1], links[:, 2], links[:, 3], links[:, 4] = t, ua, t, ub, uw
+    return unit, int(unit.max(initial=-1)) + 1, flip, links
+
+
 def _tile_outputs(
     rec: NDArray[Any],
     own: NDArray[np.bool_],
@@ -823,8 +941,16 @@ def _fit_task(
     finally:
         _TILE.reset(token)
     t_fit = time.process_time()
-    # Orientation units: the components over which the fit propagated its signs (Quality.component).
+    # Orientation units: the components over which the fit propagated its signs (Quality.component),
+    # split into their segments where the signs were redone point by point (`_sign_units`).
     labels, n_units = geo.quality.component, geo.n_components
+    links = np.zeros((0, 5))
+    if tiling.n_tiles > 1 and not whole and tile_ctx.get("redone"):
+        from .geometry import _flipped
+
+        labels, n_units, flip, links = _sign_units(pts, geo.normals, np.asarray(labels, dtype=np.int64), t)
+        if flip.any():
+            geo = _flipped(geo, flip)
     t_units = time.process_time()
     out, hrec, brec, sums, chunk_offsets, own_arrays = _tile_outputs(rec, own, pts, geo, labels, n_units, full, starts)
     summary: dict[str, Any] = {
@@ -837,6 +963,7 @@ def _fit_task(
         "chunk_offsets": chunk_offsets,
         "dtype": out.dtype,
         "signs": tile_ctx.get("stats"),
+        "links": links,
         "point_signs": point_signs,
         # CPU seconds of the worker (one thread): robust to other load on the machine.
         "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
@@ -1460,6 +1587,8 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
     # Tile numbers -> positions in `tiles` for the orientation.
     pos = {t: i for i, t in enumerate(tiles)}
+    # The tiles' views of each other's points, and the agreement between the units within a tile.
+    edges = [*edges, *(s["links"] for s in summaries if len(s.get("links", ())))]
     e = np.concatenate(edges) if edges else np.zeros((0, 5))
     if len(e):
         e[:, 0] = [pos[int(x)] for x in e[:, 0]]

@@ -499,6 +499,8 @@ def estimate_geometry(
         }
         if tile.get("point_signs") is not None:
             redo = bool(tile["point_signs"])
+    if tile is not None:  # (the tile splits the units of signs redone point by point: lbspline_rs.dask)
+        tile["redone"] = bool(redo)
     if redo:
         # The patch signs hold on clean, smooth clouds whose signs agree on every sheet, and on
         # clouds whose noise took most points to wider fits; elsewhere (thin parts, coarse

@@ -118,6 +118,12 @@ fn defaults(py: Python<'_>) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("terms", r.winding_terms)?;
     d.set_item("margin", r.winding_margin)?;
     out.set_item("winding", d)?;
+    // The point-by-point sign tree (`Reorient`): its neighbours and the cost above which its
+    // edges separate segments; the scale-out splits a tile's units of signs at the same cut.
+    let d = PyDict::new(py);
+    d.set_item("k", r.k)?;
+    d.set_item("cut", r.cut)?;
+    out.set_item("signs", d)?;
     Ok(out)
 }
 
