@@ -189,6 +189,24 @@ def test_a_stretch_of_wrong_signs_inside_a_tile_is_mended_by_its_units(cap_point
     assert n_units == (2 if cap_points >= lbd.MIN_UNIT_POINTS else 1)
 
 
+def test_a_coarse_thin_tube_in_tiles_keeps_the_signs_its_tiles_gave_it(client) -> None:
+    # A torus of 1000 x 8 grid points, tube radius 0.05: its signs are redone point by point,
+    # and the segments of each tile's sign tree are the 8 lines along the tube (the edges round it
+    # turn by 45 degrees and are too steep to vote). The edges that do not vote keep the tile's
+    # relative signs: without that each line became a component of its own, turned on its own,
+    # and 75 % of the normals came out inward.
+    u = 2 * np.pi * np.arange(1000) / 1000
+    v = 2 * np.pi * (np.arange(8) + 0.5) / 8
+    uu, vv = (a.ravel() for a in np.meshgrid(u, v, indexing="ij"))
+    ring = 1.0 + 0.05 * np.cos(vv)
+    pts = np.column_stack([ring * np.cos(uu), ring * np.sin(uu), 0.05 * np.sin(vv)])
+    exact = np.column_stack([np.cos(vv) * np.cos(uu), np.cos(vv) * np.sin(uu), np.sin(vv)])
+    single = lb.estimate_geometry(pts)
+    tiled = lbd.estimate_geometry(pts, client=client, tile_points=2700)
+    assert np.all(np.einsum("ij,ij->i", single.normals, exact) > 0)
+    assert np.all(np.einsum("ij,ij->i", tiled.normals, exact) > 0)
+
+
 def test_the_faces_of_a_thin_plate_are_not_joined_across_its_gap() -> None:
     # Two parallel sheets 0.6 spacings apart with opposite (outward) normals: the edges across the
     # gap run along the normals and do not vote, so neither face is turned to agree with the other.

@@ -107,6 +107,11 @@ MIN_UNIT_POINTS = 64
 #: were joined the wrong way round at 0.5; tests/test_dask.py).
 SIGN_VOTE_ELEVATION = 0.25
 
+#: The weight of an edge between two units of a tile that does not vote (too steep): it keeps the
+#: relative sign the tile's tree gave its points where no vote decides: below the vote of any edge
+#: but one whose normals are within a thousandth of perpendicular or that is nearly too steep.
+TREE_SIGN_WEIGHT = 1e-3
+
 #: Area per point in the winding number: a hexagonal packing at the nearest-neighbour distance
 #: (``sqrt(3) / 2 h^2``, as the single process's sign check: ``src/patch/reorient.rs``).
 _HEXAGON = 0.866
@@ -749,7 +754,11 @@ def _sign_units(
     _, seg = connected_components(graph, directed=False)
     seg = seg.astype(np.int64)
     w = dot * np.clip(1.0 - elev / SIGN_VOTE_ELEVATION, 0.0, 1.0)
-    cross = same & (seg[a] != seg[b]) & (w != 0)
+    # An edge that does not vote keeps, with a weight below any vote's, the relative sign the
+    # tile's tree gave its points: a coarse thin tube's segments are its lines along the tube, and
+    # the edges round it are all steep (without this each line was a component of its own).
+    w = np.where(w != 0, w, TREE_SIGN_WEIGHT)
+    cross = same & (seg[a] != seg[b])
 
     def pairs(ua: NDArray[np.int64], ub: NDArray[np.int64], ww: NDArray[np.float64]) -> tuple[Any, Any, Any]:
         m = int(max(ua.max(initial=0), ub.max(initial=0))) + 1
@@ -784,12 +793,6 @@ def _sign_units(
             size[ra] += size[rb]
 
     merge(sa, sb, sw)
-    # A small segment that no edge agrees or disagrees with (all its edges steep) keeps the sign
-    # the tile's tree gave it, with the neighbour it has most edges to.
-    steep = same & (seg[a] != seg[b]) & (w == 0)
-    if steep.any():
-        za, zb, zc = pairs(seg[a[steep]], seg[b[steep]], np.ones(int(steep.sum())))
-        merge(za, zb, zc)
     root = np.empty(n_seg, dtype=np.int64)
     par = np.empty(n_seg, dtype=np.int8)
     for x in range(n_seg):
@@ -798,7 +801,7 @@ def _sign_units(
     unit = unit_of_seg[seg].astype(np.int64)
     flip = par[seg] == 1
     s_pt = np.where(flip, -1.0, 1.0)
-    between = same & (unit[a] != unit[b]) & (w != 0)
+    between = same & (unit[a] != unit[b])
     ua, ub, uw = pairs(unit[a[between]], unit[b[between]], (w * s_pt[a] * s_pt[b])[between])
     links = np.empty((len(ua), 5))
     links[:, 0], links[:, 1], links[:, 2], links[:, 3], links[:, 4] = t, ua, t, ub, uw
