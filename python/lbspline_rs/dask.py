@@ -711,6 +711,59 @@ def _signs_defaults() -> dict[str, Any]:
     return dict(_core.defaults()["signs"])
 
 
+def _pair_sums(
+    ua: NDArray[np.int64], ub: NDArray[np.int64], w: NDArray[np.float64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64]]:
+    """The sum of ``w`` per unordered pair ``(ua, ub)``: the pairs ``(lo, hi)`` in ascending order
+    and their sums."""
+    m = int(max(ua.max(initial=0), ub.max(initial=0))) + 1
+    key, inv = np.unique(np.minimum(ua, ub) * m + np.maximum(ua, ub), return_inverse=True)
+    sums = np.bincount(inv, weights=w, minlength=len(key)).astype(np.float64)
+    return (key // m).astype(np.int64), (key % m).astype(np.int64), sums
+
+
+class _ParityForest:
+    """A union-find over ``n`` items that keeps each item's sign relative to its root (parity 1:
+    turned), with path compression; the callers choose which root goes under which."""
+
+    def __init__(self, n: int) -> None:
+        self.parent = np.arange(n)
+        self.parity = np.zeros(n, dtype=np.int8)
+
+    def find(self, x: int) -> tuple[int, int]:
+        parent, parity = self.parent, self.parity
+        p = 0
+        path = []
+        while parent[x] != x:
+            path.append(x)
+            p ^= int(parity[x])
+            x = int(parent[x])
+        acc = p
+        for y in path:
+            py = int(parity[y])
+            parent[y] = x
+            parity[y] = acc
+            acc ^= py
+        return x, p
+
+    def attach(self, child: int, root: int, parity: int) -> None:
+        """Put root ``child`` under root ``root`` with relative sign ``parity``."""
+        self.parent[child] = root
+        self.parity[child] = parity
+
+    def roots(self) -> tuple[NDArray[np.int64], NDArray[np.int8]]:
+        """Every item's root and parity to it (pointer jumping, all items at once)."""
+        root = np.arange(len(self.parent))
+        par = np.zeros(len(self.parent), dtype=np.int8)
+        while True:
+            up = self.parent[root]
+            moving = up != root
+            if not moving.any():
+                return root, par
+            par[moving] ^= self.parity[root[moving]]
+            root = np.where(moving, up, root)
+
+
 def _sign_units(
     pts: NDArray[np.float64], nrm: NDArray[np.float64], comp: NDArray[np.int64], t: int
 ) -> tuple[NDArray[np.int64], int, NDArray[np.bool_], NDArray[np.float64]]:
@@ -760,49 +813,28 @@ def _sign_units(
     w = np.where(w != 0, w, TREE_SIGN_WEIGHT)
     cross = same & (seg[a] != seg[b])
 
-    def pairs(ua: NDArray[np.int64], ub: NDArray[np.int64], ww: NDArray[np.float64]) -> tuple[Any, Any, Any]:
-        m = int(max(ua.max(initial=0), ub.max(initial=0))) + 1
-        kk, inv = np.unique(np.minimum(ua, ub) * m + np.maximum(ua, ub), return_inverse=True)
-        return kk // m, kk % m, np.bincount(inv, weights=ww, minlength=len(kk))
-
-    sa, sb, sw = pairs(seg[a[cross]], seg[b[cross]], w[cross])
+    sa, sb, sw = _pair_sums(seg[a[cross]], seg[b[cross]], w[cross])
     # Small segments join their neighbours, strongest agreement first (ties by segment number), with
     # a parity union-find: a segment joined the other way round is flipped.
     n_seg = int(seg.max(initial=-1)) + 1
-    parent = np.arange(n_seg)
-    parity = np.zeros(n_seg, dtype=np.int8)
+    forest = _ParityForest(n_seg)
     size = np.bincount(seg, minlength=n_seg)
-
-    def find(x: int) -> tuple[int, int]:
-        p = 0
-        while parent[x] != x:
-            p ^= int(parity[x])
-            x = int(parent[x])
-        return x, p
-
-    def merge(qa: NDArray[np.int64], qb: NDArray[np.int64], qw: NDArray[np.float64]) -> None:
-        for q in np.lexsort((qb, qa, -np.abs(qw))):
-            ra, pa = find(int(qa[q]))
-            rb, pb = find(int(qb[q]))
-            if ra == rb or min(size[ra], size[rb]) >= MIN_UNIT_POINTS:
-                continue
-            if size[ra] < size[rb] or (size[ra] == size[rb] and ra > rb):
-                ra, rb, pa, pb = rb, ra, pb, pa
-            parent[rb] = ra
-            parity[rb] = pa ^ pb ^ (0 if qw[q] >= 0 else 1)
-            size[ra] += size[rb]
-
-    merge(sa, sb, sw)
-    root = np.empty(n_seg, dtype=np.int64)
-    par = np.empty(n_seg, dtype=np.int8)
-    for x in range(n_seg):
-        root[x], par[x] = find(x)
+    for q in np.lexsort((sb, sa, -np.abs(sw))):
+        ra, pa = forest.find(int(sa[q]))
+        rb, pb = forest.find(int(sb[q]))
+        if ra == rb or min(size[ra], size[rb]) >= MIN_UNIT_POINTS:
+            continue
+        if size[ra] < size[rb] or (size[ra] == size[rb] and ra > rb):
+            ra, rb, pa, pb = rb, ra, pb, pa
+        forest.attach(rb, ra, pa ^ pb ^ (0 if sw[q] >= 0 else 1))
+        size[ra] += size[rb]
+    root, par = forest.roots()
     _, unit_of_seg = np.unique(root, return_inverse=True)
     unit = unit_of_seg[seg].astype(np.int64)
     flip = par[seg] == 1
     s_pt = np.where(flip, -1.0, 1.0)
     between = same & (unit[a] != unit[b])
-    ua, ub, uw = pairs(unit[a[between]], unit[b[between]], (w * s_pt[a] * s_pt[b])[between])
+    ua, ub, uw = _pair_sums(unit[a[between]], unit[b[between]], (w * s_pt[a] * s_pt[b])[between])
     links = np.empty((len(ua), 5))
     links[:, 0], links[:, 1], links[:, 2], links[:, 3], links[:, 4] = t, ua, t, ub, uw
     return unit, int(unit.max(initial=-1)) + 1, flip, links
@@ -1157,51 +1189,25 @@ def _orient_units(n_units: Sequence[int], edges: NDArray[np.float64]) -> tuple[l
     # Sum the agreement per unordered pair of units (both tiles' views of their shared points).
     a = base[edges[:, 0].astype(np.int64)] + edges[:, 1].astype(np.int64)
     b = base[edges[:, 2].astype(np.int64)] + edges[:, 3].astype(np.int64)
-    lo_, hi_ = np.minimum(a, b), np.maximum(a, b)
-    key = lo_ * total + hi_
-    uk, inv = np.unique(key, return_inverse=True)
-    w = np.bincount(inv, weights=edges[:, 4]) if len(edges) else np.zeros(0)
-    ea, eb = uk // max(total, 1), uk % max(total, 1)
+    ea, eb, w = _pair_sums(a, b, edges[:, 4])
     # Maximum spanning forest by |agreement| (Kruskal, ties by unit numbers: deterministic), with a
     # union-find that tracks each unit's sign relative to its root.
-    parent = np.arange(total)
-    parity = np.zeros(total, dtype=np.int8)
-
-    def find(x: int) -> tuple[int, int]:
-        p = 0
-        path = []
-        while parent[x] != x:
-            path.append(x)
-            p ^= int(parity[x])
-            x = int(parent[x])
-        # path compression with parities
-        acc = p
-        for y in path:
-            py = int(parity[y])
-            parent[y] = x
-            parity[y] = acc
-            acc ^= py
-        return x, p
-
+    forest = _ParityForest(total)
     conflicts = 0
     for e in np.lexsort((eb, ea, -np.abs(w))):
         if w[e] == 0:
             continue
         want = 0 if w[e] > 0 else 1
-        ra, pa = find(int(ea[e]))
-        rb, pb = find(int(eb[e]))
+        ra, pa = forest.find(int(ea[e]))
+        rb, pb = forest.find(int(eb[e]))
         if ra == rb:
             conflicts += int((pa ^ pb) != want)
             continue
         if ra < rb:
             ra, rb, pa, pb = rb, ra, pb, pa
-        parent[ra] = rb
-        parity[ra] = pa ^ pb ^ want
-    roots = np.empty(total, dtype=np.int64)
-    sign = np.empty(total, dtype=np.int8)
-    for u in range(total):
-        r, p = find(u)
-        roots[u], sign[u] = r, -1 if p else 1
+        forest.attach(ra, rb, pa ^ pb ^ want)
+    roots, par = forest.roots()
+    sign = np.where(par == 1, -1, 1).astype(np.int8)
     comp_ids, comp = np.unique(roots, return_inverse=True)
     # One array per tile: its units' signs times their global component numbers plus one.
     signed = sign.astype(np.int64) * (comp.astype(np.int64) + 1)

@@ -143,6 +143,12 @@ pub fn control_with(ev: &mut Evolver, near: Option<Vec<(f64, u32)>>) -> LbResult
     Ok(())
 }
 
+/// The closest two points may come under density control (`lo` times the initial spacing);
+/// `None` where it is off.
+pub fn d_min(ev: &Evolver) -> Option<f64> {
+    ev.options.density.map(|(lo, _)| lo * ev.spacing)
+}
+
 /// The share of a cloud's points on thin parts (with a facing partner, collapse.rs) up to which
 /// a part finer than the sampling that collapses is a detail, thinned away
 /// ([`unresolved_crossings`]). Above it the surface as a whole is thin: the torus of tube 0.3
@@ -170,13 +176,12 @@ const THIN_SHARE: f64 = 0.25;
 /// BENCHMARKS.md, "Parts finer than the sampling".)
 pub fn unresolved_crossings(ev: &mut Evolver) -> Option<Vec<bool>> {
     let crossings = std::mem::take(&mut ev.crossings);
-    let (lo, _) = ev.options.density?;
+    let facing = std::mem::take(&mut ev.facing);
+    let d_min = d_min(ev)?;
     let n = ev.points.len();
     if crossings.is_empty() {
         return None;
     }
-    let d_min = lo * ev.spacing;
-    let facing = std::mem::take(&mut ev.facing);
     let mut thin = vec![false; n];
     for f in facing
         .iter()
@@ -205,10 +210,9 @@ pub fn unresolved_crossings(ev: &mut Evolver) -> Option<Vec<bool>> {
 /// `stats.collapses_thinned`), so that the caller can take the step again. Returns whether it
 /// did; where the resampling fails the state is left as it was.
 pub fn thin_collapsing(ev: &mut Evolver, gone: &[bool]) -> bool {
-    let Some((lo, _)) = ev.options.density else {
+    let Some(d_min) = d_min(ev) else {
         return false;
     };
-    let d_min = lo * ev.spacing;
     if gone.len() != ev.points.len() || resample(ev, gone, &[], d_min, THINNING * d_min).is_err() {
         return false;
     }

@@ -261,11 +261,7 @@ impl Evolver {
             )));
         }
         let crossings = super::collapse::crossed(&facing, &normals, &next);
-        if let Err(e) = super::collapse::check(&crossings, t, dt, self.current_spacing) {
-            self.crossings = crossings; // (for `density::unresolved_crossings`)
-            self.facing = facing;
-            return Err(e);
-        }
+        self.check_crossings(crossings, facing, t, dt)?;
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
         self.set_positions(next)?;

@@ -98,6 +98,23 @@ impl Evolver {
         out
     }
 
+    /// `collapse::check` of a step's `crossings` (of its start's `facing` pairs); where it refuses
+    /// the step as a collapse both are kept for `density::unresolved_crossings`.
+    pub(super) fn check_crossings(
+        &mut self,
+        crossings: Vec<super::collapse::Facing>,
+        facing: Vec<super::collapse::Facing>,
+        time: f64,
+        dt: f64,
+    ) -> LbResult<()> {
+        let out = super::collapse::check(&crossings, time, dt, self.current_spacing);
+        if out.is_err() {
+            self.crossings = crossings;
+            self.facing = facing;
+        }
+        out
+    }
+
     /// [`Self::step_once`], taken again after density control removed a part finer than the
     /// sampling whose faces crossed in it (`density::thin_collapsing`), up to
     /// [`THINNED_RETRIES`] times; a collapse of a part the sampling resolves is returned at once.
@@ -152,10 +169,7 @@ impl Evolver {
         // (d_min / 2)^2 / 2), so that such a part's faces are seen nearing, and it is thinned
         // (`density::unresolved_crossings`), before they cross: the dino's vertices at dt = 4e-4
         // stopped at t = 0 with the march at dt / 16 and went on with steps of 1.25e-5.
-        let resolution = self
-            .options
-            .density
-            .map_or(f64::INFINITY, |(lo, _)| (lo * self.spacing).powi(2) / 16.0);
+        let resolution = density::d_min(self).map_or(f64::INFINITY, |d| d * d / 16.0);
         let finest = (dt / f64::from(1u32 << COLLAPSE_HALVINGS)).min(resolution);
         let mut h = dt / 2.0;
         // Shorter steps may see the faces cross earlier (each takes the facing pairs anew) or
@@ -341,11 +355,7 @@ impl Evolver {
         }
         if !facing.is_empty() {
             let crossings = super::collapse::crossed(&facing, &normals, &self.points);
-            if let Err(e) = super::collapse::check(&crossings, time0, dt, self.current_spacing) {
-                self.crossings = crossings; // (for `density::unresolved_crossings`)
-                self.facing = facing;
-                return Err(e);
-            }
+            self.check_crossings(crossings, facing, time0, dt)?;
         }
         if !(self.stats.max_interp_error.is_finite()) {
             return Err(LbError::Numerical(
