@@ -181,72 +181,108 @@ fn support(p: &Patch) -> Support {
     }
 }
 
+/// The supports of the patches' blending functions, and a kd-tree of their centres.
+struct Supports {
+    all: Vec<Support>,
+    tree: ImmutableKdTree<f64, u32, 3, 32>,
+    r_max: f64,
+}
+
+impl Supports {
+    fn new(patches: &[&Patch]) -> Supports {
+        let all: Vec<Support> = patches.par_iter().map(|p| support(p)).collect();
+        let centres: Vec<Vec3> = all.iter().map(|s| s.centre).collect();
+        let r_max = all.iter().map(|s| s.radius).fold(0.0, f64::max);
+        let tree = ImmutableKdTree::new_from_slice(&centres);
+        Supports { all, tree, r_max }
+    }
+
+    /// Patch `k`'s share of the area, node by node: `visit(jet, w)` at every quadrature node of
+    /// its parameter box where its blending function is non-zero, with `w` the node's weight
+    /// times `beta_k |S_u x S_v|` (the nodes in a fixed order: the sums are the same whatever the
+    /// threads).
+    fn integrate(
+        &self,
+        p: &Patch,
+        k: usize,
+        cells: usize,
+        mut visit: impl FnMut(&TensorPoint<'_>, f64),
+    ) {
+        let (ck, rk) = (self.all[k].centre, self.all[k].radius);
+        // A support of no radius has no share: a one-point core at a corner of its parameter
+        // square (the square's boundary passes through its centre; seen on the dino's vertices
+        // under MCF, where such a patch left its members' area weights NaN). The other patches'
+        // blending functions cover its points.
+        if !(rk > 0.0) {
+            return;
+        }
+        let [u0, u1, v0, v1] = self.all[k].uv_box;
+        let reach = rk + self.r_max;
+        // Patches whose support can meet this one's: |c_l - c_k| < R_k + R_l.
+        let mut nbrs: Vec<(Vec3, f64)> = self
+            .tree
+            .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
+            .into_iter()
+            .map(|nb| nb.item as usize)
+            .filter(|&l| self.all[l].radius > 0.0)
+            .filter(|&l| distance(&self.all[l].centre, &ck) < rk + self.all[l].radius)
+            .map(|l| {
+                (
+                    self.all[l].centre,
+                    1.0 / (self.all[l].radius * self.all[l].radius),
+                )
+            })
+            .collect();
+        // A fixed order keeps the sums identical whatever the tree returns.
+        nbrs.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
+        let inv_rk2 = 1.0 / (rk * rk);
+        let (tu, tv) = (&p.surface.tu, &p.surface.tv);
+        let (hu, hv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
+        // The factors of the cells' abscissae, once per direction (cell-major, then node).
+        let nodes = |kv: &KnotVector, lo: f64, h: f64| -> Vec<Factor> {
+            (0..cells)
+                .flat_map(|c| GL_X.iter().map(move |a| (c, a)))
+                .map(|(c, a)| Factor::new(kv, lo + h * (c as f64 + 0.5 * (a + 1.0))))
+                .collect()
+        };
+        let (us, vs) = (nodes(tu, u0, hu), nodes(tv, v0, hv));
+        for cu in 0..cells {
+            for cv in 0..cells {
+                for (ia, wa) in GL_W.iter().enumerate() {
+                    for (ib, wb) in GL_W.iter().enumerate() {
+                        let jet = TensorPoint {
+                            u: &us[cu * GL_X.len() + ia],
+                            v: &vs[cv * GL_X.len() + ib],
+                            n_v: tv.n_coef(),
+                        };
+                        let [x, xu, xv] = jet.position(p);
+                        let own = bump2(crate::geometry::distance2(&x, &ck) * inv_rk2);
+                        if own == 0.0 {
+                            continue;
+                        }
+                        let total: f64 = nbrs
+                            .iter()
+                            .map(|(c, inv)| bump2(crate::geometry::distance2(&x, c) * inv))
+                            .sum();
+                        let w = 0.25 * hu * hv * wa * wb * own / total * norm(&cross(&xu, &xv));
+                        visit(&jet, w);
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Area weights of every point (`n` points) from the patches and their field fits.
 pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: usize) -> Vec<f64> {
-    let supports: Vec<Support> = patches.par_iter().map(|p| support(p)).collect();
-    let centres: Vec<Vec3> = supports.iter().map(|s| s.centre).collect();
-    let r_max = supports.iter().map(|s| s.radius).fold(0.0, f64::max);
-    let tree: ImmutableKdTree<f64, u32, 3, 32> = ImmutableKdTree::new_from_slice(&centres);
+    let supports = Supports::new(patches);
     let contributions: Vec<Vec<(u32, f64)>> = fits
         .par_iter()
         .enumerate()
         .map(|(k, fit)| {
             let p = fit.patch;
-            let (ck, rk) = (supports[k].centre, supports[k].radius);
-            let [u0, u1, v0, v1] = supports[k].uv_box;
-            let reach = rk + r_max;
-            // Patches whose support can meet this one's: |c_l - c_k| < R_k + R_l.
-            let mut nbrs: Vec<(Vec3, f64)> = tree
-                .within_unsorted::<SquaredEuclidean>(&ck, reach * reach)
-                .into_iter()
-                .map(|nb| nb.item as usize)
-                .filter(|&l| distance(&supports[l].centre, &ck) < rk + supports[l].radius)
-                .map(|l| {
-                    (
-                        supports[l].centre,
-                        1.0 / (supports[l].radius * supports[l].radius),
-                    )
-                })
-                .collect();
-            // A fixed order keeps the sums identical whatever the tree returns.
-            nbrs.sort_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal));
-            let inv_rk2 = 1.0 / (rk * rk);
-            let nc = p.normal.n;
-            let mut ell = vec![0.0; nc];
-            let (tu, tv) = (&p.surface.tu, &p.surface.tv);
-            let (hu, hv) = ((u1 - u0) / cells as f64, (v1 - v0) / cells as f64);
-            // The factors of the cells' abscissae, once per direction (cell-major, then node).
-            let nodes = |kv: &KnotVector, lo: f64, h: f64| -> Vec<Factor> {
-                (0..cells)
-                    .flat_map(|c| GL_X.iter().map(move |a| (c, a)))
-                    .map(|(c, a)| Factor::new(kv, lo + h * (c as f64 + 0.5 * (a + 1.0))))
-                    .collect()
-            };
-            let (us, vs) = (nodes(tu, u0, hu), nodes(tv, v0, hv));
-            for cu in 0..cells {
-                for cv in 0..cells {
-                    for (ia, wa) in GL_W.iter().enumerate() {
-                        for (ib, wb) in GL_W.iter().enumerate() {
-                            let jet = TensorPoint {
-                                u: &us[cu * GL_X.len() + ia],
-                                v: &vs[cv * GL_X.len() + ib],
-                                n_v: tv.n_coef(),
-                            };
-                            let [x, xu, xv] = jet.position(p);
-                            let own = bump2(crate::geometry::distance2(&x, &ck) * inv_rk2);
-                            if own == 0.0 {
-                                continue;
-                            }
-                            let total: f64 = nbrs
-                                .iter()
-                                .map(|(c, inv)| bump2(crate::geometry::distance2(&x, c) * inv))
-                                .sum();
-                            let w = 0.25 * hu * hv * wa * wb * own / total * norm(&cross(&xu, &xv));
-                            jet.add_values(w, &mut ell);
-                        }
-                    }
-                }
-            }
+            let mut ell = vec![0.0; p.normal.n];
+            supports.integrate(p, k, cells, |jet, w| jet.add_values(w, &mut ell));
             let row = limited(fit, &ell, fit.row(&ell));
             p.members.iter().copied().zip(row).collect()
         })
@@ -258,6 +294,22 @@ pub fn area_weights(n: usize, patches: &[&Patch], fits: &[FieldFit<'_>], cells: 
         }
     }
     area
+}
+
+/// Every patch's share of the area of the patched surface, `int beta_k |S_u x S_v| du dv`, by
+/// the quadrature of [`area_weights`] (whose rows sum to these shares): the area without the
+/// field fits, for a state's total area (the Evolver's check that mean curvature flow shrinks it).
+pub fn patch_areas(patches: &[&Patch], cells: usize) -> Vec<f64> {
+    let supports = Supports::new(patches);
+    patches
+        .par_iter()
+        .enumerate()
+        .map(|(k, p)| {
+            let mut a = 0.0;
+            supports.integrate(p, k, cells, |_, w| a += w);
+            a
+        })
+        .collect()
 }
 
 /// `q = sum_m |r_m| / sum_m r_m` of a patch's area row up to which the row is kept as fitted. A
@@ -340,6 +392,27 @@ mod tests {
     use super::*;
     use crate::geometry::fibonacci_sphere;
     use crate::patch::{build_patches, Options as PatchOptions};
+
+    /// A one-point core at a corner of its parameter square has a support of radius 0: it gets no
+    /// share (not NaN), and the shares of the others still sum to the sphere's area.
+    #[test]
+    fn a_support_of_no_radius_has_no_share() {
+        let pts = fibonacci_sphere(1200, 1.0);
+        let normals = vec![[f64::NAN; 3]; pts.len()];
+        let (mut patches, _) = build_patches(&pts, &normals, &PatchOptions::flow()).unwrap();
+        let refs: Vec<&Patch> = patches.iter().collect();
+        let before: f64 = patch_areas(&refs, 4).iter().sum();
+        patches[7].n_core = 1;
+        patches[7].uv[0] = [1.0, 1.0];
+        let refs: Vec<&Patch> = patches.iter().collect();
+        let shares = patch_areas(&refs, 4);
+        assert_eq!(shares[7], 0.0);
+        assert!(shares.iter().all(|a| a.is_finite()));
+        let after: f64 = shares.iter().sum();
+        let exact = 4.0 * std::f64::consts::PI;
+        assert!((before / exact - 1.0).abs() < 1e-4, "{before}");
+        assert!((after / exact - 1.0).abs() < 1e-3, "{after}");
+    }
 
     /// The invariants of the limiter on real patch fits: the positive row is non-negative and
     /// gives the patch the same area as the fitted row; a row within the ramp's start is kept bit
