@@ -162,6 +162,10 @@ class Evolver:
     of whose points face a partner across a thin part: a mesh's claws and teeth finer than its
     vertices' spacing) is thinned instead, its crossing points removed and the step taken again,
     counted in ``stats["collapses_thinned"]`` (docs/architecture.md, Singularities of the flow).
+    Mean curvature flow only shrinks the area: a state of an MCF step (after the motion, or after
+    density control's resampling) whose patched surface has more than 1.5 times the least area the
+    run has reached (``stats["least_area"]``) is torn, and the step raises :class:`NumericalError`
+    beginning "the cloud tore", with the time and the place.
     """
 
     #: ``(step_count, core geometry)`` of the last :meth:`_geometry` call; reset by every state change.
@@ -573,7 +577,8 @@ class Evolver:
         """Counters and maxima: refinements, sweeps, interpolation error, insertions/removals, re-patches,
         substeps, re-parameterisations, ``implicit_steps`` (explicit MCF steps taken semi-implicitly),
         ``collapses_thinned`` (steps taken again after a part finer than the sampling collapsed and its
-        crossing points were removed), and
+        crossing points were removed), ``least_area`` (the least area of the patched surface that mean
+        curvature flow has reached: a state above 1.5 times it is torn; 0 before the first MCF step), and
         ``spacing_ratio``: the mean nearest-neighbour spacing now over the initial one (the resolution that
         density control holds)."""
         return dict(self._core.stats)

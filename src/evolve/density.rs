@@ -527,6 +527,22 @@ fn resample(
         fields
     };
     let (patches, _) = build_patches(&points, &normals, &ev.options.patch)?;
+    // In a step of MCF the resampled state is held to the least area reached, like the motion's
+    // (tearing.rs): a resampling of parts the patches no longer hold can double the area.
+    let mut least = ev.stats.least_area;
+    if ev.area_check && least > 0.0 {
+        let shares = super::tearing::areas(&patches);
+        super::tearing::check(
+            &mut least,
+            &patches,
+            &points,
+            &shares,
+            ev.time,
+            "density control's resampling",
+            false,
+        )?;
+    }
+    ev.stats.least_area = least;
     ev.fields = fields;
     ev.stats.points_removed += n_close as u64;
     ev.stats.repatches += 1;

@@ -190,6 +190,9 @@ impl Evolver {
         // Order 2 builds a second matrix at the half step, on the same patches: it takes this
         // one's per-point fits over (`FitCache`), which saves a third of its cost.
         let mut cache = None;
+        if self.area_check {
+            self.seed_least_area();
+        }
         let lap = laplacian(self, (order == 2).then_some(&mut cache))?;
         let full_matrix = lap.shifted(1.0, -dt * scale)?;
         let next = if order == 1 {
@@ -265,6 +268,10 @@ impl Evolver {
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
         self.set_positions(next)?;
+        // MCF shrinks the area (tearing.rs); a failure leaves the moved state, as below.
+        if self.area_check {
+            self.check_area(t)?;
+        }
         self.time += dt;
         self.step_count += 1;
         // (A failure here leaves the moved state; `Evolver::step` restores the one before.)

@@ -129,6 +129,7 @@ impl super::state::Evolver {
             crossings: Vec::new(),
             facing: Vec::new(),
             points_at_step: 0,
+            area_check: false,
         };
         ev.reindex();
         ev.reference_scale = super::reference::reference_scale(&ev);

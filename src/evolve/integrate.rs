@@ -88,6 +88,7 @@ impl Evolver {
     /// ([`Self::locate_collapse`]).
     pub fn step(&mut self, law: &Law, mut external: Option<&mut ExternalLaw<'_>>) -> LbResult<()> {
         self.points_at_step = self.points.len();
+        self.area_check = matches!(law, Law::MeanCurvature { .. });
         let out = match self.step_thinning(law, external.as_deref_mut()) {
             Err(LbError::Numerical(msg)) if msg.contains(super::collapse::COLLAPSED) => {
                 self.locate_collapse(law, external, msg)
@@ -95,6 +96,7 @@ impl Evolver {
             other => other,
         };
         self.points_at_step = 0;
+        self.area_check = false;
         out
     }
 
@@ -113,6 +115,43 @@ impl Evolver {
             self.facing = facing;
         }
         out
+    }
+
+    /// The area of the state as the least one reached where none is yet (the first step of
+    /// mean curvature flow, or of a checkpoint written before the least area was kept).
+    pub(super) fn seed_least_area(&mut self) {
+        if self.stats.least_area == 0.0 {
+            let shares = super::tearing::areas(&self.patches);
+            let mut least = 0.0;
+            // (a first measurement only sets the least area: it cannot fail)
+            let _ = super::tearing::check(
+                &mut least,
+                &self.patches,
+                &self.points,
+                &shares,
+                self.time,
+                "",
+                false,
+            );
+            self.stats.least_area = least;
+        }
+    }
+
+    /// The moved state of an MCF step from `time` against the least area reached (tearing.rs).
+    pub(super) fn check_area(&mut self, time: f64) -> LbResult<()> {
+        let shares = super::tearing::areas(&self.patches);
+        let mut least = self.stats.least_area;
+        super::tearing::check(
+            &mut least,
+            &self.patches,
+            &self.points,
+            &shares,
+            time,
+            "the step's motion",
+            true,
+        )?;
+        self.stats.least_area = least;
+        Ok(())
     }
 
     /// [`Self::step_once`], taken again after density control removed a part finer than the
@@ -324,6 +363,10 @@ impl Evolver {
         // after the substeps, before anything rebuilds the patches.
         let normals = self.facing_normals()?;
         let facing = super::collapse::facing_pairs(&self.points, &normals, &mut self.neighbours);
+        // MCF shrinks the area: the first step measures its start (tearing.rs).
+        if self.area_check {
+            self.seed_least_area();
+        }
         // Density control measures every core point's nearest neighbour; the last restoration
         // of the step gathers the same positions, so it measures them on the way.
         let density_now = !self.options.refit_always
@@ -356,6 +399,9 @@ impl Evolver {
         if !facing.is_empty() {
             let crossings = super::collapse::crossed(&facing, &normals, &self.points);
             self.check_crossings(crossings, facing, time0, dt)?;
+        }
+        if self.area_check {
+            self.check_area(time0)?;
         }
         if !(self.stats.max_interp_error.is_finite()) {
             return Err(LbError::Numerical(

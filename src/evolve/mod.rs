@@ -32,6 +32,7 @@ pub mod repatch;
 pub mod snapshot;
 pub mod stage;
 pub mod state;
+pub mod tearing;
 
 pub use law::{Law, StageGeometry, Velocities};
 pub use state::{EvolveOptions, Evolver, Integrator, Solver, Stats};

@@ -57,7 +57,7 @@ pub enum Column {
 impl Stats {
     /// The counters' names, in the order of [`Stats::values`] (the checkpoint's `stats` array and
     /// the Python `stats` dict).
-    pub const NAMES: [&'static str; 11] = [
+    pub const NAMES: [&'static str; 12] = [
         "gauss_seidel_patches",
         "gauss_seidel_sweeps",
         "max_interp_error",
@@ -69,9 +69,10 @@ impl Stats {
         "reparameterizations",
         "implicit_steps",
         "collapses_thinned",
+        "least_area",
     ];
 
-    pub fn values(&self) -> [f64; 11] {
+    pub fn values(&self) -> [f64; 12] {
         [
             self.gauss_seidel_patches as f64,
             self.gauss_seidel_sweeps as f64,
@@ -84,14 +85,16 @@ impl Stats {
             self.reparameterizations as f64,
             self.implicit_steps as f64,
             self.collapses_thinned as f64,
+            self.least_area,
         ]
     }
 
-    /// From [`Stats::values`]; a checkpoint written before `implicit_steps` or
-    /// `collapses_thinned` existed has the first nine or ten counters (and counted no such event).
+    /// From [`Stats::values`]; a checkpoint written before `implicit_steps`, `collapses_thinned`
+    /// or `least_area` existed has the first nine, ten or eleven (and counted no such event; its
+    /// least area is measured anew from the next MCF step).
     pub fn from_values(v: &[f64]) -> Option<Stats> {
-        let v: [f64; 11] = match v.len() {
-            9 | 10 => std::array::from_fn(|i| if i < v.len() { v[i] } else { 0.0 }),
+        let v: [f64; 12] = match v.len() {
+            9..=11 => std::array::from_fn(|i| if i < v.len() { v[i] } else { 0.0 }),
             _ => v.try_into().ok()?,
         };
         Some(Stats {
@@ -106,6 +109,7 @@ impl Stats {
             reparameterizations: v[8] as u64,
             implicit_steps: v[9] as u64,
             collapses_thinned: v[10] as u64,
+            least_area: v[11],
         })
     }
 }
@@ -420,6 +424,7 @@ impl Evolver {
             crossings: Vec::new(),
             facing: Vec::new(),
             points_at_step: 0,
+            area_check: false,
         };
         ev.reindex();
         if ev.core_of.contains(&u32::MAX) {

@@ -210,6 +210,9 @@ pub struct Stats {
     /// Steps retried after the faces of a part finer than `d_min` crossed and density control
     /// removed the crossing points (density.rs `thin_collapsing`).
     pub collapses_thinned: u64,
+    /// The least area of the patched surface that mean curvature flow has reached (tearing.rs:
+    /// a state far above it is torn); 0 before the first MCF step.
+    pub least_area: f64,
 }
 
 /// The evolving cloud.
@@ -261,4 +264,7 @@ pub struct Evolver {
     /// which density control bounds the growth of the cloud within one step (density.rs
     /// `INSERT_LIMIT`); transient.
     pub points_at_step: usize,
+    /// Whether the current [`Evolver::step`] is one of mean curvature flow, whose states are
+    /// checked against `stats.least_area` (tearing.rs), density control's included; transient.
+    pub area_check: bool,
 }
