@@ -14,19 +14,19 @@ from hypothesis import strategies as st
 
 
 @pytest.mark.parametrize("integrator", ["euler", "semi-implicit"])
-def test_the_least_area_is_the_shrinking_sphere_s_exact_area(integrator: str) -> None:
-    """On the sphere r(t)^2 = 1 - 4t, so the least area after each step is 4 pi (1 - 4 t)
-    (the spatial and time errors of the flow are far below the tolerance)."""
-    ev = lb.Evolver(lb.shapes.sphere(2000).points, dt=2e-3, integrator=integrator)
+def test_the_least_area_follows_the_shrinking_sphere_s_exact_area(integrator: str) -> None:
+    """On the sphere r(t)^2 = 1 - 4t. A slow flow's area is measured at the start and after every
+    16th step (no point moves half a spacing in one step here), so the least area is the exact
+    area at the last such step, to the quadrature's 2e-3, and never below the exact area now."""
+    dt = 2e-3
+    ev = lb.Evolver(lb.shapes.sphere(2000).points, dt=dt, integrator=integrator)
     assert ev.stats["least_area"] == 0.0  # nothing measured before the first MCF step
-    previous = np.inf
-    for _ in range(8):
+    for k in range(1, 21):
         ev.step()
         least = ev.stats["least_area"]
-        exact = 4 * np.pi * (1 - 4 * ev.time)
-        assert least == pytest.approx(exact, rel=2e-3)
-        assert least <= previous
-        previous = least
+        measured = dt * 16 * (k // 16)
+        assert least == pytest.approx(4 * np.pi * (1 - 4 * measured), rel=2e-3)
+        assert least >= 4 * np.pi * (1 - 4 * ev.time) * (1 - 2e-3)
 
 
 def test_the_least_area_is_checkpointed(tmp_path) -> None:

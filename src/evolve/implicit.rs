@@ -267,10 +267,15 @@ impl Evolver {
         self.check_crossings(crossings, facing, t, dt)?;
         escaped(&self.points, &next, self.current_spacing, t)?;
         // Validation only can fail here, before anything changes.
+        let start = if self.area_check {
+            self.points.clone()
+        } else {
+            Vec::new()
+        };
         self.set_positions(next)?;
         // MCF shrinks the area (tearing.rs); a failure leaves the moved state, as below.
         if self.area_check {
-            self.check_area(t)?;
+            self.check_area(t, &start, self.step_count + 1)?;
         }
         self.time += dt;
         self.step_count += 1;

@@ -137,8 +137,15 @@ impl Evolver {
         }
     }
 
-    /// The moved state of an MCF step from `time` against the least area reached (tearing.rs).
-    pub(super) fn check_area(&mut self, time: f64) -> LbResult<()> {
+    /// The moved state of MCF step number `step` (from 1), which started from `start` at `time`,
+    /// against the least area reached (tearing.rs), where the step carried a point far or every
+    /// [`super::tearing::AREA_EVERY`] steps.
+    pub(super) fn check_area(&mut self, time: f64, start: &[Vec3], step: u64) -> LbResult<()> {
+        if !(step % super::tearing::AREA_EVERY == 0
+            || super::tearing::moved_far(start, &self.points, self.current_spacing))
+        {
+            return Ok(());
+        }
         let shares = super::tearing::areas(&self.patches);
         let mut least = self.stats.least_area;
         super::tearing::check(
@@ -364,9 +371,10 @@ impl Evolver {
         let normals = self.facing_normals()?;
         let facing = super::collapse::facing_pairs(&self.points, &normals, &mut self.neighbours);
         // MCF shrinks the area: the first step measures its start (tearing.rs).
-        if self.area_check {
+        let start = self.area_check.then(|| {
             self.seed_least_area();
-        }
+            self.points.clone()
+        });
         // Density control measures every core point's nearest neighbour; the last restoration
         // of the step gathers the same positions, so it measures them on the way.
         let density_now = !self.options.refit_always
@@ -400,8 +408,8 @@ impl Evolver {
             let crossings = super::collapse::crossed(&facing, &normals, &self.points);
             self.check_crossings(crossings, facing, time0, dt)?;
         }
-        if self.area_check {
-            self.check_area(time0)?;
+        if let Some(start) = &start {
+            self.check_area(time0, start, self.step_count)?;
         }
         if !(self.stats.max_interp_error.is_finite()) {
             return Err(LbError::Numerical(

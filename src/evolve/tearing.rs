@@ -26,6 +26,31 @@ pub const TORN_AREA: f64 = 1.5;
 /// surface operators' weights take 4): a check to a few per cent needs less.
 pub const AREA_CELLS: usize = 2;
 
+/// A state after a motion is measured where the step carried some point farther than this many
+/// mean spacings, and after every [`AREA_EVERY`]-th step: smaller moves tilt a patch's surface by
+/// about as much per spacing, which changes its area by a few per cent, not by half, while the
+/// points that tear a cloud fly many spacings (the dino's). Measured at every step, the check
+/// cost 5 times an explicit step of the 4890-point sphere (0.05 against 0.01 s: the patches'
+/// blending functions and their quadrature). Resamplings are always measured (their new patches
+/// cost more than the check). Both rules depend only on the state and the step number, so a
+/// checkpoint continues as the run would.
+pub const MOVED_SPACINGS: f64 = 0.5;
+
+/// Steps of MCF between measurements of a slow flow's area, which keep the least area current.
+pub const AREA_EVERY: u64 = 16;
+
+/// Whether a point moved from `before` to `after` by more than [`MOVED_SPACINGS`] `spacing`s
+/// (a non-finite move counts).
+pub fn moved_far(before: &[Vec3], after: &[Vec3], spacing: f64) -> bool {
+    let bound = MOVED_SPACINGS * spacing;
+    let bound2 = bound * bound;
+    before.len() != after.len()
+        || before
+            .iter()
+            .zip(after)
+            .any(|(a, b)| !(crate::geometry::distance2(a, b) <= bound2))
+}
+
 /// Places named in the error, at most, and core points of the current state per place.
 const PLACES: usize = 3;
 const NAMED: usize = 8;
