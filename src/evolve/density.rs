@@ -589,7 +589,10 @@ fn stays_in_box(before: &[Vec3], after: &[Vec3], spacing: f64, t: f64) -> LbResu
 impl Evolver {
     /// Density control on its own (when the steps defer it, see `defer_density`).
     pub fn control_density(&mut self) -> LbResult<()> {
-        control(self)
+        // After a deferred MCF step its resampling is measured as inside the step (tearing.rs).
+        let out = control(self);
+        self.area_check = false;
+        out
     }
 
     /// Spread the points evenly along the current surface (tangential relaxation projected onto
@@ -597,6 +600,7 @@ impl Evolver {
     /// samplings give the curvature operator spurious growing modes (redistribute.rs); this
     /// evens them out without removing points (unless two end up closer than `d_min`).
     pub fn redistribute(&mut self) -> LbResult<()> {
+        self.area_check = false;
         let removed = vec![false; self.points.len()];
         let d_min = self
             .options

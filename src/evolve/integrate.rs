@@ -96,7 +96,8 @@ impl Evolver {
             other => other,
         };
         self.points_at_step = 0;
-        self.area_check = false;
+        // A deferred step's density control is still part of it (`control_density`).
+        self.area_check = self.area_check && self.defer_density && out.is_ok();
         out
     }
 

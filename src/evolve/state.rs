@@ -265,6 +265,7 @@ pub struct Evolver {
     /// `INSERT_LIMIT`); transient.
     pub points_at_step: usize,
     /// Whether the current [`Evolver::step`] is one of mean curvature flow, whose states are
-    /// checked against `stats.least_area` (tearing.rs), density control's included; transient.
+    /// checked against `stats.least_area` (tearing.rs), density control's included (also in the
+    /// `control_density` that follows a deferred step); transient.
     pub area_check: bool,
 }
