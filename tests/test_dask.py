@@ -657,3 +657,47 @@ def test_store_chunks_written_by_worker_processes(client, tmp_path: Path) -> Non
     for k in a.array_keys():
         np.testing.assert_array_equal(a[k][:], b[k][:], err_msg=k)
     np.testing.assert_array_equal(b["intensity"][:], np.arange(24_000) % 9)
+
+
+@pytest.mark.parametrize("noise", [0.05, 0.2])
+def test_a_hollow_ball_cut_into_tiles_points_into_its_cavity(client, noise: float) -> None:
+    # A shell (a sphere with a spherical cavity), noise of 5 % and 20 % of the spacing: its signs
+    # are redone point by point. Each tile's rays are cast among the whole cloud's discs: among
+    # its own they leak at the tile's cuts, and the tiles oriented only consistently left the
+    # cavity's wall to its own signed volume: the whole wall (26 % of the normals) inward.
+    from test_orientation import hollow_ball
+
+    pts, exact = hollow_ball(12_000, 0.6, (1.0, 1.0, 1.0), 1)
+    h = np.sqrt(4 * np.pi / 12_000)
+    pts = pts + np.random.default_rng(2).normal(scale=noise * h, size=pts.shape)
+    single = lb.estimate_geometry(pts)
+    assert np.all(np.einsum("ij,ij->i", single.normals, exact) > 0)
+    tiled = lbd.estimate_geometry(pts, client=client, tile_points=len(pts) // 8)
+    assert len(_tiling_of(pts, len(pts) // 8).boxes) >= 8
+    assert np.all(np.einsum("ij,ij->i", tiled.normals, exact) > 0)
+    inward = lbd.estimate_geometry(pts, client=client, tile_points=len(pts) // 8, orient="inward")
+    assert np.all(np.einsum("ij,ij->i", inward.normals, exact) < 0)
+    if noise == 0.2:  # the second fits and the gathered cloud do not depend on the workers
+        with (
+            distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as one,
+            distributed.Client(one) as c1,
+        ):
+            alone = lbd.estimate_geometry(pts, client=c1, tile_points=len(pts) // 8)
+        assert np.array_equal(alone.normals, tiled.normals, equal_nan=True)
+
+
+def test_a_clean_hollow_ball_cut_into_tiles_points_into_its_cavity(client) -> None:
+    # Clean, the tiles keep their patch signs, and a tile holding only a piece of the cavity's
+    # wall gave it the wall's own side (26 % inward). The tile graph's components are tested for
+    # lying inside each other over the gathered cloud, as the single call's are.
+    from test_orientation import hollow_ball
+
+    pts, exact = hollow_ball(12_000, 0.6, (1.0, 1.0, 1.0), 1)
+    tiled = lbd.estimate_geometry(pts, client=client, tile_points=len(pts) // 8)
+    assert np.all(np.einsum("ij,ij->i", tiled.normals, exact) > 0)
+
+
+def _tiling_of(points: np.ndarray, tile_points: int) -> lbd.Tiling:
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    return lbd.plan_tiles(points - centre, len(points), lo - centre, hi - centre, tile_points=tile_points, halo=0.0)

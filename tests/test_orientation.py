@@ -101,6 +101,11 @@ def test_reorient_refuses_mismatched_shapes() -> None:
         _core.reorient(pts, pts, np.zeros(200), nosub(pts)[:-1], "outward", None)
     with pytest.raises(ValueError, match="orient"):
         _core.reorient(pts, pts, np.zeros(200), nosub(pts), "sideways", None)
+    ones = np.ones(200)
+    with pytest.raises(ValueError, match="rays"):
+        _core.reorient(pts, pts, np.zeros(200), nosub(pts), "outward", None, rays=(pts, pts[:-1], ones, ones))
+    with pytest.raises(ValueError, match="rays"):
+        _core.reorient(pts, pts, np.zeros(200), nosub(pts), "outward", None, rays=(pts, pts, ones[:-1], ones))
 
 
 def test_the_faces_of_a_thin_plate_point_apart_when_the_noise_is_known() -> None:
@@ -238,3 +243,45 @@ def test_the_fine_pass_checks_its_own_signs_as_check_signs_does(orient: str) -> 
     noisy = s.points + np.random.default_rng(0).normal(scale=1e-3, size=s.points.shape)
     assert np.nanmax(_raw_fine_pass(noisy, orient, None)["residual"] / spacing) > 0.01
     assert _raw_fine_pass(noisy, orient, (4096, 0.01))["sign_check"] is None
+
+
+def hollow_ball(
+    n_outer: int, inner: float, axes: tuple[float, float, float], seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """A shell: the surface of a solid ellipsoid with an ellipsoidal cavity (the outer surface
+    scaled by ``inner``), points uniform in direction; the exact outward normals of the solid,
+    which point into the cavity on its wall."""
+    rng = np.random.default_rng(seed)
+    a = np.asarray(axes)
+    parts, normals = [], []
+    for n, r, side in ((n_outer, 1.0, 1.0), (int(n_outer * inner**2), inner, -1.0)):
+        u = rng.normal(size=(n, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        parts.append(r * u * a)
+        g = u / a
+        normals.append(side * g / np.linalg.norm(g, axis=1)[:, None])
+    return np.vstack(parts), np.vstack(normals)
+
+
+@pytest.mark.parametrize("inner,axes", [(0.6, (1.0, 1.0, 1.0)), (0.5, (1.5, 1.0, 0.8)), (0.7, (1.3, 1.0, 1.0))])
+def test_the_wall_of_a_cavity_points_into_the_cavity(inner: float, axes: tuple[float, float, float]) -> None:
+    # A clean cloud's patch signs gave the cavity's wall the side of its own signed volume, away
+    # from the cavity: the whole wall inward, 26 % and 33 % of the first and last cloud's normals
+    # (the second came out right; at 16 000 outer points it had 20 % inward; measured 2026-12-25).
+    # The winding number of the outer surface at the wall's points says the wall lies inside it,
+    # so the wall is turned to face inward of itself (docs/architecture.md, Orientation, stage 5).
+    pts, exact = hollow_ball(6000, inner, axes, 0)
+    geo = lb.estimate_geometry(pts)
+    assert geo.n_components == 2
+    assert inward(geo.normals, exact) == 0.0
+    assert inward(lb.estimate_geometry(pts, orient="inward").normals, -exact) == 0.0
+
+
+def test_neighbour_distances_are_scipys() -> None:
+    spatial = pytest.importorskip("scipy.spatial")
+    pts = np.random.default_rng(3).normal(size=(3000, 3))
+    for k in (1, 6):
+        want = spatial.cKDTree(pts).query(pts, k=k + 1)[0][:, k]
+        assert np.allclose(_core.neighbour_distances(pts, k, None), want, rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="neighbour_distances"):
+        _core.neighbour_distances(pts[:, :2].copy(), 6, None)

@@ -16,6 +16,7 @@ __all__ = [
     "blend_geometry",
     "check_signs",
     "winding_numbers",
+    "neighbour_distances",
     "facet_geometry",
     "shifted_solve",
     "evolver_surface_operators",
@@ -197,6 +198,7 @@ def reorient(
     substitute: NDArray[np.bool_],
     orient: str,
     n_threads: int | None,
+    rays: tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]] | None = None,
 ) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.float64], NDArray[np.uint32]]: ...
 def vote_signs(
     points: NDArray[np.float64],
@@ -238,6 +240,7 @@ def check_signs(
     sample: int,
     n_threads: int | None,
 ) -> tuple[bool, float, int, int]: ...
+def neighbour_distances(points: NDArray[np.float64], k: int, n_threads: int | None) -> NDArray[np.float64]: ...
 def winding_numbers(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

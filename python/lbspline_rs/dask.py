@@ -100,6 +100,13 @@ HALO_FACTOR = 1.5
 #: edges, and each would otherwise be a unit of the graph with samples of its own.
 MIN_UNIT_POINTS = 64
 
+#: A cloud of at most this many points whose tiles redo their signs point by point casts each
+#: tile's rays among the discs of the whole cloud (``_fitted_discs``), as the single process does: the
+#: rays of a tile among its own points leak where its bounds cut the surface. Each tile then holds
+#: every point's disc (64 bytes a point: 13 MB here), so larger clouds keep their tiles' own signs
+#: and the tile graph alone (docs/architecture.md, Scale-out, step 4).
+WHOLE_RAYS_BELOW = 200_000
+
 #: An edge between two units of a tile votes on their relative sign with ``n_i . n_j`` times
 #: ``1 - elevation / SIGN_VOTE_ELEVATION`` (none from this elevation out of the tangent planes on):
 #: across the gap of a thin part the other face's points are offset along the normals, and at the
@@ -840,6 +847,130 @@ def _sign_units(
     return unit, int(unit.max(initial=-1)) + 1, flip, links
 
 
+@dataclasses.dataclass(frozen=True)
+class _RayDiscs:
+    """The whole cloud's tangent discs (``centres``, ``normals``, ``radius``, ``gap``: the core's
+    ``RayDiscs``) and the side the tiles orient to (one object, so that ``client.scatter`` sends it
+    whole)."""
+
+    discs: tuple[NDArray[np.float64], ...]
+    orient: str
+
+
+def _fitted_discs(summaries: Sequence[dict[str, Any]]) -> tuple[NDArray[np.float64], ...]:
+    """The tangent discs of the whole cloud as the single process's rays see them: the tiles' own
+    points with their fitted normals, radius the distance to the 6th nearest point, and hits within
+    ``max(h / 2, 3 noise)`` of each other one crossing."""
+    from scipy.spatial import cKDTree
+
+    x = np.concatenate([s["own_points"] for s in summaries]).astype(np.float64)
+    nrm = np.nan_to_num(np.concatenate([s["own_normals"] for s in summaries]).astype(np.float64))
+    noise = np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)
+    k = min(7, len(x))
+    d, _ = cKDTree(x).query(x, k=k)
+    d = d.reshape(len(x), k)
+    h, radius = d[:, min(1, k - 1)], d[:, k - 1]
+    return (
+        np.ascontiguousarray(x),
+        np.ascontiguousarray(nrm),
+        np.ascontiguousarray(radius),
+        np.maximum(0.5 * h, 3.0 * noise),
+    )
+
+
+@dataclasses.dataclass
+class _Whole:
+    """The own points of every tile of a small cloud (``WHOLE_RAYS_BELOW``), gathered on the
+    client in global point order: their tile (position in the summaries), unit, coordinates,
+    normals as the tiles signed them, noise, and the distances to their nearest and 6th nearest
+    points."""
+
+    tile: NDArray[np.int64]
+    unit: NDArray[np.int64]
+    x: NDArray[np.float64]
+    n: NDArray[np.float64]
+    noise: NDArray[np.float64]
+    h: NDArray[np.float64]
+    r6: NDArray[np.float64]
+
+    @classmethod
+    def of(cls, summaries: Sequence[dict[str, Any]]) -> _Whole:
+        from scipy.spatial import cKDTree
+
+        gidx = np.concatenate([s["own_gidx"] for s in summaries])
+        order = np.argsort(gidx, kind="stable")
+        tile = np.concatenate([np.full(len(s["own_gidx"]), i, dtype=np.int64) for i, s in enumerate(summaries)])
+        x = np.concatenate([s["own_points"] for s in summaries]).astype(np.float64)[order]
+        k = min(7, len(x))
+        d, _ = cKDTree(x).query(x, k=k)
+        d = d.reshape(len(x), k)
+        return cls(
+            tile=tile[order],
+            unit=np.concatenate([s["own_units"] for s in summaries]).astype(np.int64)[order],
+            x=x,
+            n=np.nan_to_num(np.concatenate([s["own_normals"] for s in summaries]).astype(np.float64))[order],
+            noise=np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)[
+                order
+            ],
+            h=d[:, min(1, k - 1)],
+            r6=d[:, k - 1],
+        )
+
+    def oriented(self, signed: Sequence[NDArray[np.int64]]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+        """Every point's normal signed as its unit is (``signed``: ``±(component + 1)`` per unit of
+        every tile) and its component."""
+        s_pt = np.empty(len(self.x), dtype=np.int64)
+        for t in range(len(signed)):
+            at = np.flatnonzero(self.tile == t)
+            s_pt[at] = np.asarray(signed[t])[self.unit[at]]
+        return self.n * np.sign(s_pt).astype(np.float64)[:, None], np.abs(s_pt) - 1
+
+    def sides(
+        self, signed: Sequence[NDArray[np.int64]], n_comp: int, n_threads: Any
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Per component of the tile graph (units signed ``signed``, as ``_orient_units`` gives
+        them): the mean outwardness of its oriented normals at evenly spread samples and its
+        signed volume, as the single process's ``reorient`` computes them
+        (``src/patch/reorient.rs``, step 4: areas ``pi r6^2 / 7``, test points ``max(2 h, 3
+        noise)`` to either side, ``winding_terms / N`` samples a component, 16 to 256). NaN
+        outwardness: fewer than 8 points."""
+        from . import _core
+
+        o = _core.defaults()["winding"]
+        nrm, comp = self.oriented(signed)
+        area = np.pi * self.r6 * self.r6 / 7.0
+        count = np.bincount(comp, minlength=n_comp)
+        take = int(np.clip(int(float(o["terms"]) / max(len(self.x), 1)), 16, int(o["samples"])))
+        by = np.argsort(comp, kind="stable")
+        first = np.searchsorted(comp[by], np.arange(n_comp + 1))
+        side = np.full(n_comp, np.nan)
+        at: list[NDArray[np.int64]] = []
+        for c in range(n_comp):
+            m = by[first[c] : first[c + 1]]
+            if len(m) >= 8:
+                t = min(len(m), take)
+                at.append(m[(np.arange(t) * len(m)) // t])
+        if at:
+            idx = np.concatenate(at)
+            e = np.maximum(2.0 * self.h[idx], 3.0 * self.noise[idx])[:, None]
+            q = np.stack([self.x[idx] - e * nrm[idx], self.x[idx] + e * nrm[idx]], axis=1).reshape(-1, 3)
+            w = _core.winding_numbers(
+                self.x, nrm, area, np.ascontiguousarray(q), np.repeat(0.5 * e[:, 0], 2), n_threads
+            )
+            out = w[0::2] + w[1::2]
+            tested = comp[idx]
+            seen = np.unique(tested)
+            side[seen] = (
+                np.bincount(tested, weights=out, minlength=n_comp)[seen] / np.bincount(tested, minlength=n_comp)[seen]
+            )
+        sums = np.stack([np.bincount(comp, weights=self.x[:, d], minlength=n_comp) for d in range(3)], axis=1)
+        cen = np.asarray(sums, dtype=np.float64) / np.maximum(count, 1)[:, None]
+        volume = np.bincount(
+            comp, weights=np.einsum("ij,ij->i", self.x - cen[comp], nrm) * self.h * self.h, minlength=n_comp
+        )
+        return side, np.asarray(volume, dtype=np.float64)
+
+
 def _tile_outputs(
     rec: NDArray[Any],
     own: NDArray[np.bool_],
@@ -928,6 +1059,8 @@ def _fit_task(
     whole: bool = False,
     wind: bool = False,
     point_signs: bool | None = None,
+    rays: Any = None,
+    gather: bool = False,
 ) -> dict[str, Any]:
     """Fit tile ``t`` with its halo; write its own points' records, its halo's and its shared
     points' normals, and where ``wind`` asks for the outward test over the tile graph the
@@ -935,13 +1068,15 @@ def _fit_task(
     winding-number samples), and the counts of its own points for the cloud-wide rule of point
     signs (``"signs"``, None where the tile is clean). ``whole``: the tile is the whole cloud, and
     an outward test is asked for. ``point_signs``: that rule's verdict over the whole cloud (a
-    refit of a tile whose own verdict went the other way)."""
+    refit of a tile whose own verdict went the other way). ``rays``: the whole cloud's discs
+    (``_RayDiscs``) and the side to orient to, for a refit whose signs are redone point by point;
+    ``gather``: the summary carries the tile's own points, normals and noise for them."""
     _keep_freed_memory()
     folder = Path(workdir)
     done = folder / "fit" / f"t{t:06d}.summary"
     if done.exists():  # a retry after the worker died between writing and reporting: the same result
         cached = dict(_load_pickle(done))
-        if cached.get("point_signs") == point_signs:
+        if cached.get("point_signs") == point_signs and cached.get("rays") == (rays is not None):
             return cached
     _maybe_die(t)
     t_start = time.process_time()
@@ -970,6 +1105,8 @@ def _fit_task(
     from .geometry import _TILE
 
     tile_ctx: dict[str, Any] = {"own": own, "point_signs": point_signs}
+    if rays is not None:
+        tile_ctx["rays"], tile_ctx["rays_orient"] = rays.discs, rays.orient
     token = _TILE.set(tile_ctx)
     try:
         geo = _estimate(pts, **{**options, "orient": "outward" if whole else "consistent"})
@@ -980,7 +1117,14 @@ def _fit_task(
     # split into their segments where the signs were redone point by point (`_sign_units`).
     labels, n_units = geo.quality.component, geo.n_components
     links = np.zeros((0, 5))
-    if tiling.n_tiles > 1 and not whole and tile_ctx.get("redone"):
+    # (A tile whose rays were cast among the whole cloud's discs has its segments turned by them
+    # as the single process's are: its components stay whole.)
+    # (A tile of a cloud whose rays were cast among the whole cloud's discs, and most of whose
+    # points kept the fine scale, had its segments turned by them as the single process's are:
+    # its components stay whole. Where noise took most points to the wide fits the units still
+    # split: their votes mend the isolated wrong signs that noise leaves.)
+    split = rays is None or not tile_ctx.get("mostly_fine", False)
+    if tiling.n_tiles > 1 and not whole and tile_ctx.get("redone") and split:
         from .geometry import _flipped
 
         labels, n_units, flip, links = _sign_units(pts, geo.normals, np.asarray(labels, dtype=np.int64), t)
@@ -1000,9 +1144,16 @@ def _fit_task(
         "signs": tile_ctx.get("stats"),
         "links": links,
         "point_signs": point_signs,
+        "rays": rays is not None,
+        "redone": bool(tile_ctx.get("redone")),
         # CPU seconds of the worker (one thread): robust to other load on the machine.
         "cpu": {"read": t_read - t_start, "fit": t_fit - t_read, "units": t_units - t_fit},
     }
+    if gather:
+        summary["own_points"] = own_arrays["x"]
+        summary["own_normals"] = own_arrays["n"]
+        summary["own_noise"] = np.compress(own, geo.quality.noise)
+        summary["own_gidx"], summary["own_units"] = out["gidx"], out["unit"]
     if wind:
         summary["centre"], summary["samples"] = _wind_records(
             folder / "fit" / f"t{t:06d}.wind", own, geo, out, own_arrays
@@ -1562,7 +1713,13 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     chunk_lists = [[c for c in range(len(run.refs)) if counts[c][1, t] > 0] for t in tiles]
     sided = run.mode in ("outward", "inward")
 
-    def fit(stage: str, which: list[int], point_signs: bool | None) -> list[dict[str, Any]]:
+    # A small cloud cut into tiles: the tiles that redo their signs cast their rays among all its
+    # points' discs (fitted again once all are fitted).
+    gather = sided and len(tiles) > 1 and n <= WHOLE_RAYS_BELOW
+    rays_f: Any = None
+    ray_discs: _RayDiscs | None = None
+
+    def fit(stage: str, which: list[int], point_signs: Sequence[bool | None]) -> list[dict[str, Any]]:
         k = len(which)
         return run.map(
             stage,
@@ -1576,10 +1733,12 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
             [run.starts] * k,
             [sided and len(tiles) == 1] * k,
             [sided and len(tiles) > 1] * k,
-            [point_signs] * k,
+            list(point_signs),
+            [rays_f] * k,
+            [gather] * k,
         )
 
-    summaries = fit("fit", list(range(len(tiles))), None)
+    summaries = fit("fit", list(range(len(tiles))), [None] * len(tiles))
     # The cloud-wide rule of point signs (lbspline_rs.geometry) over the rough tiles' counts: a tile
     # whose own verdict went the other way is fitted again with the cloud's.
     rough = [i for i, sm in enumerate(summaries) if sm.get("signs") is not None]
@@ -1591,20 +1750,37 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         again = [i for i in rough if bool(summaries[i]["signs"]["redo"]) != verdict]
         if again:
             run.log(f"{len(again)} tile(s) fitted again with the cloud's rule of point signs ({verdict})")
-            for i, sm in zip(again, fit("refit", again, verdict)):
+            for i, sm in zip(again, fit("refit", again, [verdict] * len(again))):
                 summaries[i] = sm
-    edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
-    # Tile numbers -> positions in `tiles` for the orientation.
-    pos = {t: i for i, t in enumerate(tiles)}
-    # The tiles' views of each other's points, and the agreement between the units within a tile.
-    edges = [*edges, *(s["links"] for s in summaries if len(s.get("links", ())))]
-    e = np.concatenate(edges) if edges else np.zeros((0, 5))
-    if len(e):
-        e[:, 0] = [pos[int(x)] for x in e[:, 0]]
-        e[:, 2] = [pos[int(x)] for x in e[:, 2]]
+    redone = [i for i, sm in enumerate(summaries) if sm.get("redone")]
+    if gather and redone:
+        run.log(
+            f"{len(redone)} tile(s) redo their signs point by point: fitted again, rays among the {n} points' discs"
+        )
+        ray_discs = _RayDiscs(_fitted_discs(summaries), run.mode)
+        rays_f = run.scatter(ray_discs, broadcast=True)
+        for i, sm in zip(redone, fit("rays", redone, [summaries[i]["point_signs"] for i in redone])):
+            summaries[i] = sm
+
+    def graph() -> tuple[list[NDArray[np.int64]], int, int]:
+        edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
+        # Tile numbers -> positions in `tiles` for the orientation.
+        pos = {t: i for i, t in enumerate(tiles)}
+        # The tiles' views of each other's points, and the agreement between the units within a tile.
+        edges = [*edges, *(s["links"] for s in summaries if len(s.get("links", ())))]
+        e = np.concatenate(edges) if edges else np.zeros((0, 5))
+        if len(e):
+            e[:, 0] = [pos[int(x)] for x in e[:, 0]]
+            e[:, 2] = [pos[int(x)] for x in e[:, 2]]
+        return _orient_units([s["n_units"] for s in summaries], e)
+
     mode = run.mode
+    signs, n_comp, conflicts = graph()
+    whole = _Whole.of(summaries) if gather else None
+    for sm in summaries:  # (the gathered points are no longer needed)
+        for key in ("own_points", "own_normals", "own_noise", "own_gidx", "own_units"):
+            sm.pop(key, None)
     t0 = time.perf_counter()
-    signs, n_comp, conflicts = _orient_units([s["n_units"] for s in summaries], e)
     side = None
     if mode == "inward" and len(tiles) == 1:  # the one tile was oriented outward (`_fit_task`)
         signs = [-sg for sg in signs]
@@ -1613,9 +1789,26 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         unit_sign, unit_comp = np.sign(flat).astype(np.int8), np.abs(flat) - 1
         volume, ratio = _volume_side(unit_sign, unit_comp, [s["sums"] for s in summaries], n_comp)
         run.timings["orient"] = time.perf_counter() - t0
-        side = _winding_sides(run, summaries, signs, ratio)
+        if whole is not None and redone:
+            # The tiles' rays turned their segments among the whole cloud's discs. Each
+            # component's side is then the single process's last step: its winding number where
+            # that is clear, else its signed volume, over the whole cloud's points with the core's
+            # weights (the rays' own verdict on a component does not stand: hippo1's said inward).
+            side, volume = whole.sides(signs, n_comp, run.options.get("n_threads"))
+        else:
+            side = _winding_sides(run, summaries, signs, ratio)
         t0 = time.perf_counter()
         flat = _turned(unit_sign, unit_comp, volume, mode, side).astype(np.int64) * np.abs(flat)
+        if whole is not None:
+            # Components inside others (a cavity's wall), as the single process turns them.
+            from .geometry import _nested_flips
+
+            bounds_ = np.cumsum([0] + [len(sg) for sg in signs])
+            now = [flat[bounds_[i] : bounds_[i + 1]] for i in range(len(signs))]
+            nrm, comp = whole.oriented(now)
+            nested = _nested_flips(whole.x, nrm, whole.h, comp, mode == "outward", run.options.get("n_threads"))
+            if nested is not None:
+                flat = np.where(nested[np.abs(flat) - 1], -flat, flat)
         bounds = np.cumsum([0] + [len(sg) for sg in signs])
         signs = [flat[bounds[i] : bounds[i + 1]] for i in range(len(signs))]
     run.timings["orient"] = run.timings.get("orient", 0.0) + time.perf_counter() - t0

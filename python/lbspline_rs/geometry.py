@@ -501,6 +501,7 @@ def estimate_geometry(
             redo = bool(tile["point_signs"])
     if tile is not None:  # (the tile splits the units of signs redone point by point: lbspline_rs.dask)
         tile["redone"] = bool(redo)
+        tile["mostly_fine"] = bool(mostly_fine)
     if redo:
         # The patch signs hold on clean, smooth clouds whose signs agree on every sheet, and on
         # clouds whose noise took most points to wider fits; elsewhere (thin parts, coarse
@@ -528,7 +529,18 @@ def estimate_geometry(
             own = own[m]
             sign_normals = np.array(sign_normals, copy=True)
             sign_normals[m] = own * np.where(np.einsum("ij,ij->i", own, sign_normals[m]) < 0, -1.0, 1.0)[:, None]
-        flip, wild, plane, labels = _core.reorient(pts, sign_normals, noise, substitute, orient_kind, n_threads)
+        # A tile of a small cloud cut into tiles casts its rays among the whole cloud's discs and
+        # orients to the side asked for (lbspline_rs.dask, WHOLE_RAYS_BELOW).
+        tile_rays = tile.get("rays") if tile is not None else None
+        kind = orient_kind
+        if tile is not None and tile_rays is not None:
+            centres, disc_normals, radius, gap = tile_rays
+            if offset is not None:
+                centres = centres - offset
+            tile_rays, kind = (np.ascontiguousarray(centres), disc_normals, radius, gap), tile["rays_orient"]
+        flip, wild, plane, labels = _core.reorient(
+            pts, sign_normals, noise, substitute, kind, n_threads, rays=tile_rays
+        )
         fine = _flipped(fine, flip)
         # The signs were decided over the point graph now: its components are the ones that count.
         comp = labels.astype(np.int64)
@@ -549,6 +561,13 @@ def estimate_geometry(
         turned = _core.vote_signs(pts, fine.normals, n_threads)
         if turned.any():
             fine = _flipped(fine, turned)
+    if orient_kind in ("outward", "inward") and tile is None:
+        # Components inside others (a cavity's wall): docs/architecture.md, Orientation, stage 5.
+        nested = _nested_flips(
+            pts, fine.normals, fine.quality.spacing, fine.quality.component, orient_kind == "outward", n_threads
+        )
+        if nested is not None:
+            fine = _flipped(fine, nested[fine.quality.component])
     if scale == "auto" and rough:
         # A cloud sampled on flat facets (a resampled mesh) stands for the smooth surface of its
         # polyhedron: second-order jets there (docs/architecture.md, Faceted clouds). A clean
@@ -641,6 +660,13 @@ def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | No
 _WIDER_SCALES = ((16, 150, 0.0), (32, 300, 0.15), (64, 600, 0.5))
 #: A cloud whose fine residuals are all below this fraction of the spacing is clean: no wider fit.
 _CLEAN_BELOW = 0.01
+#: Components of at least this many points are tested for lying inside others (`_nested_flips`);
+#: a smaller one is a stray cluster, whose side its own signs decide well enough.
+_OTHER_COMPONENT_POINTS = 64
+#: Test points of a component for the winding number of the others (`_nested_flips`), and how
+#: near an integer their median must be to count as a depth.
+_NESTED_SAMPLES = 32
+_NESTED_CLEAR = 0.25
 #: A fine fit whose residual is below this fraction of the spacing is exact and takes no facet jet
 #: (smooth parts of a CAD cloud: a capped cylinder's grid-sampled side leaves 5e-6; the resampled
 #: meshes' fits leave above it at 97-99 % of their points).
@@ -703,6 +729,70 @@ def _planar(g: Geometry, wild: NDArray[np.bool_], plane: NDArray[np.float64]) ->
     # it: the point no longer has its face's geometry.)
     q = dataclasses.replace(g.quality, one_sided=g.quality.one_sided & ~wild)
     return dataclasses.replace(g, normals=n, principal_directions=d, quality=q)
+
+
+def _nested_flips(
+    pts: NDArray[np.float64],
+    normals: NDArray[np.float64],
+    spacing: NDArray[np.float64],
+    component: NDArray[np.int64],
+    outward: bool,
+    n_threads: int | None,
+) -> NDArray[np.bool_] | None:
+    """Which components to turn because they lie inside others (docs/architecture.md,
+    Orientation, stage 5); None where fewer than two have ``_OTHER_COMPONENT_POINTS`` points.
+
+    Every orientation stage gives a component the side of its own enclosed region, which is wrong
+    for the wall of a cavity: the solid's outward normals there point into the cavity, which is the
+    inside of the wall itself. The winding number of the *other* components (their normals as
+    oriented, the core's areas) at a component's points counts how many of them
+    enclose it (within ``_NESTED_CLEAR`` of a whole number): an odd depth makes its wanted side
+    inward of itself. A component is turned where
+    its own outwardness (``w(x - e n) + w(x + e n)`` of its points alone, ``e`` twice the spacing)
+    is clear (the core's margin) and says the other side; an open one is left alone. The same rule
+    is idempotent: a wall the rays turned into the cavity already stays."""
+    comp = np.asarray(component, dtype=np.int64)
+    sizes = np.bincount(comp[comp >= 0]) if comp.size else np.zeros(0, dtype=np.int64)
+    big = np.flatnonzero(sizes >= _OTHER_COMPONENT_POINTS)
+    if len(big) < 2:
+        return None
+    margin = float(_core.defaults()["winding"]["margin"])
+    nrm = np.nan_to_num(np.asarray(normals, dtype=np.float64))
+    h = np.nan_to_num(np.asarray(spacing, dtype=np.float64), nan=0.0, posinf=0.0)
+    # The core's areas (src/patch/reorient.rs): hexagons of the nearest-neighbour distance leave a
+    # random sampling's winding numbers at a quarter (a hollow ball's cavity read 0.27, not 1).
+    r6 = _core.neighbour_distances(np.ascontiguousarray(pts, dtype=np.float64), 6, n_threads)
+    area = np.pi * r6 * r6 / 7.0
+    flips = np.zeros(len(sizes), dtype=bool)
+    for c in big:
+        mine = comp == c
+        m = np.flatnonzero(mine)
+        at = m[(np.arange(_NESTED_SAMPLES) * len(m)) // _NESTED_SAMPLES] if len(m) > _NESTED_SAMPLES else m
+        others = ~mine
+        q = np.ascontiguousarray(pts[at])
+        w_others = _core.winding_numbers(
+            np.ascontiguousarray(pts[others]),
+            np.ascontiguousarray(nrm[others]),
+            area[others],
+            q,
+            np.zeros(len(at)),
+            n_threads,
+        )
+        # A piece of a surface cut off by creases lies on the rim of the others' hole, at a
+        # winding number of about 1/2: no clear depth, and it is left alone.
+        w_med = abs(float(np.median(w_others)))
+        depth = int(round(w_med))
+        if abs(w_med - depth) > _NESTED_CLEAR:
+            continue
+        e = 2.0 * h[at][:, None]
+        tests = np.stack([pts[at] - e * nrm[at], pts[at] + e * nrm[at]], axis=1).reshape(-1, 3)
+        w_own = _core.winding_numbers(
+            np.ascontiguousarray(pts[m]), np.ascontiguousarray(nrm[m]), area[m], tests, np.repeat(e[:, 0], 2), n_threads
+        )
+        own = float(np.mean(w_own[0::2] + w_own[1::2]))
+        want = (1.0 if depth % 2 == 0 else -1.0) * (1.0 if outward else -1.0)
+        flips[c] = abs(own) >= margin and np.sign(own) != want
+    return flips if flips.any() else None
 
 
 def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:

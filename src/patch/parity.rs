@@ -209,7 +209,20 @@ pub fn votes(
     gap: &[f64],
     hits: &mut Vec<(f64, u32)>,
 ) -> (u32, u32) {
-    let p = discs.centres[i];
+    votes_from(discs, &discs.centres[i], n, t_min, gap, hits)
+}
+
+/// [`votes`] of the ray pairs through any point `p` inside the discs' grid (a point of a tile
+/// among the discs of the whole cloud: `RayDiscs` of `reorient.rs`).
+pub fn votes_from(
+    discs: &Discs<'_>,
+    p: &Vec3,
+    n: &Vec3,
+    t_min: f64,
+    gap: &[f64],
+    hits: &mut Vec<(f64, u32)>,
+) -> (u32, u32) {
+    let p = *p;
     let helper = if n[0].abs() < 0.9 {
         [1.0, 0.0, 0.0]
     } else {

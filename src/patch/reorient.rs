@@ -101,6 +101,18 @@ pub struct Signs {
     pub component: Vec<u32>,
 }
 
+/// The tangent discs that the rays of [`reorient`] count crossings with, where they are not the
+/// points' own: a tile of a cloud cut into tiles (`lbspline_rs.dask`) casts its rays among the
+/// discs of the whole cloud, since a ray that leaves the tile through its cut would miss the
+/// sheets beyond it and count the wrong parity. Disc `j` is centred at `centres[j]`, lies in the
+/// plane of `normals[j]`, has radius `radius[j]` and merges hits closer than `gap[j]`.
+pub struct RayDiscs<'a> {
+    pub centres: &'a [Vec3],
+    pub normals: &'a [Vec3],
+    pub radius: &'a [f64],
+    pub gap: &'a [f64],
+}
+
 fn find(parent: &mut [u32], mut x: u32) -> u32 {
     while parent[x as usize] != x {
         let p = parent[x as usize];
@@ -124,6 +136,7 @@ pub fn reorient(
     substitute: &[bool],
     outward: Option<bool>,
     o: &Reorient,
+    rays: Option<&RayDiscs<'_>>,
 ) -> Signs {
     let n = points.len();
     if n < 2 {
@@ -279,7 +292,10 @@ pub fn reorient(
                 .map(|i| (0.5 * near[i].1).max(3.0 * noise[i]))
                 .collect();
             let radius: Vec<f64> = near.iter().map(|x| x.2).collect();
-            let discs = Discs::new(points, &nrm, &radius);
+            let (discs, disc_gap) = match rays {
+                Some(r) => (Discs::new(r.centres, r.normals, r.radius), r.gap),
+                None => (Discs::new(points, &nrm, &radius), &gap[..]),
+            };
             // Samples per segment: up to `o.samples`, largest segments first, within a budget of
             // `max(o.budget, n / 64)` points. A segment too small to reach `min_votes` follows its
             // component and casts no rays (noise leaves many tiny segments between costly edges).
@@ -306,7 +322,14 @@ pub fn reorient(
                         let i = m[q * m.len() / take] as usize;
                         // Rays start beyond the point's noise depth, where its own sheet's
                         // discs no longer meet them.
-                        let (a, b) = parity::votes(&discs, i, &oriented[i], gap[i], &gap, hits);
+                        let (a, b) = parity::votes_from(
+                            &discs,
+                            &points[i],
+                            &oriented[i],
+                            gap[i],
+                            disc_gap,
+                            hits,
+                        );
                         v += a as i64 - b as i64;
                         valid += (a + b) as u64;
                     }
@@ -371,7 +394,9 @@ pub fn reorient(
     // miscount where the discs leave holes: sparse or folded scans). Mostly outward normals give
     // an outwardness near 1, mostly inward ones near -1; the mean over evenly spread samples
     // flips the component only where it clearly says the other side.
-    if let Some(out) = outward {
+    // (Not among a tile's points with the whole cloud's discs: the winding number of a surface
+    // that the tile's bounds cut open is weak, and the tile graph tests each whole component.)
+    if let (Some(out), None) = (outward, rays) {
         let area: Vec<f64> = near
             .iter()
             .map(|x| std::f64::consts::PI * x.2 * x.2 / 7.0)
@@ -631,15 +656,57 @@ mod tests {
         let noise = vec![0.0; pts.len()];
         let o = Reorient::default();
         for (want, sign) in [(Some(true), 1.0), (Some(false), -1.0)] {
-            let flip = reorient(&pts, &scrambled, &noise, &[], want, &o).flip;
+            let flip = reorient(&pts, &scrambled, &noise, &[], want, &o, None).flip;
             for i in 0..pts.len() {
                 let s = if flip[i] { -1.0 } else { 1.0 };
                 assert!(s * dot(&scrambled[i], &pts[i]) * sign > 0.0, "point {i}");
             }
         }
         // Consistent: the majority of the given signs wins.
-        let flip = reorient(&pts, &scrambled, &noise, &[], None, &o).flip;
+        let flip = reorient(&pts, &scrambled, &noise, &[], None, &o, None).flip;
         assert!((0..pts.len()).all(|i| (i % 3 == 0) == flip[i]));
+    }
+
+    #[test]
+    fn a_tile_among_the_whole_clouds_discs_takes_the_side_of_the_whole_cloud() {
+        // A hollow ball: the outer sphere (r = 1) and the inner one (r = 0.5), whose outward
+        // normals point into the cavity. A tile holding only the inner sphere is a closed sphere
+        // on its own, and its own rays turn it away from the centre; among the whole cloud's
+        // discs a ray into the cavity crosses the inner sphere and then the outer one (even).
+        let inner: Vec<Vec3> = fibonacci_sphere(800, 0.5);
+        let outer: Vec<Vec3> = fibonacci_sphere(3000, 1.0);
+        let h_in = 0.5 * (4.0 * std::f64::consts::PI / 800.0).sqrt();
+        let h_out = (4.0 * std::f64::consts::PI / 3000.0).sqrt();
+        let mut centres = inner.clone();
+        centres.extend_from_slice(&outer);
+        let unit = |p: &Vec3| {
+            let l = dot(p, p).sqrt();
+            [p[0] / l, p[1] / l, p[2] / l]
+        };
+        let normals: Vec<Vec3> = centres.iter().map(unit).collect();
+        let h: Vec<f64> = (0..centres.len())
+            .map(|j| if j < inner.len() { h_in } else { h_out })
+            .collect();
+        let radius: Vec<f64> = h.iter().map(|x| 1.5 * x).collect();
+        let gap: Vec<f64> = h.iter().map(|x| 0.5 * x).collect();
+        let whole = RayDiscs {
+            centres: &centres,
+            normals: &normals,
+            radius: &radius,
+            gap: &gap,
+        };
+        let given: Vec<Vec3> = inner.iter().map(unit).collect();
+        let noise = vec![0.0; inner.len()];
+        let o = Reorient::default();
+        let towards_centre = |flip: &[bool]| {
+            (0..inner.len())
+                .filter(|&i| flip[i] == (dot(&given[i], &inner[i]) > 0.0))
+                .count()
+        };
+        let alone = reorient(&inner, &given, &noise, &[], Some(true), &o, None).flip;
+        assert_eq!(towards_centre(&alone), 0);
+        let among = reorient(&inner, &given, &noise, &[], Some(true), &o, Some(&whole)).flip;
+        assert_eq!(towards_centre(&among), inner.len());
     }
 
     #[test]
@@ -678,6 +745,7 @@ mod tests {
             &[],
             Some(true),
             &Reorient::default(),
+            None,
         )
         .flip;
         let inward = (0..faces)

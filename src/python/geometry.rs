@@ -16,7 +16,7 @@ use crate::patch::crease::Crease;
 use crate::patch::facets::{self, Facets};
 use crate::patch::fit::{FitMode, FitOptions};
 use crate::patch::knn::KnnTree;
-use crate::patch::reorient::Reorient;
+use crate::patch::reorient::{RayDiscs, Reorient};
 use crate::patch::{estimate, Evaluation, GeometryResult, Options, Orientation, Weighting};
 
 fn rows3(data: Vec<f64>) -> Vec<Vec3> {
@@ -277,9 +277,12 @@ type Signs<'py> = (
 /// Point-level orientation (`crate::patch::reorient`): which points to flip, which normals were
 /// replaced by their PCA plane's (a fine fit gone wild), those normals, oriented (NaN rows
 /// elsewhere), and every point's connected component in the neighbour graph (numbered by their
-/// lowest point). `orient` is 'outward', 'inward' or 'consistent'.
+/// lowest point). `orient` is 'outward', 'inward' or 'consistent'. `rays`: the discs that the
+/// rays count crossings with, `(centres, normals, radius, gap)` of shapes (M, 3), (M, 3), (M,),
+/// (M,), where they are not the points' own (a tile among the whole cloud's discs: `RayDiscs`).
 #[pyfunction]
-#[pyo3(signature = (points, normals, noise, substitute, orient, n_threads))]
+#[pyo3(signature = (points, normals, noise, substitute, orient, n_threads, rays=None))]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
 fn reorient<'py>(
     py: Python<'py>,
     points: PyReadonlyArray2<'py, f64>,
@@ -288,6 +291,12 @@ fn reorient<'py>(
     substitute: PyReadonlyArray1<'py, bool>,
     orient: &str,
     n_threads: Option<usize>,
+    rays: Option<(
+        PyReadonlyArray2<'py, f64>,
+        PyReadonlyArray2<'py, f64>,
+        PyReadonlyArray1<'py, f64>,
+        PyReadonlyArray1<'py, f64>,
+    )>,
 ) -> PyResult<Signs<'py>> {
     let pool = make_pool(n_threads)?;
     let noise = vec1(&noise);
@@ -309,8 +318,30 @@ fn reorient<'py>(
             )))
         }
     };
+    let discs = match &rays {
+        None => None,
+        Some((c, n, r, g)) => {
+            let (radius, gap) = (vec1(r), vec1(g));
+            match oriented_rows(c, n)
+                .filter(|(c, _)| radius.len() == c.len() && gap.len() == c.len())
+            {
+                Some((c, n)) if !c.is_empty() => Some((c, n, radius, gap)),
+                _ => {
+                    return Err(PyValueError::new_err(
+                        "rays: expected (centres, normals, radius, gap) of shapes (M, 3), (M, 3), (M,), (M,) with M > 0",
+                    ))
+                }
+            }
+        }
+    };
     let signs = py.detach(|| {
         in_pool(&pool, || {
+            let discs = discs.as_ref().map(|(c, n, r, g)| RayDiscs {
+                centres: c,
+                normals: n,
+                radius: r,
+                gap: g,
+            });
             crate::patch::reorient::reorient(
                 &pts,
                 &nrm,
@@ -318,6 +349,7 @@ fn reorient<'py>(
                 &substitute,
                 outward,
                 &Reorient::default(),
+                discs.as_ref(),
             )
         })
     });
@@ -428,6 +460,45 @@ fn winding_numbers<'py>(
         })
     });
     Ok(w.into_pyarray(py))
+}
+
+/// The distance from every point to its `k`-th nearest other point (the areas of the winding
+/// number as the core's point signs take them, `pi r6^2 / 7`: `geometry._nested_flips`).
+#[pyfunction]
+#[pyo3(signature = (points, k, n_threads))]
+fn neighbour_distances<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    k: usize,
+    n_threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    let pool = make_pool(n_threads)?;
+    let (p, pc) = vec2(&points);
+    if pc != 3 || k == 0 {
+        return Err(PyValueError::new_err(
+            "neighbour_distances: expected points of shape (N, 3) and k >= 1",
+        ));
+    }
+    let pts = rows3(p);
+    let d = py.detach(|| {
+        in_pool(&pool, || {
+            let tree = KnnTree::new(&pts);
+            (0..pts.len())
+                .into_par_iter()
+                .with_min_len(1024)
+                .map_init(
+                    || (Vec::new(), Vec::new()),
+                    |(best, out), i| {
+                        tree.nearest_into(&pts[i], k + 1, best, out);
+                        // (`best` holds the point itself first, at distance 0, where it is unique.)
+                        best.get(k.min(best.len().saturating_sub(1)))
+                            .map_or(0.0, |b| b.0.sqrt())
+                    },
+                )
+                .collect::<Vec<f64>>()
+        })
+    });
+    Ok(d.into_pyarray(py))
 }
 
 /// `blend_geometry`'s result: normals, H, K, principal curvatures and directions (the given
@@ -647,5 +718,6 @@ pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(reorient, m)?)?;
     m.add_function(wrap_pyfunction!(vote_signs, m)?)?;
     m.add_function(wrap_pyfunction!(winding_numbers, m)?)?;
+    m.add_function(wrap_pyfunction!(neighbour_distances, m)?)?;
     Ok(())
 }
