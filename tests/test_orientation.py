@@ -285,3 +285,14 @@ def test_neighbour_distances_are_scipys() -> None:
         assert np.allclose(_core.neighbour_distances(pts, k, None), want, rtol=0, atol=1e-12)
     with pytest.raises(ValueError, match="neighbour_distances"):
         _core.neighbour_distances(pts[:, :2].copy(), 6, None)
+
+
+@settings(max_examples=6, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), log_scale=st.floats(-3.0, 3.0))
+def test_the_wall_of_a_cavity_points_into_it_under_rigid_motions_and_scales(seed: int, log_scale: float) -> None:
+    rng = np.random.default_rng(seed)
+    pts, exact = hollow_ball(4000, 0.6, (1.3, 1.0, 0.9), seed)
+    rot, scale = rotation(rng), 10.0**log_scale
+    moved = scale * pts @ rot.T + scale * rng.normal(size=3)
+    geo = lb.estimate_geometry(moved)
+    assert inward(geo.normals, exact @ rot.T) == 0.0
