@@ -27,9 +27,9 @@ Parts (``--only``, comma separated; default all):
     (target: no worse than 1.5x).
 ``hard``
     The synthetic hard cases of issue 18 (generators as in tests/test_hard_cases.py, plus a cube): a thin
-    torus (tube of 2-3 spacings), a plate 1.5 spacings thick, a cube, a capped cylinder and a 10:1 density
-    gradient. Fraction inward (target 0) and median / p95 angle at least 2 spacings from sharp edges;
-    peers beside ours.
+    torus (tube of 2-3 spacings), a hollow ball (a cavity inside), a plate 1.5 spacings thick, a cube, a
+    capped cylinder and a 10:1 density gradient. Fraction inward (target 0) and median / p95 angle at
+    least 2 spacings from sharp edges; peers beside ours.
 ``badinput``
     NaN, inf, fewer points than one patch, a collinear cloud, a flat plane, coordinates offset by 10^6 and
     more than half outliers, each in its own process: a one-line error (not a panic) or a result that
@@ -855,8 +855,26 @@ def thin_plate(n: int = 50) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return points, exact, np.r_[np.full(2 * u.size, np.inf), np.zeros(f.size)]
 
 
+def hollow_ball(n: int = 12000, inner: float = 0.6) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A solid ellipsoid (1.3, 1, 0.9) with an ellipsoidal cavity (the outer surface scaled by
+    ``inner``), points uniform in direction (as tests/test_orientation.py): the exact outward normals
+    of the solid point into the cavity on its wall."""
+    rng = np.random.default_rng(0)
+    a = np.array([1.3, 1.0, 0.9])
+    parts, normals = [], []
+    for m, r, side in ((n, 1.0, 1.0), (int(n * inner**2), inner, -1.0)):
+        u = rng.normal(size=(m, 3))
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        parts.append(r * u * a)
+        g = u / a
+        normals.append(side * g / np.linalg.norm(g, axis=1)[:, None])
+    pts = np.vstack(parts)
+    return pts, np.vstack(normals), np.full(len(pts), np.inf)
+
+
 HARD = {
     "thin torus (1, 0.03)": thin_torus,
+    "hollow ball (a cavity inside)": hollow_ball,
     "two sheets 1.5 spacings apart": thin_plate,
     "cube": cube,
     "capped cylinder": capped_cylinder,
