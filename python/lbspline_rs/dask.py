@@ -41,6 +41,7 @@ from __future__ import annotations
 import atexit
 import contextlib
 import dataclasses
+import functools
 import inspect
 import math
 import multiprocessing
@@ -882,39 +883,48 @@ def _fitted_discs(summaries: Sequence[dict[str, Any]]) -> tuple[NDArray[np.float
 class _Whole:
     """The own points of every tile of a small cloud (``WHOLE_RAYS_BELOW``), gathered on the
     client in global point order: their tile (position in the summaries), unit, coordinates,
-    normals as the tiles signed them, noise, and the distances to their nearest and 6th nearest
-    points."""
+    normals as the tiles signed them and noise; the distances to their nearest and 6th nearest
+    points when first asked for (a clean cloud of one component needs neither)."""
 
     tile: NDArray[np.int64]
     unit: NDArray[np.int64]
     x: NDArray[np.float64]
     n: NDArray[np.float64]
     noise: NDArray[np.float64]
-    h: NDArray[np.float64]
-    r6: NDArray[np.float64]
 
     @classmethod
     def of(cls, summaries: Sequence[dict[str, Any]]) -> _Whole:
-        from scipy.spatial import cKDTree
-
         gidx = np.concatenate([s["own_gidx"] for s in summaries])
         order = np.argsort(gidx, kind="stable")
         tile = np.concatenate([np.full(len(s["own_gidx"]), i, dtype=np.int64) for i, s in enumerate(summaries)])
-        x = np.concatenate([s["own_points"] for s in summaries]).astype(np.float64)[order]
-        k = min(7, len(x))
-        d, _ = cKDTree(x).query(x, k=k)
-        d = d.reshape(len(x), k)
         return cls(
             tile=tile[order],
             unit=np.concatenate([s["own_units"] for s in summaries]).astype(np.int64)[order],
-            x=x,
+            x=np.concatenate([s["own_points"] for s in summaries]).astype(np.float64)[order],
             n=np.nan_to_num(np.concatenate([s["own_normals"] for s in summaries]).astype(np.float64))[order],
             noise=np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)[
                 order
             ],
-            h=d[:, min(1, k - 1)],
-            r6=d[:, k - 1],
         )
+
+    @functools.cached_property
+    def _near(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        from scipy.spatial import cKDTree
+
+        k = min(7, len(self.x))
+        d, _ = cKDTree(self.x).query(self.x, k=k)
+        d = d.reshape(len(self.x), k)
+        return d[:, min(1, k - 1)], d[:, k - 1]
+
+    @property
+    def h(self) -> NDArray[np.float64]:
+        """The distance of every point to its nearest other point."""
+        return self._near[0]
+
+    @property
+    def r6(self) -> NDArray[np.float64]:
+        """The distance of every point to its 6th nearest other point."""
+        return self._near[1]
 
     def oriented(self, signed: Sequence[NDArray[np.int64]]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Every point's normal signed as its unit is (``signed``: ``±(component + 1)`` per unit of
@@ -1801,14 +1811,15 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         flat = _turned(unit_sign, unit_comp, volume, mode, side).astype(np.int64) * np.abs(flat)
         if whole is not None:
             # Components inside others (a cavity's wall), as the single process turns them.
-            from .geometry import _nested_flips
+            from .geometry import _OTHER_COMPONENT_POINTS, _nested_flips
 
             bounds_ = np.cumsum([0] + [len(sg) for sg in signs])
             now = [flat[bounds_[i] : bounds_[i + 1]] for i in range(len(signs))]
             nrm, comp = whole.oriented(now)
-            nested = _nested_flips(whole.x, nrm, whole.h, comp, mode == "outward", run.options.get("n_threads"))
-            if nested is not None:
-                flat = np.where(nested[np.abs(flat) - 1], -flat, flat)
+            if int((np.bincount(comp) >= _OTHER_COMPONENT_POINTS).sum()) >= 2:
+                nested = _nested_flips(whole.x, nrm, whole.h, comp, mode == "outward", run.options.get("n_threads"))
+                if nested is not None:
+                    flat = np.where(nested[np.abs(flat) - 1], -flat, flat)
         bounds = np.cumsum([0] + [len(sg) for sg in signs])
         signs = [flat[bounds[i] : bounds[i + 1]] for i in range(len(signs))]
     run.timings["orient"] = run.timings.get("orient", 0.0) + time.perf_counter() - t0
