@@ -296,3 +296,20 @@ def test_the_wall_of_a_cavity_points_into_it_under_rigid_motions_and_scales(seed
     moved = scale * pts @ rot.T + scale * rng.normal(size=3)
     geo = lb.estimate_geometry(moved)
     assert inward(geo.normals, exact @ rot.T) == 0.0
+
+
+def test_nested_shells_alternate_their_sides() -> None:
+    # Four concentric spheres bound two solid shells (2.0-2.5 and 1.0-1.5) with voids between
+    # and inside: the solid's outward normals point away from the centre on the first and third
+    # spheres and towards it on the second and fourth, which the others enclose an odd number of
+    # times. The scale of each enclosing sphere's winding number is its own outwardness (these
+    # even samplings' areas per point come out about half the true ones).
+    radii = (2.5, 2.0, 1.5, 1.0)
+    pts, exact = [], []
+    for depth, r in enumerate(radii):
+        s = lb.shapes.sphere(int(3000 * r * r), r)
+        pts.append(s.points)
+        exact.append(s.normals * (1.0 if depth % 2 == 0 else -1.0))
+    geo = lb.estimate_geometry(np.vstack(pts))
+    assert geo.n_components == 4
+    assert inward(geo.normals, np.vstack(exact)) == 0.0

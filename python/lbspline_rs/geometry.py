@@ -745,16 +745,31 @@ def _nested_flips(
     Every orientation stage gives a component the side of its own enclosed region, which is wrong
     for the wall of a cavity: the solid's outward normals there point into the cavity, which is the
     inside of the wall itself. The winding number of the *other* components (their normals as
-    oriented, the core's areas) at a component's points counts how many of them
-    enclose it (within ``_NESTED_CLEAR`` of a whole number): an odd depth makes its wanted side
-    inward of itself. A component is turned where
-    its own outwardness (``w(x - e n) + w(x + e n)`` of its points alone, ``e`` twice the spacing)
-    is clear (the core's margin) and says the other side; an open one is left alone. The same rule
-    is idempotent: a wall the rays turned into the cavity already stays."""
+    oriented, the core's areas) at a component's points counts how many of them enclose it
+    (within ``_NESTED_CLEAR`` of a whole number): an odd depth makes its wanted side inward of
+    itself. A component is turned where its own outwardness (``w(x - e n) + w(x + e n)`` of its
+    points alone, ``e`` twice the spacing) is clear (the core's margin) and says the other side;
+    an open one is left alone. Only components whose bounding box lies within another's are
+    tested, against those others. The rule is idempotent: a wall that the rays turned into the
+    cavity already stays."""
     comp = np.asarray(component, dtype=np.int64)
     sizes = np.bincount(comp[comp >= 0]) if comp.size else np.zeros(0, dtype=np.int64)
     big = np.flatnonzero(sizes >= _OTHER_COMPONENT_POINTS)
     if len(big) < 2:
+        return None
+    # Only a component whose bounding box lies inside another's can be enclosed by it, and only
+    # those others can enclose it: a scene of objects side by side costs a few box tests.
+    valid = np.flatnonzero(comp >= 0)
+    order = valid[np.argsort(comp[valid], kind="stable")]
+    present = np.flatnonzero(sizes > 0)
+    first = np.searchsorted(comp[order], present)
+    p_sorted = np.asarray(pts, dtype=np.float64)[order]
+    at_big = np.searchsorted(present, big)
+    lo = np.minimum.reduceat(p_sorted, first, axis=0)[at_big]
+    hi = np.maximum.reduceat(p_sorted, first, axis=0)[at_big]
+    inside = np.all(lo[None, :, :] <= lo[:, None, :], axis=2) & np.all(hi[None, :, :] >= hi[:, None, :], axis=2)
+    np.fill_diagonal(inside, False)  # inside[i, j]: big[i]'s box lies within big[j]'s
+    if not inside.any():
         return None
     margin = float(_core.defaults()["winding"]["margin"])
     nrm = np.nan_to_num(np.asarray(normals, dtype=np.float64))
@@ -763,35 +778,50 @@ def _nested_flips(
     # random sampling's winding numbers at a quarter (a hollow ball's cavity read 0.27, not 1).
     r6 = _core.neighbour_distances(np.ascontiguousarray(pts, dtype=np.float64), 6, n_threads)
     area = np.pi * r6 * r6 / 7.0
-    flips = np.zeros(len(sizes), dtype=bool)
-    for c in big:
-        mine = comp == c
-        m = np.flatnonzero(mine)
-        at = m[(np.arange(_NESTED_SAMPLES) * len(m)) // _NESTED_SAMPLES] if len(m) > _NESTED_SAMPLES else m
-        others = ~mine
-        q = np.ascontiguousarray(pts[at])
-        w_others = _core.winding_numbers(
-            np.ascontiguousarray(pts[others]),
-            np.ascontiguousarray(nrm[others]),
-            area[others],
-            q,
-            np.zeros(len(at)),
-            n_threads,
+    members = [np.flatnonzero(comp == c) for c in big]
+    at = [
+        m[(np.arange(_NESTED_SAMPLES) * len(m)) // _NESTED_SAMPLES] if len(m) > _NESTED_SAMPLES else m for m in members
+    ]
+
+    def winding_of(i: int, q: NDArray[np.float64], skip: NDArray[np.float64]) -> NDArray[np.float64]:
+        m = members[i]
+        return np.asarray(
+            _core.winding_numbers(
+                np.ascontiguousarray(pts[m]),
+                np.ascontiguousarray(nrm[m]),
+                area[m],
+                np.ascontiguousarray(q),
+                skip,
+                n_threads,
+            )
         )
+
+    # Each component's own outwardness; its magnitude is also the scale of its winding number
+    # (the areas per point are estimates: an even sampling's come out about half its true ones),
+    # by which the depth below divides each enclosing component's.
+    involved = np.flatnonzero(inside.any(axis=0) | inside.any(axis=1))
+    own = np.zeros(len(big))
+    for k in involved.tolist():
+        e = 2.0 * h[at[k]][:, None]
+        tests = np.stack([pts[at[k]] - e * nrm[at[k]], pts[at[k]] + e * nrm[at[k]]], axis=1).reshape(-1, 3)
+        w = winding_of(k, tests, np.repeat(e[:, 0], 2))
+        own[k] = float(np.mean(w[0::2] + w[1::2]))
+    flips = np.zeros(len(sizes), dtype=bool)
+    for i, c in enumerate(big):
+        if not inside[i].any() or abs(own[i]) < margin:
+            continue
+        depth_w = np.zeros(len(at[i]))
+        for j in np.flatnonzero(inside[i]).tolist():
+            if abs(own[j]) >= margin:  # (an open or weak component encloses nothing)
+                depth_w += winding_of(j, pts[at[i]], np.zeros(len(at[i]))) / abs(own[j])
         # A piece of a surface cut off by creases lies on the rim of the others' hole, at a
         # winding number of about 1/2: no clear depth, and it is left alone.
-        w_med = abs(float(np.median(w_others)))
+        w_med = abs(float(np.median(depth_w)))
         depth = int(round(w_med))
         if abs(w_med - depth) > _NESTED_CLEAR:
             continue
-        e = 2.0 * h[at][:, None]
-        tests = np.stack([pts[at] - e * nrm[at], pts[at] + e * nrm[at]], axis=1).reshape(-1, 3)
-        w_own = _core.winding_numbers(
-            np.ascontiguousarray(pts[m]), np.ascontiguousarray(nrm[m]), area[m], tests, np.repeat(e[:, 0], 2), n_threads
-        )
-        own = float(np.mean(w_own[0::2] + w_own[1::2]))
         want = (1.0 if depth % 2 == 0 else -1.0) * (1.0 if outward else -1.0)
-        flips[c] = abs(own) >= margin and np.sign(own) != want
+        flips[c] = np.sign(own[i]) != want
     return flips if flips.any() else None
 
 
