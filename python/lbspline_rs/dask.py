@@ -41,7 +41,6 @@ from __future__ import annotations
 import atexit
 import contextlib
 import dataclasses
-import functools
 import inspect
 import math
 import multiprocessing
@@ -102,7 +101,7 @@ HALO_FACTOR = 1.5
 MIN_UNIT_POINTS = 64
 
 #: A cloud of at most this many points whose tiles redo their signs point by point casts each
-#: tile's rays among the discs of the whole cloud (``_fitted_discs``), as the single process does: the
+#: tile's rays among the discs of the whole cloud (``_Whole.discs``), as the single process does: the
 #: rays of a tile among its own points leak where its bounds cut the surface. Each tile then holds
 #: every point's disc (64 bytes a point: 13 MB here), so larger clouds keep their tiles' own signs
 #: and the tile graph alone (docs/architecture.md, Scale-out, step 4).
@@ -858,42 +857,24 @@ class _RayDiscs:
     orient: str
 
 
-def _fitted_discs(summaries: Sequence[dict[str, Any]]) -> tuple[NDArray[np.float64], ...]:
-    """The tangent discs of the whole cloud as the single process's rays see them: the tiles' own
-    points with their fitted normals, radius the distance to the 6th nearest point, and hits within
-    ``max(h / 2, 3 noise)`` of each other one crossing."""
-    from scipy.spatial import cKDTree
-
-    x = np.concatenate([s["own_points"] for s in summaries]).astype(np.float64)
-    nrm = np.nan_to_num(np.concatenate([s["own_normals"] for s in summaries]).astype(np.float64))
-    noise = np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)
-    k = min(7, len(x))
-    d, _ = cKDTree(x).query(x, k=k)
-    d = d.reshape(len(x), k)
-    h, radius = d[:, min(1, k - 1)], d[:, k - 1]
-    return (
-        np.ascontiguousarray(x),
-        np.ascontiguousarray(nrm),
-        np.ascontiguousarray(radius),
-        np.maximum(0.5 * h, 3.0 * noise),
-    )
-
-
 @dataclasses.dataclass
 class _Whole:
     """The own points of every tile of a small cloud (``WHOLE_RAYS_BELOW``), gathered on the
     client in global point order: their tile (position in the summaries), unit, coordinates,
     normals as the tiles signed them and noise; the distances to their nearest and 6th nearest
-    points when first asked for (a clean cloud of one component needs neither)."""
+    points (``near``) when first asked for (a clean cloud of one component needs neither), kept
+    when the tiles are fitted again (their points do not move)."""
 
     tile: NDArray[np.int64]
     unit: NDArray[np.int64]
     x: NDArray[np.float64]
     n: NDArray[np.float64]
     noise: NDArray[np.float64]
+    _near: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     @classmethod
-    def of(cls, summaries: Sequence[dict[str, Any]]) -> _Whole:
+    def of(cls, summaries: Sequence[dict[str, Any]], before: _Whole | None = None) -> _Whole:
+        """From the summaries; ``before``: the same tiles' first fits, whose distances stand."""
         gidx = np.concatenate([s["own_gidx"] for s in summaries])
         order = np.argsort(gidx, kind="stable")
         tile = np.concatenate([np.full(len(s["own_gidx"]), i, dtype=np.int64) for i, s in enumerate(summaries)])
@@ -905,26 +886,38 @@ class _Whole:
             noise=np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)[
                 order
             ],
+            _near=None if before is None else before._near,
         )
 
-    @functools.cached_property
-    def _near(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        from scipy.spatial import cKDTree
+    def near(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The distance of every point to its nearest and to its 6th nearest other point."""
+        if self._near is None:
+            from scipy.spatial import cKDTree
 
-        k = min(7, len(self.x))
-        d, _ = cKDTree(self.x).query(self.x, k=k)
-        d = d.reshape(len(self.x), k)
-        return d[:, min(1, k - 1)], d[:, k - 1]
+            k = min(7, len(self.x))
+            d, _ = cKDTree(self.x).query(self.x, k=k)
+            d = d.reshape(len(self.x), k)
+            self._near = (d[:, min(1, k - 1)], d[:, k - 1])
+        return self._near
 
     @property
     def h(self) -> NDArray[np.float64]:
-        """The distance of every point to its nearest other point."""
-        return self._near[0]
+        return self.near()[0]
 
     @property
     def r6(self) -> NDArray[np.float64]:
-        """The distance of every point to its 6th nearest other point."""
-        return self._near[1]
+        return self.near()[1]
+
+    def discs(self) -> tuple[NDArray[np.float64], ...]:
+        """The tangent discs of the whole cloud as the single process's rays see them: the points
+        with their fitted normals, radius the distance to the 6th nearest point, and hits within
+        ``max(h / 2, 3 noise)`` of each other one crossing."""
+        return (
+            np.ascontiguousarray(self.x),
+            np.ascontiguousarray(self.n),
+            np.ascontiguousarray(self.r6),
+            np.maximum(0.5 * self.h, 3.0 * self.noise),
+        )
 
     def oriented(self, signed: Sequence[NDArray[np.int64]]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
         """Every point's normal signed as its unit is (``signed``: ``±(component + 1)`` per unit of
@@ -1727,7 +1720,6 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
     # points' discs (fitted again once all are fitted).
     gather = sided and len(tiles) > 1 and n <= WHOLE_RAYS_BELOW
     rays_f: Any = None
-    ray_discs: _RayDiscs | None = None
 
     def fit(stage: str, which: list[int], point_signs: Sequence[bool | None]) -> list[dict[str, Any]]:
         k = len(which)
@@ -1767,30 +1759,28 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
         run.log(
             f"{len(redone)} tile(s) redo their signs point by point: fitted again, rays among the {n} points' discs"
         )
-        ray_discs = _RayDiscs(_fitted_discs(summaries), run.mode)
-        rays_f = run.scatter(ray_discs, broadcast=True)
+        first = _Whole.of(summaries)
+        rays_f = run.scatter(_RayDiscs(first.discs(), run.mode), broadcast=True)
         for i, sm in zip(redone, fit("rays", redone, [summaries[i]["point_signs"] for i in redone])):
             summaries[i] = sm
-
-    def graph() -> tuple[list[NDArray[np.int64]], int, int]:
-        edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
-        # Tile numbers -> positions in `tiles` for the orientation.
-        pos = {t: i for i, t in enumerate(tiles)}
-        # The tiles' views of each other's points, and the agreement between the units within a tile.
-        edges = [*edges, *(s["links"] for s in summaries if len(s.get("links", ())))]
-        e = np.concatenate(edges) if edges else np.zeros((0, 5))
-        if len(e):
-            e[:, 0] = [pos[int(x)] for x in e[:, 0]]
-            e[:, 2] = [pos[int(x)] for x in e[:, 2]]
-        return _orient_units([s["n_units"] for s in summaries], e)
-
-    mode = run.mode
-    signs, n_comp, conflicts = graph()
-    whole = _Whole.of(summaries) if gather else None
+        whole: _Whole | None = _Whole.of(summaries, before=first)
+    else:
+        whole = _Whole.of(summaries) if gather else None
     for sm in summaries:  # (the gathered points are no longer needed)
         for key in ("own_points", "own_normals", "own_noise", "own_gidx", "own_units"):
             sm.pop(key, None)
+    edges = run.map("edges", _edges_task, tiles, [run.workdir] * len(tiles))
+    # Tile numbers -> positions in `tiles` for the orientation.
+    pos = {t: i for i, t in enumerate(tiles)}
+    # The tiles' views of each other's points, and the agreement between the units within a tile.
+    edges = [*edges, *(s["links"] for s in summaries if len(s.get("links", ())))]
+    e = np.concatenate(edges) if edges else np.zeros((0, 5))
+    if len(e):
+        e[:, 0] = [pos[int(x)] for x in e[:, 0]]
+        e[:, 2] = [pos[int(x)] for x in e[:, 2]]
+    mode = run.mode
     t0 = time.perf_counter()
+    signs, n_comp, conflicts = _orient_units([s["n_units"] for s in summaries], e)
     side = None
     if mode == "inward" and len(tiles) == 1:  # the one tile was oriented outward (`_fit_task`)
         signs = [-sg for sg in signs]
@@ -1817,7 +1807,9 @@ def _prepare(run: _Run) -> tuple[Tiling, list[dict[str, Any]], list[NDArray[np.i
             now = [flat[bounds_[i] : bounds_[i + 1]] for i in range(len(signs))]
             nrm, comp = whole.oriented(now)
             if int((np.bincount(comp) >= _OTHER_COMPONENT_POINTS).sum()) >= 2:
-                nested = _nested_flips(whole.x, nrm, whole.h, comp, mode == "outward", run.options.get("n_threads"))
+                nested = _nested_flips(
+                    whole.x, nrm, whole.h, comp, mode == "outward", run.options.get("n_threads"), r6=whole.r6
+                )
                 if nested is not None:
                     flat = np.where(nested[np.abs(flat) - 1], -flat, flat)
         bounds = np.cumsum([0] + [len(sg) for sg in signs])

@@ -738,6 +738,7 @@ def _nested_flips(
     component: NDArray[np.int64],
     outward: bool,
     n_threads: int | None,
+    r6: NDArray[np.float64] | None = None,
 ) -> NDArray[np.bool_] | None:
     """Which components to turn because they lie inside others (docs/architecture.md,
     Orientation, stage 5); None where fewer than two have ``_OTHER_COMPONENT_POINTS`` points.
@@ -776,7 +777,8 @@ def _nested_flips(
     h = np.nan_to_num(np.asarray(spacing, dtype=np.float64), nan=0.0, posinf=0.0)
     # The core's areas (src/patch/reorient.rs): hexagons of the nearest-neighbour distance leave a
     # random sampling's winding numbers at a quarter (a hollow ball's cavity read 0.27, not 1).
-    r6 = _core.neighbour_distances(np.ascontiguousarray(pts, dtype=np.float64), 6, n_threads)
+    if r6 is None:  # (every point's distance to its 6th nearest, where the caller has none)
+        r6 = _core.neighbour_distances(np.ascontiguousarray(pts, dtype=np.float64), 6, n_threads)
     area = np.pi * r6 * r6 / 7.0
     members = [np.flatnonzero(comp == c) for c in big]
     at = [
