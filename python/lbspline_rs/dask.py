@@ -886,7 +886,7 @@ class _Whole:
             noise=np.nan_to_num(np.concatenate([s["own_noise"] for s in summaries]).astype(np.float64), posinf=0.0)[
                 order
             ],
-            _near=None if before is None else before._near,
+            _near=None if before is None else before.near(),
         )
 
     def near(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
