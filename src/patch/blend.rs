@@ -111,14 +111,14 @@ pub fn blend(
         .par_iter()
         .with_min_len(256)
         .map_init(
-            || (Vec::new(), Vec::new()),
-            |(best, out), &i| {
+            || (Vec::new(), Vec::new(), f64::INFINITY),
+            |(best, out, hint), &i| {
                 let i = i as usize;
                 let own = &geometry[i];
                 if !own.normal.iter().all(|x| x.is_finite()) {
                     return None;
                 }
-                tree.nearest_into(&points[i], (core[i] as usize).min(o.max_k), best, out);
+                tree.nearest_hinted(&points[i], (core[i] as usize).min(o.max_k), hint, best, out);
                 blended(
                     points,
                     geometry,

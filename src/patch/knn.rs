@@ -16,6 +16,10 @@ use crate::geometry::Vec3;
 const LEAF: usize = 16;
 /// Subtrees above this many points are built in parallel.
 const PAR_BUILD: usize = 1 << 14;
+/// Margin on the squared radius of the previous query's `k`-th neighbour that bounds the next
+/// query of [`KnnTree::nearest_hinted`] (consecutive queries in leaf order, or seeds along a
+/// front, are close, so their `k`-th distances differ little; a miss costs one exact query).
+pub const HINT_MARGIN: f64 = 1.3;
 
 pub struct KnnTree {
     /// The points in leaf order, with their indices in the input.
@@ -320,6 +324,26 @@ impl KnnTree {
         true
     }
 
+    /// [`KnnTree::nearest_into`], first bounded by `hint`, the squared radius that the previous
+    /// query's `k`-th neighbour gave (times [`HINT_MARGIN`]; infinite: none), which it updates.
+    /// The same list either way: the bound only prunes, and a miss runs the exact query. Queries
+    /// in the tree's leaf order (or along a front) find their `k` neighbours within the hint
+    /// nearly always and visit fewer nodes.
+    pub fn nearest_hinted(
+        &self,
+        q: &Vec3,
+        k: usize,
+        hint: &mut f64,
+        best: &mut Vec<(f64, u32)>,
+        out: &mut Vec<u32>,
+    ) {
+        let hit = hint.is_finite() && self.nearest_within_into(q, k, *hint, best, out);
+        if !hit {
+            self.nearest_into(q, k, best, out);
+        }
+        *hint = best.last().map_or(f64::INFINITY, |b| b.0 * HINT_MARGIN);
+    }
+
     /// [`KnnTree::nearest_into`] into a new vector.
     pub fn nearest(&self, q: &Vec3, k: usize) -> Vec<u32> {
         let (mut best, mut out) = (Vec::with_capacity(k), Vec::with_capacity(k));
@@ -390,6 +414,52 @@ mod tests {
             }
         }
         assert_eq!(tree.nearest_one(&[3.0, 4.0, 0.0]), 3 * 12 + 4);
+    }
+
+    #[test]
+    fn a_hinted_query_gives_the_exact_list_whatever_the_hint() {
+        // A lattice (exact ties) and a spiral of varying density; queries in leaf order (the hint
+        // nearly always holds), in input order (it often misses) and with hints far too small
+        // and far too large.
+        let mut pts: Vec<Vec3> = Vec::new();
+        for i in 0..20 {
+            for j in 0..20 {
+                pts.push([i as f64, j as f64, 0.0]);
+            }
+        }
+        for t in 0..1500 {
+            let a = t as f64 * 2.399963;
+            let r = 1.0 + 0.01 * t as f64;
+            pts.push([
+                10.0 + r * a.cos(),
+                10.0 + r * a.sin(),
+                (t as f64 * 0.37).sin(),
+            ]);
+        }
+        let tree = KnnTree::new(&pts);
+        let (mut best, mut out) = (Vec::new(), Vec::new());
+        for k in [1usize, 8, 17, 33, 200] {
+            let leaf: Vec<usize> = tree.leaf_order().iter().map(|&i| i as usize).collect();
+            let input: Vec<usize> = (0..pts.len()).collect();
+            for order in [leaf, input] {
+                let mut hint = f64::INFINITY;
+                for &i in &order {
+                    tree.nearest_hinted(&pts[i], k, &mut hint, &mut best, &mut out);
+                    assert_eq!(out, tree.nearest(&pts[i], k), "point {i}, k {k}");
+                }
+            }
+            for stale in [1e-12, 1e12] {
+                for i in (0..pts.len()).step_by(13) {
+                    let mut hint = stale;
+                    tree.nearest_hinted(&pts[i], k, &mut hint, &mut best, &mut out);
+                    assert_eq!(
+                        out,
+                        tree.nearest(&pts[i], k),
+                        "point {i}, k {k}, hint {stale}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

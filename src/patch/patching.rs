@@ -18,7 +18,7 @@ use std::collections::VecDeque;
 use std::num::NonZero;
 use std::sync::atomic::{AtomicU64, AtomicU8, Ordering};
 
-use super::knn::KnnTree;
+use super::knn::{KnnTree, HINT_MARGIN};
 use crate::geometry::Vec3;
 
 pub type Tree = ImmutableKdTree<f64, u32, 3, 32>;
@@ -112,10 +112,6 @@ impl Default for Query {
     }
 }
 
-/// Hint margin on the squared radius of the previous query's `k`-th neighbour (seeds along the
-/// front are close, so their `k`-th distances differ little; a miss costs one exact query).
-const HINT_MARGIN: f64 = 1.3;
-
 /// A k-nearest-neighbour index of the cloud: the `k` nearest points to `q`, nearest first.
 pub trait Neighbours: Sync {
     fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>);
@@ -130,15 +126,7 @@ impl Neighbours for Tree {
 impl Neighbours for KnnTree {
     /// The same list as kiddo's `nearest_n` where distances are distinct (ties: lower index).
     fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>) {
-        let hit = state.hint.is_finite()
-            && self.nearest_within_into(q, k, state.hint, &mut state.best, out);
-        if !hit {
-            self.nearest_into(q, k, &mut state.best, out);
-        }
-        state.hint = state
-            .best
-            .last()
-            .map_or(f64::INFINITY, |b| b.0 * HINT_MARGIN);
+        self.nearest_hinted(q, k, &mut state.hint, &mut state.best, out);
     }
 }
 

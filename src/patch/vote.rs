@@ -71,9 +71,9 @@ pub fn vote(points: &[Vec3], normals: &[Vec3], o: &SignVote) -> Vec<bool> {
         .par_iter()
         .with_min_len(1024)
         .map_init(
-            || (Vec::new(), Vec::new()),
-            |(best, out), &i| {
-                tree.nearest_into(&points[i as usize], k + 1, best, out);
+            || (Vec::new(), Vec::new(), f64::INFINITY),
+            |(best, out, hint), &i| {
+                tree.nearest_hinted(&points[i as usize], k + 1, hint, best, out);
                 let (xi, ni) = (points[i as usize], normals[i as usize]);
                 let mut slots: Vec<(u32, bool)> = out
                     .iter()
