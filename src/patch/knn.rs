@@ -192,6 +192,28 @@ impl KnnTree {
         self.pts.is_empty()
     }
 
+    /// The input indices of the `2^depth` subtrees at `depth`, each ascending (`None` below the
+    /// tree's own depth): the median cuts along the widest extent, ties by index, that the seeding
+    /// cuts its blocks by (`patching::blocks`), already made by the build.
+    pub fn subtrees(&self, depth: u32) -> Option<Vec<Vec<u32>>> {
+        if depth > self.depth {
+            return None;
+        }
+        let mut starts = Vec::with_capacity((1 << depth) + 1);
+        leaf_starts(self.pts.len(), depth, 0, &mut starts);
+        starts.push(self.pts.len());
+        Some(
+            starts
+                .par_windows(2)
+                .map(|w| {
+                    let mut b = self.idx[w[0]..w[1]].to_vec();
+                    b.sort_unstable();
+                    b
+                })
+                .collect(),
+        )
+    }
+
     /// Indices of the `k` nearest points to `q` (all of them when fewer), nearest first, ties by
     /// index, into `out` (cleared); `best` is a reusable buffer.
     pub fn nearest_into(&self, q: &Vec3, k: usize, best: &mut Vec<(f64, u32)>, out: &mut Vec<u32>) {

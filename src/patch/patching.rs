@@ -115,6 +115,11 @@ impl Default for Query {
 /// A k-nearest-neighbour index of the cloud: the `k` nearest points to `q`, nearest first.
 pub trait Neighbours: Sync {
     fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>);
+
+    /// The seeding's blocks ([`blocks`]) where the index has already cut the cloud so.
+    fn blocks(&self, _depth: u32) -> Option<Vec<Vec<u32>>> {
+        None
+    }
 }
 
 impl Neighbours for Tree {
@@ -127,6 +132,12 @@ impl Neighbours for KnnTree {
     /// The same list as kiddo's `nearest_n` where distances are distinct (ties: lower index).
     fn nearest(&self, q: &Vec3, k: usize, state: &mut Query, out: &mut Vec<u32>) {
         self.nearest_hinted(q, k, &mut state.hint, &mut state.best, out);
+    }
+
+    /// The tree's subtrees: its build made the same median cuts (about 0.06 s of a clean
+    /// 10^6-point estimate when made again).
+    fn blocks(&self, depth: u32) -> Option<Vec<Vec<u32>>> {
+        self.subtrees(depth)
     }
 }
 
@@ -249,7 +260,10 @@ fn seeds<T: Neighbours>(
         .div_ceil(BLOCK_POINTS)
         .next_power_of_two()
         .trailing_zeros();
-    let parts = blocks(points, depth);
+    let parts = match tree.blocks(depth) {
+        Some(p) if p.iter().map(Vec::len).sum::<usize>() == n => p,
+        _ => blocks(points, depth),
+    };
     let mut block_of = vec![0u32; n];
     for (b, part) in parts.iter().enumerate() {
         for &i in part {
@@ -536,6 +550,35 @@ mod tests {
             let pp = patch_points(&pts, &tree, &p, 0, 20);
             assert_eq!(pp.len(), p.core(0).len() + 20);
         }
+    }
+
+    #[test]
+    fn the_knn_trees_subtrees_are_the_seedings_blocks() {
+        // Ties too: a lattice with duplicated coordinates along every axis, plus a sphere.
+        let mut pts = sphere(5000);
+        for i in 0..40 {
+            for j in 0..40 {
+                pts.push([i as f64 * 0.05 - 1.0, j as f64 * 0.05 - 1.0, 1.5]);
+            }
+        }
+        let tree = KnnTree::new(&pts);
+        for depth in 0..6 {
+            assert_eq!(
+                tree.subtrees(depth),
+                Some(blocks(&pts, depth)),
+                "depth {depth}"
+            );
+        }
+        assert_eq!(tree.subtrees(40), None);
+        // Above BLOCK_POINTS the seeding takes them: the same patches as with kiddo's tree,
+        // which has none to give.
+        let pts = sphere(BLOCK_POINTS + 20_000);
+        let a = build_with_rings(&pts, &KnnTree::new(&pts), 8, 30);
+        let kiddo: Tree = ImmutableKdTree::new_from_slice(&pts);
+        let b = build_with_rings(&pts, &kiddo, 8, 30);
+        assert_eq!(a.core_points, b.core_points);
+        assert_eq!(a.center, b.center);
+        assert_eq!(a.rings, b.rings);
     }
 
     #[test]
