@@ -111,14 +111,21 @@ pub fn blend(
         .par_iter()
         .with_min_len(256)
         .map_init(
-            || (Vec::new(), Vec::new(), f64::INFINITY),
-            |(best, out, hint), &i| {
+            || (Vec::new(), Vec::new(), f64::INFINITY, 1usize),
+            |(best, out, hint, last_k), &i| {
                 let i = i as usize;
                 let own = &geometry[i];
                 if !own.normal.iter().all(|x| x.is_finite()) {
                     return None;
                 }
-                tree.nearest_hinted(&points[i], (core[i] as usize).min(o.max_k), hint, best, out);
+                // Neighbouring points may ask for different counts (their scales' core sizes):
+                // on a surface the count grows as the squared radius, and so does the hint
+                // (without this 13 % of the samples of a blend of the noisy 10^6-point
+                // ellipsoid were exact queries after a miss, with it 8 %).
+                let k = (core[i] as usize).min(o.max_k);
+                *hint *= k as f64 / *last_k as f64;
+                *last_k = k.max(1);
+                tree.nearest_hinted(&points[i], k, hint, best, out);
                 blended(
                     points,
                     geometry,
