@@ -827,15 +827,31 @@ def _nested_flips(
     return flips if flips.any() else None
 
 
+def _flip_rows(
+    n: NDArray[np.float64],
+    h: NDArray[np.float64],
+    k: NDArray[np.float64],
+    d: NDArray[np.float64],
+    where: NDArray[np.bool_],
+) -> None:
+    """`_flipped` in place on the arrays of normals, H, principal curvatures and directions."""
+    w = np.zeros(n.shape[0], dtype=bool)
+    w[where] = True
+    # (Masked ufuncs in place, not fancy indexing: on 10^6 points the gathers and scatters of
+    # the masked rows cost several times more.)
+    np.negative(n, out=n, where=w[:, None])
+    np.negative(h, out=h, where=w)
+    np.copyto(k, -k[:, ::-1], where=w[:, None])
+    np.copyto(d, d[:, ::-1].copy(), where=w[:, None, None])
+
+
 def _flipped(g: Geometry, where: NDArray[np.bool_]) -> Geometry:
     """The same geometry with the normals of the points ``where`` reversed (their H and principal
     curvatures change sign, and the principal curvatures and directions swap places)."""
     n, h, k, d = (
         np.array(a, copy=True) for a in (g.normals, g.mean_curvature, g.principal_curvatures, g.principal_directions)
     )
-    n[where], h[where] = -n[where], -h[where]
-    k[where] = -k[where][:, ::-1]
-    d[where] = d[where][:, ::-1]
+    _flip_rows(n, h, k, d, where)
     return Geometry(
         normals=n,
         mean_curvature=h,
@@ -907,18 +923,25 @@ def _adaptive_scale(
     # points keep it (clean and real clouds, whose orientation it has always given), else the first
     # wider scale, whose patches are the smallest that average the noise.
     authority = 0 if (chosen == 0).mean() >= 0.5 else 1
-    ref = passes[authority].normals
-    for k in range(len(passes)):
-        if k != authority:
-            passes[k] = _flipped(passes[k], np.einsum("ij,ij->i", passes[k].normals, ref) < 0)
     offsets = np.cumsum([0] + [g.n_patches for g in passes[:-1]])
+    taken = [chosen == k for k in range(len(passes))]
 
     def pick(get: Callable[[Geometry], NDArray[Any]], shift: bool = False) -> NDArray[Any]:
         out = np.array(get(passes[0]), copy=True)
         for k in range(1, len(passes)):
-            m = chosen == k
-            out[m] = get(passes[k])[m] + (offsets[k] if shift else 0)
+            src = get(passes[k])
+            m = taken[k].reshape((-1,) + (1,) * (src.ndim - 1))
+            np.copyto(out, src + offsets[k] if shift else src, where=m)
         return np.ascontiguousarray(out)
+
+    # Each point's geometry from its pass, on the side of the authority pass's normal there (the
+    # picked arrays are new: turned in place).
+    normals = pick(lambda g: g.normals)
+    mean = pick(lambda g: g.mean_curvature)
+    k12 = pick(lambda g: g.principal_curvatures)
+    dirs = pick(lambda g: g.principal_directions)
+    turn = ~taken[authority] & (np.einsum("ij,ij->i", normals, passes[authority].normals) < 0)
+    _flip_rows(normals, mean, k12, dirs, turn)
 
     noise = pick(lambda g: g.quality.residual)
     q = Quality(
@@ -946,14 +969,13 @@ def _adaptive_scale(
     # (docs/architecture.md, Data flow of a static estimate; BENCHMARKS.md, "Blending the wide
     # scales"), over about a core of its scale.
     cores = np.array([0] + [c for c, _, _ in _WIDER_SCALES], dtype=np.uint32)
-    normals = pick(lambda g: g.normals)
     n_b, h_b, k_b, k12_b, d_b = _core.blend_geometry(
         pts,
         normals,
-        pick(lambda g: g.mean_curvature),
+        mean,
         pick(lambda g: g.gaussian_curvature),
-        pick(lambda g: g.principal_curvatures),
-        pick(lambda g: g.principal_directions),
+        k12,
+        dirs,
         np.ascontiguousarray(cores[chosen]),
         n_threads,
     )
