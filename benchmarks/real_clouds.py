@@ -537,6 +537,19 @@ def part_clean(n: int = 4890) -> dict:
 _mesh_cache: dict[str, tuple[Mesh, dict, dict]] = {}
 
 
+#: Nearest vertices a reference normal is compared with (``reference_unclear``).
+UNCLEAR_NEIGHBOURS = 8
+
+
+def reference_unclear(points: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Mask of the vertices whose reference normal is more than 90 degrees from the reference normal
+    of one of their ``UNCLEAR_NEIGHBOURS`` nearest vertices."""
+    from scipy.spatial import cKDTree
+
+    _, nb = cKDTree(points).query(points, UNCLEAR_NEIGHBOURS + 1)
+    return np.einsum("ij,ikj->ik", ref, ref[nb[:, 1:]]).min(axis=1) < 0
+
+
 def mesh_run(data: Path, name: str) -> tuple[Mesh, dict, dict] | None:
     """(mesh, stats row, normals) of the development mesh ``name``, computed once per process."""
     if name not in _mesh_cache:
@@ -547,6 +560,17 @@ def mesh_run(data: Path, name: str) -> tuple[Mesh, dict, dict] | None:
         is_open = not (m.closed and m.consistent)
         row, normals = run_all(m.vertices, m.vertex_normals, free_sign_ours=is_open)
         row.update(mesh=name, points=int(len(m.vertices)), closed=m.closed, consistent=m.consistent, flipped=m.flipped)
+        # A diagnostic beside the targets (which count every vertex): where a vertex normal turns by
+        # more than 90 degrees against one of its nearest vertices' (a crease, a spike, a sheet a few
+        # vertices thick), "inward" means little; the inward fraction where the reference is clear.
+        unclear = reference_unclear(m.vertices, m.vertex_normals)
+        row["reference_unclear"] = int(unclear.sum())
+        for tool, n in normals.items():
+            if tool in row and "error" not in row[tool]:
+                d = np.einsum("ij,ij->i", n, m.vertex_normals)
+                if (is_open or tool != "ours") and np.mean(~(d < 0)) < np.mean(~(d > 0)):
+                    d = -d  # (the better global sign over every vertex, as the row's own figures)
+                row[tool]["against_where_clear"] = float(np.mean(~(d[~unclear] > 0)))
         _mesh_cache[name] = (m, row, normals)
     return _mesh_cache[name]
 
@@ -567,6 +591,15 @@ def part_meshes(data: Path) -> dict:
         rows.append(row)
         kind = "closed" if row["closed"] else "open"
         _print_row(f"{name} ({row['points']}, {kind}{'' if row['consistent'] else ', inconsistent'})", row)
+        print(
+            f"    reference unclear at {row['reference_unclear']} vertices; inward where clear: "
+            + "; ".join(
+                f"{t} {100 * row[t]['against_where_clear']:.3f} %"
+                for t in ("ours", *PEERS)
+                if t in row and "against_where_clear" in row[t]
+            ),
+            flush=True,
+        )
     return {"rows": rows, "notes": notes}
 
 
@@ -1406,6 +1439,24 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
             *_table(["mesh (points)", "ours (time)", "Open3D", "CGAL jet", "met"], body),
             "",
         ]
+        clear = [
+            f"{r['mesh']} {r['reference_unclear']} ("
+            + ", ".join(
+                f"{lab} {100 * r[t]['against_where_clear']:.2f} %"
+                for t, lab in (("ours", "ours"), ("open3d", "Open3D"), ("cgal", "CGAL"))
+                if "against_where_clear" in r.get(t, {})
+            )
+            + ")"
+            for r in res["meshes"]["rows"]
+            if "reference_unclear" in r
+        ]
+        if clear:
+            out += [
+                "Diagnostic (not a target): vertices whose reference normal turns by more than 90° against one of "
+                f"its {UNCLEAR_NEIGHBOURS} nearest vertices' (creases, spikes, parts a few vertices thick), and the "
+                "inward fraction at the other vertices: " + "; ".join(clear) + ".",
+                "",
+            ]
     if "cad" in res:
         body = []
         for r in res["cad"]["rows"]:
