@@ -65,8 +65,8 @@ Parts (``--only``, comma separated; default all):
     ``meshes``. Targets: median <= best peer, p95 <= 1.2x best peer, inward 0 or <= the better peer.
 ``speed``
     10^6 points of ``lb.shapes.ellipsoid(n, 2, 1, 1.5)``, clean and with 0.6 % noise: our full geometry
-    (defaults, one run each) against Open3D ``estimate_normals`` (KNN 16, the better of a run just before
-    and one just after ours) and, separately,
+    (defaults) against Open3D ``estimate_normals`` (KNN 16), medians of ``SPEED_ROUNDS`` interleaved
+    rounds after a warm-up call of each on a sample, and, separately,
     ``orient_normals_consistent_tangent_plane(16)`` (one run), in the same run. Targets: ours <= 1.0x
     (clean) and <= 2.0x (noisy) of Open3D's normals-only time.
 
@@ -771,12 +771,24 @@ def part_resampled(data: Path, count: int, noise: float = 0.002) -> dict:
     return {"count": count, "noise": noise, "rows": rows}
 
 
-def part_speed(n: int) -> dict:
+#: Interleaved rounds of the speed part (Open3D, ours, Open3D, ours, ...): the 2 shared cores' speed
+#: moves by tens of percent within minutes (the same clean 10^6-point estimate took 1.5 to 2.6 s on
+#: 2026-12-25), so the figures are medians over rounds that see the same load.
+SPEED_ROUNDS = 3
+
+
+def part_speed(n: int, rounds: int = SPEED_ROUNDS) -> dict:
     import open3d as o3d
 
     s = lb.shapes.ellipsoid(n, 2, 1, 1.5)
     diag = float(np.linalg.norm(s.points.max(0) - s.points.min(0)))
     rows = []
+    # A first call of each on a small sample (thread pools, the pages of a first call).
+    warm = np.ascontiguousarray(s.points[:: max(1, n // 20000)])
+    lb.estimate_geometry(warm)
+    o3d.geometry.PointCloud(o3d.utility.Vector3dVector(warm)).estimate_normals(
+        search_param=o3d.geometry.KDTreeSearchParamKNN(knn=16)
+    )
     for level in (0.0, 0.006):
         pts = s.points + np.random.default_rng(2).normal(scale=level * diag, size=s.points.shape) if level else s.points
         pts = np.ascontiguousarray(pts)
@@ -786,25 +798,36 @@ def part_speed(n: int) -> dict:
             _, t = timed(pcd.estimate_normals, search_param=o3d.geometry.KDTreeSearchParamKNN(knn=16))
             return pcd, t
 
-        # Open3D just before and just after ours, so that both see the load of the shared cores alike
+        # Open3D and ours in turn, so that both see the load of the shared cores alike.
         load = [os.getloadavg()[0]]
-        _, before = o3d_normals()
-        _, ours = timed(lb.estimate_geometry, pts)
-        pcd, after = o3d_normals()
+        est, ours_runs = [], []
+        for _ in range(max(1, rounds)):
+            pcd, t = o3d_normals()
+            est.append(t)
+            _, t = timed(lb.estimate_geometry, pts)
+            ours_runs.append(t)
         load.append(os.getloadavg()[0])
-        est = [before, after]
         try:
             _, orient = timed(pcd.orient_normals_consistent_tangent_plane, 16)
         except Exception as exc:  # Open3D failing is a result
             orient = None
             print(f"  Open3D orientation failed: {exc}")
-        row = {"noise": level, "n": n, "ours_s": ours, "open3d_normals_s": min(est), "open3d_orient_s": orient}
-        row.update(open3d_normals_runs=est, load=load)
+        ours = float(np.median(ours_runs))
+        row = {
+            "noise": level,
+            "n": n,
+            "ours_s": ours,
+            "open3d_normals_s": float(np.median(est)),
+            "open3d_orient_s": orient,
+        }
+        row.update(open3d_normals_runs=est, ours_runs=ours_runs, rounds=len(est), load=load)
         row["ratio"] = ours / row["open3d_normals_s"]
+        row["round_ratios"] = [a / b for a, b in zip(ours_runs, est)]
         rows.append(row)
         print(
-            f"  {n} points, noise {level * 100:.1f} %: ours {ours:.2f} s, Open3D normals {min(est):.2f} s "
-            f"(+ orientation {orient if orient is None else round(orient, 2)} s); ratio {row['ratio']:.2f}",
+            f"  {n} points, noise {level * 100:.1f} %: ours {ours:.2f} s, Open3D normals {row['open3d_normals_s']:.2f} s "
+            f"(medians of {len(est)} rounds; + orientation {orient if orient is None else round(orient, 2)} s); ratio "
+            f"{row['ratio']:.2f} (rounds {', '.join(f'{r:.2f}' for r in row['round_ratios'])})",
             flush=True,
         )
     return {"rows": rows}
@@ -1554,16 +1577,18 @@ def markdown(res: dict, where: str = "`benchmarks/results/real_clouds.json`") ->
                 f"{r['ours_s']:.2f} s",
                 f"{r['open3d_normals_s']:.2f} s",
                 "–" if r["open3d_orient_s"] is None else f"{r['open3d_orient_s']:.1f} s",
-                f"{r['ratio']:.2f} (≤ {1.0 if not r['noise'] else 2.0:.0f})",
+                f"{r['ratio']:.2f} (≤ {1.0 if not r['noise'] else 2.0:.0f})"
+                + (f" [{', '.join(f'{x:.2f}' for x in r['round_ratios'])}]" if "round_ratios" in r else ""),
                 _yes(r["ratio"] <= (1.0 if not r["noise"] else 2.0)),
                 "–" if "load" not in r else f"{r['load'][0]:.1f}–{r['load'][1]:.1f}",
             ]
             for r in res["speed"]["rows"]
         ]
         out += [
-            "**Speed** (ellipsoid (2, 1, 1.5); ours: full geometry, defaults, one run; Open3D: `estimate_normals` "
-            "KNN 16, the better of one run just before and one just after ours, and its orientation separately, "
-            "one run; 1-minute load around each cloud):",
+            "**Speed** (ellipsoid (2, 1, 1.5); ours: full geometry, defaults; Open3D: `estimate_normals` KNN 16; "
+            "medians of interleaved rounds (Open3D, ours, Open3D, ours, ...; the rounds' own ratios in brackets) "
+            "after a warm-up call of each on a 20000-point sample; Open3D's orientation separately, one run; 1-minute load around each "
+            "cloud):",
             "",
             *_table(["cloud", "ours", "Open3D normals", "Open3D orientation", "ratio", "met", "load"], body),
             "",
