@@ -144,6 +144,42 @@ def test_a_normal_replaced_by_its_pca_plane_keeps_an_orthonormal_frame_of_the_sa
     assert np.array_equal(np.sign(np.linalg.det(frame)), np.sign(before))
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(1, 300), st.integers(0, 2**32 - 1), st.booleans())
+def test_turning_a_point_reverses_its_normal_h_and_principal_frame(n: int, seed: int, as_index: bool) -> None:
+    # `_flipped` (masked ufuncs in place since 2026-12-25) against the definition written out row by
+    # row: the normal and H change sign, the principal curvatures change sign and swap places, the
+    # directions swap places; K, the quality and the other rows are untouched, and so is the input.
+    from lbspline_rs.geometry import Geometry, _flipped
+
+    rng = np.random.default_rng(seed)
+    k12 = np.sort(rng.normal(size=(n, 2)), axis=1)[:, ::-1]
+    geo = Geometry(
+        normals=rng.normal(size=(n, 3)),
+        mean_curvature=rng.normal(size=n),
+        gaussian_curvature=rng.normal(size=n),
+        principal_curvatures=np.ascontiguousarray(k12),
+        principal_directions=rng.normal(size=(n, 2, 3)),
+        quality=None,  # type: ignore[arg-type]
+        n_patches=1,
+        n_components=1,
+    )
+    copies = [np.array(a, copy=True) for a in (geo.normals, geo.mean_curvature, geo.principal_curvatures)]
+    mask = rng.random(n) < 0.5
+    out = _flipped(geo, np.flatnonzero(mask) if as_index else mask)
+    for i in range(n):
+        s = -1.0 if mask[i] else 1.0
+        assert np.array_equal(out.normals[i], s * geo.normals[i])
+        assert out.mean_curvature[i] == s * geo.mean_curvature[i]
+        want_k = -geo.principal_curvatures[i, ::-1] if mask[i] else geo.principal_curvatures[i]
+        assert np.array_equal(out.principal_curvatures[i], want_k)
+        want_d = geo.principal_directions[i, ::-1] if mask[i] else geo.principal_directions[i]
+        assert np.array_equal(out.principal_directions[i], want_d)
+    assert out.gaussian_curvature is geo.gaussian_curvature and out.quality is geo.quality
+    for a, b in zip(copies, (geo.normals, geo.mean_curvature, geo.principal_curvatures)):
+        assert np.array_equal(a, b)
+
+
 def grid_torus(n_ring: int, n_tube: int, big: float, small: float) -> tuple[np.ndarray, np.ndarray]:
     """A torus sampled on a regular (ring, tube) grid with few points around the tube, like the
     thin parts of a coarse mesh: the points and their exact outward normals."""
