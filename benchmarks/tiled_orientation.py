@@ -11,6 +11,7 @@ inward fraction of the single call, its minimum and maximum over ``--permutation
 and of the tiled call at each tile size.
 
     python benchmarks/tiled_orientation.py --data /tmp/cgal/data/data
+    python benchmarks/tiled_orientation.py --data /tmp/cgal/data/data --only 'man*16,man*11' --permutations 0
 
 Writes ``benchmarks/results/tiled_orientation.json``; figures in BENCHMARKS.md, "Rays among the
 whole cloud's discs".
@@ -48,7 +49,23 @@ CLOUDS = {
 }
 
 
+#: Copies of a coarse mesh side by side ("man*16": 16 copies on a 4 x 4 grid, 1.5 bounding boxes
+#: apart, in a shuffled order): a coarse cloud above ``lbspline_rs.dask.WHOLE_RAYS_BELOW`` points,
+#: where the tiles' signs meet over the tile graph alone, or just below it. Not in the default run
+#: (a single call of 2.8e5 points takes about 10 s): ask for them with ``--only``.
+COPIES = {"man*16": (40000, 20000), "man*11": (40000, 20000)}
+
+
 def load(data: Path, name: str) -> tuple[np.ndarray, np.ndarray]:
+    if "*" in name:
+        base, count = name.split("*")
+        p0, r0 = load(data, base)
+        k = int(count)
+        w = 1.5 * (p0.max(0) - p0.min(0))
+        g = int(np.ceil(np.sqrt(k)))
+        pts = np.vstack([p0 + np.array([w[0] * (i % g), w[1] * (i // g), 0.0]) for i in range(k)])
+        order = np.random.default_rng(0).permutation(len(pts))
+        return pts[order], np.vstack([r0] * k)[order]
     if "." in name:
         pts, ref = rc.read_points(data / "points_3" / name)
         return np.asarray(pts, dtype=np.float64), np.asarray(ref, dtype=np.float64)
@@ -68,6 +85,12 @@ def main() -> None:
     args = p.parse_args()
     import lbspline_rs.dask as lbd
 
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        commit = "unknown"
     names = args.only.split(",") if args.only else list(CLOUDS)
     rows = []
     t_start = time.time()
@@ -80,7 +103,7 @@ def main() -> None:
                 order = np.random.default_rng(seed).permutation(len(pts))
                 perm.append(inward(lb.estimate_geometry(pts[order]).normals, ref[order]))
             row = {"cloud": name, "points": int(len(pts)), "single": single, "permuted": perm, "tiles": []}
-            for tile_points in CLOUDS.get(name, (3000,)):
+            for tile_points in CLOUDS.get(name, COPIES.get(name, (3000,))):
                 t0 = time.perf_counter()
                 geo = lbd.estimate_geometry(pts, client=client, tile_points=tile_points)
                 tiles = len(
@@ -102,17 +125,20 @@ def main() -> None:
                     }
                 )
             rows.append(row)
+            row["date"] = dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+            row["commit"] = commit
             tiled = ", ".join(f"{t['inward']:.2%} in tiles of {t['tile_points']}" for t in row["tiles"])
-            print(
-                f"{name} ({len(pts)}): single {single:.2%}, permuted {min(perm):.2%}-{max(perm):.2%}; {tiled}",
-                flush=True,
-            )
-    try:
-        commit = subprocess.run(
-            ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
-        ).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        commit = "unknown"
+            spread = f", permuted {min(perm):.2%}-{max(perm):.2%}" if perm else ""
+            print(f"{name} ({len(pts)}): single {single:.2%}{spread}; {tiled}", flush=True)
+    # Clouds not run now keep their rows from the last file (each row has its own date).
+    if RESULTS.exists():
+        done = {r["cloud"] for r in rows}
+        last = json.loads(RESULTS.read_text())
+        kept = [r for r in last.get("rows", []) if r["cloud"] not in done]
+        for r in kept:  # (rows of files written before rows had their own)
+            r.setdefault("date", last.get("date"))
+            r.setdefault("commit", last.get("commit"))
+        rows = kept + rows
     out = {
         "rows": rows,
         "date": dt.datetime.now(dt.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
