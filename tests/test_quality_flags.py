@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import lbspline_rs as lb
 import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 
 def cube(n_side: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -77,3 +79,67 @@ def test_confidence_and_noise_follow_the_noise_level() -> None:
         if level == 0:
             assert np.median(q.noise / q.spacing) < 1e-3 and (q.support == q.support.min()).all()
     assert medians[0] > 0.999 and medians[0] > medians[1] > medians[2]
+
+
+def _numpy_flags(pc, h, noise, cond, ok, crease, one_sided, wild):
+    """The definitions of ``Quality.curvature_outlier`` and ``Quality.confidence`` in numpy (the
+    formulas the core's one pass replaced: src/patch/confidence.rs)."""
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        kmax = np.maximum(np.abs(pc[:, 0]), np.abs(pc[:, 1]))
+        outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
+        if wild is not None:
+            outlier |= wild
+        outlier |= crease & ~one_sided
+        rel = noise / h
+        conf = np.exp(-2.0 * rel**2) / (1.0 + np.maximum(0.0, np.log10(np.maximum(cond, 1.0)) - 6.0))
+    conf = np.where(ok & ~outlier & np.isfinite(conf), conf, 0.0)
+    return outlier, np.clip(conf, 0.0, 1.0)
+
+
+_special = st.sampled_from([0.0, np.nan, np.inf, -np.inf, 1e-300, 1e300])
+
+
+@settings(max_examples=60, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(1, 300), special=_special, with_wild=st.booleans())
+def test_the_cores_quality_flags_follow_their_numpy_definition(seed, n, special, with_wild) -> None:
+    rng = np.random.default_rng(seed)
+    pc = rng.normal(scale=rng.choice([0.1, 10.0]), size=(n, 2))
+    h = rng.uniform(0.0, 0.2, n)
+    noise = rng.exponential(0.05, n)
+    cond = 10.0 ** rng.uniform(-1, 12, n)
+    for a in (pc[:, 0], pc[:, 1], h, noise, cond):  # a special value here and there
+        a[rng.random(n) < 0.1] = special
+    ok, crease, one_sided = (rng.random(n) < p for p in (0.9, 0.2, 0.5))
+    wild = rng.random(n) < 0.1 if with_wild else None
+    outlier, conf = lb._core.quality_flags(pc, h, noise, cond, ok, crease, one_sided, wild)
+    want_outlier, want_conf = _numpy_flags(pc, h, noise, cond, ok, crease, one_sided, wild)
+    np.testing.assert_array_equal(outlier, want_outlier)
+    np.testing.assert_allclose(conf, want_conf, rtol=1e-14, atol=0)  # (exp, log10: a few ulps apart)
+    assert ((conf >= 0) & (conf <= 1)).all()
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.integers(3, 20000),
+    offset=st.sampled_from([0.0, 1e6, -5e8, 1e300]),
+    flat=st.booleans(),
+)
+def test_cloud_moments_match_numpy(seed, n, offset, flat) -> None:
+    """Bounds, mean and the scaled scatter of ``_core.cloud_moments`` (the collinearity test of
+    every entry point and the far-offset check) against numpy's."""
+    rng = np.random.default_rng(seed)
+    scale = 1e290 if offset == 1e300 else 1.0
+    pts = rng.normal(size=(n, 3)) * scale * np.array([3.0, 1.0, 0.0 if flat else 0.5]) + offset
+    lo, hi, mean, size, scatter = (np.asarray(a) for a in lb._core.cloud_moments(pts))
+    np.testing.assert_array_equal(lo, pts.min(axis=0))
+    np.testing.assert_array_equal(hi, pts.max(axis=0))
+    spread = np.abs(pts - pts.mean(axis=0)).max()
+    np.testing.assert_allclose(mean, pts.mean(axis=0), rtol=1e-12, atol=1e-12 * spread)
+    c = (pts - mean) / size
+    assert size == np.abs(pts - mean).max()
+    want = c.T @ c
+    np.testing.assert_allclose(scatter, want, rtol=1e-10, atol=1e-12 * np.abs(want).max())
+    # Strided input (a column view) gives the same moments as its contiguous copy.
+    wide = np.c_[pts, pts[:, :1]][:, :3]
+    assert lb._core.cloud_moments(wide) == lb._core.cloud_moments(np.ascontiguousarray(wide))

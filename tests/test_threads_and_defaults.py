@@ -117,6 +117,23 @@ def test_semi_implicit_steps_go_through_the_core_integrator() -> None:
     assert lb._core.default_stability("euler", 4) > 0.0
 
 
+def test_the_checks_of_the_input_run_in_the_pool_they_were_given() -> None:
+    """The one-pass checks of every entry point (collinearity, duplicates, a far offset) honour
+    ``n_threads`` too: a user who asked for one thread gets one."""
+    from lbspline_rs import _validate
+
+    last = lb._core.last_pool_threads
+    pts = lb.shapes.sphere(900).points
+    _validate.as_cloud(pts, n_threads=3)
+    assert last() == 3
+    _validate.first_occurrences(pts, 1)
+    assert last() == 1
+    _validate.far_offset(pts, 3)
+    assert last() == 3
+    lb.Evolver(pts, dt=1e-3, density=None, n_threads=1)
+    assert last() == 1
+
+
 def test_every_heavy_call_runs_in_the_pool_it_was_given() -> None:
     """Each call is made right after one in a pool of another size, so a call that ignored its
     ``n_threads`` would leave the previous count behind."""

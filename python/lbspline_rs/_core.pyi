@@ -8,6 +8,9 @@ from numpy.typing import NDArray
 __version__: str
 __all__ = [
     "defaults",
+    "cloud_moments",
+    "quality_flags",
+    "row_keys",
     "last_pool_threads",
     "default_stability",
     "estimate_geometry",
@@ -241,6 +244,27 @@ def check_signs(
     n_threads: int | None,
 ) -> tuple[bool, float, int, int]: ...
 def neighbour_distances(points: NDArray[np.float64], k: int, n_threads: int | None) -> NDArray[np.float64]: ...
+def cloud_moments(
+    points: NDArray[np.float64], n_threads: int | None = None
+) -> tuple[
+    tuple[float, float, float],
+    tuple[float, float, float],
+    tuple[float, float, float],
+    float,
+    tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]],
+]: ...
+def row_keys(points: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.float64]: ...
+def quality_flags(
+    principal_curvatures: NDArray[np.float64],
+    spacing: NDArray[np.float64],
+    noise: NDArray[np.float64],
+    condition: NDArray[np.float64],
+    ok: NDArray[np.bool_],
+    crease: NDArray[np.bool_],
+    one_sided: NDArray[np.bool_],
+    wild: NDArray[np.bool_] | None,
+    n_threads: int | None = None,
+) -> tuple[NDArray[np.bool_], NDArray[np.float64]]: ...
 def winding_numbers(
     points: NDArray[np.float64],
     normals: NDArray[np.float64],

@@ -12,6 +12,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _core
+
 __all__ = ["as_float_array", "as_points", "as_parameters", "as_cloud", "first_occurrences"]
 
 
@@ -59,15 +61,17 @@ def as_points(value: Any, name: str = "points", min_points: int = 1) -> NDArray[
     return arr
 
 
-def first_occurrences(pts: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
+def first_occurrences(
+    pts: NDArray[np.float64], n_threads: int | None = None
+) -> tuple[NDArray[np.int64], NDArray[np.int64]] | None:
     """Exact duplicate rows of ``pts``: ``(keep, where)`` or ``None`` when all rows are distinct.
 
     ``keep`` lists the first occurrence of every distinct row in the original order and
     ``pts[keep][where] == pts`` row by row. The common no-duplicate case costs one sort of an
     exact (element-wise, so bitwise reproducible) linear key: equal rows give equal keys.
     """
-    key = pts[:, 0] + pts[:, 1] * 1.6180339887498949 + pts[:, 2] * 2.414213562373095
-    ks = np.sort(key)
+    ks = _core.row_keys(pts, n_threads)  # pts[:, 0] + 1.618.. pts[:, 1] + 2.414.. pts[:, 2], row by row
+    ks.sort()
     if not (ks[1:] == ks[:-1]).any():
         return None
     _, first, inverse = np.unique(pts, axis=0, return_index=True, return_inverse=True)
@@ -79,22 +83,23 @@ def first_occurrences(pts: NDArray[np.float64]) -> tuple[NDArray[np.int64], NDAr
     return first[order].astype(np.int64), rank[inverse.reshape(-1)].astype(np.int64)
 
 
-def as_cloud(value: Any, name: str = "points", min_points: int = 1, distinct: bool = False) -> NDArray[np.float64]:
+def as_cloud(
+    value: Any, name: str = "points", min_points: int = 1, distinct: bool = False, n_threads: int | None = None
+) -> NDArray[np.float64]:
     """:func:`as_points` for a cloud that must sample a surface: refuses clouds whose points all lie
     on one line (or coincide) and, with ``distinct``, clouds with exact duplicate rows."""
     arr = as_points(value, name, min_points)
     if arr.shape[0] >= 3:
-        # (einsum sums the columns ~4x faster than ``mean(axis=0)`` over rows of three)
-        centered = arr - np.einsum("ij->j", arr) / arr.shape[0]
-        size = np.abs(centered).max()
-        if size > 0:
-            centered = centered / size  # no overflow for coordinates near the float64 limit
-        lam = np.linalg.eigvalsh(centered.T @ centered)  # ascending; rounding leaves ~1e-16 lam[2]
+        # The scatter of the centred points scaled by their largest coordinate (no overflow for
+        # coordinates near the float64 limit), in one pass of the core (numpy's centred copies
+        # cost ~40 ms on 10^6 points).
+        scatter = np.array(_core.cloud_moments(arr, n_threads)[4])
+        lam = np.linalg.eigvalsh(scatter)  # ascending; rounding leaves ~1e-16 lam[2]
         if not lam[1] > 1e-14 * lam[2]:
             what = "coincide" if not lam[2] > 0 else "lie on one line (width < 1e-7 of the length)"
             raise ValueError(f"{name}: all {arr.shape[0]} points {what}; they do not sample a surface")
     if distinct:
-        dup = first_occurrences(arr)
+        dup = first_occurrences(arr, n_threads)
         if dup is not None:
             keep, where = dup
             i = int(np.flatnonzero(keep[where] != np.arange(arr.shape[0]))[0])
@@ -139,7 +144,7 @@ def duplicate_rule(value: Any) -> str:
     return str(value)
 
 
-def far_offset(pts: NDArray[np.float64]) -> NDArray[np.float64] | None:
+def far_offset(pts: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.float64] | None:
     """The centre of the bounding box when it lies farther from the origin than the box's diagonal
     (georeferenced scans: coordinates of 10^5–10^6 with details of 10^-2), else ``None``.
 
@@ -150,9 +155,7 @@ def far_offset(pts: NDArray[np.float64]) -> NDArray[np.float64] | None:
     """
     if pts.shape[0] == 0:
         return None
-    # Column by column: a reduction along the rows of an (N, 3) array is ~10x slower.
-    lo = np.array([pts[:, k].min() for k in range(3)])
-    hi = np.array([pts[:, k].max() for k in range(3)])
+    lo, hi = (np.array(b) for b in _core.cloud_moments(pts, n_threads)[:2])
     centre = 0.5 * (lo + hi)
     if np.linalg.norm(centre) > np.linalg.norm(hi - lo):
         return centre

@@ -194,8 +194,9 @@ class Evolver:
         duplicates: str = "merge",
     ) -> None:
         rule = duplicate_rule(duplicates)
-        pts = as_cloud(points, "points", min_points=4, distinct=rule == "error")
-        dup = first_occurrences(pts)
+        threads = None if n_threads is None else _count(n_threads, "n_threads", 1)
+        pts = as_cloud(points, "points", min_points=4, distinct=rule == "error", n_threads=threads)
+        dup = first_occurrences(pts, threads)
         if dup is not None:  # "merge": each distinct point once, in the order of first occurrence
             pts = np.ascontiguousarray(pts[dup[0]])
         self._options = self._validate(

@@ -312,7 +312,7 @@ def estimate_geometry(
         raise ValueError(f"scale: expected 'auto' or 'fixed', got {scale!r}")
     if n_threads is not None:
         n_threads = _int(n_threads, "n_threads", 1)
-    pts = as_cloud(points, "points", distinct=duplicates == "error")
+    pts = as_cloud(points, "points", distinct=duplicates == "error", n_threads=n_threads)
     degree = _int(degree, "degree", 1)
     if degree > 5:  # as for the Evolver; higher degrees need >= 49 points per patch and gain nothing
         raise ValueError(f"degree: must be in 1..5, got {degree}")
@@ -368,7 +368,7 @@ def estimate_geometry(
                 f"orient: expected 'outward', 'inward', 'consistent', a (3,) viewpoint or ({pts.shape[0]}, 3) "
                 f"reference normals, got an array of shape {arr.shape}"
             )
-    dup = first_occurrences(pts)
+    dup = first_occurrences(pts, n_threads)
     if dup is not None:
         keep, where = dup
         ref = None if reference is None else np.ascontiguousarray(reference[keep])
@@ -376,7 +376,7 @@ def estimate_geometry(
         if tile is not None:  # a tile's own points among the merged ones (lbspline_rs.dask)
             tile["own"] = np.asarray(tile["own"])[keep]
         return _expand(estimate_geometry(pts[keep], **{**options, "orient": orient if ref is None else ref}), where)
-    offset = far_offset(pts)
+    offset = far_offset(pts, n_threads)
     if offset is not None:
         pts = pts - offset
         if viewpoint is not None:
@@ -583,7 +583,7 @@ def estimate_geometry(
             kmax = np.maximum(np.abs(pc[:, 0]), np.abs(pc[:, 1]))
             outliers = outliers | ~np.isfinite(kmax) | (kmax * h > 0.5)  # (as `_flagged` flags them)
         fine = _faceted(pts, fine, at_fine_scale & ~wild_ & ~exact, q.crease & ~q.one_sided, n_threads)
-    return _flagged(fine, h, outliers if outliers.any() else None)
+    return _flagged(fine, h, outliers if outliers.any() else None, n_threads)
 
 
 def _faceted(
@@ -633,23 +633,28 @@ def _noise_depth(geo: Geometry, h: NDArray[np.float64]) -> float:
         return float(np.nanmedian(geo.quality.noise / h))
 
 
-def _flagged(geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | None = None) -> Geometry:
+def _flagged(
+    geo: Geometry, h: NDArray[np.float64], wild: NDArray[np.bool_] | None = None, n_threads: int | None = None
+) -> Geometry:
     """``geo`` with the quality fields that need the spacing: spacing, curvature outliers, confidence
     (``wild``: points whose normal is their PCA plane's, whose fit's curvatures are outliers)."""
     q = geo.quality
-    with np.errstate(invalid="ignore", divide="ignore"):
-        pc = geo.principal_curvatures
-        kmax = np.maximum(np.abs(pc[:, 0]), np.abs(pc[:, 1]))  # (max(axis=1) over pairs: ~25x slower)
-        outlier = ~np.isfinite(kmax) | (kmax * h > 0.5)
-        if wild is not None:
-            outlier |= wild
-        outlier |= q.crease & ~q.one_sided
-        rel = q.noise / h
-        conf = np.exp(-2.0 * rel**2) / (1.0 + np.maximum(0.0, np.log10(np.maximum(q.condition_number, 1.0)) - 6.0))
-    conf = np.where(q.ok & ~outlier & np.isfinite(conf), conf, 0.0)
+    # (src/patch/confidence.rs: the definitions, in one pass of the core.)
+    c = np.ascontiguousarray
+    outlier, conf = _core.quality_flags(
+        c(geo.principal_curvatures, dtype=np.float64),
+        c(h, dtype=np.float64),
+        c(q.noise, dtype=np.float64),
+        c(q.condition_number, dtype=np.float64),
+        c(q.ok, dtype=bool),
+        c(q.crease, dtype=bool),
+        c(q.one_sided, dtype=bool),
+        None if wild is None else c(wild, dtype=bool),
+        n_threads,
+    )
     return dataclasses.replace(
         geo,
-        quality=dataclasses.replace(q, curvature_outlier=outlier, confidence=np.clip(conf, 0.0, 1.0)),
+        quality=dataclasses.replace(q, curvature_outlier=outlier, confidence=conf),
     )
 
 

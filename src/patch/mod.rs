@@ -15,6 +15,7 @@ pub mod bezier;
 pub mod blend;
 pub mod closest;
 pub mod coarse;
+pub mod confidence;
 pub mod crease;
 pub mod facets;
 pub mod fit;

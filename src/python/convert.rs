@@ -26,6 +26,28 @@ pub fn vec2(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize) {
     (data, cols)
 }
 
+/// The rows of an `(N, 3)` array as points (read straight from a contiguous array, in parallel:
+/// no flat copy first), or `None` for another number of columns.
+pub fn points3(a: &PyReadonlyArray2<'_, f64>) -> Option<Vec<[f64; 3]>> {
+    use rayon::prelude::*;
+    if a.shape()[1] != 3 {
+        return None;
+    }
+    Some(match a.as_slice() {
+        Ok(s) => s
+            .par_chunks_exact(3)
+            .with_min_len(4096)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect(),
+        Err(_) => a
+            .as_array()
+            .rows()
+            .into_iter()
+            .map(|r| [r[0], r[1], r[2]])
+            .collect(),
+    })
+}
+
 /// Copy a 3-D array row-major; returns the data and its shape.
 pub fn vec3(a: &PyReadonlyArray3<'_, f64>) -> (Vec<f64>, [usize; 3]) {
     let s = a.shape();

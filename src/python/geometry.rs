@@ -1,17 +1,24 @@
 //! Bindings of the static geometry (`lbspline_rs.geometry.estimate_geometry` wraps this).
 
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3};
+use std::borrow::Cow;
+
+use numpy::{
+    IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
+    PyUntypedArrayMethods,
+};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rayon::prelude::*;
 
-use super::convert::{array, vec1, vec2};
+use super::convert::{array, points3, vec1, vec2};
 use super::errors::IntoPyResult;
 use super::pool::{in_pool, make_pool};
 use crate::geometry::{PointGeometry, Vec3};
+use crate::linalg::reduce::moments;
 use crate::patch::blend::Blend;
 use crate::patch::coarse::CoarseRefit;
+use crate::patch::confidence::{flags, Inputs};
 use crate::patch::crease::Crease;
 use crate::patch::facets::{self, Facets};
 use crate::patch::fit::{FitMode, FitOptions};
@@ -127,13 +134,12 @@ fn estimate_geometry<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let pool = make_pool(n_threads)?;
-    let (data, cols) = vec2(&points);
-    if cols != 3 {
+    let Some(pts) = points3(&points) else {
         return Err(PyValueError::new_err(format!(
-            "points: expected an (N, 3) array, got {cols} columns"
+            "points: expected an (N, 3) array, got {} columns",
+            points.shape()[1]
         )));
-    }
-    let pts = rows3(data);
+    };
     let mode = match mode {
         "lsq" => FitMode::LeastSquares,
         "square" => FitMode::Square,
@@ -246,23 +252,32 @@ fn estimate_geometry<'py>(
     out.set_item("pointwise", array(py, flat.pointwise, &[n])?)?;
     out.set_item("crease", array(py, flat.crease, &[n])?)?;
     out.set_item("two_sheets", array(py, flat.two_sheets, &[n])?)?;
-    out.set_item("one_sided", array(py, res.one_sided.clone(), &[n])?)?;
-    let smoothed: Vec<f64> = res.smoothed.iter().flatten().copied().collect();
+    // (The result's own vectors become the arrays: no copies.)
+    let GeometryResult {
+        one_sided,
+        smoothed,
+        spacing,
+        component,
+        sign_check,
+        n_patches,
+        n_components,
+        ..
+    } = res;
+    out.set_item("one_sided", array(py, one_sided, &[n])?)?;
+    let flat_smoothed: Vec<f64> = smoothed.iter().flatten().copied().collect();
     out.set_item(
         "smoothed_normals",
-        array(py, smoothed, &[res.smoothed.len(), 3])?,
+        array(py, flat_smoothed, &[smoothed.len(), 3])?,
     )?;
-    out.set_item("spacing", array(py, res.spacing.clone(), &[n])?)?;
-    out.set_item("component", array(py, res.component.clone(), &[n])?)?;
+    out.set_item("spacing", array(py, spacing, &[n])?)?;
+    out.set_item("component", array(py, component, &[n])?)?;
     // (disagree, mean outwardness, ray votes outward minus inward, ray votes), as check_signs.
     out.set_item(
         "sign_check",
-        res.sign_check
-            .as_ref()
-            .map(|c| (c.disagree, c.outwardness, c.outward, c.votes)),
+        sign_check.map(|c| (c.disagree, c.outwardness, c.outward, c.votes)),
     )?;
-    out.set_item("n_patches", res.n_patches)?;
-    out.set_item("n_components", res.n_components)?;
+    out.set_item("n_patches", n_patches)?;
+    out.set_item("n_components", n_components)?;
     Ok(out)
 }
 
@@ -710,7 +725,135 @@ fn facet_geometry<'py>(
     }
 }
 
+/// A contiguous view of `a`, or a copy of a strided one.
+fn view<'a, T: numpy::Element + Copy>(a: &'a PyReadonlyArray1<'_, T>) -> Cow<'a, [T]> {
+    match a.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+    }
+}
+
+/// Bounds, mean, largest centred coordinate and scaled scatter matrix of an `(N, 3)` cloud of
+/// finite points (`_validate.as_cloud`, `far_offset`): `(lo, hi, mean, size, scatter)`.
+#[pyfunction]
+#[pyo3(signature = (points, n_threads=None))]
+#[allow(clippy::type_complexity)]
+fn cloud_moments(
+    py: Python<'_>,
+    points: PyReadonlyArray2<'_, f64>,
+    n_threads: Option<usize>,
+) -> PyResult<([f64; 3], [f64; 3], [f64; 3], f64, [[f64; 3]; 3])> {
+    let pool = make_pool(n_threads)?;
+    if points.shape()[1] != 3 || points.shape()[0] == 0 {
+        return Err(PyValueError::new_err(
+            "points: expected a non-empty (N, 3) array",
+        ));
+    }
+    let owned;
+    let xyz: &[f64] = match points.as_slice() {
+        Ok(s) => s,
+        Err(_) => {
+            owned = vec2(&points).0;
+            &owned
+        }
+    };
+    if !xyz.iter().all(|v| v.is_finite()) {
+        return Err(PyValueError::new_err("points: coordinates must be finite"));
+    }
+    let m = py.detach(|| in_pool(&pool, || moments(xyz)));
+    Ok((m.lo, m.hi, m.mean, m.size, m.scatter))
+}
+
+/// `quality_flags`' result: curvature outliers and confidences.
+type Flags<'py> = (Bound<'py, PyArray1<bool>>, Bound<'py, PyArray1<f64>>);
+
+/// `(curvature_outlier, confidence)` of a finished estimate (`geometry._flagged`;
+/// [`crate::patch::confidence::flags`]).
+#[pyfunction]
+#[pyo3(signature = (principal_curvatures, spacing, noise, condition, ok, crease, one_sided, wild, n_threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn quality_flags<'py>(
+    py: Python<'py>,
+    principal_curvatures: PyReadonlyArray2<'py, f64>,
+    spacing: PyReadonlyArray1<'py, f64>,
+    noise: PyReadonlyArray1<'py, f64>,
+    condition: PyReadonlyArray1<'py, f64>,
+    ok: PyReadonlyArray1<'py, bool>,
+    crease: PyReadonlyArray1<'py, bool>,
+    one_sided: PyReadonlyArray1<'py, bool>,
+    wild: Option<PyReadonlyArray1<'py, bool>>,
+    n_threads: Option<usize>,
+) -> PyResult<Flags<'py>> {
+    let pool = make_pool(n_threads)?;
+    let n = spacing.len();
+    let (k12, kc) = vec2(&principal_curvatures);
+    let lens = [
+        noise.len(),
+        condition.len(),
+        ok.len(),
+        crease.len(),
+        one_sided.len(),
+    ];
+    if kc != 2
+        || k12.len() != 2 * n
+        || lens.iter().any(|&l| l != n)
+        || wild.as_ref().is_some_and(|w| w.len() != n)
+    {
+        return Err(PyValueError::new_err(
+            "quality_flags: expected (N, 2) principal curvatures and N values of every other array",
+        ));
+    }
+    let (h, e, c) = (view(&spacing), view(&noise), view(&condition));
+    let (okv, cr, os) = (view(&ok), view(&crease), view(&one_sided));
+    let w = wild.as_ref().map(view);
+    let (outlier, conf) = py.detach(|| {
+        in_pool(&pool, || {
+            flags(&Inputs {
+                k12: &k12,
+                spacing: &h,
+                noise: &e,
+                condition: &c,
+                ok: &okv,
+                crease: &cr,
+                one_sided: &os,
+                wild: w.as_deref(),
+            })
+        })
+    });
+    Ok((outlier.into_pyarray(py), conf.into_pyarray(py)))
+}
+
+/// The linear key `x + 1.618.. y + 2.414.. z` of every row of an `(N, 3)` array
+/// (`_validate.first_occurrences`: equal rows give equal keys), in one parallel pass; numpy's
+/// column arithmetic made five fresh arrays of `N` values (~40 ms on 10^6 points).
+#[pyfunction]
+#[pyo3(signature = (points, n_threads=None))]
+fn row_keys<'py>(
+    py: Python<'py>,
+    points: PyReadonlyArray2<'py, f64>,
+    n_threads: Option<usize>,
+) -> PyResult<Bound<'py, PyArray1<f64>>> {
+    const PHI: f64 = 1.618_033_988_749_895;
+    const SILVER: f64 = 2.414_213_562_373_095;
+    let pool = make_pool(n_threads)?;
+    let Some(pts) = points3(&points) else {
+        return Err(PyValueError::new_err("points: expected an (N, 3) array"));
+    };
+    let keys: Vec<f64> = py.detach(|| {
+        in_pool(&pool, || {
+            pts.par_iter()
+                .with_min_len(4096)
+                .map(|p| p[0] + p[1] * PHI + p[2] * SILVER)
+                .collect()
+        })
+    });
+    Ok(keys.into_pyarray(py))
+}
+
 pub fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(row_keys, m)?)?;
+    m.add_function(wrap_pyfunction!(cloud_moments, m)?)?;
+    m.add_function(wrap_pyfunction!(quality_flags, m)?)?;
     m.add_function(wrap_pyfunction!(blend_geometry, m)?)?;
     m.add_function(wrap_pyfunction!(check_signs, m)?)?;
     m.add_function(wrap_pyfunction!(estimate_geometry, m)?)?;
