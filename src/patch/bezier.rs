@@ -75,6 +75,34 @@ pub fn height_at_bezier(p: usize, c: &[f64], u: f64, v: f64) -> [f64; 6] {
     }
 }
 
+/// The height alone of [`height_at_bezier`] (the same bits as its first entry: the same
+/// Bernstein values, products and order), for the residuals of a whole patch.
+pub fn value_at_bezier(p: usize, c: &[f64], u: f64, v: f64) -> f64 {
+    match p {
+        1 => value::<2>(c, u, v),
+        2 => value::<3>(c, u, v),
+        3 => value::<4>(c, u, v),
+        4 => value::<5>(c, u, v),
+        5 => value::<6>(c, u, v),
+        _ => panic!("value_at_bezier: unsupported degree {p}"),
+    }
+}
+
+#[inline(always)]
+fn value<const W: usize>(c: &[f64], u: f64, v: f64) -> f64 {
+    let (mut bu, mut bv) = ([0.0; W], [0.0; W]);
+    bernstein(W - 1, u, &mut bu);
+    bernstein(W - 1, v, &mut bv);
+    let mut out = 0.0;
+    for i in 0..W {
+        let row = &c[i * W..(i + 1) * W];
+        for j in 0..W {
+            out += bu[i] * bv[j] * row[j];
+        }
+    }
+    out
+}
+
 #[inline(always)]
 fn height<const W: usize, const W3: usize>(c: &[f64], u: f64, v: f64) -> [f64; 6] {
     let (mut bu, mut bv) = ([0.0; W3], [0.0; W3]);
@@ -409,6 +437,7 @@ mod tests {
                 let want = crate::patch::lsq::height_at(&s, u, v);
                 let got = height_at_bezier(p, &c, u, v);
                 assert_eq!(want.map(f64::to_bits), got.map(f64::to_bits), "p={p} k={k}");
+                assert_eq!(want[0].to_bits(), value_at_bezier(p, &c, u, v).to_bits());
             }
         }
     }

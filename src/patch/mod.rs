@@ -622,6 +622,15 @@ fn heights_at(o: &Options, surface: &crate::bspline::TensorSurface, uv: [f64; 2]
     }
 }
 
+/// The height alone of a patch's fit at `uv` (the same bits as [`heights_at`]'s first entry).
+fn height_value(o: &Options, surface: &crate::bspline::TensorSurface, uv: [f64; 2]) -> f64 {
+    if o.fit.n_ctrl == o.fit.degree + 1 && bezier::supported(o.fit.degree) {
+        bezier::value_at_bezier(o.fit.degree, &surface.c, uv[0], uv[1])
+    } else {
+        lsq::height_at(surface, uv[0], uv[1])[0]
+    }
+}
+
 /// The geometry of a patch's height fit (`surface` over `map`, frame rotation `rot`) at the
 /// local point `xy`, in world coordinates.
 fn geometry_of(
@@ -670,8 +679,9 @@ fn two_sheets(
         .iter()
         .zip(z)
         .map(|(p, &zi)| {
-            let uv = fit.map.apply(p);
-            zi - lsq::height_at(&fit.surface, uv[0], uv[1])[0]
+            // (The single-element fast path where it applies: the general evaluation with its
+            // span search took a seventh of a noisy cloud's wide pass.)
+            zi - height_value(o, &fit.surface, fit.map.apply(p))
         })
         .collect();
     let sp = layers::split(&res, h)?;
