@@ -126,8 +126,12 @@ pub fn insertion_at_greville(s: &TensorSurface, i: usize, j: usize) -> Option<Su
     }
 }
 
-/// The number of insertions [`refine`] makes, without copying the surface where none is needed
-/// (the usual case); `rows` are the Greville rows of the patches' shared knot vector (same u and v).
+/// The number of insertions [`refine`] makes, without its work that does not change the count:
+/// no copy of the surface before the first insertion, no data points, and no deviation after the
+/// last insertion allowed (the loop ends there whatever it is). The first deviation takes the
+/// one-element fast path where it applies (the usual case); `rows` are the Greville rows of the
+/// patches' shared knot vector (same u and v). On a noisy cloud, where most fine patches take
+/// both insertions, `refine` itself cost a seventh of the fine pass.
 pub fn insertions(
     surface: &TensorSurface,
     tol: f64,
@@ -137,9 +141,9 @@ pub fn insertions(
     if max_insertions == 0 {
         return 0;
     }
-    if rows.of(&surface.tu) && rows.of(&surface.tv) {
+    let first = if rows.of(&surface.tu) && rows.of(&surface.tv) {
         let (p, n) = (surface.tu.degree(), surface.tu.n_coef());
-        let (dev, _, _) = match (n == p + 1).then_some(p) {
+        match (n == p + 1).then_some(p) {
             // One Bézier element: fixed sizes, the same operations.
             Some(1) => deviation_bezier::<2>(&surface.c, &rows.rows),
             Some(2) => deviation_bezier::<3>(&surface.c, &rows.rows),
@@ -147,12 +151,30 @@ pub fn insertions(
             Some(4) => deviation_bezier::<5>(&surface.c, &rows.rows),
             Some(5) => deviation_bezier::<6>(&surface.c, &rows.rows),
             _ => deviation_with(surface, &rows.rows, &rows.rows),
-        };
-        if !(dev > tol) {
-            return 0;
         }
+    } else {
+        greville_deviation(surface)
+    };
+    let (mut dev, mut i, mut j) = first;
+    let mut refined: Option<TensorSurface> = None;
+    let mut count = 0;
+    while dev > tol && count < max_insertions {
+        let s = refined.as_ref().unwrap_or(surface);
+        let Some(dir) = insertion_at_greville(s, i, j) else {
+            break;
+        };
+        let next = match insert_knot_surface(s, dir) {
+            Ok(r) => r,
+            Err(_) => break,
+        };
+        count += 1;
+        if count == max_insertions {
+            break;
+        }
+        (dev, i, j) = greville_deviation(&next);
+        refined = Some(next);
     }
-    refine(surface, tol, max_insertions).insertions
+    count
 }
 
 /// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
@@ -257,6 +279,43 @@ mod tests {
         let b = r.surface.derivatives(&u, &v, 2).unwrap();
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-10);
+        }
+    }
+
+    #[test]
+    fn the_count_is_refines_for_any_surface_tolerance_and_limit() {
+        let mut state = 7u64;
+        let mut rnd = || {
+            state = state
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for p in 1..=5usize {
+            let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
+            let rows = GrevilleRows::new(&kv);
+            // Also a net of more than one element, whose knots the shared rows do not match.
+            let kv2 = KnotVector::open_uniform(p + 3, p, 0.0, 1.0).unwrap();
+            for trial in 0..40 {
+                let (tu, nc) = if trial % 4 == 3 {
+                    (kv2.clone(), p + 3)
+                } else {
+                    (kv.clone(), p + 1)
+                };
+                let c: Vec<f64> = (0..nc * nc).map(|_| rnd() - 0.5).collect();
+                let s = TensorSurface::new(tu.clone(), tu, c, 1).unwrap();
+                let (d0, _, _) = greville_deviation(&s);
+                for scale in [0.0, 0.05, 0.3, 0.7, 0.99, 1.0, 2.0] {
+                    for max in 0..4 {
+                        let tol = d0 * scale;
+                        assert_eq!(
+                            insertions(&s, tol, max, &rows),
+                            refine(&s, tol, max).insertions,
+                            "p={p} trial={trial} scale={scale} max={max}"
+                        );
+                    }
+                }
+            }
         }
     }
 }
