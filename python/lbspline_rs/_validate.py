@@ -68,7 +68,8 @@ def first_occurrences(
 
     ``keep`` lists the first occurrence of every distinct row in the original order and
     ``pts[keep][where] == pts`` row by row. The common no-duplicate case costs one sort of an
-    exact (element-wise, so bitwise reproducible) linear key: equal rows give equal keys.
+    exact (element-wise, so bitwise reproducible) linear key: equal rows give equal keys. The keys
+    are computed in the core, in the pool of ``n_threads`` (rayon's global pool for ``None``).
     """
     ks = _core.row_keys(pts, n_threads)  # pts[:, 0] + 1.618.. pts[:, 1] + 2.414.. pts[:, 2], row by row
     ks.sort()
@@ -87,7 +88,8 @@ def as_cloud(
     value: Any, name: str = "points", min_points: int = 1, distinct: bool = False, n_threads: int | None = None
 ) -> NDArray[np.float64]:
     """:func:`as_points` for a cloud that must sample a surface: refuses clouds whose points all lie
-    on one line (or coincide) and, with ``distinct``, clouds with exact duplicate rows."""
+    on one line (or coincide) and, with ``distinct``, clouds with exact duplicate rows. The pass
+    over the points runs in the core, in the pool of ``n_threads`` (the caller's ``n_threads``)."""
     arr = as_points(value, name, min_points)
     if arr.shape[0] >= 3:
         # The scatter of the centred points scaled by their largest coordinate (no overflow for
@@ -151,7 +153,8 @@ def far_offset(pts: NDArray[np.float64], n_threads: int | None = None) -> NDArra
     The fits work in coordinates relative to each patch, but the kd-tree, the frames and the cores'
     centroids see the absolute ones, whose rounding at such offsets is a large part of a spacing.
     Normals and curvatures do not depend on the origin, so a cloud far from it is moved to its own
-    centre first; clouds near the origin (every built-in shape) are used as they are.
+    centre first; clouds near the origin (every built-in shape) are used as they are. The bounds
+    come from the core, in the pool of ``n_threads``.
     """
     if pts.shape[0] == 0:
         return None
