@@ -245,13 +245,13 @@ def check_signs(
 ) -> tuple[bool, float, int, int]: ...
 def neighbour_distances(points: NDArray[np.float64], k: int, n_threads: int | None) -> NDArray[np.float64]: ...
 def cloud_moments(
-    points: NDArray[np.float64], n_threads: int | None = None
+    points: NDArray[np.float64], n_threads: int | None = None, scatter: bool = True
 ) -> tuple[
     tuple[float, float, float],
     tuple[float, float, float],
     tuple[float, float, float],
-    float,
-    tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]],
+    float | None,
+    tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]] | None,
 ]: ...
 def row_keys(points: NDArray[np.float64], n_threads: int | None = None) -> NDArray[np.float64]: ...
 def quality_flags(

@@ -158,7 +158,7 @@ def far_offset(pts: NDArray[np.float64], n_threads: int | None = None) -> NDArra
     """
     if pts.shape[0] == 0:
         return None
-    lo, hi = (np.array(b) for b in _core.cloud_moments(pts, n_threads)[:2])
+    lo, hi = (np.array(b) for b in _core.cloud_moments(pts, n_threads, scatter=False)[:2])
     centre = 0.5 * (lo + hi)
     if np.linalg.norm(centre) > np.linalg.norm(hi - lo):
         return centre

@@ -37,13 +37,20 @@ pub struct Moments {
     pub scatter: [[f64; 3]; 3],
 }
 
-/// [`Moments`] of the points `xyz` (`3 N` values, row-major; `N > 0`, all finite), in two passes
-/// of [`CHUNK`] rows summed in order: the same bits whatever the number of threads. One pass of
-/// numpy's per-column reductions and centred copies cost ~40 ms on 10^6 points; this ~3 ms.
-pub fn moments(xyz: &[f64]) -> Moments {
+/// Bounds and mean of an `(N, 3)` cloud given as flat rows: the first pass of [`moments`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Bounds {
+    pub lo: [f64; 3],
+    pub hi: [f64; 3],
+    pub mean: [f64; 3],
+}
+
+/// [`Bounds`] of the points `xyz` (`3 N` values, row-major; `N > 0`), summed in [`CHUNK`]s of
+/// rows and then in order: the same bits whatever the number of threads.
+pub fn bounds(xyz: &[f64]) -> Bounds {
     debug_assert!(xyz.len() % 3 == 0 && !xyz.is_empty());
     let n = xyz.len() / 3;
-    let first: Vec<([f64; 3], [f64; 3], [f64; 3])> = xyz
+    let parts: Vec<([f64; 3], [f64; 3], [f64; 3])> = xyz
         .par_chunks(3 * CHUNK)
         .map(|c| {
             let (mut lo, mut hi, mut s) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3]);
@@ -58,14 +65,26 @@ pub fn moments(xyz: &[f64]) -> Moments {
         })
         .collect();
     let (mut lo, mut hi, mut sum) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3], [0.0; 3]);
-    for (l, h, s) in &first {
+    for (l, h, s) in &parts {
         for d in 0..3 {
             lo[d] = lo[d].min(l[d]);
             hi[d] = hi[d].max(h[d]);
             sum[d] += s[d];
         }
     }
-    let mean = sum.map(|s| s / n as f64);
+    Bounds {
+        lo,
+        hi,
+        mean: sum.map(|s| s / n as f64),
+    }
+}
+
+/// [`Moments`] of the points `xyz` (`3 N` values, row-major; `N > 0`, all finite): [`bounds`],
+/// then the scatter in a second pass of [`CHUNK`] rows summed in order, the same bits whatever
+/// the number of threads. numpy's per-column reductions and centred copies cost ~40 ms on 10^6
+/// points; this ~3 ms.
+pub fn moments(xyz: &[f64]) -> Moments {
+    let Bounds { lo, hi, mean } = bounds(xyz);
     // Rounding is monotone, so the extreme centred values are those of the bounds.
     let size = (0..3)
         .map(|d| (hi[d] - mean[d]).max(mean[d] - lo[d]))
@@ -144,6 +163,8 @@ mod tests {
             .build()
             .unwrap();
         assert_eq!(pool.install(|| moments(&xyz)), many);
+        let b = bounds(&xyz);
+        assert_eq!((b.lo, b.hi, b.mean), (many.lo, many.hi, many.mean));
         let n = xyz.len() / 3;
         for d in 0..3 {
             let col: Vec<f64> = xyz.iter().skip(d).step_by(3).copied().collect();

@@ -159,13 +159,8 @@ pub fn insertions(
     let mut refined: Option<TensorSurface> = None;
     let mut count = 0;
     while dev > tol && count < max_insertions {
-        let s = refined.as_ref().unwrap_or(surface);
-        let Some(dir) = insertion_at_greville(s, i, j) else {
+        let Some(next) = insert_at(refined.as_ref().unwrap_or(surface), i, j) else {
             break;
-        };
-        let next = match insert_knot_surface(s, dir) {
-            Ok(r) => r,
-            Err(_) => break,
         };
         count += 1;
         if count == max_insertions {
@@ -177,6 +172,12 @@ pub fn insertions(
     count
 }
 
+/// `s` refined around control point `(i, j)` ([`insertion_at_greville`]); `None` where no knot
+/// can go there or the insertion fails.
+fn insert_at(s: &TensorSurface, i: usize, j: usize) -> Option<TensorSurface> {
+    insert_knot_surface(s, insertion_at_greville(s, i, j)?).ok()
+}
+
 /// Insert knots while the Greville deviation exceeds `tol` (at most `max_insertions` times).
 pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refinement {
     let mut s = surface.clone();
@@ -184,13 +185,10 @@ pub fn refine(surface: &TensorSurface, tol: f64, max_insertions: usize) -> Refin
     let mut insertions = 0;
     let (mut dev, mut i, mut j) = greville_deviation(&s);
     while dev > tol && insertions < max_insertions {
-        let Some(dir) = insertion_at_greville(&s, i, j) else {
-            break;
-        };
         let (u, v) = greville_pair(&s, i, j);
-        s = match insert_knot_surface(&s, dir) {
-            Ok(r) => r,
-            Err(_) => break,
+        s = match insert_at(&s, i, j) {
+            Some(r) => r,
+            None => break,
         };
         insertions += 1;
         // New data point at the Greville abscissae of the control point created at (u, v).

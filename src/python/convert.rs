@@ -7,12 +7,31 @@ use numpy::{
 };
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
+use std::borrow::Cow;
 
 /// Copy a 1-D array into a Vec (contiguous arrays are a memcpy).
 pub fn vec1(a: &PyReadonlyArray1<'_, f64>) -> Vec<f64> {
     match a.as_slice() {
         Ok(s) => s.to_vec(),
         Err(_) => a.as_array().iter().copied().collect(),
+    }
+}
+
+/// A contiguous 1-D array's data as it is, or a copy of a strided one.
+pub fn view1<'a, T: numpy::Element + Copy>(a: &'a PyReadonlyArray1<'_, T>) -> Cow<'a, [T]> {
+    match a.as_slice() {
+        Ok(s) => Cow::Borrowed(s),
+        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
+    }
+}
+
+/// A contiguous 2-D array's row-major data as it is, or a copy of a strided one; with the number
+/// of columns.
+pub fn view2<'a>(a: &'a PyReadonlyArray2<'_, f64>) -> (Cow<'a, [f64]>, usize) {
+    let cols = a.shape()[1];
+    match a.as_slice() {
+        Ok(s) => (Cow::Borrowed(s), cols),
+        Err(_) => (Cow::Owned(a.as_array().iter().copied().collect()), cols),
     }
 }
 
@@ -30,21 +49,12 @@ pub fn vec2(a: &PyReadonlyArray2<'_, f64>) -> (Vec<f64>, usize) {
 /// no flat copy first), or `None` for another number of columns.
 pub fn points3(a: &PyReadonlyArray2<'_, f64>) -> Option<Vec<[f64; 3]>> {
     use rayon::prelude::*;
-    if a.shape()[1] != 3 {
-        return None;
-    }
-    Some(match a.as_slice() {
-        Ok(s) => s
-            .par_chunks_exact(3)
+    let (data, cols) = view2(a);
+    (cols == 3).then(|| {
+        data.par_chunks_exact(3)
             .with_min_len(4096)
             .map(|c| [c[0], c[1], c[2]])
-            .collect(),
-        Err(_) => a
-            .as_array()
-            .rows()
-            .into_iter()
-            .map(|r| [r[0], r[1], r[2]])
-            .collect(),
+            .collect()
     })
 }
 

@@ -1,7 +1,5 @@
 //! Bindings of the static geometry (`lbspline_rs.geometry.estimate_geometry` wraps this).
 
-use std::borrow::Cow;
-
 use numpy::{
     IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2, PyReadonlyArray3,
     PyUntypedArrayMethods,
@@ -11,11 +9,11 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rayon::prelude::*;
 
-use super::convert::{array, points3, vec1, vec2};
+use super::convert::{array, points3, vec1, vec2, view1, view2};
 use super::errors::IntoPyResult;
 use super::pool::{in_pool, make_pool};
 use crate::geometry::{PointGeometry, Vec3};
-use crate::linalg::reduce::moments;
+use crate::linalg::reduce::{bounds, moments};
 use crate::patch::blend::Blend;
 use crate::patch::coarse::CoarseRefit;
 use crate::patch::confidence::{flags, Inputs};
@@ -38,8 +36,8 @@ fn oriented_rows(
     points: &PyReadonlyArray2<'_, f64>,
     normals: &PyReadonlyArray2<'_, f64>,
 ) -> Option<(Vec<Vec3>, Vec<Vec3>)> {
-    let ((p, pc), (n, nc)) = (vec2(points), vec2(normals));
-    (pc == 3 && nc == 3 && n.len() == p.len()).then(|| (rows3(p), rows3(n)))
+    let (p, n) = (points3(points)?, points3(normals)?);
+    (n.len() == p.len()).then_some((p, n))
 }
 
 /// The result as flat row-major arrays, filled in parallel without the GIL.
@@ -184,13 +182,13 @@ fn estimate_geometry<'py>(
         "reference" => {
             let r = reference
                 .ok_or_else(|| PyValueError::new_err("orient: reference normals missing"))?;
-            let (d, c) = vec2(&r);
-            if c != 3 {
+            let Some(rows) = points3(&r) else {
                 return Err(PyValueError::new_err(format!(
-                    "orient: reference normals must have 3 columns, got {c}"
+                    "orient: reference normals must have 3 columns, got {}",
+                    r.shape()[1]
                 )));
-            }
-            Orientation::Reference(rows3(d))
+            };
+            Orientation::Reference(rows)
         }
         other => {
             return Err(PyValueError::new_err(format!(
@@ -488,13 +486,11 @@ fn neighbour_distances<'py>(
     n_threads: Option<usize>,
 ) -> PyResult<Bound<'py, PyArray1<f64>>> {
     let pool = make_pool(n_threads)?;
-    let (p, pc) = vec2(&points);
-    if pc != 3 || k == 0 {
+    let Some(pts) = points3(&points).filter(|_| k > 0) else {
         return Err(PyValueError::new_err(
             "neighbour_distances: expected points of shape (N, 3) and k >= 1",
         ));
-    }
-    let pts = rows3(p);
+    };
     let d = py.detach(|| {
         in_pool(&pool, || {
             let tree = KnnTree::new(&pts);
@@ -725,43 +721,45 @@ fn facet_geometry<'py>(
     }
 }
 
-/// A contiguous view of `a`, or a copy of a strided one.
-fn view<'a, T: numpy::Element + Copy>(a: &'a PyReadonlyArray1<'_, T>) -> Cow<'a, [T]> {
-    match a.as_slice() {
-        Ok(s) => Cow::Borrowed(s),
-        Err(_) => Cow::Owned(a.as_array().iter().copied().collect()),
-    }
-}
-
 /// Bounds, mean, largest centred coordinate and scaled scatter matrix of an `(N, 3)` cloud of
-/// finite points (`_validate.as_cloud`, `far_offset`): `(lo, hi, mean, size, scatter)`.
+/// finite points (`_validate.as_cloud`): `(lo, hi, mean, size, scatter)`; with `scatter=False`
+/// (`_validate.far_offset`) only the first pass runs, and `size` and `scatter` are `None`.
 #[pyfunction]
-#[pyo3(signature = (points, n_threads=None))]
+#[pyo3(signature = (points, n_threads=None, scatter=true))]
 #[allow(clippy::type_complexity)]
 fn cloud_moments(
     py: Python<'_>,
     points: PyReadonlyArray2<'_, f64>,
     n_threads: Option<usize>,
-) -> PyResult<([f64; 3], [f64; 3], [f64; 3], f64, [[f64; 3]; 3])> {
+    scatter: bool,
+) -> PyResult<(
+    [f64; 3],
+    [f64; 3],
+    [f64; 3],
+    Option<f64>,
+    Option<[[f64; 3]; 3]>,
+)> {
     let pool = make_pool(n_threads)?;
-    if points.shape()[1] != 3 || points.shape()[0] == 0 {
+    let (xyz, cols) = view2(&points);
+    if cols != 3 || xyz.is_empty() {
         return Err(PyValueError::new_err(
             "points: expected a non-empty (N, 3) array",
         ));
     }
-    let owned;
-    let xyz: &[f64] = match points.as_slice() {
-        Ok(s) => s,
-        Err(_) => {
-            owned = vec2(&points).0;
-            &owned
-        }
-    };
     if !xyz.iter().all(|v| v.is_finite()) {
         return Err(PyValueError::new_err("points: coordinates must be finite"));
     }
-    let m = py.detach(|| in_pool(&pool, || moments(xyz)));
-    Ok((m.lo, m.hi, m.mean, m.size, m.scatter))
+    Ok(py.detach(|| {
+        in_pool(&pool, || {
+            if scatter {
+                let m = moments(&xyz);
+                (m.lo, m.hi, m.mean, Some(m.size), Some(m.scatter))
+            } else {
+                let b = bounds(&xyz);
+                (b.lo, b.hi, b.mean, None, None)
+            }
+        })
+    }))
 }
 
 /// `quality_flags`' result: curvature outliers and confidences.
@@ -786,7 +784,7 @@ fn quality_flags<'py>(
 ) -> PyResult<Flags<'py>> {
     let pool = make_pool(n_threads)?;
     let n = spacing.len();
-    let (k12, kc) = vec2(&principal_curvatures);
+    let (k12, kc) = view2(&principal_curvatures);
     let lens = [
         noise.len(),
         condition.len(),
@@ -803,9 +801,9 @@ fn quality_flags<'py>(
             "quality_flags: expected (N, 2) principal curvatures and N values of every other array",
         ));
     }
-    let (h, e, c) = (view(&spacing), view(&noise), view(&condition));
-    let (okv, cr, os) = (view(&ok), view(&crease), view(&one_sided));
-    let w = wild.as_ref().map(view);
+    let (h, e, c) = (view1(&spacing), view1(&noise), view1(&condition));
+    let (okv, cr, os) = (view1(&ok), view1(&crease), view1(&one_sided));
+    let w = wild.as_ref().map(view1);
     let (outlier, conf) = py.detach(|| {
         in_pool(&pool, || {
             flags(&Inputs {
@@ -836,12 +834,13 @@ fn row_keys<'py>(
     const PHI: f64 = 1.618_033_988_749_895;
     const SILVER: f64 = 2.414_213_562_373_095;
     let pool = make_pool(n_threads)?;
-    let Some(pts) = points3(&points) else {
+    let (xyz, cols) = view2(&points);
+    if cols != 3 {
         return Err(PyValueError::new_err("points: expected an (N, 3) array"));
-    };
+    }
     let keys: Vec<f64> = py.detach(|| {
         in_pool(&pool, || {
-            pts.par_iter()
+            xyz.par_chunks_exact(3)
                 .with_min_len(4096)
                 .map(|p| p[0] + p[1] * PHI + p[2] * SILVER)
                 .collect()
