@@ -199,19 +199,26 @@ impl KnnTree {
         if depth > self.depth {
             return None;
         }
+        let n = self.pts.len();
         let mut starts = Vec::with_capacity((1 << depth) + 1);
-        leaf_starts(self.pts.len(), depth, 0, &mut starts);
-        starts.push(self.pts.len());
-        Some(
-            starts
-                .par_windows(2)
-                .map(|w| {
-                    let mut b = self.idx[w[0]..w[1]].to_vec();
-                    b.sort_unstable();
-                    b
-                })
-                .collect(),
-        )
+        leaf_starts(n, depth, 0, &mut starts);
+        starts.push(n);
+        // Each index's subtree, then one pass in index order: every list comes out ascending
+        // without a sort (sorting each subtree's slice took 0.03 s of a clean 10^6-point estimate).
+        let mut subtree_of = vec![0u32; n];
+        for (b, w) in starts.windows(2).enumerate() {
+            for &i in &self.idx[w[0]..w[1]] {
+                subtree_of[i as usize] = b as u32;
+            }
+        }
+        let mut out: Vec<Vec<u32>> = starts
+            .windows(2)
+            .map(|w| Vec::with_capacity(w[1] - w[0]))
+            .collect();
+        for (i, &b) in subtree_of.iter().enumerate() {
+            out[b as usize].push(i as u32);
+        }
+        Some(out)
     }
 
     /// Indices of the `k` nearest points to `q` (all of them when fewer), nearest first, ties by

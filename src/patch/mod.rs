@@ -1086,32 +1086,9 @@ pub fn estimate(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
     })
 }
 
-fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
-    let n = points.len();
-    let tree = knn::KnnTree::new(points);
-    let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
-    let grev = refine::GrevilleRows::new(&o.fit.knots());
-    let outs: Vec<PatchOut> = (0..patches.len())
-        .into_par_iter()
-        .with_min_len(16)
-        .map_init(Scratch::default, |sc, k| {
-            process_patch(points, &tree, &patches, k, o, &grev, sc)
-        })
-        .collect();
-    let mut outs = outs;
-    // Creases first: a patch across one is thick too, but no narrower window on both faces
-    // fixes it, so the coarse refit leaves it to its one-sided neighbours.
-    if let Some(c) = &o.crease {
-        crease_pass(points, &tree, &patches, o, c, &mut outs);
-    }
-    if let Some(c) = &o.coarse {
-        coarse_pass(points, &tree, &patches, o, c, &mut outs);
-    }
-    if outs.iter().all(|p| !p.quality.ok) {
-        return Err(LbError::Numerical(
-            "every patch was degenerate (are the points collinear or coincident?)".into(),
-        ));
-    }
+/// One sign per patch, propagated over the symmetric patch graph (`orient::propagate`), and
+/// each patch's connected component.
+fn patch_signs(outs: &[PatchOut]) -> (Vec<bool>, Vec<u32>) {
     // Symmetric patch graph for the orientation, as compressed rows: every patch's own
     // neighbours followed by the patches that list it, then sorted and deduplicated per row.
     let m = outs.len();
@@ -1161,7 +1138,66 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .map(|k| &flat[start[k]..start[k] + lens[k]])
         .collect();
     let axes: Vec<Vec3> = outs.iter().map(|p| p.axis).collect();
-    let (flip, comp) = orient::propagate(&axes, &adjacency);
+    orient::propagate(&axes, &adjacency)
+}
+
+fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> {
+    let n = points.len();
+    let tree = knn::KnnTree::new(points);
+    let patches = patching::build_with_rings(points, &tree, o.core_size, o.overlap);
+    let grev = refine::GrevilleRows::new(&o.fit.knots());
+    let outs: Vec<PatchOut> = (0..patches.len())
+        .into_par_iter()
+        .with_min_len(16)
+        .map_init(Scratch::default, |sc, k| {
+            process_patch(points, &tree, &patches, k, o, &grev, sc)
+        })
+        .collect();
+    let mut outs = outs;
+    // Creases first: a patch across one is thick too, but no narrower window on both faces
+    // fixes it, so the coarse refit leaves it to its one-sided neighbours.
+    if let Some(c) = &o.crease {
+        crease_pass(points, &tree, &patches, o, c, &mut outs);
+    }
+    if let Some(c) = &o.coarse {
+        coarse_pass(points, &tree, &patches, o, c, &mut outs);
+    }
+    if outs.iter().all(|p| !p.quality.ok) {
+        return Err(LbError::Numerical(
+            "every patch was degenerate (are the points collinear or coincident?)".into(),
+        ));
+    }
+    // The orientation's graph and propagation (mostly serial) run beside the gathers that do
+    // not depend on the signs, which keep the other threads busy (0.04 s of a clean 10^6-point
+    // estimate on 2 cores). The gathers are parallel: `slot[i]` is the position of point i in its
+    // core.
+    let ((flip, comp), (slot, quality, spacing, one_sided)) = rayon::join(
+        || patch_signs(&outs),
+        || {
+            let mut slot = vec![0u32; n];
+            for k in 0..outs.len() {
+                for (j, &i) in patches.core(k).iter().enumerate() {
+                    slot[i as usize] = j as u32;
+                }
+            }
+            let quality: Vec<Quality> = (0..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|i| outs[patches.core_of[i] as usize].quality)
+                .collect();
+            let spacing: Vec<f64> = (0..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|i| outs[patches.core_of[i] as usize].spacing[slot[i] as usize])
+                .collect();
+            let one_sided: Vec<bool> = (0..n)
+                .into_par_iter()
+                .with_min_len(4096)
+                .map(|i| outs[patches.core_of[i] as usize].one_sided[slot[i] as usize])
+                .collect();
+            (slot, quality, spacing, one_sided)
+        },
+    );
     let n_components = comp.iter().map(|&c| c as usize + 1).max().unwrap_or(0);
     // Outward/inward: the signed volume of each component, sum (x - c) . n dA = 3 V > 0 for
     // outward normals, summed per patch (in parallel) and then per component in patch order.
@@ -1218,14 +1254,6 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             *f ^= (vol[comp[k] as usize] < 0.0) != inward;
         }
     }
-    // Scatter the patches' core geometry back to the points (a parallel gather: `slot[i]` is the
-    // position of point i in its core).
-    let mut slot = vec![0u32; n];
-    for k in 0..outs.len() {
-        for (j, &i) in patches.core(k).iter().enumerate() {
-            slot[i as usize] = j as u32;
-        }
-    }
     let mut geometry: Vec<PointGeometry> = (0..n)
         .into_par_iter()
         .with_min_len(4096)
@@ -1238,11 +1266,6 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
                 *g
             }
         })
-        .collect();
-    let quality: Vec<Quality> = (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|i| outs[patches.core_of[i] as usize].quality)
         .collect();
     match &o.orientation {
         Orientation::Outward | Orientation::Inward => {}
@@ -1267,16 +1290,6 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
             }
         }
     }
-    let spacing: Vec<f64> = (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|i| outs[patches.core_of[i] as usize].spacing[slot[i] as usize])
-        .collect();
-    let one_sided: Vec<bool> = (0..n)
-        .into_par_iter()
-        .with_min_len(4096)
-        .map(|i| outs[patches.core_of[i] as usize].one_sided[slot[i] as usize])
-        .collect();
     let smoothed: Vec<Vec3> = (0..n)
         .filter(|&i| one_sided[i])
         .map(|i| {
@@ -1300,9 +1313,9 @@ fn estimate_unchecked(points: &[Vec3], o: &Options) -> LbResult<GeometryResult> 
         .sign_check
         .filter(|&(_, below)| clean(below))
         .map(|(sample, _)| {
-            let normals: Vec<Vec3> = geometry.iter().map(|g| g.normal).collect();
+            let normals: Vec<Vec3> = geometry.par_iter().map(|g| g.normal).collect();
             let h: Vec<f64> = spacing
-                .iter()
+                .par_iter()
                 .map(|&h| if h.is_nan() { 0.0 } else { h.min(f64::MAX) })
                 .collect();
             let side = matches!(o.orientation, Orientation::Outward | Orientation::Inward);

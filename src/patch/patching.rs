@@ -203,7 +203,13 @@ fn seed_block<T: Neighbours>(
     let get = |i: usize| state[i].load(Ordering::Relaxed);
     let set = |i: usize, f: u8| state[i].store(get(i) | f, Ordering::Relaxed);
     let mut front = VecDeque::new();
-    let (mut out, mut rings) = (Vec::new(), Vec::new());
+    // About 2.6 / cover seeds a point (143168 of 10^6 at cover 18), and at most one: reserved
+    // above that, so the rings are not copied as they grow (untouched capacity costs no pages).
+    let expect = (3 * own.len() / cover.max(1) + 16).min(own.len());
+    let (mut out, mut rings) = (
+        Vec::with_capacity(expect),
+        Vec::with_capacity(expect * ring_len),
+    );
     let mut next_root = 0usize;
     let (mut query, mut near) = (Query::default(), Vec::new());
     loop {
@@ -280,8 +286,10 @@ fn seeds<T: Neighbours>(
             )
         })
         .collect();
-    let mut seeds = Vec::new();
-    let mut rings = Vec::new();
+    // Sized at once: grown by doubling, the copies and fresh pages of the rings (46 indices a
+    // seed) took 0.02 s of a clean 10^6-point estimate.
+    let mut seeds = Vec::with_capacity(per_block.iter().map(|b| b.0.len()).sum());
+    let mut rings = Vec::with_capacity(per_block.iter().map(|b| b.1.len()).sum());
     for (s, r) in per_block {
         seeds.extend(s);
         rings.extend(r);
