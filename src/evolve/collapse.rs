@@ -14,15 +14,11 @@
 //! one normal 155° off the mesh's paired three neighbours of its sheet). The caller passes NaN
 //! for normals it does not trust (`stage::core_facing_normals`), which pair with nothing.
 
-use std::num::NonZero;
-
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
-use kiddo::SquaredEuclidean;
 use rayon::prelude::*;
 
 use crate::error::{LbError, LbResult};
 use crate::geometry::{dot, Vec3};
-use crate::patch::patching::Tree;
+use crate::patch::knn::KnnTree;
 
 /// Nearest points searched for a facing partner.
 const FACING_NEIGHBOURS: usize = 12;
@@ -64,22 +60,28 @@ pub struct Neighbours {
 impl Neighbours {
     fn new(points: &[Vec3]) -> Self {
         let k = CANDIDATES.min(points.len());
-        let tree: Tree = ImmutableKdTree::new_from_slice(points);
-        let kk = NonZero::new(k).unwrap();
+        // The core's kd-tree (`patch::knn`): the same squared distances as kiddo's, ties by index,
+        // and no heap for 32 neighbours (kiddo's search and tree took 6.5 ms of a 52 ms
+        // semi-implicit step on the 4890-point sphere, quick build; this one 4.4 ms).
+        let tree = KnnTree::new(points);
         let found: Vec<(Vec<u32>, f64)> = points
             .par_iter()
-            .with_min_len(1024)
-            .map(|x| {
-                let nb = tree.nearest_n::<SquaredEuclidean>(x, kk);
-                let margin = if k < points.len() && k > FACING_NEIGHBOURS {
-                    nb[k - 1].distance.sqrt() - nb[FACING_NEIGHBOURS - 1].distance.sqrt()
-                } else if k == points.len() {
-                    f64::INFINITY // every point is a candidate
-                } else {
-                    0.0
-                };
-                (nb.iter().map(|e| e.item).collect(), margin)
-            })
+            .with_min_len(256)
+            .map_init(
+                || (Vec::new(), f64::INFINITY),
+                |(best, hint), x| {
+                    let mut nb = Vec::with_capacity(k);
+                    tree.nearest_hinted(x, k, hint, best, &mut nb);
+                    let margin = if k < points.len() && k > FACING_NEIGHBOURS {
+                        best[k - 1].0.sqrt() - best[FACING_NEIGHBOURS - 1].0.sqrt()
+                    } else if k == points.len() {
+                        f64::INFINITY // every point is a candidate
+                    } else {
+                        0.0
+                    };
+                    (nb, margin)
+                },
+            )
             .collect();
         let mut lists = Vec::with_capacity(k * points.len());
         let mut margins = Vec::with_capacity(points.len());
