@@ -136,10 +136,17 @@ pub fn blend(
             },
         )
         .collect();
-    let mut res = vec![None; n];
-    for (&i, g) in order.iter().zip(got) {
-        res[i as usize] = g;
+    // Back to point order as a parallel gather (a serial scatter of the records took 0.07 s of
+    // the noisy 10^6-point cloud's blend).
+    let mut pos = vec![u32::MAX; n];
+    for (p, &i) in order.iter().enumerate() {
+        pos[i as usize] = p as u32;
     }
+    let res = pos
+        .par_iter()
+        .with_min_len(4096)
+        .map(|&p| if p == u32::MAX { None } else { got[p as usize] })
+        .collect();
     res
 }
 

@@ -67,73 +67,65 @@ pub fn vote(points: &[Vec3], normals: &[Vec3], o: &SignVote) -> Vec<bool> {
     // come, is decided with them: the geometry of a vote does not change with the signs. A slot
     // holds `u32::MAX` where its neighbour does not vote.
     let order = tree.leaf_order();
-    let found: Vec<(u32, bool)> = order
-        .par_iter()
+    // The slots are written in place, in leaf order, and stay there (a vector per point, their
+    // flattening and a scatter to point order took 0.27 s of the 1.42 s vote of the noisy
+    // 10^6-point ellipsoid, quick build).
+    let mut found: Vec<(u32, bool)> = vec![(u32::MAX, false); n * k];
+    found
+        .par_chunks_mut(k)
+        .zip(order.par_iter())
         .with_min_len(1024)
-        .map_init(
+        .for_each_init(
             || (Vec::new(), Vec::new(), f64::INFINITY),
-            |(best, out, hint), &i| {
+            |(best, out, hint), (slots, &i)| {
                 tree.nearest_hinted(&points[i as usize], k + 1, hint, best, out);
                 let (xi, ni) = (points[i as usize], normals[i as usize]);
-                let mut slots: Vec<(u32, bool)> = out
-                    .iter()
-                    .filter(|&&j| j != i)
-                    .take(k)
-                    .map(|&j| {
-                        let (xj, nj) = (points[j as usize], normals[j as usize]);
-                        let c = dot(&ni, &nj);
-                        let e = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
-                        let votes = c.abs() > o.parallel
-                            && dot(&e, &ni).abs() < o.elevation * dot(&e, &e).sqrt();
-                        if votes {
-                            (j, c < 0.0)
-                        } else {
-                            (u32::MAX, false)
-                        }
-                    })
-                    .collect();
-                slots.resize(k, (u32::MAX, false));
-                slots
+                for (slot, &j) in slots
+                    .iter_mut()
+                    .zip(out.iter().filter(|&&j| j != i).take(k))
+                {
+                    let (xj, nj) = (points[j as usize], normals[j as usize]);
+                    let c = dot(&ni, &nj);
+                    let e = [xj[0] - xi[0], xj[1] - xi[1], xj[2] - xi[2]];
+                    let votes = c.abs() > o.parallel
+                        && dot(&e, &ni).abs() < o.elevation * dot(&e, &e).sqrt();
+                    if votes {
+                        *slot = (j, c < 0.0);
+                    }
+                }
             },
-        )
-        .flatten_iter()
-        .collect();
-    let mut voter = vec![u32::MAX; n * k];
-    let mut against = vec![false; n * k];
-    for (&i, list) in order.iter().zip(found.chunks_exact(k)) {
-        for (s, &(j, a)) in (i as usize * k..).zip(list) {
-            voter[s] = j;
-            against[s] = a;
-        }
-    }
-    let votes: Vec<usize> = voter
-        .chunks_exact(k)
-        .map(|v| v.iter().filter(|&&j| j != u32::MAX).count())
+        );
+    // The rounds run in the same leaf order: `found[p * k..]` are the votes of point `order[p]`.
+    let votes: Vec<usize> = found
+        .par_chunks(k)
+        .with_min_len(1024)
+        .map(|v| v.iter().filter(|e| e.0 != u32::MAX).count())
         .collect();
     for _ in 0..o.rounds {
-        let flip: Vec<bool> = (0..n)
-            .into_par_iter()
+        let flip: Vec<bool> = found
+            .par_chunks(k)
+            .zip(order.par_iter())
+            .zip(votes.par_iter())
             .with_min_len(1024)
-            .map(|i| {
-                if votes[i] < o.least {
+            .map(|((list, &i), &votes)| {
+                if votes < o.least {
                     return false;
                 }
                 // A vote contradicts the point now where it did at the start unless exactly one
                 // of the two has turned since.
-                let contra = (i * k..(i + 1) * k)
-                    .filter(|&s| {
-                        let j = voter[s];
-                        j != u32::MAX && against[s] != (turned[i] != turned[j as usize])
-                    })
+                let ti = turned[i as usize];
+                let contra = list
+                    .iter()
+                    .filter(|&&(j, a)| j != u32::MAX && a != (ti != turned[j as usize]))
                     .count();
-                contra as f64 > o.against * votes[i] as f64
+                contra as f64 > o.against * votes as f64
             })
             .collect();
         if !flip.contains(&true) {
             break;
         }
-        for (t, f) in turned.iter_mut().zip(flip) {
-            *t ^= f;
+        for (&i, f) in order.iter().zip(flip) {
+            turned[i as usize] ^= f;
         }
     }
     turned
