@@ -142,12 +142,10 @@ pub fn blend(
     for (p, &i) in order.iter().enumerate() {
         pos[i as usize] = p as u32;
     }
-    let res = pos
-        .par_iter()
+    pos.par_iter()
         .with_min_len(4096)
         .map(|&p| if p == u32::MAX { None } else { got[p as usize] })
-        .collect();
-    res
+        .collect()
 }
 
 /// The mean of the neighbours' predictions at point `i` (see the module doc) that agree with its

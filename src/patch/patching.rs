@@ -143,8 +143,9 @@ impl Neighbours for KnnTree {
 
 /// Points per seeding block: larger clouds are split into blocks seeded in parallel.
 const BLOCK_POINTS: usize = 1 << 17;
-/// Ring length beyond the seeding's own needs, so that the overlap of most cores (whose center is
-/// their seed and whose size stays below this margin) comes from the seed's ring.
+/// Ring length beyond the overlap, at least (twice the core size where that is more), so that
+/// the points of most patches (whose center is their seed and whose core stays below this
+/// margin) come from the seed's ring.
 const RING_MARGIN: usize = 16;
 
 /// Split the point indices into `2^depth` blocks of equal size by median cuts along the widest
@@ -248,6 +249,12 @@ fn seed_block<T: Neighbours>(
     (out, rings)
 }
 
+/// The points a seed covers and the length of its front's share of its neighbours.
+fn front(core_size: usize, n: usize) -> (usize, usize) {
+    let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
+    (cover, (2 * cover + 4).min(n))
+}
+
 /// Seeds along an advancing front: a seed covers its `cover` nearest points, and the next seed
 /// is the nearest uncovered point on the front (FIFO over the neighbours of earlier seeds).
 /// Clouds above `BLOCK_POINTS` are cut into fixed blocks seeded in parallel (seeds from two
@@ -259,8 +266,7 @@ fn seeds<T: Neighbours>(
     ring_len: usize,
 ) -> (Vec<u32>, Vec<u32>) {
     let n = points.len();
-    let cover = (((core_size as f64 - COVER_OFFSET) * COVER_PER_CORE).round() as usize).clamp(1, n);
-    let front_len = (2 * cover + 4).min(n);
+    let (cover, front_len) = front(core_size, n);
     let ring_len = ring_len.max(front_len).min(n);
     let depth = n
         .div_ceil(BLOCK_POINTS)
@@ -301,7 +307,13 @@ fn seeds<T: Neighbours>(
 /// nearest points, so the best seed over the rings that list a point is its nearest seed
 /// whenever that distance is below the smallest ring radius (an unlisted seed is farther than its
 /// own ring radius); the other points (and any that no ring lists) query the seeds' kd-tree.
-fn nearest_seeds(points: &[Vec3], seed_idx: &[u32], rings: &[u32], ring_len: usize) -> Vec<u32> {
+fn nearest_seeds(
+    points: &[Vec3],
+    seed_idx: &[u32],
+    rings: &[u32],
+    stride: usize,
+    ring_len: usize,
+) -> Vec<u32> {
     let n = points.len();
     let d2 = |a: &Vec3, b: &Vec3| crate::geometry::distance2(a, b);
     // Best (squared distance as f32 bits, seed) per point, packed so that an atomic minimum keeps
@@ -312,7 +324,7 @@ fn nearest_seeds(points: &[Vec3], seed_idx: &[u32], rings: &[u32], ring_len: usi
         .with_min_len(256)
         .map(|k| {
             let sp = points[seed_idx[k] as usize];
-            let ring = &rings[k * ring_len..(k + 1) * ring_len];
+            let ring = &rings[k * stride..k * stride + ring_len];
             for &q in ring {
                 let d = d2(&points[q as usize], &sp) as f32;
                 let key = ((d.to_bits() as u64) << 32) | k as u64;
@@ -349,7 +361,8 @@ pub fn build<T: Neighbours>(points: &[Vec3], tree: &T, core_size: usize) -> Patc
     build_with_rings(points, tree, core_size, 0)
 }
 
-/// [`build`], keeping for each core the `overlap + RING_MARGIN` nearest points of its seed.
+/// [`build`], keeping for each core the nearest points of its seed: `overlap` and at least
+/// `RING_MARGIN` more (twice the core size where that is more).
 pub fn build_with_rings<T: Neighbours>(
     points: &[Vec3],
     tree: &T,
@@ -357,9 +370,22 @@ pub fn build_with_rings<T: Neighbours>(
     overlap: usize,
 ) -> Patches {
     let n = points.len();
-    let (seed_idx, rings) = seeds(points, tree, core_size, overlap + RING_MARGIN);
+    // A patch's points are its core and the `overlap` nearest others of its center, which is most
+    // often its seed: rings that hold them serve those patches without a query of their own. A
+    // core is rarely more than twice `core_size` (the wide scales' patches queried anew every time
+    // with rings of `overlap + RING_MARGIN`). The assignment to the nearest seed reads only the
+    // rings' first `overlap + RING_MARGIN` entries (their own prefix: the lists are exact), as it
+    // always has.
+    let base = overlap + RING_MARGIN;
+    let full = if overlap > 0 {
+        overlap + RING_MARGIN.max(2 * core_size)
+    } else {
+        base
+    };
+    let (seed_idx, rings) = seeds(points, tree, core_size, full);
     let ring_len = rings.len() / seed_idx.len().max(1);
-    let core_of = nearest_seeds(points, &seed_idx, &rings, ring_len);
+    let used = base.max(front(core_size, n).1).min(n).min(ring_len);
+    let core_of = nearest_seeds(points, &seed_idx, &rings, ring_len, used);
     let m = seed_idx.len();
     let mut count = vec![0usize; m + 1];
     for &c in &core_of {
