@@ -366,7 +366,17 @@ impl KnnTree {
         best: &mut Vec<(f64, u32)>,
         out: &mut Vec<u32>,
     ) {
-        let hit = hint.is_finite() && self.nearest_within_into(q, k, *hint, best, out);
+        let mut hit = hint.is_finite() && self.nearest_within_into(q, k, *hint, best, out);
+        if !hit && hint.is_finite() && !best.is_empty() {
+            // A miss found `best.len()` points within the hint: on a surface the count grows as
+            // the squared radius, so one more bounded query at the radius that count suggests
+            // nearly always holds `k` (a fifth of the seeding's queries of a noisy cloud missed,
+            // and the unbounded query of 600-700 neighbours that followed was the dearer part).
+            // At most 16 times the area: far off (a jump of density), the unbounded query is
+            // cheaper than collecting a ball that large.
+            let grow = (k as f64 / best.len() as f64 * HINT_MARGIN).clamp(2.0, 16.0);
+            hit = self.nearest_within_into(q, k, *hint * grow, best, out);
+        }
         if !hit {
             self.nearest_into(q, k, best, out);
         }
