@@ -518,7 +518,19 @@ pub fn patch_points_into<T: Neighbours>(
         // the square root of the count (a surface: points grow as the radius squared), and a
         // miss costs one unbounded query (the same list either way).
         let mut query = Query::default();
-        if let Some(&last) = patches.ring(k).last() {
+        let ring = patches.ring(k);
+        if ring.len() >= want {
+            // The `want`-th nearest of the ring's points to the center bounds the `want`-th
+            // nearest of all points (those ring points are among them, at distances computed as
+            // the query computes them): a tight radius, where the ring's reach round the seed
+            // took in about twice the points needed.
+            let mut d: Vec<f64> = ring
+                .iter()
+                .map(|&q| crate::geometry::distance2(&points[q as usize], c))
+                .collect();
+            let (_, r2, _) = d.select_nth_unstable_by(want - 1, f64::total_cmp);
+            query.hint = *r2;
+        } else if let Some(&last) = ring.last() {
             let s = &points[patches.seed[k] as usize];
             let r = crate::geometry::distance2(&points[last as usize], s).sqrt();
             let grow = if want <= patches.ring_len {
