@@ -237,6 +237,23 @@ pub fn from_height(zx: f64, zy: f64, zxx: f64, zxy: f64, zyy: f64) -> Option<Poi
     )
 }
 
+/// The tests' pseudo-random state step (Knuth's MMIX linear congruential generator).
+#[cfg(test)]
+pub fn lcg_next(state: u64) -> u64 {
+    state
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407)
+}
+
+/// Uniform numbers in `[0, 1)` from `state` (each call steps it first), for the Rust tests.
+#[cfg(test)]
+pub fn uniform_stream(mut state: u64) -> impl FnMut() -> f64 {
+    move || {
+        state = lcg_next(state);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
 /// Relative L2 distance `|a - b| / |b|` (the Rust tests' error measure).
 #[cfg(test)]
 pub fn relative_l2(a: &[f64], b: &[f64]) -> f64 {

@@ -1034,13 +1034,7 @@ mod tests {
     /// `n` points uniformly at random on the torus of radii `big`, `small` (by area: rejection on
     /// `(big + small cos phi) / (big + small)`), from a fixed seed.
     fn random_torus(n: usize, big: f64, small: f64) -> Vec<Vec3> {
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        let mut uniform = move || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut uniform = crate::geometry::uniform_stream(0x9e37_79b9_7f4a_7c15_u64);
         let tau = std::f64::consts::TAU;
         let mut out = Vec::with_capacity(n);
         while out.len() < n {

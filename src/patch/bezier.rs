@@ -448,15 +448,7 @@ mod tests {
         for p in 1..=5usize {
             for seed in 0..20u64 {
                 let m = (p + 1) * (p + 1) + 5 + (seed as usize * 7) % 30;
-                let mut s = seed
-                    .wrapping_mul(6364136223846793005)
-                    .wrapping_add(1442695040888963407);
-                let mut rnd = || {
-                    s = s
-                        .wrapping_mul(6364136223846793005)
-                        .wrapping_add(1442695040888963407);
-                    (s >> 11) as f64 / (1u64 << 53) as f64
-                };
+                let mut rnd = crate::geometry::uniform_stream(crate::geometry::lcg_next(seed));
                 let xy: Vec<[f64; 2]> = (0..m).map(|_| [rnd() * 2.0 - 1.0, rnd() - 0.3]).collect();
                 let z: Vec<f64> = xy
                     .iter()

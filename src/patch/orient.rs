@@ -97,13 +97,7 @@ mod tests {
     #[test]
     fn skipping_dominated_edges_gives_the_same_tree() {
         let n = 400;
-        let mut s = 12345u64;
-        let mut rnd = || {
-            s = s
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (s >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::geometry::uniform_stream(12345);
         // Quantised axes: many equal weights, so the tie-breaking is exercised too.
         let axes: Vec<Vec3> = (0..n)
             .map(|_| {

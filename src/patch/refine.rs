@@ -282,13 +282,7 @@ mod tests {
 
     #[test]
     fn the_count_is_refines_for_any_surface_tolerance_and_limit() {
-        let mut state = 7u64;
-        let mut rnd = || {
-            state = state
-                .wrapping_mul(6364136223846793005)
-                .wrapping_add(1442695040888963407);
-            (state >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut rnd = crate::geometry::uniform_stream(7);
         for p in 1..=5usize {
             let kv = KnotVector::open_uniform(p + 1, p, 0.0, 1.0).unwrap();
             let rows = GrevilleRows::new(&kv);
